@@ -1,0 +1,37 @@
+"""The one entry-point shape every ACHORD executable uses (Jazzy: init / spin / try_shutdown)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from achord_data_reporter.param_spec import ParameterError
+
+
+def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
+             *, threads: int = 1) -> int:
+    """Create a node, spin it until shutdown, and turn a bad parameter into exit code 2."""
+    rclpy.init(args=args)
+    node: Node | None = None
+    try:
+        node = make_node()
+        if threads > 1:
+            executor = MultiThreadedExecutor(num_threads=threads)
+            executor.add_node(node)
+            executor.spin()
+        else:
+            rclpy.spin(node)
+    except ParameterError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,16 @@
+# End-to-end acknowledgement from a receiving Data Reporter to the sender, per (source, topic).
+# It is cumulative with selective ranges above the cumulative point, so one Ack covers many
+# messages and a lost Ack is repaired by the next one.
+
+# Robot id of the robot that received the data (the Ack's sender).
+string source
+# Robot id of the robot whose data is acknowledged (the data's source).
+string destination
+# Shared topic name the acknowledged messages belong to.
+string topic
+# Every sequence number <= cumulative has been received (0: none yet).
+uint64 cumulative
+# Received ranges above `cumulative`, ascending and disjoint.
+SeqRange[] ranges
+# Time at which the Ack was produced.
+builtin_interfaces/Time stamp

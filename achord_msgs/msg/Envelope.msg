@@ -1,0 +1,34 @@
+# One reliable message on its way from one robot's Data Reporter to another's.
+# The payload is the original message, serialized (CDR) and compressed with `codec`,
+# so neither the Data Reporter nor the MM bridge needs the message type at compile time.
+
+# Data classes (DESIGN.md section 1). Time-sensitive data never travels in an Envelope.
+uint8 DATA_CLASS_KEY=1
+uint8 DATA_CLASS_MISSION_CRITICAL=2
+
+# Payload codecs.
+uint8 CODEC_NONE=0
+uint8 CODEC_BZIP2=1
+uint8 CODEC_ZLIB=2
+uint8 CODEC_LZMA=3
+
+# Robot id of the robot that produced the message (e.g. "spot1").
+string source
+# Robot id of the robot the message is for (e.g. "base").
+string destination
+# Shared topic name as configured in the deployment; both ends know it by this name.
+string topic
+# Full ROS type name of the payload, e.g. "std_msgs/msg/String".
+string type_name
+# One of DATA_CLASS_*.
+uint8 data_class
+# Sequence number per (source, topic), starting at 1, never reused.
+uint64 seq
+# One of CODEC_*.
+uint8 codec
+# Size of the serialized message before compression, in bytes.
+uint32 raw_size
+# Serialized message, compressed with `codec`.
+uint8[] payload
+# Time at which the source received the message from its local publisher.
+builtin_interfaces/Time stamp
