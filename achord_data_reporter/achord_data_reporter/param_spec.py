@@ -1,4 +1,5 @@
-"""Typed parameter declarations that cores can validate without rclpy.
+"""
+Typed parameter declarations that cores can validate without rclpy.
 
 Each node lists its parameters as `ParamSpec`s; `achord_data_reporter.params` declares them
 on the node with a full descriptor, and `check` gives the error a user sees when a value is

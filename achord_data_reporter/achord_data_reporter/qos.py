@@ -1,4 +1,5 @@
-"""rclpy QoS profiles for the data classes, so every node builds endpoints the same way.
+"""
+rclpy QoS profiles for the data classes, so every node builds endpoints the same way.
 
 Endpoints also get `QoSOverridingOptions`, so a deployment can tune any topic's QoS in YAML
 (`qos_overrides./spot1/map.publisher.depth: 50`) without code changes.
