@@ -14,7 +14,12 @@ from achord_data_reporter.param_spec import ParameterError
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              *, threads: int = 1) -> int:
-    """Create a node, spin it until shutdown, and turn a bad parameter into exit code 2."""
+    """
+    Create a node, spin it until shutdown, and turn a bad parameter into exit code 2.
+
+    A node may set an integer `exit_code` attribute (a mission monitor that saw a failure);
+    it becomes the process's exit code.
+    """
     rclpy.init(args=args)
     node: Node | None = None
     try:
@@ -34,4 +39,4 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return int(getattr(node, 'exit_code', 0))

@@ -1,0 +1,1 @@
+"""ACHORD simulation: run a multi-robot mission on one machine."""

@@ -1,0 +1,77 @@
+"""The base's mission monitor: tallies every report that arrives and says when all are in."""
+
+from __future__ import annotations
+
+import sys
+
+from achord_data_reporter import qos
+from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.param_spec import ParamSpec
+from achord_data_reporter.params import declare_all
+from achord_sim.tally import MissionTally, StreamTally
+from achord_sim.traffic import decode
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import String
+
+PARAMS = [
+    ParamSpec('robots', ['spot1'], 'Robot ids whose reports the base expects'),
+    ParamSpec('artifact_count', 20, 'Artifact reports expected from each robot', minimum=0),
+    ParamSpec('telemetry_count', 100, 'Telemetry reports expected from each robot', minimum=0),
+    ParamSpec('topic_pattern', '{robot}/{topic}',
+              'Local topic a received stream is republished on ({robot}, {topic} replaced)'),
+    ParamSpec('report_period_s', 2.0, 'Seconds between progress lines', minimum=0.1),
+    ParamSpec('exit_when_complete', True, 'Shut down once every expected report arrived'),
+]
+
+
+class MissionMonitor(Node):
+    """Subscribes to every robot's republished streams and prints a delivery table."""
+
+    def __init__(self) -> None:
+        super().__init__('mission_monitor')
+        values = declare_all(self, PARAMS)
+        self._exit_when_complete = values['exit_when_complete']
+        streams = {}
+        for robot in values['robots']:
+            for topic, count, ordered, profile in (
+                    ('artifacts', values['artifact_count'], False, qos.MISSION_CRITICAL),
+                    ('telemetry', values['telemetry_count'], True, qos.KEY)):
+                streams[(robot, topic)] = StreamTally(expected=count, ordered=ordered)
+                name = values['topic_pattern'].format(robot=robot, topic=topic)
+                self.create_subscription(String, name, self._on_report, profile)
+        self.tally = MissionTally(streams)
+        self.exit_code = 1  # until every report has arrived
+        self.create_timer(values['report_period_s'], self._progress)
+
+    def _on_report(self, msg: String) -> None:
+        try:
+            report = decode(msg.data)
+        except ValueError as error:
+            self.tally.rejected += 1
+            self.get_logger().warn(str(error), throttle_duration_sec=5.0)
+            return
+        self.tally.add(report, self.get_clock().now().nanoseconds / 1e9)
+        if self._exit_when_complete and self.tally.complete:
+            self._finish()
+
+    def _progress(self) -> None:
+        got = sum(len(s.seen) for s in self.tally.streams.values())
+        want = sum(s.expected for s in self.tally.streams.values())
+        self.get_logger().info(f'received {got}/{want} reports')
+
+    def _finish(self) -> None:
+        for line in self.tally.report_lines():
+            self.get_logger().info(line)
+        self.get_logger().info('MISSION OK' if self.tally.ok else 'MISSION FAILED')
+        self.exit_code = 0 if self.tally.ok else 1
+        rclpy.try_shutdown(context=self.context)
+
+
+def main(args=None) -> int:
+    """Run the mission monitor."""
+    return run_node(MissionMonitor, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv))

@@ -1,0 +1,82 @@
+"""A simulated robot's data sources: mission-critical artifacts and key telemetry."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import sys
+
+from achord_data_reporter import qos
+from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.param_spec import ParamSpec
+from achord_data_reporter.params import declare_all
+from achord_sim.traffic import encode, Report, Stream
+from rclpy.node import Node
+from std_msgs.msg import String
+
+PARAMS = [
+    ParamSpec('robot_id', 'spot1', 'Robot id written into every report'),
+    ParamSpec('artifact_period_s', 1.0, 'Seconds between artifact reports', minimum=0.001),
+    ParamSpec('artifact_count', 20, 'Artifact reports to send in all', minimum=0),
+    ParamSpec('artifact_bytes', 200, 'Size of one artifact report in bytes', minimum=0,
+              maximum=10_000_000),
+    ParamSpec('telemetry_period_s', 0.2, 'Seconds between telemetry reports', minimum=0.001),
+    ParamSpec('telemetry_count', 100, 'Telemetry reports to send in all', minimum=0),
+    ParamSpec('telemetry_bytes', 1000, 'Size of one telemetry report in bytes', minimum=0,
+              maximum=10_000_000),
+    ParamSpec('start_delay_s', 2.0, 'Seconds to wait before the first report', minimum=0.0),
+]
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """Validated parameters of the traffic generator."""
+
+    robot_id: str
+    streams: tuple[Stream, ...]
+    start_delay_s: float
+
+
+def make_config(values: dict) -> TrafficConfig:
+    """Build the generator's config from declared parameter values."""
+    return TrafficConfig(
+        robot_id=values['robot_id'],
+        streams=(Stream('artifacts', values['artifact_period_s'], values['artifact_count'],
+                        values['artifact_bytes']),
+                 Stream('telemetry', values['telemetry_period_s'], values['telemetry_count'],
+                        values['telemetry_bytes'])),
+        start_delay_s=values['start_delay_s'])
+
+
+class TrafficGenerator(Node):
+    """Publishes `artifacts` (mission-critical) and `telemetry` (key) reports on a schedule."""
+
+    def __init__(self) -> None:
+        super().__init__('traffic_generator')
+        self._config = make_config(declare_all(self, PARAMS))
+        profiles = {'artifacts': qos.MISSION_CRITICAL, 'telemetry': qos.KEY}
+        self._pubs = {s.topic: self.create_publisher(
+            String, s.topic, profiles[s.topic], qos_overriding_options=qos.overriding_options())
+            for s in self._config.streams}
+        self._sent = {s.topic: 0 for s in self._config.streams}
+        self._start_ns = self.get_clock().now().nanoseconds
+        self.create_timer(0.01, self._tick)
+
+    def _tick(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        elapsed = (now_ns - self._start_ns) / 1e9 - self._config.start_delay_s
+        for stream in self._config.streams:
+            for _ in range(stream.due(elapsed, self._sent[stream.topic])):
+                report = Report(self._config.robot_id, stream.topic, self._sent[stream.topic],
+                                now_ns / 1e9)
+                self._pubs[stream.topic].publish(
+                    String(data=encode(report, size_bytes=stream.size_bytes)))
+                self._sent[stream.topic] += 1
+
+
+def main(args=None) -> int:
+    """Run the traffic generator."""
+    return run_node(TrafficGenerator, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv))

@@ -1,0 +1,27 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>achord_sim</name>
+  <version>0.1.0</version>
+  <description>
+    Multi-robot mission on one machine: process supervision, data generators and a mission
+    report, so the whole suite can be seen working without robots.
+  </description>
+  <maintainer email="achord-maintainers@example.org">ACHORD maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>achord_msgs</exec_depend>
+  <exec_depend>achord_data_reporter</exec_depend>
+  <exec_depend>achord_mm_bridge</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
