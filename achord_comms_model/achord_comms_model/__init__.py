@@ -1,0 +1,1 @@
+"""ACHORD comms model: propagation, mesh bottleneck SNR, connectivity maps and the IRM."""
