@@ -1,0 +1,51 @@
+"""
+Which processes a simulated mission runs: one per node, in each robot's namespace.
+
+A robot runs its MM bridge, its Data Reporter and a traffic generator; the base runs its bridge,
+its reporter and the mission monitor. Every process gets the same deployment parameter file,
+whose blocks are addressed by full node name (/spot1/data_reporter), and its namespace.
+"""
+
+from __future__ import annotations
+
+import pathlib
+from typing import Mapping, Sequence
+
+from achord_sim.process_group import ProcessSpec
+
+ROBOT_NODES = (('achord_mm_bridge', 'mm_bridge'), ('achord_data_reporter', 'data_reporter'),
+               ('achord_sim', 'traffic_generator'))
+BASE_NODES = (('achord_mm_bridge', 'mm_bridge'), ('achord_data_reporter', 'data_reporter'),
+              ('achord_sim', 'mission_monitor'))
+
+
+def monitor_name(base: str) -> str:
+    """Return the process name of the base's mission monitor, whose exit ends the mission."""
+    return f'{base}/mission_monitor'
+
+
+def executable(install: pathlib.Path, package: str, name: str) -> pathlib.Path:
+    """Return the path colcon installs a package executable at (what ros2 run starts)."""
+    return install / package / 'lib' / package / name
+
+
+def plan(*, install: pathlib.Path, params_file: pathlib.Path, base: str,
+         robots: Sequence[str], env: Mapping[str, str] | None = None) -> list[ProcessSpec]:
+    """Return the process specs of a mission; raise FileNotFoundError for a missing part."""
+    if not params_file.is_file():
+        raise FileNotFoundError(f'parameter file {params_file} does not exist')
+    if base in robots:
+        raise ValueError(f"base id '{base}' is also listed as a robot")
+    specs = []
+    for robot, nodes in [(base, BASE_NODES)] + [(r, ROBOT_NODES) for r in robots]:
+        for package, name in nodes:
+            path = executable(install, package, name)
+            if not path.is_file():
+                raise FileNotFoundError(
+                    f'{path} is missing: build the workspace first (./achord setup)')
+            specs.append(ProcessSpec(
+                name=f'{robot}/{name}',
+                argv=[str(path), '--ros-args', '--params-file', str(params_file),
+                      '-r', f'__ns:=/{robot}'],
+                env=dict(env or {})))
+    return specs
