@@ -1,0 +1,39 @@
+"""
+A wrong parameter stops an installed executable at start-up, naming the parameter.
+
+Runs the real executables as `ros2 run` would, with a parameter file that has one bad value,
+and expects exit code 2 and the parameter's name in the message, well before any timeout.
+"""
+
+import os
+import pathlib
+import subprocess
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+INSTALL = ROOT / 'install'
+
+CASES = [
+    ('achord_sim', 'traffic_generator', 'artifact_period_s: -1.0',
+     "parameter 'artifact_period_s' = -1.0 is out of range"),
+    ('achord_sim', 'traffic_generator', 'telemetry_count: many',
+     "parameter 'telemetry_count' = 'many' has type str, expected int"),
+    ('achord_sim', 'mission_monitor', 'report_period_s: 0.0',
+     "parameter 'report_period_s' = 0.0 is out of range"),
+]
+
+
+@pytest.mark.parametrize('package, name, line, message', CASES,
+                         ids=[f'{c[1]}-{c[2].split(":")[0]}' for c in CASES])
+def test_bad_parameter_stops_the_executable_naming_it(tmp_path, package, name, line, message):
+    exe = INSTALL / package / 'lib' / package / name
+    if not exe.is_file():
+        pytest.fail(f'{exe} is not installed: run ./achord setup')
+    params = tmp_path / 'bad.yaml'
+    params.write_text(f'/bad_params/{name}:\n  ros__parameters:\n    {line}\n')
+    done = subprocess.run([str(exe), '--ros-args', '--params-file', str(params),
+                           '-r', '__ns:=/bad_params'],
+                          env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert message in done.stderr
