@@ -1,0 +1,1 @@
+"""ACHORD behaviours: return to comms when the reliable backlog grows, and goal arbitration."""
