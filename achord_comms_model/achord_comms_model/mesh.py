@@ -209,6 +209,11 @@ class Mesh:
             return measured, True
         return float(self._predicted[self._row(a), self._row(b)]), False
 
+    def predicted_link_snr(self, a: str, b: str) -> float:
+        """Return the model's SNR of a link in dB, ignoring measurements."""
+        self._refresh()
+        return float(self._predicted[self._row(a), self._row(b)])
+
     # ----------------------------------------------------------------- routes
     def routes(self, node_ids: Iterable[str] | None = None) -> dict[str, Route]:
         """Return the best route to base of the given nodes (default: every robot)."""
