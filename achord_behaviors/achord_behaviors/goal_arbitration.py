@@ -51,7 +51,7 @@ class Goal:
     label: str = ''
 
     def __post_init__(self) -> None:
-        """A goal the planner cannot use must fail where it is made, not in the planner."""
+        """Fail where a goal is made, not in the planner that cannot use it."""
         for name in ('x_m', 'y_m', 'stamp_s'):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f'{self.source.value} goal: {name} = '
