@@ -39,6 +39,14 @@ class ParamSpec:
             raise ParameterError(
                 f"parameter '{self.name}' = {value!r} has type {type(value).__name__}, "
                 f'expected {expected.__name__}')
+        if isinstance(value, (list, tuple)):
+            item_type = type(self.default[0]) if self.default else str
+            for item in value:
+                if not isinstance(item, item_type) or isinstance(item, bool) != (
+                        item_type is bool):
+                    raise ParameterError(
+                        f"parameter '{self.name}' = {list(value)!r} has an item {item!r} of "
+                        f'type {type(item).__name__}, expected a list of {item_type.__name__}')
         if isinstance(value, float) and math.isnan(value):
             raise ParameterError(f"parameter '{self.name}' is NaN, expected a number")
         if isinstance(value, (int, float)) and not isinstance(value, bool):

@@ -36,8 +36,12 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 def declare(node: Node, spec: ParamSpec) -> Any:
     """Declare one parameter and return its validated value."""
+    initial: Any = spec.default
+    if isinstance(spec.default, (list, tuple)) and not spec.default:
+        # rclpy would type an empty list as BYTE_ARRAY and then refuse every string list.
+        initial = Parameter.Type.STRING_ARRAY
     try:
-        param = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        param = node.declare_parameter(spec.name, initial, descriptor(spec))
     except (InvalidParameterValueException, InvalidParameterTypeException) as error:
         # rclpy's message lists the descriptor; re-check to give the user's one-line reason.
         override = node._parameter_overrides.get(spec.name)  # noqa: SLF001 - rclpy has no API

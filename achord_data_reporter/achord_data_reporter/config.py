@@ -1,0 +1,268 @@
+"""
+The Data Reporter's parameters and the one frozen config built from them.
+
+Topic parameters depend on `topic_names`, so the node declares `BASE_SPECS` first, then
+`topic_specs(name)` for every listed topic, and hands all values to `build_config`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+import re
+from typing import Any, Mapping
+
+from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_data_reporter.payload_codec import Codec, CODEC_NAMES
+
+_ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+_TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
+_TYPE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Z][A-Za-z0-9]*$')
+RELIABLE_CLASSES = ('key', 'mission-critical')
+
+BASE_SPECS = (
+    ParamSpec('robot_id', '', 'Robot id of this robot, as peers and Envelopes name it'),
+    ParamSpec('store_dir', '~/.ros/achord_data_reporter',
+              "Directory of the crash-safe queue store ('' keeps queues in memory only)"),
+    ParamSpec('status_period_s', 1.0, 'Period of buffer_status and /diagnostics, in s',
+              minimum=0.05, maximum=60.0),
+    ParamSpec('commit_period_s', 0.01,
+              'Store commit period, in s; data is sent and acked only once committed',
+              minimum=0.001, maximum=1.0),
+    ParamSpec('default_rate_bytes_per_s', 12.5e6,
+              'Send rate assumed per peer until the transport reports one, in bytes/s',
+              minimum=1.0),
+    ParamSpec('pacing_window_s', 1.0,
+              'Most the transport may hold for a peer, in seconds of its reported rate',
+              minimum=0.01, maximum=10.0),
+    ParamSpec('min_window_bytes', 65536, 'Smallest pacing window, in bytes', minimum=1024),
+    ParamSpec('initial_rto_s', 1.0, 'Resend timeout before any ACK round trip is measured, s',
+              minimum=0.01, maximum=60.0),
+    ParamSpec('min_rto_s', 0.2, 'Lower bound of the adaptive resend timeout, s',
+              minimum=0.001, maximum=60.0),
+    ParamSpec('max_rto_s', 30.0, 'Upper bound of the resend timeout and its backoff, s',
+              minimum=0.01, maximum=3600.0),
+    ParamSpec('max_in_flight', 4096, 'Most unacknowledged sent messages per queue',
+              minimum=1, maximum=1_000_000),
+    ParamSpec('reorder_window', 8192,
+              'Sequence numbers accepted above the cumulative ACK point (others are rejected)',
+              minimum=16, maximum=10_000_000),
+    ParamSpec('ack_delay_s', 0.05, 'Longest an ACK waits to be batched, in s',
+              minimum=0.0, maximum=5.0),
+    ParamSpec('ack_every', 64, 'An ACK is sent at once after this many new messages',
+              minimum=1, maximum=100_000),
+    ParamSpec('max_ack_ranges', 64, 'Most selective ranges in one ACK', minimum=1,
+              maximum=10_000),
+    ParamSpec('replay_memory', 1024,
+              'Local messages remembered per topic to drop transient-local replays',
+              minimum=1, maximum=1_000_000),
+    ParamSpec('rate_window_s', 5.0, 'Window of the measured delivery rate, in s',
+              minimum=0.1, maximum=600.0),
+    ParamSpec('accept_unconfigured', True,
+              'Republish data of topics not listed here, under remote_topic_default'),
+    ParamSpec('remote_topic_default', '{source}/{topic}',
+              'Local republish name of received data ({source}, {topic} substituted)'),
+    ParamSpec('topic_names', [], 'Shared topics this robot sends or receives'),
+)
+
+
+def topic_specs(name: str) -> tuple[ParamSpec, ...]:
+    """Return the parameters of one shared topic."""
+    p = f'topics.{name}.'
+    return (
+        ParamSpec(p + 'type', '', 'Full ROS type name, e.g. std_msgs/msg/String'),
+        ParamSpec(p + 'data_class', 'key', 'Data class of the topic', choices=RELIABLE_CLASSES),
+        ParamSpec(p + 'destinations', [], 'Robot ids this topic is sent to (empty: receive only)'),
+        ParamSpec(p + 'local_topic', '', 'Local topic read for sending (default: the name)'),
+        ParamSpec(p + 'remote_topic', '',
+                  'Local topic received data is republished on ({source}, {topic} '
+                  'substituted; default: remote_topic_default)'),
+        ParamSpec(p + 'codec', 'bzip2', 'Payload codec', choices=CODEC_NAMES),
+        ParamSpec(p + 'max_messages', 0, 'Most queued messages per destination (0: no bound)',
+                  minimum=0),
+        ParamSpec(p + 'max_bytes', 0, 'Most queued payload bytes per destination (0: no bound)',
+                  minimum=0),
+        ParamSpec(p + 'keep_newest', 0,
+                  'Superseding: keep only the newest N queued messages (0: off; key only)',
+                  minimum=0),
+    )
+
+
+@dataclass(frozen=True)
+class TopicConfig:
+    """One shared topic."""
+
+    name: str
+    type_name: str
+    data_class: DataClass
+    destinations: tuple[str, ...]
+    local_topic: str
+    remote_topic: str
+    codec: Codec
+    max_messages: int = 0
+    max_bytes: int = 0
+    keep_newest: int = 0
+
+    def republish_name(self, source: str) -> str:
+        """Return the local topic data of this topic from `source` is republished on."""
+        return self.remote_topic.format(source=source, topic=self.name)
+
+
+@dataclass(frozen=True)
+class ReporterConfig:
+    """Everything the reporter core needs, validated."""
+
+    robot_id: str
+    store_path: str
+    status_period_s: float
+    commit_period_s: float
+    default_rate_bytes_per_s: float
+    pacing_window_s: float
+    min_window_bytes: int
+    initial_rto_s: float
+    min_rto_s: float
+    max_rto_s: float
+    max_in_flight: int
+    reorder_window: int
+    ack_delay_s: float
+    ack_every: int
+    max_ack_ranges: int
+    replay_memory: int
+    rate_window_s: float
+    accept_unconfigured: bool
+    remote_topic_default: str
+    topics: tuple[TopicConfig, ...] = ()
+
+    def topic(self, name: str) -> TopicConfig | None:
+        """Return the config of a shared topic, or None."""
+        for topic in self.topics:
+            if topic.name == name:
+                return topic
+        return None
+
+    def republish_name(self, source: str, topic: str) -> str:
+        """Return where data of `topic` from `source` is republished locally."""
+        known = self.topic(topic)
+        if known is not None:
+            return known.republish_name(source)
+        return self.remote_topic_default.format(source=source, topic=topic)
+
+
+def _fail(name: str, value: Any, why: str) -> ParameterError:
+    return ParameterError(f"parameter '{name}' = {value!r} {why}")
+
+
+def _check_template(name: str, value: str) -> None:
+    try:
+        rendered = value.format(source='spot1', topic='artifacts')
+    except (KeyError, IndexError, ValueError) as error:
+        raise _fail(name, value, f'is not a valid name template ({error}); use {{source}} '
+                                 'and {topic}') from None
+    if not _TOPIC.match(rendered) or '//' in rendered or rendered.endswith('/'):
+        raise _fail(name, value, 'does not give a valid ROS topic name')
+
+
+def store_path(store_dir: str, robot_id: str, node_name: str) -> str:
+    """Return the store file of one node ('' when the store is in memory)."""
+    if not store_dir:
+        return ''
+    base = os.path.expanduser(store_dir)
+    return os.path.join(base, f'{robot_id}.{node_name}.sqlite3')
+
+
+def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
+                 ) -> ReporterConfig:
+    """Validate every declared value and build the config; raise ParameterError naming one."""
+    base = {spec.name: spec.check(values.get(spec.name, spec.default)) for spec in BASE_SPECS}
+    robot_id = base['robot_id']
+    if not _ROBOT_ID.match(robot_id):
+        raise _fail('robot_id', robot_id, 'must be set to a robot id such as "spot1" '
+                                          '(a letter, then letters, digits or _)')
+    if not base['min_rto_s'] <= base['initial_rto_s'] <= base['max_rto_s']:
+        raise ParameterError(
+            f"parameters 'min_rto_s' <= 'initial_rto_s' <= 'max_rto_s' must hold, found "
+            f"{base['min_rto_s']}, {base['initial_rto_s']}, {base['max_rto_s']}")
+    if base['max_in_flight'] > base['reorder_window']:
+        raise _fail('max_in_flight', base['max_in_flight'],
+                    f"must not exceed reorder_window = {base['reorder_window']} (the peer "
+                    'would reject what is in flight)')
+    _check_template('remote_topic_default', base['remote_topic_default'])
+    topics = []
+    seen_local: dict[str, str] = {}
+    names = base['topic_names']
+    if len(set(names)) != len(names):
+        raise _fail('topic_names', names, 'lists a topic twice')
+    for name in names:
+        topics.append(_topic_config(name, values, base))
+    for topic in topics:
+        if topic.destinations:
+            if topic.local_topic in seen_local:
+                raise _fail(f'topics.{topic.name}.local_topic', topic.local_topic,
+                            f'is also read by topic {seen_local[topic.local_topic]!r}')
+            seen_local[topic.local_topic] = topic.name
+    for topic in topics:
+        if '{source}' not in topic.remote_topic:
+            rendered = topic.remote_topic.format(source='', topic=topic.name)
+            if rendered in seen_local:
+                raise _fail(f'topics.{topic.name}.remote_topic', topic.remote_topic,
+                            'republishes on a topic this reporter reads, which would loop; '
+                            'include {source} or pick another name')
+    return ReporterConfig(
+        robot_id=robot_id,
+        store_path=store_path(base['store_dir'], robot_id, node_name),
+        status_period_s=base['status_period_s'],
+        commit_period_s=base['commit_period_s'],
+        default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
+        pacing_window_s=base['pacing_window_s'],
+        min_window_bytes=base['min_window_bytes'],
+        initial_rto_s=base['initial_rto_s'],
+        min_rto_s=base['min_rto_s'],
+        max_rto_s=base['max_rto_s'],
+        max_in_flight=base['max_in_flight'],
+        reorder_window=base['reorder_window'],
+        ack_delay_s=base['ack_delay_s'],
+        ack_every=base['ack_every'],
+        max_ack_ranges=base['max_ack_ranges'],
+        replay_memory=base['replay_memory'],
+        rate_window_s=base['rate_window_s'],
+        accept_unconfigured=base['accept_unconfigured'],
+        remote_topic_default=base['remote_topic_default'],
+        topics=tuple(topics),
+    )
+
+
+def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
+                  ) -> TopicConfig:
+    if not re.match(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$', name):
+        raise _fail('topic_names', name, 'is not a valid topic name (letters, digits, _ and /)')
+    v = {spec.name.rsplit('.', 1)[1]: spec.check(values.get(spec.name, spec.default))
+         for spec in topic_specs(name)}
+    p = f'topics.{name}.'
+    if not _TYPE.match(v['type']):
+        raise _fail(p + 'type', v['type'], 'must be a full type name such as '
+                                           'std_msgs/msg/String')
+    data_class = DataClass.parse(v['data_class'])
+    for dest in v['destinations']:
+        if not _ROBOT_ID.match(dest):
+            raise _fail(p + 'destinations', v['destinations'], f'has an invalid robot id {dest!r}')
+        if dest == base['robot_id']:
+            raise _fail(p + 'destinations', v['destinations'],
+                        'names this robot itself (robot_id)')
+    if len(set(v['destinations'])) != len(v['destinations']):
+        raise _fail(p + 'destinations', v['destinations'], 'lists a robot twice')
+    if data_class is DataClass.MISSION_CRITICAL:
+        for bound in ('max_messages', 'max_bytes', 'keep_newest'):
+            if v[bound]:
+                raise _fail(p + bound, v[bound], 'is not allowed: mission-critical data is '
+                                                 'never shed (set it to 0)')
+    local_topic = v['local_topic'] or name
+    if not _TOPIC.match(local_topic):
+        raise _fail(p + 'local_topic', local_topic, 'is not a valid topic name')
+    remote_topic = v['remote_topic'] or base['remote_topic_default']
+    _check_template(p + 'remote_topic', remote_topic)
+    return TopicConfig(
+        name=name, type_name=v['type'], data_class=data_class,
+        destinations=tuple(v['destinations']), local_topic=local_topic,
+        remote_topic=remote_topic, codec=Codec.parse(v['codec']),
+        max_messages=v['max_messages'], max_bytes=v['max_bytes'], keep_newest=v['keep_newest'])

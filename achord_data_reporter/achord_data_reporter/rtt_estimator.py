@@ -1,0 +1,44 @@
+"""
+Adaptive resend timeout from measured end-to-end ACK round trips (RFC 6298 shape).
+
+Samples come only from messages sent once (Karn's rule), so a late ACK of a resent message
+cannot shrink the timeout. The measured time includes the receiver's ACK batching delay and
+the transport's queueing, which is what a resend has to wait for anyway.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+class RttEstimator:
+    """Smoothed RTT, its variation, and the resend timeout derived from them."""
+
+    def __init__(self, *, initial_rto_s: float = 1.0, min_rto_s: float = 0.2,
+                 max_rto_s: float = 30.0) -> None:
+        if not 0 < min_rto_s <= initial_rto_s <= max_rto_s:
+            raise ValueError('need 0 < min_rto_s <= initial_rto_s <= max_rto_s')
+        self.min_rto_s = min_rto_s
+        self.max_rto_s = max_rto_s
+        self.srtt_s = math.nan
+        self.rttvar_s = math.nan
+        self._rto_s = initial_rto_s
+        self.samples = 0
+
+    def sample(self, rtt_s: float) -> None:
+        """Feed one measured round trip, in seconds."""
+        if not math.isfinite(rtt_s) or rtt_s < 0:
+            return
+        if self.samples == 0:
+            self.srtt_s = rtt_s
+            self.rttvar_s = rtt_s / 2
+        else:
+            self.rttvar_s = 0.75 * self.rttvar_s + 0.25 * abs(self.srtt_s - rtt_s)
+            self.srtt_s = 0.875 * self.srtt_s + 0.125 * rtt_s
+        self.samples += 1
+        self._rto_s = self.srtt_s + 4 * self.rttvar_s
+
+    @property
+    def rto_s(self) -> float:
+        """Return the resend timeout, clamped to [min_rto_s, max_rto_s]."""
+        return min(self.max_rto_s, max(self.min_rto_s, self._rto_s))

@@ -1,0 +1,112 @@
+"""Sender queues: ACKs, adaptive resends, bounds, exact byte accounting."""
+
+import random
+
+from achord_data_reporter.send_queue import Outgoing, QueueBounds, SendQueue, SkipMarker
+from hypothesis import given, settings, strategies as st
+
+
+def _item(seq, size=10, durable=True):
+    return Outgoing(seq=seq, payload=bytes(size), raw_size=size, codec=0, stamp=float(seq),
+                    durable=durable)
+
+
+def _fill(q, n, size=10):
+    for s in range(1, n + 1):
+        q.push(_item(s, size))
+
+
+def test_fresh_messages_go_in_order_and_wait_for_commit():
+    q = SendQueue('base', 't')
+    q.push(_item(1))
+    q.push(_item(2, durable=False))
+    assert q.take_due(0.0, 1.0).seq == 1
+    assert q.take_due(0.0, 1.0) is None
+    next(iter(i for i in q.items() if i.seq == 2)).durable = True
+    assert q.take_due(0.0, 1.0).seq == 2
+
+
+def test_unacked_message_is_resent_after_timeout_with_backoff_and_rtt_from_single_sends():
+    q = SendQueue('base', 't')
+    _fill(q, 2)
+    assert q.take_due(0.0, 1.0).seq == 1
+    assert q.take_due(0.0, 1.0).seq == 2
+    assert q.take_due(0.9, 1.0) is None
+    assert q.take_due(1.0, 1.0).seq == 1
+    assert q.take_due(1.0, 1.0).seq == 2
+    assert q.take_due(2.5, 1.0) is None
+    assert q.take_due(3.0, 1.0).seq == 1
+    assert q.resends == 3
+    q2 = SendQueue('base', 't')
+    _fill(q2, 3)
+    q2.take_due(0.0, 1.0)
+    q2.take_due(0.1, 1.0)
+    q2.take_due(0.1, 1.0)
+    q2.take_due(1.0, 1.0)
+    out = q2.ack(3, [], 1.1)
+    assert out.acked == [1, 2, 3] and abs(out.rtt_s - 1.0) < 1e-9, 'resent seq 1 gave a sample'
+    q2 = SendQueue('base', 't')
+    _fill(q2, 2)
+    q2.take_due(0.0, 1.0)
+    q2.take_due(0.1, 1.0)
+    out = q2.ack(2, [], 0.4)
+    assert out.acked == [1, 2] and abs(out.rtt_s - 0.3) < 1e-9
+    assert len(q2) == 0 and q2.queued_bytes == 0
+
+
+def test_selective_ranges_remove_only_what_they_cover():
+    q = SendQueue('base', 't')
+    _fill(q, 10)
+    out = q.ack(2, [(5, 6), (9, 20)], 0.0)
+    assert out.acked == [1, 2, 5, 6, 9, 10]
+    assert [i.seq for i in q.items()] == [3, 4, 7, 8]
+
+
+def test_in_flight_is_limited():
+    q = SendQueue('base', 't', max_in_flight=2)
+    _fill(q, 3)
+    assert q.take_due(0, 1).seq == 1 and q.take_due(0, 1).seq == 2
+    assert q.take_due(0, 1) is None
+    q.ack(1, [], 0.1)
+    assert q.take_due(0.1, 1).seq == 3
+
+
+def test_superseding_keeps_the_newest_n_and_the_receiver_is_told_with_a_skip_marker():
+    q = SendQueue('base', 't', bounds=QueueBounds(keep_newest=3))
+    for s in range(1, 6):
+        q.push(_item(s))
+    assert [i.seq for i in q.items()] == [3, 4, 5]
+    assert q.shed_superseded == 2 and q.queued_bytes == 30
+    assert q.take_due(0, 1) == SkipMarker(2)
+    assert q.take_due(0, 1).seq == 3
+    q.ack(2, [], 0.1)
+    assert q.skip_acked
+
+
+def test_max_bytes_sheds_oldest_but_keeps_the_newest_message():
+    q = SendQueue('base', 't', bounds=QueueBounds(max_bytes=25))
+    shed = [q.push(_item(s, 10)) for s in range(1, 4)]
+    assert shed == [[], [], [1]] and q.queued_bytes == 20 and q.shed_bound == 1
+    big = SendQueue('base', 't', bounds=QueueBounds(max_bytes=5))
+    big.push(_item(1, 10))
+    assert len(big) == 1
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 120))
+def test_queued_bytes_is_exactly_the_sum_of_unacked_payloads(seed, n):
+    rng = random.Random(seed)
+    q = SendQueue('base', 't', bounds=QueueBounds(max_messages=rng.choice([0, 50])))
+    acked = set()
+    now = 0.0
+    for s in range(1, n + 1):
+        q.push(_item(s, rng.randint(0, 300)))
+        now += 0.01
+        q.take_due(now, 0.05)
+        if rng.random() < 0.2:
+            cum = rng.randint(0, s)
+            a = rng.randint(1, s)
+            q.ack(cum, [(a, min(s, a + rng.randint(0, 5)))], now)
+            acked |= set(range(1, cum + 1))
+        assert q.queued_bytes == sum(len(i.payload) for i in q.items())
+        assert not acked & {i.seq for i in q.items()}
