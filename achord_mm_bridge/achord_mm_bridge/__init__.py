@@ -1,0 +1,1 @@
+"""ACHORD MM bridge: carries Envelopes and Acks between robots over authenticated UDP."""

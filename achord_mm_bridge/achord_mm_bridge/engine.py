@@ -1,0 +1,540 @@
+"""The bridge protocol without sockets: datagrams in, datagrams and messages out.
+
+`Engine` owns one `PeerLink` per peer (ARQ sender and receiver, liveness, link scheduler,
+per-topic queues, reassembly) and is driven by three calls with an injected `now`:
+`submit` (a message to send), `receive` (a datagram that arrived) and `poll` (what to send
+now). transport.py only moves bytes between this and a socket; the fuzz and loss tests drive
+it directly, exactly and fast.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from dataclasses import dataclass, field
+import enum
+import math
+from typing import Callable, Mapping, NamedTuple
+import zlib
+
+from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
+from achord_mm_bridge.auth import Authenticator, SlidingWindow, Verdict
+from achord_mm_bridge.framing import (
+    Channel, decode, decode_ack_body, encode_ack_body, FLAG_CHANNEL,
+    FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC,
+    make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY, VERSION)
+from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
+from achord_mm_bridge.reassembly import chunk_count, Outcome, Reassembler
+from achord_mm_bridge.token_bucket import Allocation, LinkScheduler, TokenBucket
+
+# IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
+WIRE_OVERHEAD_BYTES = 28
+# The receiver accepts sequence numbers this far ahead of its cumulative point; a sender's
+# window must not exceed it.
+MAX_WINDOW = 65536
+CONTROL_SPAN = 1024
+# Fastest repeat of a probe the peer asked for (it has no session for our stream yet).
+PROBE_RETRY_S = 0.01
+
+_DATA = int(FrameType.DATA)
+_ACK = int(FrameType.ACK)
+_PROBE = int(FrameType.PROBE)
+
+
+def topic_id_of(topic: str) -> int:
+    """Return the 16-bit wire id of a topic name (informational at the receiver)."""
+    return zlib.crc32(topic.encode('utf-8')) & 0xFFFF
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """Everything the protocol needs; built and validated by config.py from parameters."""
+
+    robot_id: str
+    epoch: int
+    datagram_bytes: int = 1200
+    window: int = 4096
+    ack_every: int = 32
+    ack_delay_s: float = 0.005
+    rto_initial_s: float = 1.0
+    rto_min_s: float = 0.2
+    rto_max_s: float = 10.0
+    dead_after_s: float = 2.0
+    keepalive_s: float = 0.5
+    reassembly_timeout_s: float = 30.0
+    max_partial_bytes: int = 64 * 1024 * 1024
+    max_message_bytes: int = 32 * 1024 * 1024
+    max_queued_bytes: int = 64 * 1024 * 1024
+    link_burst_s: float = 0.05
+    min_burst_bytes: int = 16384
+    work_conserving: bool = True
+    allocations: Mapping[str, Allocation] = field(default_factory=dict)
+    max_batch: int = 256
+
+    @property
+    def chunk_bytes(self) -> int:
+        """Return the message bytes one DATA datagram carries (tag assumed present)."""
+        return self.datagram_bytes - HEADER_BYTES - 16
+
+
+class SubmitResult(enum.Enum):
+    """Whether a message was taken."""
+
+    QUEUED = 'queued'
+    UNKNOWN_PEER = 'unknown_peer'
+    FULL = 'full'
+    TOO_LARGE = 'too_large'
+
+
+class Delivery(NamedTuple):
+    """A complete message from a peer."""
+
+    peer: str
+    topic_id: int
+    channel: Channel
+    codec: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class LinkStats:
+    """One peer link as link_status reports it."""
+
+    peer: str
+    connected: bool
+    rtt_s: float
+    loss: float
+    goodput_bytes_per_s: float
+    queued_bytes: int
+    send_rate_bytes_per_s: float
+    tokens_bytes: float
+    last_heard_age_s: float
+    inflight_datagrams: int
+
+
+class OutMessage:
+    """A message being sent: its bytes, where its chunking stands, what is unacknowledged."""
+
+    __slots__ = ('topic', 'topic_id', 'flags', 'data', 'view', 'size', 'count', 'msg_id',
+                 'next_chunk', 'unacked')
+
+    def __init__(self, topic: str, flags: int, data: bytes, count: int) -> None:
+        self.topic = topic
+        self.topic_id = topic_id_of(topic)
+        self.flags = flags
+        self.data = data
+        self.view = memoryview(data)
+        self.size = len(data)
+        self.count = count
+        self.msg_id = -1
+        self.next_chunk = 0
+        self.unacked = count
+
+
+class PeerLink:
+    """All protocol state towards one peer."""
+
+    def __init__(self, peer: Peer, addr: tuple, config: EngineConfig, now: float) -> None:
+        self.peer = peer
+        self.addr = addr
+        self.config = config
+        rate = peer.rate_bytes_per_s
+        burst = max(config.min_burst_bytes, rate * config.link_burst_s)
+        self.link_bucket = TokenBucket(rate, burst, now)
+        self.scheduler = LinkScheduler(self.link_bucket, config.allocations,
+                                       work_conserving=config.work_conserving)
+        self.sender = ArqSender(window=config.window, rto=RtoEstimator(
+            initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
+        self.liveness = Liveness(dead_after_s=config.dead_after_s,
+                                 keepalive_s=config.keepalive_s)
+        self.queues: dict[str, deque[OutMessage]] = {}
+        self.backlog: dict[str, int] = {}
+        self.queued_bytes = 0
+        self.next_msg_id = 1
+        self.ctrl_seq = 0
+        self.resync = False
+        self.want_probe = False
+        # True once the peer acknowledged a session for our stream (a probe echoing its
+        # epoch reached it); DATA waits for that so it is never sent into the void.
+        self.session_ok = False
+        self.peer_epoch: int | None = None
+        self._reset_receive()
+        self.acked_bytes = 0
+        self._stats_at = now
+        self._stats_acked = 0
+        self._stats_sent = 0
+        self._stats_retx = 0
+        self.goodput = 0.0
+        self.loss = 0.0
+
+    def _reset_receive(self) -> None:
+        cfg = self.config
+        self.receiver = ArqReceiver(span=MAX_WINDOW, ack_every=cfg.ack_every,
+                                    ack_delay_s=cfg.ack_delay_s)
+        self.control_window = SlidingWindow(CONTROL_SPAN)
+        self.reassembler = Reassembler(timeout_s=cfg.reassembly_timeout_s,
+                                       max_partial_bytes=cfg.max_partial_bytes,
+                                       max_message_bytes=cfg.max_message_bytes)
+
+    def set_rate(self, rate: float) -> None:
+        """Change the link budget."""
+        burst = max(self.config.min_burst_bytes, rate * self.config.link_burst_s)
+        self.link_bucket.set_rate(rate, burst)
+
+
+class Engine:
+    """One robot's bridge protocol state."""
+
+    def __init__(self, config: EngineConfig, peers: PeerTable, auth: Authenticator, now: float,
+                 *, resolve: Callable[[str, int], tuple] = lambda host, port: (host, port)
+                 ) -> None:
+        if not 1 <= config.window <= MAX_WINDOW:
+            raise ValueError(f'window {config.window} is out of range 1..{MAX_WINDOW}')
+        if not HEADER_BYTES + 16 + 1 <= config.datagram_bytes <= MAX_DATAGRAM_BYTES:
+            raise ValueError(f'datagram_bytes {config.datagram_bytes} is out of range')
+        self.config = config
+        self.peers = peers
+        self.auth = auth
+        self.resolve = resolve
+        self.wire_id = sender_id_of(config.robot_id)
+        self.epoch = config.epoch
+        self.chunk_bytes = config.datagram_bytes - HEADER_BYTES - auth.tag_bytes
+        self.counters: Counter[str] = Counter()
+        self.delivered: deque[Delivery] = deque()
+        self.links: dict[str, PeerLink] = {}
+        self._addr_to_link: dict[tuple, PeerLink] = {}
+        for peer in peers.by_id.values():
+            self._add_link(peer, now)
+
+    # -- peers ------------------------------------------------------------------------------
+
+    def _add_link(self, peer: Peer, now: float) -> None:
+        self.links[peer.robot_id] = PeerLink(peer, self.resolve(peer.host, peer.port),
+                                             self.config, now)
+
+    def update_peer(self, peer: Peer, now: float) -> None:
+        """Apply a peer added or moved in the peer table."""
+        link = self.links.get(peer.robot_id)
+        if link is None:
+            self._add_link(peer, now)
+            return
+        link.peer = peer
+        link.addr = self.resolve(peer.host, peer.port)
+        link.set_rate(peer.rate_bytes_per_s)
+
+    # -- sending side -----------------------------------------------------------------------
+
+    def submit(self, peer_id: str, topic: str, data: bytes, *, channel: Channel = Channel.ENVELOPE,
+               codec: int = 0) -> SubmitResult:
+        """Queue a message for a peer; refuse it when the peer's queue bound is reached."""
+        link = self.links.get(peer_id)
+        if link is None:
+            self.counters['submit_unknown_peer'] += 1
+            return SubmitResult.UNKNOWN_PEER
+        size = len(data)
+        count = chunk_count(size, self.chunk_bytes)
+        if size > self.config.max_message_bytes or count > MAX_CHUNKS:
+            self.counters['submit_too_large'] += 1
+            return SubmitResult.TOO_LARGE
+        if link.queued_bytes + size > self.config.max_queued_bytes and link.queued_bytes:
+            self.counters['submit_full'] += 1
+            return SubmitResult.FULL
+        flags = make_flags(FrameType.DATA, authenticated=self.auth.enabled, codec=codec,
+                           channel=channel)
+        msg = OutMessage(topic, flags, data, count)
+        msg.msg_id = link.next_msg_id
+        link.next_msg_id += 1
+        queue = link.queues.get(topic)
+        if queue is None:
+            queue = link.queues[topic] = deque()
+            link.backlog[topic] = 0
+        queue.append(msg)
+        link.backlog[topic] += size if size else 1
+        link.queued_bytes += size
+        self.counters['messages_submitted'] += 1
+        return SubmitResult.QUEUED
+
+    def _control(self, link: PeerLink, frame: FrameType, body: bytes) -> bytes:
+        link.ctrl_seq += 1
+        flags = make_flags(frame, authenticated=self.auth.enabled)
+        head = HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ctrl_seq, 0, 0,
+                           0, 0, len(body)) + body
+        return head + self.auth.tag(head)
+
+    def _ack_datagram(self, link: PeerLink) -> bytes:
+        window = link.receiver.window
+        room = self.config.datagram_bytes - HEADER_BYTES - self.auth.tag_bytes - 16
+        cum = window.cum if window.started else 0
+        body = encode_ack_body(link.peer_epoch or 0, cum, window.mask, room)
+        return self._control(link, FrameType.ACK, body)
+
+    def poll(self, now: float, out: list) -> None:
+        """Append (datagram, addr) pairs to send now: ACKs, probes, retransmissions, data."""
+        budget = self.config.max_batch
+        for link in self.links.values():
+            if link.liveness.update(now):
+                self.counters['link_down'] += 1
+            receiver = link.receiver
+            if receiver.ack_due <= now and link.peer_epoch is not None:
+                out.append((self._ack_datagram(link), link.addr))
+                receiver.ack_sent()
+                self.counters['acks_sent'] += 1
+            liveness = link.liveness
+            if liveness.probe_due(now) or (link.want_probe and now - liveness.last_probe >=
+                                           PROBE_RETRY_S):
+                link.want_probe = False
+                body = PROBE_BODY.pack(link.sender.base, link.peer_epoch or 0)
+                out.append((self._control(link, FrameType.PROBE, body), link.addr))
+                link.liveness.probed(now)
+                self.counters['probes_sent'] += 1
+            if not (liveness.connected and link.session_ok):
+                continue
+            budget -= self._send_data(link, now, out, budget)
+            if budget <= 0:
+                break
+
+    def _send_data(self, link: PeerLink, now: float, out: list, budget: int) -> int:
+        sender = link.sender
+        bucket = link.link_bucket
+        addr = link.addr
+        sent = 0
+        if sender.inflight:
+            sender.check_timeouts(now)
+        while sender.retx and sent < budget and bucket.can_send(now):
+            f = sender.pop_retransmission(now)
+            if f is None:
+                break
+            out.append((f.datagram, addr))
+            bucket.charge(len(f.datagram) + WIRE_OVERHEAD_BYTES)
+            sent += 1
+        if sender.retx:
+            return sent
+        scheduler = link.scheduler
+        backlog = link.backlog
+        chunk_bytes = self.chunk_bytes
+        tag = self.auth.tag
+        pack = HEADER.pack
+        wire_id = self.wire_id
+        epoch = self.epoch
+        while sent < budget and sender.room > 0:
+            grant = scheduler.grant(backlog, now)
+            if grant is None:
+                break
+            queue = link.queues[grant.topic]
+            allowance = grant.max_bytes
+            spent = 0
+            while allowance > 0 and sent < budget and sender.room > 0 and queue:
+                msg = queue[0]
+                index = msg.next_chunk
+                start = index * chunk_bytes
+                chunk = msg.view[start:start + chunk_bytes]
+                seq = sender.allocate()
+                head = pack(MAGIC, VERSION, msg.flags, wire_id, epoch, seq, msg.msg_id, index,
+                            msg.count, msg.topic_id, len(chunk)) + chunk
+                datagram = head + tag(head)
+                sender.sent(seq, datagram, len(chunk), msg, now)
+                out.append((datagram, addr))
+                cost = len(datagram) + WIRE_OVERHEAD_BYTES
+                allowance -= cost
+                spent += cost
+                sent += 1
+                msg.next_chunk = index + 1
+                backlog[grant.topic] -= len(chunk) if msg.size else 1
+                if msg.next_chunk >= msg.count:
+                    queue.popleft()
+            scheduler.charge(grant, spent)
+            if not queue:
+                backlog[grant.topic] = 0
+        return sent
+
+    # -- receiving side ---------------------------------------------------------------------
+
+    def receive(self, datagram: bytes, now: float) -> None:
+        """Take one datagram off the wire; every rejection increments a named counter."""
+        counters = self.counters
+        try:
+            header, payload, _tag = decode(datagram, tag_bytes=self.auth.tag_bytes)
+        except FramingError as error:
+            counters['drop_' + error.counter] += 1
+            return
+        robot = self.peers.robot_of(header.sender_id)
+        if robot is None:
+            counters['drop_unknown_sender'] += 1
+            return
+        if not self.auth.verify(datagram):
+            counters['drop_bad_tag'] += 1
+            return
+        link = self.links[robot]
+        if link.peer_epoch is None or header.epoch > link.peer_epoch:
+            self._new_peer_epoch(link, header.epoch, now)
+        elif header.epoch < link.peer_epoch:
+            counters['drop_stale_epoch'] += 1
+            return
+        frame = header.flags & FLAG_TYPE_MASK
+        if frame == _DATA:
+            if not link.receiver.window.started:
+                # No session yet: only a probe echoing our epoch may start one. Ask for it.
+                counters['drop_no_session'] += 1
+                link.receiver.ack_now()
+                self._heard(link, now)
+                return
+            verdict = link.receiver.on_data(header.seq, now)
+            if verdict is not Verdict.ACCEPT:
+                counters['drop_replayed' if verdict is Verdict.DUPLICATE else
+                         'drop_too_old' if verdict is Verdict.TOO_OLD else 'drop_ahead'] += 1
+                return
+            self._heard(link, now)
+            outcome, message = link.reassembler.add(
+                header.msg_id, header.chunk_index, header.chunk_count, header.topic_id,
+                header.flags, payload, now)
+            if outcome is Outcome.COMPLETE:
+                assert message is not None
+                flags = message.flags
+                self.delivered.append(Delivery(
+                    robot, message.topic_id,
+                    Channel.ACK if flags & FLAG_CHANNEL else Channel.ENVELOPE,
+                    (flags >> FLAG_CODEC_SHIFT) & 3, message.data))
+                counters['messages_delivered'] += 1
+            elif outcome is not Outcome.PENDING:
+                counters['drop_chunk_' + outcome.name.lower()] += 1
+            return
+        if link.control_window.accept(header.seq) is not Verdict.ACCEPT:
+            counters['drop_replayed_control'] += 1
+            return
+        if frame == _ACK:
+            acked_epoch, cum, mask = decode_ack_body(payload)
+            self._heard(link, now)
+            if acked_epoch != self.epoch or cum == 0:
+                # The peer has no session for our stream (it restarted or missed our probe).
+                counters['acks_without_session'] += 1
+                link.want_probe = True
+                link.session_ok = False
+                return
+            link.session_ok = True
+            self._on_ack(link, cum, mask, now)
+        else:
+            base, echo = PROBE_BODY.unpack(payload)
+            if echo == self.epoch:
+                link.receiver.window.advance_to(base)
+            else:
+                counters['probes_without_echo'] += 1
+            link.receiver.ack_now()
+            self._heard(link, now)
+            counters['probes_received'] += 1
+
+    def _heard(self, link: PeerLink, now: float) -> None:
+        link.sender.peer_heard()
+        if link.liveness.heard(now):
+            self.counters['link_up'] += 1
+            link.sender.rto.clear_backoff()
+            if link.sender.inflight:
+                link.sender.reset_timers(now)
+                link.resync = True
+                link.want_probe = True
+
+    def _on_ack(self, link: PeerLink, cum: int, mask: int, now: float) -> None:
+        newly = link.sender.on_ack(cum, mask, now)
+        acked = 0
+        for f in newly:
+            acked += f.size
+            msg = f.msg
+            msg.unacked -= 1
+            if msg.unacked == 0:
+                self.counters['messages_acked'] += 1
+        link.queued_bytes -= acked
+        link.acked_bytes += acked
+        if link.resync:
+            link.resync = False
+            self.counters['resync_retransmissions'] += link.sender.requeue_unacked(now)
+
+    def _new_peer_epoch(self, link: PeerLink, epoch: int, now: float) -> None:
+        restarted = link.peer_epoch is not None
+        link.peer_epoch = epoch
+        link.session_ok = False
+        link.want_probe = True
+        link._reset_receive()
+        if not restarted:
+            return
+        self.counters['peer_restarts'] += 1
+        dropped = link.sender.abandon()
+        requeue: dict[int, OutMessage] = {}
+        for f in dropped:
+            if f.msg.unacked > 0:
+                requeue[id(f.msg)] = f.msg
+        # The peer lost every partial message: send them again whole, with fresh ids.
+        for queue in link.queues.values():
+            for msg in queue:
+                requeue.pop(id(msg), None)
+        for msg in sorted(requeue.values(), key=lambda m: m.msg_id, reverse=True):
+            queue = link.queues.setdefault(msg.topic, deque())
+            link.backlog.setdefault(msg.topic, 0)
+            queue.appendleft(msg)
+        link.queued_bytes = 0
+        for topic, queue in link.queues.items():
+            total = 0
+            for msg in queue:
+                msg.next_chunk = 0
+                msg.unacked = msg.count
+                msg.msg_id = link.next_msg_id
+                link.next_msg_id += 1
+                total += msg.size if msg.size else 1
+                link.queued_bytes += msg.size
+            link.backlog[topic] = total
+        self.counters['messages_resent_after_peer_restart'] += len(requeue)
+        link.want_probe = True
+
+    # -- housekeeping -----------------------------------------------------------------------
+
+    def expire(self, now: float) -> None:
+        """Free timed-out partial messages."""
+        for link in self.links.values():
+            freed = link.reassembler.expire(now)
+            if freed:
+                self.counters['drop_partial_timeout'] += freed
+
+    def next_deadline(self, now: float) -> float:
+        """Return the earliest time `poll` has something to do."""
+        deadline = math.inf
+        for link in self.links.values():
+            deadline = min(deadline, link.receiver.ack_due, link.liveness.next_event())
+            if not (link.liveness.connected and link.session_ok):
+                continue
+            sender = link.sender
+            if sender.retx or (sender.room > 0 and any(link.backlog.values())):
+                wait = link.link_bucket.time_until_positive(now)
+                if not sender.retx:
+                    wait = max(wait, link.scheduler.next_ready(link.backlog, now))
+                deadline = min(deadline, now + wait)
+            if sender.inflight:
+                deadline = min(deadline, sender.next_timeout())
+        return deadline
+
+    def stats(self, now: float) -> list[LinkStats]:
+        """Return per-peer link figures, updating the smoothed goodput and loss."""
+        result = []
+        for robot, link in self.links.items():
+            sender = link.sender
+            elapsed = now - link._stats_at
+            if elapsed > 0.05:
+                acked = link.acked_bytes - link._stats_acked
+                sent = sender.sent_datagrams - link._stats_sent
+                retx = sender.retransmitted - link._stats_retx
+                link.goodput = 0.5 * link.goodput + 0.5 * acked / elapsed
+                if sent + retx:
+                    link.loss = 0.7 * link.loss + 0.3 * retx / (sent + retx)
+                link._stats_at = now
+                link._stats_acked = link.acked_bytes
+                link._stats_sent = sender.sent_datagrams
+                link._stats_retx = sender.retransmitted
+            connected = link.liveness.connected
+            efficiency = self.chunk_bytes / (self.config.datagram_bytes + WIRE_OVERHEAD_BYTES)
+            rate = link.link_bucket.rate * efficiency * (1.0 - link.loss) if connected else 0.0
+            srtt = sender.rto.srtt
+            result.append(LinkStats(
+                peer=robot, connected=connected,
+                rtt_s=srtt if srtt is not None else math.nan,
+                loss=link.loss, goodput_bytes_per_s=link.goodput,
+                queued_bytes=max(0, link.queued_bytes), send_rate_bytes_per_s=rate,
+                tokens_bytes=link.link_bucket.refill(now),
+                last_heard_age_s=now - link.liveness.last_heard,
+                inflight_datagrams=len(sender.inflight)))
+        return result

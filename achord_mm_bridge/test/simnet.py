@@ -1,0 +1,70 @@
+"""A deterministic in-memory network between engines, for exact tests without sockets."""
+
+from __future__ import annotations
+
+import heapq
+import math
+import random
+
+from achord_mm_bridge.auth import Authenticator
+from achord_mm_bridge.engine import Engine, EngineConfig
+from achord_mm_bridge.peers import Peer, PeerTable
+
+KEY = bytes(range(32))
+
+
+def make_pair(*, rate: float = 1e6, key: bytes | None = KEY, epoch_a: int = 1,
+              epoch_b: int = 1, **overrides) -> tuple[Engine, Engine]:
+    """Return engines 'a' and 'b' that know each other (addresses are their names)."""
+    def engine(name: str, other: str, epoch: int) -> Engine:
+        table = PeerTable(name, [Peer(other, other, 1, rate)], default_rate_bytes_per_s=rate,
+                          accept_announced=True)
+        config = EngineConfig(robot_id=name, epoch=epoch, **overrides)
+        return Engine(config, table, Authenticator(key), 0.0,
+                      resolve=lambda host, port: host)
+    return engine('a', 'b', epoch_a), engine('b', 'a', epoch_b)
+
+
+class SimNet:
+    """Carries datagrams between named engines with a delay, seeded loss and cuts."""
+
+    def __init__(self, engines: dict[str, Engine], *, delay_s: float = 0.002,
+                 loss: float = 0.0, seed: int = 1) -> None:
+        self.engines = engines
+        self.delay_s = delay_s
+        self.loss = loss
+        self.rng = random.Random(seed)
+        self.now = 0.0
+        self.queue: list[tuple[float, int, str, bytes]] = []
+        self.cut = False
+        self.tap: list[tuple[str, bytes]] = []
+        self.sent = 0
+        self._n = 0
+
+    def step(self) -> None:
+        """Let every engine send, deliver what is due, advance time to the next event."""
+        for name, engine in self.engines.items():
+            out: list = []
+            engine.poll(self.now, out)
+            for datagram, addr in out:
+                self.sent += 1
+                self.tap.append((addr, datagram))
+                if self.cut or self.rng.random() < self.loss:
+                    continue
+                self._n += 1
+                heapq.heappush(self.queue, (self.now + self.delay_s, self._n, addr, datagram))
+        while self.queue and self.queue[0][0] <= self.now:
+            _, _, addr, datagram = heapq.heappop(self.queue)
+            self.engines[addr].receive(datagram, self.now)
+        nxt = min([e.next_deadline(self.now) for e in self.engines.values()]
+                  + [self.queue[0][0] if self.queue else math.inf])
+        self.now = max(self.now + 1e-6, min(nxt, self.now + 0.5))
+
+    def run_until(self, done, *, limit_s: float) -> bool:
+        """Step until done() or simulated time passes limit_s; return done()."""
+        end = self.now + limit_s
+        while self.now < end:
+            if done():
+                return True
+            self.step()
+        return done()

@@ -1,0 +1,125 @@
+"""The bridge protocol end to end over a simulated lossy network, exactly and without sleeps."""
+
+import random
+
+from achord_mm_bridge.engine import SubmitResult
+from achord_mm_bridge.framing import Channel
+import pytest
+from simnet import make_pair, SimNet
+
+
+def _messages(rng: random.Random, count: int, max_size: int) -> list[bytes]:
+    return [rng.randbytes(rng.randint(0, max_size)) for _ in range(count)]
+
+
+def _delivered(engine) -> list[bytes]:
+    return [d.data for d in engine.delivered]
+
+
+def test_messages_arrive_once_over_a_clean_link():
+    a, b = make_pair()
+    net = SimNet({'a': a, 'b': b})
+    msgs = _messages(random.Random(3), 50, 5000)
+    for m in msgs:
+        assert a.submit('b', 't', m) is SubmitResult.QUEUED
+    assert net.run_until(lambda: len(b.delivered) == len(msgs), limit_s=30)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert net.run_until(lambda: a.links['b'].queued_bytes == 0, limit_s=5)
+    assert a.links['b'].sender.retransmitted == 0
+
+
+@pytest.mark.parametrize('loss', [0.05, 0.2, 0.4])
+def test_every_message_arrives_exactly_once_under_loss(loss):
+    seed = int(loss * 1000)
+    print('seed', seed)
+    a, b = make_pair(rate=2e6)
+    net = SimNet({'a': a, 'b': b}, loss=loss, seed=seed)
+    msgs = _messages(random.Random(seed), 200, 20000)
+    for m in msgs:
+        a.submit('b', 't', m)
+    assert net.run_until(lambda: len(b.delivered) >= len(msgs), limit_s=120)
+    net.run_until(lambda: False, limit_s=2)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert a.counters['messages_acked'] == len(msgs)
+    assert a.links['b'].queued_bytes == 0
+
+
+def test_retransmission_repeats_exactly_the_missing_datagram():
+    a, b = make_pair()
+    net = SimNet({'a': a, 'b': b})
+    assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
+    a.submit('b', 't', bytes(20 * a.chunk_bytes))
+    out: list = []
+    a.poll(net.now, out)
+    data = [d for d, _ in out if d[3] & 3 == 0]
+    assert len(data) == 20
+    for i, d in enumerate(data):
+        if i != 7:
+            b.receive(d, net.now)
+    net.now += 0.01
+    acks: list = []
+    b.poll(net.now, acks)
+    for d, _ in acks:
+        a.receive(d, net.now)
+    resent: list = []
+    a.poll(net.now, resent)
+    assert [d for d, _ in resent] == [data[7]]
+    b.receive(data[7], net.now)
+    assert len(b.delivered) == 1
+
+
+def test_cut_link_stops_sending_then_resumes_and_replays_only_unacked():
+    a, b = make_pair(rate=1e6)
+    net = SimNet({'a': a, 'b': b})
+    msgs = _messages(random.Random(5), 100, 10000)
+    for m in msgs[:50]:
+        a.submit('b', 't', m)
+    assert net.run_until(lambda: len(b.delivered) == 50, limit_s=30)
+    for m in msgs[50:]:
+        a.submit('b', 't', m)
+    net.step()
+    net.step()
+    net.cut = True
+    assert net.run_until(lambda: not a.links['b'].liveness.connected, limit_s=10)
+    sent_while_down = net.sent
+    net.run_until(lambda: False, limit_s=20)
+    # Only small probes while down: a handful per second, no data.
+    assert net.sent - sent_while_down < 20 * 2 * 3
+    retx_before = a.links['b'].sender.retransmitted
+    inflight = len(a.links['b'].sender.inflight)
+    net.cut = False
+    assert net.run_until(lambda: len(b.delivered) == 100, limit_s=30)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert a.links['b'].sender.retransmitted - retx_before <= inflight
+
+
+def test_receiver_restart_resends_partial_messages_whole():
+    a, b = make_pair()
+    net = SimNet({'a': a, 'b': b})
+    big = random.Random(9).randbytes(200 * a.chunk_bytes)
+    a.submit('b', 't', big)
+    for _ in range(3):
+        net.step()
+    assert not b.delivered
+    _, b2 = make_pair(epoch_b=2)
+    net.engines['b'] = b2
+    assert net.run_until(lambda: len(b2.delivered) == 1, limit_s=30)
+    assert b2.delivered[0].data == big
+    assert a.counters['peer_restarts'] == 1
+
+
+def test_channel_and_codec_travel_with_the_message():
+    a, b = make_pair()
+    net = SimNet({'a': a, 'b': b})
+    a.submit('b', 'acks', b'x' * 3000, channel=Channel.ACK, codec=2)
+    assert net.run_until(lambda: len(b.delivered) == 1, limit_s=5)
+    got = b.delivered[0]
+    assert (got.channel, got.codec, got.data) == (Channel.ACK, 2, b'x' * 3000)
+
+
+def test_queue_bound_refuses_and_counts():
+    a, _ = make_pair(max_queued_bytes=10000)
+    assert a.submit('b', 't', bytes(6000)) is SubmitResult.QUEUED
+    assert a.submit('b', 't', bytes(6000)) is SubmitResult.FULL
+    assert a.submit('nobody', 't', b'') is SubmitResult.UNKNOWN_PEER
+    assert a.counters['submit_full'] == 1
