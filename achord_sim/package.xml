@@ -12,6 +12,10 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>achord_msgs</exec_depend>
   <exec_depend>achord_data_reporter</exec_depend>
   <exec_depend>achord_mm_bridge</exec_depend>

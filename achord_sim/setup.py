@@ -23,6 +23,7 @@ setup(
             'traffic_generator = achord_sim.traffic_node:main',
             'mission_monitor = achord_sim.monitor_node:main',
             'mission = achord_sim.mission:main',
+            'world = achord_sim.world_node:main',
         ],
     },
 )

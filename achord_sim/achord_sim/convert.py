@@ -1,0 +1,83 @@
+"""World state to ROS messages: poses, RViz markers and diagnostics."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point as PointMsg, PoseStamped
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from achord_sim.airtime import AirtimeCounters
+from achord_sim.world import Point
+from achord_sim.world_state import LinkState, WorldState
+
+FRAME = 'map'
+STRONG_DB = 20.0
+_GREEN = ColorRGBA(r=0.1, g=0.8, b=0.2, a=1.0)
+_YELLOW = ColorRGBA(r=0.95, g=0.8, b=0.1, a=1.0)
+_RED = ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.6)
+
+
+def pose(position: Point, stamp: Time) -> PoseStamped:
+    """Return a robot's pose in the map frame (facing +x; the world has no headings)."""
+    msg = PoseStamped()
+    msg.header.frame_id = FRAME
+    msg.header.stamp = stamp
+    msg.pose.position.x, msg.pose.position.y = position
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def link_colour(link: LinkState) -> ColorRGBA:
+    """Return green for strong comms, yellow for weak, red for none."""
+    if not link.up:
+        return _RED
+    return _GREEN if link.snr_db >= STRONG_DB else _YELLOW
+
+
+def markers(world: WorldState, base: Point, robots: list[str], stamp: Time) -> MarkerArray:
+    """Return robots, base and links as markers with stable namespaces and ids."""
+    out = MarkerArray()
+    base_marker = _marker('base', 0, Marker.CUBE, stamp, size=1.5)
+    base_marker.pose.position.x, base_marker.pose.position.y = base
+    base_marker.color = ColorRGBA(r=0.2, g=0.4, b=1.0, a=1.0)
+    out.markers.append(base_marker)
+    for index, robot in enumerate(robots):
+        dot = _marker('robots', index, Marker.SPHERE, stamp, size=1.0)
+        dot.pose.position.x, dot.pose.position.y = world.positions[robot]
+        dot.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=1.0)
+        dot.text = robot
+        out.markers.append(dot)
+        line = _marker('links', index, Marker.LINE_LIST, stamp, size=0.2)
+        line.pose.orientation.w = 1.0
+        line.points = [PointMsg(x=base[0], y=base[1]),
+                       PointMsg(x=world.positions[robot][0], y=world.positions[robot][1])]
+        line.color = link_colour(world.links[robot])
+        out.markers.append(line)
+    return out
+
+
+def _marker(ns: str, index: int, kind: int, stamp: Time, *, size: float) -> Marker:
+    marker = Marker()
+    marker.header.frame_id = FRAME
+    marker.header.stamp = stamp
+    marker.ns, marker.id, marker.type, marker.action = ns, index, kind, Marker.ADD
+    marker.pose.orientation.w = 1.0
+    marker.scale.x = marker.scale.y = marker.scale.z = size
+    return marker
+
+
+def link_diagnostic(name: str, link: LinkState,
+                    counters: dict[str, AirtimeCounters]) -> DiagnosticStatus:
+    """Return one link's health: its quality now and what it did to datagrams so far."""
+    status = DiagnosticStatus(name=f'achord_sim: link {name}', hardware_id=name)
+    status.level = DiagnosticStatus.OK if link.up else DiagnosticStatus.WARN
+    status.message = f'SNR {link.snr_db:.1f} dB' if link.up else 'no comms'
+    values = {'distance_m': f'{link.distance_m:.1f}', 'snr_db': f'{link.snr_db:.2f}',
+              'loss': f'{link.loss:.3f}', 'rate_bytes_per_s': f'{link.rate_bytes_per_s:.0f}'}
+    for direction, c in counters.items():
+        for field in ('delivered', 'lost', 'queue_drops', 'link_down_drops'):
+            values[f'{direction}.{field}'] = str(getattr(c, field))
+    status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    return status

@@ -1,0 +1,59 @@
+"""
+The state of the simulated world at one instant: where robots are and how good each link is.
+
+Links are the robot-to-base radio links (a star); each link's quality follows from the
+distance through the channel model, so it fades as a robot drives away and heals as it
+comes back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Mapping
+
+from achord_sim.radio_channel import ChannelModel
+from achord_sim.world import Point, Route
+
+
+@dataclass(frozen=True)
+class LinkState:
+    """One robot-to-base link at one instant."""
+
+    robot: str
+    distance_m: float
+    snr_db: float
+    loss: float
+    rate_bytes_per_s: float
+
+    @property
+    def up(self) -> bool:
+        """Return whether the link carries anything at all."""
+        return self.rate_bytes_per_s > 0.0 and self.loss < 1.0
+
+
+@dataclass(frozen=True)
+class WorldState:
+    """Robot positions and link states at time t_s."""
+
+    t_s: float
+    positions: Mapping[str, Point]
+    links: Mapping[str, LinkState]
+
+
+def world_at(t_s: float, *, base: Point, routes: Mapping[str, Route],
+             channel: ChannelModel) -> WorldState:
+    """Return the world at time t_s."""
+    positions = {robot: route.position(t_s) for robot, route in routes.items()}
+    links = {}
+    for robot, position in positions.items():
+        distance = math.dist(position, base)
+        snr = channel.snr_db(distance)
+        links[robot] = LinkState(robot, distance, snr, channel.loss(snr),
+                                 channel.rate_bytes_per_s(snr))
+    return WorldState(t_s, positions, links)
+
+
+def mission_duration_s(routes: Mapping[str, Route]) -> float:
+    """Return when the last robot is back, in s."""
+    return max((route.duration_s for route in routes.values()), default=0.0)
