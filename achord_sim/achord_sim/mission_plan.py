@@ -1,9 +1,11 @@
 """
 Which processes a simulated mission runs: one per node, in each robot's namespace.
 
-A robot runs its MM bridge, its Data Reporter and a traffic generator; the base runs its bridge,
-its reporter and the mission monitor. Every process gets the same deployment parameter file,
-whose blocks are addressed by full node name (/spot1/data_reporter), and its namespace.
+The simulated world (robot motion and the radio links between bridges) runs first, in the root
+namespace; then a robot runs its MM bridge, its Data Reporter and a traffic generator, and the
+base runs its bridge, its reporter and the mission monitor. Every process gets the same
+deployment parameter file, whose blocks are addressed by full node name
+(/spot1/data_reporter), and its namespace.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Mapping, Sequence
 
 from achord_sim.process_group import ProcessSpec
 
+WORLD = ('achord_sim', 'world')
 ROBOT_NODES = (('achord_mm_bridge', 'mm_bridge'), ('achord_data_reporter', 'data_reporter'),
                ('achord_sim', 'traffic_generator'))
 BASE_NODES = (('achord_mm_bridge', 'mm_bridge'), ('achord_data_reporter', 'data_reporter'),
@@ -36,16 +39,18 @@ def plan(*, install: pathlib.Path, params_file: pathlib.Path, base: str,
         raise FileNotFoundError(f'parameter file {params_file} does not exist')
     if base in robots:
         raise ValueError(f"base id '{base}' is also listed as a robot")
-    specs = []
+    processes = [('', WORLD)]
     for robot, nodes in [(base, BASE_NODES)] + [(r, ROBOT_NODES) for r in robots]:
-        for package, name in nodes:
-            path = executable(install, package, name)
-            if not path.is_file():
-                raise FileNotFoundError(
-                    f'{path} is missing: build the workspace first (./achord setup)')
-            specs.append(ProcessSpec(
-                name=f'{robot}/{name}',
-                argv=[str(path), '--ros-args', '--params-file', str(params_file),
-                      '-r', f'__ns:=/{robot}'],
-                env=dict(env or {})))
+        processes += [(robot, node) for node in nodes]
+    specs = []
+    for namespace, (package, name) in processes:
+        path = executable(install, package, name)
+        if not path.is_file():
+            raise FileNotFoundError(
+                f'{path} is missing: build the workspace first (./achord setup)')
+        specs.append(ProcessSpec(
+            name=f'{namespace}/{name}' if namespace else name,
+            argv=[str(path), '--ros-args', '--params-file', str(params_file),
+                  '-r', f'__ns:=/{namespace}'],
+            env=dict(env or {})))
     return specs

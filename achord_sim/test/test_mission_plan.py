@@ -2,12 +2,12 @@
 
 import pathlib
 
-from achord_sim.mission_plan import BASE_NODES, monitor_name, plan, ROBOT_NODES
+from achord_sim.mission_plan import BASE_NODES, monitor_name, plan, ROBOT_NODES, WORLD
 import pytest
 
 
 def _install(tmp_path: pathlib.Path) -> pathlib.Path:
-    for package, name in set(ROBOT_NODES) | set(BASE_NODES):
+    for package, name in set(ROBOT_NODES) | set(BASE_NODES) | {WORLD}:
         exe = tmp_path / 'install' / package / 'lib' / package / name
         exe.parent.mkdir(parents=True, exist_ok=True)
         exe.write_text('#!/bin/sh\n')
@@ -20,10 +20,11 @@ def test_every_robot_gets_its_nodes_in_its_namespace(tmp_path):
     specs = plan(install=_install(tmp_path), params_file=params, base='base',
                  robots=['spot1', 'spot2'])
     names = [s.name for s in specs]
-    assert names == ['base/mm_bridge', 'base/data_reporter', 'base/mission_monitor',
+    assert names == ['world', 'base/mm_bridge', 'base/data_reporter', 'base/mission_monitor',
                      'spot1/mm_bridge', 'spot1/data_reporter', 'spot1/traffic_generator',
                      'spot2/mm_bridge', 'spot2/data_reporter', 'spot2/traffic_generator']
     assert monitor_name('base') in names
+    assert specs[0].argv[-1] == '__ns:=/'
     spot2 = specs[-1].argv
     assert spot2[1:] == ['--ros-args', '--params-file', str(params), '-r', '__ns:=/spot2']
     assert spot2[0].endswith('install/achord_sim/lib/achord_sim/traffic_generator')
