@@ -1,0 +1,159 @@
+"""Selective repeat: SACK bookkeeping, exact retransmission choice, RFC 6298 timers, liveness."""
+
+import math
+import random
+
+from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
+from achord_mm_bridge.auth import Verdict
+from hypothesis import given, settings, strategies as st
+import pytest
+
+
+def test_rto_follows_rfc6298():
+    rto = RtoEstimator(initial_s=1.0, min_s=0.2, max_s=60.0)
+    assert rto.rto == 1.0
+    rto.sample(0.1)
+    assert rto.srtt == 0.1 and rto.rttvar == 0.05 and rto.rto == pytest.approx(0.3)
+    rto.sample(0.2)
+    assert rto.rttvar == pytest.approx(0.75 * 0.05 + 0.25 * 0.1)
+    assert rto.srtt == pytest.approx(0.875 * 0.1 + 0.125 * 0.2)
+    before = rto.rto
+    rto.backoff()
+    rto.backoff()
+    assert rto.rto == pytest.approx(4 * before)
+    rto.clear_backoff()
+    assert rto.rto == pytest.approx(before)
+    rto.sample(0.0001)
+    assert rto.rto >= 0.2
+
+
+def _sender(window=64):
+    return ArqSender(window=window, rto=RtoEstimator(initial_s=1.0, min_s=0.2))
+
+
+def _send(sender, n, now=0.0):
+    seqs = []
+    for _ in range(n):
+        seq = sender.allocate()
+        sender.sent(seq, b'd%d' % seq, 10, None, now)
+        seqs.append(seq)
+    return seqs
+
+
+def test_window_limits_new_datagrams():
+    sender = _sender(window=4)
+    _send(sender, 4)
+    assert sender.room == 0
+    sender.on_ack(2, 0, 0.1)
+    assert sender.room == 1
+
+
+def test_selective_ack_removes_exactly_the_reported_datagrams():
+    sender = _sender()
+    _send(sender, 10)
+    # cum 3: seqs 1,2 arrived; bits: 5 (bit 1) and 7 (bit 3) arrived.
+    newly = sender.on_ack(3, 0b1010, 0.05)
+    assert sorted(f.datagram for f in newly) == [b'd1', b'd2', b'd5', b'd7']
+    assert sorted(sender.inflight) == [3, 4, 6, 8, 9, 10]
+    assert sender.on_ack(3, 0b1010, 0.06) == []
+    assert sender.rto.srtt == pytest.approx(0.05)
+
+
+def _drain(sender, now):
+    got = []
+    while (f := sender.pop_retransmission(now)) is not None:
+        got.append(f.datagram)
+    return got
+
+
+def test_holes_three_below_the_highest_arrival_are_retransmitted_once():
+    sender = _sender()
+    _send(sender, 10)
+    sender.on_ack(1, 0b1000, 0.05)  # only seq 5 arrived: 1 and 2 are lost, 3 and 4 may be late
+    assert _drain(sender, 0.05) == [b'd1', b'd2']
+    sender.on_ack(1, 0b101000, 0.06)  # seq 7 arrived too: now 3 and 4 count as lost
+    assert _drain(sender, 0.06) == [b'd3', b'd4']
+    sender.on_ack(1, 0b101000, 0.07)
+    assert _drain(sender, 0.07) == []
+
+
+def test_timeout_retransmits_and_backs_off_only_in_silence():
+    sender = _sender()
+    _send(sender, 3, now=0.0)
+    assert sender.check_timeouts(0.5) == 0
+    assert sender.check_timeouts(1.0) == 3
+    assert sender.rto.rto == 1.0  # the peer had not been silent before: no backoff yet
+    for _ in range(3):
+        sender.pop_retransmission(1.0)
+    assert sender.check_timeouts(2.0) == 3
+    assert sender.rto.rto == 2.0  # silence since the last expiry: back off
+    sender.peer_heard()
+    assert sender.check_timeouts(4.0) == 3
+    assert sender.rto.rto == 2.0
+
+
+def test_requeue_and_abandon():
+    sender = _sender()
+    _send(sender, 5)
+    sender.on_ack(3, 0, 0.1)
+    assert sender.requeue_unacked(0.2) == 3
+    assert sender.inflight_bytes == 30
+    dropped = sender.abandon()
+    assert len(dropped) == 3 and sender.base == sender.next_seq and not sender.inflight
+
+
+@settings(max_examples=150)
+@given(st.integers(0, 2**32))
+def test_sender_and_receiver_agree_under_random_loss(seed):
+    rng = random.Random(seed)
+    sender = _sender(window=128)
+    receiver = ArqReceiver(span=65536, ack_every=4, ack_delay_s=0.01)
+    receiver.window.start(1)
+    total = 400
+    now = 0.0
+    delivered = set()
+    while (sender.next_seq <= total or sender.inflight) and now < 1000:
+        now += 0.01
+        sender.check_timeouts(now)
+        batch = []
+        while (f := sender.pop_retransmission(now)) is not None:
+            batch.append(int(f.datagram[1:]))
+        while sender.room > 0 and sender.next_seq <= total and len(batch) < 16:
+            batch += _send(sender, 1, now)
+        for seq in batch:
+            if rng.random() < 0.3:
+                continue
+            if receiver.on_data(seq, now) is Verdict.ACCEPT:
+                assert seq not in delivered
+                delivered.add(seq)
+        if rng.random() < 0.7:
+            w = receiver.window
+            sender.on_ack(w.cum, w.mask, now)
+            sender.peer_heard()
+    assert delivered == set(range(1, total + 1))
+    assert not sender.inflight
+
+
+def test_receiver_schedules_acks():
+    receiver = ArqReceiver(span=100, ack_every=2, ack_delay_s=0.01)
+    receiver.window.start(1)
+    receiver.on_data(1, 0.0)
+    assert receiver.ack_due == pytest.approx(0.01)
+    receiver.on_data(2, 0.001)
+    assert receiver.ack_due == 0.001
+    receiver.ack_sent()
+    assert receiver.ack_due == math.inf
+    assert receiver.on_data(2, 0.5) is Verdict.TOO_OLD
+    assert receiver.ack_due == pytest.approx(0.51)
+
+
+def test_liveness_goes_down_after_silence_and_up_at_once():
+    live = Liveness(dead_after_s=2.0, keepalive_s=0.5)
+    assert live.probe_due(0.0)
+    assert live.heard(0.0) and live.connected
+    assert not live.probe_due(0.4) and live.probe_due(0.5)
+    live.probed(0.5)
+    assert not live.update(2.0) and live.update(2.01)
+    assert not live.connected
+    assert live.probe_due(2.01) and not live.probe_due(0.9)
+    assert live.heard(3.0) and live.connected and live.came_up == 2

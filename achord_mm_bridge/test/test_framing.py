@@ -1,0 +1,99 @@
+"""The datagram header decodes strictly: every malformed input raises its own error."""
+
+from achord_mm_bridge import framing
+from achord_mm_bridge.framing import (
+    BadMagicError, Channel, ContradictoryError, decode, decode_ack_body, encode_ack_body,
+    FrameType, HEADER_BYTES, make_flags, OversizedError, pack_header, TAG_BYTES,
+    TruncatedError, WrongVersionError)
+from hypothesis import given, strategies as st
+import pytest
+
+
+def _data(payload=b'hello', *, index=0, count=1, tag=b'T' * TAG_BYTES, flags=None):
+    if flags is None:
+        flags = make_flags(FrameType.DATA, authenticated=bool(tag), codec=1,
+                           channel=Channel.ACK)
+    return pack_header(flags, 7, 99, 5, 3, index, count, 11, len(payload)) + payload + tag
+
+
+def test_data_frame_round_trips():
+    header, payload, tag = decode(_data(), tag_bytes=TAG_BYTES)
+    assert (header.sender_id, header.epoch, header.seq, header.msg_id) == (7, 99, 5, 3)
+    assert header.frame_type is FrameType.DATA
+    assert header.codec == 1 and header.channel is Channel.ACK
+    assert bytes(payload) == b'hello' and bytes(tag) == b'T' * TAG_BYTES
+
+
+@given(st.binary(max_size=2000), st.integers(0, 2**64 - 1), st.integers(0, 2**32 - 1),
+       st.integers(1, 0xFFFF), st.data())
+def test_any_valid_header_round_trips(payload, epoch, sender, count, data):
+    index = data.draw(st.integers(0, count - 1))
+    flags = make_flags(FrameType.DATA, authenticated=False)
+    raw = pack_header(flags, sender, epoch, 1, 2, index, count, 3, len(payload)) + payload
+    header, body, tag = decode(raw, tag_bytes=0)
+    assert (header.epoch, header.sender_id, header.chunk_index) == (epoch, sender, index)
+    assert bytes(body) == payload and len(tag) == 0
+
+
+def test_truncated_datagram_is_refused():
+    raw = _data()
+    with pytest.raises(TruncatedError):
+        decode(raw[:-1], tag_bytes=TAG_BYTES)
+    with pytest.raises(TruncatedError):
+        decode(raw[:HEADER_BYTES - 1], tag_bytes=TAG_BYTES)
+
+
+def test_padded_and_oversized_datagrams_are_refused():
+    with pytest.raises(OversizedError):
+        decode(_data() + b'x', tag_bytes=TAG_BYTES)
+    with pytest.raises(OversizedError):
+        decode(_data(b'x' * 3000), tag_bytes=TAG_BYTES, max_datagram_bytes=1500)
+
+
+def test_wrong_magic_and_version_are_refused():
+    raw = bytearray(_data())
+    raw[0] ^= 0xFF
+    with pytest.raises(BadMagicError):
+        decode(bytes(raw), tag_bytes=TAG_BYTES)
+    raw = bytearray(_data())
+    raw[2] = framing.VERSION + 1
+    with pytest.raises(WrongVersionError) as info:
+        decode(bytes(raw), tag_bytes=TAG_BYTES)
+    assert info.value.counter == 'wrong_version'
+
+
+def test_contradictory_fields_are_refused():
+    with pytest.raises(ContradictoryError):
+        decode(_data(index=3, count=3), tag_bytes=TAG_BYTES)
+    with pytest.raises(ContradictoryError):
+        decode(_data(index=0, count=0), tag_bytes=TAG_BYTES)
+    with pytest.raises(ContradictoryError):
+        decode(_data(flags=0xC4), tag_bytes=TAG_BYTES)
+    with pytest.raises(ContradictoryError):
+        decode(_data(tag=b''), tag_bytes=TAG_BYTES)  # unauthenticated frame, keyed node
+    ack = make_flags(FrameType.ACK, authenticated=False)
+    bad_ack = pack_header(ack, 1, 1, 1, 9, 0, 0, 0, 16) + bytes(16)
+    with pytest.raises(ContradictoryError):
+        decode(bad_ack, tag_bytes=0)
+    short_ack = pack_header(ack, 1, 1, 1, 0, 0, 0, 0, 4) + bytes(4)
+    with pytest.raises(ContradictoryError):
+        decode(short_ack, tag_bytes=0)
+    unknown = pack_header(3, 1, 1, 1, 0, 0, 0, 0, 0)
+    with pytest.raises(ContradictoryError):
+        decode(unknown, tag_bytes=0)
+
+
+@given(st.binary(max_size=300))
+def test_random_bytes_never_raise_anything_but_framing_errors(raw):
+    try:
+        decode(raw, tag_bytes=TAG_BYTES)
+    except framing.FramingError:
+        pass
+
+
+@given(st.integers(0, 2**64 - 1), st.integers(0, 2**63), st.integers(0, 2**4000))
+def test_ack_body_round_trips(epoch, cum, mask):
+    body = encode_ack_body(epoch, cum, mask, max_bytes=1000)
+    got_epoch, got_cum, got_mask = decode_ack_body(body)
+    assert (got_epoch, got_cum) == (epoch, cum)
+    assert got_mask == mask & ((1 << 8000) - 1)
