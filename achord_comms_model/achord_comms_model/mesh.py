@@ -144,7 +144,9 @@ class Mesh:
         if old == node:
             return node
         self._graph.add_node(node_id, node=node)
-        if old is None or old.kind != kind:
+        if old is None and not self._layout_stale:
+            self._append_row(node)
+        elif old is None or old.kind != kind:
             self._layout_stale = True
         elif not self._layout_stale:
             row = self._index[node_id]
@@ -333,6 +335,21 @@ class Mesh:
             self._predicted[:, rows] = block.T
             self._dirty_rows.clear()
             self.counters['matrix_row_updates'] += len(rows)
+
+    def _append_row(self, node: MeshNode) -> None:
+        """Grow the dense arrays by one node (a radio drop must not rebuild everything)."""
+        row = len(self._ids)
+        self._ids.append(node.id)
+        self._index[node.id] = row
+        self._pos = np.vstack([self._pos, np.asarray(node.position)[None, :]])
+        self._budget_tx = np.append(self._budget_tx, node.tx_power_dbm)
+        self._noise = np.append(self._noise, node.noise_dbm)
+        relays = node.kind is not MeshNodeKind.ROBOT or self.config.robots_relay
+        self._relay = np.append(self._relay, relays)
+        grown = np.empty((row + 1, row + 1))
+        grown[:row, :row] = self._predicted
+        self._predicted = grown
+        self._dirty_rows.add(row)
 
     def _pair_snr(self, rows: NDArray[np.int64]) -> NDArray[np.float64]:
         """Return the predicted link SNR of the given rows against every node (-inf on self)."""
