@@ -37,3 +37,16 @@ def test_bad_parameter_stops_the_executable_naming_it(tmp_path, package, name, l
                           env=dict(os.environ), capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done.stdout + done.stderr
     assert message in done.stderr
+
+
+def test_misspelt_parameter_stops_the_executable_with_a_suggestion(tmp_path):
+    exe = INSTALL / 'achord_sim' / 'lib' / 'achord_sim' / 'traffic_generator'
+    params = tmp_path / 'typo.yaml'
+    params.write_text('/bad_params/traffic_generator:\n  ros__parameters:\n'
+                      '    artifact_perod_s: 1.0\n')
+    done = subprocess.run([str(exe), '--ros-args', '--params-file', str(params),
+                           '-r', '__ns:=/bad_params'],
+                          env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert ("parameter 'artifact_perod_s' is not a parameter of /bad_params/traffic_generator "
+            "(did you mean 'artifact_period_s'?)") in done.stderr

@@ -10,12 +10,15 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.params import files_have_wildcards, reject_unknown
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              *, threads: int = 1) -> int:
     """
     Create a node, spin it until shutdown, and turn a bad parameter into exit code 2.
+
+    Parameter-file entries the node did not declare are errors too (a typo must not pass).
 
     A node may set an integer `exit_code` attribute (a mission monitor that saw a failure);
     it becomes the process's exit code.
@@ -24,6 +27,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     node: Node | None = None
     try:
         node = make_node()
+        reject_unknown(node, warn_only=files_have_wildcards(sys.argv if args is None else args))
         if threads > 1:
             executor = MultiThreadedExecutor(num_threads=threads)
             executor.add_node(node)

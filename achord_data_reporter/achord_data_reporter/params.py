@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any, Iterable
+import difflib
+from typing import Any, Iterable, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+import yaml
 
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 
@@ -62,3 +64,50 @@ def declare(node: Node, spec: ParamSpec) -> Any:
 def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     """Declare every parameter of a node; raise ParameterError on the first bad one."""
     return {spec.name: declare(node, spec) for spec in specs}
+
+
+# Parameters that rclpy itself reads, and prefixes that endpoints declare on their own.
+_BUILTIN_NAMES = frozenset({'use_sim_time', 'start_type_description_service'})
+_BUILTIN_PREFIXES = ('qos_overrides.',)
+
+
+def reject_unknown(node: Node, *, warn_only: bool = False) -> None:
+    """
+    Refuse parameter-file entries that the node never declared.
+
+    ROS ignores them silently, so a typo (`topics.artifact.type` for `topics.artifacts.type`)
+    would otherwise leave a default in force without anyone noticing. With warn_only (the
+    file has wildcard blocks such as `/**`, meant for several nodes) it only warns.
+    """
+    overrides = node._parameter_overrides  # noqa: SLF001 - rclpy has no public API for this
+    unknown = sorted(
+        name for name in overrides
+        if not node.has_parameter(name) and name not in _BUILTIN_NAMES
+        and not name.startswith(_BUILTIN_PREFIXES))
+    if not unknown:
+        return
+    declared = [name for name in node._parameters]  # noqa: SLF001
+    close = difflib.get_close_matches(unknown[0], declared, n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ''
+    others = f"; also unknown: {', '.join(unknown[1:])}" if len(unknown) > 1 else ''
+    message = (f"parameter '{unknown[0]}' is not a parameter of "
+               f'{node.get_fully_qualified_name()}{hint}{others}')
+    if warn_only:
+        node.get_logger().warning(message)
+        return
+    raise ParameterError(message)
+
+
+def files_have_wildcards(args: Sequence[str] | None) -> bool:
+    """Return whether any `--params-file` in args has a wildcard block (`/**`, `/*/node`)."""
+    items = list(args or [])
+    paths = [items[i + 1] for i, a in enumerate(items[:-1]) if a == '--params-file']
+    for path in paths:
+        try:
+            with open(path, encoding='utf-8') as stream:
+                doc = yaml.safe_load(stream)
+        except (OSError, yaml.YAMLError):
+            continue  # rcl reports unreadable files itself
+        if isinstance(doc, dict) and any('*' in str(key) for key in doc):
+            return True
+    return False
