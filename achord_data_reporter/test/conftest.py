@@ -1,20 +1,13 @@
 """Shared test helpers: a settable clock."""
 
+import os
+import sys
+
 import pytest
 
+sys.path.insert(0, os.path.dirname(__file__))
 
-class FakeClock:
-    """A clock the test moves by hand."""
-
-    def __init__(self, t: float = 1000.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
-
-    def advance(self, dt: float) -> float:
-        self.t += dt
-        return self.t
+from reporter_harness import FakeClock  # noqa: E402
 
 
 @pytest.fixture

@@ -1,0 +1,406 @@
+"""
+The Data Reporter core: local messages in, Envelopes and Acks out, deliveries back.
+
+Crash semantics (the store commits every tick, in `tick`):
+- sender: a message gets its sequence number and is queued in memory, then committed with
+  the new next-seq; only committed messages are sent. A message taken from DDS but not yet
+  committed when the process dies comes back from the transient-local publisher when the
+  reporter restarts, and the replay filter drops the ones that were committed.
+- receiver: the received set (and held key data) is committed before the delivery is
+  published and before it is acknowledged. An unacknowledged message is resent by its source
+  and deduplicated here. The one step that cannot be atomic is the local publish after the
+  commit: a kill in that sub-millisecond window loses the deliveries of that tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Callable
+
+from achord_data_reporter.ack_batcher import AckBatcher
+from achord_data_reporter.ack_ranges import encode_ranges, SeqRangeSet
+from achord_data_reporter.buffer_metrics import DrainRateMeter, eta_s
+from achord_data_reporter.config import ReporterConfig, TopicConfig
+from achord_data_reporter.counters import Counters, LogOnce
+from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.local_replay_filter import Identity, LocalReplayFilter
+from achord_data_reporter.pacing import LinkPacer
+from achord_data_reporter.payload_codec import CodecError, compress, decompress
+from achord_data_reporter.records import (AckData, BufferStatusData, Delivery, EnvelopeData,
+                                          PeerLinkData, TickOutput, TopicBufferData)
+from achord_data_reporter.reorder import ReceiveStream, Verdict
+from achord_data_reporter.rtt_estimator import RttEstimator
+from achord_data_reporter.send_queue import Outgoing, QueueBounds, SendQueue, SkipMarker
+from achord_data_reporter.sequencing import SequenceCounter
+from achord_data_reporter.store import Store, StoreState
+
+# Bytes an Envelope adds around its payload on the way (names, numbers, CDR framing).
+ENVELOPE_OVERHEAD_BYTES = 96
+RELIABLE = (int(DataClass.KEY), int(DataClass.MISSION_CRITICAL))
+
+
+@dataclass
+class _Stream:
+    """A receive stream with what the store and the ACK need to know about it."""
+
+    source: str
+    topic: str
+    data_class: int
+    type_name: str
+    state: ReceiveStream
+
+
+class Reporter:
+    """Per-topic reliable queues between this robot and its peers."""
+
+    def __init__(self, config: ReporterConfig, store: Store, *, now: float,
+                 log: Callable[[str], None] | None = None) -> None:
+        self._started = now
+        self.config = config
+        self.robot_id = config.robot_id
+        self.store = store
+        self.counters = Counters()
+        self._log_once = LogOnce(log or (lambda text: None))
+        self._topics = {t.name: t for t in config.topics}
+        self._by_local = {t.local_topic: t for t in config.topics if t.destinations}
+        loaded = store.load()
+        self._seqs = SequenceCounter(loaded.next_seq)
+        self._replays = LocalReplayFilter(config.replay_memory)
+        for topic, idents in loaded.seen.items():
+            for ident in idents:
+                self._replays.remember(topic, ident)
+        self._queues: dict[tuple[str, str], SendQueue] = {}
+        self._meters: dict[tuple[str, str], DrainRateMeter] = {}
+        self._pacers: dict[str, LinkPacer] = {}
+        self._rtt: dict[str, RttEstimator] = {}
+        for topic in config.topics:
+            for dest in topic.destinations:
+                self._queue(dest, topic)
+        self._restore_queues(loaded, now)
+        self._streams: dict[tuple[str, str], _Stream] = {}
+        for (source, topic), row in loaded.recv.items():
+            state = ReceiveStream(ordered=row.data_class == DataClass.KEY,
+                                  window=config.reorder_window,
+                                  received=SeqRangeSet(row.cumulative, row.ranges),
+                                  held=row.held)
+            self._streams[(source, topic)] = _Stream(source, topic, row.data_class,
+                                                     row.type_name, state)
+        self._acks = AckBatcher(max_delay_s=config.ack_delay_s, every=config.ack_every)
+        self._staged_items: list[Outgoing] = []
+        self._dirty_streams: set[tuple[str, str]] = set()
+        self._touched: dict[tuple[str, str], int] = {}
+        self._deliveries: list[Delivery] = []
+
+    # -- setup ----------------------------------------------------------------------------
+
+    def _queue(self, dest: str, topic: TopicConfig) -> SendQueue:
+        key = (dest, topic.name)
+        queue = self._queues.get(key)
+        if queue is None:
+            bounds = QueueBounds(topic.max_messages, topic.max_bytes, topic.keep_newest)
+            queue = SendQueue(dest, topic.name, bounds=bounds,
+                              max_in_flight=self.config.max_in_flight)
+            self._queues[key] = queue
+            self._meters[key] = DrainRateMeter(self.config.rate_window_s)
+            self._pacer(dest)
+        return queue
+
+    def _pacer(self, dest: str) -> LinkPacer:
+        pacer = self._pacers.get(dest)
+        if pacer is None:
+            c = self.config
+            pacer = LinkPacer(default_rate_bytes_per_s=c.default_rate_bytes_per_s,
+                              window_s=c.pacing_window_s, min_window_bytes=c.min_window_bytes,
+                              now=self._started)
+            self._pacers[dest] = pacer
+            self._rtt[dest] = RttEstimator(initial_rto_s=c.initial_rto_s, min_rto_s=c.min_rto_s,
+                                           max_rto_s=c.max_rto_s)
+        return pacer
+
+    def _restore_queues(self, loaded: StoreState, now: float) -> None:
+        for (dest, topic), (skip, acked) in loaded.skips.items():
+            queue = self._queues.get((dest, topic))
+            if queue is not None:
+                queue.restore_skip(skip, acked)
+        for dest, topic, seq, codec, raw_size, stamp, payload in loaded.queue:
+            config = self._topics.get(topic)
+            if config is None or dest not in config.destinations:
+                # The deployment no longer sends this topic there: keep the rows, count them.
+                self.counters.inc('restored_orphan_messages')
+                self._log_once(f'orphan:{dest}:{topic}',
+                               f'store holds messages of topic {topic!r} for {dest!r}, which '
+                               'this configuration does not send; they stay in the store')
+                continue
+            queue = self._queue(dest, config)
+            shed = queue.push(Outgoing(seq=seq, payload=bytes(payload), raw_size=raw_size,
+                                       codec=codec, stamp=stamp, durable=True))
+            self.counters.inc('restored_messages')
+            for gone in shed:
+                self.store.stage_dequeue(dest, topic, gone)
+            if shed:
+                self.store.stage_skip(dest, topic, queue.skip_through, False)
+
+    # -- inputs -----------------------------------------------------------------------------
+
+    def is_local_topic(self, local_topic: str) -> bool:
+        """Return whether a local topic is read for sending."""
+        return local_topic in self._by_local
+
+    def on_local(self, topic_name: str, raw: bytes, ident: Identity | None, now: float) -> None:
+        """Take one serialized message from a local publisher of a shared topic."""
+        topic = self._topics[topic_name]
+        if ident is not None:
+            if self._replays.seen(topic.name, ident):
+                self.counters.inc('local_replays_dropped')
+                return
+            self._replays.remember(topic.name, ident)
+            self.store.stage_seen(topic.name, ident)
+        seq = self._seqs.take(topic.name)
+        payload = compress(topic.codec, raw)
+        for dest in topic.destinations:
+            queue = self._queues[(dest, topic.name)]
+            item = Outgoing(seq=seq, payload=payload, raw_size=len(raw), codec=int(topic.codec),
+                            stamp=now)
+            self.store.stage_enqueue((dest, topic.name, seq, item.codec, item.raw_size, now,
+                                      payload))
+            for shed in queue.push(item):
+                self.store.stage_dequeue(dest, topic.name, shed)
+            if not queue.skip_acked:
+                self.store.stage_skip(dest, topic.name, queue.skip_through, False)
+            self._staged_items.append(item)
+        self.store.stage_next_seq(topic.name, seq + 1)
+        self.counters.inc('local_messages')
+
+    def on_envelope(self, env: EnvelopeData, now: float) -> None:
+        """Take one Envelope from the transport."""
+        if env.destination != self.robot_id:
+            self.counters.inc('envelopes_not_for_us')
+            return
+        if env.data_class not in RELIABLE:
+            self.counters.inc('bad_data_class')
+            self._log_once(f'dc:{env.source}:{env.topic}',
+                           f'Envelope from {env.source!r} on {env.topic!r} has data_class '
+                           f'{env.data_class} (expected 1 key or 2 mission-critical); dropped')
+            return
+        key = (env.source, env.topic)
+        stream = self._streams.get(key)
+        if stream is None:
+            if self._topics.get(env.topic) is None and not self.config.accept_unconfigured:
+                self.counters.inc('unconfigured_topic')
+                self._log_once(f'unconf:{env.topic}', f'Envelope on unconfigured topic '
+                               f'{env.topic!r} from {env.source!r} dropped '
+                               '(accept_unconfigured is false)')
+                return
+            stream = _Stream(env.source, env.topic, env.data_class, env.type_name,
+                             ReceiveStream(ordered=env.data_class == DataClass.KEY,
+                                           window=self.config.reorder_window))
+            self._streams[key] = stream
+        if env.is_skip_marker:
+            released = stream.state.skip_through(env.seq)
+            self.counters.inc('skip_markers')
+            self._deliver(stream, released)
+            self._mark(key)
+            return
+        refused = stream.state.classify(env.seq)
+        if refused is Verdict.DUPLICATE:
+            self.counters.inc('duplicates')
+            self._touched[key] = self._touched.get(key, 0) + 1
+            return
+        if refused is not None:
+            self.counters.inc(refused.value)
+            self._log_once(f'{refused.value}:{key}',
+                           f'Envelope seq {env.seq} from {env.source!r} on {env.topic!r} '
+                           f'rejected: {refused.value.replace("_", " ")} (cumulative '
+                           f'{stream.state.received.cumulative}, window '
+                           f'{self.config.reorder_window})')
+            return
+        try:
+            raw = decompress(env.codec, env.payload, env.raw_size)
+        except CodecError as error:
+            self.counters.inc(error.reason)
+            self._log_once(f'{error.reason}:{key}',
+                           f'Envelope seq {env.seq} from {env.source!r} on {env.topic!r} '
+                           f'dropped: {error} (not acknowledged, so the source resends it)')
+            return
+        verdict, ready = stream.state.accept(env.seq, raw)
+        if verdict is Verdict.HELD:
+            self.store.stage_hold(env.source, env.topic, env.seq, raw)
+            self.counters.inc('held')
+        else:
+            self._deliver(stream, ready, arrived=env.seq)
+        self._mark(key)
+
+    def _deliver(self, stream: _Stream, ready: list[tuple[int, bytes]], *,
+                 arrived: int | None = None) -> None:
+        for seq, payload in ready:
+            if seq != arrived:  # it was held, so it is in the store's held table
+                self.store.stage_release(stream.source, stream.topic, seq)
+            self._deliveries.append(Delivery(stream.source, stream.topic, stream.type_name,
+                                             stream.data_class, seq, payload))
+
+    def _mark(self, key: tuple[str, str]) -> None:
+        self._dirty_streams.add(key)
+        self._touched[key] = self._touched.get(key, 0) + 1
+
+    def on_ack(self, ack: AckData, now: float) -> None:
+        """Take one end-to-end Ack from the transport."""
+        if ack.destination != self.robot_id:
+            self.counters.inc('acks_not_for_us')
+            return
+        key = (ack.source, ack.topic)
+        queue = self._queues.get(key)
+        if queue is None:
+            self.counters.inc('acks_unknown_queue')
+            self._log_once(f'ackq:{key}', f'Ack from {ack.source!r} for topic {ack.topic!r}, '
+                           'which this robot does not send there; ignored')
+            return
+        if ack.cumulative >= self._seqs.peek(ack.topic):
+            self.counters.inc('acks_beyond_sent')
+            self._log_once(f'ackbeyond:{key}',
+                           f'Ack from {ack.source!r} on {ack.topic!r} covers seq '
+                           f'{ack.cumulative}, above anything sent (next seq '
+                           f'{self._seqs.peek(ack.topic)}): the peer kept state of an older '
+                           'store of this robot')
+        out = queue.ack(ack.cumulative, ack.ranges, now)
+        for seq in out.acked:
+            self.store.stage_dequeue(ack.source, ack.topic, seq)
+        if out.skip_acked:
+            self.store.stage_skip(ack.source, ack.topic, queue.skip_through, True)
+        if out.acked:
+            self.counters.inc('acked_messages', len(out.acked))
+            self._meters[key].acked(out.acked_bytes, now)
+        if out.rtt_s is not None:
+            self._rtt[ack.source].sample(out.rtt_s)
+
+    def on_link_status(self, peers: list[PeerLinkData], now: float) -> None:
+        """Take the transport's view of each peer link."""
+        for peer in peers:
+            pacer = self._pacers.get(peer.peer)
+            if pacer is None:
+                continue
+            was_connected = pacer.connected
+            pacer.report(connected=peer.connected, rate_bytes_per_s=peer.send_rate_bytes_per_s,
+                         queued_bytes=peer.queued_bytes, now=now)
+            if pacer.connected and not was_connected:
+                self.counters.inc('reconnects')
+                for (dest, _), queue in self._queues.items():
+                    if dest == peer.peer:
+                        queue.restart_timers()
+
+    # -- the commit tick ----------------------------------------------------------------------
+
+    def tick(self, now: float) -> TickOutput:
+        """Commit staged state, then release deliveries, ACKs and Envelopes."""
+        for key in self._dirty_streams:
+            s = self._streams[key]
+            self.store.stage_recv_state(s.source, s.topic, s.data_class, s.type_name,
+                                        s.state.received.cumulative,
+                                        encode_ranges(s.state.received.ranges()))
+        self._dirty_streams.clear()
+        self.store.flush()
+        for item in self._staged_items:
+            item.durable = True
+        self._staged_items.clear()
+        out = TickOutput(deliveries=self._deliveries)
+        self._deliveries = []
+        self.counters.inc('delivered', len(out.deliveries))
+        for key, count in self._touched.items():
+            self._acks.received(key, now, count)
+        self._touched.clear()
+        for key in self._acks.due(now):
+            out.acks.append(self._ack_for(key, now))
+        self.counters.inc('acks_sent', len(out.acks))
+        out.envelopes = self._release(now)
+        return out
+
+    def _ack_for(self, key: tuple[str, str], now: float) -> AckData:
+        received = self._streams[key].state.received
+        return AckData(source=self.robot_id, destination=key[0], topic=key[1],
+                       cumulative=received.cumulative,
+                       ranges=tuple(received.ranges(limit=self.config.max_ack_ranges)),
+                       stamp_s=now)
+
+    def _release(self, now: float) -> list[EnvelopeData]:
+        envelopes: list[EnvelopeData] = []
+        groups: dict[str, list[list[SendQueue]]] = {}
+        for (dest, topic), queue in self._queues.items():
+            priority = self._topics[topic].data_class.release_priority
+            rows = groups.setdefault(dest, [[], [], []])
+            rows[priority].append(queue)
+        for dest, rows in groups.items():
+            pacer = self._pacers[dest]
+            if not pacer.connected:
+                continue
+            rto = self._rtt[dest].rto_s
+            for queues in rows:
+                self._release_group(queues, pacer, rto, now, envelopes)
+        if envelopes:
+            self.counters.inc('envelopes_sent', len(envelopes))
+        return envelopes
+
+    def _release_group(self, queues: list[SendQueue], pacer: LinkPacer, rto: float,
+                       now: float, out: list[EnvelopeData]) -> None:
+        """Round-robin over queues of one priority while the pacer allows."""
+        active = queues
+        while active:
+            still = []
+            for queue in active:
+                if not pacer.may_send(now):
+                    return
+                item = queue.take_due(now, rto, self.config.max_rto_s)
+                if item is None:
+                    continue
+                env = self._envelope(queue, item)
+                pacer.sent(len(env.payload) + ENVELOPE_OVERHEAD_BYTES, now)
+                out.append(env)
+                still.append(queue)
+            active = still
+
+    def _envelope(self, queue: SendQueue, item: Outgoing | SkipMarker) -> EnvelopeData:
+        topic = self._topics[queue.topic]
+        if isinstance(item, SkipMarker):
+            return EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
+                                int(topic.data_class), item.seq, 0, 0, b'', 0.0)
+        if item.sends > 1:
+            self.counters.inc('resends')
+        return EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
+                            int(topic.data_class), item.seq, item.codec, item.raw_size,
+                            item.payload, item.stamp)
+
+    # -- metrics ----------------------------------------------------------------------------
+
+    def buffer_status(self, now: float) -> BufferStatusData:
+        """Return every queue's size, age, drain rate and estimated transfer time."""
+        entries = []
+        per_dest: dict[str, list[float]] = {}
+        for (dest, topic), queue in sorted(self._queues.items()):
+            rate = self._meters[(dest, topic)].rate(now)
+            oldest = queue.oldest_stamp()
+            entries.append(TopicBufferData(
+                topic=topic, destination=dest, data_class=int(self._topics[topic].data_class),
+                queued_messages=len(queue), queued_bytes=queue.queued_bytes,
+                oldest_age_s=max(0.0, now - oldest) if oldest is not None else 0.0,
+                rate_bytes_per_s=rate, eta_s=eta_s(queue.queued_bytes, rate),
+                shed_messages=queue.shed_messages))
+            acc = per_dest.setdefault(dest, [0.0, 0.0])
+            acc[0] += queue.queued_bytes
+            acc[1] += rate
+        total_eta = max((eta_s(int(b), r) for b, r in per_dest.values()), default=0.0)
+        return BufferStatusData(
+            robot=self.robot_id, stamp_s=now, topics=tuple(entries),
+            total_messages=sum(e.queued_messages for e in entries),
+            total_bytes=sum(e.queued_bytes for e in entries),
+            total_eta_s=total_eta)
+
+    def health(self) -> dict[str, float]:
+        """Return what /diagnostics shows: counters and a few gauges."""
+        out: dict[str, float] = dict(self.counters)
+        out['receive_streams'] = len(self._streams)
+        out['held_messages'] = sum(len(s.state.held) for s in self._streams.values())
+        out['store_commits'] = self.store.commits
+        for dest, rtt in sorted(self._rtt.items()):
+            out[f'rto_s.{dest}'] = rtt.rto_s
+            out[f'srtt_s.{dest}'] = rtt.srtt_s if not math.isnan(rtt.srtt_s) else -1.0
+            out[f'connected.{dest}'] = float(self._pacers[dest].connected)
+        return out

@@ -1,0 +1,220 @@
+"""The reporter core end to end over a lossy in-memory wire (no rclpy)."""
+
+import math
+import random
+
+from achord_data_reporter.records import EnvelopeData, PeerLinkData
+from hypothesis import given, settings, strategies as st
+import pytest
+from reporter_harness import FakeClock, Pair
+
+
+def _publish(pair, topic, n, start=0, size=200):
+    for i in range(start, start + n):
+        pair.sender.on_local(topic, f'{topic}-{i}-'.encode().ljust(size, b'.'), None,
+                             pair.clock())
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), loss=st.floats(0, 0.4), dup=st.floats(0, 0.3))
+def test_every_message_is_delivered_exactly_once_key_in_order(seed, loss, dup):
+    print(f'seed={seed} loss={loss:.2f} dup={dup:.2f}')
+    clock = FakeClock()
+    pair = Pair(clock, loss=loss, dup=dup, reorder=0.5, seed=seed, min_rto_s=0.05,
+                initial_rto_s=0.1)
+    rng = random.Random(seed)
+    n_map = 0
+    for _ in range(30):
+        k = rng.randint(0, 3)
+        _publish(pair, 'map', k, start=n_map)
+        n_map += k
+        pair.step()
+    _publish(pair, 'artifacts', 20)
+    pair.run(30.0, dt=0.05)
+    assert pair.seqs('map') == list(range(1, n_map + 1))
+    assert sorted(pair.seqs('artifacts')) == list(range(1, 21))
+    assert pair.sender.buffer_status(clock()).total_bytes == 0
+
+
+def test_payload_arrives_as_the_original_bytes(clock):
+    pair = Pair(clock)
+    pair.sender.on_local('map', b'\x00\x01\x00\x00hello', None, clock())
+    pair.run(0.2)
+    assert [d.payload for d in pair.delivered] == [b'\x00\x01\x00\x00hello']
+    d = pair.delivered[0]
+    expected = ('spot1', 'map', 'std_msgs/msg/String', 1)
+    assert (d.source, d.topic, d.type_name, d.data_class) == expected
+
+
+def test_mission_critical_is_not_blocked_by_a_missing_earlier_message(clock):
+    pair = Pair(clock)
+    _publish(pair, 'artifacts', 3)
+    _publish(pair, 'map', 3)
+    out = pair.sender.tick(clock.advance(0.01))
+    first_mc = [e for e in out.envelopes if e.topic == 'artifacts' and e.seq == 1][0]
+    for env in out.envelopes:
+        if env is not first_mc and not (env.topic == 'map' and env.seq == 1):
+            pair.receiver.on_envelope(env, clock())
+    got = pair.receiver.tick(clock())
+    assert sorted((d.topic, d.seq) for d in got.deliveries) == [('artifacts', 2),
+                                                                ('artifacts', 3)]
+    acks = {a.topic: a for a in pair.receiver.tick(clock.advance(0.06)).acks}
+    assert (acks['artifacts'].cumulative, acks['artifacts'].ranges) == (0, ((2, 3),))
+    assert (acks['map'].cumulative, acks['map'].ranges) == (0, ((2, 3),))
+
+
+def test_mission_critical_is_released_before_key_after_an_outage(clock):
+    pair = Pair(clock, default_rate_bytes_per_s=1000.0, min_window_bytes=1024)
+    pair.sender.on_link_status([PeerLinkData('base', False, 1000.0, 0)], clock())
+    _publish(pair, 'map', 20)
+    _publish(pair, 'artifacts', 20)
+    for _ in range(10):
+        assert pair.step()[0].envelopes == []
+    pair.sender.on_link_status([PeerLinkData('base', True, 1000.0, 0)], clock())
+    sent, _ = pair.step()
+    assert sent.envelopes and all(e.topic == 'artifacts' for e in sent.envelopes)
+
+
+def test_reconnect_is_paced_at_the_reported_rate(clock):
+    rate = 20_000.0
+    pair = Pair(clock, min_window_bytes=1024)
+    pair.sender.on_link_status([PeerLinkData('base', False, rate, 0)], clock())
+    _publish(pair, 'map', 400, size=1000)
+    pair.run(1.0)
+    pair.sender.on_link_status([PeerLinkData('base', True, rate, 0)], clock())
+    per_tick = []
+    for _ in range(300):
+        sent, _ = pair.step()
+        per_tick.append(sum(len(e.payload) + 96 for e in sent.envelopes))
+    for start in range(len(per_tick) - 100):
+        assert sum(per_tick[start:start + 100]) <= rate * 1.0 + rate * 1.0 + 2000
+    assert sum(per_tick) <= rate * 3.0 + rate + 2000
+
+
+def test_buffer_bytes_are_exactly_the_unacked_payloads_and_eta_is_inf_while_held(clock):
+    pair = Pair(clock)
+    pair.connected = False
+    _publish(pair, 'map', 10, size=500)
+    pair.run(0.5)
+    status = pair.sender.buffer_status(clock())
+    entry = [t for t in status.topics if t.topic == 'map'][0]
+    queue = pair.sender._queues[('base', 'map')]
+    assert entry.queued_messages == 10
+    assert entry.queued_bytes == sum(len(i.payload) for i in queue.items()) > 0
+    assert status.total_bytes == entry.queued_bytes
+    assert entry.eta_s == math.inf and status.total_eta_s == math.inf
+    assert entry.oldest_age_s == pytest.approx(0.5)
+    pair.connected = True
+    pair.run(2.0)
+    status = pair.sender.buffer_status(clock())
+    assert status.total_bytes == 0 and status.total_eta_s == 0.0
+    assert [t for t in status.topics if t.topic == 'map'][0].rate_bytes_per_s > 0
+
+
+def test_resend_timeout_adapts_to_the_measured_round_trip(clock):
+    pair = Pair(clock, initial_rto_s=2.0, min_rto_s=0.01)
+    for i in range(50):
+        _publish(pair, 'artifacts', 1, start=i)
+        pair.run(0.1)
+    rtt = pair.sender._rtt['base']
+    assert rtt.samples > 10 and rtt.rto_s < 0.5
+
+
+def test_superseded_key_messages_are_counted_and_the_receiver_skips_them(clock):
+    topics = [{'name': 'map', 'type': 'std_msgs/msg/String', 'data_class': 'key',
+               'destinations': ['base'], 'keep_newest': 3}]
+    pair = Pair(clock, topics=topics)
+    pair.connected = False
+    _publish(pair, 'map', 10)
+    pair.run(0.5)
+    pair.connected = True
+    pair.run(3.0)
+    assert pair.seqs('map') == [8, 9, 10]
+    entry = pair.sender.buffer_status(clock()).topics[0]
+    assert entry.shed_messages == 7 and entry.queued_messages == 0
+    assert pair.receiver.counters['skip_markers'] >= 1
+
+
+def test_acks_stay_a_small_fraction_of_the_data(clock):
+    pair = Pair(clock)
+    for _ in range(100):
+        _publish(pair, 'map', 20, size=1000)
+        pair.step()
+    pair.run(1.0)
+    assert len(pair.seqs('map')) == 2000
+    assert pair.wire_bytes['ack'] < 0.02 * pair.wire_bytes['data']
+
+
+def test_bad_input_is_counted_and_not_acknowledged(clock):
+    pair = Pair(clock)
+    r = pair.receiver
+
+    def env(**kw):
+        base = dict(source='spot1', destination='base', topic='map',
+                    type_name='std_msgs/msg/String', data_class=1, seq=1, codec=1,
+                    raw_size=10, payload=b'garbage!!', stamp_s=0.0)
+        base.update(kw)
+        return EnvelopeData(**base)
+
+    r.on_envelope(env(), clock())
+    r.on_envelope(env(codec=7), clock())
+    r.on_envelope(env(destination='spot2'), clock())
+    r.on_envelope(env(data_class=3), clock())
+    r.on_envelope(env(seq=10**9, codec=0, payload=b'0123456789'), clock())
+    r.on_envelope(env(seq=0), clock())
+    out = r.tick(clock.advance(1.0))
+    assert out.deliveries == [] and out.acks == []
+    for name in ('decompress_failed', 'bad_codec', 'envelopes_not_for_us', 'bad_data_class',
+                 'out_of_window', 'invalid_seq'):
+        assert r.counters[name] == 1, name
+
+
+def _local(pair, topic, i):
+    """Publish message i with the identity DDS would give it (stamp, publication seq)."""
+    pair.sender.on_local(topic, f'{topic}-{i}'.encode(), (10_000 + i, i), pair.clock())
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_sender_kill_and_restart_delivers_each_message_once(tmp_path, clock, seed):
+    print(f'seed={seed}')
+    rng = random.Random(seed)
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')),
+                loss=0.1, seed=seed, min_rto_s=0.05)
+    history = []  # what a transient-local publisher keeps and replays to a new subscriber
+    for i in range(1, 201):
+        for topic in ('map', 'artifacts'):
+            _local(pair, topic, i)
+            history.append((topic, i))
+        if rng.random() < 0.5:
+            pair.step()
+        if i in (70, 150):
+            pair.restart('sender')  # staged-but-uncommitted messages are lost here...
+            for topic, j in history[-60:]:  # ...and come back from the publisher's history
+                _local(pair, topic, j)
+    pair.run(20.0, dt=0.05)
+    assert [d.payload for d in pair.delivered if d.topic == 'map'] == [
+        f'map-{i}'.encode() for i in range(1, 201)]
+    assert sorted(pair.seqs('artifacts')) == list(range(1, 201))
+    assert pair.sender.counters['local_replays_dropped'] > 0
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_receiver_kill_and_restart_delivers_each_message_once(tmp_path, clock, seed):
+    print(f'seed={seed}')
+    rng = random.Random(seed)
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')),
+                loss=0.1, reorder=0.5, seed=seed, min_rto_s=0.05)
+    for i in range(1, 201):
+        _local(pair, 'map', i)
+        _local(pair, 'artifacts', i)
+        pair.step()
+        if rng.random() < 0.05:
+            # Envelopes that reached the receiver but were not committed die with it.
+            out = pair.sender.tick(clock.advance(0.01))
+            for env in out.envelopes:
+                pair.receiver.on_envelope(env, clock())
+            pair.restart('receiver')
+    pair.run(20.0, dt=0.05)
+    assert pair.seqs('map') == list(range(1, 201))
+    assert sorted(pair.seqs('artifacts')) == list(range(1, 201))
+    assert pair.sender.buffer_status(clock()).total_bytes == 0
