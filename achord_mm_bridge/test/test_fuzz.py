@@ -1,0 +1,144 @@
+"""Random and mutated datagrams: no crash, no bogus delivery, every rejection counted."""
+
+import random
+import socket
+import struct
+import time
+
+from achord_mm_bridge.framing import HEADER, MAGIC, VERSION
+from achord_mm_bridge.transport import Transport
+from simnet import make_pair, SimNet
+from test_transport import _collect, _engine, _free_port
+
+FUZZ_DATAGRAMS = 100_000
+
+
+def _established(seed):
+    a, b = make_pair(rate=5e6)
+    net = SimNet({'a': a, 'b': b}, seed=seed)
+    rng = random.Random(seed)
+    msgs = [rng.randbytes(rng.randint(0, 8000)) for _ in range(60)]
+    for m in msgs:
+        a.submit('b', 'map', m)
+    assert net.run_until(lambda: len(b.delivered) == len(msgs), limit_s=30)
+    valid = [d for addr, d in net.tap if addr == 'b']
+    return a, b, net, msgs, valid
+
+
+def _mutate(rng, datagram):
+    kind = rng.randrange(8)
+    raw = bytearray(datagram)
+    if kind == 0:  # flip bits
+        for _ in range(rng.randint(1, 4)):
+            i = rng.randrange(len(raw))
+            raw[i] ^= 1 << rng.randrange(8)
+    elif kind == 1:  # truncate
+        del raw[rng.randrange(len(raw)):]
+    elif kind == 2:  # extend
+        raw += rng.randbytes(rng.randint(1, 64))
+    elif kind == 3:  # rewrite one header field, keep the tag
+        offset = rng.randrange(HEADER.size)
+        raw[offset] = rng.randrange(256)
+    elif kind == 4:  # splice two datagrams
+        return bytes(raw[:rng.randrange(len(raw))]) + rng.choice([datagram, bytes(raw)])
+    elif kind == 5:  # random header with plausible fields, random body and tag
+        body = rng.randbytes(rng.randint(0, 1200))
+        head = HEADER.pack(MAGIC, VERSION, rng.randrange(256), rng.getrandbits(32),
+                           rng.getrandbits(64), rng.getrandbits(64), rng.getrandbits(32),
+                           rng.randrange(4), rng.randrange(1, 4), rng.getrandbits(16),
+                           len(body))
+        return head + body + rng.randbytes(16)
+    elif kind == 6:  # replay as is
+        return bytes(datagram)
+    else:  # pure noise
+        return rng.randbytes(rng.randint(0, 1500))
+    return bytes(raw)
+
+
+def test_fuzzed_datagrams_are_all_rejected_and_counted():
+    seed = 20261213
+    print('seed', seed)
+    rng = random.Random(seed)
+    a, b, net, msgs, valid = _established(seed)
+    before = sum(v for k, v in b.counters.items() if k.startswith('drop_'))
+    delivered_before = len(b.delivered)
+    start = time.perf_counter()
+    for _ in range(FUZZ_DATAGRAMS):
+        b.receive(_mutate(rng, rng.choice(valid)), net.now)
+    elapsed = time.perf_counter() - start
+    drops = sum(v for k, v in b.counters.items() if k.startswith('drop_')) - before
+    print(f'{FUZZ_DATAGRAMS} fuzz datagrams in {elapsed:.2f} s;',
+          {k: v for k, v in b.counters.items() if k.startswith('drop_')})
+    assert len(b.delivered) == delivered_before
+    assert drops == FUZZ_DATAGRAMS
+    assert b.counters['drop_bad_tag'] > 0
+    assert b.counters['drop_too_old'] + b.counters['drop_replayed_control'] > 0
+    # The link still works afterwards.
+    a.submit('b', 'map', b'after the storm')
+    assert net.run_until(lambda: len(b.delivered) == len(msgs) + 1, limit_s=10)
+    assert b.delivered[-1].data == b'after the storm'
+
+
+def test_tampered_payload_with_valid_header_is_rejected():
+    _, b, net, _, valid = _established(5)
+    data = next(d for d in valid if d[3] & 3 == 0 and len(d) > 100)
+    tampered = bytearray(data)
+    tampered[HEADER.size + 3] ^= 0x40
+    b.receive(bytes(tampered), net.now)
+    b.receive(data, net.now)
+    assert b.counters['drop_bad_tag'] == 1
+    assert b.counters['drop_too_old'] == 1
+
+
+def test_old_epoch_datagrams_are_rejected_after_the_sender_restarts():
+    _, b, net, _, valid = _established(6)
+    a2, _ = make_pair(epoch_a=2)
+    net.engines['a'] = a2
+    a2.submit('b', 'map', b'new life')
+    count = len(b.delivered)
+    assert net.run_until(lambda: len(b.delivered) == count + 1, limit_s=10)
+    for d in valid[:50]:
+        b.receive(d, net.now)
+    assert b.counters['drop_stale_epoch'] == 50
+    assert len(b.delivered) == count + 1
+
+
+def test_unknown_sender_is_counted():
+    _, b, net, _, valid = _established(7)
+    raw = bytearray(valid[0])
+    struct.pack_into('!I', raw, 4, 0xDEADBEEF)
+    b.receive(bytes(raw), net.now)
+    assert b.counters['drop_unknown_sender'] == 1
+
+
+def test_live_transport_survives_fuzz_on_its_socket():
+    seed = 99
+    print('seed', seed)
+    rng = random.Random(seed)
+    port_a, port_b = _free_port(), _free_port()
+    a = Transport(_engine('a', 'b', port_b), bind_host='127.0.0.1', bind_port=port_a)
+    b = Transport(_engine('b', 'a', port_a), bind_host='127.0.0.1', bind_port=port_b)
+    a.start()
+    b.start()
+    attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        msgs = [b'%04d' % i + rng.randbytes(rng.randint(0, 20000)) for i in range(50)]
+        for m in msgs[:25]:
+            a.send('b', 'map', m)
+        got = _collect(b, 25)
+        valid = []
+        for i in range(5000):
+            attacker.sendto(_mutate(rng, b'\xacH' + rng.randbytes(rng.randint(34, 1300))),
+                            ('127.0.0.1', port_b))
+            if i % 100 == 0:
+                time.sleep(0.001)
+        for m in msgs[25:]:
+            a.send('b', 'map', m)
+        got += _collect(b, 50 - len(got))
+        assert sorted(d.data for d in got) == sorted(msgs)
+        assert b.error is None
+        del valid
+    finally:
+        attacker.close()
+        a.stop()
+        b.stop()
