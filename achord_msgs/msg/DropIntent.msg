@@ -1,0 +1,18 @@
+# A robot's claim on a relay-radio drop location, shared so two robots do not drop in one place.
+# A robot announces KIND_INTENT before it drops and KIND_DROPPED once the radio is down.
+
+uint8 KIND_INTENT=1
+uint8 KIND_DROPPED=2
+# slot value when the claim refers to no slot (intents).
+uint8 SLOT_NONE=255
+
+# Stamp: when the claim was made (robots share one clock); frame_id: map frame of position.
+std_msgs/Header header
+# Robot id of the claiming robot (e.g. "spot1").
+string robot
+# KIND_INTENT or KIND_DROPPED.
+uint8 kind
+# Where the radio is (to be) dropped, in metres in header.frame_id (z unused, 0).
+geometry_msgs/Point position
+# Dispenser slot the radio came from (KIND_DROPPED), else SLOT_NONE.
+uint8 slot

@@ -1,0 +1,27 @@
+# State of one robot's Node-Communication Deployment System (radio dispenser and drop scheduler).
+
+# What the robot believes each slot holds.
+uint8 SLOT_LOADED=0
+uint8 SLOT_USED=1
+uint8 SLOT_JAMMED=2
+uint8 SLOT_EMPTY=3
+uint8 SLOT_FAILED=4
+
+# Stamp: when the status was taken.
+std_msgs/Header header
+# Robot id of the robot carrying the dispenser.
+string robot
+# Drop scheduler phase: idle, announced, dropping, backoff or exhausted.
+string phase
+# One SLOT_* value per dispenser slot, slot 0 first.
+uint8[] slots
+# Slots that may still hold a droppable radio (count).
+uint8 remaining
+# Radios this robot dropped since start (count).
+uint32 drops
+# DROP attempts answered JAMMED since start (count).
+uint32 jams
+# DROP attempts that got no reply in time since start (count).
+uint32 timeouts
+# True while the serial link to the dispenser is open.
+bool link_up
