@@ -20,6 +20,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'data_reporter = achord_data_reporter.node:main',
         ],
     },
 )

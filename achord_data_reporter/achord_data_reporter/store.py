@@ -281,10 +281,11 @@ class Store:
         self.commits += 1
         return count
 
-    def close(self) -> None:
-        """Commit what is staged and close the file."""
+    def close(self, *, flush: bool = True) -> None:
+        """Close the file, first committing what is staged unless told not to."""
         try:
-            self.flush()
+            if flush:
+                self.flush()
         finally:
             self._db.close()
             if self._lock is not None:

@@ -1,0 +1,206 @@
+"""
+The data_reporter node: maps topics, parameters and timers onto the `Reporter` core.
+
+Topics (relative, so `-r __ns:=/spot1` applies): publishes achord/outbox (Envelope),
+achord/ack_out (Ack), buffer_status (BufferStatus), /diagnostics; subscribes achord/inbox,
+achord/ack_in, link_status, and every shared topic it sends (serialized, any type).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from achord_data_reporter import convert, qos
+from achord_data_reporter.config import BASE_SPECS, build_config, ReporterConfig, topic_specs
+from achord_data_reporter.counters import LogOnce
+from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.params import declare_all
+from achord_data_reporter.records import Delivery
+from achord_data_reporter.reporter import Reporter
+from achord_data_reporter.store import Store, StoreError
+from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
+
+_BAD_INPUT = ('decompress_failed', 'bad_codec', 'bad_data_class', 'out_of_window',
+              'invalid_seq', 'unknown_type', 'unconfigured_topic', 'store_errors',
+              'topics_disabled')
+
+
+class DataReporterNode(Node):
+    """Reliable per-topic queues to peer robots, with end-to-end ACKs."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('data_reporter', **kwargs)
+        self.config = self._read_config()
+        self._now = time.time
+        self._log_once = LogOnce(lambda text: self.get_logger().warning(text))
+        try:
+            self.store = Store(self.config.store_path, seen_capacity=self.config.replay_memory,
+                               log=lambda text: self.get_logger().error(text))
+        except StoreError as error:
+            raise ParameterError(f"parameter 'store_dir': {error}") from error
+        if not self.config.store_path:
+            self.get_logger().warning("store_dir is '': queues are in memory only and do not "
+                                      'survive a restart')
+        self.core = Reporter(self.config, self.store, now=self._now(),
+                             log=lambda text: self.get_logger().warning(text))
+        if self.store.moved_aside:
+            self.core.counters.inc('store_moved_aside')
+        self._outbox = self.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
+        self._ack_out = self.create_publisher(Ack, 'achord/ack_out', qos.TRANSPORT)
+        self._status_pub = self.create_publisher(BufferStatus, 'buffer_status', qos.STATUS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
+        self.create_subscription(Envelope, 'achord/inbox', self._on_envelope, qos.TRANSPORT)
+        self.create_subscription(Ack, 'achord/ack_in', self._on_ack, qos.TRANSPORT)
+        self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS)
+        self._republishers: dict[tuple[str, str], Any] = {}
+        self._bad_types: set[tuple[str, str]] = set()
+        self.disabled_topics: list[str] = []
+        for topic in self.config.topics:
+            if topic.destinations:
+                self._subscribe_local(topic.name, topic.local_topic, topic.type_name,
+                                      topic.data_class)
+        self.create_timer(self.config.commit_period_s, self._tick)
+        self.create_timer(self.config.status_period_s, self._publish_status)
+        self.get_logger().info(
+            f'data_reporter {self.config.robot_id}: sending '
+            f'{[t.name for t in self.config.topics if t.destinations]}, store '
+            f"{self.config.store_path or 'in memory'}")
+
+    def _read_config(self) -> ReporterConfig:
+        values = declare_all(self, BASE_SPECS)
+        for name in values['topic_names']:
+            if not isinstance(name, str) or not name:
+                raise ParameterError(f"parameter 'topic_names' has an empty name: "
+                                     f"{values['topic_names']!r}")
+            values.update(declare_all(self, topic_specs(name)))
+        return build_config(values, node_name=self.get_name())
+
+    def _subscribe_local(self, name: str, local_topic: str, type_name: str,
+                         data_class: DataClass) -> None:
+        try:
+            msg_type = load_message_type(type_name)
+        except UnknownTypeError as error:
+            self.core.counters.inc('unknown_type')
+            self.core.counters.inc('topics_disabled')
+            self.disabled_topics.append(name)
+            self.get_logger().error(f"topic '{name}' is disabled: {error} (check "
+                                    f"'topics.{name}.type')")
+            return
+
+        def on_message(raw: bytes, info: dict) -> None:
+            ident = None
+            stamp, pub_seq = info.get('source_timestamp'), info.get('publication_sequence_number')
+            if stamp is not None and pub_seq is not None:
+                ident = (int(stamp), int(pub_seq))
+            self.core.on_local(name, raw, ident, self._now())
+
+        self.create_subscription(msg_type, local_topic, on_message, qos.profile_for(data_class),
+                                 qos_overriding_options=qos.overriding_options(), raw=True)
+
+    def _republisher(self, source: str, topic: str, type_name: str, data_class: int) -> Any:
+        key = (source, topic)
+        pub = self._republishers.get(key)
+        if pub is not None or key in self._bad_types:
+            return pub
+        configured = self.config.topic(topic)
+        if configured is not None and configured.type_name != type_name:
+            self._log_once(f'typemismatch:{key}',
+                           f"Envelopes from '{source}' on '{topic}' carry type {type_name}, "
+                           f'configured here as {configured.type_name}; republishing as '
+                           f'{type_name}')
+        try:
+            msg_type = load_message_type(type_name)
+        except UnknownTypeError as error:
+            self._bad_types.add(key)
+            self.get_logger().error(f"data from '{source}' on '{topic}' cannot be republished: "
+                                    f'{error}; it stays unacknowledged at the source')
+            return None
+        name = self.config.republish_name(source, topic)
+        pub = self.create_publisher(msg_type, name, qos.profile_for(DataClass(data_class)),
+                                    qos_overriding_options=qos.overriding_options())
+        self._republishers[key] = pub
+        return pub
+
+    # -- callbacks ------------------------------------------------------------------------
+
+    def _on_envelope(self, msg: Envelope) -> None:
+        if msg.destination == self.config.robot_id and msg.data_class in (1, 2) and not (
+                msg.raw_size == 0 and len(msg.payload) == 0):
+            if self._republisher(msg.source, msg.topic, msg.type_name, msg.data_class) is None:
+                self.core.counters.inc('unknown_type')
+                return
+        self.core.on_envelope(convert.from_envelope(msg), self._now())
+
+    def _on_ack(self, msg: Ack) -> None:
+        self.core.on_ack(convert.from_ack(msg), self._now())
+
+    def _on_link_status(self, msg: LinkStatus) -> None:
+        self.core.on_link_status(convert.from_link_status(msg), self._now())
+
+    def _tick(self) -> None:
+        try:
+            out = self.core.tick(self._now())
+        except StoreError as error:
+            self.core.counters.inc('store_errors')
+            self.get_logger().error(str(error), throttle_duration_sec=10.0)
+            return
+        for delivery in out.deliveries:
+            self._deliver(delivery)
+        for ack in out.acks:
+            self._ack_out.publish(convert.to_ack(ack))
+        for env in out.envelopes:
+            self._outbox.publish(convert.to_envelope(env))
+
+    def _deliver(self, delivery: Delivery) -> None:
+        pub = self._republisher(delivery.source, delivery.topic, delivery.type_name,
+                                delivery.data_class)
+        if pub is None:
+            self.core.counters.inc('undeliverable')
+            return
+        pub.publish(delivery.payload)
+
+    def _publish_status(self) -> None:
+        now = self._now()
+        status = self.core.buffer_status(now)
+        self._status_pub.publish(convert.to_buffer_status(status))
+        health = self.core.health()
+        diag = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: data reporter',
+                                hardware_id=self.config.robot_id)
+        problems = [k for k in _BAD_INPUT if health.get(k)]
+        if self.store.moved_aside:
+            problems.append(f'store moved aside to {self.store.moved_aside}')
+        diag.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        diag.message = ('problems: ' + ', '.join(problems)) if problems else 'ok'
+        values = {'queued_messages': status.total_messages, 'queued_bytes': status.total_bytes,
+                  'eta_s': status.total_eta_s, **health}
+        if self.disabled_topics:
+            values['disabled_topics'] = ','.join(self.disabled_topics)  # type: ignore[assignment]
+        diag.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())]
+        array = DiagnosticArray(status=[diag])
+        array.header.stamp = convert.to_time(now)
+        self._diag_pub.publish(array)
+
+    def destroy_node(self) -> None:
+        """Release what is ready while ROS still runs, then close the store like a crash."""
+        # Committing without publishing would lose deliveries; what stays staged is
+        # recovered exactly as after a kill (resent by the source, replayed by publishers).
+        if self.context.ok():
+            self._tick()
+        self.store.close(flush=False)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the data_reporter node."""
+    return run_node(DataReporterNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,191 @@
+"""Two data_reporter nodes wired directly over DDS (no bridge), real rclpy, one process."""
+
+import os
+import time
+
+from achord_data_reporter import qos
+from achord_data_reporter.node import DataReporterNode
+from achord_data_reporter.param_spec import ParameterError
+from achord_msgs.msg import BufferStatus, Envelope
+from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import String
+
+DEADLINE_S = 15.0
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()
+
+
+def _spin_until(executor, predicate, deadline_s=DEADLINE_S):
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
+def _args(ns, params, remaps=()):
+    args = ['--ros-args', '-r', f'__ns:={ns}']
+    for remap in remaps:
+        args += ['-r', remap]
+    for param in params:
+        args += ['-p', param]
+    return args
+
+
+SPOT_TOPICS = [
+    'topic_names:=[chatter,artifacts,bogus]',
+    'topics.chatter.type:=std_msgs/msg/String', 'topics.chatter.data_class:=key',
+    'topics.chatter.destinations:=[base]',
+    'topics.artifacts.type:=std_msgs/msg/String',
+    'topics.artifacts.data_class:=mission-critical', 'topics.artifacts.codec:=none',
+    'topics.artifacts.destinations:=[base]',
+    'topics.bogus.type:=nope_msgs/msg/Nothing', 'topics.bogus.destinations:=[base]',
+]
+
+
+class Wired:
+    """spot1 -> base over DDS: spot1's outbox is base's inbox, base's ack_out spot1's ack_in."""
+
+    def __init__(self, ctx, tmp_path, *, connect_acks=True, extra=()):
+        root = f'/dr_node_{os.getpid()}_{time.monotonic_ns() % 10**6}'
+        self.spot_ns, self.base_ns = f'{root}/spot1', f'{root}/base'
+        ack_target = f'{self.spot_ns}/achord/ack_in' if connect_acks else f'{root}/nowhere'
+        store = f'store_dir:={tmp_path}'
+        self.spot = DataReporterNode(context=ctx, cli_args=_args(
+            self.spot_ns, ['robot_id:=spot1', store, 'status_period_s:=0.2',
+                           *SPOT_TOPICS, *extra],
+            [f'achord/outbox:={self.base_ns}/achord/inbox']))
+        self.base = DataReporterNode(context=ctx, cli_args=_args(
+            self.base_ns, ['robot_id:=base', store, 'status_period_s:=0.2'],
+            [f'achord/ack_out:={ack_target}']))
+        self.probe = Node('probe', namespace=root, context=ctx)
+        self.chatter = self.probe.create_publisher(String, 'spot1/chatter', qos.KEY)
+        self.artifacts = self.probe.create_publisher(String, 'spot1/artifacts',
+                                                     qos.MISSION_CRITICAL)
+        self.got = {'chatter': [], 'artifacts': []}
+        for name in self.got:
+            self.probe.create_subscription(
+                String, f'base/spot1/{name}',
+                lambda m, name=name: self.got[name].append(m.data),
+                qos.KEY if name == 'chatter' else qos.MISSION_CRITICAL)
+        self.status = []
+        self.probe.create_subscription(BufferStatus, 'spot1/buffer_status',
+                                       self.status.append, qos.STATUS)
+        self.diagnostics = []
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics',
+                                       self.diagnostics.append, qos.STATUS)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        for node in (self.spot, self.base, self.probe):
+            self.executor.add_node(node)
+
+    def close(self):
+        for node in (self.spot, self.base, self.probe):
+            self.executor.remove_node(node)
+            node.destroy_node()
+
+
+def test_key_and_mission_critical_data_cross_and_queues_drain(context, tmp_path):
+    w = Wired(context, tmp_path)
+    try:
+        for i in range(30):
+            w.chatter.publish(String(data=f'c{i}'))
+            w.artifacts.publish(String(data=f'a{i}'))
+        assert _spin_until(w.executor, lambda: len(w.got['chatter']) >= 30
+                           and len(w.got['artifacts']) >= 30)
+        assert w.got['chatter'] == [f'c{i}' for i in range(30)]
+        assert sorted(w.got['artifacts']) == sorted(f'a{i}' for i in range(30))
+
+        def drained():
+            return w.status and w.status[-1].total_bytes == 0 and all(
+                t.queued_messages == 0 for t in w.status[-1].topics)
+        assert _spin_until(w.executor, drained)
+        assert w.spot.core.counters['acked_messages'] == 60
+    finally:
+        w.close()
+
+
+def test_buffer_bytes_are_exact_while_acks_do_not_come_back(context, tmp_path):
+    w = Wired(context, tmp_path, connect_acks=False)
+    try:
+        for i in range(12):
+            w.chatter.publish(String(data=f'message {i}' * (i + 1)))
+        assert _spin_until(w.executor, lambda: len(w.got['chatter']) == 12)
+        expected = sum(len(item.payload)
+                       for item in w.spot.core._queues[('base', 'chatter')].items())
+        w.status.clear()
+
+        def reported():
+            return any(t.topic == 'chatter' and t.queued_messages == 12
+                       for s in w.status for t in s.topics)
+        assert _spin_until(w.executor, reported)
+        entry = [t for t in w.status[-1].topics if t.topic == 'chatter'][0]
+        assert entry.queued_bytes == expected > 0
+        assert entry.eta_s == float('inf') and w.status[-1].total_eta_s == float('inf')
+    finally:
+        w.close()
+
+
+def test_unknown_type_disables_only_that_topic_and_shows_in_diagnostics(context, tmp_path):
+    w = Wired(context, tmp_path)
+    try:
+        assert w.spot.disabled_topics == ['bogus']
+
+        def warned():
+            return any(s.name.startswith(w.spot_ns) and 'topics_disabled' in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, warned)
+        w.chatter.publish(String(data='still works'))
+        assert _spin_until(w.executor, lambda: w.got['chatter'] == ['still works'])
+    finally:
+        w.close()
+
+
+def test_envelopes_for_another_robot_and_bad_payloads_are_counted(context, tmp_path):
+    w = Wired(context, tmp_path)
+    try:
+        pub = w.probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
+        bad = [Envelope(source='spot9', destination='spot2', topic='x',
+                        type_name='std_msgs/msg/String', data_class=1, seq=1, codec=0,
+                        raw_size=3, payload=b'abc'),
+               Envelope(source='spot9', destination='base', topic='x',
+                        type_name='std_msgs/msg/String', data_class=1, seq=1, codec=1,
+                        raw_size=30, payload=b'not bzip2'),
+               Envelope(source='spot9', destination='base', topic='y',
+                        type_name='nope_msgs/msg/Nothing', data_class=2, seq=1, codec=0,
+                        raw_size=3, payload=b'abc')]
+        counters = w.base.core.counters
+
+        def counted():
+            for env in bad:
+                pub.publish(env)
+            return (counters['envelopes_not_for_us'] and counters['decompress_failed']
+                    and counters['unknown_type'])
+        assert _spin_until(w.executor, counted)
+        assert w.base.core.counters['delivered'] == 0
+    finally:
+        w.close()
+
+
+def test_wrong_parameter_stops_start_up_naming_it(context, tmp_path):
+    with pytest.raises(ParameterError, match="'topics.chatter.data_class' = 'fast'"):
+        DataReporterNode(context=context, cli_args=_args('/dr_bad', [
+            'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[chatter]',
+            'topics.chatter.type:=std_msgs/msg/String', 'topics.chatter.data_class:=fast']))
+    with pytest.raises(ParameterError, match="'robot_id'"):
+        DataReporterNode(context=context, cli_args=_args('/dr_bad2', [f'store_dir:={tmp_path}']))
+    with pytest.raises(ParameterError, match='mission-critical data is never shed'):
+        DataReporterNode(context=context, cli_args=_args('/dr_bad3', [
+            'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[a]',
+            'topics.a.type:=std_msgs/msg/String', 'topics.a.data_class:=mission-critical',
+            'topics.a.max_messages:=10']))
