@@ -515,8 +515,9 @@ class Irm:
                             tolerance_db: float = 0.5, keep_better: bool = True) -> int:
         """Re-evaluate checkpoint SNRs with the comms model (after radios were added).
 
-        predict_snr_db maps (n, 3) positions to bottleneck SNRs. keep_better keeps a recorded
-        SNR that beats the prediction, since a new radio cannot make a checkpoint worse.
+        predict_snr_db maps (n, 3) positions to bottleneck SNRs (non-finite: no prediction, the
+        checkpoint is left alone). keep_better keeps a recorded SNR that beats the prediction,
+        since a new radio cannot make a checkpoint worse.
         Returns how many checkpoints changed (each change is a normal local write).
         """
         checkpoints = self.nodes(IrmNodeType.COMMS_CHECKPOINT)
@@ -530,13 +531,12 @@ class Irm:
         changed = 0
         for node, snr in zip(checkpoints, predicted):
             if not math.isfinite(snr):
-                snr = math.nan
-            elif keep_better and not math.isnan(node.snr_db):
-                snr = max(snr, node.snr_db)
-            if math.isnan(snr) and math.isnan(node.snr_db):
+                # No prediction (no route, or not asked): keep what we know, never guess.
+                self.counters['checkpoints_without_prediction'] += 1
                 continue
-            if not math.isnan(node.snr_db) and not math.isnan(snr) and \
-                    abs(snr - node.snr_db) <= tolerance_db:
+            if keep_better and not math.isnan(node.snr_db):
+                snr = max(snr, node.snr_db)
+            if not math.isnan(node.snr_db) and abs(snr - node.snr_db) <= tolerance_db:
                 continue
             self.upsert_node(node.id, node.type, node.position, snr_db=float(snr),
                              label=node.label)

@@ -231,16 +231,27 @@ class Mesh:
     def route_at(self, position: Sequence[float], *, tx_power_dbm: float | None = None,
                  noise_dbm: float | None = None) -> Route:
         """Return the route a radio at a hypothetical position would have (first hop predicted)."""
-        pos = as_positions([as_position(position)])
+        return self.routes_at([as_position(position)], tx_power_dbm=tx_power_dbm,
+                              noise_dbm=noise_dbm)[0]
+
+    def routes_at(self, positions: ArrayLike, *, tx_power_dbm: float | None = None,
+                  noise_dbm: float | None = None) -> list[Route]:
+        """Return the routes of many hypothetical positions (one widest-path tree for all)."""
+        pos = as_positions(positions)
         tx, noise = self._radio(tx_power_dbm, noise_dbm)
         tree = self._widest_tree()
         snr, via, first_hop = self._through_best_relay(tree, pos, tx, noise)
-        if via[0] < 0:
-            return Route(HYPOTHETICAL_ID, -math.inf, (), (), ())
-        upstream = tree.route(int(via[0]))
-        return Route(HYPOTHETICAL_ID, float(snr[0]), (HYPOTHETICAL_ID,) + upstream.path,
-                     (float(first_hop[0]),) + upstream.link_snr_db,
-                     (False,) + upstream.link_measured)
+        routes = []
+        for k in range(len(pos)):
+            if via[k] < 0:
+                routes.append(Route(HYPOTHETICAL_ID, -math.inf, (), (), ()))
+                continue
+            upstream = tree.route(int(via[k]))
+            routes.append(Route(HYPOTHETICAL_ID, float(snr[k]),
+                                (HYPOTHETICAL_ID,) + upstream.path,
+                                (float(first_hop[k]),) + upstream.link_snr_db,
+                                (False,) + upstream.link_measured))
+        return routes
 
     def bottleneck_at(self, positions: ArrayLike, *, tx_power_dbm: float | None = None,
                       noise_dbm: float | None = None

@@ -1,0 +1,264 @@
+"""Conversions between ROS messages and the comms model's core types (the only place for them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Iterable, Mapping
+
+from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, IrmDelta as IrmDeltaMsg,
+                             IrmEdge as IrmEdgeMsg, IrmNode as IrmNodeMsg, MeshNodeState)
+from builtin_interfaces.msg import Duration as DurationMsg, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+from numpy.typing import NDArray
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from achord_comms_model.comms_class import CommsClass, CommsThresholds
+from achord_comms_model.connectivity_map import GridSpec
+from achord_comms_model.errors import CommsModelError
+from achord_comms_model.geometry import as_position
+from achord_comms_model.irm import Irm, IrmDelta, IrmEdge, IrmNode, IrmNodeType
+from achord_comms_model.mesh import MeshNodeKind, Route
+from achord_comms_model.propagation import spectral_efficiency
+
+NS_PER_S = 1_000_000_000
+
+
+# ----------------------------------------------------------------- time
+def time_to_ns(stamp: Time) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_time(ns: int) -> Time:
+    """Return integer nanoseconds as builtin_interfaces/Time."""
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def _point(position: Iterable[float]) -> Point:
+    x, y, z = position
+    return Point(x=float(x), y=float(y), z=float(z))
+
+
+def _position(point: Point, what: str) -> tuple[float, float, float]:
+    return as_position((point.x, point.y, point.z), what=what)
+
+
+# ----------------------------------------------------------------- mesh
+@dataclass(frozen=True)
+class MeshNodeUpdate:
+    """A MeshNodeState, checked."""
+
+    id: str
+    kind: MeshNodeKind
+    position: tuple[float, float, float]
+    tx_power_dbm: float
+    noise_dbm: float
+    removed: bool
+
+
+def mesh_node_from_msg(msg: MeshNodeState) -> MeshNodeUpdate:
+    """Check a MeshNodeState; raises CommsModelError subclasses on bad input."""
+    if not msg.id:
+        raise CommsModelError('MeshNodeState with an empty id')
+    kind = MeshNodeKind.parse(msg.kind)
+    position = (0.0, 0.0, 0.0) if msg.removed else _position(msg.position, f"'{msg.id}'")
+    return MeshNodeUpdate(msg.id, kind, position, msg.tx_power_dbm, msg.noise_dbm, msg.removed)
+
+
+def route_to_msg(route: Route, thresholds: CommsThresholds) -> BottleneckSnr:
+    """Return one route as BottleneckSnr."""
+    snr = route.snr_db
+    return BottleneckSnr(
+        node_id=route.node_id, snr_db=snr,
+        comms_class=int(thresholds.classify(snr)),
+        spectral_efficiency_bps_per_hz=float(spectral_efficiency(snr))
+        if math.isfinite(snr) else (math.inf if snr > 0 else 0.0),
+        route=list(route.path), link_snr_db=list(route.link_snr_db),
+        link_measured=list(route.link_measured))
+
+
+def routes_to_msg(routes: Mapping[str, Route], thresholds: CommsThresholds, stamp: Time,
+                  frame_id: str) -> BottleneckSnrArray:
+    """Return every robot's route in one message."""
+    msg = BottleneckSnrArray()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.robots = [route_to_msg(routes[k], thresholds) for k in sorted(routes)]
+    return msg
+
+
+def occupancy_grid(grid: GridSpec, cells: NDArray[np.int8], *, frame_id: str,
+                   stamp: Time) -> OccupancyGrid:
+    """Return the connectivity map as OccupancyGrid (row-major, row 0 at origin y)."""
+    msg = OccupancyGrid()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.info.map_load_time = stamp
+    msg.info.resolution = float(grid.resolution_m)
+    msg.info.width = grid.width
+    msg.info.height = grid.height
+    msg.info.origin.position = Point(x=grid.origin_x_m, y=grid.origin_y_m, z=grid.z_m)
+    msg.info.origin.orientation.w = 1.0
+    msg.data = np.ascontiguousarray(cells, dtype=np.int8).ravel().tobytes()
+    return msg
+
+
+# ----------------------------------------------------------------- IRM records
+def irm_node_to_msg(node: IrmNode, thresholds: CommsThresholds) -> IrmNodeMsg:
+    """Return an IRM node record as a message."""
+    comms = CommsClass.STRONG if node.type is IrmNodeType.BASE else thresholds.classify(
+        node.snr_db)
+    return IrmNodeMsg(id=node.id, type=int(node.type), position=_point(node.position),
+                      snr_db=node.snr_db, comms_class=int(comms), label=node.label,
+                      origin=node.origin, stamp=ns_to_time(node.stamp_ns), deleted=node.deleted)
+
+
+def irm_node_from_msg(msg: IrmNodeMsg) -> IrmNode:
+    """Return the record of a message; raises UnknownNodeTypeError / InvalidPositionError / ..."""
+    node_type = IrmNodeType.parse(msg.type)
+    position = _position(msg.position, f"IRM node '{msg.id}'")
+    return IrmNode(msg.id, node_type, position, time_to_ns(msg.stamp), msg.origin,
+                   float(msg.snr_db), msg.label, bool(msg.deleted))
+
+
+def irm_edge_to_msg(edge: IrmEdge) -> IrmEdgeMsg:
+    """Return an IRM edge record as a message."""
+    return IrmEdgeMsg(a=edge.a, b=edge.b, cost_m=edge.cost_m, traversable=edge.traversable,
+                      origin=edge.origin, stamp=ns_to_time(edge.stamp_ns), deleted=edge.deleted)
+
+
+def irm_edge_from_msg(msg: IrmEdgeMsg) -> IrmEdge:
+    """Return the record of a message; raises InvalidDistanceError / CommsModelError."""
+    return IrmEdge(msg.a, msg.b, float(msg.cost_m), time_to_ns(msg.stamp), msg.origin,
+                   bool(msg.traversable), bool(msg.deleted))
+
+
+@dataclass
+class DeltaConversion:
+    """Records of a received delta that could be read, and why the others could not."""
+
+    delta: IrmDelta
+    rejections: list[str] = field(default_factory=list)
+
+
+def delta_from_msg(msg: IrmDeltaMsg) -> DeltaConversion:
+    """Read a delta message record by record; a bad record is rejected, not the whole delta."""
+    rejections: list[str] = []
+    nodes, edges = [], []
+    for node_msg in msg.nodes:
+        try:
+            nodes.append(irm_node_from_msg(node_msg))
+        except CommsModelError as error:
+            rejections.append(f"{type(error).__name__}: node '{node_msg.id}': {error}")
+    for edge_msg in msg.edges:
+        try:
+            edges.append(irm_edge_from_msg(edge_msg))
+        except CommsModelError as error:
+            rejections.append(
+                f"{type(error).__name__}: edge '{edge_msg.a}'-'{edge_msg.b}': {error}")
+    return DeltaConversion(IrmDelta(msg.origin, int(msg.from_version), int(msg.to_version),
+                                    tuple(nodes), tuple(edges)), rejections)
+
+
+def delta_to_msg(delta: IrmDelta, thresholds: CommsThresholds, stamp: Time,
+                 frame_id: str) -> IrmDeltaMsg:
+    """Return a delta as a message."""
+    msg = IrmDeltaMsg(origin=delta.origin, from_version=delta.from_version,
+                      to_version=delta.to_version,
+                      nodes=[irm_node_to_msg(n, thresholds) for n in delta.nodes],
+                      edges=[irm_edge_to_msg(e) for e in delta.edges])
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    return msg
+
+
+# ----------------------------------------------------------------- markers
+_TYPE_STYLE = {
+    IrmNodeType.FRONTIER: (Marker.SPHERE, 0.8, (0.2, 0.5, 1.0)),
+    IrmNodeType.BREADCRUMB: (Marker.SPHERE, 0.4, (0.85, 0.85, 0.85)),
+    IrmNodeType.COMMS_CHECKPOINT: (Marker.SPHERE, 1.0, (1.0, 1.0, 1.0)),
+    IrmNodeType.DROPPED_RADIO: (Marker.CUBE, 0.8, (0.9, 0.2, 0.9)),
+    IrmNodeType.RADIO_DEPLOYMENT_INTENT: (Marker.CYLINDER, 0.8, (0.6, 0.3, 0.9)),
+    IrmNodeType.BASE: (Marker.CUBE, 2.0, (1.0, 0.1, 0.1)),
+}
+_CLASS_RGB = {CommsClass.STRONG: (0.16, 0.67, 0.24), CommsClass.WEAK: (0.94, 0.7, 0.12),
+              CommsClass.NONE: (0.3, 0.3, 0.33)}
+EDGE_NAMESPACE = 'irm/edges'
+BLOCKED_EDGE_NAMESPACE = 'irm/blocked_edges'
+
+
+def marker_namespace(node_type: IrmNodeType) -> str:
+    """Return the stable marker namespace of a node type, e.g. 'irm/comms_checkpoint'."""
+    return f'irm/{node_type.name.lower()}'
+
+
+class MarkerIds:
+    """Stable marker ids: each IRM node id keeps its number for the life of the process."""
+
+    def __init__(self) -> None:
+        self._ids: dict[str, int] = {}
+        self._shown: dict[str, str] = {}
+
+    def id_of(self, node_id: str) -> int:
+        """Return the marker id of an IRM node (assigned on first use)."""
+        return self._ids.setdefault(node_id, len(self._ids))
+
+    def markers(self, irm: Irm, *, frame_id: str, stamp: Time) -> MarkerArray:
+        """Return markers for every live node and the edges; DELETE for nodes gone since."""
+        array = MarkerArray()
+        shown: dict[str, str] = {}
+        for node in irm.nodes():
+            kind, size, rgb = _TYPE_STYLE[node.type]
+            if node.type is IrmNodeType.COMMS_CHECKPOINT:
+                rgb = _CLASS_RGB[irm.comms_class(node)]
+            ns = marker_namespace(node.type)
+            marker = _marker(ns, self.id_of(node.id), kind, frame_id, stamp)
+            marker.pose.position = _point(node.position)
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = marker.scale.y = marker.scale.z = size
+            marker.color = ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=0.9)
+            array.markers.append(marker)
+            shown[node.id] = ns
+        for node_id, ns in self._shown.items():
+            if shown.get(node_id) != ns:
+                gone = _marker(ns, self.id_of(node_id), Marker.SPHERE, frame_id, stamp)
+                gone.action = Marker.DELETE
+                array.markers.append(gone)
+        self._shown = shown
+        for ns, traversable, rgb in ((EDGE_NAMESPACE, True, (0.6, 0.6, 0.6)),
+                                     (BLOCKED_EDGE_NAMESPACE, False, (0.9, 0.1, 0.1))):
+            lines = _marker(ns, 0, Marker.LINE_LIST, frame_id, stamp)
+            lines.pose.orientation.w = 1.0
+            lines.scale.x = 0.15
+            lines.color = ColorRGBA(r=rgb[0], g=rgb[1], b=rgb[2], a=0.8)
+            for edge in irm.edges():
+                if edge.traversable is traversable and edge.a in shown and edge.b in shown:
+                    lines.points.append(_point(irm.node(edge.a).position))
+                    lines.points.append(_point(irm.node(edge.b).position))
+            array.markers.append(lines)
+        return array
+
+
+def _marker(ns: str, marker_id: int, kind: int, frame_id: str, stamp: Time) -> Marker:
+    marker = Marker(ns=ns, id=marker_id, type=kind, action=Marker.ADD)
+    marker.header.frame_id = frame_id
+    marker.header.stamp = stamp
+    marker.lifetime = DurationMsg(sec=0, nanosec=0)
+    return marker
+
+
+# ----------------------------------------------------------------- diagnostics
+def diagnostics(name: str, hardware_id: str, level: bytes, message: str,
+                values: Mapping[str, object], stamp: Time) -> DiagnosticArray:
+    """Return a one-status DiagnosticArray with every value as text (level: DiagnosticStatus.*)."""
+    status = DiagnosticStatus(level=level, name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array

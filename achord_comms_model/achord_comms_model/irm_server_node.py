@@ -1,0 +1,275 @@
+"""irm_server node: one robot's (or the base's) Information RoadMap behind services and topics.
+
+Topics and services (relative, so `-r __ns:=/spot1` applies):
+  srv  irm/update               achord_msgs/IrmUpdate             add/update/delete records
+  srv  irm/get_graph            achord_msgs/IrmGetGraph           whole graph or delta since
+  srv  irm/nearest_checkpoint   achord_msgs/IrmNearestCheckpoint  nearest strong (closer to base)
+  pub  irm/delta                achord_msgs/IrmDelta (key QoS)    changes, for the Data Reporter
+  sub  irm/delta_in             achord_msgs/IrmDelta (key QoS)    deltas from other robots
+  sub  mesh/nodes               achord_msgs/MeshNodeState         dropped radios -> refresh
+  cli  comms/predict_snr        achord_msgs/PredictSnr            checkpoint SNR refresh (async)
+  pub  irm/markers              visualization_msgs/MarkerArray    stable namespaces and ids
+  pub  /diagnostics             diagnostic_msgs/DiagnosticArray
+"""
+
+from __future__ import annotations
+
+import math
+
+from achord_data_reporter import qos
+from achord_data_reporter.counters import Counters, LogOnce
+from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.params import declare_all
+from achord_msgs.msg import IrmDelta as IrmDeltaMsg, MeshNodeState
+from achord_msgs.srv import IrmGetGraph, IrmNearestCheckpoint, IrmUpdate, PredictSnr
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Point
+import numpy as np
+from rclpy.node import Node
+from rclpy.task import Future
+from visualization_msgs.msg import MarkerArray
+
+from achord_comms_model import convert
+from achord_comms_model.config import IRM_SERVER_SPECS, irm_server_config
+from achord_comms_model.errors import CommsModelError
+from achord_comms_model.irm import Irm, IrmDelta, IrmNodeType
+from achord_comms_model.mesh import MeshNodeKind
+
+
+class IrmServerNode(Node):
+    """Thin shell over `Irm`."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__('irm_server', **kwargs)
+        self.config = irm_server_config(declare_all(self, IRM_SERVER_SPECS))
+        cfg = self.config
+        self.counters = Counters()
+        self._log_once = LogOnce(self.get_logger().warning)
+        self.irm = Irm(origin=cfg.robot_id, now_ns=lambda: self.get_clock().now().nanoseconds,
+                       config=cfg.irm)
+        self._published_version = 0
+        self._markers_version = -1
+        self._marker_ids = convert.MarkerIds()
+        self._radios: dict[str, tuple[float, float, float]] = {}
+        self._refresh_wanted = False
+        self._refresh_pending: Future | None = None
+        opts = qos.overriding_options()
+        self._delta_pub = self.create_publisher(IrmDeltaMsg, 'irm/delta', qos.KEY,
+                                                qos_overriding_options=opts)
+        self._marker_pub = self.create_publisher(MarkerArray, 'irm/markers', qos.STATUS,
+                                                 qos_overriding_options=opts)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
+        self.create_subscription(IrmDeltaMsg, 'irm/delta_in', self._on_delta, qos.KEY,
+                                 qos_overriding_options=opts)
+        self.create_subscription(MeshNodeState, 'mesh/nodes', self._on_mesh_node, qos.KEY,
+                                 qos_overriding_options=opts)
+        self.create_service(IrmUpdate, 'irm/update', self._on_update)
+        self.create_service(IrmGetGraph, 'irm/get_graph', self._on_get_graph)
+        self.create_service(IrmNearestCheckpoint, 'irm/nearest_checkpoint', self._on_nearest)
+        self._predict = self.create_client(PredictSnr, 'comms/predict_snr')
+        self.create_timer(cfg.delta_period_s, self._on_delta_tick)
+        self.create_timer(cfg.markers_period_s, self._on_markers_tick)
+
+    # ----------------------------------------------------------------- services
+    def _on_update(self, request: IrmUpdate.Request,
+                   response: IrmUpdate.Response) -> IrmUpdate.Response:
+        accepted = 0
+        reasons: list[str] = []
+        for msg in request.nodes:
+            try:
+                if msg.origin and convert.time_to_ns(msg.stamp) > 0:
+                    accepted += self._merge_one(nodes=[convert.irm_node_from_msg(msg)],
+                                                reasons=reasons, what=f"node '{msg.id}'")
+                elif msg.deleted:
+                    self.irm.remove_node(msg.id)
+                    accepted += 1
+                else:
+                    before = self.irm.version
+                    self.irm.upsert_node(msg.id, IrmNodeType.parse(msg.type),
+                                         (msg.position.x, msg.position.y, msg.position.z),
+                                         snr_db=msg.snr_db, label=msg.label)
+                    accepted += int(self.irm.version != before)
+            except CommsModelError as error:
+                reasons.append(f"{type(error).__name__}: node '{msg.id}': {error}")
+        for edge in request.edges:
+            try:
+                if edge.origin and convert.time_to_ns(edge.stamp) > 0:
+                    accepted += self._merge_one(edges=[convert.irm_edge_from_msg(edge)],
+                                                reasons=reasons,
+                                                what=f"edge '{edge.a}'-'{edge.b}'")
+                elif edge.deleted:
+                    self.irm.remove_edge(edge.a, edge.b)
+                    accepted += 1
+                else:
+                    cost = None if edge.cost_m < 0 else edge.cost_m
+                    self.irm.upsert_edge(edge.a, edge.b, cost_m=cost,
+                                         traversable=edge.traversable)
+                    accepted += 1
+            except CommsModelError as error:
+                reasons.append(f"{type(error).__name__}: edge '{edge.a}'-'{edge.b}': {error}")
+        self.counters.inc('update_rejected', len(reasons))
+        self.counters.inc('update_accepted', accepted)
+        response.accepted = accepted
+        response.rejected = len(reasons)
+        response.rejection_reasons = reasons
+        response.version = self.irm.version
+        return response
+
+    def _merge_one(self, *, reasons: list[str], what: str, nodes: tuple = (),
+                   edges: tuple = ()) -> int:
+        result = self.irm.merge_records(nodes, edges)
+        for reason, count in result.rejected.items():
+            reasons.extend([f'{reason}: {what}'] * count)
+        return result.applied
+
+    def _on_get_graph(self, request: IrmGetGraph.Request,
+                      response: IrmGetGraph.Response) -> IrmGetGraph.Response:
+        delta = self.irm.delta_since(min(int(request.since_version), self.irm.version))
+        response.delta = convert.delta_to_msg(delta, self.config.irm.thresholds,
+                                              self.get_clock().now().to_msg(),
+                                              self.config.frame_id)
+        return response
+
+    def _on_nearest(self, request: IrmNearestCheckpoint.Request,
+                    response: IrmNearestCheckpoint.Response) -> IrmNearestCheckpoint.Response:
+        try:
+            if request.closer_to_base:
+                if not request.from_node:
+                    raise CommsModelError('closer_to_base needs from_node (the checkpoint '
+                                          'that did not work out)')
+                found = self.irm.strong_checkpoint_closer_to_base(request.from_node)
+            elif request.from_node:
+                found = self.irm.nearest_strong_checkpoint(from_node=request.from_node)
+            else:
+                p = request.position
+                found = self.irm.nearest_strong_checkpoint(position=(p.x, p.y, p.z))
+        except CommsModelError as error:
+            self.counters.inc('nearest_rejected')
+            response.found = False
+            response.message = f'{type(error).__name__}: {error}'
+            return response
+        if found is None:
+            response.found = False
+            response.message = 'no strong checkpoint reachable along the IRM'
+            return response
+        response.found = True
+        response.checkpoint = convert.irm_node_to_msg(found.node, self.config.irm.thresholds)
+        response.path = list(found.path)
+        response.distance_m = found.distance_m
+        self.counters.inc('nearest_answered')
+        return response
+
+    # ----------------------------------------------------------------- deltas
+    def _on_delta(self, msg: IrmDeltaMsg) -> None:
+        conversion = convert.delta_from_msg(msg)
+        for reason in conversion.rejections:
+            kind = reason.split(':', 1)[0]
+            self.counters.inc(f'delta_rejected_{kind}')
+            self._log_once(f'delta:{kind}', f'IRM delta from {msg.origin}: {reason}')
+        result = self.irm.merge(conversion.delta)
+        for reason, count in result.rejected.items():
+            self.counters.inc(f'delta_rejected_{reason}', count)
+            self._log_once(f'delta:{reason}',
+                           f'IRM delta from {msg.origin}: {count} record(s) rejected: {reason} '
+                           '(clock skew?)')
+        self.counters.inc('deltas_merged')
+        self.counters.inc('records_applied', result.applied)
+
+    def _on_delta_tick(self) -> None:
+        if self.irm.version == self._published_version:
+            self._maybe_refresh()
+            self._publish_diagnostics()
+            return
+        delta = self.irm.delta_since(self._published_version)
+        if not self.config.relay_merged:
+            delta = IrmDelta(delta.origin, delta.from_version, delta.to_version,
+                             tuple(n for n in delta.nodes if n.origin == self.irm.origin),
+                             tuple(e for e in delta.edges if e.origin == self.irm.origin))
+        self._published_version = self.irm.version
+        if delta.nodes or delta.edges:
+            self._delta_pub.publish(convert.delta_to_msg(
+                delta, self.config.irm.thresholds, self.get_clock().now().to_msg(),
+                self.config.frame_id))
+            self.counters.inc('deltas_published')
+        self._maybe_refresh()
+        self._publish_diagnostics()
+
+    # ----------------------------------------------------------------- checkpoint refresh
+    def _on_mesh_node(self, msg: MeshNodeState) -> None:
+        if msg.kind != MeshNodeKind.RADIO:
+            return
+        if msg.removed:
+            self._radios.pop(msg.id, None)
+            return
+        position = (msg.position.x, msg.position.y, msg.position.z)
+        if not all(math.isfinite(c) for c in position):
+            self.counters.inc('mesh_node_rejected')
+            return
+        if self._radios.get(msg.id) != position:
+            self._radios[msg.id] = position
+            self._refresh_wanted = True
+
+    def _maybe_refresh(self) -> None:
+        """Ask the comms model for checkpoint SNRs, asynchronously, after a radio appeared."""
+        if not (self.config.refresh_enabled and self._refresh_wanted) or \
+                self._refresh_pending is not None:
+            return
+        checkpoints = self.irm.nodes(IrmNodeType.COMMS_CHECKPOINT)
+        if not checkpoints:
+            self._refresh_wanted = False
+            return
+        if not self._predict.service_is_ready():
+            self.counters.inc('refresh_waiting_for_comms_model')
+            return
+        self._refresh_wanted = False
+        request = PredictSnr.Request(
+            positions=[Point(x=n.position[0], y=n.position[1], z=n.position[2])
+                       for n in checkpoints], tx_power_dbm=math.nan, noise_dbm=math.nan)
+        positions = [n.position for n in checkpoints]
+        future = self._predict.call_async(request)
+        self._refresh_pending = future
+        future.add_done_callback(lambda f: self._on_prediction(f, positions))
+
+    def _on_prediction(self, future: Future, positions: list[tuple[float, float, float]]
+                       ) -> None:
+        self._refresh_pending = None
+        response = future.result()
+        if response is None or not response.success or \
+                len(response.results) != len(positions):
+            self.counters.inc('refresh_failed')
+            return
+        predicted = {pos: r.snr_db for pos, r in zip(positions, response.results)}
+
+        def lookup(array: np.ndarray) -> np.ndarray:
+            return np.array([predicted.get(tuple(p), math.nan) for p in array.tolist()])
+        changed = self.irm.refresh_checkpoints(
+            lookup, tolerance_db=self.config.refresh_tolerance_db,
+            keep_better=self.config.refresh_keep_better)
+        self.counters.inc('refreshes')
+        self.counters.inc('checkpoints_refreshed', changed)
+
+    # ----------------------------------------------------------------- visualization, health
+    def _on_markers_tick(self) -> None:
+        if self.irm.version == self._markers_version:
+            return
+        self._markers_version = self.irm.version
+        self._marker_pub.publish(self._marker_ids.markers(
+            self.irm, frame_id=self.config.frame_id, stamp=self.get_clock().now().to_msg()))
+
+    def _publish_diagnostics(self) -> None:
+        values: dict[str, object] = {
+            'version': self.irm.version, 'nodes': len(self.irm.nodes()),
+            'edges': len(self.irm.edges()), 'published_version': self._published_version}
+        values.update(sorted(self.counters.items()))
+        values.update((f'irm.{k}', v) for k, v in sorted(self.irm.counters.items()))
+        rejected = sum(v for k, v in self.counters.items() if 'rejected' in k)
+        level = DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
+        message = f'{rejected} records rejected since start' if rejected else 'ok'
+        self._diag_pub.publish(convert.diagnostics(
+            f'{self.get_fully_qualified_name()}: IRM', self.config.robot_id, level, message,
+            values, self.get_clock().now().to_msg()))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the irm_server node."""
+    return run_node(IrmServerNode, args)

@@ -1,0 +1,28 @@
+"""Shared pieces of the node tests: a fresh context, bounded spinning, unique namespaces."""
+
+import os
+import time
+
+DEADLINE_S = 15.0
+
+
+def namespace(name):
+    return f'/comms_test_{os.getpid()}_{name}'
+
+
+def spin_until(executor, predicate, deadline_s=DEADLINE_S):
+    """Spin until predicate() holds or the deadline passes; return predicate()."""
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.05)
+    return predicate()
+
+
+def call(executor, client, request, deadline_s=DEADLINE_S):
+    """Call a service asynchronously and spin until the answer (bounded)."""
+    assert spin_until(executor, client.service_is_ready, deadline_s), 'service not ready'
+    future = client.call_async(request)
+    assert spin_until(executor, future.done, deadline_s), 'no service answer'
+    return future.result()
