@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""MM bridge benchmarks; prints measured figures (not part of the test suite).
+"""
+MM bridge benchmarks; prints measured figures (not part of the test suite).
 
   loopback   goodput of 1 MB messages between two bridge transports on 127.0.0.1, each in
              its own process, authentication on, no compression; Mbit/s and CPU s per GB.

@@ -1,4 +1,5 @@
-"""Selective-repeat ARQ per peer: sender window, SACK bitmaps, RFC 6298 RTO, liveness.
+"""
+Selective-repeat ARQ per peer: sender window, SACK bitmaps, RFC 6298 RTO, liveness.
 
 The sender keeps every unacknowledged datagram exactly as sent, so a retransmission repeats
 the missing datagram byte for byte (same sequence number, same tag) and nothing else. The
@@ -180,7 +181,8 @@ class ArqSender:
         self.retx.append(seq)
 
     def check_timeouts(self, now: float) -> int:
-        """Queue every datagram whose RTO expired.
+        """
+        Queue every datagram whose RTO expired.
 
         Back off only if the peer said nothing since the previous expiry: a peer that keeps
         answering is there and lost those datagrams (the token bucket, not the RTO, paces

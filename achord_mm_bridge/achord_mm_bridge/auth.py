@@ -1,4 +1,5 @@
-"""Datagram authentication (truncated HMAC-SHA256) and the per-sender replay window.
+"""
+Datagram authentication (truncated HMAC-SHA256) and the per-sender replay window.
 
 A bridge with no key runs open (tag length 0) and says so at start-up; with a key every
 datagram carries a tag over header and payload, and anything with a wrong tag is dropped
@@ -85,7 +86,8 @@ class Verdict(enum.IntEnum):
 
 
 class ReplayWindow:
-    """Which sequence numbers of one sender epoch arrived: a cumulative point and a bitmap.
+    """
+    Which sequence numbers of one sender epoch arrived: a cumulative point and a bitmap.
 
     Every seq < `cum` arrived or was declared abandoned by the sender; bit i of `mask` says
     seq cum + 1 + i arrived (`cum` itself never has). A seq at or beyond cum + span is
@@ -159,7 +161,8 @@ class ReplayWindow:
 
 
 class SlidingWindow:
-    """Sliding record of ids seen: the highest one plus a bitmap of the `span` below it.
+    """
+    Sliding record of ids seen: the highest one plus a bitmap of the `span` below it.
 
     For ids that may be lost for good (control frames, abandoned messages): a hole never
     blocks the window, and anything older than the span counts as seen.

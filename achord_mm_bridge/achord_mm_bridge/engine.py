@@ -1,4 +1,5 @@
-"""The bridge protocol without sockets: datagrams in, datagrams and messages out.
+"""
+The bridge protocol without sockets: datagrams in, datagrams and messages out.
 
 `Engine` owns one `PeerLink` per peer (ARQ sender and receiver, liveness, link scheduler,
 per-topic queues, reassembly) and is driven by three calls with an injected `now`:
@@ -68,6 +69,7 @@ class EngineConfig:
     min_burst_bytes: int = 16384
     work_conserving: bool = True
     allocations: Mapping[str, Allocation] = field(default_factory=dict)
+    priorities: Mapping[str, int] = field(default_factory=dict)
     max_batch: int = 256
 
     @property
@@ -141,7 +143,8 @@ class PeerLink:
         burst = max(config.min_burst_bytes, rate * config.link_burst_s)
         self.link_bucket = TokenBucket(rate, burst, now)
         self.scheduler = LinkScheduler(self.link_bucket, config.allocations,
-                                       work_conserving=config.work_conserving)
+                                       work_conserving=config.work_conserving,
+                                       priorities=config.priorities)
         self.sender = ArqSender(window=config.window, rto=RtoEstimator(
             initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
         self.liveness = Liveness(dead_after_s=config.dead_after_s,
@@ -224,8 +227,12 @@ class Engine:
     # -- sending side -----------------------------------------------------------------------
 
     def submit(self, peer_id: str, topic: str, data: bytes, *, channel: Channel = Channel.ENVELOPE,
-               codec: int = 0) -> SubmitResult:
-        """Queue a message for a peer; refuse it when the peer's queue bound is reached."""
+               codec: int = 0, priority: int | None = None) -> SubmitResult:
+        """
+        Queue a message for a peer; refuse it when the peer's queue bound is reached.
+
+        `priority` (lower first) applies to a topic without a configured allocation.
+        """
         link = self.links.get(peer_id)
         if link is None:
             self.counters['submit_unknown_peer'] += 1
@@ -247,6 +254,8 @@ class Engine:
         if queue is None:
             queue = link.queues[topic] = deque()
             link.backlog[topic] = 0
+            if priority is not None:
+                link.scheduler.priorities.setdefault(topic, priority)
         queue.append(msg)
         link.backlog[topic] += size if size else 1
         link.queued_bytes += size

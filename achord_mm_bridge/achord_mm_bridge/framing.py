@@ -1,4 +1,5 @@
-"""Datagram layout of the bridge protocol, and a strict decoder for anything off the wire.
+"""
+Datagram layout of the bridge protocol, and a strict decoder for anything off the wire.
 
 Every datagram is one fixed big-endian header, a payload and (when a key is configured) a
 truncated HMAC tag. The header carries an explicit payload length so truncation and padding
@@ -137,7 +138,8 @@ def pack_header(flags: int, sender_id: int, epoch: int, seq: int, msg_id: int,
 
 def decode(datagram: bytes | memoryview, *, tag_bytes: int,
            max_datagram_bytes: int = MAX_DATAGRAM_BYTES) -> tuple[Header, memoryview, memoryview]:
-    """Split a datagram into header, payload and tag, or raise a FramingError subclass.
+    """
+    Split a datagram into header, payload and tag, or raise a FramingError subclass.
 
     `tag_bytes` is what this node expects: TAG_BYTES with a key, 0 running open. The tag
     is returned unverified; checking it is auth's job.
@@ -183,7 +185,8 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
 
 
 def encode_ack_body(acked_epoch: int, cum: int, mask: int, max_bytes: int) -> bytes:
-    """Encode a selective ACK: every seq < cum received, bit i of mask means cum + 1 + i.
+    """
+    Encode a selective ACK: every seq < cum received, bit i of mask means cum + 1 + i.
 
     The bitmap is cut to `max_bytes`; a sender reads missing bits as not yet known.
     """

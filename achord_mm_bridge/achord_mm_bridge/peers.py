@@ -1,4 +1,5 @@
-"""The peer table: who we talk to, where they listen, and how fast we may send to them.
+"""
+The peer table: who we talk to, where they listen, and how fast we may send to them.
 
 Static peers come from the deployment YAML; announcements on `/achord/peers` add robots and
 move them when their address changes. A robot's id on the wire is a CRC-32 of its name;

@@ -1,4 +1,5 @@
-"""Chunking of messages into datagram payloads, and their reassembly at the receiver.
+"""
+Chunking of messages into datagram payloads, and their reassembly at the receiver.
 
 Reassembly keeps partial messages only for `timeout_s` and within a byte budget, so a
 sender that dies mid-message (or a forged chunk in open mode) cannot hold memory forever.

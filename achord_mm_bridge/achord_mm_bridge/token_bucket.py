@@ -1,4 +1,5 @@
-"""Token buckets, and the link scheduler that shares one link's budget among topics.
+"""
+Token buckets, and the link scheduler that shares one link's budget among topics.
 
 Buckets may run into debt by at most one send: a sender may go when it has any tokens and
 pays the full size afterwards, so the long-run rate is exact without splitting datagrams.
@@ -85,8 +86,10 @@ class LinkScheduler:
 
     def __init__(self, link: TokenBucket, allocations: Mapping[str, Allocation], *,
                  work_conserving: bool, default_priority: int = 2,
+                 priorities: Mapping[str, int] | None = None,
                  quantum_bytes: int = 16384) -> None:
         self.link = link
+        self.priorities = dict(priorities or {})
         self.work_conserving = work_conserving
         self.default_priority = default_priority
         self.quantum_bytes = quantum_bytes
@@ -96,9 +99,11 @@ class LinkScheduler:
         self._turn = 0
 
     def priority(self, topic: str) -> int:
-        """Return a topic's priority (unallocated topics use the default)."""
+        """Return the priority of a topic: its allocation's, else `priorities`, else default."""
         alloc = self.allocations.get(topic)
-        return alloc.priority if alloc is not None else self.default_priority
+        if alloc is not None:
+            return alloc.priority
+        return self.priorities.get(topic, self.default_priority)
 
     def grant(self, backlog: Mapping[str, int], now: float) -> Grant | None:
         """Pick the topic to serve next among those with bytes waiting, or None."""

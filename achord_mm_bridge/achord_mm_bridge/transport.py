@@ -1,4 +1,5 @@
-"""The socket loop: one thread that moves datagrams between a UDP socket and the engine.
+"""
+The socket loop: one thread that moves datagrams between a UDP socket and the engine.
 
 Other threads talk to it through `send` (bounded: the engine's per-peer queue refuses with
 FULL once `max_queued_bytes` wait) and `take_deliveries` (bounded: when `max_deliveries`
@@ -78,10 +79,12 @@ class Transport:
         self._wake_w.close()
 
     def send(self, peer_id: str, topic: str, data: bytes, *,
-             channel: Channel = Channel.ENVELOPE, codec: int = 0) -> SubmitResult:
+             channel: Channel = Channel.ENVELOPE, codec: int = 0,
+             priority: int | None = None) -> SubmitResult:
         """Queue a message for a peer (thread-safe); FULL means slow down."""
         with self._lock:
-            result = self.engine.submit(peer_id, topic, data, channel=channel, codec=codec)
+            result = self.engine.submit(peer_id, topic, data, channel=channel, codec=codec,
+                                        priority=priority)
         if result is SubmitResult.QUEUED:
             self._wake()
         return result

@@ -9,7 +9,8 @@ import threading
 
 
 class LossyRelay:
-    """Forwards a->b and b->a datagrams, dropping each with a seeded probability.
+    """
+    Forwards a->b and b->a datagrams, dropping each with a seeded probability.
 
     Transport A sends to `port_for_a`, B sends to `port_for_b`. `cut` drops everything.
     """

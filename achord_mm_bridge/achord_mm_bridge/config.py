@@ -1,0 +1,252 @@
+"""
+The bridge's parameters and the one frozen config built from them.
+
+Peer and topic parameters depend on `peer_ids` and `topic_names`, so the node declares
+`BASE_SPECS` first, then `peer_specs(id)` and `topic_specs(name)` for every listed entry,
+and hands all values to `build_config`, which names the first wrong parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import ipaddress
+import re
+from typing import Any, Mapping
+
+from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.param_spec import ParameterError, ParamSpec
+
+from achord_mm_bridge import codecs
+from achord_mm_bridge.engine import EngineConfig, MAX_WINDOW
+from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
+from achord_mm_bridge.peers import Peer
+from achord_mm_bridge.token_bucket import Allocation
+
+_ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+_TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
+_HOST = re.compile(r'^[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?$')
+CODEC_CHOICES = tuple(codecs.NAMES)
+RELIABLE_CLASSES = ('key', 'mission-critical')
+# Scheduling name of end-to-end Acks: small, and they unblock the peer's queues.
+ACK_TOPIC = 'achord/acks'
+ACK_PRIORITY = 0
+
+BASE_SPECS = (
+    ParamSpec('robot_id', '', 'Robot id of this robot, as peers and Envelopes name it'),
+    ParamSpec('bind_host', '0.0.0.0', 'Local address the UDP socket binds to'),
+    ParamSpec('bind_port', 47400, 'Local UDP port', minimum=1, maximum=65535),
+    ParamSpec('announce_host', '',
+              "Address announced on /achord/peers ('' = bind_host; nothing is announced "
+              'when that is 0.0.0.0)'),
+    ParamSpec('announce_period_s', 2.0, 'Period of peer announcements, in s (0: never)',
+              minimum=0.0, maximum=3600.0),
+    ParamSpec('accept_announced_peers', True,
+              'Add robots that announce themselves but are not in peer_ids'),
+    ParamSpec('key_file', '',
+              "Pre-shared key file for HMAC-SHA256 ('' runs unauthenticated, with a warning)"),
+    ParamSpec('datagram_bytes', 1200,
+              'Largest UDP payload sent, in bytes (keep under the path MTU minus 28)',
+              minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
+    ParamSpec('window', 4096, 'Selective-repeat send window per peer, in datagrams',
+              minimum=1, maximum=MAX_WINDOW),
+    ParamSpec('ack_every', 32, 'A datagram ACK goes out after this many new datagrams',
+              minimum=1, maximum=MAX_WINDOW),
+    ParamSpec('ack_delay_s', 0.005, 'Longest a datagram ACK waits, in s',
+              minimum=0.0, maximum=1.0),
+    ParamSpec('rto_initial_s', 1.0, 'Retransmission timeout before an RTT is measured, s',
+              minimum=0.001, maximum=60.0),
+    ParamSpec('rto_min_s', 0.2, 'Lower bound of the retransmission timeout, s',
+              minimum=0.001, maximum=60.0),
+    ParamSpec('rto_max_s', 10.0, 'Upper bound of the timeout and its backoff, s',
+              minimum=0.01, maximum=600.0),
+    ParamSpec('dead_after_s', 2.0, 'A peer silent this long is unreachable, s',
+              minimum=0.05, maximum=600.0),
+    ParamSpec('keepalive_s', 0.5,
+              'Probe period while a peer is quiet or unreachable, s (< dead_after_s)',
+              minimum=0.01, maximum=60.0),
+    ParamSpec('reassembly_timeout_s', 30.0, 'Partial messages older than this are freed, s',
+              minimum=0.1, maximum=3600.0),
+    ParamSpec('max_message_bytes', 16 * 1024 * 1024, 'Largest message carried, in bytes',
+              minimum=1024, maximum=2**31),
+    ParamSpec('max_partial_bytes', 64 * 1024 * 1024,
+              'Most bytes of partial messages held per peer', minimum=1024, maximum=2**34),
+    ParamSpec('max_queued_bytes', 16 * 1024 * 1024,
+              'Most bytes handed to the bridge and not yet acknowledged, per peer',
+              minimum=1024, maximum=2**34),
+    ParamSpec('max_deliveries', 4096,
+              'Received messages waiting to be published before the socket stops reading',
+              minimum=1, maximum=10**6),
+    ParamSpec('socket_buffer_bytes', 4 * 1024 * 1024, 'SO_RCVBUF / SO_SNDBUF requested',
+              minimum=65536, maximum=2**30),
+    ParamSpec('default_rate_bytes_per_s', 2.5e6,
+              'Link budget of announced peers not in peer_ids, in bytes/s', minimum=1.0),
+    ParamSpec('link_burst_s', 0.05, 'Link bucket depth, in seconds of its rate',
+              minimum=0.001, maximum=10.0),
+    ParamSpec('work_conserving', True,
+              'Lend allocation a topic leaves unused to others, mission-critical first'),
+    ParamSpec('default_codec', 'bzip2',
+              'Codec for Envelopes of topics not in topic_names (only if not compressed)',
+              choices=CODEC_CHOICES),
+    ParamSpec('status_period_s', 1.0, 'Period of link_status and /diagnostics, in s',
+              minimum=0.05, maximum=60.0),
+    ParamSpec('peer_ids', [], 'Robot ids of the static peers (peers.<id>.* give each one)'),
+    ParamSpec('topic_names', [],
+              'Shared topics with a bandwidth allocation (topics.<name>.* give each one)'),
+)
+
+
+def peer_specs(robot_id: str) -> tuple[ParamSpec, ...]:
+    """Return the parameters of one static peer."""
+    p = f'peers.{robot_id}.'
+    return (
+        ParamSpec(p + 'host', '', 'Host name or IP address of the peer\'s bridge'),
+        ParamSpec(p + 'port', 47400, 'UDP port of the peer\'s bridge', minimum=1,
+                  maximum=65535),
+        ParamSpec(p + 'rate_bytes_per_s', 2.5e6, 'Link budget towards the peer, in bytes/s',
+                  minimum=1.0),
+    )
+
+
+def topic_specs(name: str) -> tuple[ParamSpec, ...]:
+    """Return the parameters of one shared topic's allocation."""
+    p = f'topics.{name}.'
+    return (
+        ParamSpec(p + 'rate_bytes_per_s', 0.0,
+                  'Allocation on every link, in bytes/s (0: only the link limits it)',
+                  minimum=0.0),
+        ParamSpec(p + 'burst_bytes', 65536.0, 'Allocation bucket depth, in bytes',
+                  minimum=1.0),
+        ParamSpec(p + 'data_class', 'key', 'Data class: sets its priority',
+                  choices=RELIABLE_CLASSES),
+        ParamSpec(p + 'codec', 'bzip2', 'Codec for Envelopes that arrive uncompressed',
+                  choices=CODEC_CHOICES),
+    )
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Everything the bridge needs, validated."""
+
+    robot_id: str
+    bind_host: str
+    bind_port: int
+    announce_host: str
+    announce_period_s: float
+    accept_announced_peers: bool
+    key_file: str
+    max_deliveries: int
+    socket_buffer_bytes: int
+    default_rate_bytes_per_s: float
+    default_codec: int
+    status_period_s: float
+    peers: tuple[Peer, ...]
+    topic_codecs: Mapping[str, int]
+    engine: EngineConfig
+
+    def codec_for(self, topic: str) -> int:
+        """Return the codec the bridge applies to an uncompressed Envelope of `topic`."""
+        return self.topic_codecs.get(topic, self.default_codec)
+
+
+def _fail(name: str, value: Any, why: str) -> ParameterError:
+    return ParameterError(f"parameter '{name}' = {value!r} {why}")
+
+
+def _check_host(name: str, value: str, *, allow_empty: bool = False) -> None:
+    if not value and allow_empty:
+        return
+    try:
+        ipaddress.ip_address(value)
+        return
+    except ValueError:
+        pass
+    if not _HOST.match(value) or len(value) > 253:
+        raise _fail(name, value, 'is not an IP address or host name')
+
+
+def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
+    """Validate every declared value and build the config; raise ParameterError naming one."""
+    base = {spec.name: spec.check(values.get(spec.name, spec.default)) for spec in BASE_SPECS}
+    robot_id = base['robot_id']
+    if not _ROBOT_ID.match(robot_id):
+        raise _fail('robot_id', robot_id, 'must be set to a robot id such as "spot1" '
+                                          '(a letter, then letters, digits or _)')
+    _check_host('bind_host', base['bind_host'])
+    _check_host('announce_host', base['announce_host'], allow_empty=True)
+    if not base['rto_min_s'] <= base['rto_initial_s'] <= base['rto_max_s']:
+        raise ParameterError(
+            "parameters 'rto_min_s' <= 'rto_initial_s' <= 'rto_max_s' must hold, found "
+            f"{base['rto_min_s']}, {base['rto_initial_s']}, {base['rto_max_s']}")
+    if base['keepalive_s'] >= base['dead_after_s']:
+        raise _fail('keepalive_s', base['keepalive_s'],
+                    f"must be below dead_after_s = {base['dead_after_s']} (a quiet peer "
+                    'would be declared dead before it was probed)')
+    if base['max_message_bytes'] > base['max_queued_bytes']:
+        raise _fail('max_message_bytes', base['max_message_bytes'],
+                    f"must not exceed max_queued_bytes = {base['max_queued_bytes']}")
+    chunk = base['datagram_bytes'] - HEADER_BYTES - TAG_BYTES
+    if base['max_message_bytes'] > chunk * 0xFFFF:
+        raise _fail('max_message_bytes', base['max_message_bytes'],
+                    f'needs more than 65535 chunks of {chunk} bytes; raise datagram_bytes')
+    peers = []
+    ids = base['peer_ids']
+    if len(set(ids)) != len(ids):
+        raise _fail('peer_ids', ids, 'lists a peer twice')
+    for peer_id in ids:
+        if not _ROBOT_ID.match(peer_id):
+            raise _fail('peer_ids', ids, f"has '{peer_id}', which is not a robot id")
+        if peer_id == robot_id:
+            raise _fail('peer_ids', ids, f"lists this robot's own id '{robot_id}'")
+        p = f'peers.{peer_id}.'
+        spec_values = {s.name: s.check(values.get(s.name, s.default))
+                       for s in peer_specs(peer_id)}
+        host = spec_values[p + 'host']
+        if not host:
+            raise _fail(p + 'host', host, 'must be set (the peer\'s address)')
+        _check_host(p + 'host', host)
+        peers.append(Peer(peer_id, host, spec_values[p + 'port'],
+                          spec_values[p + 'rate_bytes_per_s']))
+    allocations: dict[str, Allocation] = {}
+    priorities: dict[str, int] = {ACK_TOPIC: ACK_PRIORITY}
+    topic_codecs: dict[str, int] = {}
+    names = base['topic_names']
+    if len(set(names)) != len(names):
+        raise _fail('topic_names', names, 'lists a topic twice')
+    for name in names:
+        if not _TOPIC.match(name) or name == ACK_TOPIC:
+            raise _fail('topic_names', names, f"has '{name}', which is not a shared topic name")
+        p = f'topics.{name}.'
+        tv = {s.name: s.check(values.get(s.name, s.default)) for s in topic_specs(name)}
+        data_class = DataClass.parse(tv[p + 'data_class'])
+        topic_codecs[name] = codecs.parse(tv[p + 'codec'])
+        priorities[name] = data_class.release_priority
+        if tv[p + 'rate_bytes_per_s'] > 0:
+            allocations[name] = Allocation(tv[p + 'rate_bytes_per_s'], tv[p + 'burst_bytes'],
+                                           data_class.release_priority)
+    for peer in peers:
+        total = sum(a.rate_bytes_per_s for a in allocations.values())
+        if total > peer.rate_bytes_per_s * 1.000001:
+            raise _fail(f'peers.{peer.robot_id}.rate_bytes_per_s', peer.rate_bytes_per_s,
+                        f'is below the sum of topic allocations ({total:g} bytes/s)')
+    engine = EngineConfig(
+        robot_id=robot_id, epoch=epoch, datagram_bytes=base['datagram_bytes'],
+        window=base['window'], ack_every=base['ack_every'], ack_delay_s=base['ack_delay_s'],
+        rto_initial_s=base['rto_initial_s'], rto_min_s=base['rto_min_s'],
+        rto_max_s=base['rto_max_s'], dead_after_s=base['dead_after_s'],
+        keepalive_s=base['keepalive_s'], reassembly_timeout_s=base['reassembly_timeout_s'],
+        max_partial_bytes=base['max_partial_bytes'],
+        max_message_bytes=base['max_message_bytes'],
+        max_queued_bytes=base['max_queued_bytes'], link_burst_s=base['link_burst_s'],
+        work_conserving=base['work_conserving'], allocations=allocations,
+        priorities=priorities)
+    return BridgeConfig(
+        robot_id=robot_id, bind_host=base['bind_host'], bind_port=base['bind_port'],
+        announce_host=base['announce_host'] or (
+            '' if base['bind_host'] == '0.0.0.0' else base['bind_host']),
+        announce_period_s=base['announce_period_s'],
+        accept_announced_peers=base['accept_announced_peers'], key_file=base['key_file'],
+        max_deliveries=base['max_deliveries'], socket_buffer_bytes=base['socket_buffer_bytes'],
+        default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
+        default_codec=codecs.parse(base['default_codec']),
+        status_period_s=base['status_period_s'], peers=tuple(peers),
+        topic_codecs=topic_codecs, engine=engine)

@@ -1,0 +1,61 @@
+"""Conversions between the bridge core's figures and achord_msgs / diagnostic_msgs."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, Mapping
+
+from achord_msgs.msg import LinkStatus, PeerLink
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from std_msgs.msg import Header
+
+from achord_mm_bridge.engine import LinkStats
+
+
+def to_link_status(robot: str, links: Iterable[LinkStats], stamp: Time) -> LinkStatus:
+    """Build link_status from per-peer figures."""
+    msg = LinkStatus()
+    msg.header.stamp = stamp
+    msg.robot = robot
+    for link in links:
+        msg.peers.append(PeerLink(
+            peer=link.peer, connected=link.connected, rtt_s=float(link.rtt_s),
+            loss=float(link.loss), goodput_bytes_per_s=float(link.goodput_bytes_per_s),
+            queued_bytes=int(link.queued_bytes),
+            send_rate_bytes_per_s=float(link.send_rate_bytes_per_s),
+            tokens_bytes=float(link.tokens_bytes), snr_db=math.nan,
+            last_heard_age_s=float(link.last_heard_age_s)))
+    return msg
+
+
+def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
+                   counters: Mapping[str, int], stamp: Time, *, authenticated: bool
+                   ) -> DiagnosticArray:
+    """Build the bridge's /diagnostics entry: health, per-peer state and every counter."""
+    links = list(links)
+    down = [link.peer for link in links if not link.connected]
+    status = DiagnosticStatus(name=name, hardware_id=robot)
+    if not authenticated:
+        status.level = DiagnosticStatus.WARN
+        status.message = 'running without authentication (no key_file)'
+    elif down:
+        status.level = DiagnosticStatus.WARN
+        status.message = 'unreachable: ' + ', '.join(sorted(down))
+    else:
+        status.level = DiagnosticStatus.OK
+        status.message = f'{len(links)} peers connected'
+    if down and not authenticated:
+        status.message += '; unreachable: ' + ', '.join(sorted(down))
+    values = [KeyValue(key='authenticated', value=str(authenticated).lower())]
+    for link in links:
+        p = f'peer.{link.peer}.'
+        values += [KeyValue(key=p + 'connected', value=str(link.connected).lower()),
+                   KeyValue(key=p + 'rtt_s', value=f'{link.rtt_s:.4f}'),
+                   KeyValue(key=p + 'loss', value=f'{link.loss:.3f}'),
+                   KeyValue(key=p + 'goodput_bytes_per_s',
+                            value=f'{link.goodput_bytes_per_s:.0f}'),
+                   KeyValue(key=p + 'queued_bytes', value=str(link.queued_bytes))]
+    values += [KeyValue(key=key, value=str(counters[key])) for key in sorted(counters)]
+    status.values = values
+    return DiagnosticArray(header=Header(stamp=stamp), status=[status])

@@ -1,0 +1,232 @@
+"""
+rclpy shell of the MM bridge: parameters -> config, topics <-> the transport thread.
+
+Subscribes achord/outbox (Envelope) and achord/ack_out (Ack) as serialized bytes and hands
+them to the transport for the robot named in `destination`; publishes what arrives for this
+robot on achord/inbox and achord/ack_in, still serialized. Publishes link_status and
+/diagnostics every status_period_s, and announces itself on /achord/peers.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+import time
+
+from achord_data_reporter import qos
+from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.params import declare_all
+from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+
+from achord_mm_bridge import codecs
+from achord_mm_bridge.auth import Authenticator, KeyFileError, load_key
+from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope
+from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
+                                     peer_specs, topic_specs)
+from achord_mm_bridge.convert import to_diagnostics, to_link_status
+from achord_mm_bridge.engine import Engine, SubmitResult
+from achord_mm_bridge.framing import Channel
+from achord_mm_bridge.peers import Change, PeerError, PeerTable
+from achord_mm_bridge.transport import resolve_udp, Transport
+
+LOG_THROTTLE_S = 10.0
+
+
+class BridgeNode(Node):
+    """One robot's MM bridge."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('mm_bridge', **kwargs)
+        values = declare_all(self, BASE_SPECS)
+        for peer_id in values['peer_ids']:
+            values.update(declare_all(self, peer_specs(peer_id)))
+        for name in values['topic_names']:
+            values.update(declare_all(self, topic_specs(name)))
+        self.config: BridgeConfig = build_config(values, epoch=time.time_ns())
+        cfg = self.config
+        key = None
+        if cfg.key_file:
+            try:
+                key = load_key(cfg.key_file)
+            except KeyFileError as error:
+                raise ParameterError(f"parameter 'key_file': {error}") from None
+        else:
+            self.get_logger().warning(
+                'no key_file: datagrams are NOT authenticated; anyone who can reach '
+                f'port {cfg.bind_port} can inject data')
+        self.auth = Authenticator(key)
+        try:
+            self.peers = PeerTable(cfg.robot_id, list(cfg.peers),
+                                   default_rate_bytes_per_s=cfg.default_rate_bytes_per_s,
+                                   accept_announced=cfg.accept_announced_peers)
+        except PeerError as error:
+            raise ParameterError(f"parameter 'peer_ids': {error}") from None
+        try:
+            engine = Engine(cfg.engine, self.peers, self.auth, time.monotonic(),
+                            resolve=resolve_udp)
+        except OSError as error:
+            raise ParameterError(f'a peer host does not resolve: {error}') from None
+        self.counters: Counter[str] = Counter()
+        self._logged: set[str] = set()
+        self._wake = self.create_guard_condition(self._on_deliveries)
+        try:
+            self.transport = Transport(engine, bind_host=cfg.bind_host, bind_port=cfg.bind_port,
+                                       max_deliveries=cfg.max_deliveries,
+                                       socket_buffer_bytes=cfg.socket_buffer_bytes,
+                                       on_delivery=self._wake.trigger)
+        except OSError as error:
+            raise ParameterError(
+                f"parameter 'bind_port' = {cfg.bind_port}: cannot bind "
+                f'{cfg.bind_host}:{cfg.bind_port} ({error.strerror})') from None
+        self.inbox = self.create_publisher(Envelope, 'achord/inbox', qos.TRANSPORT)
+        self.ack_in = self.create_publisher(Ack, 'achord/ack_in', qos.TRANSPORT)
+        self.link_status = self.create_publisher(LinkStatus, 'link_status', qos.STATUS)
+        self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
+        self.announcements = self.create_publisher(PeerAnnouncement, '/achord/peers',
+                                                   qos.TRANSPORT)
+        self.create_subscription(Envelope, 'achord/outbox', self._on_outbox, qos.TRANSPORT,
+                                 raw=True)
+        self.create_subscription(Ack, 'achord/ack_out', self._on_ack_out, qos.TRANSPORT,
+                                 raw=True)
+        self.create_subscription(PeerAnnouncement, '/achord/peers', self._on_announcement,
+                                 qos.TRANSPORT)
+        self.create_timer(cfg.status_period_s, self._publish_status)
+        if cfg.announce_period_s > 0 and cfg.announce_host:
+            self.create_timer(cfg.announce_period_s, self._announce)
+        self.transport.start()
+        host, port = self.transport.address
+        self.get_logger().info(
+            f"bridge '{cfg.robot_id}' on {host}:{port}, peers: "
+            f"{', '.join(p.robot_id for p in cfg.peers) or 'none yet'}, "
+            f"authentication {'on' if self.auth.enabled else 'OFF'}")
+
+    # -- outgoing ---------------------------------------------------------------------------
+
+    def _on_outbox(self, data: bytes) -> None:
+        try:
+            route = peek_envelope(data)
+        except CdrError as error:
+            self._drop('outbox_malformed', f'malformed Envelope on achord/outbox: {error}')
+            return
+        codec = codecs.CODEC_NONE
+        if route.codec == codecs.CODEC_NONE:
+            codec, data = codecs.compress(self.config.codec_for(route.topic), data)
+        try:
+            priority = DataClass(route.data_class).release_priority
+        except ValueError:
+            priority = None
+        self._submit(route.destination, route.topic, data, Channel.ENVELOPE, codec, priority)
+
+    def _on_ack_out(self, data: bytes) -> None:
+        try:
+            route = peek_ack(data)
+        except CdrError as error:
+            self._drop('ack_out_malformed', f'malformed Ack on achord/ack_out: {error}')
+            return
+        self._submit(route.destination, ACK_TOPIC, data, Channel.ACK, codecs.CODEC_NONE, None)
+
+    def _submit(self, destination: str, topic: str, data: bytes, channel: Channel, codec: int,
+                priority: int | None) -> None:
+        result = self.transport.send(destination, topic, data, channel=channel, codec=codec,
+                                     priority=priority)
+        if result is SubmitResult.QUEUED:
+            self.counters['sent_' + channel.name.lower()] += 1
+        elif result is SubmitResult.UNKNOWN_PEER:
+            self._drop('unknown_destination', f"no peer '{destination}': dropping its "
+                       'messages (add it to peer_ids or let it announce itself)',
+                       once_key='dest:' + destination)
+        elif result is SubmitResult.FULL:
+            self._drop('queue_full', f"queue towards '{destination}' is full; the reporter "
+                       'will resend (link_status.queued_bytes says how much waits)')
+        else:
+            self._drop('too_large', f"message for '{destination}' on '{topic}' exceeds "
+                       'max_message_bytes')
+
+    # -- incoming ---------------------------------------------------------------------------
+
+    def _on_deliveries(self) -> None:
+        limit = self.config.engine.max_message_bytes
+        for delivery in self.transport.take_deliveries():
+            try:
+                data = codecs.decompress(delivery.codec, delivery.data, max_bytes=limit)
+            except codecs.CodecError as error:
+                self._drop('inbound_codec_error', f"from '{delivery.peer}': {error}")
+                continue
+            try:
+                route = (peek_ack(data) if delivery.channel is Channel.ACK
+                         else peek_envelope(data))
+            except CdrError as error:
+                self._drop('inbound_malformed', f"from '{delivery.peer}': {error}")
+                continue
+            if route.destination != self.config.robot_id:
+                self._drop('inbound_not_for_me', f"'{delivery.peer}' sent data for "
+                           f"'{route.destination}'; relaying is not implemented",
+                           once_key='relay:' + route.destination)
+                continue
+            if delivery.channel is Channel.ACK:
+                self.ack_in.publish(data)
+                self.counters['received_ack'] += 1
+            else:
+                self.inbox.publish(data)
+                self.counters['received_envelope'] += 1
+
+    # -- peers and status -------------------------------------------------------------------
+
+    def _announce(self) -> None:
+        self.announcements.publish(PeerAnnouncement(
+            robot=self.config.robot_id, host=self.config.announce_host,
+            port=self.transport.address[1], epoch=self.config.engine.epoch))
+
+    def _on_announcement(self, msg: PeerAnnouncement) -> None:
+        change = self.peers.announce(msg.robot, msg.host, msg.port)
+        if change in (Change.ADDED, Change.MOVED):
+            peer = self.peers.get(msg.robot)
+            assert peer is not None
+            try:
+                self.transport.update_peer(peer)
+            except OSError as error:
+                self._drop('announcement_unresolvable', f"peer '{msg.robot}' announced "
+                           f"'{msg.host}', which does not resolve: {error}")
+                return
+            self.counters['peers_' + change.value] += 1
+            self.get_logger().info(f"peer '{msg.robot}' {change.value}: {msg.host}:{msg.port}")
+        elif change is Change.IGNORED:
+            self.counters['announcements_ignored'] += 1
+
+    def _publish_status(self) -> None:
+        links, counters = self.transport.stats()
+        counters.update(self.counters)
+        stamp = self.get_clock().now().to_msg()
+        self.link_status.publish(to_link_status(self.config.robot_id, links, stamp))
+        self.diagnostics.publish(to_diagnostics(
+            f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,
+            authenticated=self.auth.enabled))
+        if self.transport.error is not None:
+            self.get_logger().error(
+                f'socket thread stopped: {self.transport.error!r}',
+                throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _drop(self, counter: str, message: str, *, once_key: str | None = None) -> None:
+        self.counters['drop_' + counter] += 1
+        if once_key is not None:
+            if once_key in self._logged:
+                return
+            self._logged.add(once_key)
+            self.get_logger().warning(message)
+            return
+        self.get_logger().warning(message, throttle_duration_sec=LOG_THROTTLE_S)
+
+    def destroy_node(self) -> None:
+        """Stop the socket thread before the node goes."""
+        transport = getattr(self, 'transport', None)
+        if transport is not None:
+            transport.stop()
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Run the bridge (entry point `mm_bridge`)."""
+    return run_node(BridgeNode, args)

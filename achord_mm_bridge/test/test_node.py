@@ -1,0 +1,128 @@
+"""Two bridge nodes in one process carry Envelopes and Acks end to end over 127.0.0.1."""
+
+import bz2
+import socket
+import time
+
+from achord_data_reporter import qos
+from achord_data_reporter.param_spec import ParameterError
+from achord_mm_bridge.node import BridgeNode, main
+from achord_msgs.msg import Ack, Envelope, LinkStatus, SeqRange
+from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+
+DEADLINE_S = 30.0
+
+
+def _port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _params(robot, port, peer, peer_port, key_file, **extra):
+    values = {'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': port,
+              'peer_ids': [peer], f'peers.{peer}.host': '127.0.0.1',
+              f'peers.{peer}.port': peer_port, 'key_file': str(key_file),
+              'announce_period_s': 0.0, 'status_period_s': 0.2,
+              'topic_names': ['artifacts'], 'topics.artifacts.data_class': 'mission-critical',
+              'topics.artifacts.codec': 'bzip2'}
+    values.update(extra)
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+@pytest.fixture
+def ctx():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    yield context
+    context.try_shutdown()
+
+
+@pytest.fixture
+def key_file(tmp_path):
+    path = tmp_path / 'key'
+    path.write_text('ab' * 32)
+    return path
+
+
+def _spin_until(executor, done, deadline_s=DEADLINE_S):
+    end = time.monotonic() + deadline_s
+    while not done() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.02)
+    return done()
+
+
+def test_envelopes_and_acks_cross_two_bridges(ctx, key_file):
+    pa, pb = _port(), _port()
+    a = BridgeNode(context=ctx, namespace='/mmt_a',
+                   parameter_overrides=_params('alpha', pa, 'bravo', pb, key_file))
+    b = BridgeNode(context=ctx, namespace='/mmt_b',
+                   parameter_overrides=_params('bravo', pb, 'alpha', pa, key_file))
+    probe = rclpy.create_node('mmt_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    for node in (a, b, probe):
+        executor.add_node(node)
+    inbox, acks, status, diags = [], [], [], []
+    probe.create_subscription(Envelope, '/mmt_b/achord/inbox', inbox.append, qos.TRANSPORT)
+    probe.create_subscription(Ack, '/mmt_a/achord/ack_in', acks.append, qos.TRANSPORT)
+    probe.create_subscription(LinkStatus, '/mmt_a/link_status', status.append, qos.STATUS)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, qos.STATUS)
+    outbox = probe.create_publisher(Envelope, '/mmt_a/achord/outbox', qos.TRANSPORT)
+    ack_out = probe.create_publisher(Ack, '/mmt_b/achord/ack_out', qos.TRANSPORT)
+    try:
+        assert _spin_until(executor, lambda: outbox.get_subscription_count() > 0
+                           and ack_out.get_subscription_count() > 0)
+        big = bytes(300_000)
+        sent = [Envelope(source='alpha', destination='bravo', topic='artifacts',
+                         type_name='std_msgs/msg/String', data_class=2, seq=i, codec=0,
+                         raw_size=len(big), payload=big if i == 1 else b'x%d' % i)
+                for i in range(1, 21)]
+        precompressed = bz2.compress(b'y' * 5000)
+        sent.append(Envelope(source='alpha', destination='bravo', topic='map',
+                             type_name='std_msgs/msg/String', data_class=1, seq=1, codec=1,
+                             raw_size=5000, payload=precompressed))
+        for env in sent:
+            outbox.publish(env)
+        outbox.publish(Envelope(source='alpha', destination='charlie', topic='artifacts'))
+        ack_out.publish(Ack(source='bravo', destination='alpha', topic='artifacts',
+                            cumulative=20, ranges=[SeqRange(first=22, last=25)]))
+        assert _spin_until(executor, lambda: len(inbox) >= len(sent) and acks)
+        got = sorted((e.topic, e.seq, bytes(e.payload), e.codec) for e in inbox)
+        assert got == sorted((e.topic, e.seq, bytes(e.payload), e.codec) for e in sent)
+        assert acks[0].cumulative == 20 and acks[0].ranges[0].last == 25
+        assert _spin_until(executor, lambda: any(
+            p.connected and p.peer == 'bravo' for s in status for p in s.peers))
+        assert a.counters['drop_unknown_destination'] == 1
+        _, counters = a.transport.stats()
+        assert _spin_until(executor, lambda: any(
+            kv.key == 'drop_unknown_destination' and kv.value == '1'
+            for d in diags for s in d.status for kv in s.values))
+        assert counters['messages_submitted'] == len(sent)
+    finally:
+        for node in (a, b, probe):
+            executor.remove_node(node)
+            node.destroy_node()
+
+
+def test_wrong_parameter_stops_the_node_naming_it(ctx, key_file):
+    with pytest.raises(ParameterError, match=r"peers\.bravo\.port"):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', 70000, key_file))
+    with pytest.raises(ParameterError, match='keepalive_s'):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', 1, key_file, keepalive_s=5.0))
+    with pytest.raises(ParameterError, match='key_file'):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', 1, key_file.parent / 'missing'))
+    with pytest.raises(ParameterError, match='robot_id'):
+        BridgeNode(context=ctx, parameter_overrides=_params('', _port(), 'bravo', 1, key_file))
+
+
+def test_entry_point_exits_2_on_a_bad_parameter(capsys):
+    code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_port:=0'])
+    assert code == 2
+    assert "parameter 'bind_port'" in capsys.readouterr().err
