@@ -20,6 +20,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'ncds_driver = achord_ncds.node:main',
         ],
     },
 )

@@ -37,6 +37,22 @@ class Reply(enum.IntEnum):
     ERROR = 0x84
 
 
+class SlotState(enum.IntEnum):
+    """What one slot holds, as a STATUS reply's payload reports it (one byte per slot)."""
+
+    LOADED = 0
+    EMPTY = 1
+    JAMMED = 2
+
+
+class ErrorCode(enum.IntEnum):
+    """Payload byte of an ERROR reply."""
+
+    BAD_SLOT = 1
+    NOT_A_REQUEST = 2
+    BAD_PAYLOAD = 3
+
+
 class ProtocolError(ValueError):
     """Bytes that are not one valid frame."""
 
@@ -205,3 +221,8 @@ class FrameParser:
             self.counters['frames'] += 1
             del buffer[:total]
         return frames
+
+
+def is_status_reply(frame: Frame) -> bool:
+    """Return whether a reply answers STATUS (OK with slot states) rather than DROP or RESET."""
+    return frame.code is Reply.OK and bool(frame.payload)

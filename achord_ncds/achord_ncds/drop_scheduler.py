@@ -137,6 +137,11 @@ class DropScheduler:
         return self._slots
 
     @property
+    def claim_counters(self) -> dict[str, int]:
+        """Return the coordination counters (claims seen, own echoes ignored)."""
+        return dict(self._coordinator.counters)
+
+    @property
     def radios(self) -> tuple[tuple[float, float], ...]:
         """Return every radio position known (base, own drops, other robots' drops)."""
         others = tuple((c.x_m, c.y_m) for c in self._coordinator.dropped)

@@ -8,30 +8,14 @@ every attempt, which is how a mechanically blocked slot behaves.
 
 from __future__ import annotations
 
-import enum
 import random
 from typing import Iterable
 
-from achord_ncds.dispenser_protocol import Command, encode, Frame, FrameParser, Reply
+from achord_ncds.dispenser_protocol import (Command, encode, ErrorCode, Frame, FrameParser, Reply,
+                                            SlotState)
 
 NCDS_CAPACITY = 6
 """Radios per dispenser (DESIGN.md section 2)."""
-
-
-class SlotState(enum.IntEnum):
-    """What one slot holds, as reported in a STATUS reply's payload (one byte per slot)."""
-
-    LOADED = 0
-    EMPTY = 1
-    JAMMED = 2
-
-
-class ErrorCode(enum.IntEnum):
-    """Payload byte of an ERROR reply."""
-
-    BAD_SLOT = 1
-    NOT_A_REQUEST = 2
-    BAD_PAYLOAD = 3
 
 
 class SimulatedDispenser:

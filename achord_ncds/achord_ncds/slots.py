@@ -12,7 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 import enum
 
-from achord_ncds.dispenser_protocol import Frame, Reply
+from typing import Sequence
+
+from achord_ncds.dispenser_protocol import Frame, Reply, SlotState
 
 
 class DropResult(enum.Enum):
@@ -90,6 +92,18 @@ class SlotBook:
             return self._use.index(SlotUse.LOADED)
         except ValueError:
             return None
+
+    def sync(self, states: Sequence[int]) -> int:
+        """Take the device's STATUS slot states; mark empty slots; return how many changed."""
+        if len(states) != len(self._use):
+            raise ValueError(f'STATUS reports {len(states)} slots, the dispenser has '
+                             f'{len(self._use)}: check the slots parameter')
+        changed = 0
+        for slot, state in enumerate(states):
+            if state == SlotState.EMPTY and self._use[slot] is SlotUse.LOADED:
+                self._use[slot] = SlotUse.EMPTY
+                changed += 1
+        return changed
 
     def record(self, slot: int, result: DropResult) -> SlotDecision:
         """Record a result for slot and say what to do next."""

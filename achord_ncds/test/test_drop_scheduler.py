@@ -225,3 +225,10 @@ def test_last_radio_dropped_announces_it_and_exhausts():
     actions = scheduler.on_result(0, DropResult.OK)
     assert [type(a) for a in actions] == [Announce, Exhausted]
     assert scheduler.phase is Phase.EXHAUSTED
+
+
+def test_claims_of_others_and_own_echoes_are_counted():
+    scheduler, clock = make()
+    scheduler.observe_claim(DropClaim('spot2', ClaimKind.INTENT, 0.0, 0.0, clock.t))
+    scheduler.observe_claim(DropClaim('spot1', ClaimKind.INTENT, 0.0, 0.0, clock.t))
+    assert scheduler.claim_counters == {'claims': 1, 'own_claims_ignored': 1}

@@ -2,9 +2,9 @@
 
 import random
 
-from achord_ncds.dispenser_protocol import Command, decode_frame, encode, Frame, FrameParser, Reply
-from achord_ncds.simulated_dispenser import (ErrorCode, NCDS_CAPACITY, SimulatedDispenser,
-                                             SlotState)
+from achord_ncds.dispenser_protocol import (Command, decode_frame, encode, ErrorCode, Frame,
+                                            FrameParser, Reply, SlotState)
+from achord_ncds.simulated_dispenser import NCDS_CAPACITY, SimulatedDispenser
 import pytest
 
 

@@ -67,3 +67,24 @@ def test_replies_map_to_results(reply, result):
 
 def test_a_request_code_as_reply_is_an_error():
     assert result_of(Frame(Command.DROP, 0)) is DropResult.ERROR
+
+
+def test_sync_marks_slots_the_device_reports_empty():
+    book = SlotBook(6)
+    book.record(0, DropResult.OK)
+    assert book.sync([1, 1, 0, 2, 0, 1]) == 2
+    assert book.uses[:2] == (SlotUse.USED, SlotUse.EMPTY)
+    assert book.uses[5] is SlotUse.EMPTY and book.next_slot() == 2
+
+
+def test_sync_with_the_wrong_slot_count_names_the_parameter():
+    with pytest.raises(ValueError, match='STATUS reports 4 slots, the dispenser has 6: check '
+                                         'the slots parameter'):
+        SlotBook(6).sync([0, 0, 0, 0])
+
+
+def test_status_reply_is_told_apart_from_drop_replies():
+    from achord_ncds.dispenser_protocol import is_status_reply
+    assert is_status_reply(Frame(Reply.OK, 0, bytes(6)))
+    assert not is_status_reply(Frame(Reply.OK, 0))
+    assert not is_status_reply(Frame(Reply.ERROR, 0, b'\x01'))

@@ -1,0 +1,79 @@
+"""Conversions between ROS messages and the NCDS cores (the only place that knows both)."""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+from achord_msgs.msg import DropIntent, NcdsLinkSample, NcdsStatus
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from achord_ncds.deployment_coordination import ClaimKind, DropClaim
+from achord_ncds.slots import SlotUse
+
+_KIND_TO_MSG = {ClaimKind.INTENT: DropIntent.KIND_INTENT,
+                ClaimKind.DROPPED: DropIntent.KIND_DROPPED}
+_KIND_FROM_MSG = {value: kind for kind, value in _KIND_TO_MSG.items()}
+_SLOT_USE_TO_MSG = {SlotUse.LOADED: NcdsStatus.SLOT_LOADED, SlotUse.USED: NcdsStatus.SLOT_USED,
+                    SlotUse.JAMMED: NcdsStatus.SLOT_JAMMED, SlotUse.EMPTY: NcdsStatus.SLOT_EMPTY,
+                    SlotUse.FAILED: NcdsStatus.SLOT_FAILED}
+
+
+def seconds(stamp: Time) -> float:
+    """Return a message stamp in seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def stamp(seconds_: float) -> Time:
+    """Return seconds as a message stamp."""
+    sec = math.floor(seconds_)
+    return Time(sec=int(sec), nanosec=min(int(round((seconds_ - sec) * 1e9)), 999_999_999))
+
+
+def claim_from_msg(msg: DropIntent) -> DropClaim:
+    """Return the claim a DropIntent carries; raise ValueError when it is malformed."""
+    kind = _KIND_FROM_MSG.get(msg.kind)
+    if kind is None:
+        raise ValueError(f"claim by '{msg.robot}': kind = {msg.kind}, expected "
+                         f'{DropIntent.KIND_INTENT} (intent) or {DropIntent.KIND_DROPPED} '
+                         '(dropped)')
+    return DropClaim(msg.robot, kind, msg.position.x, msg.position.y,
+                     seconds(msg.header.stamp))
+
+
+def claim_to_msg(claim: DropClaim, *, frame_id: str, slot: int | None = None) -> DropIntent:
+    """Return the DropIntent announcing a claim."""
+    msg = DropIntent(robot=claim.robot, kind=_KIND_TO_MSG[claim.kind],
+                     slot=DropIntent.SLOT_NONE if slot is None else slot)
+    msg.header.stamp = stamp(claim.stamp_s)
+    msg.header.frame_id = frame_id
+    msg.position.x, msg.position.y = claim.x_m, claim.y_m
+    return msg
+
+
+def link_sample(msg: NcdsLinkSample) -> tuple[float, float, float]:
+    """Return (x_m, y_m, bottleneck_snr_db) of a link sample."""
+    return msg.position.x, msg.position.y, msg.bottleneck_snr_db
+
+
+def status_msg(*, now_s: float, robot: str, phase: str, uses: tuple[SlotUse, ...],
+               remaining: int, drops: int, jams: int, timeouts: int,
+               link_up: bool) -> NcdsStatus:
+    """Return the ncds/status message."""
+    msg = NcdsStatus(robot=robot, phase=phase, slots=[_SLOT_USE_TO_MSG[u] for u in uses],
+                     remaining=remaining, drops=drops, jams=jams, timeouts=timeouts,
+                     link_up=link_up)
+    msg.header.stamp = stamp(now_s)
+    return msg
+
+
+def diagnostics(*, now_s: float, name: str, hardware_id: str, level: bytes, message: str,
+                values: Mapping[str, object]) -> DiagnosticArray:
+    """Return a one-status DiagnosticArray with every value as text."""
+    status = DiagnosticStatus(level=level, name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp(now_s)
+    return array

@@ -1,0 +1,187 @@
+"""rclpy shell of the NCDS: link samples and peer claims in, DROP frames and claims out."""
+
+from __future__ import annotations
+
+import queue
+import random
+from typing import Any, Sequence
+
+from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.params import declare_all
+from achord_data_reporter.qos import MISSION_CRITICAL, overriding_options, STATUS, TIME_SENSITIVE
+from achord_msgs.msg import DropIntent, NcdsLinkSample, NcdsStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+
+from achord_ncds import convert
+from achord_ncds.config import build_config, SIM_PORT, SPECS
+from achord_ncds.deployment_coordination import ClaimKind
+from achord_ncds.dispenser_protocol import Command, Frame, is_status_reply
+from achord_ncds.drop_scheduler import (Action, Announce, BackOff, DropScheduler, Exhausted,
+                                        SendDrop)
+from achord_ncds.pty_dispenser import PtyDispenser
+from achord_ncds.serial_link import LinkError, SerialLink
+from achord_ncds.simulated_dispenser import SimulatedDispenser
+from achord_ncds.slots import result_of
+
+
+class NcdsDriverNode(Node):
+    """Drives one dispenser: decides drops, talks to the device, shares claims."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('ncds_driver', **kwargs)
+        self._config = config = build_config(declare_all(self, SPECS))
+        self._scheduler = DropScheduler(config.scheduler, config.robot_id, now=self._now_s,
+                                        radios=[config.base_xy])
+        self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
+        self._counters = {'rejected_link_samples': 0, 'rejected_claims': 0, 'status_syncs': 0,
+                          'sync_errors': 0, 'send_failures': 0}
+        self._last_drop_slot: int | None = None
+        self._sim: PtyDispenser | None = None
+        self._link = self._open_link()
+        qos_options = overriding_options()
+        self._claims_pub = self.create_publisher(DropIntent, 'ncds/drop_claims',
+                                                 MISSION_CRITICAL,
+                                                 qos_overriding_options=qos_options)
+        self._status_pub = self.create_publisher(NcdsStatus, 'ncds/status', STATUS,
+                                                 qos_overriding_options=qos_options)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STATUS)
+        self.create_subscription(NcdsLinkSample, 'ncds/link', self._on_link, TIME_SENSITIVE,
+                                 qos_overriding_options=qos_options)
+        self.create_subscription(DropIntent, 'ncds/drop_claims', self._on_claim,
+                                 MISSION_CRITICAL, qos_overriding_options=qos_options)
+        self.create_timer(config.tick_period_s, self._on_tick)
+        self.create_timer(config.status_period_s, self._on_status_timer)
+        # Learn which slots are already empty before the first drop decision.
+        self._send(Frame(Command.STATUS))
+
+    def destroy_node(self) -> None:
+        """Close the serial line (and the simulated device) with the node."""
+        self._link.close()
+        if self._sim is not None:
+            self._sim.stop()
+        super().destroy_node()
+
+    def _open_link(self) -> SerialLink:
+        config = self._config
+        path = config.serial_port
+        if path == SIM_PORT:
+            device = SimulatedDispenser(rng=random.Random(config.sim_seed),
+                                        slots=config.scheduler.slots,
+                                        jam_probability=config.sim_jam_probability)
+            self._sim = PtyDispenser(device)
+            self._sim.start()
+            path = self._sim.path
+        link = SerialLink(path, baud=config.baud, on_frame=self._replies.put)
+        try:
+            link.open()
+        except LinkError as error:
+            if self._sim is not None:
+                self._sim.stop()
+            raise ParameterError(f"parameter 'serial_port' = {config.serial_port!r}: "
+                                 f'{error}') from error
+        link.start()
+        return link
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_link(self, msg: NcdsLinkSample) -> None:
+        try:
+            actions = self._scheduler.observe_link(*convert.link_sample(msg))
+        except ValueError as error:
+            self._counters['rejected_link_samples'] += 1
+            self.get_logger().warning(f'ncds/link sample rejected: {error}',
+                                      throttle_duration_sec=5.0)
+            return
+        self._execute(actions)
+
+    def _on_claim(self, msg: DropIntent) -> None:
+        try:
+            claim = convert.claim_from_msg(msg)
+        except ValueError as error:
+            self._counters['rejected_claims'] += 1
+            self.get_logger().warning(f'drop claim rejected: {error}',
+                                      throttle_duration_sec=5.0)
+            return
+        self._execute(self._scheduler.observe_claim(claim))
+
+    def _on_tick(self) -> None:
+        while True:
+            try:
+                reply = self._replies.get_nowait()
+            except queue.Empty:
+                break
+            if is_status_reply(reply):
+                self._sync(reply.payload)
+            else:
+                self._last_drop_slot = reply.slot
+                self._execute(self._scheduler.on_result(reply.slot, result_of(reply)))
+        self._execute(self._scheduler.tick())
+
+    def _sync(self, states: bytes) -> None:
+        try:
+            emptied = self._scheduler.slots.sync(list(states))
+        except ValueError as error:
+            self._counters['sync_errors'] += 1
+            self.get_logger().error(f'dispenser STATUS: {error}', throttle_duration_sec=10.0)
+            return
+        self._counters['status_syncs'] += 1
+        if emptied:
+            self.get_logger().info(f'dispenser reports {emptied} slot(s) already empty')
+
+    def _execute(self, actions: list[Action]) -> None:
+        for action in actions:
+            if isinstance(action, SendDrop):
+                self._send(Frame(Command.DROP, action.slot))
+            elif isinstance(action, Announce):
+                slot = self._last_drop_slot if action.claim.kind is ClaimKind.DROPPED else None
+                self._claims_pub.publish(convert.claim_to_msg(
+                    action.claim, frame_id=self._config.frame_id, slot=slot))
+                self.get_logger().info(
+                    f'{action.claim.kind.name.lower()} drop at ({action.claim.x_m:.1f}, '
+                    f'{action.claim.y_m:.1f})', throttle_duration_sec=1.0)
+            elif isinstance(action, BackOff):
+                self.get_logger().info(f'giving way to {action.blocking.robot}',
+                                       throttle_duration_sec=5.0)
+            elif isinstance(action, Exhausted):
+                self.get_logger().warning('dispenser exhausted: no loaded slot left',
+                                          throttle_duration_sec=60.0)
+
+    def _send(self, frame: Frame) -> None:
+        if not self._link.send(frame):
+            self._counters['send_failures'] += 1
+            self.get_logger().warning('serial line down: request not sent',
+                                      throttle_duration_sec=5.0)
+
+    def _on_status_timer(self) -> None:
+        now = self._now_s()
+        scheduler = self._scheduler
+        slot_counts = scheduler.slots.counters
+        self._status_pub.publish(convert.status_msg(
+            now_s=now, robot=self._config.robot_id, phase=scheduler.phase.value,
+            uses=scheduler.slots.uses, remaining=scheduler.slots.remaining,
+            drops=scheduler.counters['drops'], jams=slot_counts['jammed'],
+            timeouts=scheduler.counters['timeouts'], link_up=self._link.link_up))
+        if not self._link.link_up:
+            level, message = DiagnosticStatus.ERROR, 'serial line to the dispenser is down'
+        elif scheduler.slots.remaining == 0:
+            level, message = DiagnosticStatus.WARN, 'dispenser exhausted'
+        else:
+            level, message = DiagnosticStatus.OK, scheduler.phase.value
+        values: dict[str, object] = {
+            'phase': scheduler.phase.value, 'remaining': scheduler.slots.remaining,
+            **scheduler.counters, **scheduler.claim_counters,
+            **{f'result_{k}': v for k, v in slot_counts.items()},
+            **self._counters, **self._link.counters,
+            **{f'parser_{k}': v for k, v in self._link.parser_counters.items()},
+        }
+        self._diag_pub.publish(convert.diagnostics(
+            now_s=now, name=f'{self.get_fully_qualified_name()}: radio dispenser',
+            hardware_id=self.get_namespace(), level=level, message=message, values=values))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the ncds_driver node."""
+    return run_node(NcdsDriverNode, args)

@@ -1,0 +1,34 @@
+"""The ncds_driver parameters become one validated config."""
+
+from achord_data_reporter.param_spec import ParameterError
+from achord_ncds.config import build_config, SPECS
+import pytest
+
+
+def test_defaults_are_the_design_values():
+    config = build_config({})
+    assert config.scheduler.slots == 6 and config.scheduler.drop_below_snr_db == 20.0
+    assert config.serial_port == 'sim' and config.baud == 115200
+    assert config.base_xy == (0.0, 0.0)
+
+
+def test_every_numeric_parameter_has_a_range():
+    for spec in SPECS:
+        assert spec.description
+        if isinstance(spec.default, (int, float)) and not spec.name.startswith('base_'):
+            assert spec.minimum is not None and spec.maximum is not None, spec.name
+
+
+@pytest.mark.parametrize('values, message', [
+    ({'comms_floor_snr_db': 20.0},
+     "parameter 'comms_floor_snr_db' = 20.0 must be less than parameter 'drop_below_snr_db' = "
+     '20.0'),
+    ({'baud': 10000}, "parameter 'baud' = 10000 is not one of: 9600, 19200"),
+    ({'robot_id': ' '}, "parameter 'robot_id' is empty"),
+    ({'slots': 0}, "parameter 'slots' = 0 is out of range 1..255"),
+    ({'sim.jam_probability': 2.0}, "parameter 'sim.jam_probability' = 2.0 is out of range"),
+])
+def test_bad_values_are_rejected_naming_the_parameter(values, message):
+    with pytest.raises(ParameterError) as raised:
+        build_config(values)
+    assert message in str(raised.value)

@@ -1,0 +1,174 @@
+"""The ncds_driver node with real rclpy and the simulated dispenser on a real pty."""
+
+import os
+import time
+
+from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.qos import MISSION_CRITICAL, STATUS, TIME_SENSITIVE
+from achord_msgs.msg import DropIntent, NcdsLinkSample, NcdsStatus
+from achord_ncds.convert import stamp
+from achord_ncds.node import main, NcdsDriverNode
+from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+DEADLINE_S = 10.0
+FAST = ('intent_hold_s:=0.2', 'status_period_s:=0.1', 'reply_timeout_s:=0.5')
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()
+
+
+def _spin_until(executor, predicate, deadline_s=DEADLINE_S):
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.05)
+    return predicate()
+
+
+class Harness:
+    """The node under test plus a probe node standing in for the robot and its peers."""
+
+    def __init__(self, ctx, name, params=()):
+        self.namespace = f'/ncds_test_{os.getpid()}_{name}'
+        args = ['--ros-args', '-r', f'__ns:={self.namespace}']
+        for param in FAST + tuple(params):
+            args += ['-p', param]
+        self.node = NcdsDriverNode(context=ctx, cli_args=args)
+        self.probe = Node('probe', namespace=self.namespace, context=ctx)
+        self.claims, self.status, self.diagnostics = [], [], []
+        self.probe.create_subscription(DropIntent, 'ncds/drop_claims', self.claims.append,
+                                       MISSION_CRITICAL)
+        self.probe.create_subscription(NcdsStatus, 'ncds/status', self.status.append, STATUS)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.link_pub = self.probe.create_publisher(NcdsLinkSample, 'ncds/link', TIME_SENSITIVE)
+        self.claim_pub = self.probe.create_publisher(DropIntent, 'ncds/drop_claims',
+                                                     MISSION_CRITICAL)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.probe)
+
+    def _on_diag(self, msg):
+        self.diagnostics += [s for s in msg.status if s.hardware_id == self.namespace]
+
+    def sample(self, x, snr_db):
+        msg = NcdsLinkSample(bottleneck_snr_db=snr_db)
+        msg.position.x = x
+        self.link_pub.publish(msg)
+
+    def own_claims(self, kind):
+        return [c for c in self.claims if c.robot == 'spot1' and c.kind == kind]
+
+    def diag_value(self, key):
+        if not self.diagnostics:
+            return None
+        return {kv.key: kv.value for kv in self.diagnostics[-1].values}.get(key)
+
+    def spin_until(self, predicate, deadline_s=DEADLINE_S):
+        return _spin_until(self.executor, predicate, deadline_s)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.probe.destroy_node()
+
+
+@pytest.fixture
+def harness_factory(context):
+    made = []
+
+    def make(name, params=()):
+        made.append(Harness(context, name, params))
+        return made[-1]
+    yield make
+    for harness in made:
+        harness.close()
+
+
+def test_weak_link_leads_to_intent_drop_and_dropped_claim(harness_factory):
+    h = harness_factory('drop')
+
+    def dropped():
+        h.sample(50.0, 15.0)
+        return bool(h.own_claims(DropIntent.KIND_DROPPED))
+    assert h.spin_until(dropped)
+    intent = h.own_claims(DropIntent.KIND_INTENT)[0]
+    done = h.own_claims(DropIntent.KIND_DROPPED)[0]
+    assert (intent.position.x, intent.slot) == (50.0, DropIntent.SLOT_NONE)
+    assert (done.position.x, done.slot, done.header.frame_id) == (50.0, 0, 'map')
+    assert h.spin_until(lambda: h.status and h.status[-1].drops == 1)
+    status = h.status[-1]
+    assert list(status.slots) == [NcdsStatus.SLOT_USED] + [NcdsStatus.SLOT_LOADED] * 5
+    assert status.remaining == 5 and status.link_up and status.phase == 'idle'
+    assert h.node._sim.device.counters['drops'] == 1
+
+
+def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
+    h = harness_factory('jam', ['sim.jam_probability:=1.0'])
+
+    def exhausted():
+        h.sample(50.0, 15.0)
+        return bool(h.status) and h.status[-1].phase == 'exhausted'
+    assert h.spin_until(exhausted)
+    status = h.status[-1]
+    assert list(status.slots) == [NcdsStatus.SLOT_JAMMED] * 6
+    assert status.jams == 12 and status.remaining == 0  # two attempts per slot
+    assert h.node._sim.device.counters['jams'] == 12
+    assert h.spin_until(lambda: h.diagnostics and h.diagnostics[-1].message ==
+                        'dispenser exhausted')
+
+
+def test_earlier_claim_of_another_robot_nearby_blocks_the_drop(harness_factory):
+    h = harness_factory('claim', ['intent_hold_s:=5.0'])
+    claim = DropIntent(robot='spot2', kind=DropIntent.KIND_INTENT)
+    claim.position.x = 52.0
+    claim.header.stamp = stamp(h.node.get_clock().now().nanoseconds * 1e-9)
+    h.claim_pub.publish(claim)
+    assert h.spin_until(lambda: h.diag_value('claims') == '1')
+
+    def blocked():
+        h.sample(50.0, 15.0)
+        return h.diag_value('blocked_by_claims') not in (None, '0')
+    assert h.spin_until(blocked)
+    assert h.own_claims(DropIntent.KIND_INTENT) == []
+
+
+def test_malformed_claim_is_counted_not_fatal(harness_factory):
+    h = harness_factory('bad_claim')
+    h.claim_pub.publish(DropIntent(robot='spot2', kind=7))
+    assert h.spin_until(lambda: h.diag_value('rejected_claims') == '1')
+
+
+def test_status_sync_at_start_is_reported(harness_factory):
+    h = harness_factory('sync')
+    assert h.spin_until(lambda: h.diag_value('status_syncs') == '1')
+    assert h.diagnostics[-1].level == b'\x00'
+
+
+def test_missing_serial_device_stops_the_node_naming_the_parameter(context, tmp_path):
+    path = str(tmp_path / 'ttyUSB9')
+    with pytest.raises(ParameterError) as raised:
+        NcdsDriverNode(context=context, cli_args=['--ros-args', '-p', f'serial_port:={path}'])
+    assert f"parameter 'serial_port' = '{path}': cannot open {path}" in str(raised.value)
+
+
+def test_floor_not_below_drop_threshold_names_both(context):
+    with pytest.raises(ParameterError) as raised:
+        NcdsDriverNode(context=context, cli_args=[
+            '--ros-args', '-p', 'comms_floor_snr_db:=25.0'])
+    text = str(raised.value)
+    assert "'comms_floor_snr_db' = 25.0" in text and "'drop_below_snr_db' = 20.0" in text
+
+
+def test_entry_point_exits_2_on_a_bad_parameter(capsys):
+    assert main(['ncds_driver', '--ros-args', '-p', 'baud:=12345']) == 2
+    assert "parameter 'baud' = 12345 is not one of" in capsys.readouterr().err
