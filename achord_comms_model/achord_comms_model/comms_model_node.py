@@ -1,4 +1,5 @@
-"""comms_model node: mesh positions and link measurements in, bottleneck SNR and maps out.
+"""
+comms_model node: mesh positions and link measurements in, bottleneck SNR and maps out.
 
 Topics and services (relative, so `-r __ns:=/spot1` applies):
   sub  mesh/nodes               achord_msgs/MeshNodeState   base, robots, dropped radios

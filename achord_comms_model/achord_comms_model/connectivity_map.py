@@ -1,4 +1,5 @@
-"""Predicted bottleneck SNR over a grid, as numbers, an OccupancyGrid payload and a PNG.
+"""
+Predicted bottleneck SNR over a grid, as numbers, an OccupancyGrid payload and a PNG.
 
 A cell's value is the best over relays r (base and radios) of min(bottleneck(r), snr(r, cell)):
 what a robot standing there would get. With c_r the link budget minus PL(d0), q the squared
@@ -113,7 +114,8 @@ def bottleneck_grid(grid: GridSpec, relay_positions: ArrayLike, relay_bottleneck
                     relay_noise_dbm: ArrayLike = DEFAULT_NOISE_DBM,
                     tx_power_dbm: float = DEFAULT_TX_POWER_DBM,
                     noise_dbm: float = DEFAULT_NOISE_DBM) -> NDArray[np.float32]:
-    """Return the (height, width) predicted bottleneck SNR in dB; NaN everywhere without relays.
+    """
+    Return the (height, width) predicted bottleneck SNR in dB; NaN everywhere without relays.
 
     relay_bottleneck_db is each relay's own bottleneck to base (+inf for the base); tx and
     noise without the relay_ prefix belong to the robot that would stand in the cell.

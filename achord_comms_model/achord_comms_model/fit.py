@@ -1,4 +1,5 @@
-"""Fit the path-loss reference and exponent from field samples by linear regression.
+"""
+Fit the path-loss reference and exponent from field samples by linear regression.
 
 With x = 10 * log10(d / d0) the model PL = PL(d0) + eta * x is a straight line, so ordinary
 least squares gives both parameters, their standard errors and the fit quality in closed form.

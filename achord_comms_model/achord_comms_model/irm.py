@@ -1,4 +1,5 @@
-"""The Information RoadMap: where the robots have been, where comms were strong, how to get back.
+"""
+The Information RoadMap: where the robots have been, where comms were strong, how to get back.
 
 Typed nodes (frontier, breadcrumb, comms checkpoint with its bottleneck SNR, dropped radio,
 radio-deployment intent, base) joined by traversable edges with travel costs.
@@ -225,7 +226,7 @@ class Irm:
                 if not n.deleted and (node_type is None or n.type is node_type)]
 
     def edges(self) -> list[IrmEdge]:
-        """Return the live edges (including blocked ones)."""
+        """Return the live edges, blocked ones included."""
         return [e for e, _ in self._edges.values() if not e.deleted]
 
     def neighbours(self, node_id: NodeId) -> dict[NodeId, float]:
@@ -259,7 +260,8 @@ class Irm:
     def upsert_node(self, node_id: NodeId, node_type: 'IrmNodeType | int | str',
                     position: Sequence[float], *, snr_db: float = math.nan,
                     label: str = '') -> IrmNode:
-        """Write a node as this robot, stamped so it supersedes any record we hold.
+        """
+        Write a node as this robot, stamped so it supersedes any record we hold.
 
         Writing what the IRM already holds is a no-op, so repeated updates cost no traffic.
         """
@@ -403,7 +405,8 @@ class Irm:
         return self._search(self._starts(position, from_node), None)
 
     def strong_checkpoint_closer_to_base(self, checkpoint_id: NodeId) -> PathResult | None:
-        """Return the nearest strong checkpoint whose travel distance to base is shorter.
+        """
+        Return the nearest strong checkpoint whose travel distance to base is shorter.
 
         For return-to-comms: the chosen checkpoint did not drain the backlog in time, so go
         to one nearer the base.
@@ -440,7 +443,8 @@ class Irm:
 
     def _search(self, starts: Mapping[int, float],
                 closer_than: tuple[list[float], float] | None) -> PathResult | None:
-        """Multi-source Dijkstra that stops at the first strong node it settles.
+        """
+        Multi-source Dijkstra that stops at the first strong node it settles.
 
         With closer_than = (distance to base per slot, limit) the node must also be nearer
         the base than the limit.
@@ -513,7 +517,8 @@ class Irm:
     def refresh_checkpoints(self, predict_snr_db: Callable[[NDArray[np.float64]],
                                                            NDArray[np.float64]], *,
                             tolerance_db: float = 0.5, keep_better: bool = True) -> int:
-        """Re-evaluate checkpoint SNRs with the comms model (after radios were added).
+        """
+        Re-evaluate checkpoint SNRs with the comms model (after radios were added).
 
         predict_snr_db maps (n, 3) positions to bottleneck SNRs (non-finite: no prediction, the
         checkpoint is left alone). keep_better keeps a recorded SNR that beats the prediction,

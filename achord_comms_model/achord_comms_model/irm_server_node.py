@@ -1,4 +1,5 @@
-"""irm_server node: one robot's (or the base's) Information RoadMap behind services and topics.
+"""
+irm_server node: one robot's (or the base's) Information RoadMap behind services and topics.
 
 Topics and services (relative, so `-r __ns:=/spot1` applies):
   srv  irm/update               achord_msgs/IrmUpdate             add/update/delete records

@@ -1,4 +1,5 @@
-"""Where measured link SNRs come from: pluggable sources behind one `poll()` interface.
+"""
+Where measured link SNRs come from: pluggable sources behind one `poll()` interface.
 
 - `SimulatedLinkSource`: the model's prediction plus seeded Gaussian shadowing, for simulation
   and tests without radios.
@@ -82,7 +83,8 @@ class LinkSource(Protocol):
 
 
 class SimulatedLinkSource:
-    """Predicted SNR of every link from node_id, plus N(0, shadowing_std_db) per poll and link.
+    """
+    Predicted SNR of every link from node_id, plus N(0, shadowing_std_db) per poll and link.
 
     Links below min_snr_db are not reported, like a radio that cannot decode a neighbour.
     """

@@ -1,4 +1,5 @@
-"""The mesh of base, robots and dropped radios, and each robot's bottleneck SNR to base.
+"""
+The mesh of base, robots and dropped radios, and each robot's bottleneck SNR to base.
 
 The graph (networkx) is the record: nodes carry kind, position and radio parameters, edges carry
 measured SNRs with their stamps. Answering "how good is my route to base" for every robot on
@@ -285,7 +286,8 @@ class Mesh:
     def relay_bottlenecks(self, *, infrastructure_only: bool = True
                           ) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                      NDArray[np.float64], NDArray[np.float64]]:
-        """Return (positions, bottleneck dB, tx dBm, noise dBm) of the relays.
+        """
+        Return (positions, bottleneck dB, tx dBm, noise dBm) of the relays.
 
         What a connectivity map needs: the best any new point can do through each relay.
         infrastructure_only keeps base and radios and ignores relaying through robots, so the
@@ -437,7 +439,8 @@ class _WidestTree:
 def widest_path_tree(matrix: NDArray[np.float64], source: int,
                      relay: NDArray[np.bool_] | None = None
                      ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """Return (bottleneck to source, parent row) of every node on a dense SNR matrix.
+    """
+    Return (bottleneck to source, parent row) of every node on a dense SNR matrix.
 
     Dijkstra with (max, min) in place of (min, +): each step settles the unsettled node with
     the widest known route and relaxes its row in one vectorized step. Nodes with

@@ -1,4 +1,5 @@
-"""Log-distance path loss, predicted SNR and Shannon capacity (DESIGN.md section 2).
+"""
+Log-distance path loss, predicted SNR and Shannon capacity (DESIGN.md section 2).
 
 Every function takes scalars or numpy arrays and returns the same shape, so the mesh and the
 connectivity map evaluate thousands of links in one call.
@@ -23,7 +24,8 @@ DEFAULT_NOISE_DBM = -90.0
 
 @dataclass(frozen=True)
 class PathLossModel:
-    """PL(d) = PL(d0) + 10 * eta * log10(d / d0); distances below d0 count as d0.
+    """
+    PL(d) = PL(d0) + 10 * eta * log10(d / d0); distances below d0 count as d0.
 
     The model is not meant for the near field, and clamping keeps a radio at the robot's own
     position finite instead of infinite.
@@ -73,7 +75,8 @@ class PathLossModel:
     def distance_for_snr_m(self, snr_db: ArrayLike, *,
                            tx_power_dbm: float = DEFAULT_TX_POWER_DBM,
                            noise_dbm: float = DEFAULT_NOISE_DBM) -> NDArray[np.float64] | float:
-        """Return the distance at which the predicted SNR falls to snr_db (a boundary), in m.
+        """
+        Return the distance at which the predicted SNR falls to snr_db (a boundary), in m.
 
         Boundaries inside d0 return d0, since the model is flat there.
         """

@@ -26,7 +26,7 @@ class Clock:
 
 
 def _corridor(clock, origin='base'):
-    """base - b1 - c1(strong) - b2 - c2(weak) - b3, 10 m apart along x."""
+    """Build base - b1 - c1(strong) - b2 - c2(weak) - b3, 10 m apart along x."""
     irm = Irm(origin=origin, now_ns=clock)
     irm.upsert_node('base', 'base', (0, 0))
     irm.upsert_node('b1', IrmNodeType.BREADCRUMB, (10, 0))
