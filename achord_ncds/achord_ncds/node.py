@@ -25,6 +25,8 @@ from achord_ncds.serial_link import LinkError, SerialLink
 from achord_ncds.simulated_dispenser import SimulatedDispenser
 from achord_ncds.slots import result_of
 
+_STATUS_ATTEMPTS = 5
+
 
 class NcdsDriverNode(Node):
     """Drives one dispenser: decides drops, talks to the device, shares claims."""
@@ -35,8 +37,9 @@ class NcdsDriverNode(Node):
         self._scheduler = DropScheduler(config.scheduler, config.robot_id, now=self._now_s,
                                         radios=[config.base_xy])
         self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
-        self._counters = {'rejected_link_samples': 0, 'rejected_claims': 0, 'status_syncs': 0,
-                          'sync_errors': 0, 'send_failures': 0}
+        self._counters = {'rejected_link_samples': 0, 'rejected_claims': 0,
+                          'status_requests': 0, 'status_syncs': 0, 'sync_errors': 0,
+                          'send_failures': 0}
         self._last_drop_slot: int | None = None
         self._sim: PtyDispenser | None = None
         self._link = self._open_link()
@@ -54,7 +57,7 @@ class NcdsDriverNode(Node):
         self.create_timer(config.tick_period_s, self._on_tick)
         self.create_timer(config.status_period_s, self._on_status_timer)
         # Learn which slots are already empty before the first drop decision.
-        self._send(Frame(Command.STATUS))
+        self._request_status()
 
     def destroy_node(self) -> None:
         """Close the serial line (and the simulated device) with the node."""
@@ -149,6 +152,10 @@ class NcdsDriverNode(Node):
                 self.get_logger().warning('dispenser exhausted: no loaded slot left',
                                           throttle_duration_sec=60.0)
 
+    def _request_status(self) -> None:
+        self._counters['status_requests'] += 1
+        self._send(Frame(Command.STATUS))
+
     def _send(self, frame: Frame) -> None:
         if not self._link.send(frame):
             self._counters['send_failures'] += 1
@@ -157,6 +164,9 @@ class NcdsDriverNode(Node):
 
     def _on_status_timer(self) -> None:
         now = self._now_s()
+        if self._counters['status_syncs'] == 0 and \
+                self._counters['status_requests'] < _STATUS_ATTEMPTS:
+            self._request_status()  # the first STATUS or its reply was lost on the line
         scheduler = self._scheduler
         slot_counts = scheduler.slots.counters
         self._status_pub.publish(convert.status_msg(
