@@ -96,7 +96,12 @@ def bench_mesh(rng: np.random.Generator, repeats: int) -> None:
     t0 = time.perf_counter()
     mesh.set_node('r_new', 'radio', (1000.0, 1000.0))
     mesh.routes()
-    _report('  same, right after a radio was added (full matrix rebuild)',
+    _report('  same, right after a radio was added (one matrix row appended)',
+            (time.perf_counter() - t0) * 1e3, 'ms', 10.0)
+    t0 = time.perf_counter()
+    mesh.remove_node('r_new')
+    mesh.routes()
+    _report('  same, right after a radio was lost (row and column deleted)',
             (time.perf_counter() - t0) * 1e3, 'ms', 10.0)
 
 

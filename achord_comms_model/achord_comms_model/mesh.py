@@ -166,7 +166,19 @@ class Mesh:
         if self._graph.nodes[node_id]['node'].kind is not MeshNodeKind.ROBOT:
             self.infrastructure_version += 1
         self._graph.remove_node(node_id)
-        self._layout_stale = True
+        if self._layout_stale:
+            return
+        # Drop the node's row and column instead of rebuilding the whole matrix.
+        row = self._index[node_id]
+        del self._ids[row]
+        self._index = {other: k for k, other in enumerate(self._ids)}
+        self._pos = np.delete(self._pos, row, axis=0)
+        self._budget_tx = np.delete(self._budget_tx, row)
+        self._noise = np.delete(self._noise, row)
+        self._relay = np.delete(self._relay, row)
+        keep = np.arange(len(self._ids) + 1) != row
+        self._predicted = self._predicted[np.ix_(keep, keep)]
+        self._dirty_rows = {k - (k > row) for k in self._dirty_rows if k != row}
 
     def node(self, node_id: str) -> MeshNode:
         """Return one node, or raise UnknownNodeError."""

@@ -196,3 +196,12 @@ def test_moving_nodes_patches_the_matrix_like_a_rebuild():
         fresh.set_node(node.id, node.kind, node.position, tx_power_dbm=node.tx_power_dbm)
     assert fresh.routes(['spot1', 'r1', 'r19']) == patched
     assert mesh.counters['matrix_row_updates'] > 0
+    mesh.set_node('r20', 'radio', (250, 250))
+    mesh.set_node('r3', 'radio', (100, 100))
+    mesh.remove_node('r5')
+    mesh.remove_node('r20')
+    fresh = Mesh(now=Clock())
+    for node in mesh.nodes():
+        fresh.set_node(node.id, node.kind, node.position, tx_power_dbm=node.tx_power_dbm)
+    assert fresh.routes(['spot1', 'r1', 'r19']) == mesh.routes(['spot1', 'r1', 'r19'])
+    assert mesh.counters['matrix_rebuilds'] == 1
