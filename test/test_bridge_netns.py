@@ -1,0 +1,191 @@
+"""
+Two real bridge nodes in two network namespaces: a cut mid-transfer loses nothing, twice nothing.
+
+The link between the namespaces is shaped as DESIGN.md section 6 says (tbf rate on egress,
+nft random drop on arrival). Each namespace runs one process holding a real `mm_bridge` node
+and a small driver node (the same file, run with --role); DDS stays on each namespace's
+loopback, so the only way across is the bridges' UDP over the emulated link.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+import os
+from pathlib import Path
+import queue
+import subprocess
+import sys
+import threading
+import time
+
+HERE = Path(__file__).resolve().parent
+COUNT = 200
+SIZE = 30_000
+RATE_BIT_S = 8e6
+LOSS = 0.05
+CUT_S = 3.0
+DEADLINE_S = 55.0
+PORT = 47410
+
+
+def _payload(seq: int) -> bytes:
+    return seq.to_bytes(4, 'big') * (SIZE // 4)
+
+
+# -- the test (root namespace) -------------------------------------------------------------
+
+def _reader(stream, lines: queue.Queue) -> None:
+    for line in stream:
+        lines.put(line.rstrip('\n'))
+    lines.put(None)
+
+
+def test_cut_and_heal_mid_transfer_delivers_every_message_exactly_once(tmp_path):
+    import netlab
+    netlab.require_root()
+    key = tmp_path / 'key'
+    key.write_text('5a' * 32)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '41'),
+               FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
+    with netlab.NetLab() as lab:
+        a, b = lab.add_host('a'), lab.add_host('b')
+        link = lab.connect(a, b, rate_bit_s=RATE_BIT_S, loss=LOSS)
+        common = ['--key', str(key), '--rate', str(RATE_BIT_S / 8 * 0.9)]
+        receiver = b.popen(
+            [sys.executable, __file__, '--role', 'receiver', '--bind', link.addr_b,
+             '--peer-host', link.addr_a, *common],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        sender = a.popen(
+            [sys.executable, __file__, '--role', 'sender', '--bind', link.addr_a,
+             '--peer-host', link.addr_b, *common],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        rx_lines: queue.Queue = queue.Queue()
+        tx_lines: queue.Queue = queue.Queue()
+        threading.Thread(target=_reader, args=(receiver.stdout, rx_lines), daemon=True).start()
+        threading.Thread(target=_reader, args=(sender.stdout, tx_lines), daemon=True).start()
+        got: Counter = Counter()
+        bad: list[str] = []
+        log: list[str] = []
+        sender_log: list[str] = []
+        end = time.monotonic() + DEADLINE_S
+        cut_done = False
+        saw_down = False
+        while time.monotonic() < end and len(got) < COUNT:
+            try:
+                line = rx_lines.get(timeout=0.05)
+            except queue.Empty:
+                line = ''
+            while not tx_lines.empty():
+                tx = tx_lines.get()
+                if tx is not None:
+                    sender_log.append(tx)
+                    saw_down |= tx.startswith('STATUS connected=False') and cut_done
+            if line is None:
+                break
+            if line.startswith('GOT '):
+                got[int(line.split()[1])] += 1
+            elif line.startswith('BAD '):
+                bad.append(line)
+            elif line:
+                log.append(line)
+            if not cut_done and len(got) >= COUNT // 4:
+                link.cut()
+                time.sleep(CUT_S)
+                link.heal()
+                cut_done = True
+        # Let anything duplicated arrive before judging.
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            try:
+                line = rx_lines.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if line and line.startswith('GOT '):
+                got[int(line.split()[1])] += 1
+        while not tx_lines.empty():
+            tx = tx_lines.get()
+            if tx is not None:
+                sender_log.append(tx)
+                saw_down |= tx.startswith('STATUS connected=False')
+        context = ('\nreceiver said:\n' + '\n'.join(log[-20:]) + '\nsender said:\n'
+                   + '\n'.join(sender_log[-20:]))
+        assert cut_done, 'the transfer never got going' + context
+        assert not bad, bad[:5]
+        missing = sorted(set(range(1, COUNT + 1)) - set(got))
+        assert not missing, f'{len(missing)} messages missing, e.g. {missing[:10]}' + context
+        twice = {seq: n for seq, n in got.items() if n > 1}
+        assert not twice, f'delivered more than once: {twice}'
+        assert saw_down, 'the sender never saw the link go down during the cut' + context
+
+
+# -- the roles (inside a namespace) --------------------------------------------------------
+
+def _role_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument('--role', choices=['sender', 'receiver'], required=True)
+    parser.add_argument('--bind', required=True)
+    parser.add_argument('--peer-host', required=True)
+    parser.add_argument('--key', required=True)
+    parser.add_argument('--rate', type=float, required=True)
+    args = parser.parse_args(argv)
+    sys.path.insert(0, str(HERE.parent / 'achord_mm_bridge'))
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from achord_data_reporter import qos
+    from achord_mm_bridge.node import BridgeNode
+    from achord_msgs.msg import Envelope, LinkStatus
+
+    me, peer = ('alpha', 'bravo') if args.role == 'sender' else ('bravo', 'alpha')
+    params = {'robot_id': me, 'bind_host': args.bind, 'bind_port': PORT, 'peer_ids': [peer],
+              f'peers.{peer}.host': args.peer_host, f'peers.{peer}.port': PORT,
+              f'peers.{peer}.rate_bytes_per_s': args.rate, 'key_file': args.key,
+              'announce_period_s': 0.0, 'default_codec': 'none', 'dead_after_s': 1.0,
+              'keepalive_s': 0.25}
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    bridge = BridgeNode(context=context, namespace='/' + me,
+                        parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    driver = rclpy.create_node('driver', namespace='/' + me, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(bridge)
+    executor.add_node(driver)
+
+    def on_status(msg: LinkStatus) -> None:
+        for p in msg.peers:
+            print(f'STATUS connected={p.connected} queued={p.queued_bytes} '
+                  f'rtt={p.rtt_s:.3f} loss={p.loss:.3f}', flush=True)
+
+    driver.create_subscription(LinkStatus, 'link_status', on_status, qos.STATUS)
+    if args.role == 'receiver':
+        def on_envelope(env: Envelope) -> None:
+            ok = bytes(env.payload) == _payload(env.seq)
+            print(f'GOT {env.seq}' if ok else f'BAD {env.seq}', flush=True)
+        driver.create_subscription(Envelope, 'achord/inbox', on_envelope, qos.TRANSPORT)
+    else:
+        outbox = driver.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
+        end = time.monotonic() + 20
+        while outbox.get_subscription_count() == 0 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        for seq in range(1, COUNT + 1):
+            outbox.publish(Envelope(source=me, destination=peer, topic='artifacts',
+                                    type_name='std_msgs/msg/String', data_class=2, seq=seq,
+                                    codec=0, raw_size=SIZE, payload=_payload(seq)))
+        print('SENT all', flush=True)
+    try:
+        while context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        bridge.destroy_node()
+        driver.destroy_node()
+        context.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(_role_main(sys.argv[1:]))
