@@ -4,7 +4,7 @@ comms_model node: mesh positions and link measurements in, bottleneck SNR and ma
 Topics and services (relative, so `-r __ns:=/spot1` applies):
   sub  mesh/nodes               achord_msgs/MeshNodeState   base, robots, dropped radios
   sub  link_status              achord_msgs/LinkStatus      measured SNR from the MM bridge
-  sub  <id>/pose                geometry_msgs/PoseStamped   for each id in pose_robots
+  sub  <pose_topic>             geometry_msgs/PoseStamped   for each id in pose_robots
   pub  comms/bottleneck_snr     achord_msgs/BottleneckSnrArray  every robot, each period
   pub  comms/connectivity_map   nav_msgs/OccupancyGrid      when base/radios change
   srv  comms/predict_snr        achord_msgs/PredictSnr      any hypothetical position
@@ -69,7 +69,7 @@ class CommsModelNode(Node):
                                  qos_overriding_options=opts)
         for robot in cfg.pose_robots:
             self.create_subscription(
-                PoseStamped, f'{robot}/pose',
+                PoseStamped, cfg.pose_topic.replace('{id}', robot),
                 lambda msg, robot=robot: self._on_pose(robot, msg), qos.TIME_SENSITIVE)
         self.create_service(PredictSnr, 'comms/predict_snr', self._on_predict)
         self._source, self._poller = self._make_link_source()

@@ -39,7 +39,10 @@ COMMS_MODEL_SPECS: tuple[ParamSpec, ...] = _MODEL_SPECS + (
     ParamSpec('base.position_m', [0.0, 0.0, 0.0],
               'Base antenna position [x, y, z] in the map frame, m (mesh/nodes may move it)'),
     ParamSpec('pose_robots', [],
-              'Robot ids whose <id>/pose (geometry_msgs/PoseStamped) feeds the mesh too'),
+              'Robot ids whose pose (geometry_msgs/PoseStamped) feeds the mesh too'),
+    ParamSpec('pose_topic', '{id}/pose',
+              "Pose topic of each pose_robots entry ({id} substituted; '/{id}/pose' reads "
+              'absolute topics from any namespace)'),
     ParamSpec('mesh.fresh_for_s', 5.0, 'A measured link SNR older than this is not used, s',
               minimum=0.0, maximum=3600.0),
     ParamSpec('mesh.robots_relay', True, 'Whether routes may pass through other robots'),
@@ -140,6 +143,7 @@ class CommsModelConfig:
     base_id: str
     base_position: tuple[float, float, float]
     pose_robots: tuple[str, ...]
+    pose_topic: str
     mesh: MeshConfig
     thresholds: CommsThresholds
     publish_period_s: float
@@ -180,6 +184,10 @@ def comms_model_config(values: Mapping[str, Any]) -> CommsModelConfig:
         scaling = MapScaling(v['map.full_scale_snr_db'])
     except CommsModelError as error:
         raise ParameterError(f'model parameters: {error}') from None
+    if '{id}' not in v['pose_topic'] and len(v['pose_robots']) > 1:
+        raise ParameterError(
+            f"parameter 'pose_topic' = {v['pose_topic']!r} must contain '{{id}}' when "
+            'pose_robots lists several robots')
     kind = v['link_source.kind']
     if kind == 'radio_api' and not v['link_source.url'].startswith(('http://', 'https://')):
         raise ParameterError(
@@ -198,6 +206,7 @@ def comms_model_config(values: Mapping[str, Any]) -> CommsModelConfig:
         base_id=v['base.id'],
         base_position=(float(base[0]), float(base[1]), float(base[2])),
         pose_robots=tuple(v['pose_robots']),
+        pose_topic=v['pose_topic'],
         mesh=mesh,
         thresholds=thresholds,
         publish_period_s=v['publish_period_s'],

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import os
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -174,8 +175,10 @@ def colour_image(snr_db: NDArray[np.floating], *,
 
 
 def export_png(path: str, snr_db: NDArray[np.floating], **kwargs: object) -> int:
-    """Write the coloured map to a PNG file; return its size in bytes."""
+    """Write the coloured map to a PNG file atomically (viewers never see half); return bytes."""
     data = encode_png(colour_image(snr_db, **kwargs))  # type: ignore[arg-type]
-    with open(path, 'wb') as stream:
+    partial = f'{path}.partial'
+    with open(partial, 'wb') as stream:
         stream.write(data)
+    os.replace(partial, path)
     return len(data)

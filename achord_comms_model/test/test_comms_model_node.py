@@ -6,12 +6,13 @@ import math
 import threading
 
 from achord_comms_model.comms_model_node import CommsModelNode
+from achord_comms_model.png import decode_png_size
 from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
 from achord_msgs.msg import BottleneckSnr, BottleneckSnrArray, LinkStatus, MeshNodeState, PeerLink
 from achord_msgs.srv import PredictSnr
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from node_harness import call, namespace, spin_until
 import pytest
@@ -226,3 +227,20 @@ def test_radio_api_source_feeds_measured_snr_into_the_mesh(context):
     finally:
         h.close()
         radio.close()
+
+
+def test_poses_feed_the_mesh_and_the_map_is_written_as_png(context, tmp_path):
+    png = tmp_path / 'map.png'
+    h = Harness(context, 'pose', params=('pose_robots:=["spot7"]', f'map.png_path:={png}'))
+    pose_pub = h.probe.create_publisher(PoseStamped, 'spot7/pose', qos.TIME_SENSITIVE)
+    try:
+        pose = PoseStamped()
+        pose.pose.position.x = 20.0
+        expected = 76.0 - 38.3 * math.log10(20.0)
+        assert h.wait_for(lambda: (pose_pub.publish(pose), h.robot_snr('spot7') is not None)[1])
+        assert h.robot_snr('spot7').snr_db == pytest.approx(expected)
+        assert h.wait_for(lambda: png.exists() and png.stat().st_size > 0)
+        assert h.wait_for(lambda: h.maps and decode_png_size(png.read_bytes()) == (
+            h.maps[-1].info.width, h.maps[-1].info.height))
+    finally:
+        h.close()
