@@ -3,8 +3,11 @@ The dispenser's framed serial protocol: one request, one reply, CRC-protected.
 
 A frame is `START | code | slot | length | payload | crc16` with the CRC-16/CCITT-FALSE
 (poly 0x1021, init 0xFFFF, big-endian on the wire) over `code | slot | length | payload`.
-Serial lines pick up noise and lose bytes, so `FrameParser` resynchronises on the next start
-byte after anything it cannot trust, and counts every byte it throws away.
+Every request carries a one-byte tag as its payload and every reply starts its payload with
+the tag of the request it answers, followed by the reply's data: a reply that arrives after the
+robot gave up waiting is then recognised as stale instead of being taken for the answer to the
+retry. Serial lines pick up noise and lose bytes, so `FrameParser` resynchronises on the next
+start byte after anything it cannot trust, and counts every byte it throws away.
 """
 
 from __future__ import annotations
@@ -223,6 +226,21 @@ class FrameParser:
         return frames
 
 
-def is_status_reply(frame: Frame) -> bool:
-    """Return whether a reply answers STATUS (OK with slot states) rather than DROP or RESET."""
-    return frame.code is Reply.OK and bool(frame.payload)
+def request(command: Command, *, tag: int, slot: int = 0) -> Frame:
+    """Return a request frame carrying its tag."""
+    return Frame(command, slot, bytes((tag,)))
+
+
+def reply(code: Reply, *, tag: int, slot: int = 0, data: bytes = b'') -> Frame:
+    """Return a reply frame: the request's tag, then the reply's data."""
+    return Frame(code, slot, bytes((tag,)) + data)
+
+
+def tag_of(frame: Frame) -> int | None:
+    """Return the tag a frame carries (None when its payload is empty)."""
+    return frame.payload[0] if frame.payload else None
+
+
+def data_of(frame: Frame) -> bytes:
+    """Return a reply's data after the tag (STATUS slot states, ERROR code)."""
+    return frame.payload[1:]

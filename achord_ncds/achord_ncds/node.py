@@ -17,7 +17,7 @@ from rclpy.node import Node
 from achord_ncds import convert
 from achord_ncds.config import build_config, SIM_PORT, SPECS
 from achord_ncds.deployment_coordination import ClaimKind
-from achord_ncds.dispenser_protocol import Command, Frame, is_status_reply
+from achord_ncds.dispenser_protocol import Command, data_of, Frame, Reply, request, tag_of
 from achord_ncds.drop_scheduler import (Action, Announce, BackOff, DropScheduler, Exhausted,
                                         SendDrop)
 from achord_ncds.pty_dispenser import PtyDispenser
@@ -39,8 +39,11 @@ class NcdsDriverNode(Node):
         self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
         self._counters = {'rejected_link_samples': 0, 'rejected_claims': 0,
                           'status_requests': 0, 'status_syncs': 0, 'sync_errors': 0,
-                          'send_failures': 0}
+                          'send_failures': 0, 'stale_replies': 0}
         self._last_drop_slot: int | None = None
+        self._next_tag = 0
+        self._status_tag: int | None = None
+        self._drop_tag: int | None = None
         self._sim: PtyDispenser | None = None
         self._link = self._open_link()
         qos_options = overriding_options()
@@ -116,11 +119,18 @@ class NcdsDriverNode(Node):
                 reply = self._replies.get_nowait()
             except queue.Empty:
                 break
-            if is_status_reply(reply):
-                self._sync(reply.payload)
-            else:
+            tag = tag_of(reply)
+            if tag is not None and tag == self._status_tag and reply.code is Reply.OK:
+                self._status_tag = None
+                self._sync(data_of(reply))
+            elif tag is not None and tag == self._drop_tag:
+                self._drop_tag = None
                 self._last_drop_slot = reply.slot
                 self._execute(self._scheduler.on_result(reply.slot, result_of(reply)))
+            else:
+                # Answer to a request already given up (timed out and retried), or noise
+                # that happened to pass the CRC.
+                self._counters['stale_replies'] += 1
         self._execute(self._scheduler.tick())
 
     def _sync(self, states: bytes) -> None:
@@ -137,7 +147,8 @@ class NcdsDriverNode(Node):
     def _execute(self, actions: list[Action]) -> None:
         for action in actions:
             if isinstance(action, SendDrop):
-                self._send(Frame(Command.DROP, action.slot))
+                self._drop_tag = self._take_tag()
+                self._send(request(Command.DROP, tag=self._drop_tag, slot=action.slot))
             elif isinstance(action, Announce):
                 slot = self._last_drop_slot if action.claim.kind is ClaimKind.DROPPED else None
                 self._claims_pub.publish(convert.claim_to_msg(
@@ -152,9 +163,15 @@ class NcdsDriverNode(Node):
                 self.get_logger().warning('dispenser exhausted: no loaded slot left',
                                           throttle_duration_sec=60.0)
 
+    def _take_tag(self) -> int:
+        tag = self._next_tag
+        self._next_tag = (tag + 1) % 256
+        return tag
+
     def _request_status(self) -> None:
         self._counters['status_requests'] += 1
-        self._send(Frame(Command.STATUS))
+        self._status_tag = self._take_tag()
+        self._send(request(Command.STATUS, tag=self._status_tag))
 
     def _send(self, frame: Frame) -> None:
         if not self._link.send(frame):

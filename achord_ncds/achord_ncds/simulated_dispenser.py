@@ -12,7 +12,7 @@ import random
 from typing import Iterable
 
 from achord_ncds.dispenser_protocol import (Command, encode, ErrorCode, Frame, FrameParser, Reply,
-                                            SlotState)
+                                            reply, SlotState, tag_of)
 
 NCDS_CAPACITY = 6
 """Radios per dispenser (DESIGN.md section 2)."""
@@ -53,34 +53,35 @@ class SimulatedDispenser:
         return b''.join(encode(self.handle(frame)) for frame in self._parser.feed(data))
 
     def handle(self, frame: Frame) -> Frame:
-        """Answer one request."""
+        """Answer one request, echoing its tag."""
         self.counters['requests'] += 1
+        tag = tag_of(frame) or 0
         if not isinstance(frame.code, Command):
-            return self._error(ErrorCode.NOT_A_REQUEST, frame.slot)
-        if frame.payload:
-            return self._error(ErrorCode.BAD_PAYLOAD, frame.slot)
+            return self._error(ErrorCode.NOT_A_REQUEST, tag, frame.slot)
+        if len(frame.payload) != 1:
+            return self._error(ErrorCode.BAD_PAYLOAD, tag, frame.slot)
         if frame.code is Command.STATUS:
-            return Frame(Reply.OK, 0, bytes(int(s) for s in self._slots))
+            return reply(Reply.OK, tag=tag, data=bytes(int(s) for s in self._slots))
         if frame.code is Command.RESET:
             self._slots = [SlotState.LOADED if s is SlotState.JAMMED else s for s in self._slots]
-            return Frame(Reply.OK, 0)
-        return self._drop(frame.slot)
+            return reply(Reply.OK, tag=tag)
+        return self._drop(frame.slot, tag)
 
-    def _drop(self, slot: int) -> Frame:
+    def _drop(self, slot: int, tag: int) -> Frame:
         if slot >= len(self._slots):
-            return self._error(ErrorCode.BAD_SLOT, slot)
+            return self._error(ErrorCode.BAD_SLOT, tag, slot)
         if self._slots[slot] is SlotState.EMPTY:
-            return Frame(Reply.EMPTY, slot)
+            return reply(Reply.EMPTY, tag=tag, slot=slot)
         # Draw on every attempt, stuck or not, so the jam sequence depends only on the seed.
         jammed = self._rng.random() < self._jam_probability or slot in self._stuck
         if jammed:
             self.counters['jams'] += 1
             self._slots[slot] = SlotState.JAMMED
-            return Frame(Reply.JAMMED, slot)
+            return reply(Reply.JAMMED, tag=tag, slot=slot)
         self.counters['drops'] += 1
         self._slots[slot] = SlotState.EMPTY
-        return Frame(Reply.OK, slot)
+        return reply(Reply.OK, tag=tag, slot=slot)
 
-    def _error(self, code: ErrorCode, slot: int) -> Frame:
+    def _error(self, code: ErrorCode, tag: int, slot: int) -> Frame:
         self.counters['errors'] += 1
-        return Frame(Reply.ERROR, slot, bytes((int(code),)))
+        return reply(Reply.ERROR, tag=tag, slot=slot, data=bytes((int(code),)))

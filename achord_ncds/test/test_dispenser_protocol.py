@@ -2,8 +2,9 @@
 
 from achord_ncds.dispenser_protocol import (BadCrc, BadLength, BadStartByte, Command,
                                             crc16_ccitt, decode_frame, encode, Frame,
-                                            FrameParser, MAX_PAYLOAD, Reply, START, Truncated,
-                                            TrailingBytes, UnknownCommand)
+                                            FrameParser, MAX_PAYLOAD, Reply, reply, request,
+                                            START, tag_of, data_of, Truncated, TrailingBytes,
+                                            UnknownCommand)
 import pytest
 
 
@@ -126,3 +127,11 @@ def test_flush_gives_up_a_partial_frame_and_rescans_what_follows():
     assert parser.feed(bytes((START, 0x81, 0, 20)) + real) == []
     assert parser.flush() == [Frame(Reply.EMPTY, 1)]
     assert parser.counters['truncated'] == 1 and parser.pending == 0
+
+
+def test_request_carries_its_tag_and_the_reply_echoes_it_before_the_data():
+    drop = request(Command.DROP, tag=42, slot=3)
+    assert (drop.slot, drop.payload) == (3, b'\x2a')
+    status = reply(Reply.OK, tag=42, data=bytes([0, 1, 2]))
+    assert tag_of(status) == 42 and data_of(status) == bytes([0, 1, 2])
+    assert tag_of(Frame(Reply.OK)) is None

@@ -4,7 +4,7 @@ import math
 import random
 
 from achord_ncds.deployment_coordination import ClaimKind, DropClaim
-from achord_ncds.dispenser_protocol import Command, decode_frame, encode, Frame
+from achord_ncds.dispenser_protocol import Command, decode_frame, encode, request
 from achord_ncds.drop_scheduler import (Announce, BackOff, DropScheduler, DropSchedulerConfig,
                                         Exhausted, Phase, SendDrop)
 from achord_ncds.simulated_dispenser import SimulatedDispenser
@@ -206,7 +206,7 @@ def test_against_the_simulated_dispenser_every_slot_ends_used_or_jammed(seed):
         while actions:
             action = actions.pop(0)
             if isinstance(action, SendDrop):
-                wire = device.feed(encode(Frame(Command.DROP, action.slot)))
+                wire = device.feed(encode(request(Command.DROP, tag=1, slot=action.slot)))
                 actions += scheduler.on_result(action.slot, result_of(decode_frame(wire)))
         if scheduler.phase is Phase.EXHAUSTED:
             break

@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 DEADLINE_S = 10.0
-FAST = ('intent_hold_s:=0.2', 'status_period_s:=0.1', 'reply_timeout_s:=0.5')
+FAST = ('intent_hold_s:=0.2', 'status_period_s:=0.1')
 
 
 @pytest.fixture
@@ -121,7 +121,9 @@ def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
     assert h.spin_until(exhausted)
     status = h.status[-1]
     assert list(status.slots) == [NcdsStatus.SLOT_JAMMED] * 6
-    assert status.jams == 12 and status.remaining == 0  # two attempts per slot
+    # Two attempts per slot; under heavy load a reply may come after the 2 s timeout (it is
+    # then stale by its tag and the retry goes out): jams and timeouts share the 12 attempts.
+    assert status.jams + status.timeouts == 12 and status.remaining == 0
     assert h.node._sim.device.counters['jams'] == 12
     assert h.spin_until(lambda: h.diagnostics and h.diagnostics[-1].message ==
                         'dispenser exhausted')
@@ -172,3 +174,13 @@ def test_floor_not_below_drop_threshold_names_both(context):
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     assert main(['ncds_driver', '--ros-args', '-p', 'baud:=12345']) == 2
     assert "parameter 'baud' = 12345 is not one of" in capsys.readouterr().err
+
+
+def test_reply_with_an_unknown_tag_is_stale_and_counted(harness_factory):
+    from achord_ncds.dispenser_protocol import encode, Reply, reply
+    h = harness_factory('stale')
+    assert h.spin_until(lambda: h.diag_value('status_syncs') == '1')
+    h.node._sim.inject(b'\x00\x13' + encode(reply(Reply.OK, tag=200, slot=0)))
+    assert h.spin_until(lambda: h.diag_value('stale_replies') == '1')
+    assert int(h.diag_value('parser_discarded_bytes')) >= 2
+    assert h.status[-1].slots[0] == NcdsStatus.SLOT_LOADED

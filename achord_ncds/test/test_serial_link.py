@@ -6,7 +6,7 @@ import random
 import time
 import tty
 
-from achord_ncds.dispenser_protocol import Command, encode, Frame, Reply
+from achord_ncds.dispenser_protocol import Command, encode, Frame, Reply, reply, request
 from achord_ncds.pty_dispenser import PtyDispenser
 from achord_ncds.serial_link import LinkError, SerialLink
 from achord_ncds.simulated_dispenser import SimulatedDispenser
@@ -34,17 +34,17 @@ def served():
 
 def test_drop_request_gets_its_reply_over_the_pty(served):
     _, link, frames = served
-    assert link.send(Frame(Command.DROP, 4))
-    assert _get(frames) == Frame(Reply.OK, 4)
-    assert link.send(Frame(Command.DROP, 4))
-    assert _get(frames) == Frame(Reply.EMPTY, 4)
+    assert link.send(request(Command.DROP, tag=1, slot=4))
+    assert _get(frames) == reply(Reply.OK, tag=1, slot=4)
+    assert link.send(request(Command.DROP, tag=2, slot=4))
+    assert _get(frames) == reply(Reply.EMPTY, tag=2, slot=4)
     assert link.counters['frames_sent'] == 2
 
 
 def test_status_reply_carries_every_slot(served):
     _, link, frames = served
-    link.send(Frame(Command.STATUS))
-    assert _get(frames) == Frame(Reply.OK, 0, bytes(6))
+    link.send(request(Command.STATUS, tag=5))
+    assert _get(frames) == reply(Reply.OK, tag=5, data=bytes(6))
 
 
 def test_noise_on_the_line_is_skipped_and_counted(served):

@@ -81,10 +81,3 @@ def test_sync_with_the_wrong_slot_count_names_the_parameter():
     with pytest.raises(ValueError, match='STATUS reports 4 slots, the dispenser has 6: check '
                                          'the slots parameter'):
         SlotBook(6).sync([0, 0, 0, 0])
-
-
-def test_status_reply_is_told_apart_from_drop_replies():
-    from achord_ncds.dispenser_protocol import is_status_reply
-    assert is_status_reply(Frame(Reply.OK, 0, bytes(6)))
-    assert not is_status_reply(Frame(Reply.OK, 0))
-    assert not is_status_reply(Frame(Reply.ERROR, 0, b'\x01'))
