@@ -4,6 +4,7 @@ import math
 
 from achord_behaviors.goal_arbitration import (ArbitrationConfig, arbitrate, DEFAULT_PRIORITY,
                                                Goal, GoalSource)
+from hypothesis import given, settings, strategies as st
 import pytest
 
 EXPLORE, RETURN, DROP = (GoalSource.EXPLORATION, GoalSource.RETURN_TO_COMMS,
@@ -89,3 +90,29 @@ def test_source_parses_from_parameter_text():
     assert GoalSource.parse(' Return_To_Comms ') is RETURN
     with pytest.raises(ValueError, match="unknown goal source 'dig'"):
         GoalSource.parse('dig')
+
+
+sources = st.sampled_from(list(GoalSource))
+goals = st.lists(st.builds(goal, sources, st.floats(0.0, 100.0), st.sampled_from('abc')),
+                 max_size=8)
+
+
+@settings(max_examples=300, derandomize=True)
+@given(goals, st.permutations(list(GoalSource)))
+def test_chosen_goal_is_the_newest_fresh_one_of_the_best_source(proposed, priority):
+    config = ArbitrationConfig(priority=tuple(priority))
+    result = arbitrate(proposed, now_s=100.0, config=config)
+    fresh = [g for g in proposed if 100.0 - g.stamp_s <= config.max_age_s]
+    # Every proposed goal is accounted for exactly once.
+    assert sorted(map(repr, [*([result.chosen] if result.chosen else []), *result.suppressed,
+                             *result.stale])) == sorted(map(repr, proposed))
+    if not fresh:
+        assert result.chosen is None
+        return
+    best = min(priority.index(g.source) for g in fresh)
+    candidates = [g for g in fresh if priority.index(g.source) == best]
+    assert result.chosen.source is priority[best]
+    assert result.chosen.stamp_s == max(g.stamp_s for g in candidates)
+    # The choice does not depend on the order the goals were proposed in.
+    assert arbitrate(list(reversed(proposed)), now_s=100.0, config=config).chosen == \
+        result.chosen

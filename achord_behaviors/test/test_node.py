@@ -146,3 +146,16 @@ def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     code = main(['return_to_comms', '--ros-args', '-p', 'timeout_s:=0.5'])
     assert code == 2
     assert "parameter 'timeout_s' = 0.5 is out of range 1..3600" in capsys.readouterr().err
+
+
+def test_diagnostics_warn_when_buffer_status_goes_stale(context):
+    harness = Harness(context, _namespace('stale'), ['stale_after_s:=0.2'])
+    try:
+        assert harness.send_until_state(1, 'EXPLORING')
+
+        def stale_reported():
+            return any(s.message.startswith('buffer_status is ') and s.level == b'\x01'
+                       for s in harness.diagnostics)
+        assert _spin_until(harness.executor, stale_reported)
+    finally:
+        harness.close()
