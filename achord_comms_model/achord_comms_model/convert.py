@@ -26,6 +26,7 @@ from achord_comms_model.mesh import MeshNodeKind, Route
 from achord_comms_model.propagation import spectral_efficiency
 
 NS_PER_S = 1_000_000_000
+_INT32_MAX = 2**31 - 1
 
 
 # ----------------------------------------------------------------- time
@@ -35,8 +36,11 @@ def time_to_ns(stamp: Time) -> int:
 
 
 def ns_to_time(ns: int) -> Time:
-    """Return integer nanoseconds as builtin_interfaces/Time."""
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+    """Return integer nanoseconds as builtin_interfaces/Time (int32 seconds: up to 2038)."""
+    sec = ns // NS_PER_S
+    if not 0 <= sec <= _INT32_MAX:
+        raise CommsModelError(f'stamp {ns} ns does not fit builtin_interfaces/Time')
+    return Time(sec=sec, nanosec=ns % NS_PER_S)
 
 
 def _point(position: Iterable[float]) -> Point:
