@@ -62,6 +62,11 @@ class NcdsDriverNode(Node):
         # Learn which slots are already empty before the first drop decision.
         self._request_status()
 
+    @property
+    def simulated_dispenser(self) -> PtyDispenser | None:
+        """Return the in-process simulated dispenser (serial_port 'sim'), else None."""
+        return self._sim
+
     def destroy_node(self) -> None:
         """Close the serial line (and the simulated device) with the node."""
         self._link.close()

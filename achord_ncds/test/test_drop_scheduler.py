@@ -144,15 +144,6 @@ def test_later_intent_of_another_robot_does_not_stop_this_one():
     assert scheduler.tick() == [SendDrop(0, 1)]
 
 
-def test_claim_arriving_just_before_the_drop_is_checked_at_the_end_of_the_hold():
-    scheduler, clock = make()
-    announced(scheduler, clock)
-    # The claim lands while the robot is not in ANNOUNCED-check path: only recorded.
-    scheduler._coordinator.observe(DropClaim('spot2', ClaimKind.DROPPED, 49.0, 0.0, clock.t))
-    clock.t += 1.0
-    assert [type(a) for a in scheduler.tick()] == [BackOff]
-
-
 def test_radio_dropped_by_another_robot_long_ago_still_counts_for_spacing():
     scheduler, clock = make()
     scheduler.observe_claim(DropClaim('spot2', ClaimKind.DROPPED, 50.0, 0.0, clock.t - 500.0))

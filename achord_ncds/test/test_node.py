@@ -109,7 +109,7 @@ def test_weak_link_leads_to_intent_drop_and_dropped_claim(harness_factory):
     status = h.status[-1]
     assert list(status.slots) == [NcdsStatus.SLOT_USED] + [NcdsStatus.SLOT_LOADED] * 5
     assert status.remaining == 5 and status.link_up and status.phase == 'idle'
-    assert h.node._sim.device.counters['drops'] == 1
+    assert h.node.simulated_dispenser.device.counters['drops'] == 1
 
 
 def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
@@ -124,7 +124,7 @@ def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
     # Two attempts per slot; under heavy load a reply may come after the 2 s timeout (it is
     # then stale by its tag and the retry goes out): jams and timeouts share the 12 attempts.
     assert status.jams + status.timeouts == 12 and status.remaining == 0
-    assert h.node._sim.device.counters['jams'] == 12
+    assert h.node.simulated_dispenser.device.counters['jams'] == 12
     assert h.spin_until(lambda: h.diagnostics and h.diagnostics[-1].message ==
                         'dispenser exhausted')
 
@@ -180,7 +180,7 @@ def test_reply_with_an_unknown_tag_is_stale_and_counted(harness_factory):
     from achord_ncds.dispenser_protocol import encode, Reply, reply
     h = harness_factory('stale')
     assert h.spin_until(lambda: h.diag_value('status_syncs') == '1')
-    h.node._sim.inject(b'\x00\x13' + encode(reply(Reply.OK, tag=200, slot=0)))
+    h.node.simulated_dispenser.inject(b'\x00\x13' + encode(reply(Reply.OK, tag=200, slot=0)))
     assert h.spin_until(lambda: h.diag_value('stale_replies') == '1')
     assert int(h.diag_value('parser_discarded_bytes')) >= 2
     assert h.status[-1].slots[0] == NcdsStatus.SLOT_LOADED
