@@ -159,3 +159,12 @@ def test_diagnostics_warn_when_buffer_status_goes_stale(context):
         assert _spin_until(harness.executor, stale_reported)
     finally:
         harness.close()
+
+
+def test_entry_point_refuses_a_misspelt_parameter_file_entry(tmp_path, capsys):
+    params = tmp_path / 'typo.yaml'
+    params.write_text('/typo/return_to_comms:\n  ros__parameters:\n    upper_byte: 5\n')
+    code = main(['return_to_comms', '--ros-args', '--params-file', str(params),
+                 '-r', '__ns:=/typo'])
+    assert code == 2
+    assert "did you mean 'upper_bytes'?" in capsys.readouterr().err

@@ -184,3 +184,12 @@ def test_reply_with_an_unknown_tag_is_stale_and_counted(harness_factory):
     assert h.spin_until(lambda: h.diag_value('stale_replies') == '1')
     assert int(h.diag_value('parser_discarded_bytes')) >= 2
     assert h.status[-1].slots[0] == NcdsStatus.SLOT_LOADED
+
+
+def test_entry_point_refuses_a_misspelt_parameter_file_entry(tmp_path, capsys):
+    params = tmp_path / 'typo.yaml'
+    params.write_text('/typo/ncds_driver:\n  ros__parameters:\n    min_spacing: 5.0\n')
+    code = main(['ncds_driver', '--ros-args', '--params-file', str(params),
+                 '-r', '__ns:=/typo'])
+    assert code == 2
+    assert "did you mean 'min_spacing_m'?" in capsys.readouterr().err
