@@ -149,10 +149,11 @@ class CommsModelNode(Node):
             self._reject(f'link_source_{report.state.value}', report.state.value,
                          report.message)
             return
-        # Samples carry the source's clock; the mesh judges freshness by ours at arrival.
+        # Samples carry the source's clock: keep their age, stamp them on ours.
         now = self._now_s()
         for sample in report.samples:
-            self._report_link(sample.node_id, sample.neighbour_id, sample.snr_db, now)
+            age = max(0.0, report.stamp_s - sample.stamp_s)
+            self._report_link(sample.node_id, sample.neighbour_id, sample.snr_db, now - age)
 
     # ----------------------------------------------------------------- outputs
     def _on_tick(self) -> None:
@@ -224,9 +225,10 @@ class CommsModelNode(Node):
                       link_source_state=self._source_state.value)
         values.update(sorted(self.counters.items()))
         values.update((f'mesh.{k}', v) for k, v in sorted(self.mesh.counters.items()))
-        source = self._source or (self._poller.source if self._poller else None)
-        if source is not None:
-            values.update((f'source.{k}', v) for k, v in sorted(source.counters.items()))
+        if self._source is not None:
+            values.update((f'source.{k}', v) for k, v in sorted(self._source.counters.items()))
+        if self._poller is not None:
+            values.update((f'source.{k}', v) for k, v in sorted(self._poller.counters().items()))
         level, message = DiagnosticStatus.OK, 'ok'
         if self.config.link_source.kind != 'none' and self._source_state not in (
                 SourceState.OK, SourceState.NEVER_POLLED):

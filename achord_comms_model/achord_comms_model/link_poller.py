@@ -8,7 +8,11 @@ from achord_comms_model.link_sources import LinkReport, LinkSource
 
 
 class LinkPoller:
-    """Polls `source` every period_s; the newest report waits in a one-slot mailbox."""
+    """
+    Polls `source` every period_s; the newest report waits in a one-slot mailbox.
+
+    Only this thread touches the source; other threads read reports and counter snapshots.
+    """
 
     def __init__(self, source: LinkSource, *, period_s: float) -> None:
         if not period_s > 0:
@@ -19,6 +23,7 @@ class LinkPoller:
         self._latest: LinkReport | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='link-poller', daemon=True)
+        self._counters: dict[str, int] = {}
         self.polls = 0
 
     def start(self) -> None:
@@ -37,10 +42,16 @@ class LinkPoller:
             report, self._latest = self._latest, None
         return report
 
+    def counters(self) -> dict[str, int]:
+        """Return the source's counters as of its last poll (safe from any thread)."""
+        with self._lock:
+            return dict(self._counters)
+
     def _run(self) -> None:
         while not self._stop.is_set():
             report = self.source.poll()
             with self._lock:
                 self._latest = report
+                self._counters = dict(self.source.counters)
                 self.polls += 1
             self._stop.wait(self._period_s)

@@ -224,6 +224,8 @@ def test_radio_api_source_feeds_measured_snr_into_the_mesh(context):
         radio.close()
         assert h.wait_for(lambda: h.diagnostics and
                           h.diagnostics[-1].get('link_source_state') == 'unreachable')
+        assert int(h.diagnostics[-1]['source.polls_ok']) >= 1
+        assert h.wait_for(lambda: int(h.diagnostics[-1].get('source.polls_unreachable', 0)) >= 1)
     finally:
         h.close()
         radio.close()
