@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import pathlib
 import statistics
 import sys
@@ -181,6 +182,31 @@ def bench_irm(rng: np.random.Generator, repeats: int) -> None:
             extra=f'  then {(time.perf_counter() - t0) * 1e3:.2f} ms')
 
 
+def bench_irm_messages(rng: np.random.Generator) -> None:
+    """The message path of a whole-graph delta (needs the built workspace sourced)."""
+    try:
+        from achord_comms_model import convert
+        from achord_comms_model.comms_class import CommsThresholds
+        from achord_msgs.msg import IrmDelta
+        from rclpy.serialization import deserialize_message, serialize_message
+    except ImportError as error:
+        print(f'IRM message path: skipped ({error}; source scripts/env.sh to include it)')
+        return
+    delta = _lattice_irm('spot1', 100, 1_700_000_000 * S, rng, 0.05, 0).delta_since(0)
+    t0 = time.perf_counter()
+    msg = convert.delta_to_msg(delta, CommsThresholds(), convert.ns_to_time(0), 'map')
+    t1 = time.perf_counter()
+    data = serialize_message(msg)
+    t2 = time.perf_counter()
+    back = deserialize_message(data, IrmDelta)
+    t3 = time.perf_counter()
+    convert.delta_from_msg(back)
+    t4 = time.perf_counter()
+    print(f'IRM whole-graph delta as a message (10,000 nodes, {len(data) / 1e6:.1f} MB CDR): '
+          f'to msg {t1 - t0:.3f} s, serialize {t2 - t1:.3f} s, deserialize {t3 - t2:.3f} s, '
+          f'from msg {t4 - t3:.3f} s (no target; periodic deltas are small)')
+
+
 def bench_fit(seeds: int) -> None:
     """Distances log-uniform over 1-150 m, as a robot driving away from a radio samples them."""
     truth = PathLossModel(34.0, 3.83)
@@ -208,12 +234,16 @@ def main() -> int:
     parser.add_argument('--repeats', type=int, default=7)
     parser.add_argument('--seed', type=int, default=6)
     args = parser.parse_args()
-    print(f'seed={args.seed} repeats={args.repeats} numpy={np.__version__}')
+    print(f'seed={args.seed} repeats={args.repeats} numpy={np.__version__} '
+          f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs '
+          '(figures scale with load: compare on a quiet machine)')
     rng = np.random.default_rng(args.seed)
     bench_map(rng, args.repeats)
     bench_mesh(rng, max(args.repeats, 20))
     bench_irm(rng, args.repeats)
+    bench_irm_messages(rng)
     bench_fit(200)
+    print(f'load average at the end: {os.getloadavg()[0]:.2f}')
     return 0
 
 

@@ -453,7 +453,6 @@ class Irm:
         inf = math.inf
         dist = [inf] * n
         parent = [-1] * n
-        done = bytearray(n)
         heap = [(d, slot) for slot, d in starts.items()]
         for d, slot in heap:
             dist[slot] = d
@@ -464,9 +463,8 @@ class Irm:
         settled = 0
         while heap:
             d, u = pop(heap)
-            if done[u]:
-                continue
-            done[u] = 1
+            if d > dist[u]:
+                continue  # a longer copy of a node already settled (lazy deletion)
             settled += 1
             if strong[u] and (to_base is None or to_base[u] < limit):
                 path = [u]
@@ -494,7 +492,6 @@ class Irm:
             raise UnknownNodeError('IRM has no base node: distances to base are undefined')
         n = len(self._adjacency)
         dist = [math.inf] * n
-        done = bytearray(n)
         source = self._spatial.slot[bases[0].id]
         dist[source] = 0.0
         heap = [(0.0, source)]
@@ -502,9 +499,8 @@ class Irm:
         pop, push = heapq.heappop, heapq.heappush
         while heap:
             d, u = pop(heap)
-            if done[u]:
+            if d > dist[u]:
                 continue
-            done[u] = 1
             for v, cost in adjacency[u].items():
                 nd = d + cost
                 if nd < dist[v]:
