@@ -98,6 +98,8 @@ IRM_SERVER_SPECS: tuple[ParamSpec, ...] = _MODEL_SPECS[5:] + (
               'round because merging known records changes nothing)'),
     ParamSpec('markers_period_s', 2.0, 'Period of irm/markers when the graph changed, s',
               minimum=0.05, maximum=600.0),
+    ParamSpec('radios_as_nodes', True,
+              "Write each radio seen on mesh/nodes as a dropped_radio IRM node 'radio:<id>'"),
     ParamSpec('refresh.enabled', True,
               'Ask comms/predict_snr for checkpoint SNRs when a radio appears on mesh/nodes'),
     ParamSpec('refresh.tolerance_db', 0.5, 'Smallest SNR change that rewrites a checkpoint, dB',
@@ -161,6 +163,7 @@ class IrmServerConfig:
     delta_period_s: float
     relay_merged: bool
     markers_period_s: float
+    radios_as_nodes: bool
     refresh_enabled: bool
     refresh_tolerance_db: float
     refresh_keep_better: bool
@@ -229,7 +232,8 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
     return IrmServerConfig(
         robot_id=v['robot_id'], frame_id=v['frame_id'], irm=irm,
         delta_period_s=v['delta_period_s'], relay_merged=v['relay_merged'],
-        markers_period_s=v['markers_period_s'], refresh_enabled=v['refresh.enabled'],
+        markers_period_s=v['markers_period_s'], radios_as_nodes=v['radios_as_nodes'],
+        refresh_enabled=v['refresh.enabled'],
         refresh_tolerance_db=v['refresh.tolerance_db'],
         refresh_keep_better=v['refresh.keep_better'])
 

@@ -7,7 +7,7 @@ Topics and services (relative, so `-r __ns:=/spot1` applies):
   srv  irm/nearest_checkpoint   achord_msgs/IrmNearestCheckpoint  nearest strong (closer to base)
   pub  irm/delta                achord_msgs/IrmDelta (key QoS)    changes, for the Data Reporter
   sub  irm/delta_in             achord_msgs/IrmDelta (key QoS)    deltas from other robots
-  sub  mesh/nodes               achord_msgs/MeshNodeState         dropped radios -> refresh
+  sub  mesh/nodes               achord_msgs/MeshNodeState         radios -> IRM nodes, refresh
   cli  comms/predict_snr        achord_msgs/PredictSnr            checkpoint SNR refresh (async)
   pub  irm/markers              visualization_msgs/MarkerArray    stable namespaces and ids
   pub  /diagnostics             diagnostic_msgs/DiagnosticArray
@@ -35,6 +35,10 @@ from achord_comms_model.config import IRM_SERVER_SPECS, irm_server_config
 from achord_comms_model.errors import CommsModelError
 from achord_comms_model.irm import Irm, IrmDelta, IrmNodeType
 from achord_comms_model.mesh import MeshNodeKind
+
+
+# IRM id of a radio seen on mesh/nodes.
+RADIO_NODE_PREFIX = 'radio:'
 
 
 class IrmServerNode(Node):
@@ -199,8 +203,11 @@ class IrmServerNode(Node):
     def _on_mesh_node(self, msg: MeshNodeState) -> None:
         if msg.kind != MeshNodeKind.RADIO:
             return
+        node_id = f'{RADIO_NODE_PREFIX}{msg.id}'
         if msg.removed:
             self._radios.pop(msg.id, None)
+            if self.config.radios_as_nodes and node_id in {n.id for n in self.irm.nodes()}:
+                self.irm.remove_node(node_id)
             return
         position = (msg.position.x, msg.position.y, msg.position.z)
         if not all(math.isfinite(c) for c in position):
@@ -209,6 +216,9 @@ class IrmServerNode(Node):
         if self._radios.get(msg.id) != position:
             self._radios[msg.id] = position
             self._refresh_wanted = True
+            if self.config.radios_as_nodes:
+                # Identical content is a no-op, so servers that all hear the radio converge.
+                self.irm.upsert_node(node_id, IrmNodeType.DROPPED_RADIO, position, label=msg.id)
 
     def _maybe_refresh(self) -> None:
         """Ask the comms model for checkpoint SNRs, asynchronously, after a radio appeared."""

@@ -204,6 +204,9 @@ def test_a_dropped_radio_refreshes_checkpoint_snr_from_the_comms_model(context):
         found = h.call(h.nearest, IrmNearestCheckpoint.Request(from_node='c1'))
         assert found.checkpoint.id == 'c1'
         assert found.checkpoint.comms_class == IrmNode.COMMS_STRONG
+        radio = h.node.irm.node('radio:r1')
+        assert radio.type is IrmNodeType.DROPPED_RADIO and radio.label == 'r1'
+        assert radio.position == (25.0, 0.0, 0.0)
     finally:
         h.executor.remove_node(model)
         model.destroy_node()
