@@ -47,7 +47,12 @@ SPECS: tuple[ParamSpec, ...] = (
               minimum=0.05, maximum=60.0),
     ParamSpec('base_x_m', 0.0, 'Base station position in the map frame, x, in metres'),
     ParamSpec('base_y_m', 0.0, 'Base station position in the map frame, y, in metres'),
-    ParamSpec('frame_id', 'map', 'Frame of the positions in drop claims'),
+    ParamSpec('frame_id', 'map',
+              'Map frame of poses, drop claims and dropped radios; poses in another frame are '
+              'rejected'),
+    ParamSpec('pose_timeout_s', 2.0,
+              'A pose older than this is not used for a drop decision, in seconds',
+              minimum=0.05, maximum=60.0),
     ParamSpec('tick_period_s', 0.05,
               'Period of the scheduler timers and of reply handling, in seconds',
               minimum=0.01, maximum=1.0),
@@ -68,6 +73,7 @@ class NodeConfig:
     scheduler: DropSchedulerConfig
     base_xy: tuple[float, float]
     frame_id: str
+    pose_timeout_s: float
     tick_period_s: float
     status_period_s: float
 
@@ -94,4 +100,5 @@ def build_config(values: Mapping[str, Any]) -> NodeConfig:
         robot_id=v['robot_id'], serial_port=v['serial_port'], baud=v['baud'],
         sim_jam_probability=v['sim.jam_probability'], sim_seed=v['sim.seed'],
         scheduler=scheduler, base_xy=(v['base_x_m'], v['base_y_m']), frame_id=v['frame_id'],
-        tick_period_s=v['tick_period_s'], status_period_s=v['status_period_s'])
+        pose_timeout_s=v['pose_timeout_s'], tick_period_s=v['tick_period_s'],
+        status_period_s=v['status_period_s'])

@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from achord_msgs.msg import DropIntent, NcdsLinkSample, NcdsStatus
+from achord_msgs.msg import BottleneckSnrArray, DropIntent, MeshNodeState, NcdsStatus
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
 
 from achord_ncds.deployment_coordination import ClaimKind, DropClaim
 from achord_ncds.slots import SlotUse
@@ -52,9 +53,34 @@ def claim_to_msg(claim: DropClaim, *, frame_id: str, slot: int | None = None) ->
     return msg
 
 
-def link_sample(msg: NcdsLinkSample) -> tuple[float, float, float]:
-    """Return (x_m, y_m, bottleneck_snr_db) of a link sample."""
-    return msg.position.x, msg.position.y, msg.bottleneck_snr_db
+def own_bottleneck_snr_db(msg: BottleneckSnrArray, robot_id: str) -> float | None:
+    """Return this robot's bottleneck SNR from the comms model's array (None when absent)."""
+    for entry in msg.robots:
+        if entry.node_id == robot_id:
+            return float(entry.snr_db)
+    return None
+
+
+def pose_xy(msg: PoseStamped, frame_id: str) -> tuple[float, float]:
+    """Return (x_m, y_m) of a pose; raise ValueError when it is in another frame."""
+    if msg.header.frame_id and msg.header.frame_id != frame_id:
+        raise ValueError(f"pose in frame '{msg.header.frame_id}', expected '{frame_id}'")
+    return msg.pose.position.x, msg.pose.position.y
+
+
+def radio_id(robot_id: str, slot: int) -> str:
+    """Return the mesh id of the radio a robot dropped from a slot."""
+    return f'{robot_id}/radio{slot}'
+
+
+def dropped_radio(claim: DropClaim, *, radio: str, frame_id: str) -> MeshNodeState:
+    """Return the mesh/nodes message announcing a dropped radio to the comms model."""
+    msg = MeshNodeState(id=radio, kind=MeshNodeState.KIND_RADIO, tx_power_dbm=math.nan,
+                        noise_dbm=math.nan, removed=False)
+    msg.header.stamp = stamp(claim.stamp_s)
+    msg.header.frame_id = frame_id
+    msg.position.x, msg.position.y = claim.x_m, claim.y_m
+    return msg
 
 
 def status_msg(*, now_s: float, robot: str, phase: str, uses: tuple[SlotUse, ...],

@@ -1,4 +1,4 @@
-"""rclpy shell of the NCDS: link samples and peer claims in, DROP frames and claims out."""
+"""rclpy shell of the NCDS: pose, bottleneck SNR and peer claims in; DROP frames, claims out."""
 
 from __future__ import annotations
 
@@ -9,9 +9,11 @@ from typing import Any, Sequence
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
-from achord_data_reporter.qos import MISSION_CRITICAL, overriding_options, STATUS, TIME_SENSITIVE
-from achord_msgs.msg import DropIntent, NcdsLinkSample, NcdsStatus
+from achord_data_reporter.qos import (KEY, MISSION_CRITICAL, overriding_options, STATUS,
+                                      TIME_SENSITIVE)
+from achord_msgs.msg import BottleneckSnrArray, DropIntent, MeshNodeState, NcdsStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
 from achord_ncds import convert
@@ -37,10 +39,12 @@ class NcdsDriverNode(Node):
         self._scheduler = DropScheduler(config.scheduler, config.robot_id, now=self._now_s,
                                         radios=[config.base_xy])
         self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
-        self._counters = {'rejected_link_samples': 0, 'rejected_claims': 0,
+        self._counters = {'rejected_poses': 0, 'no_pose': 0, 'stale_pose': 0,
+                          'no_own_bottleneck': 0, 'rejected_claims': 0,
                           'status_requests': 0, 'status_syncs': 0, 'sync_errors': 0,
                           'send_failures': 0, 'stale_replies': 0}
         self._last_drop_slot: int | None = None
+        self._pose: tuple[float, float, float] | None = None  # x_m, y_m, received at (s)
         self._next_tag = 0
         self._status_tag: int | None = None
         self._drop_tag: int | None = None
@@ -50,10 +54,15 @@ class NcdsDriverNode(Node):
         self._claims_pub = self.create_publisher(DropIntent, 'ncds/drop_claims',
                                                  MISSION_CRITICAL,
                                                  qos_overriding_options=qos_options)
+        self._mesh_pub = self.create_publisher(MeshNodeState, 'mesh/nodes', KEY,
+                                               qos_overriding_options=qos_options)
         self._status_pub = self.create_publisher(NcdsStatus, 'ncds/status', STATUS,
                                                  qos_overriding_options=qos_options)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STATUS)
-        self.create_subscription(NcdsLinkSample, 'ncds/link', self._on_link, TIME_SENSITIVE,
+        self.create_subscription(PoseStamped, 'pose', self._on_pose, TIME_SENSITIVE,
+                                 qos_overriding_options=qos_options)
+        self.create_subscription(BottleneckSnrArray, 'comms/bottleneck_snr',
+                                 self._on_bottleneck, STATUS,
                                  qos_overriding_options=qos_options)
         self.create_subscription(DropIntent, 'ncds/drop_claims', self._on_claim,
                                  MISSION_CRITICAL, qos_overriding_options=qos_options)
@@ -98,12 +107,34 @@ class NcdsDriverNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_link(self, msg: NcdsLinkSample) -> None:
+    def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            actions = self._scheduler.observe_link(*convert.link_sample(msg))
+            x_m, y_m = convert.pose_xy(msg, self._config.frame_id)
         except ValueError as error:
-            self._counters['rejected_link_samples'] += 1
-            self.get_logger().warning(f'ncds/link sample rejected: {error}',
+            self._counters['rejected_poses'] += 1
+            self.get_logger().warning(f'pose rejected: {error}', throttle_duration_sec=5.0)
+            return
+        self._pose = (x_m, y_m, self._now_s())
+
+    def _on_bottleneck(self, msg: BottleneckSnrArray) -> None:
+        snr_db = convert.own_bottleneck_snr_db(msg, self._config.robot_id)
+        if snr_db is None:
+            self._counters['no_own_bottleneck'] += 1
+            return
+        if self._pose is None:
+            self._counters['no_pose'] += 1
+            return
+        x_m, y_m, received_s = self._pose
+        if self._now_s() - received_s > self._config.pose_timeout_s:
+            self._counters['stale_pose'] += 1
+            self.get_logger().warning('pose is stale: no drop decision',
+                                      throttle_duration_sec=5.0)
+            return
+        try:
+            actions = self._scheduler.observe_link(x_m, y_m, snr_db)
+        except ValueError as error:  # NaN SNR from a broken source
+            self._counters['no_own_bottleneck'] += 1
+            self.get_logger().warning(f'bottleneck SNR rejected: {error}',
                                       throttle_duration_sec=5.0)
             return
         self._execute(actions)
@@ -155,9 +186,14 @@ class NcdsDriverNode(Node):
                 self._drop_tag = self._take_tag()
                 self._send(request(Command.DROP, tag=self._drop_tag, slot=action.slot))
             elif isinstance(action, Announce):
-                slot = self._last_drop_slot if action.claim.kind is ClaimKind.DROPPED else None
+                dropped = action.claim.kind is ClaimKind.DROPPED
+                slot = self._last_drop_slot if dropped else None
                 self._claims_pub.publish(convert.claim_to_msg(
                     action.claim, frame_id=self._config.frame_id, slot=slot))
+                if dropped and slot is not None:
+                    self._mesh_pub.publish(convert.dropped_radio(
+                        action.claim, radio=convert.radio_id(self._config.robot_id, slot),
+                        frame_id=self._config.frame_id))
                 self.get_logger().info(
                     f'{action.claim.kind.name.lower()} drop at ({action.claim.x_m:.1f}, '
                     f'{action.claim.y_m:.1f})', throttle_duration_sec=1.0)

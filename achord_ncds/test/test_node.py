@@ -4,11 +4,13 @@ import os
 import time
 
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.qos import MISSION_CRITICAL, STATUS, TIME_SENSITIVE
-from achord_msgs.msg import DropIntent, NcdsLinkSample, NcdsStatus
+from achord_data_reporter.qos import KEY, MISSION_CRITICAL, STATUS, TIME_SENSITIVE
+from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, MeshNodeState,
+                             NcdsStatus)
 from achord_ncds.convert import stamp
 from achord_ncds.node import main, NcdsDriverNode
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -45,12 +47,15 @@ class Harness:
             args += ['-p', param]
         self.node = NcdsDriverNode(context=ctx, cli_args=args)
         self.probe = Node('probe', namespace=self.namespace, context=ctx)
-        self.claims, self.status, self.diagnostics = [], [], []
+        self.claims, self.status, self.diagnostics, self.radios = [], [], [], []
+        self.probe.create_subscription(MeshNodeState, 'mesh/nodes', self.radios.append, KEY)
         self.probe.create_subscription(DropIntent, 'ncds/drop_claims', self.claims.append,
                                        MISSION_CRITICAL)
         self.probe.create_subscription(NcdsStatus, 'ncds/status', self.status.append, STATUS)
         self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
-        self.link_pub = self.probe.create_publisher(NcdsLinkSample, 'ncds/link', TIME_SENSITIVE)
+        self.pose_pub = self.probe.create_publisher(PoseStamped, 'pose', TIME_SENSITIVE)
+        self.snr_pub = self.probe.create_publisher(BottleneckSnrArray, 'comms/bottleneck_snr',
+                                                   STATUS)
         self.claim_pub = self.probe.create_publisher(DropIntent, 'ncds/drop_claims',
                                                      MISSION_CRITICAL)
         self.executor = SingleThreadedExecutor(context=ctx)
@@ -60,10 +65,16 @@ class Harness:
     def _on_diag(self, msg):
         self.diagnostics += [s for s in msg.status if s.hardware_id == self.namespace]
 
-    def sample(self, x, snr_db):
-        msg = NcdsLinkSample(bottleneck_snr_db=snr_db)
-        msg.position.x = x
-        self.link_pub.publish(msg)
+    def sample(self, x, snr_db, *, robot='spot1', frame_id='map'):
+        """Publish the robot's pose, then the comms model's bottleneck array."""
+        pose = PoseStamped()
+        pose.header.frame_id = frame_id
+        pose.pose.position.x = x
+        self.pose_pub.publish(pose)
+        self.spin_until(lambda: False, 0.02)
+        self.snr_pub.publish(BottleneckSnrArray(robots=[
+            BottleneckSnr(node_id='spot9', snr_db=30.0),
+            BottleneckSnr(node_id=robot, snr_db=snr_db)]))
 
     def own_claims(self, kind):
         return [c for c in self.claims if c.robot == 'spot1' and c.kind == kind]
@@ -110,6 +121,10 @@ def test_weak_link_leads_to_intent_drop_and_dropped_claim(harness_factory):
     assert list(status.slots) == [NcdsStatus.SLOT_USED] + [NcdsStatus.SLOT_LOADED] * 5
     assert status.remaining == 5 and status.link_up and status.phase == 'idle'
     assert h.node.simulated_dispenser.device.counters['drops'] == 1
+    assert h.spin_until(lambda: bool(h.radios))
+    radio = h.radios[-1]
+    assert (radio.id, radio.kind, radio.position.x, radio.removed) == (
+        'spot1/radio0', MeshNodeState.KIND_RADIO, 50.0, False)
 
 
 def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
@@ -193,3 +208,15 @@ def test_entry_point_refuses_a_misspelt_parameter_file_entry(tmp_path, capsys):
                  '-r', '__ns:=/typo'])
     assert code == 2
     assert "did you mean 'min_spacing_m'?" in capsys.readouterr().err
+
+
+def test_bottleneck_without_this_robot_or_pose_in_another_frame_is_counted(harness_factory):
+    h = harness_factory('inputs')
+
+    def counted():
+        h.sample(50.0, 15.0, robot='spot2')
+        h.sample(50.0, 30.0, frame_id='odom')
+        return h.diag_value('no_own_bottleneck') not in (None, '0') and \
+            h.diag_value('rejected_poses') not in (None, '0')
+    assert h.spin_until(counted)
+    assert h.own_claims(DropIntent.KIND_INTENT) == []
