@@ -32,7 +32,7 @@ from visualization_msgs.msg import MarkerArray
 
 from achord_comms_model import convert
 from achord_comms_model.config import IRM_SERVER_SPECS, irm_server_config
-from achord_comms_model.errors import CommsModelError
+from achord_comms_model.errors import CommsModelError, UnknownNodeError
 from achord_comms_model.irm import Irm, IrmDelta, IrmNodeType
 from achord_comms_model.mesh import MeshNodeKind
 
@@ -206,8 +206,11 @@ class IrmServerNode(Node):
         node_id = f'{RADIO_NODE_PREFIX}{msg.id}'
         if msg.removed:
             self._radios.pop(msg.id, None)
-            if self.config.radios_as_nodes and node_id in {n.id for n in self.irm.nodes()}:
-                self.irm.remove_node(node_id)
+            if self.config.radios_as_nodes:
+                try:
+                    self.irm.remove_node(node_id)
+                except UnknownNodeError:
+                    pass  # never seen, or removed already: nothing to delete
             return
         position = (msg.position.x, msg.position.y, msg.position.z)
         if not all(math.isfinite(c) for c in position):

@@ -207,6 +207,8 @@ def test_a_dropped_radio_refreshes_checkpoint_snr_from_the_comms_model(context):
         radio = h.node.irm.node('radio:r1')
         assert radio.type is IrmNodeType.DROPPED_RADIO and radio.label == 'r1'
         assert radio.position == (25.0, 0.0, 0.0)
+        mesh_pub.publish(MeshNodeState(id='r1', kind=MeshNodeState.KIND_RADIO, removed=True))
+        assert h.wait_for(lambda: 'radio:r1' not in {n.id for n in h.node.irm.nodes()})
     finally:
         h.executor.remove_node(model)
         model.destroy_node()
