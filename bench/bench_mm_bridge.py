@@ -330,11 +330,16 @@ def bench_netns_goodput(args, rate_bit_s: float, loss: float, seconds: float) ->
         progress.wait_count(submitted, 60)
         tx.send('stats')
         stats = json.loads(tx.wait_for('STATS', 10)[6:])
-        points = [p for p in progress.points if p[1] > 0]
-        t0 = points[0][0] + 1.0
-        window = [p for p in points if t0 <= p[0] <= points[0][0] + seconds]
+        # Completion instants (the first report of each new count), steady part only.
+        steps = []
+        for t, n, b in progress.points:
+            if n > 0 and (not steps or n > steps[-1][1]):
+                steps.append((t, n, b))
+        t0 = steps[0][0] + 1.0
+        window = [p for p in steps if t0 <= p[0] <= steps[0][0] + seconds]
         (ta, _, ba), (tb, _, bb) = window[0], window[-1]
         goodput = (bb - ba) / (tb - ta)
+        points = steps
         target = 0.85 * (1 - loss) * rate_bit_s / 8
         return {'scenario': 'netns_goodput', 'rate_mbit_s': rate_bit_s / 1e6, 'loss': loss,
                 'goodput_mbit_s': round(goodput * 8 / 1e6, 3),
@@ -384,7 +389,9 @@ def bench_netns(args) -> list[dict]:
     results = []
     for rate in (2e6, 20e6):
         for loss in (0.05, 0.10, 0.20):
-            results.append(bench_netns_goodput(args, rate, loss, args.seconds))
+            # At 2 Mbit/s a 64 KiB message takes ~0.3 s: run longer so the quantum is small.
+            seconds = args.seconds * (2.5 if rate < 5e6 else 1.0)
+            results.append(bench_netns_goodput(args, rate, loss, seconds))
     for rate, loss in ((2e6, 0.10), (20e6, 0.05)):
         results.append(bench_netns_outage(args, rate, loss, 20.0))
     return results

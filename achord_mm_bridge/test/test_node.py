@@ -108,6 +108,33 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file):
             node.destroy_node()
 
 
+def test_announced_peer_is_found_without_static_config(ctx, key_file):
+    pa, pb = _port(), _port()
+    a_params = [p for p in _params('annalpha', pa, 'annbravo', pb, key_file)
+                if not p.name.startswith(('peer_ids', 'peers.'))]
+    a = BridgeNode(context=ctx, namespace='/mmt_ann_a', parameter_overrides=a_params)
+    b = BridgeNode(context=ctx, namespace='/mmt_ann_b', parameter_overrides=_params(
+        'annbravo', pb, 'annalpha', pa, key_file, announce_period_s=0.1))
+    probe = rclpy.create_node('mmt_ann_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    for node in (a, b, probe):
+        executor.add_node(node)
+    inbox = []
+    probe.create_subscription(Envelope, '/mmt_ann_b/achord/inbox', inbox.append, qos.TRANSPORT)
+    outbox = probe.create_publisher(Envelope, '/mmt_ann_a/achord/outbox', qos.TRANSPORT)
+    try:
+        assert _spin_until(executor, lambda: a.peers.get('annbravo') is not None)
+        assert a.peers.get('annbravo').port == pb and a.counters['peers_added'] == 1
+        assert _spin_until(executor, lambda: outbox.get_subscription_count() > 0)
+        outbox.publish(Envelope(source='annalpha', destination='annbravo', topic='t', seq=7))
+        assert _spin_until(executor, lambda: inbox)
+        assert inbox[0].seq == 7
+    finally:
+        for node in (a, b, probe):
+            executor.remove_node(node)
+            node.destroy_node()
+
+
 def test_wrong_parameter_stops_the_node_naming_it(ctx, key_file):
     with pytest.raises(ParameterError, match=r"peers\.bravo\.port"):
         BridgeNode(context=ctx, parameter_overrides=_params(
