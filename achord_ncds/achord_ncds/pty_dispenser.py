@@ -39,7 +39,9 @@ class PtyDispenser:
             os.write(self._master, data)
 
     def stop(self) -> None:
-        """Stop the thread and close both ends."""
+        """Stop the thread and close both ends (idempotent)."""
+        if self._stop.is_set():
+            return
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)

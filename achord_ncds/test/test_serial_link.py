@@ -88,3 +88,11 @@ def test_send_while_the_line_is_closed_is_counted_not_raised():
     link = SerialLink('/nonexistent', baud=115200, on_frame=lambda frame: None)
     assert link.send(Frame(Command.STATUS)) is False
     assert link.counters['write_errors'] == 1 and not link.link_up
+
+
+def test_closing_twice_is_harmless(served):
+    server, link, _ = served
+    link.close()
+    link.close()
+    server.stop()
+    assert not link.link_up
