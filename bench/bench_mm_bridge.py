@@ -229,7 +229,7 @@ def _role(args) -> int:
                 mode = 'idle'
                 out.write(f'SUBMITTED {submitted}\n')
                 out.flush()
-            elif transport.stats()[0][0].queued_bytes < 4 * 1024 * 1024:
+            elif transport.queued_bytes('rx') < 4 * 1024 * 1024:
                 if transport.send('rx', 'bulk', payload) is SubmitResult.QUEUED:
                     submitted += 1
         elif mode == 'stream':

@@ -204,7 +204,7 @@ class Engine:
         self.counters: Counter[str] = Counter()
         self.delivered: deque[Delivery] = deque()
         self.links: dict[str, PeerLink] = {}
-        self._addr_to_link: dict[tuple, PeerLink] = {}
+        self._turn = 0
         for peer in peers.by_id.values():
             self._add_link(peer, now)
 
@@ -279,7 +279,10 @@ class Engine:
     def poll(self, now: float, out: list) -> None:
         """Append (datagram, addr) pairs to send now: ACKs, probes, retransmissions, data."""
         budget = self.config.max_batch
-        for link in self.links.values():
+        links = list(self.links.values())
+        # Start at a different peer each time so a saturated one cannot starve the others.
+        self._turn = (self._turn + 1) % max(1, len(links))
+        for link in links[self._turn:] + links[:self._turn]:
             if link.liveness.update(now):
                 self.counters['link_down'] += 1
             receiver = link.receiver
@@ -297,9 +300,8 @@ class Engine:
                 self.counters['probes_sent'] += 1
             if not (liveness.connected and link.session_ok):
                 continue
-            budget -= self._send_data(link, now, out, budget)
-            if budget <= 0:
-                break
+            if budget > 0:
+                budget -= self._send_data(link, now, out, budget)
 
     def _send_data(self, link: PeerLink, now: float, out: list, budget: int) -> int:
         sender = link.sender
@@ -372,7 +374,11 @@ class Engine:
         if not self.auth.verify(datagram):
             counters['drop_bad_tag'] += 1
             return
-        link = self.links[robot]
+        link = self.links.get(robot)
+        if link is None:
+            # Announced a moment ago: the table knows it, the engine not yet.
+            counters['drop_unknown_sender'] += 1
+            return
         if link.peer_epoch is None or header.epoch > link.peer_epoch:
             self._new_peer_epoch(link, header.epoch, now)
         elif header.epoch < link.peer_epoch:

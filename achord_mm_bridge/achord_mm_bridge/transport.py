@@ -59,6 +59,7 @@ class Transport:
         self._running = False
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
+        self.last_internal_error = ''
 
     # -- called from other threads ----------------------------------------------------------
 
@@ -106,6 +107,11 @@ class Transport:
             counters = dict(self.engine.counters)
         counters.update(self.counters)
         return links, counters
+
+    def queued_bytes(self, peer_id: str) -> int:
+        """Return bytes waiting for a peer's hop-by-hop ACK (cheap; for pacing senders)."""
+        link = self.engine.links.get(peer_id)
+        return max(0, link.queued_bytes) if link is not None else 0
 
     def update_peer(self, peer: Peer) -> None:
         """Apply an added or moved peer (thread-safe)."""
@@ -159,7 +165,11 @@ class Transport:
                             += 1
                         break
                     received += 1
-                    engine.receive(data, now)
+                    try:
+                        engine.receive(data, now)
+                    except Exception as error:  # noqa: B902 - one datagram must not kill the link
+                        counters['drop_internal_error'] += 1
+                        self.last_internal_error = repr(error)
                 got_new = len(delivered) > before
                 if now >= next_expire:
                     engine.expire(now)
