@@ -93,6 +93,9 @@ IRM_SERVER_SPECS: tuple[ParamSpec, ...] = _MODEL_SPECS[5:] + (
     ParamSpec('base_is_strong', True, 'The base counts as a strong checkpoint in queries'),
     ParamSpec('delta_period_s', 1.0, 'Period at which local changes go out on irm/delta, s',
               minimum=0.01, maximum=600.0),
+    ParamSpec('delta_max_records', 2000,
+              'Most records per irm/delta message (a big graph goes out in several, so no '
+              'receiver blocks long on one)', minimum=1, maximum=1_000_000),
     ParamSpec('relay_merged', True,
               'Also publish records merged from others (multi-hop; each echo stops after one '
               'round because merging known records changes nothing)'),
@@ -161,6 +164,7 @@ class IrmServerConfig:
     frame_id: str
     irm: IrmConfig
     delta_period_s: float
+    delta_max_records: int
     relay_merged: bool
     markers_period_s: float
     radios_as_nodes: bool
@@ -231,7 +235,8 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
                     v['attach_radius_m'], v['base_is_strong'])
     return IrmServerConfig(
         robot_id=v['robot_id'], frame_id=v['frame_id'], irm=irm,
-        delta_period_s=v['delta_period_s'], relay_merged=v['relay_merged'],
+        delta_period_s=v['delta_period_s'], delta_max_records=v['delta_max_records'],
+        relay_merged=v['relay_merged'],
         markers_period_s=v['markers_period_s'], radios_as_nodes=v['radios_as_nodes'],
         refresh_enabled=v['refresh.enabled'],
         refresh_tolerance_db=v['refresh.tolerance_db'],

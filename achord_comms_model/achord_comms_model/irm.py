@@ -546,6 +546,25 @@ class Irm:
         return changed
 
 
+def split_delta(delta: IrmDelta, max_records: int) -> list[IrmDelta]:
+    """
+    Cut a delta into parts of at most max_records records (nodes first), same versions.
+
+    Merging is per record, so the parts can be merged in any order, and an edge that arrives
+    before its nodes simply starts working when they do.
+    """
+    if max_records < 1:
+        raise CommsModelError(f'max_records = {max_records} must be >= 1')
+    records: list[IrmNode | IrmEdge] = [*delta.nodes, *delta.edges]
+    parts = []
+    for start in range(0, len(records), max_records):
+        chunk = records[start:start + max_records]
+        parts.append(IrmDelta(delta.origin, delta.from_version, delta.to_version,
+                              tuple(r for r in chunk if isinstance(r, IrmNode)),
+                              tuple(r for r in chunk if isinstance(r, IrmEdge))))
+    return parts
+
+
 class _SpatialIndex:
     """One integer slot per node id ever seen, with live positions for nearest lookups."""
 

@@ -33,7 +33,7 @@ from visualization_msgs.msg import MarkerArray
 from achord_comms_model import convert
 from achord_comms_model.config import IRM_SERVER_SPECS, irm_server_config
 from achord_comms_model.errors import CommsModelError, UnknownNodeError
-from achord_comms_model.irm import Irm, IrmDelta, IrmNodeType
+from achord_comms_model.irm import Irm, IrmDelta, IrmNodeType, split_delta
 from achord_comms_model.mesh import MeshNodeKind
 
 
@@ -191,10 +191,10 @@ class IrmServerNode(Node):
                              tuple(n for n in delta.nodes if n.origin == self.irm.origin),
                              tuple(e for e in delta.edges if e.origin == self.irm.origin))
         self._published_version = self.irm.version
-        if delta.nodes or delta.edges:
+        stamp = self.get_clock().now().to_msg()
+        for part in split_delta(delta, self.config.delta_max_records):
             self._delta_pub.publish(convert.delta_to_msg(
-                delta, self.config.irm.thresholds, self.get_clock().now().to_msg(),
-                self.config.frame_id))
+                part, self.config.irm.thresholds, stamp, self.config.frame_id))
             self.counters.inc('deltas_published')
         self._maybe_refresh()
         self._publish_diagnostics()

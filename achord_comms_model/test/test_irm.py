@@ -6,7 +6,8 @@ from achord_comms_model.comms_class import CommsClass
 from achord_comms_model.errors import (CommsModelError, InvalidDistanceError,
                                        InvalidPositionError, UnknownNodeError,
                                        UnknownNodeTypeError)
-from achord_comms_model.irm import (Irm, IrmConfig, IrmDelta, IrmEdge, IrmNode, IrmNodeType)
+from achord_comms_model.irm import (Irm, IrmConfig, IrmDelta, IrmEdge, IrmNode, IrmNodeType,
+                                    split_delta)
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -142,6 +143,19 @@ def test_tombstones_win_over_older_records_and_travel_in_deltas():
     # c1 was the only way back: its edges went with it.
     assert base.nearest_strong_checkpoint(from_node='b3') is None
     assert base.neighbours('b1') == {'base': 10.0}
+
+
+def test_a_split_delta_merges_to_the_same_graph_in_any_order():
+    clock = Clock()
+    source = _corridor(clock)
+    parts = split_delta(source.delta_since(0), 4)
+    assert [len(p.nodes) + len(p.edges) for p in parts] == [4, 4, 3]
+    target = Irm(origin='x', now_ns=clock)
+    for part in reversed(parts):
+        target.merge(part)
+    assert target.state() == source.state()
+    assert target.nearest_strong_checkpoint(from_node='b3').node.id == 'c1'
+    assert split_delta(IrmDelta('x', 0, 0), 10) == []
 
 
 def test_future_stamped_records_are_rejected_and_counted():

@@ -113,7 +113,7 @@ def test_update_query_and_get_graph_through_the_services(context):
 
 
 def test_deltas_flow_from_one_server_to_another_and_merge(context):
-    a = Harness(context, 'robot_a', robot='spot1')
+    a = Harness(context, 'robot_a', robot='spot1', params=('delta_max_records:=3',))
     b = Harness(context, 'robot_b', robot='spot2',
                 remaps=[f'irm/delta_in:={namespace("robot_a")}/irm/delta'])
     b.executor.remove_node(b.node)
@@ -123,8 +123,9 @@ def test_deltas_flow_from_one_server_to_another_and_merge(context):
         nodes, edges = CORRIDOR
         a.call(a.update, IrmUpdate.Request(nodes=nodes, edges=edges))
         assert a.wait_for(lambda: len(b.node.irm.nodes()) == 5 and len(b.node.irm.edges()) == 4)
-        assert a.wait_for(lambda: a.deltas)
-        assert a.deltas[0].origin == 'spot1'
+        assert a.wait_for(lambda: len(a.deltas) == 3)
+        assert {d.origin for d in a.deltas} == {'spot1'}
+        assert max(len(d.nodes) + len(d.edges) for d in a.deltas) == 3
         # b deletes c1; a does not hear b, so a keeps it; b's own answer changes.
         b_found = a.call(b.nearest, IrmNearestCheckpoint.Request(from_node='c2'))
         assert b_found.checkpoint.id == 'c1'
