@@ -13,6 +13,18 @@ from achord_mm_bridge.peers import Peer, PeerTable
 KEY = bytes(range(32))
 
 
+def make_mesh(names: list[str], *, rate: float = 1e6, key: bytes | None = KEY,
+              **overrides) -> dict[str, Engine]:
+    """Return engines that all know each other (addresses are their names)."""
+    engines = {}
+    for name in names:
+        table = PeerTable(name, [Peer(o, o, 1, rate) for o in names if o != name],
+                          default_rate_bytes_per_s=rate, accept_announced=True)
+        engines[name] = Engine(EngineConfig(robot_id=name, epoch=1, **overrides), table,
+                               Authenticator(key), 0.0, resolve=lambda host, port: host)
+    return engines
+
+
 def make_pair(*, rate: float = 1e6, key: bytes | None = KEY, epoch_a: int = 1,
               epoch_b: int = 1, **overrides) -> tuple[Engine, Engine]:
     """Return engines 'a' and 'b' that know each other (addresses are their names)."""
@@ -29,10 +41,13 @@ class SimNet:
     """Carries datagrams between named engines with a delay, seeded loss and cuts."""
 
     def __init__(self, engines: dict[str, Engine], *, delay_s: float = 0.002,
-                 loss: float = 0.0, seed: int = 1) -> None:
+                 loss: float = 0.0, seed: int = 1, jitter_s: float = 0.0,
+                 duplicate: float = 0.0) -> None:
         self.engines = engines
         self.delay_s = delay_s
         self.loss = loss
+        self.jitter_s = jitter_s
+        self.duplicate = duplicate
         self.rng = random.Random(seed)
         self.now = 0.0
         self.queue: list[tuple[float, int, str, bytes]] = []
@@ -51,8 +66,11 @@ class SimNet:
                 self.tap.append((addr, datagram))
                 if self.cut or self.rng.random() < self.loss:
                     continue
-                self._n += 1
-                heapq.heappush(self.queue, (self.now + self.delay_s, self._n, addr, datagram))
+                copies = 2 if self.rng.random() < self.duplicate else 1
+                for _ in range(copies):
+                    self._n += 1
+                    arrival = self.now + self.delay_s + self.rng.random() * self.jitter_s
+                    heapq.heappush(self.queue, (arrival, self._n, addr, datagram))
         while self.queue and self.queue[0][0] <= self.now:
             _, _, addr, datagram = heapq.heappop(self.queue)
             self.engines[addr].receive(datagram, self.now)

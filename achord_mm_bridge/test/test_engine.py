@@ -5,7 +5,7 @@ import random
 from achord_mm_bridge.engine import SubmitResult
 from achord_mm_bridge.framing import Channel
 import pytest
-from simnet import make_pair, SimNet
+from simnet import make_mesh, make_pair, SimNet
 
 
 def _messages(rng: random.Random, count: int, max_size: int) -> list[bytes]:
@@ -123,3 +123,37 @@ def test_queue_bound_refuses_and_counts():
     assert a.submit('b', 't', bytes(6000)) is SubmitResult.FULL
     assert a.submit('nobody', 't', b'') is SubmitResult.UNKNOWN_PEER
     assert a.counters['submit_full'] == 1
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3, 4, 5])
+def test_exactly_once_under_loss_reordering_and_duplication(seed):
+    print('seed', seed)
+    rng = random.Random(seed)
+    a, b = make_pair(rate=3e6)
+    net = SimNet({'a': a, 'b': b}, loss=rng.uniform(0.0, 0.3), jitter_s=0.02,
+                 duplicate=0.1, seed=seed)
+    msgs = [b'%05d' % i + rng.randbytes(rng.randint(0, 12000)) for i in range(150)]
+    for m in msgs:
+        a.submit('b', rng.choice(['x', 'y', 'z']), m)
+    assert net.run_until(lambda: len(b.delivered) >= len(msgs), limit_s=120)
+    net.run_until(lambda: False, limit_s=1)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert b.counters['drop_replayed'] + b.counters['drop_too_old'] > 0
+
+
+def test_one_robot_serves_two_peers_and_neither_starves():
+    engines = make_mesh(['base', 'spot1', 'spot2'], rate=1e6)
+    net = SimNet(engines, loss=0.05, seed=8)
+    rng = random.Random(8)
+    to = {peer: [rng.randbytes(rng.randint(0, 30000)) for _ in range(40)]
+          for peer in ('spot1', 'spot2')}
+    for peer, msgs in to.items():
+        for m in msgs:
+            engines['base'].submit(peer, 'map', m)
+    engines['spot1'].submit('spot2', 'artifacts', b'direct')
+    assert net.run_until(lambda: len(engines['spot1'].delivered) == 40
+                         and len(engines['spot2'].delivered) == 41, limit_s=60)
+    assert sorted(_delivered(engines['spot1'])) == sorted(to['spot1'])
+    got2 = _delivered(engines['spot2'])
+    assert sorted(got2) == sorted(to['spot2'] + [b'direct'])
+    assert {d.peer for d in engines['spot2'].delivered} == {'base', 'spot1'}
