@@ -12,6 +12,9 @@ set ... down` cuts a link. netem is not available.
         proc = a.popen([sys.executable, 'peer.py'])
         link.cut(); link.heal()
 
+Also a switch joining many hosts on one subnet (`add_switch`, `attach`, per-port rate and
+loss, unplug/plug), and routing for chains (`Host.enable_forwarding`, `Host.add_route`).
+
 Everything the lab made is removed on exit, on an exception and at interpreter exit (also
 after SIGTERM); namespaces left behind by a crashed run of the same prefix are removed first.
 Use `require_root()` in tests to skip with a clear reason where the lab cannot run.
@@ -73,6 +76,14 @@ class Host:
         """Run a command inside the namespace and wait for it."""
         return _run(['ip', 'netns', 'exec', self.netns, *argv], check=check)
 
+    def enable_forwarding(self) -> None:
+        """Let the host route between its links (the middle of a chain)."""
+        self.run(['sysctl', '-q', '-w', 'net.ipv4.ip_forward=1'])
+
+    def add_route(self, subnet: str, via: str) -> None:
+        """Route a subnet (e.g. '10.77.2.0/24') through a neighbour's address."""
+        self.run(['ip', 'route', 'replace', subnet, 'via', via])
+
     def popen(self, argv: Sequence[str], **kwargs) -> subprocess.Popen:
         """Start a process inside the namespace; the lab stops it on exit."""
         kwargs.setdefault('start_new_session', True)
@@ -103,19 +114,8 @@ class Link:
 
     def set_loss(self, fraction: float, *, receiver: Host | None = None) -> None:
         """Drop a random share of packets arriving at one end (both when receiver is None)."""
-        if not 0.0 <= fraction <= 1.0:
-            raise ValueError(f'loss {fraction} is out of range 0..1')
-        per_mille = int(round(fraction * 1000))
         for host in [receiver] if receiver is not None else [self.a, self.b]:
-            dev = self._dev(host)
-            table = f'achlab_{dev}'.replace('-', '_')
-            host.run(['nft', 'delete', 'table', 'inet', table], check=False)
-            if per_mille == 0:
-                continue
-            rules = (f'table inet {table} {{ chain input {{ type filter hook input priority 0; '
-                     f'policy accept; iifname "{dev}" numgen random mod 1000 < {per_mille} '
-                     'counter drop; }; }')
-            host.run(['nft', rules])
+            _set_ingress_loss(host, self._dev(host), fraction)
 
     def cut(self) -> None:
         """Take the link down (both ends): nothing passes either way."""
@@ -128,6 +128,69 @@ class Link:
         self.b.run(['ip', 'link', 'set', 'dev', self.dev_b, 'up'])
 
 
+class Switch:
+    """A Linux bridge in its own namespace: many hosts on one subnet, shaped per port."""
+
+    def __init__(self, lab: 'NetLab', name: str, index: int) -> None:
+        self.host = lab.add_host(name)
+        self.subnet = f'10.78.{index}'
+        self.ports: list['Port'] = []
+        self.host.run(['ip', 'link', 'add', 'br0', 'type', 'bridge'])
+        self.host.run(['ip', 'link', 'set', 'dev', 'br0', 'up'])
+
+
+class Port:
+    """One host's attachment to a switch: host-side and switch-side veth ends."""
+
+    def __init__(self, switch: Switch, host: Host, dev_host: str, dev_switch: str,
+                 addr: str) -> None:
+        self.switch, self.host = switch, host
+        self.dev_host, self.dev_switch = dev_host, dev_switch
+        self.addr = addr
+
+    def set_rate(self, rate_bit_s: float, *, towards_host: bool = True,
+                 from_host: bool = True, burst_bytes: int = 32768,
+                 latency_ms: int = 200) -> None:
+        """
+        Limit the rate into the host (switch-side egress) and/or out of it (host egress).
+
+        tbf on the switch port towards one host (e.g. the base) is the shared bottleneck
+        when several hosts send to it at once.
+        """
+        tbf = ['root', 'tbf', 'rate', f'{int(rate_bit_s)}bit', 'burst', str(burst_bytes),
+               'latency', f'{latency_ms}ms']
+        if towards_host:
+            self.switch.host.run(['tc', 'qdisc', 'replace', 'dev', self.dev_switch, *tbf])
+        if from_host:
+            self.host.run(['tc', 'qdisc', 'replace', 'dev', self.dev_host, *tbf])
+
+    def set_loss(self, fraction: float) -> None:
+        """Drop a random share of packets arriving at the host over this port."""
+        _set_ingress_loss(self.host, self.dev_host, fraction)
+
+    def cut(self) -> None:
+        """Unplug the host from the switch."""
+        self.host.run(['ip', 'link', 'set', 'dev', self.dev_host, 'down'])
+
+    def heal(self) -> None:
+        """Plug it back in."""
+        self.host.run(['ip', 'link', 'set', 'dev', self.dev_host, 'up'])
+
+
+def _set_ingress_loss(host: Host, dev: str, fraction: float) -> None:
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f'loss {fraction} is out of range 0..1')
+    per_mille = int(round(fraction * 1000))
+    table = f'achlab_{dev}'.replace('-', '_')
+    host.run(['nft', 'delete', 'table', 'inet', table], check=False)
+    if per_mille == 0:
+        return
+    match = '' if per_mille >= 1000 else f'numgen random mod 1000 < {per_mille} '
+    rules = (f'table inet {table} {{ chain input {{ type filter hook input priority 0; '
+             f'policy accept; iifname "{dev}" {match}counter drop; }}; }}')
+    host.run(['nft', rules])
+
+
 class NetLab:
     """Owns namespaces and links; removes all of them on close."""
 
@@ -135,6 +198,7 @@ class NetLab:
         self.prefix = prefix or f'{_PREFIX}{os.getpid()}'
         self.hosts: list[Host] = []
         self.links: list[Link] = []
+        self.switches: list[Switch] = []
         self._closed = False
         _remove_stale(self.prefix)
         _active.append(self)
@@ -177,6 +241,34 @@ class NetLab:
         if loss:
             link.set_loss(loss)
         return link
+
+    def add_switch(self, name: str) -> Switch:
+        """Create a switch (a bridge in its own namespace) on a fresh /24."""
+        switch = Switch(self, name, len(self.switches) + 1)
+        self.switches.append(switch)
+        return switch
+
+    def attach(self, host: Host, switch: Switch, *, rate_bit_s: float | None = None,
+               loss: float = 0.0) -> Port:
+        """Plug a host into a switch; it gets the next address of the switch's subnet."""
+        index = len(switch.ports) + 1
+        dev_host = f's{len(self.switches)}p{index}{host.name}'[:15]
+        dev_switch = f's{len(self.switches)}p{index}br'[:15]
+        _run(['ip', 'link', 'add', dev_host, 'netns', host.netns, 'type', 'veth', 'peer',
+              'name', dev_switch, 'netns', switch.host.netns])
+        addr = f'{switch.subnet}.{index}'
+        host.run(['ip', 'addr', 'add', f'{addr}/24', 'dev', dev_host])
+        host.run(['ip', 'link', 'set', 'dev', dev_host, 'up'])
+        switch.host.run(['ip', 'link', 'set', 'dev', dev_switch, 'master', 'br0'])
+        switch.host.run(['ip', 'link', 'set', 'dev', dev_switch, 'up'])
+        host.addresses.append(addr)
+        port = Port(switch, host, dev_host, dev_switch, addr)
+        switch.ports.append(port)
+        if rate_bit_s is not None:
+            port.set_rate(rate_bit_s)
+        if loss:
+            port.set_loss(loss)
+        return port
 
     def close(self) -> None:
         """Stop every process started in a host and delete every namespace."""

@@ -120,6 +120,71 @@ def test_cut_and_heal_mid_transfer_delivers_every_message_exactly_once(tmp_path)
         assert saw_down, 'the sender never saw the link go down during the cut' + context
 
 
+_UDP_SINK = """
+import socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(('0.0.0.0', 9000))
+s.settimeout(1.0)
+n = 0
+try:
+    while True:
+        s.recv(2048)
+        n += 1
+except socket.timeout:
+    pass
+print(n)
+"""
+_UDP_BURST = """
+import socket, sys, time
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+for _ in range(int(sys.argv[2])):
+    try:
+        s.sendto(bytes(500), (sys.argv[1], 9000))
+    except OSError:
+        pass
+    time.sleep(0.001)
+"""
+
+
+def _udp_count(lab_sink, sources) -> int:
+    sink = lab_sink[0].popen([sys.executable, '-c', _UDP_SINK], stdout=subprocess.PIPE,
+                             text=True)
+    time.sleep(0.3)
+    for host, count in sources:
+        host.run([sys.executable, '-c', _UDP_BURST, lab_sink[1], str(count)])
+    out, _ = sink.communicate(timeout=20)
+    return int(out.strip())
+
+
+def test_netlab_switch_chain_cut_and_cleanup():
+    import netlab
+    netlab.require_root()
+    with netlab.NetLab() as lab:
+        base, r1, r2 = lab.add_host('base'), lab.add_host('r1'), lab.add_host('r2')
+        switch = lab.add_switch('sw')
+        p_base = lab.attach(base, switch, rate_bit_s=20e6)
+        p_r1 = lab.attach(r1, switch)
+        lab.attach(r2, switch, loss=0.0)
+        assert _udp_count((base, p_base.addr), [(r1, 100), (r2, 100)]) == 200
+        p_r1.cut()
+        assert _udp_count((base, p_base.addr), [(r1, 50), (r2, 50)]) == 50
+        p_r1.heal()
+        p_base.set_loss(1.0)
+        assert _udp_count((base, p_base.addr), [(r2, 50)]) == 0
+        p_base.set_loss(0.0)
+        # A chain: r1 - mid - far, with mid routing between its two links.
+        mid, far = lab.add_host('mid'), lab.add_host('far')
+        first = lab.connect(r1, mid)
+        second = lab.connect(mid, far)
+        mid.enable_forwarding()
+        r1.add_route(second.addr_b.rsplit('.', 1)[0] + '.0/24', first.addr_b)
+        far.add_route(first.addr_a.rsplit('.', 1)[0] + '.0/24', second.addr_a)
+        assert _udp_count((far, second.addr_b), [(r1, 100)]) == 100
+        names = [h.netns for h in lab.hosts]
+    listing = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+    assert not any(name in listing for name in names)
+
+
 # -- the roles (inside a namespace) --------------------------------------------------------
 
 def _role_main(argv: list[str]) -> int:
