@@ -9,11 +9,13 @@ achord/ack_in, link_status, and every shared topic it sends (serialized, any typ
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Callable
 
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 
 from achord_data_reporter import convert, qos
 from achord_data_reporter.config import BASE_SPECS, build_config, ReporterConfig, topic_specs
@@ -27,6 +29,8 @@ from achord_data_reporter.reporter import Reporter
 from achord_data_reporter.store import Store, StoreError
 from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 
+# Most messages one subscription callback takes from its queue before yielding to timers.
+DRAIN_LIMIT = 200
 _BAD_INPUT = ('decompress_failed', 'bad_codec', 'bad_data_class', 'out_of_window',
               'invalid_seq', 'unknown_type', 'unconfigured_topic', 'store_errors',
               'topics_disabled')
@@ -56,8 +60,8 @@ class DataReporterNode(Node):
         self._ack_out = self.create_publisher(Ack, 'achord/ack_out', qos.TRANSPORT)
         self._status_pub = self.create_publisher(BufferStatus, 'buffer_status', qos.STATUS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
-        self.create_subscription(Envelope, 'achord/inbox', self._on_envelope, qos.TRANSPORT)
-        self.create_subscription(Ack, 'achord/ack_in', self._on_ack, qos.TRANSPORT)
+        self._draining(Envelope, 'achord/inbox', self._on_envelope, qos.TRANSPORT)
+        self._draining(Ack, 'achord/ack_in', self._on_ack, qos.TRANSPORT)
         self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS)
         self._republishers: dict[tuple[str, str], Any] = {}
         self._bad_types: set[tuple[str, str]] = set()
@@ -101,8 +105,37 @@ class DataReporterNode(Node):
                 ident = (int(stamp), int(pub_seq))
             self.core.on_local(name, raw, ident, self._now())
 
-        self.create_subscription(msg_type, local_topic, on_message, qos.profile_for(data_class),
-                                 qos_overriding_options=qos.overriding_options(), raw=True)
+        self._draining(msg_type, local_topic, on_message, qos.profile_for(data_class),
+                       with_info=True, raw=True,
+                       qos_overriding_options=qos.overriding_options())
+
+    def _draining(self, msg_type: Any, topic: str, handle: Callable[..., None], profile: Any,
+                  *, with_info: bool = False, **kwargs: Any) -> Subscription:
+        """
+        Subscribe so that one executor wake-up takes every message already waiting.
+
+        rclpy's default executor rebuilds its wait set in Python for each wake-up, which
+        alone would cap the node near 1,000 messages/s; taking the rest of a burst here (the
+        executor's own `take_message` call) costs a few microseconds per message.
+        """
+        holder: list[Subscription] = []
+
+        def callback(msg: Any, info: dict) -> None:
+            handle(msg, info) if with_info else handle(msg)
+            sub = holder[0]
+            for _ in range(DRAIN_LIMIT):
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:
+                    return
+                if taken is None:
+                    return
+                handle(*taken) if with_info else handle(taken[0])
+
+        sub = self.create_subscription(msg_type, topic, callback, profile, **kwargs)
+        holder.append(sub)
+        return sub
 
     def _republisher(self, source: str, topic: str, type_name: str, data_class: int) -> Any:
         key = (source, topic)

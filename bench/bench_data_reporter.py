@@ -1,0 +1,192 @@
+#!/usr/bin/env python3
+"""
+Data Reporter throughput: reporter -> DDS -> reporter on loopback, durable store on.
+
+Two installed `data_reporter` processes are wired directly (spot1's achord/outbox is base's
+achord/inbox, base's achord/ack_out is spot1's achord/ack_in), each with its SQLite store in
+a temporary directory. This process publishes std_msgs/String messages on spot1's shared topic
+(closed loop: at most `--window` messages published and not yet delivered) and counts what
+base republishes. Printed per run: messages/s and Mbit/s delivered end to end, and the
+resident memory of both reporters at the start and the end of the measurement.
+
+    source scripts/env.sh && python bench/bench_data_reporter.py            # the default table
+    python bench/bench_data_reporter.py --seconds 600 --sizes 1024 --codecs none   # memory run
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from achord_data_reporter import qos
+from ament_index_python.packages import get_package_prefix
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
+
+DEPTH = 20000
+
+
+def rss_mb(pid: int) -> float:
+    """Return the resident memory of a process, in MB."""
+    try:
+        with open(f'/proc/{pid}/status') as status:
+            for line in status:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float('nan')
+
+
+def params(robot: str, store: str, root: str, codec: str, data_class: str) -> str:
+    text = f"""/**:
+  ros__parameters:
+    robot_id: {robot}
+    store_dir: {store}
+    default_rate_bytes_per_s: 1.0e9
+    pacing_window_s: 0.5
+    max_in_flight: 20000
+    reorder_window: 40000
+"""
+    if robot == 'spot1':
+        text += f"""    topic_names: [bench]
+    topics.bench.type: std_msgs/msg/String
+    topics.bench.data_class: {data_class}
+    topics.bench.destinations: [base]
+    topics.bench.codec: {codec}
+    qos_overrides.{root}/spot1/bench.subscription.depth: {DEPTH}
+"""
+    else:
+        text += f"""    qos_overrides.{root}/base/spot1/bench.publisher.depth: {DEPTH}
+"""
+    return text
+
+
+def start(exe: str, yaml_path: str, ns: str, remap: str, log_path: str) -> subprocess.Popen:
+    log = open(log_path, 'w')
+    return subprocess.Popen([exe, '--ros-args', '--params-file', yaml_path, '-r',
+                             f'__ns:={ns}', '-r', remap], stdout=log, stderr=subprocess.STDOUT)
+
+
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def run_one(ctx, exe: str, *, size: int, codec: str, data_class: str, seconds: float,
+            window: int, tmp: str) -> dict:
+    root = f'/drbench{os.getpid()}_{codec}_{size}_{data_class.replace("-", "")}'
+    store = os.path.join(tmp, root.strip('/'))
+    procs = []
+    for robot, remap in (('base', f'achord/ack_out:={root}/spot1/achord/ack_in'),
+                         ('spot1', f'achord/outbox:={root}/base/achord/inbox')):
+        path = os.path.join(tmp, f'{root.strip("/")}_{robot}.yaml')
+        with open(path, 'w') as f:
+            f.write(params(robot, store, root, codec, data_class))
+        procs.append(start(exe, path, f'{root}/{robot}', remap,
+                           os.path.join(tmp, f'{root.strip("/")}_{robot}.log')))
+    node = Node('bench', namespace=root, context=ctx)
+    base_profile = qos.KEY if data_class == 'key' else qos.MISSION_CRITICAL
+    profile = QoSProfile(reliability=base_profile.reliability,
+                         durability=base_profile.durability, history=HistoryPolicy.KEEP_LAST,
+                         depth=DEPTH)
+    pub = node.create_publisher(String, 'spot1/bench', profile)
+    delivered = [0]
+    node.create_subscription(String, 'base/spot1/bench',
+                             lambda m: delivered.__setitem__(0, delivered[0] + 1), profile,
+                             raw=True)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    rng = random.Random(7)
+    pool = [String(data=rng.randbytes(size // 2).hex()) for _ in range(64)]
+    raw_size = len(serialize_message(pool[0]))
+    published = 0
+    try:
+        end = time.monotonic() + 30.0
+        while delivered[0] == 0 and time.monotonic() < end:
+            pub.publish(pool[0])
+            published += 1
+            executor.spin_once(timeout_sec=0.2)
+        if delivered[0] == 0:
+            raise RuntimeError(f'nothing delivered in 30 s; see logs in {tmp}')
+
+        def pump(until: float) -> None:
+            nonlocal published
+            while time.monotonic() < until:
+                while published - delivered[0] < window:
+                    pub.publish(pool[published % len(pool)])
+                    published += 1
+                executor.spin_once(timeout_sec=0.001)
+
+        pump(time.monotonic() + 2.0)  # warm up
+        rss_start = [rss_mb(p.pid) for p in procs]
+        t0, n0 = time.monotonic(), delivered[0]
+        pump(t0 + seconds)
+        t1, n1 = time.monotonic(), delivered[0]
+        rss_end = [rss_mb(p.pid) for p in procs]
+        msgs = (n1 - n0) / (t1 - t0)
+        drain_end = time.monotonic() + 30.0
+        while delivered[0] < published and time.monotonic() < drain_end:
+            executor.spin_once(timeout_sec=0.05)
+        return {'size': size, 'codec': codec, 'class': data_class, 'msgs_per_s': msgs,
+                'mbit_per_s': msgs * raw_size * 8 / 1e6, 'rss_start': rss_start,
+                'rss_end': rss_end, 'lost': published - delivered[0], 'published': published}
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        for proc in procs:
+            stop(proc)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seconds', type=float, default=10.0, help='measurement per run')
+    parser.add_argument('--sizes', type=int, nargs='+', default=[1024, 65536])
+    parser.add_argument('--codecs', nargs='+', default=['none', 'bzip2'])
+    parser.add_argument('--classes', nargs='+', default=['key', 'mission-critical'])
+    args = parser.parse_args()
+    exe = os.path.join(get_package_prefix('achord_data_reporter'), 'lib',
+                       'achord_data_reporter', 'data_reporter')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    rows = []
+    print(f'# data_reporter -> DDS -> data_reporter, loopback, durable store on, '
+          f'{args.seconds:.0f} s per run, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
+    print(f"{'class':<17}{'size':>7} {'codec':<6}{'msg/s':>10}{'Mbit/s':>9}"
+          f"{'RSS spot1 MB':>16}{'RSS base MB':>16}{'lost':>6}")
+    try:
+        with tempfile.TemporaryDirectory(prefix='drbench') as tmp:
+            for data_class in args.classes:
+                for size in args.sizes:
+                    for codec in args.codecs:
+                        window = 4000 if size <= 4096 else 64
+                        r = run_one(ctx, exe, size=size, codec=codec, data_class=data_class,
+                                    seconds=args.seconds, window=window, tmp=tmp)
+                        rows.append(r)
+                        print(f"{r['class']:<17}{r['size']:>7} {r['codec']:<6}"
+                              f"{r['msgs_per_s']:>10.0f}{r['mbit_per_s']:>9.1f}"
+                              f"{r['rss_start'][1]:>8.0f}->{r['rss_end'][1]:<6.0f}"
+                              f"{r['rss_start'][0]:>8.0f}->{r['rss_end'][0]:<6.0f}"
+                              f"{r['lost']:>6}", flush=True)
+    finally:
+        ctx.try_shutdown()
+    return 0 if all(r['lost'] == 0 for r in rows) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
