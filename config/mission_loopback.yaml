@@ -46,3 +46,83 @@
     artifact_count: 30
     telemetry_count: 300
     topic_pattern: '{robot}/{topic}'
+
+# --- MM bridges: each robot reaches the base through its simulated link --------------------
+/base/mm_bridge:
+  ros__parameters:
+    robot_id: base
+    bind_host: 127.0.0.1
+    bind_port: 7400
+    announce_period_s: 0.0      # peers are static: traffic must cross the simulated radio
+    accept_announced_peers: false
+    peer_ids: [spot1, spot2]
+    peers.spot1.host: 127.0.0.1
+    peers.spot1.port: 7501          # the simulated link, not the peer itself
+    peers.spot1.rate_bytes_per_s: 250000.0
+    peers.spot2.host: 127.0.0.1
+    peers.spot2.port: 7502          # the simulated link, not the peer itself
+    peers.spot2.rate_bytes_per_s: 250000.0
+    topic_names: [artifacts, telemetry]
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.rate_bytes_per_s: 50000.0
+    topics.telemetry.data_class: key
+    topics.telemetry.rate_bytes_per_s: 150000.0
+/spot1/mm_bridge:
+  ros__parameters:
+    robot_id: spot1
+    bind_host: 127.0.0.1
+    bind_port: 7401
+    announce_period_s: 0.0      # peers are static: traffic must cross the simulated radio
+    accept_announced_peers: false
+    peer_ids: [base]
+    peers.base.host: 127.0.0.1
+    peers.base.port: 7501          # the simulated link, not the peer itself
+    peers.base.rate_bytes_per_s: 250000.0
+    topic_names: [artifacts, telemetry]
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.rate_bytes_per_s: 50000.0
+    topics.telemetry.data_class: key
+    topics.telemetry.rate_bytes_per_s: 150000.0
+/spot2/mm_bridge:
+  ros__parameters:
+    robot_id: spot2
+    bind_host: 127.0.0.1
+    bind_port: 7402
+    announce_period_s: 0.0      # peers are static: traffic must cross the simulated radio
+    accept_announced_peers: false
+    peer_ids: [base]
+    peers.base.host: 127.0.0.1
+    peers.base.port: 7502          # the simulated link, not the peer itself
+    peers.base.rate_bytes_per_s: 250000.0
+    topic_names: [artifacts, telemetry]
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.rate_bytes_per_s: 50000.0
+    topics.telemetry.data_class: key
+    topics.telemetry.rate_bytes_per_s: 150000.0
+
+# --- Data Reporters (store_dir is set per run by the mission launcher) ------------------------
+/base/data_reporter:
+  ros__parameters:
+    robot_id: base
+    accept_unconfigured: true    # republish what robots send as <robot>/<topic>
+    remote_topic_default: '{source}/{topic}'
+/spot1/data_reporter:
+  ros__parameters:
+    robot_id: spot1
+    topic_names: [artifacts, telemetry]
+    topics.artifacts.type: std_msgs/msg/String
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.destinations: [base]
+    topics.telemetry.type: std_msgs/msg/String
+    topics.telemetry.data_class: key
+    topics.telemetry.destinations: [base]
+/spot2/data_reporter:
+  ros__parameters:
+    robot_id: spot2
+    topic_names: [artifacts, telemetry]
+    topics.artifacts.type: std_msgs/msg/String
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.destinations: [base]
+    topics.telemetry.type: std_msgs/msg/String
+    topics.telemetry.data_class: key
+    topics.telemetry.destinations: [base]

@@ -15,9 +15,10 @@ import argparse
 import os
 import pathlib
 import sys
+import tempfile
 import time
 
-from achord_sim.mission_plan import monitor_name, plan
+from achord_sim.mission_plan import monitor_name, plan, store_params
 from achord_sim.process_group import ProcessGroup
 
 
@@ -37,20 +38,28 @@ def main(argv: list[str] | None = None) -> int:
                         help='deployment parameter YAML with a block for every node')
     parser.add_argument('--base', default='base', help='robot id of the base station')
     parser.add_argument('--robots', default='spot1,spot2', help='comma-separated robot ids')
-    parser.add_argument('--timeout', type=float, default=120.0,
+    parser.add_argument('--timeout', type=float, default=180.0,
                         help='seconds to wait for every report before the mission fails')
+    parser.add_argument('--run-dir', type=pathlib.Path, default=None,
+                        help='directory for this run (queue stores); default: a new temporary one')
     args = parser.parse_args(argv)
     robots = [r for r in args.robots.split(',') if r]
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                            'LOCALHOST')}
+    run_dir = args.run_dir or pathlib.Path(tempfile.mkdtemp(prefix='achord-mission-'))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    stores = run_dir / 'stores.yaml'
+    stores.write_text(store_params(run_dir.resolve(), [args.base] + robots))
     try:
         specs = plan(install=_install_dir(), params_file=args.params_file.resolve(),
-                     base=args.base, robots=robots, env=env)
+                     base=args.base, robots=robots, env=env,
+                     node_params={'data_reporter': stores})
     except (FileNotFoundError, ValueError) as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
     print(f'[mission] base {args.base}, robots {", ".join(robots)}: '
-          f'{len(specs)} processes, timeout {args.timeout:.0f} s', flush=True)
+          f'{len(specs)} processes, timeout {args.timeout:.0f} s, run directory {run_dir}',
+          flush=True)
     started = time.monotonic()
     try:
         with ProcessGroup(specs) as group:

@@ -22,6 +22,12 @@ BASE_NODES = (('achord_mm_bridge', 'mm_bridge'), ('achord_data_reporter', 'data_
               ('achord_sim', 'mission_monitor'))
 
 
+def store_params(run_dir: pathlib.Path, ids: Sequence[str]) -> str:
+    """Return a parameter file giving each robot's Data Reporter its own store in run_dir."""
+    return ''.join(f'/{robot}/data_reporter:\n  ros__parameters:\n'
+                   f"    store_dir: '{run_dir / 'store' / robot}'\n" for robot in ids)
+
+
 def monitor_name(base: str) -> str:
     """Return the process name of the base's mission monitor, whose exit ends the mission."""
     return f'{base}/mission_monitor'
@@ -33,8 +39,14 @@ def executable(install: pathlib.Path, package: str, name: str) -> pathlib.Path:
 
 
 def plan(*, install: pathlib.Path, params_file: pathlib.Path, base: str,
-         robots: Sequence[str], env: Mapping[str, str] | None = None) -> list[ProcessSpec]:
-    """Return the process specs of a mission; raise FileNotFoundError for a missing part."""
+         robots: Sequence[str], env: Mapping[str, str] | None = None,
+         node_params: Mapping[str, pathlib.Path] | None = None) -> list[ProcessSpec]:
+    """
+    Return the process specs of a mission; raise FileNotFoundError for a missing part.
+
+    node_params adds a parameter file, read after the deployment's, to every process of the
+    named node (the launcher gives each run's Data Reporters a fresh store this way).
+    """
     if not params_file.is_file():
         raise FileNotFoundError(f'parameter file {params_file} does not exist')
     if base in robots:
@@ -48,9 +60,10 @@ def plan(*, install: pathlib.Path, params_file: pathlib.Path, base: str,
         if not path.is_file():
             raise FileNotFoundError(
                 f'{path} is missing: build the workspace first (./achord setup)')
-        specs.append(ProcessSpec(
-            name=f'{namespace}/{name}' if namespace else name,
-            argv=[str(path), '--ros-args', '--params-file', str(params_file),
-                  '-r', f'__ns:=/{namespace}'],
-            env=dict(env or {})))
+        argv = [str(path), '--ros-args', '--params-file', str(params_file)]
+        if node_params and name in node_params:
+            argv += ['--params-file', str(node_params[name])]
+        specs.append(ProcessSpec(name=f'{namespace}/{name}' if namespace else name,
+                                 argv=argv + ['-r', f'__ns:=/{namespace}'],
+                                 env=dict(env or {})))
     return specs
