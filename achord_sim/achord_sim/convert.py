@@ -8,12 +8,12 @@ from geometry_msgs.msg import Point as PointMsg, PoseStamped
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from achord_comms_model.comms_class import CommsClass
 from achord_sim.airtime import AirtimeCounters
 from achord_sim.world import Point
 from achord_sim.world_state import LinkState, WorldState
 
 FRAME = 'map'
-STRONG_DB = 20.0
 _GREEN = ColorRGBA(r=0.1, g=0.8, b=0.2, a=1.0)
 _YELLOW = ColorRGBA(r=0.95, g=0.8, b=0.1, a=1.0)
 _RED = ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.6)
@@ -31,9 +31,7 @@ def pose(position: Point, stamp: Time) -> PoseStamped:
 
 def link_colour(link: LinkState) -> ColorRGBA:
     """Return green for strong comms, yellow for weak, red for none."""
-    if not link.up:
-        return _RED
-    return _GREEN if link.snr_db >= STRONG_DB else _YELLOW
+    return {CommsClass.STRONG: _GREEN, CommsClass.WEAK: _YELLOW}.get(link.comms, _RED)
 
 
 def markers(world: WorldState, base: Point, robots: list[str], stamp: Time) -> MarkerArray:

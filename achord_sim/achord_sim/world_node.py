@@ -9,6 +9,7 @@ from achord_data_reporter import qos
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
+from achord_comms_model.comms_class import CommsClass
 from achord_sim import convert
 from achord_sim.udp_channel import UdpLinkRelay
 from achord_sim.world_config import make_config, STATIC_PARAMS
@@ -48,6 +49,7 @@ class WorldNode(Node):
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
         self._start_ns = self.get_clock().now().nanoseconds
         self._ticks = 0
+        self._comms: dict[str, CommsClass] = {}
         self.create_timer(self._config.update_period_s, self._update)
         self._update()
         self.get_logger().info(
@@ -62,6 +64,12 @@ class WorldNode(Node):
         for robot, link in world.links.items():
             self._relays[robot].set_quality(loss=link.loss,
                                             rate_bytes_per_s=link.rate_bytes_per_s)
+            if self._comms.get(robot) != link.comms:
+                self._comms[robot] = link.comms
+                self.get_logger().info(
+                    f'{robot}: {link.comms.name.lower()} comms with {self._config.base_id} '
+                    f'at {link.distance_m:.0f} m (SNR {link.snr_db:.1f} dB, loss '
+                    f'{link.loss:.0%}, {link.rate_bytes_per_s / 1000:.0f} kB/s)')
             self._poses[robot].publish(convert.pose(world.positions[robot], stamp))
         self._ticks += 1
         if self._ticks % max(1, round(1.0 / self._config.update_period_s)) == 0:

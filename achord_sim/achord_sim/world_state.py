@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import math
 from typing import Mapping
 
+from achord_comms_model.comms_class import CommsClass, CommsThresholds
 from achord_sim.radio_channel import ChannelModel
 from achord_sim.world import Point, Route
 
@@ -25,6 +26,7 @@ class LinkState:
     snr_db: float
     loss: float
     rate_bytes_per_s: float
+    comms: CommsClass
 
     @property
     def up(self) -> bool:
@@ -41,16 +43,17 @@ class WorldState:
     links: Mapping[str, LinkState]
 
 
-def world_at(t_s: float, *, base: Point, routes: Mapping[str, Route],
-             channel: ChannelModel) -> WorldState:
+def world_at(t_s: float, *, base: Point, routes: Mapping[str, Route], channel: ChannelModel,
+             thresholds: CommsThresholds = CommsThresholds()) -> WorldState:
     """Return the world at time t_s."""
     positions = {robot: route.position(t_s) for robot, route in routes.items()}
     links = {}
     for robot, position in positions.items():
         distance = math.dist(position, base)
         snr = channel.snr_db(distance)
-        links[robot] = LinkState(robot, distance, snr, channel.loss(snr),
-                                 channel.rate_bytes_per_s(snr))
+        rate = channel.rate_bytes_per_s(snr)
+        comms = thresholds.classify(snr) if rate > 0 else CommsClass.NONE
+        links[robot] = LinkState(robot, distance, snr, channel.loss(snr), rate, comms)
     return WorldState(t_s, positions, links)
 
 
