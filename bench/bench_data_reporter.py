@@ -25,6 +25,7 @@ import tempfile
 import time
 
 from achord_data_reporter import qos
+from achord_msgs.msg import BufferStatus, LinkStatus, PeerLink
 from ament_index_python.packages import get_package_prefix
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -33,7 +34,6 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-DEPTH = 20000
 
 
 def rss_mb(pid: int) -> float:
@@ -48,7 +48,7 @@ def rss_mb(pid: int) -> float:
     return float('nan')
 
 
-def params(robot: str, store: str, root: str, codec: str, data_class: str) -> str:
+def params(robot: str, store: str, root: str, codec: str, data_class: str, depth: int) -> str:
     text = f"""/**:
   ros__parameters:
     robot_id: {robot}
@@ -64,10 +64,10 @@ def params(robot: str, store: str, root: str, codec: str, data_class: str) -> st
     topics.bench.data_class: {data_class}
     topics.bench.destinations: [base]
     topics.bench.codec: {codec}
-    qos_overrides.{root}/spot1/bench.subscription.depth: {DEPTH}
+    qos_overrides.{root}/spot1/bench.subscription.depth: {depth}
 """
     else:
-        text += f"""    qos_overrides.{root}/base/spot1/bench.publisher.depth: {DEPTH}
+        text += f"""    qos_overrides.{root}/base/spot1/bench.publisher.depth: {depth}
 """
     return text
 
@@ -91,20 +91,23 @@ def stop(proc: subprocess.Popen) -> None:
 def run_one(ctx, exe: str, *, size: int, codec: str, data_class: str, seconds: float,
             window: int, tmp: str) -> dict:
     root = f'/drbench{os.getpid()}_{codec}_{size}_{data_class.replace("-", "")}'
+    # Key topics keep the last N samples: with at most `window` messages between publisher
+    # and sink, a history of 2 * window never overwrites one that is still on its way.
+    depth = 2 * window
     store = os.path.join(tmp, root.strip('/'))
     procs = []
     for robot, remap in (('base', f'achord/ack_out:={root}/spot1/achord/ack_in'),
                          ('spot1', f'achord/outbox:={root}/base/achord/inbox')):
         path = os.path.join(tmp, f'{root.strip("/")}_{robot}.yaml')
         with open(path, 'w') as f:
-            f.write(params(robot, store, root, codec, data_class))
+            f.write(params(robot, store, root, codec, data_class, depth))
         procs.append(start(exe, path, f'{root}/{robot}', remap,
                            os.path.join(tmp, f'{root.strip("/")}_{robot}.log')))
     node = Node('bench', namespace=root, context=ctx)
     base_profile = qos.KEY if data_class == 'key' else qos.MISSION_CRITICAL
     profile = QoSProfile(reliability=base_profile.reliability,
                          durability=base_profile.durability, history=HistoryPolicy.KEEP_LAST,
-                         depth=DEPTH)
+                         depth=depth)
     pub = node.create_publisher(String, 'spot1/bench', profile)
     delivered = [0]
     node.create_subscription(String, 'base/spot1/bench',
@@ -153,12 +156,86 @@ def run_one(ctx, exe: str, *, size: int, codec: str, data_class: str, seconds: f
             stop(proc)
 
 
+def run_eta(ctx, exe: str, *, tmp: str, messages: int = 3000, size: int = 1024,
+            rate: float = 300_000.0) -> list[tuple[float, float, float]]:
+    """
+    Queue `messages` while the peer is unreachable, reconnect at `rate`, compare ETA to reality.
+
+    This process plays the bridge's link_status (connected, send rate, nothing queued).
+    Returns (seconds after reconnect, reported eta, real remaining drain time) per status.
+    """
+    root = f'/drbench{os.getpid()}_eta'
+    store = os.path.join(tmp, root.strip('/'))
+    depth = messages + 100
+    procs = []
+    for robot, remap in (('base', f'achord/ack_out:={root}/spot1/achord/ack_in'),
+                         ('spot1', f'achord/outbox:={root}/base/achord/inbox')):
+        path = os.path.join(tmp, f'{root.strip("/")}_{robot}.yaml')
+        with open(path, 'w') as f:
+            f.write(params(robot, store, root, 'none', 'key', depth).replace(
+                'default_rate_bytes_per_s: 1.0e9',
+                f'default_rate_bytes_per_s: {rate}\n    status_period_s: 0.25'))
+        procs.append(start(exe, path, f'{root}/{robot}', remap,
+                           os.path.join(tmp, f'{root.strip("/")}_{robot}.log')))
+    node = Node('bench_eta', namespace=root, context=ctx)
+    profile = QoSProfile(reliability=qos.KEY.reliability, durability=qos.KEY.durability,
+                         history=HistoryPolicy.KEEP_LAST, depth=depth)
+    pub = node.create_publisher(String, 'spot1/bench', profile)
+    link = node.create_publisher(LinkStatus, 'spot1/link_status', qos.STATUS)
+    statuses: list[tuple[float, BufferStatus]] = []
+    node.create_subscription(BufferStatus, 'spot1/buffer_status',
+                             lambda m: statuses.append((time.monotonic(), m)), qos.STATUS)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+
+    def report(connected: bool) -> None:
+        link.publish(LinkStatus(robot='spot1', peers=[PeerLink(
+            peer='base', connected=connected, send_rate_bytes_per_s=rate, queued_bytes=0)]))
+
+    next_report = [0.0]
+
+    def spin(seconds: float, connected: bool) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if time.monotonic() >= next_report[0]:  # 1 Hz, as the bridge does
+                report(connected)
+                next_report[0] = time.monotonic() + 1.0
+            executor.spin_once(timeout_sec=0.01)
+
+    try:
+        end = time.monotonic() + 30.0
+        while link.get_subscription_count() == 0 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        spin(1.0, False)
+        rng = random.Random(3)
+        for _ in range(messages):
+            pub.publish(String(data=rng.randbytes(size // 2).hex()))
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end and not (
+                statuses and statuses[-1][1].total_messages == messages):
+            spin(0.2, False)
+        next_report[0] = 0.0
+        t_reconnect = time.monotonic()
+        while time.monotonic() < t_reconnect + 120.0 and not (
+                statuses and statuses[-1][0] > t_reconnect and statuses[-1][1].total_bytes == 0):
+            spin(0.2, True)
+        t_empty = next(t for t, m in statuses if t > t_reconnect and m.total_bytes == 0)
+        return [(t - t_reconnect, m.total_eta_s, t_empty - t) for t, m in statuses
+                if t_reconnect < t < t_empty][::4]
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        for proc in procs:
+            stop(proc)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=10.0, help='measurement per run')
     parser.add_argument('--sizes', type=int, nargs='+', default=[1024, 65536])
     parser.add_argument('--codecs', nargs='+', default=['none', 'bzip2'])
-    parser.add_argument('--classes', nargs='+', default=['key', 'mission-critical'])
+    parser.add_argument('--classes', nargs='*', default=['key', 'mission-critical'])
+    parser.add_argument('--no-eta', action='store_true', help='skip the ETA accuracy run')
     args = parser.parse_args()
     exe = os.path.join(get_package_prefix('achord_data_reporter'), 'lib',
                        'achord_data_reporter', 'data_reporter')
@@ -183,6 +260,14 @@ def main() -> int:
                               f"{r['rss_start'][1]:>8.0f}->{r['rss_end'][1]:<6.0f}"
                               f"{r['rss_start'][0]:>8.0f}->{r['rss_end'][0]:<6.0f}"
                               f"{r['lost']:>6}", flush=True)
+            if not args.no_eta:
+                print('# ETA after reconnect: 3000 x 1 KB key messages queued while the peer '
+                      'was unreachable, link back at 300 kB/s')
+                print(f"{'t after reconnect s':>20}{'reported eta s':>16}{'real drain s':>14}"
+                      f"{'error %':>9}")
+                for t, eta, real in run_eta(ctx, exe, tmp=tmp):
+                    err = (eta - real) / real * 100 if real > 0 else float('nan')
+                    print(f'{t:>20.1f}{eta:>16.2f}{real:>14.2f}{err:>9.1f}', flush=True)
     finally:
         ctx.try_shutdown()
     return 0 if all(r['lost'] == 0 for r in rows) else 1

@@ -5,7 +5,8 @@ The bridge reports, per peer, whether it is connected, the rate it can carry and
 holds unsent. The reporter keeps the bridge's queue for a peer under a window of about
 `window_s` seconds of that rate: a reconnect then drains at the link's pace instead of
 dumping the whole backlog into the bridge at once. Between reports (1 Hz) the bridge's queue
-is estimated as a leaky bucket: it grows by what we hand over and drains at the reported rate.
+is estimated as a leaky bucket: it grows by what we hand over and drains at the reported rate;
+a report can raise that estimate but not lower it below what the rate allows.
 """
 
 from __future__ import annotations
@@ -35,7 +36,10 @@ class LinkPacer:
         self.connected = connected
         if math.isfinite(rate_bytes_per_s) and rate_bytes_per_s > 0:
             self.rate_bytes_per_s = rate_bytes_per_s
-        self._level = float(max(0, queued_bytes))
+        # The report is a snapshot taken a little earlier: what we handed over since is not in
+        # it. Keep our own estimate when it is higher, so an optimistic report cannot open a
+        # second window on top of the first.
+        self._level = max(float(max(0, queued_bytes)), self.level(now))
         self._at = now
 
     @property

@@ -55,17 +55,29 @@ def test_pacer_holds_while_disconnected_and_releases_one_window(clock):
     assert p.may_send(clock())
 
 
+def test_a_report_of_nothing_queued_does_not_open_a_second_window(clock):
+    p = LinkPacer(default_rate_bytes_per_s=1000, window_s=1.0, min_window_bytes=100,
+                  now=clock())
+    p.sent(1000, clock())
+    p.report(connected=True, rate_bytes_per_s=1000, queued_bytes=0, now=clock())
+    assert not p.may_send(clock())
+    p.report(connected=True, rate_bytes_per_s=1000, queued_bytes=5000, now=clock())
+    assert p.level(clock()) == 5000
+
+
 @settings(max_examples=50, deadline=None)
 @given(rate=st.floats(100, 1e6), size=st.integers(1, 70000), seconds=st.integers(1, 20))
 def test_pacer_never_lets_more_than_rate_times_time_plus_one_window(rate, size, seconds):
     now = 0.0
     p = LinkPacer(default_rate_bytes_per_s=rate, window_s=1.0, min_window_bytes=1024, now=now)
     sent = 0
-    for _ in range(seconds * 10):
+    for step in range(seconds * 10):
         while p.may_send(now):
             p.sent(size, now)
             sent += size
         now += 0.1
+        if step % 3 == 0:  # an optimistic transport that always says it holds nothing
+            p.report(connected=True, rate_bytes_per_s=rate, queued_bytes=0, now=now)
     assert sent <= rate * now + p.window_bytes + size
 
 
