@@ -52,6 +52,6 @@ def test_shortened_mission_delivers_everything_exactly_once(tmp_path):
     out = done.stdout + done.stderr
     assert done.returncode == 0, out[-6000:]
     assert 'MISSION OK' in out
-    assert 'spot1: none comms with base' in out, 'spot1 never lost its link: ' + out[-3000:]
+    assert 'link spot1-base: none comms' in out, 'spot1 never lost its link: ' + out[-3000:]
     table = [line for line in out.splitlines() if 'telemetry' in line and ' ok' in line]
     assert len(table) == 2, out[-3000:]

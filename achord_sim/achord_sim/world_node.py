@@ -67,7 +67,7 @@ class WorldNode(Node):
             if self._comms.get(robot) != link.comms:
                 self._comms[robot] = link.comms
                 self.get_logger().info(
-                    f'{robot}: {link.comms.name.lower()} comms with {self._config.base_id} '
+                    f'link {robot}-{self._config.base_id}: {link.comms.name.lower()} comms '
                     f'at {link.distance_m:.0f} m (SNR {link.snr_db:.1f} dB, loss '
                     f'{link.loss:.0%}, {link.rate_bytes_per_s / 1000:.0f} kB/s)')
             self._poses[robot].publish(convert.pose(world.positions[robot], stamp))
