@@ -12,7 +12,7 @@ import os
 import re
 from typing import Any, Mapping
 
-from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.data_classes import DataClass, qos_spec
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.payload_codec import Codec, CODEC_NAMES
 
@@ -86,6 +86,14 @@ def topic_specs(name: str) -> tuple[ParamSpec, ...]:
         ParamSpec(p + 'keep_newest', 0,
                   'Superseding: keep only the newest N queued messages (0: off; key only)',
                   minimum=0),
+        ParamSpec(p + 'qos.reliability', '', "Local QoS override ('': the class's)",
+                  choices=('', 'reliable', 'best_effort')),
+        ParamSpec(p + 'qos.durability', '', "Local QoS override ('': the class's)",
+                  choices=('', 'transient_local', 'volatile')),
+        ParamSpec(p + 'qos.history', '', "Local QoS override ('': the class's)",
+                  choices=('', 'keep_last', 'keep_all')),
+        ParamSpec(p + 'qos.depth', 0, "Local QoS history depth override (0: the class's)",
+                  minimum=0, maximum=1_000_000),
     )
 
 
@@ -103,6 +111,8 @@ class TopicConfig:
     max_messages: int = 0
     max_bytes: int = 0
     keep_newest: int = 0
+    #: Local QoS fields that replace the data class's (`QosSpec.with_overrides` keys).
+    qos_overrides: tuple[tuple[str, Any], ...] = ()
 
     def republish_name(self, source: str) -> str:
         """Return the local topic data of this topic from `source` is republished on."""
@@ -236,9 +246,9 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
                   ) -> TopicConfig:
     if not re.match(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$', name):
         raise _fail('topic_names', name, 'is not a valid topic name (letters, digits, _ and /)')
-    v = {spec.name.rsplit('.', 1)[1]: spec.check(values.get(spec.name, spec.default))
-         for spec in topic_specs(name)}
     p = f'topics.{name}.'
+    v = {spec.name[len(p):]: spec.check(values.get(spec.name, spec.default))
+         for spec in topic_specs(name)}
     if not _TYPE.match(v['type']):
         raise _fail(p + 'type', v['type'], 'must be a full type name such as '
                                            'std_msgs/msg/String')
@@ -261,8 +271,16 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
         raise _fail(p + 'local_topic', local_topic, 'is not a valid topic name')
     remote_topic = v['remote_topic'] or base['remote_topic_default']
     _check_template(p + 'remote_topic', remote_topic)
+    overrides = tuple((f, v[f'qos.{f}']) for f in ('reliability', 'durability', 'history', 'depth')
+                      if v[f'qos.{f}'])
+    try:
+        qos_spec(data_class, dict(overrides))
+    except ValueError as error:
+        raise _fail(p + 'qos.depth', v['qos.depth'], f'does not make a valid QoS: {error}'
+                    ) from None
     return TopicConfig(
         name=name, type_name=v['type'], data_class=data_class,
         destinations=tuple(v['destinations']), local_topic=local_topic,
         remote_topic=remote_topic, codec=Codec.parse(v['codec']),
-        max_messages=v['max_messages'], max_bytes=v['max_bytes'], keep_newest=v['keep_newest'])
+        max_messages=v['max_messages'], max_bytes=v['max_bytes'], keep_newest=v['keep_newest'],
+        qos_overrides=overrides)

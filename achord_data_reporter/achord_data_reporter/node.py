@@ -69,7 +69,7 @@ class DataReporterNode(Node):
         for topic in self.config.topics:
             if topic.destinations:
                 self._subscribe_local(topic.name, topic.local_topic, topic.type_name,
-                                      topic.data_class)
+                                      topic.data_class, dict(topic.qos_overrides))
         self.create_timer(self.config.commit_period_s, self._tick)
         self.create_timer(self.config.status_period_s, self._publish_status)
         self.get_logger().info(
@@ -87,7 +87,7 @@ class DataReporterNode(Node):
         return build_config(values, node_name=self.get_name())
 
     def _subscribe_local(self, name: str, local_topic: str, type_name: str,
-                         data_class: DataClass) -> None:
+                         data_class: DataClass, overrides: dict[str, Any]) -> None:
         try:
             msg_type = load_message_type(type_name)
         except UnknownTypeError as error:
@@ -105,7 +105,7 @@ class DataReporterNode(Node):
                 ident = (int(stamp), int(pub_seq))
             self.core.on_local(name, raw, ident, self._now())
 
-        self._draining(msg_type, local_topic, on_message, qos.profile_for(data_class),
+        self._draining(msg_type, local_topic, on_message, qos.profile_for(data_class, overrides),
                        with_info=True, raw=True,
                        qos_overriding_options=qos.overriding_options())
 
@@ -156,7 +156,9 @@ class DataReporterNode(Node):
                                     f'{error}; it stays unacknowledged at the source')
             return None
         name = self.config.republish_name(source, topic)
-        pub = self.create_publisher(msg_type, name, qos.profile_for(DataClass(data_class)),
+        overrides = dict(configured.qos_overrides) if configured is not None else {}
+        pub = self.create_publisher(msg_type, name,
+                                    qos.profile_for(DataClass(data_class), overrides),
                                     qos_overriding_options=qos.overriding_options())
         self._republishers[key] = pub
         return pub

@@ -1,0 +1,67 @@
+"""Parameter validation of the Data Reporter: every wrong value is named in the error."""
+
+from achord_data_reporter.config import build_config, store_path
+from achord_data_reporter.data_classes import DataClass, History, qos_spec
+from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.payload_codec import Codec
+import pytest
+
+
+def _values(**topic):
+    values = {'robot_id': 'spot1', 'topic_names': ['map'],
+              'topics.map.type': 'nav_msgs/msg/OccupancyGrid',
+              'topics.map.destinations': ['base']}
+    values.update({f'topics.map.{k}': v for k, v in topic.items()})
+    return values
+
+
+def test_defaults_give_a_key_topic_with_bzip2_republished_per_source():
+    cfg = build_config(_values(), node_name='data_reporter')
+    t = cfg.topic('map')
+    assert (t.data_class, t.codec, t.local_topic) == (DataClass.KEY, Codec.BZIP2, 'map')
+    assert cfg.republish_name('spot2', 'map') == 'spot2/map'
+    assert cfg.republish_name('spot2', 'other') == 'spot2/other'
+    assert cfg.store_path.endswith('spot1.data_reporter.sqlite3')
+
+
+@pytest.mark.parametrize('key, value, needle', [
+    ('data_class', 'fast', "'topics.map.data_class' = 'fast' is not one of"),
+    ('codec', 'gzip', "'topics.map.codec' = 'gzip'"),
+    ('type', 'OccupancyGrid', "'topics.map.type' = 'OccupancyGrid' must be a full type name"),
+    ('destinations', ['spot1'], 'names this robot itself'),
+    ('destinations', ['base', 'base'], 'lists a robot twice'),
+    ('max_messages', -1, "'topics.map.max_messages' = -1 is out of range 0..inf"),
+    ('remote_topic', '{robot}/map', 'is not a valid name template'),
+    ('remote_topic', 'map', 'would loop'),
+    ('qos.history', 'keep_some', "'topics.map.qos.history' = 'keep_some'"),
+])
+def test_wrong_topic_parameter_is_named(key, value, needle):
+    with pytest.raises(ParameterError, match=needle.replace('(', r'\(').replace('.', r'\.')):
+        build_config(_values(**{key: value}))
+
+
+def test_mission_critical_data_cannot_be_bounded():
+    for bound in ('max_messages', 'max_bytes', 'keep_newest'):
+        with pytest.raises(ParameterError, match=f"'topics.map.{bound}' = 5 is not allowed"):
+            build_config(_values(data_class='mission-critical', **{bound: 5}))
+
+
+def test_global_parameters_are_checked():
+    with pytest.raises(ParameterError, match="'robot_id' = ''"):
+        build_config({'robot_id': ''})
+    with pytest.raises(ParameterError, match="'min_rto_s' <= 'initial_rto_s'"):
+        build_config({'robot_id': 'a', 'min_rto_s': 2.0, 'initial_rto_s': 1.0})
+    with pytest.raises(ParameterError, match="'max_in_flight'"):
+        build_config({'robot_id': 'a', 'max_in_flight': 10_000, 'reorder_window': 100})
+    with pytest.raises(ParameterError, match="'topic_names'"):
+        build_config({'robot_id': 'a', 'topic_names': ['a', 'a']})
+
+
+def test_qos_overrides_replace_the_class_defaults():
+    cfg = build_config(_values(**{'qos.depth': 500}))
+    spec = qos_spec(DataClass.KEY, dict(cfg.topic('map').qos_overrides))
+    assert spec.depth == 500 and spec.history is History.KEEP_LAST
+
+
+def test_empty_store_dir_means_in_memory():
+    assert store_path('', 'spot1', 'data_reporter') == ''
