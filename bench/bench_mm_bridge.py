@@ -68,7 +68,7 @@ def _receiver(port_self: int, port_peer: int, args, expect: int, conn) -> None:
         for delivery in transport.take_deliveries():
             got += 1
             nbytes += len(delivery.data)
-        time.sleep(0.0005)
+        time.sleep(0.001)
     # Let the last ACKs out before closing.
     time.sleep(0.2)
     counters = transport.stats()[1]
@@ -100,15 +100,14 @@ def bench_loopback(args) -> dict:
     start = time.monotonic()
     sent = 0
     deadline = start + args.timeout
+    counters = tx.engine.counters  # read without the lock: a dict lookup, once per ms
     while sent < args.messages and time.monotonic() < deadline:
         if tx.send('rx', 'bulk', payload) is SubmitResult.QUEUED:
             sent += 1
         else:
-            time.sleep(0.0005)
-    while time.monotonic() < deadline:
-        if tx.stats()[1].get('messages_acked', 0) >= args.messages:
-            break
-        time.sleep(0.0005)
+            time.sleep(0.001)
+    while time.monotonic() < deadline and counters['messages_acked'] < args.messages:
+        time.sleep(0.001)
     elapsed = time.monotonic() - start
     tx_cpu = _cpu_s() - cpu0
     links, tx_counters = tx.stats()
@@ -118,7 +117,8 @@ def bench_loopback(args) -> dict:
     good_bytes = rx['bytes']
     gbytes = good_bytes / 1e9
     result = {
-        'scenario': 'loopback', 'messages': args.messages, 'message_bytes': args.size,
+        'scenario': 'loopback', 'load_average': round(os.getloadavg()[0], 2),
+        'messages': args.messages, 'message_bytes': args.size,
         'datagram_bytes': args.datagram, 'window': args.window, 'auth': True,
         'delivered': rx['got'], 'elapsed_s': round(elapsed, 3),
         'goodput_mbit_s': round(good_bytes * 8 / elapsed / 1e6, 1),
@@ -404,7 +404,7 @@ def main() -> int:
     parser.add_argument('--messages', type=int, default=200)
     parser.add_argument('--size', type=int, default=1_000_000)
     parser.add_argument('--datagram', type=int, default=1200)
-    parser.add_argument('--window', type=int, default=4096)
+    parser.add_argument('--window', type=int, default=2048)
     parser.add_argument('--timeout', type=float, default=120.0)
     parser.add_argument('--json', action='store_true')
     parser.add_argument('--seconds', type=float, default=10.0,
@@ -428,7 +428,8 @@ def main() -> int:
             print(json.dumps(result))
             continue
         if result['scenario'] == 'loopback':
-            print(f"loopback: {result['delivered']}/{result['messages']} x "
+            print(f"loopback (load average {result['load_average']}): "
+                  f"{result['delivered']}/{result['messages']} x "
                   f"{result['message_bytes']} B, datagram {result['datagram_bytes']} B, auth on: "
                   f"{result['goodput_mbit_s']} Mbit/s goodput, "
                   f"{result['cpu_s_per_gb']} CPU s/GB (tx {result['cpu_s_per_gb_sender']}, "

@@ -43,13 +43,27 @@ def load_key(path: str | Path) -> bytes:
     return key
 
 
+def _keyed_sha256(key: bytes):
+    """
+    Return an HMAC-SHA256 object with the key absorbed, to `copy()` per datagram.
+
+    OpenSSL's HMAC object straight from _hashlib skips the pure-Python wrapper of
+    `hmac.HMAC` (1.46 vs 1.82 us per 1200-byte datagram here); same API, same tags.
+    """
+    try:
+        import _hashlib
+        return _hashlib.hmac_new(key, digestmod='sha256')
+    except (ImportError, AttributeError, ValueError):
+        return hmac.new(key, digestmod=hashlib.sha256)
+
+
 class Authenticator:
     """Sign and verify datagrams with one pre-shared key, or pass everything when open."""
 
     def __init__(self, key: bytes | None) -> None:
         self.key = key
         self.tag_bytes = TAG_BYTES if key else 0
-        self._inner = hmac.new(key, digestmod=hashlib.sha256) if key else None
+        self._inner = _keyed_sha256(key) if key else None
 
     @property
     def enabled(self) -> bool:

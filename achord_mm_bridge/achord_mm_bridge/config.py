@@ -47,7 +47,7 @@ BASE_SPECS = (
     ParamSpec('datagram_bytes', 1200,
               'Largest UDP payload sent, in bytes (keep under the path MTU minus 28)',
               minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
-    ParamSpec('window', 4096, 'Selective-repeat send window per peer, in datagrams',
+    ParamSpec('window', 2048, 'Selective-repeat send window per peer, in datagrams',
               minimum=1, maximum=MAX_WINDOW),
     ParamSpec('ack_every', 32, 'A datagram ACK goes out after this many new datagrams',
               minimum=1, maximum=MAX_WINDOW),

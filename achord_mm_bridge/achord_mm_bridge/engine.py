@@ -53,7 +53,7 @@ class EngineConfig:
     robot_id: str
     epoch: int
     datagram_bytes: int = 1200
-    window: int = 4096
+    window: int = 2048
     ack_every: int = 32
     ack_delay_s: float = 0.005
     rto_initial_s: float = 1.0

@@ -97,3 +97,11 @@ def test_sliding_window_holes_never_block():
     assert window.accept(3) is Verdict.ACCEPT
     assert window.accept(100) is Verdict.ACCEPT
     assert window.accept(50) is Verdict.TOO_OLD
+
+
+def test_tags_are_truncated_standard_hmac_sha256():
+    import hashlib
+    import hmac
+    key, body = b'k' * 32, b'some datagram bytes'
+    expected = hmac.new(key, body, hashlib.sha256).digest()[:16]
+    assert Authenticator(key).tag(body) == expected
