@@ -17,7 +17,8 @@ from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 
 from achord_mm_bridge import codecs
-from achord_mm_bridge.engine import EngineConfig, MAX_WINDOW
+from achord_mm_bridge.engine import EngineConfig
+from achord_mm_bridge.peer_link import MAX_WINDOW
 from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.token_bucket import Allocation

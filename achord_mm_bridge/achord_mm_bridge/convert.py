@@ -10,7 +10,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Header
 
-from achord_mm_bridge.engine import LinkStats
+from achord_mm_bridge.peer_link import LinkStats
 
 
 def to_link_status(robot: str, links: Iterable[LinkStats], stamp: Time) -> LinkStatus:

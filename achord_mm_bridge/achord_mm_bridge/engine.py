@@ -1,8 +1,8 @@
 """
 The bridge protocol without sockets: datagrams in, datagrams and messages out.
 
-`Engine` owns one `PeerLink` per peer (ARQ sender and receiver, liveness, link scheduler,
-per-topic queues, reassembly) and is driven by three calls with an injected `now`:
+`Engine` owns one `PeerLink` per peer (peer_link.py: ARQ sender and receiver, liveness,
+link scheduler, per-topic queues, reassembly) and is driven by three calls with an injected `now`:
 `submit` (a message to send), `receive` (a datagram that arrived) and `poll` (what to send
 now). transport.py only moves bytes between this and a socket; the fuzz and loss tests drive
 it directly, exactly and fast.
@@ -15,35 +15,24 @@ from dataclasses import dataclass, field
 import enum
 import math
 from typing import Callable, Mapping, NamedTuple
-import zlib
 
-from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
-from achord_mm_bridge.auth import Authenticator, SlidingWindow, Verdict
+from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
     Channel, decode, decode_ack_body, encode_ack_body, FLAG_CHANNEL,
     FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC,
     make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY, VERSION)
+from achord_mm_bridge.peer_link import (LinkStats, MAX_WINDOW, OutMessage, PeerLink,
+                                        WIRE_OVERHEAD_BYTES)
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
-from achord_mm_bridge.reassembly import chunk_count, Outcome, Reassembler
-from achord_mm_bridge.token_bucket import Allocation, LinkScheduler, TokenBucket
+from achord_mm_bridge.reassembly import chunk_count, Outcome
+from achord_mm_bridge.token_bucket import Allocation
 
-# IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
-WIRE_OVERHEAD_BYTES = 28
-# The receiver accepts sequence numbers this far ahead of its cumulative point; a sender's
-# window must not exceed it.
-MAX_WINDOW = 65536
-CONTROL_SPAN = 1024
 # Fastest repeat of a probe the peer asked for (it has no session for our stream yet).
 PROBE_RETRY_S = 0.01
 
 _DATA = int(FrameType.DATA)
 _ACK = int(FrameType.ACK)
 _PROBE = int(FrameType.PROBE)
-
-
-def topic_id_of(topic: str) -> int:
-    """Return the 16-bit wire id of a topic name (informational at the receiver)."""
-    return zlib.crc32(topic.encode('utf-8')) & 0xFFFF
 
 
 @dataclass(frozen=True)
@@ -97,93 +86,6 @@ class Delivery(NamedTuple):
     data: bytes
 
 
-@dataclass(frozen=True)
-class LinkStats:
-    """One peer link as link_status reports it."""
-
-    peer: str
-    connected: bool
-    rtt_s: float
-    loss: float
-    goodput_bytes_per_s: float
-    queued_bytes: int
-    send_rate_bytes_per_s: float
-    tokens_bytes: float
-    last_heard_age_s: float
-    inflight_datagrams: int
-
-
-class OutMessage:
-    """A message being sent: its bytes, where its chunking stands, what is unacknowledged."""
-
-    __slots__ = ('topic', 'topic_id', 'flags', 'data', 'view', 'size', 'count', 'msg_id',
-                 'next_chunk', 'unacked')
-
-    def __init__(self, topic: str, flags: int, data: bytes, count: int) -> None:
-        self.topic = topic
-        self.topic_id = topic_id_of(topic)
-        self.flags = flags
-        self.data = data
-        self.view = memoryview(data)
-        self.size = len(data)
-        self.count = count
-        self.msg_id = -1
-        self.next_chunk = 0
-        self.unacked = count
-
-
-class PeerLink:
-    """All protocol state towards one peer."""
-
-    def __init__(self, peer: Peer, addr: tuple, config: EngineConfig, now: float) -> None:
-        self.peer = peer
-        self.addr = addr
-        self.config = config
-        rate = peer.rate_bytes_per_s
-        burst = max(config.min_burst_bytes, rate * config.link_burst_s)
-        self.link_bucket = TokenBucket(rate, burst, now)
-        self.scheduler = LinkScheduler(self.link_bucket, config.allocations,
-                                       work_conserving=config.work_conserving,
-                                       priorities=config.priorities)
-        self.sender = ArqSender(window=config.window, rto=RtoEstimator(
-            initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
-        self.liveness = Liveness(dead_after_s=config.dead_after_s,
-                                 keepalive_s=config.keepalive_s)
-        self.queues: dict[str, deque[OutMessage]] = {}
-        self.backlog: dict[str, int] = {}
-        self.queued_bytes = 0
-        self.next_msg_id = 1
-        self.ctrl_seq = 0
-        self.resync = False
-        self.want_probe = False
-        # True once the peer acknowledged a session for our stream (a probe echoing its
-        # epoch reached it); DATA waits for that so it is never sent into the void.
-        self.session_ok = False
-        self.peer_epoch: int | None = None
-        self._reset_receive()
-        self.acked_bytes = 0
-        self._stats_at = now
-        self._stats_acked = 0
-        self._stats_sent = 0
-        self._stats_retx = 0
-        self.goodput = 0.0
-        self.loss = 0.0
-
-    def _reset_receive(self) -> None:
-        cfg = self.config
-        self.receiver = ArqReceiver(span=MAX_WINDOW, ack_every=cfg.ack_every,
-                                    ack_delay_s=cfg.ack_delay_s)
-        self.control_window = SlidingWindow(CONTROL_SPAN)
-        self.reassembler = Reassembler(timeout_s=cfg.reassembly_timeout_s,
-                                       max_partial_bytes=cfg.max_partial_bytes,
-                                       max_message_bytes=cfg.max_message_bytes)
-
-    def set_rate(self, rate: float) -> None:
-        """Change the link budget."""
-        burst = max(self.config.min_burst_bytes, rate * self.config.link_burst_s)
-        self.link_bucket.set_rate(rate, burst)
-
-
 class Engine:
     """One robot's bridge protocol state."""
 
@@ -208,8 +110,6 @@ class Engine:
         for peer in peers.by_id.values():
             self._add_link(peer, now)
 
-    # -- peers ------------------------------------------------------------------------------
-
     def _add_link(self, peer: Peer, now: float) -> None:
         self.links[peer.robot_id] = PeerLink(peer, self.resolve(peer.host, peer.port),
                                              self.config, now)
@@ -223,8 +123,6 @@ class Engine:
         link.peer = peer
         link.addr = self.resolve(peer.host, peer.port)
         link.set_rate(peer.rate_bytes_per_s)
-
-    # -- sending side -----------------------------------------------------------------------
 
     def submit(self, peer_id: str, topic: str, data: bytes, *, channel: Channel = Channel.ENVELOPE,
                codec: int = 0, priority: int | None = None) -> SubmitResult:
@@ -357,8 +255,6 @@ class Engine:
                 backlog[grant.topic] = 0
         return sent
 
-    # -- receiving side ---------------------------------------------------------------------
-
     def receive(self, datagram: bytes, now: float) -> None:
         """Take one datagram off the wire; every rejection increments a named counter."""
         counters = self.counters
@@ -466,7 +362,7 @@ class Engine:
         link.peer_epoch = epoch
         link.session_ok = False
         link.want_probe = True
-        link._reset_receive()
+        link.reset_receive()
         if not restarted:
             return
         self.counters['peer_restarts'] += 1
@@ -497,8 +393,6 @@ class Engine:
         self.counters['messages_resent_after_peer_restart'] += len(requeue)
         link.want_probe = True
 
-    # -- housekeeping -----------------------------------------------------------------------
-
     def expire(self, now: float) -> None:
         """Free timed-out partial messages."""
         for link in self.links.values():
@@ -525,31 +419,5 @@ class Engine:
 
     def stats(self, now: float) -> list[LinkStats]:
         """Return per-peer link figures, updating the smoothed goodput and loss."""
-        result = []
-        for robot, link in self.links.items():
-            sender = link.sender
-            elapsed = now - link._stats_at
-            if elapsed > 0.05:
-                acked = link.acked_bytes - link._stats_acked
-                sent = sender.sent_datagrams - link._stats_sent
-                retx = sender.retransmitted - link._stats_retx
-                link.goodput = 0.5 * link.goodput + 0.5 * acked / elapsed
-                if sent + retx:
-                    link.loss = 0.7 * link.loss + 0.3 * retx / (sent + retx)
-                link._stats_at = now
-                link._stats_acked = link.acked_bytes
-                link._stats_sent = sender.sent_datagrams
-                link._stats_retx = sender.retransmitted
-            connected = link.liveness.connected
-            efficiency = self.chunk_bytes / (self.config.datagram_bytes + WIRE_OVERHEAD_BYTES)
-            rate = link.link_bucket.rate * efficiency * (1.0 - link.loss) if connected else 0.0
-            srtt = sender.rto.srtt
-            result.append(LinkStats(
-                peer=robot, connected=connected,
-                rtt_s=srtt if srtt is not None else math.nan,
-                loss=link.loss, goodput_bytes_per_s=link.goodput,
-                queued_bytes=max(0, link.queued_bytes), send_rate_bytes_per_s=rate,
-                tokens_bytes=link.link_bucket.refill(now),
-                last_heard_age_s=now - link.liveness.last_heard,
-                inflight_datagrams=len(sender.inflight)))
-        return result
+        efficiency = self.chunk_bytes / (self.config.datagram_bytes + WIRE_OVERHEAD_BYTES)
+        return [link.stats(now, efficiency) for link in self.links.values()]

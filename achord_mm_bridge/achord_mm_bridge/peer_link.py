@@ -1,0 +1,150 @@
+"""
+All protocol state towards one peer, and the figures link_status reports about it.
+
+The engine decides what happens; a `PeerLink` is where it is kept: ARQ sender and receiver,
+liveness, the link's token bucket and scheduler, per-topic queues of `OutMessage`s, the
+reassembler, session flags and the smoothed goodput and loss.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+import math
+from typing import TYPE_CHECKING
+import zlib
+
+from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
+from achord_mm_bridge.auth import SlidingWindow
+from achord_mm_bridge.peers import Peer
+from achord_mm_bridge.reassembly import Reassembler
+from achord_mm_bridge.token_bucket import LinkScheduler, TokenBucket
+
+if TYPE_CHECKING:
+    from achord_mm_bridge.engine import EngineConfig
+
+# IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
+WIRE_OVERHEAD_BYTES = 28
+# The receiver accepts sequence numbers this far ahead of its cumulative point; a sender's
+# window must not exceed it.
+MAX_WINDOW = 65536
+CONTROL_SPAN = 1024
+
+
+def topic_id_of(topic: str) -> int:
+    """Return the 16-bit wire id of a topic name (informational at the receiver)."""
+    return zlib.crc32(topic.encode('utf-8')) & 0xFFFF
+
+
+@dataclass(frozen=True)
+class LinkStats:
+    """One peer link as link_status reports it."""
+
+    peer: str
+    connected: bool
+    rtt_s: float
+    loss: float
+    goodput_bytes_per_s: float
+    queued_bytes: int
+    send_rate_bytes_per_s: float
+    tokens_bytes: float
+    last_heard_age_s: float
+    inflight_datagrams: int
+
+
+class OutMessage:
+    """A message being sent: its bytes, where its chunking stands, what is unacknowledged."""
+
+    __slots__ = ('topic', 'topic_id', 'flags', 'data', 'view', 'size', 'count', 'msg_id',
+                 'next_chunk', 'unacked')
+
+    def __init__(self, topic: str, flags: int, data: bytes, count: int) -> None:
+        self.topic = topic
+        self.topic_id = topic_id_of(topic)
+        self.flags = flags
+        self.data = data
+        self.view = memoryview(data)
+        self.size = len(data)
+        self.count = count
+        self.msg_id = -1
+        self.next_chunk = 0
+        self.unacked = count
+
+
+class PeerLink:
+    """All protocol state towards one peer."""
+
+    def __init__(self, peer: Peer, addr: tuple, config: 'EngineConfig', now: float) -> None:
+        self.peer = peer
+        self.addr = addr
+        self.config = config
+        rate = peer.rate_bytes_per_s
+        burst = max(config.min_burst_bytes, rate * config.link_burst_s)
+        self.link_bucket = TokenBucket(rate, burst, now)
+        self.scheduler = LinkScheduler(self.link_bucket, config.allocations,
+                                       work_conserving=config.work_conserving,
+                                       priorities=config.priorities)
+        self.sender = ArqSender(window=config.window, rto=RtoEstimator(
+            initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
+        self.liveness = Liveness(dead_after_s=config.dead_after_s,
+                                 keepalive_s=config.keepalive_s)
+        self.queues: dict[str, deque[OutMessage]] = {}
+        self.backlog: dict[str, int] = {}
+        self.queued_bytes = 0
+        self.next_msg_id = 1
+        self.ctrl_seq = 0
+        self.resync = False
+        self.want_probe = False
+        # True once the peer acknowledged a session for our stream (a probe echoing its
+        # epoch reached it); DATA waits for that so it is never sent into the void.
+        self.session_ok = False
+        self.peer_epoch: int | None = None
+        self.reset_receive()
+        self.acked_bytes = 0
+        self._stats_at = now
+        self._stats_acked = 0
+        self._stats_sent = 0
+        self._stats_retx = 0
+        self.goodput = 0.0
+        self.loss = 0.0
+
+    def reset_receive(self) -> None:
+        """Forget everything received (the peer started a new epoch)."""
+        cfg = self.config
+        self.receiver = ArqReceiver(span=MAX_WINDOW, ack_every=cfg.ack_every,
+                                    ack_delay_s=cfg.ack_delay_s)
+        self.control_window = SlidingWindow(CONTROL_SPAN)
+        self.reassembler = Reassembler(timeout_s=cfg.reassembly_timeout_s,
+                                       max_partial_bytes=cfg.max_partial_bytes,
+                                       max_message_bytes=cfg.max_message_bytes)
+
+    def set_rate(self, rate: float) -> None:
+        """Change the link budget."""
+        burst = max(self.config.min_burst_bytes, rate * self.config.link_burst_s)
+        self.link_bucket.set_rate(rate, burst)
+
+    def stats(self, now: float, efficiency: float) -> LinkStats:
+        """Return this link's figures, updating the smoothed goodput and loss."""
+        sender = self.sender
+        elapsed = now - self._stats_at
+        if elapsed > 0.05:
+            acked = self.acked_bytes - self._stats_acked
+            sent = sender.sent_datagrams - self._stats_sent
+            retx = sender.retransmitted - self._stats_retx
+            self.goodput = 0.5 * self.goodput + 0.5 * acked / elapsed
+            if sent + retx:
+                self.loss = 0.7 * self.loss + 0.3 * retx / (sent + retx)
+            self._stats_at = now
+            self._stats_acked = self.acked_bytes
+            self._stats_sent = sender.sent_datagrams
+            self._stats_retx = sender.retransmitted
+        connected = self.liveness.connected
+        rate = self.link_bucket.rate * efficiency * (1.0 - self.loss) if connected else 0.0
+        srtt = sender.rto.srtt
+        return LinkStats(
+            peer=self.peer.robot_id, connected=connected,
+            rtt_s=srtt if srtt is not None else math.nan, loss=self.loss,
+            goodput_bytes_per_s=self.goodput, queued_bytes=max(0, self.queued_bytes),
+            send_rate_bytes_per_s=rate, tokens_bytes=self.link_bucket.refill(now),
+            last_heard_age_s=now - self.liveness.last_heard,
+            inflight_datagrams=len(sender.inflight))
