@@ -88,6 +88,8 @@ BASE_SPECS = (
     ParamSpec('default_codec', 'bzip2',
               'Codec for Envelopes of topics not in topic_names (only if not compressed)',
               choices=CODEC_CHOICES),
+    ParamSpec('relay', True,
+              'Forward data for another robot when it is a direct peer of this one'),
     ParamSpec('status_period_s', 1.0, 'Period of link_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
     ParamSpec('peer_ids', [], 'Robot ids of the static peers (peers.<id>.* give each one)'),
@@ -105,6 +107,9 @@ def peer_specs(robot_id: str) -> tuple[ParamSpec, ...]:
                   maximum=65535),
         ParamSpec(p + 'rate_bytes_per_s', 2.5e6, 'Link budget towards the peer, in bytes/s',
                   minimum=1.0),
+        ParamSpec(p + 'via', '',
+                  "Reach this robot through another peer that relays ('' = directly; then "
+                  'host is not needed)'),
     )
 
 
@@ -139,10 +144,16 @@ class BridgeConfig:
     socket_buffer_bytes: int
     default_rate_bytes_per_s: float
     default_codec: int
+    relay: bool
     status_period_s: float
     peers: tuple[Peer, ...]
+    routes: Mapping[str, str]
     topic_codecs: Mapping[str, int]
     engine: EngineConfig
+
+    def next_hop(self, destination: str) -> str:
+        """Return the peer a message for `destination` is handed to."""
+        return self.routes.get(destination, destination)
 
     def codec_for(self, topic: str) -> int:
         """Return the codec the bridge applies to an uncompressed Envelope of `topic`."""
@@ -190,6 +201,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         raise _fail('max_message_bytes', base['max_message_bytes'],
                     f'needs more than 65535 chunks of {chunk} bytes; raise datagram_bytes')
     peers = []
+    routes: dict[str, str] = {}
     ids = base['peer_ids']
     if len(set(ids)) != len(ids):
         raise _fail('peer_ids', ids, 'lists a peer twice')
@@ -202,11 +214,21 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         spec_values = {s.name: s.check(values.get(s.name, s.default))
                        for s in peer_specs(peer_id)}
         host = spec_values[p + 'host']
+        via = spec_values[p + 'via']
+        if via:
+            if via not in ids or via == peer_id:
+                raise _fail(p + 'via', via, 'must be another robot listed in peer_ids')
+            routes[peer_id] = via
+            continue
         if not host:
-            raise _fail(p + 'host', host, 'must be set (the peer\'s address)')
+            raise _fail(p + 'host', host, 'must be set (the peer\'s address, or set via)')
         _check_host(p + 'host', host)
         peers.append(Peer(peer_id, host, spec_values[p + 'port'],
                           spec_values[p + 'rate_bytes_per_s']))
+    for target, via in routes.items():
+        if via in routes:
+            raise _fail(f'peers.{target}.via', via,
+                        f"is itself reached via '{routes[via]}'; relays must be direct peers")
     allocations: dict[str, Allocation] = {}
     priorities: dict[str, int] = {ACK_TOPIC: ACK_PRIORITY}
     topic_codecs: dict[str, int] = {}
@@ -249,5 +271,6 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         max_deliveries=base['max_deliveries'], socket_buffer_bytes=base['socket_buffer_bytes'],
         default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
         default_codec=codecs.parse(base['default_codec']),
-        status_period_s=base['status_period_s'], peers=tuple(peers),
+        relay=base['relay'], status_period_s=base['status_period_s'], peers=tuple(peers),
+        routes=routes,
         topic_codecs=topic_codecs, engine=engine)

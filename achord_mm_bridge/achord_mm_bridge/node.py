@@ -27,7 +27,7 @@ from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope
 from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
                                      peer_specs, topic_specs)
 from achord_mm_bridge.convert import to_diagnostics, to_link_status
-from achord_mm_bridge.engine import Engine, SubmitResult
+from achord_mm_bridge.engine import Delivery, Engine, SubmitResult
 from achord_mm_bridge.framing import Channel
 from achord_mm_bridge.peers import Change, PeerError, PeerTable
 from achord_mm_bridge.transport import resolve_udp, Transport
@@ -129,9 +129,9 @@ class BridgeNode(Node):
         self._submit(route.destination, ACK_TOPIC, data, Channel.ACK, codecs.CODEC_NONE, None)
 
     def _submit(self, destination: str, topic: str, data: bytes, channel: Channel, codec: int,
-                priority: int | None) -> None:
-        result = self.transport.send(destination, topic, data, channel=channel, codec=codec,
-                                     priority=priority)
+                priority: int | None) -> SubmitResult:
+        result = self.transport.send(self.config.next_hop(destination), topic, data,
+                                     channel=channel, codec=codec, priority=priority)
         if result is SubmitResult.QUEUED:
             self.counters['sent_' + channel.name.lower()] += 1
         elif result is SubmitResult.UNKNOWN_PEER:
@@ -144,6 +144,7 @@ class BridgeNode(Node):
         else:
             self._drop('too_large', f"message for '{destination}' on '{topic}' exceeds "
                        'max_message_bytes')
+        return result
 
     # -- incoming ---------------------------------------------------------------------------
 
@@ -162,9 +163,7 @@ class BridgeNode(Node):
                 self._drop('inbound_malformed', f"from '{delivery.peer}': {error}")
                 continue
             if route.destination != self.config.robot_id:
-                self._drop('inbound_not_for_me', f"'{delivery.peer}' sent data for "
-                           f"'{route.destination}'; relaying is not implemented",
-                           once_key='relay:' + route.destination)
+                self._relay(delivery, route.destination, route.topic)
                 continue
             if delivery.channel is Channel.ACK:
                 self.ack_in.publish(data)
@@ -172,6 +171,23 @@ class BridgeNode(Node):
             else:
                 self.inbox.publish(data)
                 self.counters['received_envelope'] += 1
+
+    def _relay(self, delivery: Delivery, destination: str, topic: str) -> None:
+        # One hop only: to a direct peer, never back where it came from (no loops).
+        direct = destination not in self.config.routes and self.peers.get(destination)
+        if not self.config.relay or not direct or destination == delivery.peer:
+            self._drop('inbound_not_for_me', f"'{delivery.peer}' sent data for "
+                       f"'{destination}', which this bridge does not relay to",
+                       once_key='relay:' + destination)
+            return
+        name = ACK_TOPIC if delivery.channel is Channel.ACK else topic
+        result = self.transport.send(destination, name, delivery.data,
+                                     channel=delivery.channel, codec=delivery.codec)
+        if result is SubmitResult.QUEUED:
+            self.counters['relayed_' + delivery.channel.name.lower()] += 1
+        else:
+            self._drop('relay_' + result.value, f"could not relay to '{destination}': "
+                       f'{result.value}')
 
     # -- peers and status -------------------------------------------------------------------
 

@@ -135,6 +135,53 @@ def test_announced_peer_is_found_without_static_config(ctx, key_file):
             node.destroy_node()
 
 
+def test_middle_bridge_relays_envelopes_and_acks(ctx, key_file):
+    pa, pb, pc = _port(), _port(), _port()
+
+    def params(robot, port, direct, far):
+        values = {'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': port,
+                  'key_file': str(key_file), 'announce_period_s': 0.0,
+                  'peer_ids': [name for name, _ in direct] + ([far] if far else [])}
+        for name, peer_port in direct:
+            values[f'peers.{name}.host'] = '127.0.0.1'
+            values[f'peers.{name}.port'] = peer_port
+        if far:
+            values[f'peers.{far}.via'] = direct[0][0]
+        return [Parameter(k, value=v) for k, v in values.items()]
+
+    a = BridgeNode(context=ctx, namespace='/mmt_r_a',
+                   parameter_overrides=params('ralpha', pa, [('rbravo', pb)], 'rcharlie'))
+    b = BridgeNode(context=ctx, namespace='/mmt_r_b', parameter_overrides=params(
+        'rbravo', pb, [('ralpha', pa), ('rcharlie', pc)], None))
+    c = BridgeNode(context=ctx, namespace='/mmt_r_c',
+                   parameter_overrides=params('rcharlie', pc, [('rbravo', pb)], 'ralpha'))
+    probe = rclpy.create_node('mmt_r_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    for node in (a, b, c, probe):
+        executor.add_node(node)
+    inbox, acks = [], []
+    probe.create_subscription(Envelope, '/mmt_r_c/achord/inbox', inbox.append, qos.TRANSPORT)
+    probe.create_subscription(Ack, '/mmt_r_a/achord/ack_in', acks.append, qos.TRANSPORT)
+    outbox = probe.create_publisher(Envelope, '/mmt_r_a/achord/outbox', qos.TRANSPORT)
+    ack_out = probe.create_publisher(Ack, '/mmt_r_c/achord/ack_out', qos.TRANSPORT)
+    try:
+        assert _spin_until(executor, lambda: outbox.get_subscription_count() > 0
+                           and ack_out.get_subscription_count() > 0)
+        for seq in range(1, 11):
+            outbox.publish(Envelope(source='ralpha', destination='rcharlie', topic='t',
+                                    seq=seq, payload=bytes(5000)))
+        ack_out.publish(Ack(source='rcharlie', destination='ralpha', topic='t', cumulative=10))
+        assert _spin_until(executor, lambda: len(inbox) == 10 and acks)
+        assert sorted(e.seq for e in inbox) == list(range(1, 11))
+        assert acks[0].cumulative == 10
+        assert b.counters['relayed_envelope'] == 10 and b.counters['relayed_ack'] == 1
+        assert a.counters['sent_envelope'] == 10
+    finally:
+        for node in (a, b, c, probe):
+            executor.remove_node(node)
+            node.destroy_node()
+
+
 def test_wrong_parameter_stops_the_node_naming_it(ctx, key_file):
     with pytest.raises(ParameterError, match=r"peers\.bravo\.port"):
         BridgeNode(context=ctx, parameter_overrides=_params(
@@ -145,6 +192,9 @@ def test_wrong_parameter_stops_the_node_naming_it(ctx, key_file):
     with pytest.raises(ParameterError, match='key_file'):
         BridgeNode(context=ctx, parameter_overrides=_params(
             'alpha', _port(), 'bravo', 1, key_file.parent / 'missing'))
+    with pytest.raises(ParameterError, match=r'peers\.bravo\.via'):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', 1, key_file, **{'peers.bravo.via': 'nobody'}))
     with pytest.raises(ParameterError, match='robot_id'):
         BridgeNode(context=ctx, parameter_overrides=_params('', _port(), 'bravo', 1, key_file))
 
