@@ -35,7 +35,6 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 
-
 def rss_mb(pid: int) -> float:
     """Return the resident memory of a process, in MB."""
     try:
@@ -128,14 +127,25 @@ def run_one(ctx, exe: str, *, size: int, codec: str, data_class: str, seconds: f
         if delivered[0] == 0:
             raise RuntimeError(f'nothing delivered in 30 s; see logs in {tmp}')
 
-        def pump(until: float) -> None:
+        def pump(until: float, progress_s: float = 60.0) -> None:
             nonlocal published
+            next_progress = time.monotonic() + progress_s
+            mark = (time.monotonic(), delivered[0])
             while time.monotonic() < until:
+                if time.monotonic() >= next_progress and until - time.monotonic() > 1.0:
+                    now = time.monotonic()
+                    rate = (delivered[0] - mark[1]) / (now - mark[0])
+                    print(f'#   {now - t_start:6.0f} s: {rate:6.0f}'
+                          f' msg/s, RSS spot1 {rss_mb(procs[1].pid):.0f} MB, base '
+                          f'{rss_mb(procs[0].pid):.0f} MB', flush=True)
+                    mark = (now, delivered[0])
+                    next_progress = now + progress_s
                 while published - delivered[0] < window:
                     pub.publish(pool[published % len(pool)])
                     published += 1
                 executor.spin_once(timeout_sec=0.001)
 
+        t_start = time.monotonic()
         pump(time.monotonic() + 2.0)  # warm up
         rss_start = [rss_mb(p.pid) for p in procs]
         t0, n0 = time.monotonic(), delivered[0]
