@@ -1,10 +1,11 @@
 """
-Two real bridge nodes in two network namespaces: a cut mid-transfer loses nothing, twice nothing.
+Real bridge nodes in network namespaces: a cut mid-transfer loses nothing, twice nothing.
 
-The link between the namespaces is shaped as DESIGN.md section 6 says (tbf rate on egress,
-nft random drop on arrival). Each namespace runs one process holding a real `mm_bridge` node
-and a small driver node (the same file, run with --role); DDS stays on each namespace's
-loopback, so the only way across is the bridges' UDP over the emulated link.
+Links are shaped as DESIGN.md section 6 says (tbf rate on egress, nft random drop on
+arrival). Each namespace runs one process holding a real `mm_bridge` node and a small driver
+node (this same file, run with --robot ...); DDS stays on each namespace's loopback, so the
+only way across is the bridges' UDP over the emulated links. Two hosts, then a chain of three
+where the middle bridge relays.
 """
 
 from __future__ import annotations
@@ -41,83 +42,118 @@ def _reader(stream, lines: queue.Queue) -> None:
     lines.put(None)
 
 
+class _Watch:
+    """Lines of the receiving and the sending process, collected as they come."""
+
+    def __init__(self, receiver: subprocess.Popen, sender: subprocess.Popen) -> None:
+        self.rx: queue.Queue = queue.Queue()
+        self.tx: queue.Queue = queue.Queue()
+        threading.Thread(target=_reader, args=(receiver.stdout, self.rx), daemon=True).start()
+        threading.Thread(target=_reader, args=(sender.stdout, self.tx), daemon=True).start()
+        self.got: Counter = Counter()
+        self.bad: list[str] = []
+        self.rx_log: list[str] = []
+        self.tx_log: list[str] = []
+
+    def pump(self, timeout: float = 0.05) -> bool:
+        """Take what arrived; return False once the receiver's output ended."""
+        while not self.tx.empty():
+            line = self.tx.get()
+            if line is not None:
+                self.tx_log.append(line)
+        try:
+            line = self.rx.get(timeout=timeout)
+        except queue.Empty:
+            return True
+        if line is None:
+            return False
+        if line.startswith('GOT '):
+            self.got[int(line.split()[1])] += 1
+        elif line.startswith('BAD '):
+            self.bad.append(line)
+        else:
+            self.rx_log.append(line)
+        return True
+
+    def context(self) -> str:
+        return ('\nreceiver said:\n' + '\n'.join(self.rx_log[-20:]) + '\nsender said:\n'
+                + '\n'.join(self.tx_log[-20:]))
+
+    def check_exactly_once(self) -> None:
+        assert not self.bad, self.bad[:5]
+        missing = sorted(set(range(1, COUNT + 1)) - set(self.got))
+        assert not missing, f'{len(missing)} missing, e.g. {missing[:10]}' + self.context()
+        twice = {seq: n for seq, n in self.got.items() if n > 1}
+        assert not twice, f'delivered more than once: {twice}'
+
+
+def _env() -> dict:
+    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '41'),
+                FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
+
+
+def _start(host, robot: str, bind: str, key, *extra: str) -> subprocess.Popen:
+    return host.popen([sys.executable, __file__, '--robot', robot, '--bind', bind, '--key',
+                       str(key), '--rate', str(RATE_BIT_S / 8 * 0.9), *extra],
+                      env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _transfer_with_cut(watch: _Watch, link) -> None:
+    """Wait for a quarter of the messages, cut the link for CUT_S, heal, wait for the rest."""
+    end = time.monotonic() + DEADLINE_S
+    cut_done = False
+    while time.monotonic() < end and len(watch.got) < COUNT and watch.pump():
+        if not cut_done and len(watch.got) >= COUNT // 4:
+            link.cut()
+            time.sleep(CUT_S)
+            link.heal()
+            cut_done = True
+    settle = time.monotonic() + 1.0  # let anything duplicated arrive before judging
+    while time.monotonic() < settle and watch.pump():
+        pass
+    assert cut_done, 'the transfer never got going' + watch.context()
+
+
 def test_cut_and_heal_mid_transfer_delivers_every_message_exactly_once(tmp_path):
     import netlab
     netlab.require_root()
     key = tmp_path / 'key'
     key.write_text('5a' * 32)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '41'),
-               FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
     with netlab.NetLab() as lab:
         a, b = lab.add_host('a'), lab.add_host('b')
         link = lab.connect(a, b, rate_bit_s=RATE_BIT_S, loss=LOSS)
-        common = ['--key', str(key), '--rate', str(RATE_BIT_S / 8 * 0.9)]
-        receiver = b.popen(
-            [sys.executable, __file__, '--role', 'receiver', '--bind', link.addr_b,
-             '--peer-host', link.addr_a, *common],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        sender = a.popen(
-            [sys.executable, __file__, '--role', 'sender', '--bind', link.addr_a,
-             '--peer-host', link.addr_b, *common],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        rx_lines: queue.Queue = queue.Queue()
-        tx_lines: queue.Queue = queue.Queue()
-        threading.Thread(target=_reader, args=(receiver.stdout, rx_lines), daemon=True).start()
-        threading.Thread(target=_reader, args=(sender.stdout, tx_lines), daemon=True).start()
-        got: Counter = Counter()
-        bad: list[str] = []
-        log: list[str] = []
-        sender_log: list[str] = []
-        end = time.monotonic() + DEADLINE_S
-        cut_done = False
-        saw_down = False
-        while time.monotonic() < end and len(got) < COUNT:
-            try:
-                line = rx_lines.get(timeout=0.05)
-            except queue.Empty:
-                line = ''
-            while not tx_lines.empty():
-                tx = tx_lines.get()
-                if tx is not None:
-                    sender_log.append(tx)
-                    saw_down |= tx.startswith('STATUS connected=False') and cut_done
-            if line is None:
-                break
-            if line.startswith('GOT '):
-                got[int(line.split()[1])] += 1
-            elif line.startswith('BAD '):
-                bad.append(line)
-            elif line:
-                log.append(line)
-            if not cut_done and len(got) >= COUNT // 4:
-                link.cut()
-                time.sleep(CUT_S)
-                link.heal()
-                cut_done = True
-        # Let anything duplicated arrive before judging.
-        settle = time.monotonic() + 1.0
-        while time.monotonic() < settle:
-            try:
-                line = rx_lines.get(timeout=0.05)
-            except queue.Empty:
-                continue
-            if line and line.startswith('GOT '):
-                got[int(line.split()[1])] += 1
-        while not tx_lines.empty():
-            tx = tx_lines.get()
-            if tx is not None:
-                sender_log.append(tx)
-                saw_down |= tx.startswith('STATUS connected=False')
-        context = ('\nreceiver said:\n' + '\n'.join(log[-20:]) + '\nsender said:\n'
-                   + '\n'.join(sender_log[-20:]))
-        assert cut_done, 'the transfer never got going' + context
-        assert not bad, bad[:5]
-        missing = sorted(set(range(1, COUNT + 1)) - set(got))
-        assert not missing, f'{len(missing)} messages missing, e.g. {missing[:10]}' + context
-        twice = {seq: n for seq, n in got.items() if n > 1}
-        assert not twice, f'delivered more than once: {twice}'
-        assert saw_down, 'the sender never saw the link go down during the cut' + context
+        receiver = _start(b, 'bravo', link.addr_b, key, '--peer', f'alpha={link.addr_a}',
+                          '--receive')
+        sender = _start(a, 'alpha', link.addr_a, key, '--peer', f'bravo={link.addr_b}',
+                        '--send-to', 'bravo')
+        watch = _Watch(receiver, sender)
+        _transfer_with_cut(watch, link)
+        watch.check_exactly_once()
+        assert any(line.startswith('STATUS peer=bravo connected=False')
+                   for line in watch.tx_log), \
+            'the sender never saw the link go down during the cut' + watch.context()
+
+
+def test_chain_relay_survives_a_cut_of_the_far_link(tmp_path):
+    import netlab
+    netlab.require_root()
+    key = tmp_path / 'key'
+    key.write_text('6b' * 32)
+    with netlab.NetLab() as lab:
+        s1, s2, base = lab.add_host('s1'), lab.add_host('s2'), lab.add_host('base')
+        near = lab.connect(s1, s2, rate_bit_s=RATE_BIT_S, loss=LOSS)
+        far = lab.connect(s2, base, rate_bit_s=RATE_BIT_S, loss=LOSS)
+        # No IP forwarding in s2: only its bridge can carry data from s1 to the base.
+        receiver = _start(base, 'base', far.addr_b, key, '--peer', f'spot2={far.addr_a}',
+                          '--via', 'spot1=spot2', '--receive')
+        _start(s2, 'spot2', '0.0.0.0', key, '--peer', f'spot1={near.addr_a}', '--peer',
+               f'base={far.addr_b}')
+        sender = _start(s1, 'spot1', near.addr_a, key, '--peer', f'spot2={near.addr_b}',
+                        '--via', 'base=spot2', '--send-to', 'base')
+        watch = _Watch(receiver, sender)
+        _transfer_with_cut(watch, far)
+        watch.check_exactly_once()
 
 
 _UDP_SINK = """
@@ -189,9 +225,12 @@ def test_netlab_switch_chain_cut_and_cleanup():
 
 def _role_main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser()
-    parser.add_argument('--role', choices=['sender', 'receiver'], required=True)
+    parser.add_argument('--robot', required=True)
     parser.add_argument('--bind', required=True)
-    parser.add_argument('--peer-host', required=True)
+    parser.add_argument('--peer', action='append', default=[], help='NAME=HOST (direct)')
+    parser.add_argument('--via', action='append', default=[], help='NAME=RELAY')
+    parser.add_argument('--send-to', default='', help='publish COUNT Envelopes for NAME')
+    parser.add_argument('--receive', action='store_true', help='print GOT seq per Envelope')
     parser.add_argument('--key', required=True)
     parser.add_argument('--rate', type=float, required=True)
     args = parser.parse_args(argv)
@@ -204,12 +243,19 @@ def _role_main(argv: list[str]) -> int:
     from achord_mm_bridge.node import BridgeNode
     from achord_msgs.msg import Envelope, LinkStatus
 
-    me, peer = ('alpha', 'bravo') if args.role == 'sender' else ('bravo', 'alpha')
-    params = {'robot_id': me, 'bind_host': args.bind, 'bind_port': PORT, 'peer_ids': [peer],
-              f'peers.{peer}.host': args.peer_host, f'peers.{peer}.port': PORT,
-              f'peers.{peer}.rate_bytes_per_s': args.rate, 'key_file': args.key,
+    me = args.robot
+    params = {'robot_id': me, 'bind_host': args.bind, 'bind_port': PORT, 'key_file': args.key,
               'announce_period_s': 0.0, 'default_codec': 'none', 'dead_after_s': 1.0,
-              'keepalive_s': 0.25}
+              'keepalive_s': 0.25, 'peer_ids': []}
+    for item in args.peer:
+        name, host = item.split('=')
+        params['peer_ids'].append(name)
+        params.update({f'peers.{name}.host': host, f'peers.{name}.port': PORT,
+                       f'peers.{name}.rate_bytes_per_s': args.rate})
+    for item in args.via:
+        name, relay = item.split('=')
+        params['peer_ids'].append(name)
+        params[f'peers.{name}.via'] = relay
     context = rclpy.Context()
     rclpy.init(context=context)
     bridge = BridgeNode(context=context, namespace='/' + me,
@@ -221,22 +267,22 @@ def _role_main(argv: list[str]) -> int:
 
     def on_status(msg: LinkStatus) -> None:
         for p in msg.peers:
-            print(f'STATUS connected={p.connected} queued={p.queued_bytes} '
+            print(f'STATUS peer={p.peer} connected={p.connected} queued={p.queued_bytes} '
                   f'rtt={p.rtt_s:.3f} loss={p.loss:.3f}', flush=True)
 
     driver.create_subscription(LinkStatus, 'link_status', on_status, qos.STATUS)
-    if args.role == 'receiver':
+    if args.receive:
         def on_envelope(env: Envelope) -> None:
             ok = bytes(env.payload) == _payload(env.seq)
             print(f'GOT {env.seq}' if ok else f'BAD {env.seq}', flush=True)
         driver.create_subscription(Envelope, 'achord/inbox', on_envelope, qos.TRANSPORT)
-    else:
+    if args.send_to:
         outbox = driver.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
         end = time.monotonic() + 20
         while outbox.get_subscription_count() == 0 and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         for seq in range(1, COUNT + 1):
-            outbox.publish(Envelope(source=me, destination=peer, topic='artifacts',
+            outbox.publish(Envelope(source=me, destination=args.send_to, topic='artifacts',
                                     type_name='std_msgs/msg/String', data_class=2, seq=seq,
                                     codec=0, raw_size=SIZE, payload=_payload(seq)))
         print('SENT all', flush=True)
