@@ -4,6 +4,8 @@ import random
 
 from achord_mm_bridge.engine import SubmitResult
 from achord_mm_bridge.framing import Channel
+from achord_mm_bridge.peer_link import topic_id_of
+from achord_mm_bridge.token_bucket import Allocation
 import pytest
 from simnet import make_mesh, make_pair, SimNet
 
@@ -157,3 +159,19 @@ def test_one_robot_serves_two_peers_and_neither_starves():
     got2 = _delivered(engines['spot2'])
     assert sorted(got2) == sorted(to['spot2'] + [b'direct'])
     assert {d.peer for d in engines['spot2'].delivered} == {'base', 'spot1'}
+
+
+def test_topic_allocations_hold_end_to_end_when_both_topics_saturate():
+    allocations = {'map': Allocation(150_000.0, 20_000.0, 1),
+                   'artifacts': Allocation(50_000.0, 20_000.0, 0)}
+    a, b = make_pair(rate=200_000.0, allocations=allocations, work_conserving=False)
+    net = SimNet({'a': a, 'b': b}, seed=4)
+    for _ in range(200):
+        a.submit('b', 'map', bytes(20_000))
+        a.submit('b', 'artifacts', bytes(20_000))
+    net.run_until(lambda: False, limit_s=30)
+    by_topic = {}
+    for d in b.delivered:
+        by_topic[d.topic_id] = by_topic.get(d.topic_id, 0) + len(d.data)
+    share_map = by_topic[topic_id_of('map')] / sum(by_topic.values())
+    assert share_map == pytest.approx(0.75, abs=0.03)
