@@ -81,16 +81,20 @@ class BridgeNode(Node):
             raise ParameterError(
                 f"parameter 'bind_port' = {cfg.bind_port}: cannot bind "
                 f'{cfg.bind_host}:{cfg.bind_port} ({error.strerror})') from None
-        self.inbox = self.create_publisher(Envelope, 'achord/inbox', qos.TRANSPORT)
-        self.ack_in = self.create_publisher(Ack, 'achord/ack_in', qos.TRANSPORT)
-        self.link_status = self.create_publisher(LinkStatus, 'link_status', qos.STATUS)
+        opts = qos.overriding_options()  # a deployment may tune any endpoint in YAML
+        self.inbox = self.create_publisher(Envelope, 'achord/inbox', qos.TRANSPORT,
+                                           qos_overriding_options=opts)
+        self.ack_in = self.create_publisher(Ack, 'achord/ack_in', qos.TRANSPORT,
+                                            qos_overriding_options=opts)
+        self.link_status = self.create_publisher(LinkStatus, 'link_status', qos.STATUS,
+                                                 qos_overriding_options=opts)
         self.diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
         self.announcements = self.create_publisher(PeerAnnouncement, '/achord/peers',
                                                    qos.TRANSPORT)
         self.create_subscription(Envelope, 'achord/outbox', self._on_outbox, qos.TRANSPORT,
-                                 raw=True)
+                                 raw=True, qos_overriding_options=opts)
         self.create_subscription(Ack, 'achord/ack_out', self._on_ack_out, qos.TRANSPORT,
-                                 raw=True)
+                                 raw=True, qos_overriding_options=opts)
         self.create_subscription(PeerAnnouncement, '/achord/peers', self._on_announcement,
                                  qos.TRANSPORT)
         self.create_timer(cfg.status_period_s, self._publish_status)
