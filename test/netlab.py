@@ -28,6 +28,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from typing import Sequence
 
 _PREFIX = 'achlab'
@@ -322,3 +323,436 @@ def _on_sigterm(signum, frame) -> None:  # pragma: no cover - exercised by kill,
 atexit.register(_close_all)
 if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
     signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+# -- running this suite's nodes in the lab (added for the system tests and bench_vs_dds) ---
+
+WORKSPACE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def installed_executable(package: str, executable: str) -> str | None:
+    """Return install/<pkg>/lib/<pkg>/<exe> (what `ros2 run` runs), or None if not built."""
+    candidates = [os.path.join(WORKSPACE, 'install', package, 'lib', package, executable)]
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            candidates.append(os.path.join(prefix, 'lib', package, executable))
+    for path in candidates:
+        if os.access(path, os.X_OK):
+            return path
+    return None
+
+
+def require_executables(*pairs: tuple[str, str]) -> dict[str, str]:
+    """Skip the calling test unless every (package, executable) is installed."""
+    found = {}
+    for package, executable in pairs:
+        path = installed_executable(package, executable)
+        if path is None:
+            import pytest
+            pytest.skip(f'{package} {executable} is not installed (run ./achord setup)')
+        found[executable] = path
+    return found
+
+
+def ros_env(domain_id: int, *, across_hosts: bool = False) -> dict[str, str]:
+    """
+    Environment for a ROS process in a lab host.
+
+    DDS is forced onto UDPv4 so shared memory can never bypass the emulated link. With
+    `across_hosts` False discovery stays on the host's own loopback (so only the bridges'
+    UDP crosses links); True lets plain DDS discover peers over the links (multicast: call
+    `Host.add_multicast_route` on both ends).
+    """
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
+               PYTHONUNBUFFERED='1',
+               ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET' if across_hosts else 'LOCALHOST')
+    env.pop('ROS_STATIC_PEERS', None)
+    return env
+
+
+def add_multicast_route(host: Host, dev: str) -> None:
+    """Send multicast (DDS discovery) out of `dev`; a lab host has no default route."""
+    host.run(['ip', 'route', 'replace', '224.0.0.0/4', 'dev', dev])
+
+
+def dev_bytes(host: Host, dev: str) -> tuple[int, int]:
+    """Return (rx_bytes, tx_bytes) of a device in a host, from its /proc/net/dev."""
+    text = host.run(['cat', '/proc/net/dev']).stdout
+    for line in text.splitlines():
+        name, sep, rest = line.partition(':')
+        if sep and name.strip() == dev:
+            fields = rest.split()
+            return int(fields[0]), int(fields[8])
+    raise RuntimeError(f'no device {dev} in {host.netns}')
+
+
+def rss_bytes(pid: int) -> int | None:
+    """Resident set size of a process from /proc (None once it has gone)."""
+    try:
+        with open(f'/proc/{pid}/status') as status:
+            for line in status:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def write_params(path: str, params: dict) -> str:
+    """Write a `/**: ros__parameters:` file (JSON values are valid YAML)."""
+    import json
+    lines = ['/**:', '  ros__parameters:']
+    lines += [f'    {key}: {json.dumps(value)}' for key, value in params.items()]
+    with open(path, 'w') as out:
+        out.write('\n'.join(lines) + '\n')
+    return path
+
+
+class NodeProcess:
+    """One installed executable run in a lab host, with its log in a file."""
+
+    def __init__(self, host: Host, argv: Sequence[str], env: dict[str, str],
+                 log_path: str) -> None:
+        self.host, self.argv, self.env, self.log_path = host, list(argv), env, log_path
+        self.proc: subprocess.Popen | None = None
+        self.starts = 0
+
+    def start(self) -> 'NodeProcess':
+        """Start (or restart) the process."""
+        self.starts += 1
+        with open(self.log_path, 'a') as log:
+            log.write(f'--- start {self.starts}\n')
+            log.flush()
+            self.proc = self.host.popen(self.argv, env=self.env, stdout=log,
+                                        stderr=subprocess.STDOUT)
+        return self
+
+    @property
+    def pid(self) -> int:
+        assert self.proc is not None
+        return self.proc.pid
+
+    def rss(self) -> int | None:
+        """Resident set size now, in bytes."""
+        return rss_bytes(self.pid) if self.alive() else None
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def kill9(self) -> None:
+        """SIGKILL, as a crash: nothing runs after it."""
+        assert self.proc is not None
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait(timeout=10)
+
+    def stop(self) -> None:
+        """Stop with SIGINT (a clean ROS shutdown), SIGKILL after 10 s."""
+        if self.alive():
+            assert self.proc is not None
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+
+    def log(self, tail: int = 40) -> str:
+        try:
+            with open(self.log_path) as log:
+                return ''.join(log.readlines()[-tail:])
+        except OSError:
+            return ''
+
+
+def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer_addr: str,
+                workdir: str, domain_id: int, topics: dict[str, str], sends: bool,
+                link_bytes_per_s: float, key_file: str, port: int = 47500,
+                reporter_extra: dict | None = None, bridge_extra: dict | None = None,
+                topic_extra: dict | None = None) -> tuple[NodeProcess, NodeProcess]:
+    """
+    Start one robot's data_reporter and mm_bridge (the installed executables) in a host.
+
+    `topics` maps topic name -> data class ('key' / 'mission-critical'); every topic carries
+    std_msgs/msg/UInt8MultiArray. A sending robot sends them to `peer_id`; a receiving one
+    lists them receive-only, so `topic_extra` (e.g. a history depth) applies to the
+    republisher. The reporters' DDS stays on the host's loopback; only the bridge's UDP
+    crosses the lab's links.
+    """
+    exes = {exe: installed_executable(pkg, exe) for pkg, exe in
+            (('achord_data_reporter', 'data_reporter'), ('achord_mm_bridge', 'mm_bridge'))}
+    for exe, path in exes.items():
+        if path is None:
+            raise RuntimeError(f'{exe} is not installed (run ./achord setup)')
+    env = ros_env(domain_id)
+    reporter = {'robot_id': robot_id, 'store_dir': os.path.join(workdir, f'store_{robot_id}'),
+                'topic_names': list(topics)}
+    bridge = {'robot_id': robot_id, 'bind_host': bind_addr, 'bind_port': port,
+              'announce_period_s': 0.0, 'accept_announced_peers': False,
+              'key_file': key_file, 'peer_ids': [peer_id], f'peers.{peer_id}.host': peer_addr,
+              f'peers.{peer_id}.port': port,
+              f'peers.{peer_id}.rate_bytes_per_s': float(link_bytes_per_s),
+              'topic_names': list(topics)}
+    for name, data_class in topics.items():
+        reporter[f'topics.{name}.type'] = 'std_msgs/msg/UInt8MultiArray'
+        reporter[f'topics.{name}.data_class'] = data_class
+        reporter[f'topics.{name}.destinations'] = [peer_id] if sends else []
+        for key, value in (topic_extra or {}).items():
+            reporter[f'topics.{name}.{key}'] = value
+        bridge[f'topics.{name}.data_class'] = data_class
+    reporter.update(reporter_extra or {})
+    bridge.update(bridge_extra or {})
+    procs = []
+    for exe, params in (('mm_bridge', bridge), ('data_reporter', reporter)):
+        path = write_params(os.path.join(workdir, f'{robot_id}_{exe}.yaml'), params)
+        argv = [exes[exe], '--ros-args', '--params-file', path, '-r', f'__ns:=/{robot_id}']
+        procs.append(NodeProcess(host, argv, env, os.path.join(workdir, f'{robot_id}_{exe}.log'))
+                     .start())
+    bridge_proc, reporter_proc = procs
+    return reporter_proc, bridge_proc
+
+
+# -- the probe: a local publisher / subscriber inside a host ------------------------------
+#
+#   python test/netlab.py probe '<json spec>'
+#
+# spec: {"namespace": "/spot1", "publish": [{"topic", "qos", "count", "rate_hz", "size"}],
+#        "subscribe": [{"topic", "qos"}]}; qos is a data class ('key', 'mission-critical',
+# 'time-sensitive') or 'reliable-keep-all' (plain ROS 2: reliable, transient local, keep all).
+# Payloads are std_msgs/msg/UInt8MultiArray of random bytes led by (seq, send time, CRC-32).
+# Prints READY, then per message published `P topic seq t_ns` and received
+# `R topic seq sent_ns recv_ns ok bytes`, and `DONE topic n` when a publisher finishes. A line
+# 'stop' on stdin ends every publisher.
+
+def _probe_qos(name: str):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from achord_data_reporter import qos
+    if name == 'reliable-keep-all':
+        return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                          history=HistoryPolicy.KEEP_ALL)
+    return {'key': qos.KEY, 'mission-critical': qos.MISSION_CRITICAL,
+            'time-sensitive': qos.TIME_SENSITIVE}[name]
+
+
+def probe_payload(seq: int, size: int) -> bytes:
+    """Serialized UInt8MultiArray: (seq, send time ns, CRC-32 of the rest) + random bytes."""
+    import struct
+    import zlib
+    body = os.urandom(max(0, size - 20))
+    data = struct.pack('<QQI', seq, time.time_ns(), zlib.crc32(body)) + body
+    return b'\x00\x01\x00\x00' + struct.pack('<III', 0, 0, len(data)) + data
+
+
+def probe_parse(raw: bytes) -> tuple[int, int, bool, int]:
+    """Return (seq, send time ns, intact, payload bytes) of a probe message."""
+    import struct
+    import zlib
+    (length,) = struct.unpack_from('<I', raw, 12)
+    seq, sent_ns, crc = struct.unpack_from('<QQI', raw, 16)
+    body = raw[36:16 + length]
+    return seq, sent_ns, zlib.crc32(body) == crc and len(body) == length - 20, length
+
+
+def probe_main(argv: Sequence[str]) -> int:
+    import json
+    import threading
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from std_msgs.msg import UInt8MultiArray
+
+    spec = json.loads(argv[0])
+    lock = threading.Lock()
+
+    def say(text: str) -> None:
+        with lock:
+            sys.stdout.write(text + '\n')
+            sys.stdout.flush()
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(spec.get('name', 'probe'), namespace=spec['namespace'],
+                             context=context)
+    for sub in spec.get('subscribe', []):
+        def on_raw(raw: bytes, topic: str = sub['topic']) -> None:
+            now = time.time_ns()
+            try:
+                seq, sent, ok, size = probe_parse(raw)
+            except Exception:  # noqa: B902 - a malformed message is reported, not fatal
+                say(f'R {topic} 0 0 {now} 0 {len(raw)}')
+                return
+            say(f'R {topic} {seq} {sent} {now} {int(ok)} {size}')
+        node.create_subscription(UInt8MultiArray, sub['topic'], on_raw, _probe_qos(sub['qos']),
+                                 raw=True)
+    stopped = threading.Event()
+
+    def read_stdin() -> None:
+        for line in sys.stdin:
+            if line.strip() == 'stop':
+                stopped.set()
+    threading.Thread(target=read_stdin, daemon=True).start()
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=_spin_quietly, args=(executor,), daemon=True)
+    spinner.start()
+    say('READY')
+
+    def publish(pub_spec: dict) -> None:
+        topic = pub_spec['topic']
+        pub = node.create_publisher(UInt8MultiArray, topic, _probe_qos(pub_spec['qos']))
+        deadline = time.monotonic() + float(pub_spec.get('match_timeout_s', 60.0))
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        say(f'MATCHED {topic} {pub.get_subscription_count()}')
+        period = 1.0 / float(pub_spec['rate_hz'])
+        start = time.monotonic()
+        sent = 0
+        for i in range(int(pub_spec['count'])):
+            if stopped.is_set() or not context.ok():
+                break
+            delay = start + i * period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            raw = probe_payload(i + 1, int(pub_spec['size']))
+            try:
+                pub.publish(raw)
+            except Exception as error:  # noqa: B902 - shutting down
+                say(f'ERROR {topic} {error!r}')
+                break
+            sent += 1
+            say(f'P {topic} {i + 1} {time.time_ns()}')
+        say(f'DONE {topic} {sent}')
+
+    threads = [threading.Thread(target=publish, args=(p,), daemon=True)
+               for p in spec.get('publish', [])]
+    for thread in threads:
+        thread.start()
+    try:
+        while context.ok():
+            time.sleep(0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        stopped.set()
+        context.try_shutdown()
+    return 0
+
+
+def _spin_quietly(executor) -> None:
+    from rclpy.executors import ExternalShutdownException
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+class Probe:
+    """A probe process in a host (see `probe_main`), its output parsed as it arrives."""
+
+    def __init__(self, host: Host, spec: dict, env: dict[str, str]) -> None:
+        import json
+        import threading
+        self.received: dict[str, list[tuple[int, int, int, bool, int]]] = {}
+        self.published: dict[str, list[tuple[int, int]]] = {}
+        self.done: dict[str, int] = {}
+        self.matched: dict[str, int] = {}
+        self.other: list[str] = []
+        self.ready = threading.Event()
+        self._lock = threading.Lock()
+        self.proc = host.popen([sys.executable, os.path.abspath(__file__), 'probe',
+                                json.dumps(spec)], env=env, stdin=subprocess.PIPE,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            words = line.split()
+            with self._lock:
+                if not words:
+                    continue
+                if words[0] == 'R' and len(words) == 7:
+                    self.received.setdefault(words[1], []).append(
+                        (int(words[2]), int(words[3]), int(words[4]), words[5] == '1',
+                         int(words[6])))
+                elif words[0] == 'P' and len(words) == 4:
+                    self.published.setdefault(words[1], []).append((int(words[2]),
+                                                                    int(words[3])))
+                elif words[0] == 'DONE':
+                    self.done[words[1]] = int(words[2])
+                elif words[0] == 'MATCHED':
+                    self.matched[words[1]] = int(words[2])
+                elif words[0] == 'READY':
+                    self.ready.set()
+                else:
+                    self.other.append(line.rstrip())
+
+    def seqs(self, topic: str) -> list[int]:
+        """Sequence numbers received on a topic, in arrival order."""
+        with self._lock:
+            return [r[0] for r in self.received.get(topic, [])]
+
+    def rows(self, topic: str) -> list[tuple[int, int, int, bool, int]]:
+        """(seq, sent_ns, recv_ns, intact, bytes) received on a topic, in arrival order."""
+        with self._lock:
+            return list(self.received.get(topic, []))
+
+    def stop_publishing(self) -> None:
+        """Tell every publisher of the probe to stop."""
+        assert self.proc.stdin is not None
+        self.proc.stdin.write('stop\n')
+        self.proc.stdin.flush()
+
+    def close(self) -> None:
+        """Stop the process (SIGINT, then harder)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+
+
+def wait_until(predicate, timeout_s: float, poll_s: float = 0.1) -> bool:
+    """Poll `predicate` until it holds or the deadline passes; return its last value."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return bool(predicate())
+
+
+def delivery_problems(count: int, rows: list[tuple[int, int, int, bool, int]], *,
+                      ordered: bool) -> list[str]:
+    """What is wrong with the deliveries of seqs 1..count: missing, twice, corrupt, order."""
+    from collections import Counter
+    seqs = [row[0] for row in rows]
+    times = Counter(seqs)
+    problems = []
+    missing = sorted(set(range(1, count + 1)) - set(times))
+    if missing:
+        problems.append(f'{len(missing)} of {count} missing, e.g. {missing[:10]}')
+    twice = sorted(seq for seq, n in times.items() if n > 1)
+    if twice:
+        problems.append(f'{len(twice)} delivered more than once, e.g. {twice[:10]}')
+    extra = sorted(seq for seq in times if not 1 <= seq <= count)
+    if extra:
+        problems.append(f'unexpected seqs {extra[:10]}')
+    corrupt = [row[0] for row in rows if not row[3]]
+    if corrupt:
+        problems.append(f'{len(corrupt)} corrupt payloads, e.g. {corrupt[:10]}')
+    if ordered:
+        seen: set[int] = set()
+        first = [seq for seq in seqs if not (seq in seen or seen.add(seq))]
+        if first != sorted(first):
+            wrong = next(i for i in range(1, len(first)) if first[i] < first[i - 1])
+            problems.append(f'out of order at position {wrong}: '
+                            f'{first[max(0, wrong - 3):wrong + 3]}')
+    return problems
+
+
+if __name__ == '__main__':
+    if len(sys.argv) >= 3 and sys.argv[1] == 'probe':
+        sys.exit(probe_main(sys.argv[2:]))
+    sys.exit('usage: python netlab.py probe <json spec>')

@@ -1,0 +1,100 @@
+"""
+Two robots in two network namespaces: key data in order and mission-critical data, each
+exactly once, across 10 % loss and a cut mid-transfer.
+
+Each namespace runs the installed `data_reporter` and `mm_bridge` executables and a probe
+(test/netlab.py) that plays the local publisher (spot1) or subscriber (base). DDS stays on
+each namespace's loopback, so the only way across is the bridges' UDP over the emulated link:
+tbf on each sender's egress, nft random drop on each receiver's ingress (DESIGN.md section 6).
+"""
+
+from __future__ import annotations
+
+import time
+
+import netlab
+
+RATE_BIT_S = 4e6
+LOSS = 0.10
+KEY_COUNT, KEY_BYTES, KEY_HZ = 150, 2048, 30.0
+MC_COUNT, MC_BYTES, MC_HZ = 60, 8192, 12.0
+CUT_S = 3.0
+DEADLINE_S = 40.0
+TOPICS = {'telemetry': 'key', 'artifacts': 'mission-critical'}
+
+
+def start_robots(lab, link, tmp_path, *, base_host=None, base_addr=None, spot_addr=None,
+                 domains=(61, 62), **extra):
+    """spot1 (sending) on link.a, base (receiving) on link.b; both stacks and both probes."""
+    key = tmp_path / 'key'
+    key.write_text('6b' * 32)
+    base_host = base_host or link.b
+    base_addr = base_addr or link.addr_b
+    spot_addr = spot_addr or link.addr_a
+    common = dict(workdir=str(tmp_path), topics=TOPICS, key_file=str(key),
+                  link_bytes_per_s=RATE_BIT_S / 8 * 0.975, **extra)
+    base = netlab.start_robot(base_host, robot_id='base', peer_id='spot1', bind_addr=base_addr,
+                              peer_addr=spot_addr, domain_id=domains[1], sends=False,
+                              topic_extra={'qos.depth': 1000}, **common)
+    spot = netlab.start_robot(link.a, robot_id='spot1', peer_id='base', bind_addr=spot_addr,
+                              peer_addr=base_addr, domain_id=domains[0], sends=True, **common)
+    sink = netlab.Probe(base_host, {
+        'namespace': '/base',
+        'subscribe': [{'topic': 'spot1/telemetry', 'qos': 'key'},
+                      {'topic': 'spot1/artifacts', 'qos': 'mission-critical'}]},
+        netlab.ros_env(domains[1]))
+    source = netlab.Probe(link.a, {
+        'namespace': '/spot1',
+        'publish': [{'topic': 'telemetry', 'qos': 'key', 'count': KEY_COUNT,
+                     'rate_hz': KEY_HZ, 'size': KEY_BYTES},
+                    {'topic': 'artifacts', 'qos': 'mission-critical', 'count': MC_COUNT,
+                     'rate_hz': MC_HZ, 'size': MC_BYTES}]},
+        netlab.ros_env(domains[0]))
+    return spot, base, source, sink
+
+
+def complete(sink) -> bool:
+    return (len(set(sink.seqs('spot1/telemetry'))) >= KEY_COUNT
+            and len(set(sink.seqs('spot1/artifacts'))) >= MC_COUNT)
+
+
+def judge(spot, base, source, sink) -> None:
+    """Every message exactly once and intact, key in order; the logs if not."""
+    time.sleep(1.0)  # anything delivered twice would show up now
+    problems = {
+        'key': netlab.delivery_problems(KEY_COUNT, sink.rows('spot1/telemetry'), ordered=True),
+        'mission-critical': netlab.delivery_problems(MC_COUNT, sink.rows('spot1/artifacts'),
+                                                     ordered=False)}
+    detail = '\n'.join(f'--- {name}:\n{proc.log()}' for name, proc in (
+        ('spot1 reporter', spot[0]), ('spot1 bridge', spot[1]), ('base reporter', base[0]),
+        ('base bridge', base[1])))
+    detail += f'\n--- probes: {source.other[-10:]} {sink.other[-10:]} published {source.done}'
+    print(f"delivered key {len(sink.seqs('spot1/telemetry'))}/{KEY_COUNT}, mission-critical "
+          f"{len(sink.seqs('spot1/artifacts'))}/{MC_COUNT}")
+    assert source.done == {'telemetry': KEY_COUNT, 'artifacts': MC_COUNT}, detail
+    assert not problems['key'] and not problems['mission-critical'], f'{problems}\n{detail}'
+
+
+def test_exactly_once_in_order_across_loss_and_a_cut(tmp_path):
+    netlab.require_root()
+    netlab.require_executables(('achord_data_reporter', 'data_reporter'),
+                               ('achord_mm_bridge', 'mm_bridge'))
+    with netlab.NetLab() as lab:
+        a, b = lab.add_host('spot1'), lab.add_host('base')
+        link = lab.connect(a, b, rate_bit_s=RATE_BIT_S, loss=LOSS)
+        spot, base, source, sink = start_robots(lab, link, tmp_path)
+        try:
+            assert netlab.wait_until(
+                lambda: len(sink.seqs('spot1/telemetry')) >= KEY_COUNT // 3, DEADLINE_S), (
+                'the transfer never got going\n' + spot[0].log() + spot[1].log())
+            link.cut()
+            time.sleep(CUT_S)
+            at_heal = len(sink.seqs('spot1/telemetry'))
+            link.heal()
+            print(f'cut for {CUT_S} s after {at_heal} key messages had arrived')
+            assert at_heal < KEY_COUNT, 'the cut came after the transfer'
+            netlab.wait_until(lambda: complete(sink), DEADLINE_S)
+            judge(spot, base, source, sink)
+        finally:
+            source.close()
+            sink.close()
