@@ -336,6 +336,7 @@ class Engine:
         link.sender.peer_heard()
         if link.liveness.heard(now):
             self.counters['link_up'] += 1
+            link.reassembler.restart_clocks(now)
             link.sender.rto.clear_backoff()
             if link.sender.inflight:
                 link.sender.reset_timers(now)
@@ -394,8 +395,16 @@ class Engine:
         link.want_probe = True
 
     def expire(self, now: float) -> None:
-        """Free timed-out partial messages."""
+        """Free timed-out partial messages of reachable peers.
+
+        An outage stops the clock (restarted when the peer is heard again): the missing chunks
+        are still in the sender's window and come once the link is back, while chunks already
+        acknowledged would never come again.
+        A peer that never returns keeps at most max_partial_bytes; a restart frees them.
+        """
         for link in self.links.values():
+            if not link.liveness.connected:
+                continue
             freed = link.reassembler.expire(now)
             if freed:
                 self.counters['drop_partial_timeout'] += freed

@@ -1,8 +1,9 @@
 """
 Chunking of messages into datagram payloads, and their reassembly at the receiver.
 
-Reassembly keeps partial messages only for `timeout_s` and within a byte budget, so a
-sender that dies mid-message (or a forged chunk in open mode) cannot hold memory forever.
+Reassembly keeps a partial message only while chunks keep coming (`timeout_s` without one
+frees it) and within a byte budget, so a sender that dies mid-message (or a forged chunk in
+open mode) cannot hold memory forever.
 Completed message ids are remembered in a sliding window so a message is delivered once.
 """
 
@@ -54,16 +55,16 @@ class Message:
 
 
 class _Partial:
-    __slots__ = ('count', 'topic_id', 'flags', 'chunks', 'missing', 'size', 'started')
+    __slots__ = ('count', 'topic_id', 'flags', 'chunks', 'missing', 'size', 'progress')
 
-    def __init__(self, count: int, topic_id: int, flags: int, started: float) -> None:
+    def __init__(self, count: int, topic_id: int, flags: int, progress: float) -> None:
         self.count = count
         self.topic_id = topic_id
         self.flags = flags
         self.chunks: list[memoryview | bytes | None] = [None] * count
         self.missing = count
         self.size = 0
-        self.started = started
+        self.progress = progress
 
 
 class Reassembler:
@@ -106,6 +107,7 @@ class Reassembler:
             self.partial_bytes -= part.size
             return Outcome.TOO_LARGE, None
         part.chunks[index] = chunk
+        part.progress = now
         part.missing -= 1
         part.size += len(chunk)
         self.partial_bytes += len(chunk)
@@ -119,9 +121,14 @@ class Reassembler:
         data = b''.join(part.chunks)  # type: ignore[arg-type]
         return Outcome.COMPLETE, Message(msg_id, topic_id, flags, data)
 
+    def restart_clocks(self, now: float) -> None:
+        """Count every partial message's timeout from now (its sender is reachable again)."""
+        for part in self.partial.values():
+            part.progress = now
+
     def expire(self, now: float) -> int:
-        """Free partial messages older than the timeout; return how many were freed."""
-        stale = [mid for mid, p in self.partial.items() if now - p.started >= self.timeout_s]
+        """Free partial messages without a new chunk for the timeout; return how many."""
+        stale = [mid for mid, p in self.partial.items() if now - p.progress >= self.timeout_s]
         for mid in stale:
             self.partial_bytes -= self.partial.pop(mid).size
         self.expired += len(stale)

@@ -59,6 +59,7 @@ class SimNet:
     def step(self) -> None:
         """Let every engine send, deliver what is due, advance time to the next event."""
         for name, engine in self.engines.items():
+            engine.expire(self.now)
             out: list = []
             engine.poll(self.now, out)
             for datagram, addr in out:

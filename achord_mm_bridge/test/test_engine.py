@@ -175,3 +175,19 @@ def test_topic_allocations_hold_end_to_end_when_both_topics_saturate():
         by_topic[d.topic_id] = by_topic.get(d.topic_id, 0) + len(d.data)
     share_map = by_topic[topic_id_of('map')] / sum(by_topic.values())
     assert share_map == pytest.approx(0.75, abs=0.03)
+
+
+def test_partial_message_survives_an_outage_longer_than_the_reassembly_timeout():
+    a, b = make_pair(rate=200_000.0, reassembly_timeout_s=5.0, dead_after_s=1.0,
+                     keepalive_s=0.2)
+    net = SimNet({'a': a, 'b': b}, seed=12)
+    big = random.Random(12).randbytes(400_000)  # two seconds at this rate
+    a.submit('b', 't', big)
+    assert net.run_until(lambda: b.links['a'].reassembler.partial, limit_s=5)
+    net.run_until(lambda: False, limit_s=0.5)
+    net.cut = True
+    net.run_until(lambda: False, limit_s=20)  # four reassembly timeouts
+    net.cut = False
+    assert net.run_until(lambda: len(b.delivered) == 1, limit_s=30)
+    assert b.delivered[0].data == big
+    assert b.counters['drop_partial_timeout'] == 0

@@ -84,3 +84,12 @@ def test_random_interleaving_of_many_messages():
             assert mid not in got
             got[mid] = message.data
     assert got == msgs
+
+
+def test_timeout_counts_from_the_last_chunk_and_restarts_on_request():
+    r = _reassembler(timeout_s=2.0)
+    r.add(1, 0, 3, 0, 0, b'abc', 0.0)
+    r.add(1, 1, 3, 0, 0, b'abc', 1.9)
+    assert r.expire(3.0) == 0
+    r.restart_clocks(10.0)
+    assert r.expire(11.9) == 0 and r.expire(12.0) == 1
