@@ -395,7 +395,8 @@ class Engine:
         link.want_probe = True
 
     def expire(self, now: float) -> None:
-        """Free timed-out partial messages of reachable peers.
+        """
+        Free timed-out partial messages of reachable peers.
 
         An outage stops the clock (restarted when the peer is heard again): the missing chunks
         are still in the sender's window and come once the link is back, while chunks already
