@@ -23,7 +23,7 @@ from rclpy.node import Node
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.auth import Authenticator, KeyFileError, load_key
-from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope
+from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope, Route
 from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
                                      peer_specs, topic_specs)
 from achord_mm_bridge.convert import to_diagnostics, to_link_status
@@ -118,11 +118,8 @@ class BridgeNode(Node):
         codec = codecs.CODEC_NONE
         if route.codec == codecs.CODEC_NONE:
             codec, data = codecs.compress(self.config.codec_for(route.topic), data)
-        try:
-            priority = DataClass(route.data_class).release_priority
-        except ValueError:
-            priority = None
-        self._submit(route.destination, route.topic, data, Channel.ENVELOPE, codec, priority)
+        self._submit(route.destination, route.topic, data, Channel.ENVELOPE, codec,
+                     _priority(route.data_class))
 
     def _on_ack_out(self, data: bytes) -> None:
         try:
@@ -167,7 +164,7 @@ class BridgeNode(Node):
                 self._drop('inbound_malformed', f"from '{delivery.peer}': {error}")
                 continue
             if route.destination != self.config.robot_id:
-                self._relay(delivery, route.destination, route.topic)
+                self._relay(delivery, route)
                 continue
             if delivery.channel is Channel.ACK:
                 self.ack_in.publish(data)
@@ -176,17 +173,20 @@ class BridgeNode(Node):
                 self.inbox.publish(data)
                 self.counters['received_envelope'] += 1
 
-    def _relay(self, delivery: Delivery, destination: str, topic: str) -> None:
+    def _relay(self, delivery: Delivery, route: Route) -> None:
         # One hop only: to a direct peer, never back where it came from (no loops).
+        destination = route.destination
         direct = destination not in self.config.routes and self.peers.get(destination)
         if not self.config.relay or not direct or destination == delivery.peer:
             self._drop('inbound_not_for_me', f"'{delivery.peer}' sent data for "
                        f"'{destination}', which this bridge does not relay to",
                        once_key='relay:' + destination)
             return
-        name = ACK_TOPIC if delivery.channel is Channel.ACK else topic
-        result = self.transport.send(destination, name, delivery.data,
-                                     channel=delivery.channel, codec=delivery.codec)
+        is_ack = delivery.channel is Channel.ACK
+        result = self.transport.send(destination, ACK_TOPIC if is_ack else route.topic,
+                                     delivery.data, channel=delivery.channel,
+                                     codec=delivery.codec,
+                                     priority=None if is_ack else _priority(route.data_class))
         if result is SubmitResult.QUEUED:
             self.counters['relayed_' + delivery.channel.name.lower()] += 1
         else:
@@ -245,6 +245,14 @@ class BridgeNode(Node):
         if transport is not None:
             transport.stop()
         super().destroy_node()
+
+
+def _priority(data_class: int) -> int | None:
+    """Return the scheduling priority of an Envelope's data class (None if unknown)."""
+    try:
+        return DataClass(data_class).release_priority
+    except ValueError:
+        return None
 
 
 def main(args=None) -> int:
