@@ -72,6 +72,7 @@ class Host:
         self.netns = f'{lab.prefix}-{name}'
         self.addresses: list[str] = []
         self.procs: list[subprocess.Popen] = []
+        self.routes: list[tuple[str, str]] = []
 
     def run(self, argv: Sequence[str], *, check: bool = True) -> subprocess.CompletedProcess:
         """Run a command inside the namespace and wait for it."""
@@ -84,6 +85,13 @@ class Host:
     def add_route(self, subnet: str, via: str) -> None:
         """Route a subnet (e.g. '10.77.2.0/24') through a neighbour's address."""
         self.run(['ip', 'route', 'replace', subnet, 'via', via])
+        if (subnet, via) not in self.routes:
+            self.routes.append((subnet, via))
+
+    def restore_routes(self) -> None:
+        """Add the routes again: the kernel deletes a route when its device goes down."""
+        for subnet, via in self.routes:
+            self.run(['ip', 'route', 'replace', subnet, 'via', via], check=False)
 
     def popen(self, argv: Sequence[str], **kwargs) -> subprocess.Popen:
         """Start a process inside the namespace; the lab stops it on exit."""
@@ -124,9 +132,11 @@ class Link:
         self.b.run(['ip', 'link', 'set', 'dev', self.dev_b, 'down'])
 
     def heal(self) -> None:
-        """Bring the link back up (addresses and routes return with it)."""
+        """Bring the link back up; addresses return with it, added routes are re-added."""
         self.a.run(['ip', 'link', 'set', 'dev', self.dev_a, 'up'])
         self.b.run(['ip', 'link', 'set', 'dev', self.dev_b, 'up'])
+        self.a.restore_routes()
+        self.b.restore_routes()
 
 
 class Switch:
@@ -174,8 +184,9 @@ class Port:
         self.host.run(['ip', 'link', 'set', 'dev', self.dev_host, 'down'])
 
     def heal(self) -> None:
-        """Plug it back in."""
+        """Plug it back in (with the host's routes)."""
         self.host.run(['ip', 'link', 'set', 'dev', self.dev_host, 'up'])
+        self.host.restore_routes()
 
 
 def _set_ingress_loss(host: Host, dev: str, fraction: float) -> None:
