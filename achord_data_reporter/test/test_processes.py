@@ -12,6 +12,7 @@ import subprocess
 import time
 
 from achord_data_reporter import qos
+from achord_data_reporter.data_classes import DataClass
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
 from ament_index_python.packages import get_package_prefix, PackageNotFoundError
@@ -46,6 +47,7 @@ SPOT_PARAMS = """/**:
     topics.chatter.type: std_msgs/msg/String
     topics.chatter.data_class: key
     topics.chatter.destinations: [base]
+    topics.chatter.qos.depth: {depth}
     topics.artifacts.type: std_msgs/msg/String
     topics.artifacts.data_class: mission-critical
     topics.artifacts.destinations: [base]
@@ -56,7 +58,14 @@ BASE_PARAMS = """/**:
     robot_id: base
     store_dir: {store}
     status_period_s: 0.2
+    topic_names: [chatter]
+    topics.chatter.type: std_msgs/msg/String
+    topics.chatter.qos.depth: {depth}
 """
+# Key history depth of the test's topic on every hop: a restart on a slow machine must fit in
+# what the transient-local publishers keep (the default is 100).
+DEPTH = 1000
+KEY_DEEP = qos.profile_for(DataClass.KEY, {'depth': DEPTH})
 
 
 class Reporter:
@@ -113,9 +122,11 @@ class World:
         self.root = f'/dr_proc_{os.getpid()}_{time.monotonic_ns() % 10**7}'
         self.spot_ns, self.base_ns = f'{self.root}/spot1', f'{self.root}/base'
         store = tmp_path / 'store'
-        self.spot = Reporter(tmp_path, 'spot1', SPOT_PARAMS.format(store=store, codec=codec),
-                             self.spot_ns, [f'achord/outbox:={self.base_ns}/achord/inbox'])
-        self.base = Reporter(tmp_path, 'base', BASE_PARAMS.format(store=store), self.base_ns,
+        spot_params = SPOT_PARAMS.format(store=store, codec=codec, depth=DEPTH)
+        self.spot = Reporter(tmp_path, 'spot1', spot_params, self.spot_ns,
+                             [f'achord/outbox:={self.base_ns}/achord/inbox'])
+        base_params = BASE_PARAMS.format(store=store, depth=DEPTH)
+        self.base = Reporter(tmp_path, 'base', base_params, self.base_ns,
                              [f'achord/ack_out:={self.spot_ns}/achord/ack_in'])
         self.probe = Node('probe', namespace=self.root, context=ctx)
         self.executor = SingleThreadedExecutor(context=ctx)
@@ -126,7 +137,7 @@ class World:
         for name in self.got:
             self.probe.create_subscription(
                 String, f'base/spot1/{name}', lambda m, n=name: self.got[n].append(m.data),
-                qos.KEY if name == 'chatter' else qos.MISSION_CRITICAL)
+                KEY_DEEP if name == 'chatter' else qos.MISSION_CRITICAL)
 
     def spin(self, seconds):
         end = time.monotonic() + seconds
@@ -148,7 +159,7 @@ class World:
 
 def _exactly_once_across_a_kill(context, tmp_path, victim_name):
     w = World(context, tmp_path)
-    chatter = w.probe.create_publisher(String, 'spot1/chatter', qos.KEY)
+    chatter = w.probe.create_publisher(String, 'spot1/chatter', KEY_DEEP)
     artifacts = w.probe.create_publisher(String, 'spot1/artifacts', qos.MISSION_CRITICAL)
     w.listen_deliveries()
     health = {}
@@ -163,12 +174,20 @@ def _exactly_once_across_a_kill(context, tmp_path, victim_name):
     try:
         w.base.start()
         w.spot.start()
+
+        def both_up():
+            return (chatter.get_subscription_count() > 0 and
+                    w.probe.count_subscribers(f'{w.base_ns}/achord/inbox') > 0 and
+                    w.probe.count_subscribers(f'{w.spot_ns}/achord/ack_in') > 0)
+        assert w.spin_until(both_up, 60.0), w.spot.log() + w.base.log()
         for i in range(n):
             chatter.publish(String(data=f'c{i}'))
             artifacts.publish(String(data=f'a{i}'))
-            w.spin(1 / 40)  # 40 messages/s per topic: a restart fits in the key history depth
+            w.spin(1 / 40)  # 40 messages/s per topic
             if i == kill_at:
-                assert w.got['chatter'], 'nothing crossed before the kill:\n' + victim.log()
+                # Kill while data flows (a slow machine may still be matching endpoints).
+                assert w.spin_until(lambda: w.got['chatter'], 30.0), (
+                    'nothing crossed before the kill:\n' + victim.log())
                 victim.kill9()
                 victim.start()
 
