@@ -20,6 +20,7 @@
   <exec_depend>achord_data_reporter</exec_depend>
   <exec_depend>achord_mm_bridge</exec_depend>
   <exec_depend>achord_comms_model</exec_depend>
+  <exec_depend>achord_bringup</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>ament_flake8</test_depend>

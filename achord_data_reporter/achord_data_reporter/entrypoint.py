@@ -23,24 +23,39 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     A node may set an integer `exit_code` attribute (a mission monitor that saw a failure);
     it becomes the process's exit code.
     """
+    return run_nodes([make_node], args, threads=threads)
+
+
+def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
+              *, threads: int | None = None) -> int:
+    """
+    Create several nodes in one process (one DDS participant) and spin them together.
+
+    A robot's bring-up runs all of its nodes this way. Nodes are destroyed in reverse order
+    of creation; the exit code is the largest `exit_code` any node set (0 by default).
+    """
     rclpy.init(args=args)
-    node: Node | None = None
+    nodes: list[Node] = []
+    warn_only = files_have_wildcards(sys.argv if args is None else args)
     try:
-        node = make_node()
-        reject_unknown(node, warn_only=files_have_wildcards(sys.argv if args is None else args))
-        if threads > 1:
-            executor = MultiThreadedExecutor(num_threads=threads)
-            executor.add_node(node)
-            executor.spin()
+        for make in makers:
+            nodes.append(make())
+            reject_unknown(nodes[-1], warn_only=warn_only)
+        workers = threads if threads is not None else len(nodes) + 1
+        if len(nodes) == 1 and workers <= 1:
+            rclpy.spin(nodes[0])
         else:
-            rclpy.spin(node)
+            executor = MultiThreadedExecutor(num_threads=max(2, workers))
+            for node in nodes:
+                executor.add_node(node)
+            executor.spin()
     except ParameterError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
-    return int(getattr(node, 'exit_code', 0))
+    return max((int(getattr(node, 'exit_code', 0)) for node in nodes), default=0)

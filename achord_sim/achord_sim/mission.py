@@ -3,8 +3,8 @@ Run a simulated multi-robot mission on this machine and say whether it succeeded
 
     ros2 run achord_sim mission --params-file config/mission_loopback.yaml
 
-Starts every robot's and the base's nodes as separate processes (separate DDS participants,
-as on real robots), waits for the base's mission monitor to see every report arrive, prints
+Starts the simulated world, then each robot and the base as its own bring-up process (its
+own DDS participant, as on real robots), waits for the base's mission monitor to see every report arrive, prints
 its delivery table and exits 0 only if every stream arrived complete, exactly once, in order
 where required.
 """
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         specs = plan(install=_install_dir(), params_file=args.params_file.resolve(),
                      base=args.base, robots=robots, env=env,
-                     node_params={'data_reporter': stores})
+                     extra_params=[stores])
     except (FileNotFoundError, ValueError) as error:
         print(f'error: {error}', file=sys.stderr)
         return 2

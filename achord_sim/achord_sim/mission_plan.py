@@ -1,11 +1,11 @@
 """
-Which processes a simulated mission runs: one per node, in each robot's namespace.
+Which processes a simulated mission runs: the world, then one bring-up per robot.
 
-The simulated world (robot motion and the radio links between bridges) runs first, in the root
-namespace; then a robot runs its MM bridge, its Data Reporter and a traffic generator, and the
-base runs its bridge, its reporter and the mission monitor. Every process gets the same
-deployment parameter file, whose blocks are addressed by full node name
-(/spot1/data_reporter), and its namespace.
+The simulated world (robot motion and the radio links between bridges) runs first, in the
+root namespace. Each robot then runs as on real hardware: one `achord_bringup robot` process
+(one DDS participant) with its MM bridge, its Data Reporter and a traffic generator; the base
+runs its bridge, its reporter and the mission monitor. Every process gets the same deployment
+parameter file, whose blocks are addressed by full node name (/spot1/data_reporter).
 """
 
 from __future__ import annotations
@@ -16,10 +16,14 @@ from typing import Mapping, Sequence
 from achord_sim.process_group import ProcessSpec
 
 WORLD = ('achord_sim', 'world')
-ROBOT_NODES = (('achord_mm_bridge', 'mm_bridge'), ('achord_data_reporter', 'data_reporter'),
-               ('achord_sim', 'traffic_generator'))
-BASE_NODES = (('achord_mm_bridge', 'mm_bridge'), ('achord_data_reporter', 'data_reporter'),
-              ('achord_sim', 'mission_monitor'))
+BRINGUP = ('achord_bringup', 'robot')
+ROBOT_NODES = ('mm_bridge', 'data_reporter', 'achord_sim.traffic_node:TrafficGenerator')
+BASE_NODES = ('mm_bridge', 'data_reporter', 'achord_sim.monitor_node:MissionMonitor')
+
+
+def executable(install: pathlib.Path, package: str, name: str) -> pathlib.Path:
+    """Return the path colcon installs a package executable at (what ros2 run starts)."""
+    return install / package / 'lib' / package / name
 
 
 def store_params(run_dir: pathlib.Path, ids: Sequence[str]) -> str:
@@ -29,41 +33,34 @@ def store_params(run_dir: pathlib.Path, ids: Sequence[str]) -> str:
 
 
 def monitor_name(base: str) -> str:
-    """Return the process name of the base's mission monitor, whose exit ends the mission."""
-    return f'{base}/mission_monitor'
-
-
-def executable(install: pathlib.Path, package: str, name: str) -> pathlib.Path:
-    """Return the path colcon installs a package executable at (what ros2 run starts)."""
-    return install / package / 'lib' / package / name
+    """Return the name of the process whose exit ends the mission (the base's)."""
+    return base
 
 
 def plan(*, install: pathlib.Path, params_file: pathlib.Path, base: str,
          robots: Sequence[str], env: Mapping[str, str] | None = None,
-         node_params: Mapping[str, pathlib.Path] | None = None) -> list[ProcessSpec]:
+         extra_params: Sequence[pathlib.Path] = ()) -> list[ProcessSpec]:
     """
     Return the process specs of a mission; raise FileNotFoundError for a missing part.
 
-    node_params adds a parameter file, read after the deployment's, to every process of the
-    named node (the launcher gives each run's Data Reporters a fresh store this way).
+    extra_params are read after the deployment's file by every robot's process (the launcher
+    gives each run's Data Reporters a fresh store this way).
     """
     if not params_file.is_file():
         raise FileNotFoundError(f'parameter file {params_file} does not exist')
     if base in robots:
         raise ValueError(f"base id '{base}' is also listed as a robot")
-    processes = [('', WORLD)]
-    for robot, nodes in [(base, BASE_NODES)] + [(r, ROBOT_NODES) for r in robots]:
-        processes += [(robot, node) for node in nodes]
-    specs = []
-    for namespace, (package, name) in processes:
-        path = executable(install, package, name)
+    world, bringup = executable(install, *WORLD), executable(install, *BRINGUP)
+    for path in (world, bringup):
         if not path.is_file():
             raise FileNotFoundError(
                 f'{path} is missing: build the workspace first (./achord setup)')
-        argv = [str(path), '--ros-args', '--params-file', str(params_file)]
-        if node_params and name in node_params:
-            argv += ['--params-file', str(node_params[name])]
-        specs.append(ProcessSpec(name=f'{namespace}/{name}' if namespace else name,
-                                 argv=argv + ['-r', f'__ns:=/{namespace}'],
-                                 env=dict(env or {})))
+    params = ['--params-file', str(params_file)]
+    specs = [ProcessSpec('world', [str(world), '--ros-args', *params, '-r', '__ns:=/'],
+                         env=dict(env or {}))]
+    for robot, nodes in [(base, BASE_NODES)] + [(r, ROBOT_NODES) for r in robots]:
+        argv = [str(bringup), '--nodes', ','.join(nodes), '--ros-args', *params]
+        for extra in extra_params:
+            argv += ['--params-file', str(extra)]
+        specs.append(ProcessSpec(robot, argv + ['-r', f'__ns:=/{robot}'], env=dict(env or {})))
     return specs

@@ -1,33 +1,35 @@
-"""The mission starts every node of every robot in its namespace with the deployment file."""
+"""The mission starts the world, then one bring-up per robot in its namespace."""
 
 import pathlib
 
-from achord_sim.mission_plan import BASE_NODES, monitor_name, plan, ROBOT_NODES, WORLD
+from achord_sim.mission_plan import BRINGUP, monitor_name, plan, WORLD
 import pytest
 
 
 def _install(tmp_path: pathlib.Path) -> pathlib.Path:
-    for package, name in set(ROBOT_NODES) | set(BASE_NODES) | {WORLD}:
+    for package, name in (WORLD, BRINGUP):
         exe = tmp_path / 'install' / package / 'lib' / package / name
         exe.parent.mkdir(parents=True, exist_ok=True)
         exe.write_text('#!/bin/sh\n')
     return tmp_path / 'install'
 
 
-def test_every_robot_gets_its_nodes_in_its_namespace(tmp_path):
+def test_every_robot_is_one_bringup_in_its_namespace(tmp_path):
     params = tmp_path / 'deploy.yaml'
     params.write_text('{}\n')
+    stores = tmp_path / 'stores.yaml'
     specs = plan(install=_install(tmp_path), params_file=params, base='base',
-                 robots=['spot1', 'spot2'])
-    names = [s.name for s in specs]
-    assert names == ['world', 'base/mm_bridge', 'base/data_reporter', 'base/mission_monitor',
-                     'spot1/mm_bridge', 'spot1/data_reporter', 'spot1/traffic_generator',
-                     'spot2/mm_bridge', 'spot2/data_reporter', 'spot2/traffic_generator']
-    assert monitor_name('base') in names
+                 robots=['spot1', 'spot2'], extra_params=[stores])
+    assert [s.name for s in specs] == ['world', 'base', 'spot1', 'spot2']
+    assert monitor_name('base') == 'base'
     assert specs[0].argv[-1] == '__ns:=/'
     spot2 = specs[-1].argv
-    assert spot2[1:] == ['--ros-args', '--params-file', str(params), '-r', '__ns:=/spot2']
-    assert spot2[0].endswith('install/achord_sim/lib/achord_sim/traffic_generator')
+    assert spot2[0].endswith('install/achord_bringup/lib/achord_bringup/robot')
+    assert spot2[1:3] == ['--nodes', 'mm_bridge,data_reporter,'
+                          'achord_sim.traffic_node:TrafficGenerator']
+    assert spot2[3:] == ['--ros-args', '--params-file', str(params), '--params-file',
+                         str(stores), '-r', '__ns:=/spot2']
+    assert 'MissionMonitor' in specs[1].argv[2]
 
 
 def test_missing_parameter_file_or_executable_is_a_clear_error(tmp_path):

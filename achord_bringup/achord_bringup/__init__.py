@@ -1,0 +1,1 @@
+"""ACHORD robot bring-up: one robot's nodes in one process."""

@@ -1,0 +1,51 @@
+"""
+Which node classes a bring-up can start, by short name or as `module:Class`.
+
+Classes are imported only when asked for, so a robot without a dispenser never imports the
+NCDS driver, and a bring-up can run any rclpy node class (a simulator's, a user's own).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+KNOWN_NODES = {
+    'mm_bridge': 'achord_mm_bridge.node:BridgeNode',
+    'data_reporter': 'achord_data_reporter.node:DataReporterNode',
+    'comms_model': 'achord_comms_model.comms_model_node:CommsModelNode',
+    'irm_server': 'achord_comms_model.irm_server_node:IrmServerNode',
+    'return_to_comms': 'achord_behaviors.node:ReturnToCommsNode',
+    'ncds_driver': 'achord_ncds.node:NcdsDriverNode',
+}
+
+
+class UnknownNodeError(ValueError):
+    """A requested node is neither a known short name nor an importable `module:Class`."""
+
+
+def resolve(name: str) -> Any:
+    """Return the node class for a short name or a `module:Class` path."""
+    path = KNOWN_NODES.get(name, name)
+    module_name, sep, class_name = path.partition(':')
+    if not sep or not module_name or not class_name:
+        raise UnknownNodeError(
+            f"unknown node '{name}': use one of {', '.join(KNOWN_NODES)} or module:Class")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise UnknownNodeError(f"node '{name}': cannot import {module_name}: {error}") from None
+    try:
+        return getattr(module, class_name)
+    except AttributeError:
+        raise UnknownNodeError(f"node '{name}': {module_name} has no {class_name}") from None
+
+
+def parse_list(text: str) -> list[str]:
+    """Split a comma-separated node list, refusing empty and repeated entries."""
+    names = [part.strip() for part in text.split(',')]
+    if not names or any(not n for n in names):
+        raise UnknownNodeError(f"node list '{text}' has an empty entry")
+    if len(set(names)) != len(names):
+        raise UnknownNodeError(f"node list '{text}' names a node twice")
+    return names
