@@ -50,3 +50,26 @@ def test_misspelt_parameter_stops_the_executable_with_a_suggestion(tmp_path):
     assert done.returncode == 2, done.stdout + done.stderr
     assert ("parameter 'artifact_perod_s' is not a parameter of /bad_params/traffic_generator "
             "(did you mean 'artifact_period_s'?)") in done.stderr
+
+
+def _node_executables():
+    found = []
+    for exe in sorted(INSTALL.glob('*/lib/*/*')):
+        package, name = exe.parent.name, exe.name
+        if exe.is_file() and os.access(exe, os.X_OK) and name not in ('mission', 'robot'):
+            found.append((package, name))
+    return found
+
+
+@pytest.mark.parametrize('package, name', _node_executables(),
+                         ids=[n for _, n in _node_executables()])
+def test_every_node_executable_stops_on_an_unknown_parameter(tmp_path, package, name):
+    """Each node refuses a file entry it does not declare (or first a required one missing)."""
+    params = tmp_path / 'unknown.yaml'
+    params.write_text(f'/bad_params/{name}:\n  ros__parameters:\n'
+                      '    no_such_parameter_xyz: 1\n')
+    done = subprocess.run([str(INSTALL / package / 'lib' / package / name), '--ros-args',
+                           '--params-file', str(params), '-r', '__ns:=/bad_params'],
+                          env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "parameter '" in done.stderr, done.stderr
