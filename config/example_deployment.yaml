@@ -1,13 +1,178 @@
-# Example deployment: two robots (spot1, spot2) and a base station on one mesh.
-# One block per node, addressed by its full name (namespace/node), so every robot is started
-# with this same file:  --params-file config/example_deployment.yaml -r __ns:=/spot1
-# Package READMEs list every parameter with its range.
-/spot1/data_reporter:
+# Example deployment: a base station and two robots (spot1, spot2) on one mesh.
+# One block per node, addressed by its full name (namespace/node), so every robot starts with
+# this same file:
+#   ros2 run achord_bringup robot --nodes mm_bridge,data_reporter,comms_model,irm_server,return_to_comms,ncds_driver \
+#     --ros-args --params-file config/example_deployment.yaml -r __ns:=/spot1
+# (the base: --nodes mm_bridge,data_reporter,comms_model,irm_server -r __ns:=/base)
+# Bridge addresses are on loopback so the example runs on one machine (test/test_config_files.py
+# starts it); on robots, put each bridge's mesh address in peers.<id>.host.
+# Every parameter, with its range, is in the package READMEs.
+
+# --- base ------------------------------------------------------------------------------------
+/base/mm_bridge:
   ros__parameters:
-    robot_id: spot1
-/spot2/data_reporter:
-  ros__parameters:
-    robot_id: spot2
+    robot_id: base
+    bind_host: 127.0.0.1
+    bind_port: 47400
+    key_file: ''                # a pre-shared key file enables HMAC authentication
+    peer_ids: [spot1, spot2]
+    peers.spot1.host: 127.0.0.1
+    peers.spot1.port: 47401
+    peers.spot1.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
+    peers.spot2.host: 127.0.0.1
+    peers.spot2.port: 47402
+    peers.spot2.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
+    topic_names: [artifacts, telemetry, irm_delta]
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.rate_bytes_per_s: 500000.0
+    topics.telemetry.data_class: key
+    topics.telemetry.rate_bytes_per_s: 1500000.0
+    topics.irm_delta.data_class: key
+    topics.irm_delta.rate_bytes_per_s: 250000.0
 /base/data_reporter:
   ros__parameters:
     robot_id: base
+    store_dir: ~/.ros/achord_data_reporter
+    topic_names: [irm_delta]
+    topics.irm_delta.type: achord_msgs/msg/IrmDelta
+    topics.irm_delta.data_class: key
+    topics.irm_delta.destinations: [spot1, spot2]
+    topics.irm_delta.local_topic: irm/delta
+    topics.irm_delta.remote_topic: irm/delta_in
+    remote_topic_default: '{source}/{topic}'   # robots' artifacts arrive as /base/spot1/artifacts
+/base/comms_model:
+  ros__parameters:
+    robot_id: base
+    base.id: base
+    base.position_m: [0.0, 0.0, 0.0]
+    pose_robots: [spot1, spot2]
+    pose_topic: '/{id}/pose'
+    model.reference_loss_db: 34.0     # fitted from field data (DESIGN.md section 2)
+    model.exponent: 3.83
+/base/irm_server:
+  ros__parameters:
+    robot_id: base
+# --- spot1 -----------------------------------------------------------------------------------
+/spot1/mm_bridge:
+  ros__parameters:
+    robot_id: spot1
+    bind_host: 127.0.0.1
+    bind_port: 47401
+    key_file: ''                # a pre-shared key file enables HMAC authentication
+    peer_ids: [base, spot2]
+    peers.base.host: 127.0.0.1
+    peers.base.port: 47400
+    peers.base.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
+    peers.spot2.host: 127.0.0.1
+    peers.spot2.port: 47402
+    peers.spot2.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
+    topic_names: [artifacts, telemetry, irm_delta]
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.rate_bytes_per_s: 500000.0
+    topics.telemetry.data_class: key
+    topics.telemetry.rate_bytes_per_s: 1500000.0
+    topics.irm_delta.data_class: key
+    topics.irm_delta.rate_bytes_per_s: 250000.0
+/spot1/data_reporter:
+  ros__parameters:
+    robot_id: spot1
+    store_dir: ~/.ros/achord_data_reporter
+    topic_names: [artifacts, telemetry, irm_delta]
+    topics.artifacts.type: std_msgs/msg/String
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.destinations: [base]
+    topics.telemetry.type: std_msgs/msg/String
+    topics.telemetry.data_class: key
+    topics.telemetry.destinations: [base]
+    topics.telemetry.keep_newest: 1000          # supersede beyond 1000 queued (counted)
+    topics.irm_delta.type: achord_msgs/msg/IrmDelta
+    topics.irm_delta.data_class: key
+    topics.irm_delta.destinations: [base, spot2]
+    topics.irm_delta.local_topic: irm/delta
+    topics.irm_delta.remote_topic: irm/delta_in
+/spot1/comms_model:
+  ros__parameters:
+    robot_id: spot1
+    base.id: base
+    base.position_m: [0.0, 0.0, 0.0]
+    pose_robots: [spot1, spot2]
+    pose_topic: '/{id}/pose'
+    model.reference_loss_db: 34.0     # fitted from field data (DESIGN.md section 2)
+    model.exponent: 3.83
+/spot1/irm_server:
+  ros__parameters:
+    robot_id: spot1
+/spot1/return_to_comms:
+  ros__parameters:
+    upper_bytes: 300000   # T_B^u: backlog that triggers a return to comms
+    lower_bytes: 200000   # T_B^l: backlog below which exploration resumes
+    timeout_s: 60.0
+/spot1/ncds_driver:
+  ros__parameters:
+    robot_id: spot1
+    serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
+    slots: 6
+    drop_below_snr_db: 20.0
+    min_spacing_m: 10.0
+# --- spot2 -----------------------------------------------------------------------------------
+/spot2/mm_bridge:
+  ros__parameters:
+    robot_id: spot2
+    bind_host: 127.0.0.1
+    bind_port: 47402
+    key_file: ''                # a pre-shared key file enables HMAC authentication
+    peer_ids: [base, spot1]
+    peers.base.host: 127.0.0.1
+    peers.base.port: 47400
+    peers.base.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
+    peers.spot1.host: 127.0.0.1
+    peers.spot1.port: 47401
+    peers.spot1.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
+    topic_names: [artifacts, telemetry, irm_delta]
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.rate_bytes_per_s: 500000.0
+    topics.telemetry.data_class: key
+    topics.telemetry.rate_bytes_per_s: 1500000.0
+    topics.irm_delta.data_class: key
+    topics.irm_delta.rate_bytes_per_s: 250000.0
+/spot2/data_reporter:
+  ros__parameters:
+    robot_id: spot2
+    store_dir: ~/.ros/achord_data_reporter
+    topic_names: [artifacts, telemetry, irm_delta]
+    topics.artifacts.type: std_msgs/msg/String
+    topics.artifacts.data_class: mission-critical
+    topics.artifacts.destinations: [base]
+    topics.telemetry.type: std_msgs/msg/String
+    topics.telemetry.data_class: key
+    topics.telemetry.destinations: [base]
+    topics.telemetry.keep_newest: 1000          # supersede beyond 1000 queued (counted)
+    topics.irm_delta.type: achord_msgs/msg/IrmDelta
+    topics.irm_delta.data_class: key
+    topics.irm_delta.destinations: [base, spot1]
+    topics.irm_delta.local_topic: irm/delta
+    topics.irm_delta.remote_topic: irm/delta_in
+/spot2/comms_model:
+  ros__parameters:
+    robot_id: spot2
+    base.id: base
+    base.position_m: [0.0, 0.0, 0.0]
+    pose_robots: [spot1, spot2]
+    pose_topic: '/{id}/pose'
+    model.reference_loss_db: 34.0     # fitted from field data (DESIGN.md section 2)
+    model.exponent: 3.83
+/spot2/irm_server:
+  ros__parameters:
+    robot_id: spot2
+/spot2/return_to_comms:
+  ros__parameters:
+    upper_bytes: 300000   # T_B^u: backlog that triggers a return to comms
+    lower_bytes: 200000   # T_B^l: backlog below which exploration resumes
+    timeout_s: 60.0
+/spot2/ncds_driver:
+  ros__parameters:
+    robot_id: spot2
+    serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
+    slots: 6
+    drop_below_snr_db: 20.0
+    min_spacing_m: 10.0

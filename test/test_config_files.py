@@ -1,0 +1,89 @@
+"""
+The deployment files in config/ are accepted by the nodes they configure.
+
+The example deployment is started for real, the base and both robots with every node of
+theirs (one bring-up process each, as on robots), and must come up without an error, its
+bridges must find each other, and every process must stop cleanly on SIGINT.
+"""
+
+import os
+import pathlib
+import signal
+import subprocess
+import time
+
+from achord_data_reporter import qos
+from achord_msgs.msg import LinkStatus
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+import yaml
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROBOT = ROOT / 'install' / 'achord_bringup' / 'lib' / 'achord_bringup' / 'robot'
+EXAMPLE = ROOT / 'config' / 'example_deployment.yaml'
+
+
+def _nodes_of(doc: dict, robot: str) -> list[str]:
+    return [key.split('/')[2] for key in doc if key.startswith(f'/{robot}/')]
+
+
+def test_every_config_file_is_a_parameter_file_by_full_node_name():
+    for path in sorted((ROOT / 'config').glob('*.yaml')):
+        doc = yaml.safe_load(path.read_text())
+        assert isinstance(doc, dict) and doc, path
+        for key, block in doc.items():
+            assert key.startswith('/') and 'ros__parameters' in block, f'{path.name}: {key}'
+
+
+def test_example_deployment_starts_connects_and_stops_cleanly(tmp_path):
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    robots = sorted({key.split('/')[1] for key in doc})
+    assert robots == ['base', 'spot1', 'spot2']
+    stores = tmp_path / 'stores.yaml'
+    stores.write_text(''.join(f'/{r}/data_reporter:\n  ros__parameters:\n'
+                              f"    store_dir: '{tmp_path / r}'\n" for r in robots))
+    procs = {r: subprocess.Popen(
+        [str(ROBOT), '--nodes', ','.join(_nodes_of(doc, r)), '--ros-args', '--params-file',
+         str(EXAMPLE), '--params-file', str(stores), '-r', f'__ns:=/{r}'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for r in robots}
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('config_probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        latest = {}
+        node.create_subscription(LinkStatus, '/base/link_status',
+                                 lambda m: latest.update({p.peer: p.connected for p in m.peers}),
+                                 qos.STATUS)
+        deadline = time.monotonic() + 40.0
+        while time.monotonic() < deadline and not (
+                latest.get('spot1') and latest.get('spot2')):
+            executor.spin_once(timeout_sec=0.1)
+            assert all(p.poll() is None for p in procs.values()), _outputs(procs)
+        assert latest.get('spot1') and latest.get('spot2'), (
+            f'base link status {latest}\n' + _outputs(procs))
+    finally:
+        context.try_shutdown()
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        codes = {}
+        for robot, proc in procs.items():
+            try:
+                codes[robot] = proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                codes[robot] = 'hung'
+    out = _outputs(procs)
+    assert codes == {r: 0 for r in robots}, out
+    assert 'Traceback' not in out and 'error:' not in out, out
+
+
+def _outputs(procs: dict) -> str:
+    text = []
+    for robot, proc in procs.items():
+        if proc.poll() is not None and proc.stdout and not proc.stdout.closed:
+            text.append(f'--- {robot}\n{proc.stdout.read()}')
+    return '\n'.join(text)
