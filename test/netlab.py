@@ -23,6 +23,7 @@ Use `require_root()` in tests to skip with a clear reason where the lab cannot r
 from __future__ import annotations
 
 import atexit
+import json
 import os
 import shutil
 import signal
@@ -411,7 +412,6 @@ def rss_bytes(pid: int) -> int | None:
 
 def write_params(path: str, params: dict) -> str:
     """Write a `/**: ros__parameters:` file (JSON values are valid YAML)."""
-    import json
     lines = ['/**:', '  ros__parameters:']
     lines += [f'    {key}: {json.dumps(value)}' for key, value in params.items()]
     with open(path, 'w') as out:
@@ -530,6 +530,7 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
 #        "subscribe": [{"topic", "qos"}]}; qos is a data class ('key', 'mission-critical',
 # 'time-sensitive') or 'reliable-keep-all' (plain ROS 2: reliable, transient local, keep all).
 # Payloads are std_msgs/msg/UInt8MultiArray of random bytes led by (seq, send time, CRC-32).
+# With "diagnostics": true it also prints every /diagnostics status as `DIAG {json}`.
 # Prints READY, then per message published `P topic seq t_ns` and received
 # `R topic seq sent_ns recv_ns ok bytes`, and `DONE topic n` when a publisher finishes. A line
 # 'stop' on stdin ends every publisher.
@@ -565,7 +566,6 @@ def probe_parse(raw: bytes) -> tuple[int, int, bool, int]:
 
 
 def probe_main(argv: Sequence[str]) -> int:
-    import json
     import threading
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -594,6 +594,16 @@ def probe_main(argv: Sequence[str]) -> int:
             say(f'R {topic} {seq} {sent} {now} {int(ok)} {size}')
         node.create_subscription(UInt8MultiArray, sub['topic'], on_raw, _probe_qos(sub['qos']),
                                  raw=True)
+    if spec.get('diagnostics'):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from achord_data_reporter import qos as achord_qos
+
+        def on_diagnostics(msg) -> None:
+            for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
+                say('DIAG ' + json.dumps({'name': status.name, 'values': values}))
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
+                                 achord_qos.STATUS)
     stopped = threading.Event()
 
     def read_stdin() -> None:
@@ -660,13 +670,13 @@ class Probe:
     """A probe process in a host (see `probe_main`), its output parsed as it arrives."""
 
     def __init__(self, host: Host, spec: dict, env: dict[str, str]) -> None:
-        import json
         import threading
         self.received: dict[str, list[tuple[int, int, int, bool, int]]] = {}
         self.published: dict[str, list[tuple[int, int]]] = {}
         self.done: dict[str, int] = {}
         self.matched: dict[str, int] = {}
         self.other: list[str] = []
+        self.diagnostics: dict[str, dict[str, str]] = {}
         self.ready = threading.Event()
         self._lock = threading.Lock()
         self.proc = host.popen([sys.executable, os.path.abspath(__file__), 'probe',
@@ -692,6 +702,9 @@ class Probe:
                     self.done[words[1]] = int(words[2])
                 elif words[0] == 'MATCHED':
                     self.matched[words[1]] = int(words[2])
+                elif words[0] == 'DIAG':
+                    status = json.loads(line[5:])
+                    self.diagnostics[status['name']] = status['values']
                 elif words[0] == 'READY':
                     self.ready.set()
                 else:

@@ -1,0 +1,507 @@
+#!/usr/bin/env python3
+"""
+ACHORD (data_reporter + mm_bridge on both sides) next to plain ROS 2 reliable QoS, on the
+same emulated link, in one run. Prints figures (not part of the test suite); needs root.
+
+Every scenario builds two network namespaces joined by a veth link (test/netlab.py): tbf on
+each sender's egress limits the rate, an nft rule on each receiver's ingress drops a random
+share of arriving packets (so a lost frame has used its airtime), `ip link set down` cuts it.
+On that link, one after the other:
+
+  achord   spot1 runs the installed data_reporter and mm_bridge plus a probe publishing the
+           local topics; base runs the same two nodes plus a probe subscribing to what the
+           base reporter republishes. DDS stays on each namespace's loopback (UDPv4), so only
+           the bridges' UDP crosses. Codec 'none' on reporter and bridge (the payloads are
+           random bytes: bzip2 cannot shrink them; --codec changes the reporter's).
+  ros2     the same probes, but the publisher in spot1 and the subscriber in base talk plain
+           DDS across the link: reliable + transient local + keep all, Fast DDS forced onto
+           UDPv4 (FASTDDS_BUILTIN_TRANSPORTS), default settings, no compression.
+  zenoh    only if `import zenoh` works; it is not installed by default (column omitted).
+
+Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CRC-32):
+  steady   2 Mbit/s, 10 % loss; key 2 KB at 40 Hz + mission-critical 8 KB at 4 Hz
+           (about half of (1 - loss) x rate) for 30 s.
+  outage   the same stream; after 10 s the link is cut for 20 s; the stream stops when the
+           link returns; drain time = heal until the last message is delivered, against the
+           link-limited ideal backlog / ((1 - loss) x rate).
+  bulk     20 Mbit/s, 5 % loss; 320 key messages of 64 KB offered at 1.5 x the link rate.
+  latency  2 Mbit/s, 10 % loss; the reliable system saturates its share (ACHORD: the
+           bridge's link budget is 75 % of the link; ROS 2: reliable keep-all, no limit) with
+           8 KB key messages offered at 1.5 x the link rate, while a time-sensitive topic
+           (200 B at 50 Hz, DDS best effort, its own participants) crosses the same link.
+
+Figures per system: messages delivered (unique / published, duplicates, key order), latency
+p50/p99/max (publish to delivery), backlog drain time after the link returns, goodput as a
+fraction of (1 - loss) x link rate (first to last delivery, so 'steady' shows the offered
+load; outage: from heal to the last delivery), bytes on the wire (both veth ends' tx bytes,
+/proc/net/dev, whole run) per delivered payload byte.
+
+Targets: outage: ACHORD delivers every message and drains within 1.25 x the ideal; latency:
+time-sensitive p99 < 50 ms while the bridge saturates its allocation.
+
+Usage: python bench/bench_vs_dds.py [--quick] [--scenarios steady,outage,bulk,latency]
+       [--codec none|bzip2|zlib|lzma] [--json PATH]   (or ./achord bench vs_dds)
+JSON goes to bench/results/vs_dds.json by default.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import json
+import math
+import os
+from pathlib import Path
+import platform
+import sys
+import tempfile
+import time
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'test'))
+
+import netlab  # noqa: E402
+
+PORT = 47560
+DOMAIN_SPOT, DOMAIN_BASE, DOMAIN_DDS = 61, 62, 63
+
+
+@dataclass
+class Stream:
+    """One published topic of a scenario."""
+
+    topic: str
+    data_class: str  # 'key' or 'mission-critical' (ROS 2 baseline: reliable keep-all)
+    size: int
+    rate_hz: float
+    count: int
+
+
+@dataclass
+class Scenario:
+    name: str
+    rate_bit_s: float
+    loss: float
+    streams: list[Stream]
+    description: str
+    cut_after_s: float | None = None  # outage: cut this long after the stream starts
+    outage_s: float = 0.0
+    run_s: float = 0.0  # how long the stream runs (steady, latency)
+    wait_s: float = 60.0  # most to wait for the last delivery after the stream ends
+    bridge_share: float = 0.975  # bridge link budget as a share of the tbf rate
+    time_sensitive: bool = False
+    base_depth: int = 1000
+    notes: list[str] = field(default_factory=list)
+
+
+def scenarios(quick: bool) -> list[Scenario]:
+    q = 0.4 if quick else 1.0
+    steady_s = 10.0 if quick else 30.0
+    out = []
+    out.append(Scenario(
+        'steady', 2e6, 0.10,
+        [Stream('telemetry', 'key', 2048, 40.0, int(40 * steady_s)),
+         Stream('artifacts', 'mission-critical', 8192, 4.0, int(4 * steady_s))],
+        f'steady stream, 2 Mbit/s, 10 % loss, {steady_s:.0f} s, offered ~0.5 x capacity',
+        run_s=steady_s, wait_s=30.0))
+    pre, outage = (5.0, 10.0) if quick else (10.0, 20.0)
+    out.append(Scenario(
+        'outage', 2e6, 0.10,
+        [Stream('telemetry', 'key', 2048, 40.0, 100_000),
+         Stream('artifacts', 'mission-critical', 8192, 4.0, 100_000)],
+        f'same stream, link cut for {outage:.0f} s after {pre:.0f} s, stream stops at heal',
+        cut_after_s=pre, outage_s=outage, wait_s=60.0 if quick else 120.0))
+    bulk_n = int(320 * q)
+    out.append(Scenario(
+        'bulk', 20e6, 0.05,
+        [Stream('map', 'key', 65536, 1.5 * 20e6 / 8 / 65536, bulk_n)],
+        f'bulk transfer, 20 Mbit/s, 5 % loss, {bulk_n} x 64 KB offered at 1.5 x the link',
+        wait_s=60.0 if quick else 90.0, base_depth=400))
+    lat_s = 8.0 if quick else 20.0
+    out.append(Scenario(
+        'latency', 2e6, 0.10,
+        [Stream('map', 'key', 8192, 1.5 * 2e6 / 8 / 8192, int(1.5 * 2e6 / 8 / 8192 * lat_s))],
+        f'time-sensitive 200 B at 50 Hz over DDS best effort while the reliable system '
+        f'saturates (ACHORD bridge budget 0.75 x link), 2 Mbit/s, 10 % loss, {lat_s:.0f} s',
+        run_s=lat_s, wait_s=1.0, bridge_share=0.75, time_sensitive=True))
+    return out
+
+
+# -- one run of one system on the scenario's link ------------------------------------------
+
+@dataclass
+class Run:
+    probes: list  # [(probe, role)]
+    nodes: list
+    start_wire: tuple[int, int]
+
+
+def _wire(lab_link) -> tuple[int, int]:
+    a = netlab.dev_bytes(lab_link.a, lab_link.dev_a)[1]
+    b = netlab.dev_bytes(lab_link.b, lab_link.dev_b)[1]
+    return a, b
+
+
+def _publish_specs(sc: Scenario, qos_of) -> list[dict]:
+    return [{'topic': s.topic, 'qos': qos_of(s), 'count': s.count, 'rate_hz': s.rate_hz,
+             'size': s.size, 'match_timeout_s': 60.0} for s in sc.streams]
+
+
+def start_achord(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, object, list]:
+    key = Path(workdir) / 'key'
+    key.write_text('7d' * 32)
+    topics = {s.topic: s.data_class for s in sc.streams}
+    link_bytes = sc.rate_bit_s / 8 * sc.bridge_share
+    common = dict(workdir=workdir, topics=topics, key_file=str(key), port=PORT,
+                  link_bytes_per_s=link_bytes,
+                  bridge_extra={'default_codec': 'none',
+                                **{f'topics.{t}.codec': 'none' for t in topics}})
+    base = netlab.start_robot(link.b, robot_id='base', peer_id='spot1', bind_addr=link.addr_b,
+                              peer_addr=link.addr_a, domain_id=DOMAIN_BASE, sends=False,
+                              topic_extra={'qos.history': 'keep_last',
+                                           'qos.depth': sc.base_depth}, **common)
+    spot = netlab.start_robot(link.a, robot_id='spot1', peer_id='base', bind_addr=link.addr_a,
+                              peer_addr=link.addr_b, domain_id=DOMAIN_SPOT, sends=True,
+                              topic_extra={'codec': codec}, **common)
+    sink = netlab.Probe(link.b, {'namespace': '/base', 'diagnostics': True, 'subscribe': [
+        {'topic': f'spot1/{s.topic}', 'qos': s.data_class} for s in sc.streams]},
+        netlab.ros_env(DOMAIN_BASE))
+    source = netlab.Probe(link.a, {'namespace': '/spot1', 'diagnostics': True,
+                                   'publish': _publish_specs(sc, lambda s: s.data_class)},
+                          netlab.ros_env(DOMAIN_SPOT))
+    return source, sink, [*spot, *base]
+
+
+def start_ros2(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, object, list]:
+    env = netlab.ros_env(DOMAIN_DDS, across_hosts=True)
+    sink = netlab.Probe(link.b, {'name': 'sink', 'namespace': '/base', 'subscribe': [
+        {'topic': f'/spot1/{s.topic}', 'qos': 'reliable-keep-all'} for s in sc.streams]}, env)
+    source = netlab.Probe(link.a, {'name': 'source', 'namespace': '/spot1',
+                                   'publish': _publish_specs(sc, lambda s: 'reliable-keep-all')},
+                          env)
+    return source, sink, []
+
+
+def start_zenoh(sc: Scenario, link, workdir: str, codec: str):  # pragma: no cover
+    raise NotImplementedError('zenoh column: not implemented in this version')
+
+
+SYSTEMS = {'achord': start_achord, 'ros2': start_ros2}
+
+
+def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
+    workdir = tempfile.mkdtemp(prefix=f'vsdds_{system}_')
+    wire0 = _wire(link)
+    source, sink, nodes = SYSTEMS[system](sc, link, workdir, codec)
+    ts_source = ts_sink = None
+    if sc.time_sensitive:
+        env = netlab.ros_env(DOMAIN_DDS + 1, across_hosts=True)
+        ts_sink = netlab.Probe(link.b, {'name': 'ts_sink', 'namespace': '/base', 'subscribe': [
+            {'topic': '/spot1/relative_pose', 'qos': 'time-sensitive'}]}, env)
+    started = time.monotonic()
+    try:
+        # The stream starts once the publisher matched (printed by the probe).
+        if not netlab.wait_until(lambda: len(source.matched) == len(sc.streams), 90.0):
+            raise RuntimeError(f'{system}: publishers never matched: {source.other[-5:]} '
+                               + ' '.join(n.log(10) for n in nodes))
+        stream_start = time.monotonic()
+        if sc.time_sensitive:
+            count = int(50 * (sc.run_s + 2))
+            ts_source = netlab.Probe(link.a, {'name': 'ts_source', 'namespace': '/spot1',
+                                              'publish': [{'topic': 'relative_pose',
+                                                           'qos': 'time-sensitive',
+                                                           'count': count, 'rate_hz': 50.0,
+                                                           'size': 200}]},
+                                     netlab.ros_env(DOMAIN_DDS + 1, across_hosts=True))
+        heal_ns = None
+        if sc.cut_after_s is not None:
+            time.sleep(sc.cut_after_s)
+            link.cut()
+            time.sleep(sc.outage_s)
+            source.stop_publishing()
+            link.heal()
+            heal_ns = time.time_ns()
+        elif sc.run_s:
+            time.sleep(sc.run_s)
+            source.stop_publishing()
+        netlab.wait_until(lambda: len(source.done) == len(sc.streams), 120.0)
+        published = {t: n for t, n in source.done.items()}
+
+        def all_in() -> bool:
+            return all(len(set(sink.seqs(_sink_topic(system, t)))) >= n
+                       for t, n in published.items())
+        netlab.wait_until(all_in, sc.wait_s, poll_s=0.05)
+        time.sleep(1.0)  # late duplicates
+        wire1 = _wire(link)
+        result = measure(system, sc, source, sink, published, heal_ns, wire0, wire1,
+                         stream_start)
+        if ts_sink is not None and ts_source is not None:
+            result['time_sensitive'] = latency_figures(
+                ts_sink.rows('/spot1/relative_pose'),
+                len(ts_source.published.get('relative_pose', [])))
+        result['elapsed_s'] = round(time.monotonic() - started, 1)
+        result['counters'] = {name: {k: v for k, v in values.items() if k in COUNTERS}
+                              for probe in (source, sink)
+                              for name, values in probe.diagnostics.items()}
+        result['rss_mib'] = {os.path.basename(n.argv[0]): round((n.rss() or 0) / 2**20, 1)
+                             for n in nodes}
+        return result
+    finally:
+        for probe in (source, sink, ts_source, ts_sink):
+            if probe is not None:
+                probe.close()
+        for node in nodes:
+            node.stop()
+
+
+COUNTERS = ('resends', 'envelopes_sent', 'acks_sent', 'duplicates', 'delivered',
+            'retransmitted', 'datagrams_sent', 'datagrams_received', 'messages_submitted',
+            'messages_delivered', 'drop_queue_full', 'link_down', 'link_up', 'reconnects',
+            'drop_replayed', 'drop_too_old', 'drop_chunk_duplicate_message', 'rto_s.base',
+            'srtt_s.base', 'messages_acked', 'sent_envelope', 'received_envelope')
+
+
+def _sink_topic(system: str, topic: str) -> str:
+    return f'spot1/{topic}' if system == 'achord' else f'/spot1/{topic}'
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
+
+
+def latency_figures(rows, published: int) -> dict:
+    first: dict[int, float] = {}
+    for seq, sent, recv, ok, _ in rows:
+        first.setdefault(seq, (recv - sent) / 1e6)
+    lat = list(first.values())
+    return {'published': published, 'delivered': len(first),
+            'latency_ms_p50': _round(_pct(lat, 0.50)), 'latency_ms_p99': _round(_pct(lat, 0.99)),
+            'latency_ms_max': _round(max(lat) if lat else None)}
+
+
+def _round(value, digits: int = 1):
+    return None if value is None else round(value, digits)
+
+
+def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, wire0, wire1,
+            stream_start: float) -> dict:
+    sizes = {s.topic: s.size for s in sc.streams}
+    classes = {s.topic: s.data_class for s in sc.streams}
+    delivered = dupes = corrupt = 0
+    order_ok = True
+    latencies: list[float] = []
+    delivered_bytes = 0
+    first_recv = math.inf
+    last_recv = 0
+    backlog_bytes = 0
+    drain_bytes = 0
+    for topic, count in published.items():
+        rows = sink.rows(_sink_topic(system, topic))
+        seen: dict[int, int] = {}
+        for seq, sent, recv, ok, size in rows:
+            if seq in seen:
+                dupes += 1
+                continue
+            if not 1 <= seq <= count:
+                continue
+            seen[seq] = recv
+            corrupt += not ok
+            latencies.append((recv - sent) / 1e6)
+            delivered_bytes += sizes[topic]
+            first_recv = min(first_recv, recv)
+            last_recv = max(last_recv, recv)
+            if heal_ns is not None and recv >= heal_ns:
+                drain_bytes += sizes[topic]
+        delivered += len(seen)
+        if classes[topic] == 'key':
+            firsts = list(seen)
+            order_ok &= firsts == sorted(firsts)
+        if heal_ns is not None:
+            backlog_bytes += sizes[topic] * sum(1 for r in seen.values() if r >= heal_ns)
+            backlog_bytes += sizes[topic] * (count - len(seen))
+    total = sum(published.values())
+    capacity = (1 - sc.loss) * sc.rate_bit_s / 8
+    out = {'published': total, 'delivered': delivered, 'duplicates': dupes,
+           'corrupt': corrupt, 'key_in_order': order_ok,
+           'latency_ms_p50': _round(_pct(latencies, 0.50)),
+           'latency_ms_p99': _round(_pct(latencies, 0.99)),
+           'latency_ms_max': _round(max(latencies) if latencies else None),
+           'delivered_bytes': delivered_bytes}
+    wire = (wire1[0] - wire0[0]) + (wire1[1] - wire0[1])
+    out['wire_bytes'] = wire
+    out['wire_per_delivered_byte'] = round(wire / delivered_bytes, 3) if delivered_bytes else None
+    if heal_ns is not None:
+        everything = delivered == total
+        drain_s = (last_recv - heal_ns) / 1e9 if everything and last_recv >= heal_ns else None
+        ideal = backlog_bytes / capacity
+        out.update({'backlog_bytes': backlog_bytes, 'ideal_drain_s': round(ideal, 2),
+                    'drain_s': _round(drain_s, 2),
+                    'drain_ratio': round(drain_s / ideal, 3) if drain_s and ideal else None})
+        after = sorted(recv for topic in published
+                       for seq, sent, recv, ok, size in sink.rows(_sink_topic(system, topic))
+                       if recv >= heal_ns)
+        out['first_delivery_after_heal_s'] = (round((after[0] - heal_ns) / 1e9, 2)
+                                              if after else None)
+        span = (last_recv - heal_ns) / 1e9 if last_recv > heal_ns else None
+        out['goodput_fraction'] = (round(drain_bytes / span / capacity, 3) if span else None)
+    elif last_recv > first_recv:
+        first_size = sc.streams[0].size
+        out['goodput_fraction'] = round((delivered_bytes - first_size)
+                                        / ((last_recv - first_recv) / 1e9) / capacity, 3)
+    else:
+        out['goodput_fraction'] = None
+    return out
+
+
+# -- report ---------------------------------------------------------------------------------
+
+ROWS = [('delivered', lambda r: f"{r['delivered']}/{r['published']}"),
+        ('duplicates', lambda r: str(r['duplicates'])),
+        ('key in order', lambda r: 'yes' if r['key_in_order'] else 'NO'),
+        ('latency p50 ms', lambda r: _fmt(r['latency_ms_p50'])),
+        ('latency p99 ms', lambda r: _fmt(r['latency_ms_p99'])),
+        ('latency max ms', lambda r: _fmt(r['latency_ms_max'])),
+        ('drain s (ideal)', lambda r: (f"{_fmt(r.get('drain_s'))} ({r['ideal_drain_s']})"
+                                       if 'ideal_drain_s' in r else '-')),
+        ('goodput / (1-loss)rate', lambda r: _fmt(r.get('goodput_fraction'))),
+        ('wire B / delivered B', lambda r: _fmt(r.get('wire_per_delivered_byte'))),
+        ('TS delivered', lambda r: (f"{r['time_sensitive']['delivered']}/"
+                                    f"{r['time_sensitive']['published']}"
+                                    if 'time_sensitive' in r else '-')),
+        ('TS latency p50/p99/max', lambda r: (
+            '/'.join(_fmt(r['time_sensitive'][k]) for k in
+                     ('latency_ms_p50', 'latency_ms_p99', 'latency_ms_max'))
+            if 'time_sensitive' in r else '-'))]
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return 'n/a'
+    return f'{value:g}' if isinstance(value, float) else str(value)
+
+
+def targets(sc: Scenario, results: dict) -> list[dict]:
+    a = results.get('achord')
+    if a is None or 'error' in a:
+        return []
+    out = []
+    if sc.name == 'outage':
+        ok = (a['delivered'] == a['published'] and a['duplicates'] == 0
+              and a['drain_ratio'] is not None and a['drain_ratio'] <= 1.25)
+        out.append({'target': 'ACHORD delivers every message once and drains within 1.25 x '
+                              'the link-limited ideal',
+                    'measured': f"{a['delivered']}/{a['published']}, drain {a['drain_s']} s = "
+                                f"{a['drain_ratio']} x ideal {a['ideal_drain_s']} s",
+                    'pass': ok})
+    if sc.name == 'latency' and 'time_sensitive' in a:
+        p99 = a['time_sensitive']['latency_ms_p99']
+        out.append({'target': 'time-sensitive p99 < 50 ms while the bridge saturates',
+                    'measured': f'p99 {p99} ms', 'pass': p99 is not None and p99 < 50.0})
+    return out
+
+
+def print_scenario(sc: Scenario, results: dict) -> None:
+    names = list(results)
+    print(f'\n== {sc.name}: {sc.description}')
+    width = 24
+    print(' ' * width + ''.join(f'{n:>22}' for n in names))
+    for label, fn in ROWS:
+        cells = []
+        for n in names:
+            r = results[n]
+            cells.append('error' if 'error' in r else fn(r))
+        print(f'{label:<{width}}' + ''.join(f'{c:>22}' for c in cells))
+    for n in names:
+        if 'error' in results[n]:
+            print(f'  {n}: {results[n]["error"]}')
+    for t in targets(sc, results):
+        print(f"  target: {t['target']}: {t['measured']}: {'PASS' if t['pass'] else 'FAIL'}")
+
+
+def machine() -> dict:
+    model = ''
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {'nproc': os.cpu_count(), 'cpu': model, 'kernel': platform.release(),
+            'python': platform.python_version(),
+            'load_average_start': [round(x, 2) for x in os.getloadavg()]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='shorter runs (under 3 minutes)')
+    parser.add_argument('--scenarios', default='steady,outage,bulk,latency')
+    parser.add_argument('--systems', default=','.join(SYSTEMS))
+    parser.add_argument('--codec', default='none', choices=['none', 'bzip2', 'zlib', 'lzma'],
+                        help="the sending reporter's codec (the bridge's stays 'none')")
+    parser.add_argument('--json', default=str(ROOT / 'bench' / 'results' / 'vs_dds.json'))
+    args = parser.parse_args(argv)
+    reason = netlab.unavailable_reason()
+    if reason is not None:
+        print(f'bench_vs_dds needs the network lab: {reason}')
+        return 2
+    for pkg, exe in (('achord_data_reporter', 'data_reporter'),
+                     ('achord_mm_bridge', 'mm_bridge')):
+        if netlab.installed_executable(pkg, exe) is None:
+            print(f'{pkg} {exe} is not installed: run ./achord setup')
+            return 2
+    try:
+        import zenoh  # noqa: F401
+        print('zenoh is importable, but its column is not implemented yet')
+    except ImportError:
+        print('eclipse-zenoh is not installed: no zenoh column (optional)')
+    wanted = args.scenarios.split(',')
+    info = machine()
+    command = 'python bench/bench_vs_dds.py ' + ' '.join(argv if argv is not None
+                                                         else sys.argv[1:])
+    print(f"machine: {info['nproc']} x {info['cpu']}, load average "
+          f"{info['load_average_start']}; command: {command.strip()}")
+    print(f'codecs: achord reporter {args.codec}, bridge none; ros2 none (DDS has none)')
+    report = {'machine': info, 'command': command.strip(), 'quick': args.quick,
+              'codecs': {'achord_reporter': args.codec, 'achord_bridge': 'none',
+                         'ros2': 'none'},
+              'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()), 'scenarios': []}
+    t0 = time.monotonic()
+    all_pass = True
+    for sc in scenarios(args.quick):
+        if sc.name not in wanted:
+            continue
+        results = {}
+        with netlab.NetLab() as lab:
+            a, b = lab.add_host('spot1'), lab.add_host('base')
+            link = lab.connect(a, b, rate_bit_s=sc.rate_bit_s, loss=sc.loss)
+            netlab.add_multicast_route(a, link.dev_a)
+            netlab.add_multicast_route(b, link.dev_b)
+            for system in args.systems.split(','):
+                try:
+                    results[system] = run_system(system, sc, link, args.codec)
+                except Exception as error:  # noqa: B902 - one failed run must not end the rest
+                    results[system] = {'error': repr(error)}
+                time.sleep(1.0)
+        print_scenario(sc, results)
+        checks = targets(sc, results)
+        all_pass &= all(t['pass'] for t in checks)
+        report['scenarios'].append({'name': sc.name, 'description': sc.description,
+                                    'rate_mbit_s': sc.rate_bit_s / 1e6, 'loss': sc.loss,
+                                    'results': results, 'targets': checks})
+        sys.stdout.flush()
+    report['elapsed_s'] = round(time.monotonic() - t0, 1)
+    report['machine']['load_average_end'] = [round(x, 2) for x in os.getloadavg()]
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report, indent=2) + '\n')
+    print(f"\nall targets {'PASS' if all_pass else 'FAIL'}; {report['elapsed_s']} s; "
+          f"load average at the end {report['machine']['load_average_end']}; JSON: {path}")
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
