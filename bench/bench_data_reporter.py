@@ -26,6 +26,7 @@ import time
 
 from achord_data_reporter import qos
 from achord_msgs.msg import BufferStatus, LinkStatus, PeerLink
+from diagnostic_msgs.msg import DiagnosticArray
 from ament_index_python.packages import get_package_prefix
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -112,6 +113,14 @@ def run_one(ctx, exe: str, *, size: int, codec: str, data_class: str, seconds: f
     node.create_subscription(String, 'base/spot1/bench',
                              lambda m: delivered.__setitem__(0, delivered[0] + 1), profile,
                              raw=True)
+    health: dict[str, dict[str, str]] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith(root):
+                robot = 'base' if status.name.startswith(f'{root}/base/') else 'spot1'
+                health[robot] = {kv.key: kv.value for kv in status.values}
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, qos.STATUS)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     rng = random.Random(7)
@@ -156,7 +165,14 @@ def run_one(ctx, exe: str, *, size: int, codec: str, data_class: str, seconds: f
         drain_end = time.monotonic() + 30.0
         while delivered[0] < published and time.monotonic() < drain_end:
             executor.spin_once(timeout_sec=0.05)
-        return {'size': size, 'codec': codec, 'class': data_class, 'msgs_per_s': msgs,
+        settle = time.monotonic() + 2.5  # one more status period of both reporters
+        while time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.05)
+        spot, base = health.get('spot1', {}), health.get('base', {})
+        delivered_total = max(1, int(base.get('delivered', '0')))
+        return {'acks_per_msg': int(base.get('acks_sent', '0')) / delivered_total,
+                'resends': int(spot.get('resends', '0')),
+                'size': size, 'codec': codec, 'class': data_class, 'msgs_per_s': msgs,
                 'mbit_per_s': msgs * raw_size * 8 / 1e6, 'rss_start': rss_start,
                 'rss_end': rss_end, 'lost': published - delivered[0], 'published': published}
     finally:
@@ -255,7 +271,8 @@ def main() -> int:
     print(f'# data_reporter -> DDS -> data_reporter, loopback, durable store on, '
           f'{args.seconds:.0f} s per run, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}')
     print(f"{'class':<17}{'size':>7} {'codec':<6}{'msg/s':>10}{'Mbit/s':>9}"
-          f"{'RSS spot1 MB':>16}{'RSS base MB':>16}{'lost':>6}")
+          f"{'RSS spot1 MB':>16}{'RSS base MB':>16}{'lost':>6}{'acks/msg':>10}"
+          f"{'resends':>9}")
     try:
         with tempfile.TemporaryDirectory(prefix='drbench') as tmp:
             for data_class in args.classes:
@@ -269,7 +286,8 @@ def main() -> int:
                               f"{r['msgs_per_s']:>10.0f}{r['mbit_per_s']:>9.1f}"
                               f"{r['rss_start'][1]:>8.0f}->{r['rss_end'][1]:<6.0f}"
                               f"{r['rss_start'][0]:>8.0f}->{r['rss_end'][0]:<6.0f}"
-                              f"{r['lost']:>6}", flush=True)
+                              f"{r['lost']:>6}{r['acks_per_msg']:>10.4f}{r['resends']:>9}",
+                              flush=True)
             if not args.no_eta:
                 print('# ETA after reconnect: 3000 x 1 KB key messages queued while the peer '
                       'was unreachable, link back at 300 kB/s')

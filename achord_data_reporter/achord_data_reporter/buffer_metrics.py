@@ -33,6 +33,11 @@ class DrainRateMeter:
         while self._events and self._events[0][0] < now - self.window_s:
             self._sum -= self._events.popleft()[1]
 
+    def measured(self, now: float) -> bool:
+        """Return whether at least two ACKs in the window give a rate to trust."""
+        self._expire(now)
+        return len(self._events) >= 2
+
     def rate(self, now: float) -> float:
         """Return the smoothed rate in bytes/s (0 when nothing was acknowledged lately)."""
         self._expire(now)

@@ -39,7 +39,7 @@ BASE_SPECS = (
     ParamSpec('min_window_bytes', 65536, 'Smallest pacing window, in bytes', minimum=1024),
     ParamSpec('initial_rto_s', 1.0, 'Resend timeout before any ACK round trip is measured, s',
               minimum=0.01, maximum=60.0),
-    ParamSpec('min_rto_s', 0.2, 'Lower bound of the adaptive resend timeout, s',
+    ParamSpec('min_rto_s', 1.0, 'Lower bound of the adaptive resend timeout, s (RFC 6298: 1 s)',
               minimum=0.001, maximum=60.0),
     ParamSpec('max_rto_s', 30.0, 'Upper bound of the resend timeout and its backoff, s',
               minimum=0.01, maximum=3600.0),

@@ -371,27 +371,45 @@ class Reporter:
     # -- metrics ----------------------------------------------------------------------------
 
     def buffer_status(self, now: float) -> BufferStatusData:
-        """Return every queue's size, age, drain rate and estimated transfer time."""
+        """
+        Return every queue's size, age, drain rate and estimated transfer time.
+
+        The ETA uses the measured ACK rate; right after a reconnect, before two ACKs measured
+        one, it uses the rate the transport reported for the link. While the transport says
+        the peer is unreachable nothing drains, so the ETA of a non-empty queue is inf.
+        """
         entries = []
         per_dest: dict[str, list[float]] = {}
         for (dest, topic), queue in sorted(self._queues.items()):
-            rate = self._meters[(dest, topic)].rate(now)
+            meter = self._meters[(dest, topic)]
+            rate = meter.rate(now)
+            eta_rate = self._eta_rate(dest, rate, meter.measured(now))
             oldest = queue.oldest_stamp()
             entries.append(TopicBufferData(
                 topic=topic, destination=dest, data_class=int(self._topics[topic].data_class),
                 queued_messages=len(queue), queued_bytes=queue.queued_bytes,
                 oldest_age_s=max(0.0, now - oldest) if oldest is not None else 0.0,
-                rate_bytes_per_s=rate, eta_s=eta_s(queue.queued_bytes, rate),
+                rate_bytes_per_s=rate, eta_s=eta_s(queue.queued_bytes, eta_rate),
                 shed_messages=queue.shed_messages))
-            acc = per_dest.setdefault(dest, [0.0, 0.0])
+            acc = per_dest.setdefault(dest, [0.0, 0.0, 0.0])
             acc[0] += queue.queued_bytes
             acc[1] += rate
-        total_eta = max((eta_s(int(b), r) for b, r in per_dest.values()), default=0.0)
+            acc[2] = max(acc[2], float(meter.measured(now)))
+        total_eta = max((eta_s(int(b), self._eta_rate(d, r, bool(m)))
+                         for d, (b, r, m) in per_dest.items()), default=0.0)
         return BufferStatusData(
             robot=self.robot_id, stamp_s=now, topics=tuple(entries),
             total_messages=sum(e.queued_messages for e in entries),
             total_bytes=sum(e.queued_bytes for e in entries),
             total_eta_s=total_eta)
+
+    def _eta_rate(self, dest: str, measured_rate: float, measured: bool) -> float:
+        pacer = self._pacers[dest]
+        if not pacer.connected:
+            return 0.0
+        if not measured and pacer.reported:
+            return pacer.rate_bytes_per_s
+        return measured_rate
 
     def health(self) -> dict[str, float]:
         """Return what /diagnostics shows: counters and a few gauges."""

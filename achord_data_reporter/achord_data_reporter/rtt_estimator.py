@@ -14,7 +14,7 @@ import math
 class RttEstimator:
     """Smoothed RTT, its variation, and the resend timeout derived from them."""
 
-    def __init__(self, *, initial_rto_s: float = 1.0, min_rto_s: float = 0.2,
+    def __init__(self, *, initial_rto_s: float = 1.0, min_rto_s: float = 1.0,
                  max_rto_s: float = 30.0) -> None:
         if not 0 < min_rto_s <= initial_rto_s <= max_rto_s:
             raise ValueError('need 0 < min_rto_s <= initial_rto_s <= max_rto_s')

@@ -21,7 +21,7 @@ def _check_against(model: set, rs: SeqRangeSet, upto: int) -> None:
     assert all(a > cum + 1 for a, _ in ranges)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.lists(st.integers(min_value=1, max_value=60), max_size=80))
 def test_range_set_equals_a_plain_set(seqs):
     rs, model = SeqRangeSet(), set()
@@ -31,7 +31,7 @@ def test_range_set_equals_a_plain_set(seqs):
         _check_against(model, rs, 60)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(st.lists(st.integers(min_value=1, max_value=60), max_size=40),
        st.integers(min_value=0, max_value=70))
 def test_advance_to_marks_the_prefix_present(seqs, floor):

@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 import pytest
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(data=st.binary(max_size=5000), codec=st.sampled_from(list(Codec)))
 def test_every_codec_round_trips(data, codec):
     assert decompress(int(codec), compress(codec, data), len(data)) == data

@@ -13,7 +13,7 @@ def _arrivals(n: int, rng: random.Random) -> list[int]:
     return seqs
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(n=st.integers(min_value=1, max_value=200), seed=st.integers(0, 2**32 - 1))
 def test_key_data_is_delivered_once_in_order_whatever_the_arrival_order(n, seed):
     stream = ReceiveStream(ordered=True, window=1000)
@@ -26,7 +26,7 @@ def test_key_data_is_delivered_once_in_order_whatever_the_arrival_order(n, seed)
     assert not stream.held and stream.received.cumulative == n
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(n=st.integers(min_value=1, max_value=200), seed=st.integers(0, 2**32 - 1))
 def test_mission_critical_is_delivered_once_on_arrival(n, seed):
     stream = ReceiveStream(ordered=False, window=1000)

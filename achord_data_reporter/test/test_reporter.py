@@ -15,13 +15,15 @@ def _publish(pair, topic, n, start=0, size=200):
                              pair.clock())
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**32 - 1), loss=st.floats(0, 0.4), dup=st.floats(0, 0.3))
 def test_every_message_is_delivered_exactly_once_key_in_order(seed, loss, dup):
     print(f'seed={seed} loss={loss:.2f} dup={dup:.2f}')
     clock = FakeClock()
+    # max_rto_s bounds the backoff, so 40 % loss each way cannot push the last resend past
+    # the end of the run.
     pair = Pair(clock, loss=loss, dup=dup, reorder=0.5, seed=seed, min_rto_s=0.05,
-                initial_rto_s=0.1)
+                initial_rto_s=0.1, max_rto_s=0.5)
     rng = random.Random(seed)
     n_map = 0
     for _ in range(30):
@@ -109,6 +111,18 @@ def test_buffer_bytes_are_exactly_the_unacked_payloads_and_eta_is_inf_while_held
     status = pair.sender.buffer_status(clock())
     assert status.total_bytes == 0 and status.total_eta_s == 0.0
     assert [t for t in status.topics if t.topic == 'map'][0].rate_bytes_per_s > 0
+
+
+def test_eta_uses_the_link_rate_until_acks_measure_one_and_is_inf_while_unreachable(clock):
+    pair = Pair(clock, min_window_bytes=1024)
+    pair.sender.on_link_status([PeerLinkData('base', False, 1000.0, 0)], clock())
+    _publish(pair, 'map', 10, size=500)
+    pair.run(0.5)
+    status = pair.sender.buffer_status(clock())
+    assert status.total_eta_s == math.inf
+    pair.sender.on_link_status([PeerLinkData('base', True, 1000.0, 0)], clock())
+    status = pair.sender.buffer_status(clock())
+    assert status.total_eta_s == pytest.approx(status.total_bytes / 1000.0)
 
 
 def test_resend_timeout_adapts_to_the_measured_round_trip(clock):

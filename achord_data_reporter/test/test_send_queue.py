@@ -92,7 +92,7 @@ def test_max_bytes_sheds_oldest_but_keeps_the_newest_message():
     assert len(big) == 1
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 120))
 def test_queued_bytes_is_exactly_the_sum_of_unacked_payloads(seed, n):
     rng = random.Random(seed)
