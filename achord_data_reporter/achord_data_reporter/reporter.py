@@ -284,9 +284,11 @@ class Reporter:
                          queued_bytes=peer.queued_bytes, now=now)
             if pacer.connected and not was_connected:
                 self.counters.inc('reconnects')
+                # What the transport still holds goes first: no resend before it could have.
+                start = now + pacer.level(now) / pacer.rate_bytes_per_s
                 for (dest, _), queue in self._queues.items():
                     if dest == peer.peer:
-                        queue.restart_timers()
+                        queue.restart_timers(start)
 
     # -- the commit tick ----------------------------------------------------------------------
 
@@ -374,9 +376,9 @@ class Reporter:
         """
         Return every queue's size, age, drain rate and estimated transfer time.
 
-        The ETA uses the measured ACK rate; right after a reconnect, before two ACKs measured
-        one, it uses the rate the transport reported for the link. While the transport says
-        the peer is unreachable nothing drains, so the ETA of a non-empty queue is inf.
+        The ETA uses the measured ACK rate, at most the rate the transport reports for the
+        link, and that reported rate until two ACKs measured one. While the transport says the
+        peer is unreachable nothing drains, so the ETA of a non-empty queue is inf.
         """
         entries = []
         per_dest: dict[str, list[float]] = {}
@@ -407,9 +409,11 @@ class Reporter:
         pacer = self._pacers[dest]
         if not pacer.connected:
             return 0.0
-        if not measured and pacer.reported:
-            return pacer.rate_bytes_per_s
-        return measured_rate
+        if not pacer.reported:
+            return measured_rate
+        # Nothing drains faster than the transport carries it (the first window after a
+        # reconnect is acknowledged in a burst that would otherwise look like the rate).
+        return min(measured_rate, pacer.rate_bytes_per_s) if measured else pacer.rate_bytes_per_s
 
     def health(self) -> dict[str, float]:
         """Return what /diagnostics shows: counters and a few gauges."""

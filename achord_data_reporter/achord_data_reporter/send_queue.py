@@ -29,6 +29,9 @@ class Outgoing:
     durable: bool = False
     sent_at: float | None = None
     sends: int = 0
+    # Set by a reconnect: the resend timer runs from here instead of sent_at, and the ACK of
+    # this copy is no round-trip sample (it waited out the outage in the transport).
+    timer_from: float | None = None
 
 
 @dataclass(frozen=True)
@@ -148,9 +151,11 @@ class SendQueue:
             seq = next(iter(self._inflight))
             item = self._items[seq]
             assert item.sent_at is not None
-            if now >= self._due_at(item.sent_at, item.sends, rto_s, max_rto_s):
+            start = item.sent_at if item.timer_from is None else item.timer_from
+            if now >= self._due_at(start, item.sends, rto_s, max_rto_s):
                 self._inflight.move_to_end(seq)
                 item.sent_at = now
+                item.timer_from = None
                 item.sends += 1
                 self.resends += 1
                 return item
@@ -206,14 +211,23 @@ class SendQueue:
         self.queued_bytes -= len(item.payload)
         out.acked.append(seq)
         out.acked_bytes += len(item.payload)
-        if item.sends == 1 and item.sent_at is not None:
+        if item.sends == 1 and item.sent_at is not None and item.timer_from is None:
             if latest is None or item.sent_at > latest:
                 return item.sent_at
         return latest
 
-    def restart_timers(self) -> None:
-        """After a reconnect, let the next timeout start from a clean backoff."""
+    def restart_timers(self, start: float) -> None:
+        """
+        After a reconnect, time every in-flight message from `start`, with a clean backoff.
+
+        The copies handed over before the outage still wait in the transport, which sends
+        them once the link is back; timing them from their first send would resend all of
+        them at once and carry each twice. The caller passes the reconnect time plus the
+        time the transport needs for what it holds.
+        """
         for seq in self._inflight:
             item = self._items[seq]
             item.sends = min(item.sends, 1)
+            if item.sent_at is not None:
+                item.timer_from = max(item.sent_at, start)
         self._skip_sends = min(self._skip_sends, 1)

@@ -93,6 +93,27 @@ def test_reconnect_is_paced_at_the_reported_rate(clock):
     assert sum(per_tick) <= rate * 3.0 + rate + 2000
 
 
+def test_reconnect_does_not_resend_what_the_transport_still_holds(clock):
+    rate = 20_000.0
+    pair = Pair(clock, min_window_bytes=1024, min_rto_s=0.2, initial_rto_s=0.2)
+    pair.sender.on_link_status([PeerLinkData('base', True, rate, 0)], clock())
+    _publish(pair, 'map', 10, size=1000)
+    pair.connected = False  # handed to the transport, which cannot reach the peer
+    pair.run(0.5)
+    pair.sender.on_link_status([PeerLinkData('base', False, rate, 11_000)], clock())
+    pair.run(20.0)
+    resends = pair.sender.health()['resends']
+    # The link is back; the transport still holds the 11 kB it was given (0.55 s of rate).
+    pair.sender.on_link_status([PeerLinkData('base', True, rate, 11_000)], clock())
+    for _ in range(50):  # 0.5 s: less than the transport needs for its copies
+        sent, _ = pair.step()
+        assert sent.envelopes == [], 'resent what the transport was about to send'
+    assert pair.sender.health()['resends'] == resends
+    pair.connected = True
+    pair.run(2.0)  # the transport's copies were lost after all: the resend timer catches up
+    assert pair.seqs('map') == list(range(1, 11))
+
+
 def test_buffer_bytes_are_exactly_the_unacked_payloads_and_eta_is_inf_while_held(clock):
     pair = Pair(clock)
     pair.connected = False
@@ -121,6 +142,10 @@ def test_eta_uses_the_link_rate_until_acks_measure_one_and_is_inf_while_unreacha
     status = pair.sender.buffer_status(clock())
     assert status.total_eta_s == math.inf
     pair.sender.on_link_status([PeerLinkData('base', True, 1000.0, 0)], clock())
+    status = pair.sender.buffer_status(clock())
+    assert status.total_eta_s == pytest.approx(status.total_bytes / 1000.0)
+    for _ in range(3):  # a burst of ACKs faster than the link cannot shorten the estimate
+        pair.sender._meters[('base', 'map')].acked(100_000, clock.advance(0.01))
     status = pair.sender.buffer_status(clock())
     assert status.total_eta_s == pytest.approx(status.total_bytes / 1000.0)
 

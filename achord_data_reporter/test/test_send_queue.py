@@ -54,6 +54,20 @@ def test_unacked_message_is_resent_after_timeout_with_backoff_and_rtt_from_singl
     assert len(q2) == 0 and q2.queued_bytes == 0
 
 
+def test_after_a_reconnect_in_flight_messages_are_timed_from_the_given_start():
+    q = SendQueue('base', 't')
+    _fill(q, 2)
+    assert q.take_due(0.0, 1.0).seq == 1
+    assert q.take_due(0.0, 1.0).seq == 2
+    assert q.take_due(30.0, 1.0).seq == 1  # one resend during the outage, backoff 2 s next
+    q.restart_timers(50.0)  # reconnect at 48 s; the transport needs 2 s for what it holds
+    assert q.take_due(50.9, 1.0) is None, 'resent before the transport could send its copy'
+    assert q.take_due(51.0, 1.0).seq in (1, 2)
+    out = q.ack(2, [], 51.2)
+    assert out.acked == [1, 2] and out.rtt_s is None, 'a copy that waited out the outage ' \
+        'is no round-trip sample'
+
+
 def test_selective_ranges_remove_only_what_they_cover():
     q = SendQueue('base', 't')
     _fill(q, 10)
