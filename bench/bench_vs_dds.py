@@ -63,6 +63,7 @@ sys.path.insert(0, str(ROOT / 'test'))
 import netlab  # noqa: E402
 
 PORT = 47560
+DUMP_DIR: Path | None = None  # --dump: every message's (seq, sent, received) per run
 DOMAIN_SPOT, DOMAIN_BASE, DOMAIN_DDS = 61, 62, 63
 
 
@@ -167,6 +168,7 @@ def start_achord(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, 
         {'topic': f'spot1/{s.topic}', 'qos': s.data_class} for s in sc.streams]},
         netlab.ros_env(DOMAIN_BASE))
     source = netlab.Probe(link.a, {'namespace': '/spot1', 'diagnostics': True,
+                                   'link_status': True,
                                    'publish': _publish_specs(sc, lambda s: s.data_class)},
                           netlab.ros_env(DOMAIN_SPOT))
     return source, sink, [*spot, *base]
@@ -240,6 +242,11 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                 ts_sink.rows('/spot1/relative_pose'),
                 len(ts_source.published.get('relative_pose', [])))
         result['elapsed_s'] = round(time.monotonic() - started, 1)
+        if DUMP_DIR is not None:
+            rows = {t: sink.rows(_sink_topic(system, t)) for t in published}
+            (DUMP_DIR / f'vs_dds_{sc.name}_{system}_rows.json').write_text(json.dumps(
+                {'heal_ns': heal_ns, 'published': source.published, 'received': rows,
+                 'link_status': source.links}))
         result['counters'] = {name: {k: v for k, v in values.items() if k in COUNTERS}
                               for probe in (source, sink)
                               for name, values in probe.diagnostics.items()}
@@ -443,7 +450,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--codec', default='none', choices=['none', 'bzip2', 'zlib', 'lzma'],
                         help="the sending reporter's codec (the bridge's stays 'none')")
     parser.add_argument('--json', default=str(ROOT / 'bench' / 'results' / 'vs_dds.json'))
+    parser.add_argument('--dump', action='store_true',
+                        help='also write every message of every run to bench/results/')
     args = parser.parse_args(argv)
+    global DUMP_DIR
+    if args.dump:
+        DUMP_DIR = Path(args.json).parent
+        DUMP_DIR.mkdir(parents=True, exist_ok=True)
     reason = netlab.unavailable_reason()
     if reason is not None:
         print(f'bench_vs_dds needs the network lab: {reason}')

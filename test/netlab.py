@@ -530,7 +530,8 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
 #        "subscribe": [{"topic", "qos"}]}; qos is a data class ('key', 'mission-critical',
 # 'time-sensitive') or 'reliable-keep-all' (plain ROS 2: reliable, transient local, keep all).
 # Payloads are std_msgs/msg/UInt8MultiArray of random bytes led by (seq, send time, CRC-32).
-# With "diagnostics": true it also prints every /diagnostics status as `DIAG {json}`.
+# With "diagnostics": true it also prints every /diagnostics status as `DIAG {json}`, with
+# "link_status": true every peer of the local bridge's link_status as `LINK {json}`.
 # Prints READY, then per message published `P topic seq t_ns` and received
 # `R topic seq sent_ns recv_ns ok bytes`, and `DONE topic n` when a publisher finishes. A line
 # 'stop' on stdin ends every publisher.
@@ -604,6 +605,17 @@ def probe_main(argv: Sequence[str]) -> int:
                 say('DIAG ' + json.dumps({'name': status.name, 'values': values}))
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
                                  achord_qos.STATUS)
+    if spec.get('link_status'):
+        from achord_msgs.msg import LinkStatus
+        from achord_data_reporter import qos as achord_qos
+
+        def on_link(msg) -> None:
+            for p in msg.peers:
+                say('LINK ' + json.dumps({
+                    't': time.time_ns(), 'peer': p.peer, 'connected': p.connected,
+                    'rate': p.send_rate_bytes_per_s, 'queued': p.queued_bytes, 'loss': p.loss,
+                    'goodput': p.goodput_bytes_per_s, 'rtt': p.rtt_s}))
+        node.create_subscription(LinkStatus, 'link_status', on_link, achord_qos.STATUS)
     stopped = threading.Event()
 
     def read_stdin() -> None:
@@ -677,6 +689,7 @@ class Probe:
         self.matched: dict[str, int] = {}
         self.other: list[str] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
+        self.links: list[dict] = []
         self.ready = threading.Event()
         self._lock = threading.Lock()
         self.proc = host.popen([sys.executable, os.path.abspath(__file__), 'probe',
@@ -705,6 +718,8 @@ class Probe:
                 elif words[0] == 'DIAG':
                     status = json.loads(line[5:])
                     self.diagnostics[status['name']] = status['values']
+                elif words[0] == 'LINK':
+                    self.links.append(json.loads(line[5:]))
                 elif words[0] == 'READY':
                     self.ready.set()
                 else:
