@@ -356,7 +356,9 @@ class Engine:
         link.acked_bytes += acked
         if link.resync:
             link.resync = False
-            self.counters['resync_retransmissions'] += link.sender.requeue_unacked(now)
+            requeued = link.sender.requeue_unacked(now)
+            link.outage_retx += requeued
+            self.counters['resync_retransmissions'] += requeued
 
     def _new_peer_epoch(self, link: PeerLink, epoch: int, now: float) -> None:
         restarted = link.peer_epoch is not None

@@ -107,6 +107,13 @@ class PeerLink:
         self._stats_retx = 0
         self.goodput = 0.0
         self.loss = 0.0
+        # Retransmissions an outage caused are not radio loss, and the loss estimate sets the
+        # rate the Data Reporter paces to: the resync after a reconnect (`outage_retx`, added
+        # by the engine) is left out, and when the peer is found unreachable the estimate
+        # goes back to what it was when the peer was last heard (`_loss_log`).
+        self.outage_retx = 0
+        self._loss_log: deque[tuple[float, float]] = deque(maxlen=64)
+        self._was_connected = False
 
     def reset_receive(self) -> None:
         """Forget everything received (the peer started a new epoch)."""
@@ -131,14 +138,24 @@ class PeerLink:
             acked = self.acked_bytes - self._stats_acked
             sent = sender.sent_datagrams - self._stats_sent
             retx = sender.retransmitted - self._stats_retx
+            excused = min(retx, self.outage_retx)
+            self.outage_retx -= excused
+            retx -= excused
             self.goodput = 0.5 * self.goodput + 0.5 * acked / elapsed
-            if sent + retx:
+            if sent + retx and self.liveness.connected:
                 self.loss = 0.7 * self.loss + 0.3 * retx / (sent + retx)
+                self._loss_log.append((now, self.loss))
             self._stats_at = now
             self._stats_acked = self.acked_bytes
             self._stats_sent = sender.sent_datagrams
             self._stats_retx = sender.retransmitted
         connected = self.liveness.connected
+        if self._was_connected and not connected:
+            # Timeouts into the silence before the peer was declared unreachable.
+            before = [loss for t, loss in self._loss_log if t <= self.liveness.last_heard]
+            if before:
+                self.loss = before[-1]
+        self._was_connected = connected
         rate = self.link_bucket.rate * efficiency * (1.0 - self.loss) if connected else 0.0
         srtt = sender.rto.srtt
         return LinkStats(

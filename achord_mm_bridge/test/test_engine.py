@@ -95,6 +95,35 @@ def test_cut_link_stops_sending_then_resumes_and_replays_only_unacked():
     assert a.links['b'].sender.retransmitted - retx_before <= inflight
 
 
+def test_an_outage_is_not_reported_as_radio_loss():
+    # link_status.send_rate is the budget x (1 - loss): counting the timeouts into the
+    # silence and the resync after the reconnect as loss would make the Data Reporter
+    # drain its backlog slowly right when the link is back.
+    a, b = make_pair(rate=1e6)
+    net = SimNet({'a': a, 'b': b})
+    for _ in range(300):
+        a.submit('b', 't', bytes(20000))
+    reports = []
+    due = [1.0]
+
+    def report():
+        if net.now >= due[0]:
+            reports.append(a.stats(net.now)[0])
+            due[0] += 1.0
+        return False
+    net.run_until(report, limit_s=2.0)
+    net.cut = True
+    net.run_until(report, limit_s=8.0)
+    assert not reports[-1].connected
+    net.cut = False
+    assert net.run_until(lambda: report() or len(b.delivered) == 300, limit_s=30)
+    assert a.counters['resync_retransmissions'] > 0
+    # From the report that found the peer unreachable on (the timeouts before it were into
+    # the silence), through the reconnect and the drain: no loss on this clean link.
+    down = next(i for i, r in enumerate(reports) if not r.connected)
+    assert max(r.loss for r in reports[down:]) < 0.02, [round(r.loss, 3) for r in reports]
+
+
 def test_receiver_restart_resends_partial_messages_whole():
     a, b = make_pair()
     net = SimNet({'a': a, 'b': b})
