@@ -4,9 +4,9 @@ Run a simulated multi-robot mission on this machine and say whether it succeeded
     ros2 run achord_sim mission --params-file config/mission_loopback.yaml
 
 Starts the simulated world, then each robot and the base as its own bring-up process (its
-own DDS participant, as on real robots), waits for the base's mission monitor to see every report arrive, prints
-its delivery table and exits 0 only if every stream arrived complete, exactly once, in order
-where required.
+own DDS participant, as on real robots), waits for the base's mission monitor to see every
+report arrive, prints its delivery table and exits 0 only if every stream arrived complete,
+exactly once, in order where required.
 """
 
 from __future__ import annotations
