@@ -34,9 +34,11 @@ class DrainRateMeter:
             self._sum -= self._events.popleft()[1]
 
     def measured(self, now: float) -> bool:
-        """Return whether at least two ACKs in the window give a rate to trust."""
+        """Return whether the window holds enough ACKs, over long enough, to trust the rate."""
         self._expire(now)
-        return len(self._events) >= 2
+        if len(self._events) < 2:
+            return False
+        return now - self._events[0][0] >= min(1.0, self.window_s / 2)
 
     def rate(self, now: float) -> float:
         """Return the smoothed rate in bytes/s (0 when nothing was acknowledged lately)."""

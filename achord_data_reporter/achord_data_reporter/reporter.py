@@ -377,15 +377,16 @@ class Reporter:
         Return every queue's size, age, drain rate and estimated transfer time.
 
         The ETA uses the measured ACK rate, at most the rate the transport reports for the
-        link, and that reported rate until two ACKs measured one. While the transport says the
-        peer is unreachable nothing drains, so the ETA of a non-empty queue is inf.
+        link, and that reported rate until ACKs over a second measured one. While the
+        transport says the peer is unreachable nothing drains, so a non-empty queue's is inf.
         """
         entries = []
         per_dest: dict[str, list[float]] = {}
         for (dest, topic), queue in sorted(self._queues.items()):
             meter = self._meters[(dest, topic)]
             rate = meter.rate(now)
-            eta_rate = self._eta_rate(dest, rate, meter.measured(now))
+            eta_rate = self._eta_rate(dest, rate, meter.measured(now), queue.queued_bytes,
+                                      len(queue))
             oldest = queue.oldest_stamp()
             entries.append(TopicBufferData(
                 topic=topic, destination=dest, data_class=int(self._topics[topic].data_class),
@@ -393,27 +394,32 @@ class Reporter:
                 oldest_age_s=max(0.0, now - oldest) if oldest is not None else 0.0,
                 rate_bytes_per_s=rate, eta_s=eta_s(queue.queued_bytes, eta_rate),
                 shed_messages=queue.shed_messages))
-            acc = per_dest.setdefault(dest, [0.0, 0.0, 0.0])
+            acc = per_dest.setdefault(dest, [0.0, 0.0, 0.0, 0.0])
             acc[0] += queue.queued_bytes
             acc[1] += rate
             acc[2] = max(acc[2], float(meter.measured(now)))
-        total_eta = max((eta_s(int(b), self._eta_rate(d, r, bool(m)))
-                         for d, (b, r, m) in per_dest.items()), default=0.0)
+            acc[3] += len(queue)
+        total_eta = max((eta_s(int(b), self._eta_rate(d, r, bool(m), int(b), int(n)))
+                         for d, (b, r, m, n) in per_dest.items()), default=0.0)
         return BufferStatusData(
             robot=self.robot_id, stamp_s=now, topics=tuple(entries),
             total_messages=sum(e.queued_messages for e in entries),
             total_bytes=sum(e.queued_bytes for e in entries),
             total_eta_s=total_eta)
 
-    def _eta_rate(self, dest: str, measured_rate: float, measured: bool) -> float:
+    def _eta_rate(self, dest: str, measured_rate: float, measured: bool, queued_bytes: int,
+                  queued_messages: int) -> float:
         pacer = self._pacers[dest]
         if not pacer.connected:
             return 0.0
         if not pacer.reported:
             return measured_rate
+        # The link's rate carries Envelope overhead too; in payload bytes it is a little less.
+        mean = queued_bytes / queued_messages if queued_messages else 0.0
+        link = pacer.rate_bytes_per_s * (mean / (mean + ENVELOPE_OVERHEAD_BYTES) if mean else 1.0)
         # Nothing drains faster than the transport carries it (the first window after a
         # reconnect is acknowledged in a burst that would otherwise look like the rate).
-        return min(measured_rate, pacer.rate_bytes_per_s) if measured else pacer.rate_bytes_per_s
+        return min(measured_rate, link) if measured else link
 
     def health(self) -> dict[str, float]:
         """Return what /diagnostics shows: counters and a few gauges."""

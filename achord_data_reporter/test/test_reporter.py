@@ -143,11 +143,13 @@ def test_eta_uses_the_link_rate_until_acks_measure_one_and_is_inf_while_unreacha
     assert status.total_eta_s == math.inf
     pair.sender.on_link_status([PeerLinkData('base', True, 1000.0, 0)], clock())
     status = pair.sender.buffer_status(clock())
-    assert status.total_eta_s == pytest.approx(status.total_bytes / 1000.0)
+    mean = status.total_bytes / status.total_messages
+    payload_rate = 1000.0 * mean / (mean + 96)  # the link's bytes include Envelope overhead
+    assert status.total_eta_s == pytest.approx(status.total_bytes / payload_rate)
     for _ in range(3):  # a burst of ACKs faster than the link cannot shorten the estimate
-        pair.sender._meters[('base', 'map')].acked(100_000, clock.advance(0.01))
+        pair.sender._meters[('base', 'map')].acked(100_000, clock.advance(0.5))
     status = pair.sender.buffer_status(clock())
-    assert status.total_eta_s == pytest.approx(status.total_bytes / 1000.0)
+    assert status.total_eta_s == pytest.approx(status.total_bytes / payload_rate)
 
 
 def test_resend_timeout_adapts_to_the_measured_round_trip(clock):

@@ -84,10 +84,14 @@ def test_pacer_never_lets_more_than_rate_times_time_plus_one_window(rate, size, 
 def test_drain_rate_is_measured_without_ramp_up_bias_and_eta_is_inf_while_stalled(clock):
     m = DrainRateMeter(window_s=5.0)
     assert eta_s(1000, m.rate(clock())) == math.inf
+    early = DrainRateMeter(window_s=5.0)
+    early.acked(10, clock())
+    early.acked(10, clock() + 0.1)
+    assert not early.measured(clock() + 0.1), 'two ACKs 0.1 s apart are not a rate yet'
     for _ in range(20):
         clock.advance(0.1)
         m.acked(1000, clock())
-    assert m.rate(clock()) == pytest.approx(10_000, rel=0.01)
+    assert m.rate(clock()) == pytest.approx(10_000, rel=0.01) and m.measured(clock())
     assert eta_s(50_000, m.rate(clock())) == pytest.approx(5.0, rel=0.01)
     clock.advance(6.0)
     assert m.rate(clock()) == 0.0 and eta_s(1, 0.0) == math.inf and eta_s(0, 0.0) == 0.0
