@@ -6,10 +6,10 @@ import time
 from achord_behaviors.node import main, ReturnToCommsNode
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.qos import STATUS
+from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import BufferStatus
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -19,23 +19,12 @@ DEADLINE_S = 10.0
 
 @pytest.fixture
 def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
+    with fresh_context() as ctx:
+        yield ctx
 
 
 def _namespace(name):
     return f'/rtc_test_{os.getpid()}_{name}'
-
-
-def _spin_until(executor, predicate, deadline_s=DEADLINE_S):
-    end = time.monotonic() + deadline_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return predicate()
 
 
 class Harness:
@@ -68,7 +57,7 @@ class Harness:
         end = time.monotonic() + DEADLINE_S
         while time.monotonic() < end:
             self.pub.publish(BufferStatus(robot='spot1', total_bytes=total_bytes))
-            if _spin_until(self.executor, lambda: self.states[-1:] == [state], 0.3):
+            if spin_until(self.executor, lambda: self.states[-1:] == [state], 0.3):
                 return True
         return False
 
@@ -81,7 +70,7 @@ class Harness:
 def test_backlog_above_upper_returns_and_below_lower_resumes(context):
     harness = Harness(context, _namespace('cycle'))
     try:
-        assert _spin_until(harness.executor, lambda: harness.states[-1:] == ['EXPLORING'])
+        assert spin_until(harness.executor, lambda: harness.states[-1:] == ['EXPLORING'])
         assert harness.send_until_state(350_000, 'RETURNING')
 
         # Inside the band: the state holds (hysteresis).
@@ -89,7 +78,7 @@ def test_backlog_above_upper_returns_and_below_lower_resumes(context):
             harness.pub.publish(BufferStatus(total_bytes=250_000))
             return any(v.key == 'backlog_bytes' and v.value == '250000'
                        for s in harness.diagnostics[-1:] for v in s.values)
-        assert _spin_until(harness.executor, band_sample_seen)
+        assert spin_until(harness.executor, band_sample_seen)
         assert harness.diagnostics[-1].message == 'RETURNING'
         assert harness.states[-1] == 'RETURNING'
         assert harness.send_until_state(150_000, 'EXPLORING')
@@ -114,7 +103,7 @@ def test_diagnostics_report_state_and_counters(context):
 
         def returning_reported():
             return any(s.message == 'RETURNING' for s in harness.diagnostics)
-        assert _spin_until(harness.executor, returning_reported)
+        assert spin_until(harness.executor, returning_reported)
         status = [s for s in harness.diagnostics if s.message == 'RETURNING'][-1]
         values = {kv.key: kv.value for kv in status.values}
         assert values['state'] == 'RETURNING' and values['target'] == 'base'
@@ -127,7 +116,7 @@ def test_diagnostics_report_state_and_counters(context):
 def test_diagnostics_warn_before_any_buffer_status(context):
     harness = Harness(context, _namespace('nodata'))
     try:
-        assert _spin_until(harness.executor, lambda: bool(harness.diagnostics))
+        assert spin_until(harness.executor, lambda: bool(harness.diagnostics))
         assert harness.diagnostics[0].level == b'\x01'
         assert harness.diagnostics[0].message == 'no buffer_status received yet'
     finally:
@@ -156,7 +145,7 @@ def test_diagnostics_warn_when_buffer_status_goes_stale(context):
         def stale_reported():
             return any(s.message.startswith('buffer_status is ') and s.level == b'\x01'
                        for s in harness.diagnostics)
-        assert _spin_until(harness.executor, stale_reported)
+        assert spin_until(harness.executor, stale_reported)
     finally:
         harness.close()
 

@@ -1,23 +1,14 @@
 """Shared pieces of the node tests: a fresh context, bounded spinning, unique namespaces."""
 
 import os
-import time
+
+from achord_data_reporter.testing import spin_until
 
 DEADLINE_S = 15.0
 
 
 def namespace(name):
     return f'/comms_test_{os.getpid()}_{name}'
-
-
-def spin_until(executor, predicate, deadline_s=DEADLINE_S):
-    """Spin until predicate() holds or the deadline passes; return predicate()."""
-    end = time.monotonic() + deadline_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return predicate()
 
 
 def call(executor, client, request, deadline_s=DEADLINE_S):

@@ -9,6 +9,7 @@ from achord_comms_model.comms_model_node import CommsModelNode
 from achord_comms_model.png import decode_png_size
 from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.testing import fresh_context
 from achord_msgs.msg import BottleneckSnr, BottleneckSnrArray, LinkStatus, MeshNodeState, PeerLink
 from achord_msgs.srv import PredictSnr
 from diagnostic_msgs.msg import DiagnosticArray
@@ -16,7 +17,6 @@ from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from node_harness import call, namespace, spin_until
 import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -25,10 +25,8 @@ from achord_comms_model.comms_model_node import MAP_QOS  # noqa: I100
 
 @pytest.fixture
 def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
+    with fresh_context() as ctx:
+        yield ctx
 
 
 class Harness:

@@ -8,12 +8,12 @@ from achord_comms_model.irm import IrmNodeType
 from achord_comms_model.irm_server_node import IrmServerNode
 from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.testing import fresh_context
 from achord_msgs.msg import IrmDelta, IrmEdge, IrmNode, MeshNodeState
 from achord_msgs.srv import IrmGetGraph, IrmNearestCheckpoint, IrmUpdate
 from geometry_msgs.msg import Point
 from node_harness import call, namespace, spin_until
 import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
@@ -21,10 +21,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 @pytest.fixture
 def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
+    with fresh_context() as ctx:
+        yield ctx
 
 
 def _node(node_id, node_type, x, y=0.0, snr=math.nan, **extra):

@@ -2,10 +2,10 @@
 
 import bz2
 import socket
-import time
 
 from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.testing import fresh_context, spin_until
 from achord_mm_bridge.node import BridgeNode, main
 from achord_msgs.msg import Ack, Envelope, LinkStatus, SeqRange
 from diagnostic_msgs.msg import DiagnosticArray
@@ -36,10 +36,8 @@ def _params(robot, port, peer, peer_port, key_file, **extra):
 
 @pytest.fixture
 def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    context.try_shutdown()
+    with fresh_context() as context:
+        yield context
 
 
 @pytest.fixture
@@ -47,13 +45,6 @@ def key_file(tmp_path):
     path = tmp_path / 'key'
     path.write_text('ab' * 32)
     return path
-
-
-def _spin_until(executor, done, deadline_s=DEADLINE_S):
-    end = time.monotonic() + deadline_s
-    while not done() and time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.02)
-    return done()
 
 
 def test_envelopes_and_acks_cross_two_bridges(ctx, key_file):
@@ -74,8 +65,8 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file):
     outbox = probe.create_publisher(Envelope, '/mmt_a/achord/outbox', qos.TRANSPORT)
     ack_out = probe.create_publisher(Ack, '/mmt_b/achord/ack_out', qos.TRANSPORT)
     try:
-        assert _spin_until(executor, lambda: outbox.get_subscription_count() > 0
-                           and ack_out.get_subscription_count() > 0)
+        assert spin_until(executor, lambda: outbox.get_subscription_count() > 0
+                          and ack_out.get_subscription_count() > 0)
         big = bytes(300_000)
         sent = [Envelope(source='alpha', destination='bravo', topic='artifacts',
                          type_name='std_msgs/msg/String', data_class=2, seq=i, codec=0,
@@ -90,15 +81,15 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file):
         outbox.publish(Envelope(source='alpha', destination='charlie', topic='artifacts'))
         ack_out.publish(Ack(source='bravo', destination='alpha', topic='artifacts',
                             cumulative=20, ranges=[SeqRange(first=22, last=25)]))
-        assert _spin_until(executor, lambda: len(inbox) >= len(sent) and acks)
+        assert spin_until(executor, lambda: len(inbox) >= len(sent) and acks)
         got = sorted((e.topic, e.seq, bytes(e.payload), e.codec) for e in inbox)
         assert got == sorted((e.topic, e.seq, bytes(e.payload), e.codec) for e in sent)
         assert acks[0].cumulative == 20 and acks[0].ranges[0].last == 25
-        assert _spin_until(executor, lambda: any(
+        assert spin_until(executor, lambda: any(
             p.connected and p.peer == 'bravo' for s in status for p in s.peers))
         assert a.counters['drop_unknown_destination'] == 1
         _, counters = a.transport.stats()
-        assert _spin_until(executor, lambda: any(
+        assert spin_until(executor, lambda: any(
             kv.key == 'drop_unknown_destination' and kv.value == '1'
             for d in diags for s in d.status for kv in s.values))
         assert counters['messages_submitted'] == len(sent)
@@ -123,11 +114,11 @@ def test_announced_peer_is_found_without_static_config(ctx, key_file):
     probe.create_subscription(Envelope, '/mmt_ann_b/achord/inbox', inbox.append, qos.TRANSPORT)
     outbox = probe.create_publisher(Envelope, '/mmt_ann_a/achord/outbox', qos.TRANSPORT)
     try:
-        assert _spin_until(executor, lambda: a.peers.get('annbravo') is not None)
+        assert spin_until(executor, lambda: a.peers.get('annbravo') is not None)
         assert a.peers.get('annbravo').port == pb and a.counters['peers_added'] == 1
-        assert _spin_until(executor, lambda: outbox.get_subscription_count() > 0)
+        assert spin_until(executor, lambda: outbox.get_subscription_count() > 0)
         outbox.publish(Envelope(source='annalpha', destination='annbravo', topic='t', seq=7))
-        assert _spin_until(executor, lambda: inbox)
+        assert spin_until(executor, lambda: inbox)
         assert inbox[0].seq == 7
     finally:
         for node in (a, b, probe):
@@ -165,13 +156,13 @@ def test_middle_bridge_relays_envelopes_and_acks(ctx, key_file):
     outbox = probe.create_publisher(Envelope, '/mmt_r_a/achord/outbox', qos.TRANSPORT)
     ack_out = probe.create_publisher(Ack, '/mmt_r_c/achord/ack_out', qos.TRANSPORT)
     try:
-        assert _spin_until(executor, lambda: outbox.get_subscription_count() > 0
-                           and ack_out.get_subscription_count() > 0)
+        assert spin_until(executor, lambda: outbox.get_subscription_count() > 0
+                          and ack_out.get_subscription_count() > 0)
         for seq in range(1, 11):
             outbox.publish(Envelope(source='ralpha', destination='rcharlie', topic='t',
                                     seq=seq, payload=bytes(5000)))
         ack_out.publish(Ack(source='rcharlie', destination='ralpha', topic='t', cumulative=10))
-        assert _spin_until(executor, lambda: len(inbox) == 10 and acks)
+        assert spin_until(executor, lambda: len(inbox) == 10 and acks)
         assert sorted(e.seq for e in inbox) == list(range(1, 11))
         assert acks[0].cumulative == 10
         assert b.counters['relayed_envelope'] == 10 and b.counters['relayed_ack'] == 1

@@ -5,6 +5,7 @@ import time
 
 from achord_data_reporter import qos
 from achord_data_reporter.node import DataReporterNode
+from achord_data_reporter.testing import fresh_context
 from achord_mm_bridge.node import BridgeNode
 from achord_msgs.msg import BufferStatus
 import pytest
@@ -29,10 +30,8 @@ def _p(**values):
 
 @pytest.fixture
 def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    yield context
-    context.try_shutdown()
+    with fresh_context() as context:
+        yield context
 
 
 def test_reporter_to_reporter_through_two_bridges(ctx, tmp_path):

@@ -1,10 +1,10 @@
 """The ncds_driver node with real rclpy and the simulated dispenser on a real pty."""
 
 import os
-import time
 
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.qos import KEY, MISSION_CRITICAL, STATUS, TIME_SENSITIVE
+from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, MeshNodeState,
                              NcdsStatus)
 from achord_ncds.convert import stamp
@@ -12,7 +12,6 @@ from achord_ncds.node import main, NcdsDriverNode
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -22,19 +21,8 @@ FAST = ('intent_hold_s:=0.2', 'status_period_s:=0.1')
 
 @pytest.fixture
 def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-
-
-def _spin_until(executor, predicate, deadline_s=DEADLINE_S):
-    end = time.monotonic() + deadline_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return predicate()
+    with fresh_context() as ctx:
+        yield ctx
 
 
 class Harness:
@@ -85,7 +73,7 @@ class Harness:
         return {kv.key: kv.value for kv in self.diagnostics[-1].values}.get(key)
 
     def spin_until(self, predicate, deadline_s=DEADLINE_S):
-        return _spin_until(self.executor, predicate, deadline_s)
+        return spin_until(self.executor, predicate, deadline_s)
 
     def close(self):
         self.executor.shutdown()
