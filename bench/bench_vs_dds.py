@@ -148,6 +148,17 @@ def _publish_specs(sc: Scenario, qos_of) -> list[dict]:
              'size': s.size, 'match_timeout_s': 60.0} for s in sc.streams]
 
 
+REPORTER_EXTRA: dict = {}  # --reporter-param name=value (both reporters)
+BRIDGE_EXTRA: dict = {}  # --bridge-param name=value (both bridges)
+
+
+def _param_value(text: str):
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
 def start_achord(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, object, list]:
     key = Path(workdir) / 'key'
     key.write_text('7d' * 32)
@@ -155,8 +166,10 @@ def start_achord(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, 
     link_bytes = sc.rate_bit_s / 8 * sc.bridge_share
     common = dict(workdir=workdir, topics=topics, key_file=str(key), port=PORT,
                   link_bytes_per_s=link_bytes,
+                  reporter_extra=dict(REPORTER_EXTRA),
                   bridge_extra={'default_codec': 'none',
-                                **{f'topics.{t}.codec': 'none' for t in topics}})
+                                **{f'topics.{t}.codec': 'none' for t in topics},
+                                **BRIDGE_EXTRA})
     base = netlab.start_robot(link.b, robot_id='base', peer_id='spot1', bind_addr=link.addr_b,
                               peer_addr=link.addr_a, domain_id=DOMAIN_BASE, sends=False,
                               topic_extra={'qos.history': 'keep_last',
@@ -452,7 +465,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--json', default=str(ROOT / 'bench' / 'results' / 'vs_dds.json'))
     parser.add_argument('--dump', action='store_true',
                         help='also write every message of every run to bench/results/')
+    parser.add_argument('--reporter-param', action='append', default=[], metavar='NAME=VALUE',
+                        help='set a data_reporter parameter on both robots (repeatable)')
+    parser.add_argument('--bridge-param', action='append', default=[], metavar='NAME=VALUE',
+                        help='set an mm_bridge parameter on both robots (repeatable)')
     args = parser.parse_args(argv)
+    for text, target in [(t, REPORTER_EXTRA) for t in args.reporter_param] + [
+            (t, BRIDGE_EXTRA) for t in args.bridge_param]:
+        name, _, value = text.partition('=')
+        target[name] = _param_value(value)
     global DUMP_DIR
     if args.dump:
         DUMP_DIR = Path(args.json).parent
@@ -478,7 +499,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {info['nproc']} x {info['cpu']}, load average "
           f"{info['load_average_start']}; command: {command.strip()}")
     print(f'codecs: achord reporter {args.codec}, bridge none; ros2 none (DDS has none)')
+    if REPORTER_EXTRA or BRIDGE_EXTRA:
+        print(f'non-default parameters: reporter {REPORTER_EXTRA}, bridge {BRIDGE_EXTRA}')
     report = {'machine': info, 'command': command.strip(), 'quick': args.quick,
+              'reporter_params': REPORTER_EXTRA, 'bridge_params': BRIDGE_EXTRA,
               'codecs': {'achord_reporter': args.codec, 'achord_bridge': 'none',
                          'ros2': 'none'},
               'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()), 'scenarios': []}
