@@ -189,3 +189,13 @@ def test_wrong_parameter_stops_start_up_naming_it(context, tmp_path):
             'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[a]',
             'topics.a.type:=std_msgs/msg/String', 'topics.a.data_class:=mission-critical',
             'topics.a.max_messages:=10']))
+
+
+def test_topic_qos_overrides_reach_the_local_subscription(context, tmp_path):
+    w = Wired(context, tmp_path, extra=['topics.chatter.qos.depth:=500'])
+    try:
+        subs = {s.topic_name: s.qos_profile for s in w.spot.subscriptions}
+        assert subs[f'{w.spot_ns}/chatter'].depth == 500
+        assert subs[f'{w.spot_ns}/artifacts'].history.name == 'KEEP_ALL'
+    finally:
+        w.close()
