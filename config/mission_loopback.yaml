@@ -1,6 +1,7 @@
 # The simulated mission that `./achord mission` runs: a base and two robots on one machine.
 # spot1 drives 130 m down the tunnel and back (it loses comms beyond ~96 m, where the SNR
-# falls to 0 dB, and its backlog drains when it returns); spot2 stays within weak comms.
+# falls to 0 dB; its backlog passes the 300 kB return-to-comms threshold while it is out, and
+# drains when it returns); spot2 stays within weak comms.
 # Every robot's bridge talks to the base through a simulated radio link (a UDP relay run by
 # the world node) whose loss and rate follow the SNR of the path-loss model.
 /world:
@@ -29,7 +30,7 @@
     artifact_count: 30
     telemetry_period_s: 0.2
     telemetry_count: 300
-    telemetry_bytes: 1000
+    telemetry_bytes: 6000
 /spot2/traffic_generator:
   ros__parameters:
     robot_id: spot2
@@ -38,7 +39,7 @@
     artifact_count: 30
     telemetry_period_s: 0.2
     telemetry_count: 300
-    telemetry_bytes: 1000
+    telemetry_bytes: 6000
 
 /base/mission_monitor:
   ros__parameters:
@@ -126,3 +127,15 @@
     topics.telemetry.type: std_msgs/msg/String
     topics.telemetry.data_class: key
     topics.telemetry.destinations: [base]
+
+# --- Behaviours: each robot's return-to-comms state machine reads its reporter's backlog ------
+/spot1/return_to_comms:
+  ros__parameters:
+    upper_bytes: 300000   # T_B^u: spot1's backlog passes this while it is out of comms
+    lower_bytes: 200000   # T_B^l
+    timeout_s: 60.0
+/spot2/return_to_comms:
+  ros__parameters:
+    upper_bytes: 300000
+    lower_bytes: 200000
+    timeout_s: 60.0

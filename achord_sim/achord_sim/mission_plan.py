@@ -17,7 +17,8 @@ from achord_sim.process_group import ProcessSpec
 
 WORLD = ('achord_sim', 'world')
 BRINGUP = ('achord_bringup', 'robot')
-ROBOT_NODES = ('mm_bridge', 'data_reporter', 'achord_sim.traffic_node:TrafficGenerator')
+ROBOT_NODES = ('mm_bridge', 'data_reporter', 'return_to_comms',
+               'achord_sim.traffic_node:TrafficGenerator')
 BASE_NODES = ('mm_bridge', 'data_reporter', 'achord_sim.monitor_node:MissionMonitor')
 
 

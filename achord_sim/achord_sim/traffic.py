@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import json
 import math
+import random
+import string
 
 
 @dataclass(frozen=True)
@@ -22,13 +24,20 @@ class Report:
     stamp_s: float
 
 
-def encode(report: Report, *, size_bytes: int = 0) -> str:
-    """Return the JSON text of a report, padded to about size_bytes (never shorter)."""
+def encode(report: Report, *, size_bytes: int = 0, rng: random.Random | None = None) -> str:
+    """
+    Return the JSON text of a report, padded to about size_bytes (never shorter).
+
+    With an rng the padding is random letters, which compress about as badly as sensor data
+    does (to ~75 %); without one it is a run of 'x' that compresses to almost nothing.
+    """
     doc = {'robot': report.robot, 'topic': report.topic, 'index': report.index,
            'stamp_s': round(report.stamp_s, 6), 'pad': ''}
     text = json.dumps(doc, separators=(',', ':'))
     if size_bytes > len(text):
-        doc['pad'] = 'x' * (size_bytes - len(text))
+        count = size_bytes - len(text)
+        doc['pad'] = ('x' * count if rng is None
+                      else ''.join(rng.choices(string.ascii_letters, k=count)))
         text = json.dumps(doc, separators=(',', ':'))
     return text
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import random
 import sys
+import zlib
 
 from achord_data_reporter import qos
 from achord_data_reporter.entrypoint import run_node
@@ -24,6 +26,8 @@ PARAMS = [
     ParamSpec('telemetry_bytes', 1000, 'Size of one telemetry report in bytes', minimum=0,
               maximum=10_000_000),
     ParamSpec('start_delay_s', 2.0, 'Seconds to wait before the first report', minimum=0.0),
+    ParamSpec('random_padding', True,
+              'Pad reports with random letters (compress like sensor data) instead of one letter'),
 ]
 
 
@@ -34,6 +38,7 @@ class TrafficConfig:
     robot_id: str
     streams: tuple[Stream, ...]
     start_delay_s: float
+    random_padding: bool
 
 
 def make_config(values: dict) -> TrafficConfig:
@@ -44,7 +49,7 @@ def make_config(values: dict) -> TrafficConfig:
                         values['artifact_bytes']),
                  Stream('telemetry', values['telemetry_period_s'], values['telemetry_count'],
                         values['telemetry_bytes'])),
-        start_delay_s=values['start_delay_s'])
+        start_delay_s=values['start_delay_s'], random_padding=values['random_padding'])
 
 
 class TrafficGenerator(Node):
@@ -59,6 +64,8 @@ class TrafficGenerator(Node):
             for s in self._config.streams}
         self._sent = {s.topic: 0 for s in self._config.streams}
         self._start_ns = self.get_clock().now().nanoseconds
+        seed = zlib.crc32(self._config.robot_id.encode())
+        self._rng = random.Random(seed) if self._config.random_padding else None
         self.create_timer(0.01, self._tick)
 
     def _tick(self) -> None:
@@ -69,7 +76,7 @@ class TrafficGenerator(Node):
                 report = Report(self._config.robot_id, stream.topic, self._sent[stream.topic],
                                 now_ns / 1e9)
                 self._pubs[stream.topic].publish(
-                    String(data=encode(report, size_bytes=stream.size_bytes)))
+                    String(data=encode(report, size_bytes=stream.size_bytes, rng=self._rng)))
                 self._sent[stream.topic] += 1
 
 

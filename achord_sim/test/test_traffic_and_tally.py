@@ -1,5 +1,8 @@
 """Reports round-trip through JSON, streams pace themselves, the tally catches every fault."""
 
+import bz2
+import random
+
 from achord_sim.tally import MissionTally, StreamTally
 from achord_sim.traffic import decode, encode, Report, Stream
 from hypothesis import given, strategies as st
@@ -10,9 +13,18 @@ import pytest
        size=st.integers(0, 3000))
 def test_report_survives_encoding_at_any_size(robot, index, size):
     report = Report(robot, 'telemetry', index, 12.5)
-    text = encode(report, size_bytes=size)
-    assert decode(text) == report
-    assert len(text.encode()) >= min(size, len(text))
+    for rng in (None, random.Random(index)):
+        text = encode(report, size_bytes=size, rng=rng)
+        assert decode(text) == report
+        assert len(text) >= size
+
+
+def test_random_padding_compresses_like_sensor_data_not_like_a_run_of_x():
+    report = Report('spot1', 'telemetry', 1, 0.0)
+    plain = encode(report, size_bytes=6000).encode()
+    noisy = encode(report, size_bytes=6000, rng=random.Random(1)).encode()
+    assert len(bz2.compress(plain)) < 200
+    assert len(bz2.compress(noisy)) > 0.7 * len(noisy)
 
 
 @pytest.mark.parametrize('text', ['', 'not json', '{"robot": "a"}', '[]',
