@@ -5,7 +5,10 @@ same emulated link, in one run. Prints figures (not part of the test suite); nee
 
 Every scenario builds two network namespaces joined by a veth link (test/netlab.py): tbf on
 each sender's egress limits the rate, an nft rule on each receiver's ingress drops a random
-share of arriving packets (so a lost frame has used its airtime), `ip link set down` cuts it.
+share of arriving frames (so a lost frame has used its airtime), `ip link set down` cuts it.
+The drop is per Ethernet frame (netdev ingress hook) by default: the IP input hook of
+DESIGN.md section 6 sees datagrams after reassembly, so a 64 KB DDS datagram (45 fragments)
+would be lost as rarely as one frame (`--loss-hook datagram` measures that way).
 On that link, one after the other:
 
   achord   spot1 runs the installed data_reporter and mm_bridge plus a probe publishing the
@@ -463,6 +466,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--codec', default='none', choices=['none', 'bzip2', 'zlib', 'lzma'],
                         help="the sending reporter's codec (the bridge's stays 'none')")
     parser.add_argument('--json', default=str(ROOT / 'bench' / 'results' / 'vs_dds.json'))
+    parser.add_argument('--loss-hook', default='frame', choices=['frame', 'datagram'],
+                        help="where nft drops: 'frame' = netdev ingress, each Ethernet "
+                             "frame (default, as radio frames); 'datagram' = IP input hook, "
+                             'after reassembly (DESIGN.md section 6)')
     parser.add_argument('--dump', action='store_true',
                         help='also write every message of every run to bench/results/')
     parser.add_argument('--reporter-param', action='append', default=[], metavar='NAME=VALUE',
@@ -501,7 +508,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f'codecs: achord reporter {args.codec}, bridge none; ros2 none (DDS has none)')
     if REPORTER_EXTRA or BRIDGE_EXTRA:
         print(f'non-default parameters: reporter {REPORTER_EXTRA}, bridge {BRIDGE_EXTRA}')
+    print(f'loss: nft on each receiver, per {args.loss_hook}')
     report = {'machine': info, 'command': command.strip(), 'quick': args.quick,
+              'loss_hook': args.loss_hook,
               'reporter_params': REPORTER_EXTRA, 'bridge_params': BRIDGE_EXTRA,
               'codecs': {'achord_reporter': args.codec, 'achord_bridge': 'none',
                          'ros2': 'none'},
@@ -514,7 +523,11 @@ def main(argv: list[str] | None = None) -> int:
         results = {}
         with netlab.NetLab() as lab:
             a, b = lab.add_host('spot1'), lab.add_host('base')
-            link = lab.connect(a, b, rate_bit_s=sc.rate_bit_s, loss=sc.loss)
+            link = lab.connect(a, b, rate_bit_s=sc.rate_bit_s)
+            if args.loss_hook == 'frame':
+                link.set_frame_loss(sc.loss)
+            else:
+                link.set_loss(sc.loss)
             netlab.add_multicast_route(a, link.dev_a)
             netlab.add_multicast_route(b, link.dev_b)
             for system in args.systems.split(','):

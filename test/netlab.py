@@ -127,6 +127,19 @@ class Link:
         for host in [receiver] if receiver is not None else [self.a, self.b]:
             _set_ingress_loss(host, self._dev(host), fraction)
 
+    def set_frame_loss(self, fraction: float, *, receiver: Host | None = None) -> None:
+        """
+        Drop a random share of *frames* arriving at one end (both when receiver is None).
+
+        `set_loss` uses the IP input hook, which sees datagrams after reassembly: a 64 KB
+        UDP datagram sent as 45 fragments is then lost with the same probability as one
+        frame, which flatters protocols that send big datagrams. This uses the netdev
+        ingress hook, before reassembly, so each Ethernet frame is lost independently, as
+        radio frames are.
+        """
+        for host in [receiver] if receiver is not None else [self.a, self.b]:
+            set_frame_loss(host, self._dev(host), fraction)
+
     def cut(self) -> None:
         """Take the link down (both ends): nothing passes either way."""
         self.a.run(['ip', 'link', 'set', 'dev', self.dev_a, 'down'])
@@ -201,6 +214,21 @@ def _set_ingress_loss(host: Host, dev: str, fraction: float) -> None:
     match = '' if per_mille >= 1000 else f'numgen random mod 1000 < {per_mille} '
     rules = (f'table inet {table} {{ chain input {{ type filter hook input priority 0; '
              f'policy accept; iifname "{dev}" {match}counter drop; }}; }}')
+    host.run(['nft', rules])
+
+
+def set_frame_loss(host: Host, dev: str, fraction: float) -> None:
+    """Drop a random share of frames arriving on `dev` (netdev ingress: per frame)."""
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f'loss {fraction} is out of range 0..1')
+    per_mille = int(round(fraction * 1000))
+    table = f'achlab_frames_{dev}'.replace('-', '_')
+    host.run(['nft', 'delete', 'table', 'netdev', table], check=False)
+    if per_mille == 0:
+        return
+    match = '' if per_mille >= 1000 else f'numgen random mod 1000 < {per_mille} '
+    rules = (f'table netdev {table} {{ chain ingress {{ type filter hook ingress device '
+             f'"{dev}" priority 0; policy accept; {match}counter drop; }}; }}')
     host.run(['nft', rules])
 
 
