@@ -6,10 +6,10 @@ import time
 from achord_data_reporter import qos
 from achord_data_reporter.node import DataReporterNode
 from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import BufferStatus, Envelope
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -19,19 +19,12 @@ DEADLINE_S = 15.0
 
 @pytest.fixture
 def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
+    with fresh_context() as ctx:
+        yield ctx
 
 
 def _spin_until(executor, predicate, deadline_s=DEADLINE_S):
-    end = time.monotonic() + deadline_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return predicate()
+    return spin_until(executor, predicate, deadline_s, step_s=0.02)
 
 
 def _args(ns, params, remaps=()):

@@ -13,11 +13,11 @@ import time
 
 from achord_data_reporter import qos
 from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
 from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
@@ -109,10 +109,8 @@ class Reporter:
 
 @pytest.fixture
 def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
+    with fresh_context() as ctx:
+        yield ctx
 
 
 class World:
@@ -145,10 +143,7 @@ class World:
             self.executor.spin_once(timeout_sec=0.005)
 
     def spin_until(self, predicate, deadline_s):
-        end = time.monotonic() + deadline_s
-        while time.monotonic() < end and not predicate():
-            self.executor.spin_once(timeout_sec=0.02)
-        return predicate()
+        return spin_until(self.executor, predicate, deadline_s, step_s=0.02)
 
     def close(self):
         for proc in (self.spot, self.base):
