@@ -218,7 +218,7 @@ def _set_ingress_loss(host: Host, dev: str, fraction: float) -> None:
 
 
 def set_frame_loss(host: Host, dev: str, fraction: float) -> None:
-    """Drop a random share of frames arriving on `dev` (netdev ingress: per frame)."""
+    """Drop a random share of IPv4 frames arriving on `dev` (netdev ingress: per frame)."""
     if not 0.0 <= fraction <= 1.0:
         raise ValueError(f'loss {fraction} is out of range 0..1')
     per_mille = int(round(fraction * 1000))
@@ -226,7 +226,9 @@ def set_frame_loss(host: Host, dev: str, fraction: float) -> None:
     host.run(['nft', 'delete', 'table', 'netdev', table], check=False)
     if per_mille == 0:
         return
-    match = '' if per_mille >= 1000 else f'numgen random mod 1000 < {per_mille} '
+    # IPv4 frames only: ARP stays reliable, so a healed link is not also an ARP lottery.
+    match = 'meta protocol ip ' + ('' if per_mille >= 1000 else
+                                   f'numgen random mod 1000 < {per_mille} ')
     rules = (f'table netdev {table} {{ chain ingress {{ type filter hook ingress device '
              f'"{dev}" priority 0; policy accept; {match}counter drop; }}; }}')
     host.run(['nft', rules])
