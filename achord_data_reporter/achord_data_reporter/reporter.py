@@ -353,6 +353,8 @@ class Reporter:
                 item = queue.take_due(now, rto, self.config.max_rto_s)
                 if item is None:
                     continue
+                if isinstance(item, Outgoing) and item.sends > 1:
+                    self._rtt[queue.destination].back_off(now)
                 env = self._envelope(queue, item)
                 pacer.sent(len(env.payload) + ENVELOPE_OVERHEAD_BYTES, now)
                 out.append(env)

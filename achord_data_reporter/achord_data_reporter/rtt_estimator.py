@@ -24,6 +24,7 @@ class RttEstimator:
         self.rttvar_s = math.nan
         self._rto_s = initial_rto_s
         self.samples = 0
+        self._backed_off_at = -math.inf
 
     def sample(self, rtt_s: float) -> None:
         """Feed one measured round trip, in seconds."""
@@ -37,6 +38,20 @@ class RttEstimator:
             self.srtt_s = 0.875 * self.srtt_s + 0.125 * rtt_s
         self.samples += 1
         self._rto_s = self.srtt_s + 4 * self.rttvar_s
+
+    def back_off(self, now: float) -> None:
+        """
+        Double the timeout after a resend timer expired, until a round trip is measured.
+
+        RFC 6298 5.5. Without it, a transport that queues a message longer than the timeout
+        makes every message time out once: none is acknowledged on its first copy, Karn's
+        rule leaves no sample, the timeout never grows and every byte crosses twice.
+        Expiries within one timeout of the last back-off count once.
+        """
+        if now - self._backed_off_at < self.rto_s:
+            return
+        self._backed_off_at = now
+        self._rto_s = min(self.max_rto_s, max(self.min_rto_s, self._rto_s) * 2)
 
     @property
     def rto_s(self) -> float:

@@ -39,6 +39,20 @@ def test_rto_follows_measured_rtt_and_stays_clamped():
     assert est.samples == 51
 
 
+def test_rto_backs_off_on_expiry_once_per_timeout_until_a_sample():
+    est = RttEstimator(initial_rto_s=1.0, min_rto_s=1.0, max_rto_s=5.0)
+    est.back_off(10.0)
+    assert est.rto_s == 2.0
+    est.back_off(11.0)  # within one (new) timeout of the last: the same expiry burst
+    assert est.rto_s == 2.0
+    est.back_off(12.0)
+    est.back_off(16.0)
+    est.back_off(30.0)
+    assert est.rto_s == 5.0
+    est.sample(0.1)
+    assert est.rto_s == 1.0, 'a measured round trip ends the back-off'
+
+
 def test_pacer_holds_while_disconnected_and_releases_one_window(clock):
     p = LinkPacer(default_rate_bytes_per_s=1000, window_s=1.0, min_window_bytes=100,
                   now=clock())
