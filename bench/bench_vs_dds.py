@@ -35,9 +35,10 @@ Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CR
 
 Figures per system: messages delivered (unique / published, duplicates, key order), latency
 p50/p99/max (publish to delivery), backlog drain time after the link returns, goodput as a
-fraction of (1 - loss) x link rate (first to last delivery, so 'steady' shows the offered
-load; outage: from heal to the last delivery), bytes on the wire (both veth ends' tx bytes,
-/proc/net/dev, whole run) per delivered payload byte.
+fraction of (1 - loss) x link rate (delivered payload bytes from the first publish to the
+last delivery, so 'steady' shows the offered load; outage: from heal to the last
+delivery), bytes on the wire (both veth ends' tx bytes, /proc/net/dev, whole run) per
+delivered payload byte.
 
 Targets: outage: ACHORD delivers every message and drains within 1.25 x the ideal; latency:
 time-sensitive p99 < 50 ms while the bridge saturates its allocation.
@@ -317,7 +318,6 @@ def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, w
     order_ok = True
     latencies: list[float] = []
     delivered_bytes = 0
-    first_recv = math.inf
     last_recv = 0
     backlog_bytes = 0
     drain_bytes = 0
@@ -334,7 +334,6 @@ def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, w
             corrupt += not ok
             latencies.append((recv - sent) / 1e6)
             delivered_bytes += sizes[topic]
-            first_recv = min(first_recv, recv)
             last_recv = max(last_recv, recv)
             if heal_ns is not None and recv >= heal_ns:
                 drain_bytes += sizes[topic]
@@ -346,6 +345,8 @@ def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, w
             backlog_bytes += sizes[topic] * sum(1 for r in seen.values() if r >= heal_ns)
             backlog_bytes += sizes[topic] * (count - len(seen))
     total = sum(published.values())
+    first_pub = min((rows[0][1] for rows in source.published.values() if rows),
+                    default=math.inf)
     capacity = (1 - sc.loss) * sc.rate_bit_s / 8
     out = {'published': total, 'delivered': delivered, 'duplicates': dupes,
            'corrupt': corrupt, 'key_in_order': order_ok,
@@ -370,10 +371,9 @@ def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, w
                                               if after else None)
         span = (last_recv - heal_ns) / 1e9 if last_recv > heal_ns else None
         out['goodput_fraction'] = (round(drain_bytes / span / capacity, 3) if span else None)
-    elif last_recv > first_recv:
-        first_size = sc.streams[0].size
-        out['goodput_fraction'] = round((delivered_bytes - first_size)
-                                        / ((last_recv - first_recv) / 1e9) / capacity, 3)
+    elif last_recv > first_pub:
+        out['goodput_fraction'] = round(delivered_bytes / ((last_recv - first_pub) / 1e9)
+                                        / capacity, 3)
     else:
         out['goodput_fraction'] = None
     return out
