@@ -36,7 +36,7 @@ Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CR
 Figures per system: messages delivered (unique / published, duplicates, key order), latency
 p50/p99/max (publish to delivery), backlog drain time after the link returns, goodput as a
 fraction of (1 - loss) x link rate (delivered payload bytes from the first publish to the
-last delivery, so 'steady' shows the offered load; outage: from heal to the last
+last delivery or publish, whichever is later, so 'steady' shows the offered load; outage: from heal to the last
 delivery), bytes on the wire (both veth ends' tx bytes, /proc/net/dev, whole run) per
 delivered payload byte.
 
@@ -211,12 +211,20 @@ SYSTEMS = {'achord': start_achord, 'ros2': start_ros2}
 def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
     workdir = tempfile.mkdtemp(prefix=f'vsdds_{system}_')
     wire0 = _wire(link)
-    source, sink, nodes = SYSTEMS[system](sc, link, workdir, codec)
     ts_source = ts_sink = None
     if sc.time_sensitive:
+        # Matched before the reliable traffic starts: a saturated link would starve DDS
+        # discovery, and this measures the latency of a running time-sensitive topic.
         env = netlab.ros_env(DOMAIN_DDS + 1, across_hosts=True)
         ts_sink = netlab.Probe(link.b, {'name': 'ts_sink', 'namespace': '/base', 'subscribe': [
             {'topic': '/spot1/relative_pose', 'qos': 'time-sensitive'}]}, env)
+        ts_source = netlab.Probe(link.a, {'name': 'ts_source', 'namespace': '/spot1',
+                                          'publish': [{'topic': 'relative_pose',
+                                                       'qos': 'time-sensitive',
+                                                       'count': int(50 * (sc.run_s + 120)),
+                                                       'rate_hz': 50.0, 'size': 200}]}, env)
+        netlab.wait_until(lambda: 'relative_pose' in ts_source.matched, 60.0)
+    source, sink, nodes = SYSTEMS[system](sc, link, workdir, codec)
     started = time.monotonic()
     try:
         # The stream starts once the publisher matched (printed by the probe).
@@ -224,14 +232,7 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
             raise RuntimeError(f'{system}: publishers never matched: {source.other[-5:]} '
                                + ' '.join(n.log(10) for n in nodes))
         stream_start = time.monotonic()
-        if sc.time_sensitive:
-            count = int(50 * (sc.run_s + 2))
-            ts_source = netlab.Probe(link.a, {'name': 'ts_source', 'namespace': '/spot1',
-                                              'publish': [{'topic': 'relative_pose',
-                                                           'qos': 'time-sensitive',
-                                                           'count': count, 'rate_hz': 50.0,
-                                                           'size': 200}]},
-                                     netlab.ros_env(DOMAIN_DDS + 1, across_hosts=True))
+        stream_start_ns = time.time_ns()
         heal_ns = None
         if sc.cut_after_s is not None:
             time.sleep(sc.cut_after_s)
@@ -255,9 +256,15 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
         result = measure(system, sc, source, sink, published, heal_ns, wire0, wire1,
                          stream_start)
         if ts_sink is not None and ts_source is not None:
+            # Only what was sent while the reliable stream ran.
+            stop_ns = max((t for rows in source.published.values() for _, t in rows),
+                          default=stream_start_ns)
+
+            def during(sent_ns: int) -> bool:
+                return stream_start_ns <= sent_ns <= stop_ns
             result['time_sensitive'] = latency_figures(
-                ts_sink.rows('/spot1/relative_pose'),
-                len(ts_source.published.get('relative_pose', [])))
+                [r for r in ts_sink.rows('/spot1/relative_pose') if during(r[1])],
+                sum(1 for _, t in ts_source.published.get('relative_pose', []) if during(t)))
         result['elapsed_s'] = round(time.monotonic() - started, 1)
         if DUMP_DIR is not None:
             rows = {t: sink.rows(_sink_topic(system, t)) for t in published}
@@ -347,6 +354,7 @@ def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, w
     total = sum(published.values())
     first_pub = min((rows[0][1] for rows in source.published.values() if rows),
                     default=math.inf)
+    last_pub = max((rows[-1][1] for rows in source.published.values() if rows), default=0)
     capacity = (1 - sc.loss) * sc.rate_bit_s / 8
     out = {'published': total, 'delivered': delivered, 'duplicates': dupes,
            'corrupt': corrupt, 'key_in_order': order_ok,
@@ -371,9 +379,9 @@ def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, w
                                               if after else None)
         span = (last_recv - heal_ns) / 1e9 if last_recv > heal_ns else None
         out['goodput_fraction'] = (round(drain_bytes / span / capacity, 3) if span else None)
-    elif last_recv > first_pub:
-        out['goodput_fraction'] = round(delivered_bytes / ((last_recv - first_pub) / 1e9)
-                                        / capacity, 3)
+    elif max(last_recv, last_pub) > first_pub:
+        span = (max(last_recv, last_pub) - first_pub) / 1e9
+        out['goodput_fraction'] = round(delivered_bytes / span / capacity, 3)
     else:
         out['goodput_fraction'] = None
     return out
