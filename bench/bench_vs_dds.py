@@ -36,9 +36,9 @@ Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CR
 Figures per system: messages delivered (unique / published, duplicates, key order), latency
 p50/p99/max (publish to delivery), backlog drain time after the link returns, goodput as a
 fraction of (1 - loss) x link rate (delivered payload bytes from the first publish to the
-last delivery or publish, whichever is later, so 'steady' shows the offered load; outage: from heal to the last
-delivery), bytes on the wire (both veth ends' tx bytes, /proc/net/dev, whole run) per
-delivered payload byte.
+later of the last delivery and the last publish, so 'steady' shows the offered load;
+outage: from heal to the last delivery), bytes on the wire (both veth ends' tx bytes,
+/proc/net/dev, whole run) per delivered payload byte.
 
 Targets: outage: ACHORD delivers every message and drains within 1.25 x the ideal; latency:
 time-sensitive p99 < 50 ms while the bridge saturates its allocation.
