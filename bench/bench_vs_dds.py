@@ -101,27 +101,27 @@ class Scenario:
 
 def scenarios(quick: bool) -> list[Scenario]:
     q = 0.4 if quick else 1.0
-    steady_s = 10.0 if quick else 30.0
+    steady_s = 8.0 if quick else 30.0
     out = []
     out.append(Scenario(
         'steady', 2e6, 0.10,
         [Stream('telemetry', 'key', 2048, 40.0, int(40 * steady_s)),
          Stream('artifacts', 'mission-critical', 8192, 4.0, int(4 * steady_s))],
         f'steady stream, 2 Mbit/s, 10 % loss, {steady_s:.0f} s, offered ~0.5 x capacity',
-        run_s=steady_s, wait_s=10.0 if quick else 30.0))
+        run_s=steady_s, wait_s=5.0 if quick else 30.0))
     pre, outage = (5.0, 10.0) if quick else (10.0, 20.0)
     out.append(Scenario(
         'outage', 2e6, 0.10,
         [Stream('telemetry', 'key', 2048, 40.0, 100_000),
          Stream('artifacts', 'mission-critical', 8192, 4.0, 100_000)],
         f'same stream, link cut for {outage:.0f} s after {pre:.0f} s, stream stops at heal',
-        cut_after_s=pre, outage_s=outage, wait_s=25.0 if quick else 120.0))
+        cut_after_s=pre, outage_s=outage, wait_s=15.0 if quick else 120.0))
     bulk_n = int(320 * q)
     out.append(Scenario(
         'bulk', 20e6, 0.05,
         [Stream('map', 'key', 65536, 1.5 * 20e6 / 8 / 65536, bulk_n)],
         f'bulk transfer, 20 Mbit/s, 5 % loss, {bulk_n} x 64 KB offered at 1.5 x the link',
-        wait_s=25.0 if quick else 90.0, base_depth=400))
+        wait_s=12.0 if quick else 90.0, base_depth=400))
     lat_s = 8.0 if quick else 20.0
     out.append(Scenario(
         'latency', 2e6, 0.10,
