@@ -81,4 +81,3 @@ def test_radio_profile_parses_and_paces_writers():
     assert count == COUNT
     budget_s = (COUNT - 1) * SIZE / 250_000  # the first message leaves at once
     assert seconds >= 0.8 * budget_s, f'{COUNT} x {SIZE} B took {seconds:.3f} s: not paced'
-
