@@ -40,7 +40,7 @@ class Harness:
         self.diagnostics = []
         self.probe.create_subscription(String, 'behavior/state',
                                        lambda m: self.states.append(m.data), STATUS)
-        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, STATUS)
         self.pub = self.probe.create_publisher(BufferStatus, 'buffer_status', STATUS)
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)

@@ -40,7 +40,7 @@ class Harness:
         self.probe.create_subscription(DropIntent, 'ncds/drop_claims', self.claims.append,
                                        MISSION_CRITICAL)
         self.probe.create_subscription(NcdsStatus, 'ncds/status', self.status.append, STATUS)
-        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, STATUS)
         self.pose_pub = self.probe.create_publisher(PoseStamped, 'pose', TIME_SENSITIVE)
         self.snr_pub = self.probe.create_publisher(BottleneckSnrArray, 'comms/bottleneck_snr',
                                                    STATUS)
