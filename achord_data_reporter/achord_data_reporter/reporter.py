@@ -350,7 +350,8 @@ class Reporter:
             for queue in active:
                 if not pacer.may_send(now):
                     return
-                item = queue.take_due(now, rto, self.config.max_rto_s)
+                queued_s = pacer.level(now) / pacer.rate_bytes_per_s
+                item = queue.take_due(now, rto, self.config.max_rto_s, queued_s)
                 if item is None:
                     continue
                 if isinstance(item, Outgoing) and item.sends > 1:

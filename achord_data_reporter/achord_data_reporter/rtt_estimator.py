@@ -2,8 +2,10 @@
 Adaptive resend timeout from measured end-to-end ACK round trips (RFC 6298 shape).
 
 Samples come only from messages sent once (Karn's rule), so a late ACK of a resent message
-cannot shrink the timeout. The measured time includes the receiver's ACK batching delay and
-the transport's queueing, which is what a resend has to wait for anyway.
+cannot shrink the timeout. A sample runs from when the transport was expected to send the
+message (see send_queue.py), so it measures the link, the transport's repairs and the
+receiver's ACK batching; the queue in front of the message is added per message instead,
+which keeps the timeout right both for an empty transport queue and for a deep one.
 """
 
 from __future__ import annotations

@@ -4,7 +4,15 @@ One sender queue per (destination, topic): what waits for an end-to-end ACK and 
 A message stays queued until the destination acknowledges it. Fresh messages go in sequence
 order; a message whose resend timeout expired goes again before fresh ones (the receiver of a
 key topic cannot deliver past it). Timers are per message with exponential backoff, and a
-message is never resent while the previous copy may still be on its way.
+message is never resent while the previous copy may still be on its way: a timer starts when
+the transport is expected to have sent the copy, not when it was handed over, since the
+transport repairs its own link and a copy waiting in its queue is late, not lost.
+
+An expired timer alone does not prove a loss: the transport may simply hold the copy (a link
+that just went down, a queue longer than the timeout). As in RACK (RFC 8985), a message is
+resent freely only when a message sent after it has been acknowledged; without that evidence
+the queue sends one probe, the oldest message, and the rest wait for the probe's ACK or its
+expiry. A silent outage then costs one resend per timeout instead of the whole window.
 
 Bounds (key topics only) shed the oldest messages; the receiver learns of it through a skip
 marker ("nothing at or below `skip_through` will come") so in-order delivery continues.
@@ -14,6 +22,7 @@ from __future__ import annotations
 
 from collections import deque, OrderedDict
 from dataclasses import dataclass, field
+import math
 from typing import Iterable
 
 
@@ -29,9 +38,13 @@ class Outgoing:
     durable: bool = False
     sent_at: float | None = None
     sends: int = 0
-    # Set by a reconnect: the resend timer runs from here instead of sent_at, and the ACK of
-    # this copy is no round-trip sample (it waited out the outage in the transport).
-    timer_from: float | None = None
+    # When the transport is expected to have sent the last copy (handover plus the time it
+    # needs for what it already held): the resend timer and the round-trip sample run from
+    # here, so a deep transport queue neither fires timers nor inflates the timeout.
+    timer_from: float = 0.0
+    # Whether the ACK of this copy measures a round trip: sent once (Karn's rule) and not
+    # held through an outage.
+    sample: bool = False
 
 
 @dataclass(frozen=True)
@@ -78,6 +91,11 @@ class SendQueue:
         self.skip_acked = True
         self._skip_sent_at: float | None = None
         self._skip_sends = 0
+        # Latest send time of any acknowledged message: what was sent before it and is still
+        # unacknowledged once its timer expires is lost, not merely late.
+        self._acked_sent_at = -math.inf
+        self._probe: int | None = None
+        self.probes = 0
         self.shed_bound = 0
         self.shed_superseded = 0
         self.resends = 0
@@ -139,9 +157,14 @@ class SendQueue:
     def _due_at(self, sent_at: float, sends: int, rto_s: float, max_rto_s: float) -> float:
         return sent_at + min(max_rto_s, rto_s * min(self.max_backoff, 2 ** (sends - 1)))
 
-    def take_due(self, now: float, rto_s: float, max_rto_s: float = 30.0
-                 ) -> Outgoing | SkipMarker | None:
-        """Return the next thing to send now and mark it sent, or None if nothing is due."""
+    def take_due(self, now: float, rto_s: float, max_rto_s: float = 30.0,
+                 queued_s: float = 0.0) -> Outgoing | SkipMarker | None:
+        """
+        Return the next thing to send now and mark it sent, or None if nothing is due.
+
+        `queued_s` is how long the transport needs for what it already holds: the timer of
+        what is handed over now starts when the transport is expected to have sent it.
+        """
         if not self.skip_acked and (self._skip_sent_at is None or now >= self._due_at(
                 self._skip_sent_at, self._skip_sends, rto_s, max_rto_s)):
             self._skip_sent_at = now
@@ -151,12 +174,14 @@ class SendQueue:
             seq = next(iter(self._inflight))
             item = self._items[seq]
             assert item.sent_at is not None
-            start = item.sent_at if item.timer_from is None else item.timer_from
-            if now >= self._due_at(start, item.sends, rto_s, max_rto_s):
+            if now >= self._due_at(item.timer_from, item.sends, rto_s, max_rto_s) and (
+                    item.sent_at < self._acked_sent_at
+                    or not self._probe_outstanding(now, rto_s, max_rto_s)):
+                if item.sent_at >= self._acked_sent_at:
+                    self._probe = seq
+                    self.probes += 1
                 self._inflight.move_to_end(seq)
-                item.sent_at = now
-                item.timer_from = None
-                item.sends += 1
+                self._mark_sent(item, now, queued_s, sample=False)
                 self.resends += 1
                 return item
         if len(self._inflight) >= self.max_in_flight:
@@ -170,23 +195,44 @@ class SendQueue:
             if not item.durable:
                 return None
             self._unsent.popleft()
-            item.sent_at = now
-            item.sends += 1
+            self._mark_sent(item, now, queued_s, sample=True)
             self._inflight[seq] = None
             return item
         return None
 
+    @staticmethod
+    def _mark_sent(item: Outgoing, now: float, queued_s: float, *, sample: bool) -> None:
+        item.sent_at = now
+        item.timer_from = now + max(0.0, queued_s)
+        item.sends += 1
+        item.sample = sample
+
+    def _probe_outstanding(self, now: float, rto_s: float, max_rto_s: float) -> bool:
+        """Return whether the last probe may still be answered (sent, unacked, not expired)."""
+        if self._probe is None:
+            return False
+        probe = self._items.get(self._probe)
+        if probe is None or probe.sent_at is None:
+            self._probe = None
+            return False
+        return now < self._due_at(probe.timer_from, probe.sends, rto_s, max_rto_s)
+
     def ack(self, cumulative: int, ranges: Iterable[tuple[int, int]], now: float
             ) -> AckOutcome:
-        """Remove what an ACK covers; measure the round trip of messages sent only once."""
+        """
+        Remove what an ACK covers; measure the round trip of messages sent only once.
+
+        An ACK that also covers a resent copy gives no sample: the resend may be what made
+        the receiver acknowledge again, after the ACK of the single copies was lost.
+        """
         out = AckOutcome()
-        latest_single_send: float | None = None
+        removed: list[Outgoing] = []
         items = self._items
         while items:
             seq = next(iter(items))
             if seq > cumulative:
                 break
-            latest_single_send = self._remove(seq, out, latest_single_send)
+            removed.append(self._remove(seq, out))
         for first, last in ranges:
             if last < first or last <= cumulative:
                 continue
@@ -197,24 +243,25 @@ class SendQueue:
                 candidates = [s for s in items if first <= s <= last]
             for seq in candidates:
                 if seq in items:
-                    latest_single_send = self._remove(seq, out, latest_single_send)
+                    removed.append(self._remove(seq, out))
         if not self.skip_acked and cumulative >= self.skip_through:
             self.skip_acked = True
             out.skip_acked = True
-        if latest_single_send is not None:
-            out.rtt_s = max(0.0, now - latest_single_send)
+        if not any(item.sends > 1 for item in removed):
+            starts = [item.timer_from for item in removed if item.sample]
+            if starts:
+                out.rtt_s = max(0.0, now - max(starts))
         return out
 
-    def _remove(self, seq: int, out: AckOutcome, latest: float | None) -> float | None:
+    def _remove(self, seq: int, out: AckOutcome) -> Outgoing:
         item = self._items.pop(seq)
         self._inflight.pop(seq, None)
         self.queued_bytes -= len(item.payload)
         out.acked.append(seq)
         out.acked_bytes += len(item.payload)
-        if item.sends == 1 and item.sent_at is not None and item.timer_from is None:
-            if latest is None or item.sent_at > latest:
-                return item.sent_at
-        return latest
+        if item.sent_at is not None and item.sent_at > self._acked_sent_at:
+            self._acked_sent_at = item.sent_at
+        return item
 
     def restart_timers(self, start: float) -> None:
         """
@@ -228,6 +275,7 @@ class SendQueue:
         for seq in self._inflight:
             item = self._items[seq]
             item.sends = min(item.sends, 1)
-            if item.sent_at is not None:
-                item.timer_from = max(item.sent_at, start)
+            item.timer_from = max(item.timer_from, start)
+            item.sample = False
         self._skip_sends = min(self._skip_sends, 1)
+        self._probe = None

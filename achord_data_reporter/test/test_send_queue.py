@@ -28,15 +28,18 @@ def test_fresh_messages_go_in_order_and_wait_for_commit():
 
 def test_unacked_message_is_resent_after_timeout_with_backoff_and_rtt_from_single_sends():
     q = SendQueue('base', 't')
-    _fill(q, 2)
-    assert q.take_due(0.0, 1.0).seq == 1
-    assert q.take_due(0.0, 1.0).seq == 2
+    _fill(q, 3)
+    assert [q.take_due(0.0, 1.0).seq for _ in range(3)] == [1, 2, 3]
     assert q.take_due(0.9, 1.0) is None
-    assert q.take_due(1.0, 1.0).seq == 1
-    assert q.take_due(1.0, 1.0).seq == 2
-    assert q.take_due(2.5, 1.0) is None
-    assert q.take_due(3.0, 1.0).seq == 1
-    assert q.resends == 3
+    assert q.take_due(1.0, 1.0).seq == 1  # the probe: no evidence yet that 2 and 3 were lost
+    assert q.take_due(1.0, 1.0) is None
+    q.ack(0, [(1, 1)], 1.05)  # the probe crossed, so what was sent before it was lost
+    assert q.take_due(1.05, 1.0).seq == 2
+    assert q.take_due(1.05, 1.0).seq == 3
+    assert q.take_due(3.0, 1.0) is None  # backoff: the second copies wait 2 s
+    q.ack(0, [(2, 2)], 3.0)
+    assert q.take_due(3.05, 1.0).seq == 3  # a probe again: 3 left after 2 in the same tick
+    assert q.resends == 4 and q.probes == 2
     q2 = SendQueue('base', 't')
     _fill(q2, 3)
     q2.take_due(0.0, 1.0)
@@ -44,7 +47,10 @@ def test_unacked_message_is_resent_after_timeout_with_backoff_and_rtt_from_singl
     q2.take_due(0.1, 1.0)
     q2.take_due(1.0, 1.0)
     out = q2.ack(3, [], 1.1)
-    assert out.acked == [1, 2, 3] and abs(out.rtt_s - 1.0) < 1e-9, 'resent seq 1 gave a sample'
+    assert out.acked == [1, 2, 3] and out.rtt_s is None, \
+        'an ACK that covers a resend may answer it, after the ACK of 2 and 3 was lost'
+    out = q2.ack(3, [], 1.2)
+    assert out.acked == [] and out.rtt_s is None
     q2 = SendQueue('base', 't')
     _fill(q2, 2)
     q2.take_due(0.0, 1.0)
@@ -52,6 +58,31 @@ def test_unacked_message_is_resent_after_timeout_with_backoff_and_rtt_from_singl
     out = q2.ack(2, [], 0.4)
     assert out.acked == [1, 2] and abs(out.rtt_s - 0.3) < 1e-9
     assert len(q2) == 0 and q2.queued_bytes == 0
+
+
+def test_timers_and_round_trips_run_from_when_the_transport_is_expected_to_send():
+    q = SendQueue('base', 't')
+    _fill(q, 2)
+    assert q.take_due(0.0, 1.0, queued_s=0.5).seq == 1  # behind 0.5 s of the transport queue
+    assert q.take_due(0.0, 1.0, queued_s=0.6).seq == 2
+    assert q.take_due(1.49, 1.0) is None, 'timed out while still in the transport queue'
+    assert q.take_due(1.5, 1.0).seq == 1
+    out = q.ack(0, [(2, 2)], 0.9)
+    assert abs(out.rtt_s - 0.3) < 1e-9, 'the round trip excludes the queue ahead of it'
+
+
+def test_a_silent_peer_gets_one_probe_per_backed_off_timeout_not_the_whole_window():
+    q = SendQueue('base', 't')
+    _fill(q, 50)
+    for _ in range(50):
+        q.take_due(0.0, 1.0)
+    sent = [item.seq for t in range(1, 200) for item in [q.take_due(t * 0.1, 1.0)] if item]
+    # Probes at 1 s (seq 1), 3 s (its 2 s backoff expired: seq 2), 5 s, 7 s, ...
+    assert sent == [1, 2, 3, 4, 5, 6, 7, 8, 9, 10] and q.probes == 10
+    q.ack(0, [(10, 10)], 20.0)
+    again = [q.take_due(20.0, 1.0) for _ in range(60)]
+    assert sorted(i.seq for i in again if i) == [s for s in range(1, 51) if s != 10], \
+        'the probe came back: everything sent before it is resent'
 
 
 def test_after_a_reconnect_in_flight_messages_are_timed_from_the_given_start():
