@@ -188,6 +188,11 @@ class DataReporterNode(Node):
             return
         for delivery in out.deliveries:
             self._deliver(delivery)
+        try:
+            self.core.mark_published()
+        except StoreError as error:  # the next tick commits it
+            self.core.counters.inc('store_errors')
+            self.get_logger().error(str(error), throttle_duration_sec=10.0)
         for ack in out.acks:
             self._ack_out.publish(convert.to_ack(ack))
         for env in out.envelopes:
@@ -223,12 +228,15 @@ class DataReporterNode(Node):
         self._diag_pub.publish(array)
 
     def destroy_node(self) -> None:
-        """Release what is ready while ROS still runs, then close the store like a crash."""
-        # Committing without publishing would lose deliveries; what stays staged is
-        # recovered exactly as after a kill (resent by the source, replayed by publishers).
+        """Release what is ready while ROS still runs, then commit everything and close."""
         if self.context.ok():
             self._tick()
-        self.store.close(flush=False)
+        try:
+            self.core.close()
+        except StoreError as error:
+            # Not committed: recovered as after a kill (resent by the source, replayed by
+            # the local publishers).
+            self.get_logger().error(f'final store commit failed: {error}')
         super().destroy_node()
 
 

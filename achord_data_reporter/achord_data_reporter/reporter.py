@@ -8,8 +8,10 @@ Crash semantics (the store commits every tick, in `tick`):
   reporter restarts, and the replay filter drops the ones that were committed.
 - receiver: the received set (and held key data) is committed before the delivery is
   published and before it is acknowledged. An unacknowledged message is resent by its source
-  and deduplicated here. The one step that cannot be atomic is the local publish after the
-  commit: a kill in that sub-millisecond window loses the deliveries of that tick.
+  and deduplicated here. The local publish cannot be part of the commit, so each delivery is
+  committed as pending with the state that accepts it and cleared by a second commit right
+  after the publish (`mark_published`): a kill between the two republishes it at restart
+  (at least once locally), never loses it.
 """
 
 from __future__ import annotations
@@ -90,7 +92,13 @@ class Reporter:
         self._staged_items: list[Outgoing] = []
         self._dirty_streams: set[tuple[str, str]] = set()
         self._touched: dict[tuple[str, str], int] = {}
-        self._deliveries: list[Delivery] = []
+        # Restored pending deliveries go out first; their rows are already in the store.
+        self._deliveries: list[Delivery] = [
+            Delivery(source, topic, type_name, data_class, seq, payload)
+            for source, topic, seq, data_class, type_name, payload in loaded.pending]
+        self.counters.inc('redelivered_after_restart', len(self._deliveries))
+        # Deliveries the last tick handed out (published since): cleared by the next commit.
+        self._handed_out: list[tuple[str, str, int]] = []
 
     # -- setup ----------------------------------------------------------------------------
 
@@ -238,6 +246,8 @@ class Reporter:
                 self.store.stage_release(stream.source, stream.topic, seq)
             self._deliveries.append(Delivery(stream.source, stream.topic, stream.type_name,
                                              stream.data_class, seq, payload))
+            self.store.stage_pending((stream.source, stream.topic, seq, stream.data_class,
+                                      stream.type_name, payload))
 
     def _mark(self, key: tuple[str, str]) -> None:
         self._dirty_streams.add(key)
@@ -293,19 +303,21 @@ class Reporter:
     # -- the commit tick ----------------------------------------------------------------------
 
     def tick(self, now: float) -> TickOutput:
-        """Commit staged state, then release deliveries, ACKs and Envelopes."""
-        for key in self._dirty_streams:
-            s = self._streams[key]
-            self.store.stage_recv_state(s.source, s.topic, s.data_class, s.type_name,
-                                        s.state.received.cumulative,
-                                        encode_ranges(s.state.received.ranges()))
-        self._dirty_streams.clear()
+        """
+        Commit staged state, then release deliveries, ACKs and Envelopes.
+
+        The caller publishes the deliveries, then calls `mark_published` (else the next
+        tick counts them as published).
+        """
+        self._stage_handed_out()
+        self._stage_recv_states()
         self.store.flush()
         for item in self._staged_items:
             item.durable = True
         self._staged_items.clear()
         out = TickOutput(deliveries=self._deliveries)
         self._deliveries = []
+        self._handed_out = [(d.source, d.topic, d.seq) for d in out.deliveries]
         self.counters.inc('delivered', len(out.deliveries))
         for key, count in self._touched.items():
             self._acks.received(key, now, count)
@@ -315,6 +327,41 @@ class Reporter:
         self.counters.inc('acks_sent', len(out.acks))
         out.envelopes = self._release(now)
         return out
+
+    def _stage_recv_states(self) -> None:
+        for key in self._dirty_streams:
+            s = self._streams[key]
+            self.store.stage_recv_state(s.source, s.topic, s.data_class, s.type_name,
+                                        s.state.received.cumulative,
+                                        encode_ranges(s.state.received.ranges()))
+        self._dirty_streams.clear()
+
+    def _stage_handed_out(self) -> None:
+        for source, topic, seq in self._handed_out:
+            self.store.stage_published(source, topic, seq)
+        self._handed_out = []
+
+    def mark_published(self) -> None:
+        """
+        Commit that the last tick's deliveries were published.
+
+        A second, small commit right after the publish: a kill now republishes a delivery
+        only if it lands between the publish and this commit.
+        """
+        if self._handed_out:
+            self._stage_handed_out()
+            self.store.flush()
+
+    def close(self) -> None:
+        """
+        Commit everything and close the store; call after publishing the last tick's output.
+
+        What was received but not yet published is committed as pending, so it is published
+        at the next start, and the source is not asked to resend what it sent.
+        """
+        self._stage_handed_out()
+        self._stage_recv_states()
+        self.store.close()
 
     def _ack_for(self, key: tuple[str, str], now: float) -> AckData:
         received = self._streams[key].state.received

@@ -5,7 +5,10 @@ One file per node. Changes are staged in memory and committed together every com
 (`flush`), with no fsync per message: WAL with synchronous=NORMAL survives a kill -9 of the
 process (what the OS has been given is kept); only a power loss can take the last commits.
 The reporter sends an Envelope only after the message and its sequence number are committed,
-and acknowledges received data only after the receive state is committed.
+and acknowledges received data only after the receive state is committed. A delivery is
+committed as pending in the same transaction as the receive state that accepts it, and its
+row is deleted by the next commit, after it was published: a kill between the two publishes
+it again at start-up (at least once locally) instead of losing it.
 
 A file that is not a readable store of this schema is renamed to `<file>.corrupt-<UTC time>`
 (with its -wal/-shm files) and a fresh store is started: never deleted, never half-used.
@@ -40,9 +43,14 @@ _SCHEMA = (
     'ranges TEXT NOT NULL, PRIMARY KEY(source, topic))',
     'CREATE TABLE IF NOT EXISTS recv_held(source TEXT NOT NULL, topic TEXT NOT NULL, '
     'seq INTEGER NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(source, topic, seq))',
+    'CREATE TABLE IF NOT EXISTS recv_pending(source TEXT NOT NULL, topic TEXT NOT NULL, '
+    'seq INTEGER NOT NULL, data_class INTEGER NOT NULL, type_name TEXT NOT NULL, '
+    'payload BLOB NOT NULL, PRIMARY KEY(source, topic, seq))',
 )
 
 QueueRow = tuple[str, str, int, int, int, float, bytes]
+# source, topic, seq, data_class, type_name, payload: accepted, maybe not yet published.
+PendingRow = tuple[str, str, int, int, str, bytes]
 
 
 class StoreError(RuntimeError):
@@ -70,6 +78,7 @@ class StoreState:
     seen: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
     seen_next: dict[str, int] = field(default_factory=dict)
     recv: dict[tuple[str, str], RecvRow] = field(default_factory=dict)
+    pending: list[PendingRow] = field(default_factory=list)
 
 
 def _utc_stamp() -> str:
@@ -188,6 +197,10 @@ class Store:
             if row is None:
                 raise sqlite3.DatabaseError(f'held message of unknown stream {src}/{topic}')
             row.held[int(seq)] = bytes(payload)
+        state.pending = [(src, topic, int(seq), int(dc), type_name, bytes(payload))
+                         for src, topic, seq, dc, type_name, payload in db.execute(
+                             'SELECT source, topic, seq, data_class, type_name, payload '
+                             'FROM recv_pending ORDER BY source, topic, seq')]
         self._loaded = state
         self._seen_next = dict(state.seen_next)
 
@@ -206,6 +219,8 @@ class Store:
         self._recv: dict[tuple[str, str], tuple[int, str, int, str]] = {}
         self._held_ins: list[tuple[str, str, int, bytes]] = []
         self._held_del: list[tuple[str, str, int]] = []
+        self._pending_ins: list[PendingRow] = []
+        self._pending_del: list[tuple[str, str, int]] = []
 
     def stage_enqueue(self, row: QueueRow) -> None:
         """Stage one queued message copy (destination, topic, seq, codec, raw, stamp, data)."""
@@ -242,11 +257,19 @@ class Store:
         """Stage removal of a held message that was delivered."""
         self._held_del.append((source, topic, seq))
 
+    def stage_pending(self, row: PendingRow) -> None:
+        """Stage a delivery about to be published."""
+        self._pending_ins.append(row)
+
+    def stage_published(self, source: str, topic: str, seq: int) -> None:
+        """Stage removal of a pending delivery that was published."""
+        self._pending_del.append((source, topic, seq))
+
     def staged(self) -> int:
         """Return the number of staged changes."""
         return (len(self._q_ins) + len(self._q_del) + len(self._seq) + len(self._skip)
                 + len(self._seen) + len(self._recv) + len(self._held_ins)
-                + len(self._held_del))
+                + len(self._held_del) + len(self._pending_ins) + len(self._pending_del))
 
     def flush(self) -> int:
         """Commit every staged change in one transaction; return how many there were."""
@@ -271,6 +294,10 @@ class Store:
                            self._held_ins)
             db.executemany('DELETE FROM recv_held WHERE source = ? AND topic = ? AND seq = ?',
                            self._held_del)
+            db.executemany('DELETE FROM recv_pending WHERE source = ? AND topic = ? '
+                           'AND seq = ?', self._pending_del)
+            db.executemany('INSERT OR REPLACE INTO recv_pending VALUES (?, ?, ?, ?, ?, ?)',
+                           self._pending_ins)
             db.execute('COMMIT')
         except sqlite3.Error as error:
             if db.in_transaction:

@@ -91,6 +91,7 @@ class Pair:
             self.receiver.on_envelope(env, now)
         got = self.receiver.tick(now)
         self.delivered.extend(got.deliveries)
+        self.receiver.mark_published()
         for ack in self._wire(got.acks):
             self.wire_bytes['ack'] += 64 + 16 * len(ack.ranges)
             self.sender.on_ack(ack, now)

@@ -294,3 +294,39 @@ def test_receiver_kill_and_restart_delivers_each_message_once(tmp_path, clock, s
     assert pair.seqs('map') == list(range(1, 201))
     assert sorted(pair.seqs('artifacts')) == list(range(1, 201))
     assert pair.sender.buffer_status(clock()).total_bytes == 0
+
+
+def _receive_without_publishing(pair, topic, n):
+    """Deliver n messages into the receiver and commit them, as a tick just before a kill."""
+    _publish(pair, topic, n)
+    for env in pair.sender.tick(pair.clock.advance(0.01)).envelopes:
+        pair.receiver.on_envelope(env, pair.clock())
+    return pair.receiver.tick(pair.clock())
+
+
+@pytest.mark.parametrize('topic', ['map', 'artifacts'])
+def test_a_kill_between_commit_and_publish_republishes_at_restart(tmp_path, clock, topic):
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')))
+    lost = _receive_without_publishing(pair, topic, 3)
+    assert [d.seq for d in lost.deliveries] == [1, 2, 3]  # committed, never published
+    pair.restart('receiver')
+    pair.run(0.5)
+    assert sorted(pair.seqs(topic)) == [1, 2, 3]
+    assert pair.receiver.counters['redelivered_after_restart'] == 3
+    pair.restart('receiver')  # published and cleared by the next commit: not again
+    pair.run(0.5)
+    assert sorted(pair.seqs(topic)) == [1, 2, 3]
+    assert pair.receiver.counters['redelivered_after_restart'] == 0
+
+
+def test_a_clean_close_keeps_what_was_received_but_not_yet_published(tmp_path, clock):
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')))
+    _publish(pair, 'map', 4)
+    for env in pair.sender.tick(clock.advance(0.01)).envelopes:
+        pair.receiver.on_envelope(env, clock())
+    pair.receiver.close()  # no tick since: nothing was published or acknowledged
+    pair.receiver = pair._make('base', 1)
+    pair.run(3.0)  # the sender resends (no ACK came); the receiver has them already
+    assert pair.seqs('map') == [1, 2, 3, 4]
+    assert pair.receiver.counters['duplicates'] >= 1
+    assert pair.sender.buffer_status(clock()).total_bytes == 0
