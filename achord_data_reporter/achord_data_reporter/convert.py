@@ -37,6 +37,8 @@ def to_envelope(env: EnvelopeData) -> Envelope:
     msg.raw_size = env.raw_size
     msg.payload = env.payload
     msg.stamp = to_time(env.stamp_s)
+    msg.epoch = env.epoch
+    msg.floor = env.floor
     return msg
 
 
@@ -45,7 +47,7 @@ def from_envelope(msg: Envelope) -> EnvelopeData:
     return EnvelopeData(source=msg.source, destination=msg.destination, topic=msg.topic,
                         type_name=msg.type_name, data_class=msg.data_class, seq=msg.seq,
                         codec=msg.codec, raw_size=msg.raw_size, payload=bytes(msg.payload),
-                        stamp_s=from_time(msg.stamp))
+                        stamp_s=from_time(msg.stamp), epoch=msg.epoch, floor=msg.floor)
 
 
 def to_ack(ack: AckData) -> Ack:
@@ -53,7 +55,7 @@ def to_ack(ack: AckData) -> Ack:
     return Ack(source=ack.source, destination=ack.destination, topic=ack.topic,
                cumulative=ack.cumulative,
                ranges=[SeqRange(first=a, last=b) for a, b in ack.ranges],
-               stamp=to_time(ack.stamp_s))
+               stamp=to_time(ack.stamp_s), epoch=ack.epoch)
 
 
 def from_ack(msg: Ack) -> AckData:
@@ -61,7 +63,7 @@ def from_ack(msg: Ack) -> AckData:
     return AckData(source=msg.source, destination=msg.destination, topic=msg.topic,
                    cumulative=msg.cumulative,
                    ranges=tuple((r.first, r.last) for r in msg.ranges),
-                   stamp_s=from_time(msg.stamp))
+                   stamp_s=from_time(msg.stamp), epoch=msg.epoch)
 
 
 def from_link_status(msg) -> list[PeerLinkData]:

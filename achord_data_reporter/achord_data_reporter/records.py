@@ -24,6 +24,8 @@ class EnvelopeData:
     raw_size: int
     payload: bytes
     stamp_s: float
+    epoch: int = 0
+    floor: int = 0
 
     @property
     def is_skip_marker(self) -> bool:
@@ -43,6 +45,7 @@ class AckData:
     cumulative: int
     ranges: tuple[tuple[int, int], ...]
     stamp_s: float
+    epoch: int = 0
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,7 @@ class Delivery:
     data_class: int
     seq: int
     payload: bytes
+    epoch: int = 0
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,10 @@ ENVELOPE_OVERHEAD_BYTES = 96
 RELIABLE = (int(DataClass.KEY), int(DataClass.MISSION_CRITICAL))
 
 
+# Epochs of a source's former stores remembered per stream, to drop their late copies.
+RETIRED_EPOCHS = 8
+
+
 @dataclass
 class _Stream:
     """A receive stream with what the store and the ACK need to know about it."""
@@ -51,6 +55,8 @@ class _Stream:
     data_class: int
     type_name: str
     state: ReceiveStream
+    epoch: int = 0  # the source store's epoch; 0 until known
+    retired: tuple[int, ...] = ()
 
 
 class Reporter:
@@ -62,6 +68,7 @@ class Reporter:
         self.config = config
         self.robot_id = config.robot_id
         self.store = store
+        self.epoch = store.epoch
         self.counters = Counters()
         self._log_once = LogOnce(log or (lambda text: None))
         self._topics = {t.name: t for t in config.topics}
@@ -87,18 +94,19 @@ class Reporter:
                                   received=SeqRangeSet(row.cumulative, row.ranges),
                                   held=row.held)
             self._streams[(source, topic)] = _Stream(source, topic, row.data_class,
-                                                     row.type_name, state)
+                                                     row.type_name, state, row.epoch,
+                                                     row.retired)
         self._acks = AckBatcher(max_delay_s=config.ack_delay_s, every=config.ack_every)
         self._staged_items: list[Outgoing] = []
         self._dirty_streams: set[tuple[str, str]] = set()
         self._touched: dict[tuple[str, str], int] = {}
         # Restored pending deliveries go out first; their rows are already in the store.
         self._deliveries: list[Delivery] = [
-            Delivery(source, topic, type_name, data_class, seq, payload)
-            for source, topic, seq, data_class, type_name, payload in loaded.pending]
+            Delivery(source, topic, type_name, data_class, seq, payload, epoch)
+            for source, topic, epoch, seq, data_class, type_name, payload in loaded.pending]
         self.counters.inc('redelivered_after_restart', len(self._deliveries))
         # Deliveries the last tick handed out (published since): cleared by the next commit.
-        self._handed_out: list[tuple[str, str, int]] = []
+        self._handed_out: list[tuple[str, str, int, int]] = []
 
     # -- setup ----------------------------------------------------------------------------
 
@@ -201,9 +209,15 @@ class Reporter:
                                '(accept_unconfigured is false)')
                 return
             stream = _Stream(env.source, env.topic, env.data_class, env.type_name,
-                             ReceiveStream(ordered=env.data_class == DataClass.KEY,
-                                           window=self.config.reorder_window))
+                             self._fresh_state(env), env.epoch)
             self._streams[key] = stream
+        elif env.epoch != stream.epoch and not self._switch_epoch(stream, env):
+            return
+        if env.floor > stream.state.received.cumulative + 1:
+            # Acknowledged or shed at the source, and not in our state: we lost it.
+            self.counters.inc('floor_advances')
+            self._deliver(stream, stream.state.skip_through(env.floor - 1))
+            self._mark(key)
         if env.is_skip_marker:
             released = stream.state.skip_through(env.seq)
             self.counters.inc('skip_markers')
@@ -239,15 +253,49 @@ class Reporter:
             self._deliver(stream, ready, arrived=env.seq)
         self._mark(key)
 
+    def _fresh_state(self, env: EnvelopeData) -> ReceiveStream:
+        state = ReceiveStream(ordered=env.data_class == DataClass.KEY,
+                              window=self.config.reorder_window)
+        if env.floor > 1:
+            state.received.advance_to(env.floor - 1)
+        return state
+
+    def _switch_epoch(self, stream: _Stream, env: EnvelopeData) -> bool:
+        """
+        Follow a source to a new store, or refuse a late copy from one it no longer has.
+
+        The source's new store numbers from 1 again: the stream starts afresh, and key data
+        held for a gap that can no longer fill is delivered first, in order.
+        """
+        key = (stream.source, stream.topic)
+        if stream.epoch == 0:  # state written before epochs: take the first one seen
+            stream.epoch = env.epoch
+            self._mark(key)
+            return True
+        if env.epoch in stream.retired:
+            self.counters.inc('stale_epoch')
+            return False
+        self._deliver(stream, sorted(stream.state.held.items()))
+        stream.state.held.clear()
+        stream.retired = (stream.retired + (stream.epoch,))[-RETIRED_EPOCHS:]
+        stream.epoch = env.epoch
+        stream.state = self._fresh_state(env)
+        self.counters.inc('source_epochs')
+        self._log_once(f'epoch:{key}:{env.epoch}',
+                       f'{env.source!r} sends {env.topic!r} from a new store (epoch '
+                       f'{env.epoch}); its sequence numbers restart, from {max(1, env.floor)}')
+        self._mark(key)
+        return True
+
     def _deliver(self, stream: _Stream, ready: list[tuple[int, bytes]], *,
                  arrived: int | None = None) -> None:
         for seq, payload in ready:
             if seq != arrived:  # it was held, so it is in the store's held table
                 self.store.stage_release(stream.source, stream.topic, seq)
             self._deliveries.append(Delivery(stream.source, stream.topic, stream.type_name,
-                                             stream.data_class, seq, payload))
-            self.store.stage_pending((stream.source, stream.topic, seq, stream.data_class,
-                                      stream.type_name, payload))
+                                             stream.data_class, seq, payload, stream.epoch))
+            self.store.stage_pending((stream.source, stream.topic, stream.epoch, seq,
+                                      stream.data_class, stream.type_name, payload))
 
     def _mark(self, key: tuple[str, str]) -> None:
         self._dirty_streams.add(key)
@@ -257,6 +305,12 @@ class Reporter:
         """Take one end-to-end Ack from the transport."""
         if ack.destination != self.robot_id:
             self.counters.inc('acks_not_for_us')
+            return
+        if ack.epoch != self.epoch:
+            self.counters.inc('acks_other_epoch')
+            self._log_once(f'ackepoch:{ack.source}', f'Ack from {ack.source!r} on '
+                           f'{ack.topic!r} is for epoch {ack.epoch}, not this store\'s '
+                           f'{self.epoch}; ignored')
             return
         key = (ack.source, ack.topic)
         queue = self._queues.get(key)
@@ -317,7 +371,7 @@ class Reporter:
         self._staged_items.clear()
         out = TickOutput(deliveries=self._deliveries)
         self._deliveries = []
-        self._handed_out = [(d.source, d.topic, d.seq) for d in out.deliveries]
+        self._handed_out = [(d.source, d.topic, d.epoch, d.seq) for d in out.deliveries]
         self.counters.inc('delivered', len(out.deliveries))
         for key, count in self._touched.items():
             self._acks.received(key, now, count)
@@ -333,12 +387,13 @@ class Reporter:
             s = self._streams[key]
             self.store.stage_recv_state(s.source, s.topic, s.data_class, s.type_name,
                                         s.state.received.cumulative,
-                                        encode_ranges(s.state.received.ranges()))
+                                        encode_ranges(s.state.received.ranges()),
+                                        s.epoch, s.retired)
         self._dirty_streams.clear()
 
     def _stage_handed_out(self) -> None:
-        for source, topic, seq in self._handed_out:
-            self.store.stage_published(source, topic, seq)
+        for source, topic, epoch, seq in self._handed_out:
+            self.store.stage_published(source, topic, epoch, seq)
         self._handed_out = []
 
     def mark_published(self) -> None:
@@ -364,11 +419,12 @@ class Reporter:
         self.store.close()
 
     def _ack_for(self, key: tuple[str, str], now: float) -> AckData:
-        received = self._streams[key].state.received
+        stream = self._streams[key]
+        received = stream.state.received
         return AckData(source=self.robot_id, destination=key[0], topic=key[1],
                        cumulative=received.cumulative,
                        ranges=tuple(received.ranges(limit=self.config.max_ack_ranges)),
-                       stamp_s=now)
+                       stamp_s=now, epoch=stream.epoch)
 
     def _release(self, now: float) -> list[EnvelopeData]:
         envelopes: list[EnvelopeData] = []
@@ -411,14 +467,16 @@ class Reporter:
 
     def _envelope(self, queue: SendQueue, item: Outgoing | SkipMarker) -> EnvelopeData:
         topic = self._topics[queue.topic]
+        floor = queue.lowest_seq(default=self._seqs.peek(topic.name))
         if isinstance(item, SkipMarker):
             return EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
-                                int(topic.data_class), item.seq, 0, 0, b'', 0.0)
+                                int(topic.data_class), item.seq, 0, 0, b'', 0.0,
+                                self.epoch, floor)
         if item.sends > 1:
             self.counters.inc('resends')
         return EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
                             int(topic.data_class), item.seq, item.codec, item.raw_size,
-                            item.payload, item.stamp)
+                            item.payload, item.stamp, self.epoch, floor)
 
     # -- metrics ----------------------------------------------------------------------------
 

@@ -112,6 +112,12 @@ class SendQueue:
         """Iterate over the queued messages in sequence order."""
         return self._items.values()
 
+    def lowest_seq(self, *, default: int) -> int:
+        """Return the lowest queued seq: all below it were acknowledged or shed."""
+        for seq in self._items:
+            return seq
+        return default
+
     def oldest_stamp(self) -> float | None:
         """Return the stamp of the oldest queued message."""
         for item in self._items.values():

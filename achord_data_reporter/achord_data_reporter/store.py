@@ -19,13 +19,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import datetime
 import fcntl
+import itertools
 import os
+import secrets
 import sqlite3
 from typing import Callable, IO
 
 from achord_data_reporter.ack_ranges import decode_ranges
 
-SCHEMA_VERSION = '1'
+SCHEMA_VERSION = '2'
 
 _SCHEMA = (
     'CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL)',
@@ -40,17 +42,25 @@ _SCHEMA = (
     'PRIMARY KEY(topic, slot))',
     'CREATE TABLE IF NOT EXISTS recv_state(source TEXT NOT NULL, topic TEXT NOT NULL, '
     'data_class INTEGER NOT NULL, type_name TEXT NOT NULL, cumulative INTEGER NOT NULL, '
-    'ranges TEXT NOT NULL, PRIMARY KEY(source, topic))',
+    "ranges TEXT NOT NULL, epoch INTEGER NOT NULL DEFAULT 0, retired TEXT NOT NULL DEFAULT '', "
+    'PRIMARY KEY(source, topic))',
     'CREATE TABLE IF NOT EXISTS recv_held(source TEXT NOT NULL, topic TEXT NOT NULL, '
     'seq INTEGER NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(source, topic, seq))',
     'CREATE TABLE IF NOT EXISTS recv_pending(source TEXT NOT NULL, topic TEXT NOT NULL, '
-    'seq INTEGER NOT NULL, data_class INTEGER NOT NULL, type_name TEXT NOT NULL, '
-    'payload BLOB NOT NULL, PRIMARY KEY(source, topic, seq))',
+    'epoch INTEGER NOT NULL, seq INTEGER NOT NULL, data_class INTEGER NOT NULL, '
+    'type_name TEXT NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(source, topic, epoch, seq))',
 )
+# What a store of an older schema needs to read as this one (tables it lacks are created).
+_MIGRATIONS = {
+    '1': ('ALTER TABLE recv_state ADD COLUMN epoch INTEGER NOT NULL DEFAULT 0',
+          "ALTER TABLE recv_state ADD COLUMN retired TEXT NOT NULL DEFAULT ''",
+          # Schema 1 had no pending table (only development builds had one without epoch).
+          'DROP TABLE recv_pending', _SCHEMA[-1]),
+}
 
 QueueRow = tuple[str, str, int, int, int, float, bytes]
-# source, topic, seq, data_class, type_name, payload: accepted, maybe not yet published.
-PendingRow = tuple[str, str, int, int, str, bytes]
+# source, topic, epoch, seq, data_class, type_name, payload: accepted, maybe not published.
+PendingRow = tuple[str, str, int, int, int, str, bytes]
 
 
 class StoreError(RuntimeError):
@@ -66,6 +76,8 @@ class RecvRow:
     cumulative: int
     ranges: list[tuple[int, int]]
     held: dict[int, bytes] = field(default_factory=dict)
+    epoch: int = 0  # 0: not known yet (a store written before epochs)
+    retired: tuple[int, ...] = ()
 
 
 @dataclass
@@ -79,6 +91,11 @@ class StoreState:
     seen_next: dict[str, int] = field(default_factory=dict)
     recv: dict[tuple[str, str], RecvRow] = field(default_factory=dict)
     pending: list[PendingRow] = field(default_factory=list)
+
+
+def new_epoch() -> int:
+    """Return a fresh store epoch: random, non-zero, fits a signed 64-bit SQLite integer."""
+    return secrets.randbits(62) + 1
 
 
 def _utc_stamp() -> str:
@@ -98,6 +115,7 @@ class Store:
         self._stamp = stamp
         self._lock: IO[str] | None = None
         self.commits = 0
+        self.epoch = 0
         self._reset_staged()
         if path:
             self._take_lock()
@@ -146,9 +164,15 @@ class Store:
             row = db.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
             if row is None:
                 db.execute("INSERT INTO meta VALUES ('schema', ?)", (SCHEMA_VERSION,))
+            elif row[0] in _MIGRATIONS:
+                for statement in _MIGRATIONS[row[0]]:
+                    db.execute(statement)
+                db.execute("UPDATE meta SET value = ? WHERE key = 'schema'", (SCHEMA_VERSION,))
             elif row[0] != SCHEMA_VERSION:
                 raise sqlite3.DatabaseError(
                     f'schema version {row[0]!r}, this reporter reads {SCHEMA_VERSION!r}')
+            if db.execute("SELECT value FROM meta WHERE key = 'epoch'").fetchone() is None:
+                db.execute("INSERT INTO meta VALUES ('epoch', ?)", (str(new_epoch()),))
             db.execute('COMMIT')
             self._load_raw(db)
         except sqlite3.DatabaseError:
@@ -182,25 +206,33 @@ class Store:
                 'SELECT topic, slot, n, stamp_ns, pub_seq FROM local_seen ORDER BY topic, n'):
             state.seen.setdefault(topic, []).append((int(ts), int(pub)))
             state.seen_next[topic] = max(state.seen_next.get(topic, 0), int(n) + 1)
-        for src, topic, dc, type_name, cum, ranges in db.execute(
-                'SELECT source, topic, data_class, type_name, cumulative, ranges '
-                'FROM recv_state'):
+        for src, topic, dc, type_name, cum, ranges, epoch, retired in db.execute(
+                'SELECT source, topic, data_class, type_name, cumulative, ranges, epoch, '
+                'retired FROM recv_state'):
             try:
                 parsed = decode_ranges(ranges)
+                old = tuple(int(e) for e in retired.split(',') if e)
             except ValueError:
                 raise sqlite3.DatabaseError(
-                    f'receive state of {src}/{topic} has unreadable ranges {ranges!r}') from None
-            state.recv[(src, topic)] = RecvRow(int(dc), type_name, int(cum), parsed)
+                    f'receive state of {src}/{topic} is unreadable: ranges {ranges!r}, '
+                    f'retired epochs {retired!r}') from None
+            state.recv[(src, topic)] = RecvRow(int(dc), type_name, int(cum), parsed,
+                                               epoch=int(epoch), retired=old)
         for src, topic, seq, payload in db.execute(
                 'SELECT source, topic, seq, payload FROM recv_held ORDER BY seq'):
             row = state.recv.get((src, topic))
             if row is None:
                 raise sqlite3.DatabaseError(f'held message of unknown stream {src}/{topic}')
             row.held[int(seq)] = bytes(payload)
-        state.pending = [(src, topic, int(seq), int(dc), type_name, bytes(payload))
-                         for src, topic, seq, dc, type_name, payload in db.execute(
-                             'SELECT source, topic, seq, data_class, type_name, payload '
-                             'FROM recv_pending ORDER BY source, topic, seq')]
+        state.pending = [(src, topic, int(epoch), int(seq), int(dc), type_name, bytes(payload))
+                         for src, topic, epoch, seq, dc, type_name, payload in db.execute(
+                             'SELECT source, topic, epoch, seq, data_class, type_name, payload '
+                             'FROM recv_pending ORDER BY source, topic, epoch, seq')]
+        try:
+            self.epoch = int(db.execute("SELECT value FROM meta WHERE key = 'epoch'")
+                             .fetchone()[0])
+        except ValueError:
+            raise sqlite3.DatabaseError('store epoch is not a number') from None
         self._loaded = state
         self._seen_next = dict(state.seen_next)
 
@@ -216,11 +248,12 @@ class Store:
         self._seq: dict[str, int] = {}
         self._skip: dict[tuple[str, str], tuple[int, bool]] = {}
         self._seen: list[tuple[str, int, int, int, int]] = []
-        self._recv: dict[tuple[str, str], tuple[int, str, int, str]] = {}
-        self._held_ins: list[tuple[str, str, int, bytes]] = []
-        self._held_del: list[tuple[str, str, int]] = []
+        self._recv: dict[tuple[str, str], tuple[int, str, int, str, int, str]] = {}
+        # Held rows are keyed by seq alone, which a source's new epoch reuses: holds and
+        # releases are applied in the order they were staged.
+        self._held_ops: list[tuple[bool, tuple]] = []
         self._pending_ins: list[PendingRow] = []
-        self._pending_del: list[tuple[str, str, int]] = []
+        self._pending_del: list[tuple[str, str, int, int]] = []
 
     def stage_enqueue(self, row: QueueRow) -> None:
         """Stage one queued message copy (destination, topic, seq, codec, raw, stamp, data)."""
@@ -245,31 +278,33 @@ class Store:
         self._seen.append((topic, n % self.seen_capacity, n, ident[0], ident[1]))
 
     def stage_recv_state(self, source: str, topic: str, data_class: int, type_name: str,
-                         cumulative: int, ranges: str) -> None:
+                         cumulative: int, ranges: str, epoch: int = 0,
+                         retired: tuple[int, ...] = ()) -> None:
         """Stage the received set of a stream."""
-        self._recv[(source, topic)] = (data_class, type_name, cumulative, ranges)
+        self._recv[(source, topic)] = (data_class, type_name, cumulative, ranges, epoch,
+                                       ','.join(str(e) for e in retired))
 
     def stage_hold(self, source: str, topic: str, seq: int, payload: bytes) -> None:
         """Stage a key message held for in-order delivery."""
-        self._held_ins.append((source, topic, seq, payload))
+        self._held_ops.append((True, (source, topic, seq, payload)))
 
     def stage_release(self, source: str, topic: str, seq: int) -> None:
         """Stage removal of a held message that was delivered."""
-        self._held_del.append((source, topic, seq))
+        self._held_ops.append((False, (source, topic, seq)))
 
     def stage_pending(self, row: PendingRow) -> None:
         """Stage a delivery about to be published."""
         self._pending_ins.append(row)
 
-    def stage_published(self, source: str, topic: str, seq: int) -> None:
+    def stage_published(self, source: str, topic: str, epoch: int, seq: int) -> None:
         """Stage removal of a pending delivery that was published."""
-        self._pending_del.append((source, topic, seq))
+        self._pending_del.append((source, topic, epoch, seq))
 
     def staged(self) -> int:
         """Return the number of staged changes."""
         return (len(self._q_ins) + len(self._q_del) + len(self._seq) + len(self._skip)
-                + len(self._seen) + len(self._recv) + len(self._held_ins)
-                + len(self._held_del) + len(self._pending_ins) + len(self._pending_del))
+                + len(self._seen) + len(self._recv) + len(self._held_ops)
+                + len(self._pending_ins) + len(self._pending_del))
 
     def flush(self) -> int:
         """Commit every staged change in one transaction; return how many there were."""
@@ -288,15 +323,15 @@ class Store:
                            [(d, t, s, int(a)) for (d, t), (s, a) in self._skip.items()])
             db.executemany('INSERT OR REPLACE INTO local_seen VALUES (?, ?, ?, ?, ?)',
                            self._seen)
-            db.executemany('INSERT OR REPLACE INTO recv_state VALUES (?, ?, ?, ?, ?, ?)',
+            db.executemany('INSERT OR REPLACE INTO recv_state VALUES (?, ?, ?, ?, ?, ?, ?, ?)',
                            [k + v for k, v in self._recv.items()])
-            db.executemany('INSERT OR REPLACE INTO recv_held VALUES (?, ?, ?, ?)',
-                           self._held_ins)
-            db.executemany('DELETE FROM recv_held WHERE source = ? AND topic = ? AND seq = ?',
-                           self._held_del)
+            for insert, rows in itertools.groupby(self._held_ops, key=lambda op: op[0]):
+                db.executemany('INSERT OR REPLACE INTO recv_held VALUES (?, ?, ?, ?)' if insert
+                               else 'DELETE FROM recv_held WHERE source = ? AND topic = ? '
+                               'AND seq = ?', [row for _, row in rows])
             db.executemany('DELETE FROM recv_pending WHERE source = ? AND topic = ? '
-                           'AND seq = ?', self._pending_del)
-            db.executemany('INSERT OR REPLACE INTO recv_pending VALUES (?, ?, ?, ?, ?, ?)',
+                           'AND epoch = ? AND seq = ?', self._pending_del)
+            db.executemany('INSERT OR REPLACE INTO recv_pending VALUES (?, ?, ?, ?, ?, ?, ?)',
                            self._pending_ins)
             db.execute('COMMIT')
         except sqlite3.Error as error:

@@ -3,7 +3,7 @@
 import math
 import random
 
-from achord_data_reporter.records import EnvelopeData, PeerLinkData
+from achord_data_reporter.records import AckData, EnvelopeData, PeerLinkData
 from hypothesis import given, settings, strategies as st
 import pytest
 from reporter_harness import FakeClock, Pair
@@ -330,3 +330,67 @@ def test_a_clean_close_keeps_what_was_received_but_not_yet_published(tmp_path, c
     assert pair.seqs('map') == [1, 2, 3, 4]
     assert pair.receiver.counters['duplicates'] >= 1
     assert pair.sender.buffer_status(clock()).total_bytes == 0
+
+
+def _lose_store(pair, which, tmp_path):
+    """Kill one side and delete its store file, as a replaced disk would."""
+    name = 's.sqlite3' if which == 'sender' else 'r.sqlite3'
+    for suffix in ('', '-wal', '-shm'):
+        if (tmp_path / (name + suffix)).exists():
+            (tmp_path / (name + suffix)).unlink()
+    pair.restart(which)
+
+
+def _env(epoch, seq, *, floor=1, payload=b'\x00\x01\x00\x00x'):
+    return EnvelopeData('spot1', 'base', 'map', 'std_msgs/msg/String', 1, seq, 0,
+                        len(payload), payload, 0.0, epoch, floor)
+
+
+def test_a_source_with_a_new_store_starts_a_new_epoch_not_duplicates(tmp_path, clock):
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')))
+    _publish(pair, 'map', 5)
+    pair.run(0.5)
+    old_epoch = pair.sender.epoch
+    _lose_store(pair, 'sender', tmp_path)
+    assert pair.sender.epoch != old_epoch
+    _publish(pair, 'map', 3, start=100)
+    pair.run(3.0)
+    assert pair.seqs('map') == [1, 2, 3, 4, 5, 1, 2, 3]
+    assert [d.payload[:7] for d in pair.delivered[-3:]] == [b'map-100', b'map-101', b'map-102']
+    assert pair.receiver.counters['source_epochs'] == 1
+    assert pair.sender.buffer_status(clock()).total_bytes == 0
+    # A late copy from the old store, and an Ack of the old epoch, change nothing.
+    pair.receiver.on_envelope(_env(old_epoch, 6), clock())
+    assert pair.receiver.tick(clock.advance(0.1)).deliveries == []
+    assert pair.receiver.counters['stale_epoch'] == 1
+    pair.sender.on_ack(AckData('base', 'spot1', 'map', 1000, (), 0.0, old_epoch), clock())
+    assert pair.sender.counters['acks_other_epoch'] == 1
+    assert pair.sender.counters['acks_beyond_sent'] == 0
+
+
+def test_a_receiver_with_a_new_store_starts_at_the_source_floor(tmp_path, clock):
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')),
+                reorder_window=64, max_in_flight=64)
+    for i in range(0, 300, 30):  # 300 messages, far beyond the reorder window
+        _publish(pair, 'map', 30, start=i)
+        pair.run(0.1)
+    pair.run(0.5)
+    assert pair.seqs('map') == list(range(1, 301))
+    _lose_store(pair, 'receiver', tmp_path)
+    _publish(pair, 'map', 3, start=300)
+    pair.run(1.0)
+    assert pair.seqs('map')[300:] == [301, 302, 303], 'waited for what it had before'
+    assert pair.receiver.counters['out_of_window'] == 0
+
+
+def test_key_data_held_for_a_gap_is_delivered_when_the_source_changes_epoch(clock):
+    pair = Pair(clock)
+    r = pair.receiver
+    for seq in (3, 4):  # 1 and 2 were lost with the old store
+        r.on_envelope(_env(11, seq), clock())
+    assert r.tick(clock.advance(0.1)).deliveries == []
+    r.on_envelope(_env(22, 1), clock())
+    out = r.tick(clock.advance(0.1))
+    assert [(d.epoch, d.seq) for d in out.deliveries] == [(11, 3), (11, 4), (22, 1)]
+    acks = r.tick(clock.advance(0.1)).acks + out.acks
+    assert acks and all(a.epoch == 22 for a in acks)

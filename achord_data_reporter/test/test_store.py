@@ -23,15 +23,61 @@ def test_committed_state_round_trips(tmp_path):
     s.stage_hold('spot1', 'art', 6, b'six')
     s.stage_hold('spot1', 'art', 7, b'seven')
     s.stage_release('spot1', 'art', 7)
-    assert s.flush() == 10 and s.flush() == 0
+    s.stage_release('spot1', 'art', 8)  # a new epoch reuses a seq in the same commit
+    s.stage_hold('spot1', 'art', 8, b'eight, new epoch')
+    s.stage_pending(('spot1', 'art', 5, 3, 2, 'std_msgs/msg/String', b'three'))
+    assert s.flush() == 13 and s.flush() == 0
+    epoch = s.epoch
     s.close()
-    loaded = Store(path).load()
+    again = Store(path)
+    assert again.epoch == epoch != 0, 'the epoch belongs to the file'
+    loaded = again.load()
     assert loaded.queue == [('base', 'map', 2, 1, 10, 6.0, b'def')]
     assert loaded.next_seq == {'map': 3}
     assert loaded.skips == {('base', 'map'): (7, False)}
     assert loaded.seen == {'map': [(123, 4)]}
     row = loaded.recv[('spot1', 'art')]
-    assert (row.cumulative, row.ranges, row.held) == (4, [(6, 7)], {6: b'six'})
+    assert (row.cumulative, row.ranges) == (4, [(6, 7)])
+    assert row.held == {6: b'six', 8: b'eight, new epoch'}
+    assert loaded.pending == [('spot1', 'art', 5, 3, 2, 'std_msgs/msg/String', b'three')]
+    again.stage_published('spot1', 'art', 5, 3)
+    again.close()
+    assert Store(path).load().pending == []
+
+
+def test_every_new_store_has_its_own_epoch(tmp_path):
+    epochs = {Store(str(tmp_path / f'{i}.sqlite3')).epoch for i in range(5)}
+    epochs |= {Store('').epoch for _ in range(5)}
+    assert len(epochs) == 10 and 0 not in epochs
+
+
+def test_a_schema_1_store_is_migrated_in_place(tmp_path):
+    path = str(tmp_path / 'v1.sqlite3')
+    db = sqlite3.connect(path)
+    db.executescript('''
+        CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+        INSERT INTO meta VALUES ('schema', '1');
+        CREATE TABLE recv_state(source TEXT NOT NULL, topic TEXT NOT NULL,
+            data_class INTEGER NOT NULL, type_name TEXT NOT NULL, cumulative INTEGER NOT NULL,
+            ranges TEXT NOT NULL, PRIMARY KEY(source, topic));
+        INSERT INTO recv_state VALUES ('spot1', 'map', 1, 'std_msgs/msg/String', 41, '43-44');
+        CREATE TABLE send_queue(destination TEXT NOT NULL, topic TEXT NOT NULL,
+            seq INTEGER NOT NULL, codec INTEGER NOT NULL, raw_size INTEGER NOT NULL,
+            stamp REAL NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(destination, topic, seq));
+        INSERT INTO send_queue VALUES ('base', 'map', 7, 0, 3, 1.0, x'616263');
+    ''')
+    db.commit()
+    db.close()
+    s = Store(path)
+    assert s.moved_aside is None and s.epoch != 0
+    loaded = s.load()
+    row = loaded.recv[('spot1', 'map')]
+    assert (row.cumulative, row.ranges, row.epoch, row.retired) == (41, [(43, 44)], 0, ())
+    assert loaded.queue == [('base', 'map', 7, 0, 3, 1.0, b'abc')]
+    s.stage_recv_state('spot1', 'map', 1, 'std_msgs/msg/String', 44, '', 77, (5, 6))
+    s.close()
+    row = Store(path).load().recv[('spot1', 'map')]
+    assert (row.cumulative, row.epoch, row.retired) == (44, 77, (5, 6))
 
 
 def test_only_flushed_changes_survive_a_kill_9(tmp_path):

@@ -14,3 +14,6 @@ uint64 cumulative
 SeqRange[] ranges
 # Time at which the Ack was produced.
 builtin_interfaces/Time stamp
+# The epoch of the acknowledged data (its Envelopes' epoch): a source ignores Acks of
+# another epoch, which describe a store it no longer has.
+uint64 epoch

@@ -32,3 +32,10 @@ uint32 raw_size
 uint8[] payload
 # Time at which the source received the message from its local publisher.
 builtin_interfaces/Time stamp
+# Identifies the source's store: chosen at random when the store is created. A robot whose
+# store was lost or replaced starts a new epoch with sequence numbers from 1 again, and the
+# receiver starts a new stream instead of taking them for duplicates.
+uint64 epoch
+# Every seq below `floor` was acknowledged by the destination or shed by the source, so a
+# receiver that lost its state for this stream starts here instead of waiting for them.
+uint64 floor

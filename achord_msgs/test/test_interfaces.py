@@ -8,18 +8,21 @@ def test_envelope_round_trips_through_cdr_with_binary_payload():
     env = Envelope(source='spot1', destination='base', topic='artifacts',
                    type_name='std_msgs/msg/String',
                    data_class=Envelope.DATA_CLASS_MISSION_CRITICAL, seq=2**40 + 7,
-                   codec=Envelope.CODEC_BZIP2, raw_size=3, payload=bytes(range(256)) * 4)
+                   codec=Envelope.CODEC_BZIP2, raw_size=3, payload=bytes(range(256)) * 4,
+                   epoch=2**63 - 5, floor=2**40)
     back = deserialize_message(serialize_message(env), Envelope)
     assert back.seq == 2**40 + 7
+    assert (back.epoch, back.floor) == (2**63 - 5, 2**40)
     assert bytes(back.payload) == bytes(range(256)) * 4
     assert back.data_class == Envelope.DATA_CLASS_MISSION_CRITICAL
 
 
 def test_ack_carries_selective_ranges():
     ack = Ack(source='base', destination='spot1', topic='map', cumulative=10,
-              ranges=[SeqRange(first=12, last=15), SeqRange(first=20, last=20)])
+              ranges=[SeqRange(first=12, last=15), SeqRange(first=20, last=20)], epoch=99)
     back = deserialize_message(serialize_message(ack), Ack)
     assert [(r.first, r.last) for r in back.ranges] == [(12, 15), (20, 20)]
+    assert back.epoch == 99
 
 
 def test_data_class_and_codec_constants_are_distinct():
