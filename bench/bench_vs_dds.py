@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """
-ACHORD (data_reporter + mm_bridge on both sides) next to plain ROS 2 reliable QoS, on the
-same emulated link, in one run. Prints figures (not part of the test suite); needs root.
+ACHORD next to plain ROS 2 reliable QoS (and zenoh, if installed) on one emulated link.
+
+ACHORD is data_reporter + mm_bridge on both sides; all systems run on the same link, in one
+run. Prints figures (not part of the test suite); needs root.
 
 Every scenario builds two network namespaces joined by a veth link (test/netlab.py): tbf on
 each sender's egress limits the rate, an nft rule on each receiver's ingress drops a random
@@ -19,7 +21,12 @@ On that link, one after the other:
   ros2     the same probes, but the publisher in spot1 and the subscriber in base talk plain
            DDS across the link: reliable + transient local + keep all, Fast DDS forced onto
            UDPv4 (FASTDDS_BUILTIN_TRANSPORTS), default settings, no compression.
-  zenoh    only if `import zenoh` works; it is not installed by default (column omitted).
+  zenoh    the same payloads over eclipse-zenoh instead of DDS (bench/zenoh_probe.py): peer
+           mode, multicast scouting off, base listens on tcp/<its veth address>:7447 and
+           spot1 connects; publishers RELIABLE + congestion control BLOCK; shared memory off
+           (the namespaces share /dev/shm); defaults otherwise; keys spot1/<topic>.
+           Optional: the column exists only where `import zenoh` works
+           (pip install -r requirements/bench-zenoh.txt; not in the bootstrap).
 
 Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CRC-32):
   steady   2 Mbit/s, 10 % loss; key 2 KB at 40 Hz + mission-critical 8 KB at 4 Hz
@@ -29,7 +36,8 @@ Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CR
            link-limited ideal backlog / ((1 - loss) x rate).
   bulk     20 Mbit/s, 5 % loss; 320 key messages of 64 KB offered at 1.5 x the link rate.
   latency  2 Mbit/s, 10 % loss; the reliable system saturates its share (ACHORD: the
-           bridge's link budget is 75 % of the link; ROS 2: reliable keep-all, no limit) with
+           bridge's link budget is 75 % of the link; ROS 2: reliable keep-all; zenoh:
+           reliable, BLOCK; neither has a limit) with
            8 KB key messages offered at 1.5 x the link rate, while a time-sensitive topic
            (200 B at 50 Hz, DDS best effort, its own participants) crosses the same link.
 
@@ -44,7 +52,8 @@ Targets: outage: ACHORD delivers every message and drains within 1.25 x the idea
 time-sensitive p99 < 50 ms while the bridge saturates its allocation.
 
 Usage: python bench/bench_vs_dds.py [--quick] [--scenarios steady,outage,bulk,latency]
-       [--codec none|bzip2|zlib|lzma] [--json PATH]   (or ./achord bench vs_dds)
+       [--systems achord,ros2,zenoh] [--codec none|bzip2|zlib|lzma] [--json PATH]
+       (or ./achord bench vs_dds)
 JSON goes to bench/results/vs_dds.json by default.
 """
 
@@ -201,11 +210,34 @@ def start_ros2(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, ob
     return source, sink, []
 
 
-def start_zenoh(sc: Scenario, link, workdir: str, codec: str):  # pragma: no cover
-    raise NotImplementedError('zenoh column: not implemented in this version')
+ZENOH_PROBE = (sys.executable, str(ROOT / 'bench' / 'zenoh_probe.py'))
+ZENOH_PORT = 7447
+
+
+def start_zenoh(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, object, list]:
+    env = dict(os.environ)
+    endpoint = f'tcp/{link.addr_b}:{ZENOH_PORT}'
+    sink = netlab.Probe(link.b, {'listen': [endpoint], 'subscribe': [
+        {'topic': f'spot1/{s.topic}'} for s in sc.streams]}, env, argv=ZENOH_PROBE)
+    # Connecting before the base listens costs a zenoh retry period (1 s and up).
+    netlab.wait_until(sink.ready.is_set, 30.0)
+    source = netlab.Probe(link.a, {'namespace': 'spot1', 'connect': [endpoint],
+                                   'publish': _publish_specs(sc, lambda s: 'reliable')},
+                          env, argv=ZENOH_PROBE)
+    return source, sink, []
+
+
+def _zenoh_importable() -> bool:
+    try:
+        import zenoh  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 SYSTEMS = {'achord': start_achord, 'ros2': start_ros2}
+if _zenoh_importable():
+    SYSTEMS['zenoh'] = start_zenoh
 
 
 def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
@@ -293,7 +325,7 @@ COUNTERS = ('resends', 'envelopes_sent', 'acks_sent', 'duplicates', 'delivered',
 
 
 def _sink_topic(system: str, topic: str) -> str:
-    return f'spot1/{topic}' if system == 'achord' else f'/spot1/{topic}'
+    return f'/spot1/{topic}' if system == 'ros2' else f'spot1/{topic}'
 
 
 def _pct(values: list[float], q: float) -> float | None:
@@ -502,18 +534,23 @@ def main(argv: list[str] | None = None) -> int:
         if netlab.installed_executable(pkg, exe) is None:
             print(f'{pkg} {exe} is not installed: run ./achord setup')
             return 2
-    try:
-        import zenoh  # noqa: F401
-        print('zenoh is importable, but its column is not implemented yet')
-    except ImportError:
-        print('eclipse-zenoh is not installed: no zenoh column (optional)')
+    systems = args.systems.split(',')
+    unknown = [s for s in systems if s not in SYSTEMS]
+    if unknown:
+        print(f'unknown or unavailable systems {unknown} (have {list(SYSTEMS)}; zenoh: '
+              'pip install -r requirements/bench-zenoh.txt)')
+        return 2
+    if 'zenoh' not in SYSTEMS:
+        print('eclipse-zenoh is not installed: no zenoh column (optional: '
+              'pip install -r requirements/bench-zenoh.txt)')
     wanted = args.scenarios.split(',')
     info = machine()
     command = 'python bench/bench_vs_dds.py ' + ' '.join(argv if argv is not None
                                                          else sys.argv[1:])
     print(f"machine: {info['nproc']} x {info['cpu']}, load average "
           f"{info['load_average_start']}; command: {command.strip()}")
-    print(f'codecs: achord reporter {args.codec}, bridge none; ros2 none (DDS has none)')
+    print(f'codecs: achord reporter {args.codec}, bridge none; ros2 none (DDS has none); '
+          'zenoh none')
     if REPORTER_EXTRA or BRIDGE_EXTRA:
         print(f'non-default parameters: reporter {REPORTER_EXTRA}, bridge {BRIDGE_EXTRA}')
     print(f'loss: nft on each receiver, per {args.loss_hook}')
@@ -521,7 +558,7 @@ def main(argv: list[str] | None = None) -> int:
               'loss_hook': args.loss_hook,
               'reporter_params': REPORTER_EXTRA, 'bridge_params': BRIDGE_EXTRA,
               'codecs': {'achord_reporter': args.codec, 'achord_bridge': 'none',
-                         'ros2': 'none'},
+                         'ros2': 'none', 'zenoh': 'none'},
               'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()), 'scenarios': []}
     t0 = time.monotonic()
     all_pass = True
@@ -538,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
                 link.set_loss(sc.loss)
             netlab.add_multicast_route(a, link.dev_a)
             netlab.add_multicast_route(b, link.dev_b)
-            for system in args.systems.split(','):
+            for system in systems:
                 try:
                     results[system] = run_system(system, sc, link, args.codec)
                 except Exception as error:  # noqa: B902 - one failed run must not end the rest

@@ -709,9 +709,11 @@ def _spin_quietly(executor) -> None:
 
 
 class Probe:
-    """A probe process in a host (see `probe_main`), its output parsed as it arrives."""
+    """A probe process (`argv` + its JSON spec, see `probe_main`), output parsed as it arrives."""
 
-    def __init__(self, host: Host, spec: dict, env: dict[str, str]) -> None:
+    def __init__(self, host: Host, spec: dict, env: dict[str, str],
+                 argv: Sequence[str] = (sys.executable, os.path.abspath(__file__),
+                                        'probe')) -> None:
         import threading
         self.received: dict[str, list[tuple[int, int, int, bool, int]]] = {}
         self.published: dict[str, list[tuple[int, int]]] = {}
@@ -722,8 +724,7 @@ class Probe:
         self.links: list[dict] = []
         self.ready = threading.Event()
         self._lock = threading.Lock()
-        self.proc = host.popen([sys.executable, os.path.abspath(__file__), 'probe',
-                                json.dumps(spec)], env=env, stdin=subprocess.PIPE,
+        self.proc = host.popen([*argv, json.dumps(spec)], env=env, stdin=subprocess.PIPE,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         threading.Thread(target=self._read, daemon=True).start()
 
