@@ -321,7 +321,10 @@ COUNTERS = ('resends', 'envelopes_sent', 'acks_sent', 'duplicates', 'delivered',
             'retransmitted', 'datagrams_sent', 'datagrams_received', 'messages_submitted',
             'messages_delivered', 'drop_queue_full', 'link_down', 'link_up', 'reconnects',
             'drop_replayed', 'drop_too_old', 'drop_chunk_duplicate_message', 'rto_s.base',
-            'srtt_s.base', 'messages_acked', 'sent_envelope', 'received_envelope')
+            'srtt_s.base', 'messages_acked', 'sent_envelope', 'received_envelope',
+            'resend_probes', 'resync_retransmissions', 'probes_sent', 'acks_without_session',
+            'peer.base.sent_datagrams', 'peer.base.retransmitted', 'peer.base.timeouts',
+            'peer.spot1.sent_datagrams', 'peer.spot1.retransmitted', 'peer.spot1.timeouts')
 
 
 def _sink_topic(system: str, topic: str) -> str:

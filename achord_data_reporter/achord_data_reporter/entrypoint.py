@@ -54,6 +54,14 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception as error:  # noqa: B902 - only after shutdown began
+        # rclpy's executor can fail to take a message that was ready when SIGINT shut the
+        # context down (seen once here, in a benchmark; ros/joint_state_publisher#117): that
+        # is a shutdown, not a crash. While the context runs, errors propagate.
+        if all(node.context.ok() for node in nodes):
+            raise
+        print(f'shutdown: ignored {type(error).__name__} from the executor: {error}',
+              file=sys.stderr)
     finally:
         for node in reversed(nodes):
             node.destroy_node()

@@ -535,6 +535,7 @@ class Reporter:
         out['receive_streams'] = len(self._streams)
         out['held_messages'] = sum(len(s.state.held) for s in self._streams.values())
         out['store_commits'] = self.store.commits
+        out['resend_probes'] = sum(q.probes for q in self._queues.values())
         for dest, rtt in sorted(self._rtt.items()):
             out[f'rto_s.{dest}'] = rtt.rto_s
             out[f'srtt_s.{dest}'] = rtt.srtt_s if not math.isnan(rtt.srtt_s) else -1.0

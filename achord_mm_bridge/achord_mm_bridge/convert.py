@@ -55,7 +55,10 @@ def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
                    KeyValue(key=p + 'loss', value=f'{link.loss:.3f}'),
                    KeyValue(key=p + 'goodput_bytes_per_s',
                             value=f'{link.goodput_bytes_per_s:.0f}'),
-                   KeyValue(key=p + 'queued_bytes', value=str(link.queued_bytes))]
+                   KeyValue(key=p + 'queued_bytes', value=str(link.queued_bytes)),
+                   KeyValue(key=p + 'sent_datagrams', value=str(link.sent_datagrams)),
+                   KeyValue(key=p + 'retransmitted', value=str(link.retransmitted)),
+                   KeyValue(key=p + 'timeouts', value=str(link.timeouts))]
     values += [KeyValue(key=key, value=str(counters[key])) for key in sorted(counters)]
     status.values = values
     return DiagnosticArray(header=Header(stamp=stamp), status=[status])

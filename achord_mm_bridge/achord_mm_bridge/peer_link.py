@@ -50,6 +50,9 @@ class LinkStats:
     tokens_bytes: float
     last_heard_age_s: float
     inflight_datagrams: int
+    sent_datagrams: int = 0
+    retransmitted: int = 0
+    timeouts: int = 0
 
 
 class OutMessage:
@@ -164,4 +167,5 @@ class PeerLink:
             goodput_bytes_per_s=self.goodput, queued_bytes=max(0, self.queued_bytes),
             send_rate_bytes_per_s=rate, tokens_bytes=self.link_bucket.refill(now),
             last_heard_age_s=now - self.liveness.last_heard,
-            inflight_datagrams=len(sender.inflight))
+            inflight_datagrams=len(sender.inflight), sent_datagrams=sender.sent_datagrams,
+            retransmitted=sender.retransmitted, timeouts=sender.timeouts)
