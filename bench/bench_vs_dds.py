@@ -303,8 +303,7 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
             (DUMP_DIR / f'vs_dds_{sc.name}_{system}_rows.json').write_text(json.dumps(
                 {'heal_ns': heal_ns, 'published': source.published, 'received': rows,
                  'link_status': source.links}))
-        result['counters'] = {name: {k: v for k, v in values.items() if k in COUNTERS}
-                              for probe in (source, sink)
+        result['counters'] = {name: _counters(values) for probe in (source, sink)
                               for name, values in probe.diagnostics.items()}
         result['rss_mib'] = {os.path.basename(n.argv[0]): round((n.rss() or 0) / 2**20, 1)
                              for n in nodes}
@@ -317,14 +316,9 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
             node.stop()
 
 
-COUNTERS = ('resends', 'envelopes_sent', 'acks_sent', 'duplicates', 'delivered',
-            'retransmitted', 'datagrams_sent', 'datagrams_received', 'messages_submitted',
-            'messages_delivered', 'drop_queue_full', 'link_down', 'link_up', 'reconnects',
-            'drop_replayed', 'drop_too_old', 'drop_chunk_duplicate_message', 'rto_s.base',
-            'srtt_s.base', 'messages_acked', 'sent_envelope', 'received_envelope',
-            'resend_probes', 'resync_retransmissions', 'probes_sent', 'acks_without_session',
-            'peer.base.sent_datagrams', 'peer.base.retransmitted', 'peer.base.timeouts',
-            'peer.spot1.sent_datagrams', 'peer.spot1.retransmitted', 'peer.spot1.timeouts')
+def _counters(values: dict[str, str]) -> dict[str, str]:
+    """Every non-zero counter and gauge of one /diagnostics entry (what explains a run)."""
+    return {k: v for k, v in values.items() if v not in ('0', '0.0', 'false', '')}
 
 
 def _sink_topic(system: str, topic: str) -> str:

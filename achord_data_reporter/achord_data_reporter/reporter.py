@@ -326,7 +326,7 @@ class Reporter:
                            f'{ack.cumulative}, above anything sent (next seq '
                            f'{self._seqs.peek(ack.topic)}): the peer kept state of an older '
                            'store of this robot')
-        out = queue.ack(ack.cumulative, ack.ranges, now)
+        out = queue.ack(ack.cumulative, ack.ranges, now, self._rtt[ack.source].rto_s)
         for seq in out.acked:
             self.store.stage_dequeue(ack.source, ack.topic, seq)
         if out.skip_acked:
@@ -536,6 +536,7 @@ class Reporter:
         out['held_messages'] = sum(len(s.state.held) for s in self._streams.values())
         out['store_commits'] = self.store.commits
         out['resend_probes'] = sum(q.probes for q in self._queues.values())
+        out['spurious_resends'] = sum(q.spurious_resends for q in self._queues.values())
         for dest, rtt in sorted(self._rtt.items()):
             out[f'rto_s.{dest}'] = rtt.rto_s
             out[f'srtt_s.{dest}'] = rtt.srtt_s if not math.isnan(rtt.srtt_s) else -1.0

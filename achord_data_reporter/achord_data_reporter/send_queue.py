@@ -12,7 +12,10 @@ An expired timer alone does not prove a loss: the transport may simply hold the 
 that just went down, a queue longer than the timeout). As in RACK (RFC 8985), a message is
 resent freely only when a message sent after it has been acknowledged; without that evidence
 the queue sends one probe, the oldest message, and the rest wait for the probe's ACK or its
-expiry. A silent outage then costs one resend per timeout instead of the whole window.
+expiry. A silent outage then costs one resend per timeout instead of the whole window. The
+ACK of a resent message is evidence for the copy it most likely answers (the last one only
+if it came soon after that copy could leave), and an ACK that shows a resend was spurious
+restarts the other timers (Eifel, RFC 3522): the transport is slow, not lossy.
 
 Bounds (key topics only) shed the oldest messages; the receiver learns of it through a skip
 marker ("nothing at or below `skip_through` will come") so in-order delivery continues.
@@ -37,11 +40,14 @@ class Outgoing:
     stamp: float
     durable: bool = False
     sent_at: float | None = None
+    first_sent_at: float | None = None
     sends: int = 0
     # When the transport is expected to have sent the last copy (handover plus the time it
     # needs for what it already held): the resend timer and the round-trip sample run from
     # here, so a deep transport queue neither fires timers nor inflates the timeout.
     timer_from: float = 0.0
+    # When the last copy was expected to leave; unlike timer_from, a reconnect keeps it.
+    departs_at: float = 0.0
     # Whether the ACK of this copy measures a round trip: sent once (Karn's rule) and not
     # held through an outage.
     sample: bool = False
@@ -96,6 +102,7 @@ class SendQueue:
         self._acked_sent_at = -math.inf
         self._probe: int | None = None
         self.probes = 0
+        self.spurious_resends = 0
         self.shed_bound = 0
         self.shed_superseded = 0
         self.resends = 0
@@ -208,8 +215,10 @@ class SendQueue:
 
     @staticmethod
     def _mark_sent(item: Outgoing, now: float, queued_s: float, *, sample: bool) -> None:
+        if item.first_sent_at is None:
+            item.first_sent_at = now
         item.sent_at = now
-        item.timer_from = now + max(0.0, queued_s)
+        item.timer_from = item.departs_at = now + max(0.0, queued_s)
         item.sends += 1
         item.sample = sample
 
@@ -223,13 +232,17 @@ class SendQueue:
             return False
         return now < self._due_at(probe.timer_from, probe.sends, rto_s, max_rto_s)
 
-    def ack(self, cumulative: int, ranges: Iterable[tuple[int, int]], now: float
-            ) -> AckOutcome:
+    def ack(self, cumulative: int, ranges: Iterable[tuple[int, int]], now: float,
+            rto_s: float = math.inf) -> AckOutcome:
         """
         Remove what an ACK covers; measure the round trip of messages sent only once.
 
         An ACK that also covers a resent copy gives no sample: the resend may be what made
         the receiver acknowledge again, after the ACK of the single copies was lost.
+        For loss evidence, the ACK of a resent message names its last copy only if it came
+        within `rto_s` after that copy was expected to leave the transport; before, or much
+        later, it is the first copy's (which waited in the transport queue or an outage)
+        and proves nothing about what was sent since.
         """
         out = AckOutcome()
         removed: list[Outgoing] = []
@@ -238,7 +251,7 @@ class SendQueue:
             seq = next(iter(items))
             if seq > cumulative:
                 break
-            removed.append(self._remove(seq, out))
+            removed.append(self._remove(seq, out, now, rto_s))
         for first, last in ranges:
             if last < first or last <= cumulative:
                 continue
@@ -249,7 +262,7 @@ class SendQueue:
                 candidates = [s for s in items if first <= s <= last]
             for seq in candidates:
                 if seq in items:
-                    removed.append(self._remove(seq, out))
+                    removed.append(self._remove(seq, out, now, rto_s))
         if not self.skip_acked and cumulative >= self.skip_through:
             self.skip_acked = True
             out.skip_acked = True
@@ -257,16 +270,31 @@ class SendQueue:
             starts = [item.timer_from for item in removed if item.sample]
             if starts:
                 out.rtt_s = max(0.0, now - max(starts))
+        if any(item.sent_at != item.first_sent_at and not self._fresh(item, now, rto_s)
+               for item in removed):
+            # A resend was spurious: the first copy was only late, so the transport is
+            # slower than its queue suggested. Time the rest from now (Eifel, RFC 3522).
+            self.spurious_resends += 1
+            for seq in self._inflight:
+                queued = self._items[seq]
+                queued.timer_from = max(queued.timer_from, now)
         return out
 
-    def _remove(self, seq: int, out: AckOutcome) -> Outgoing:
+    @staticmethod
+    def _fresh(item: Outgoing, now: float, rto_s: float) -> bool:
+        """Return whether an ACK now can be for the last copy (not for an earlier one)."""
+        return item.sent_at == item.first_sent_at or 0.0 <= now - item.departs_at <= rto_s
+
+    def _remove(self, seq: int, out: AckOutcome, now: float, rto_s: float) -> Outgoing:
         item = self._items.pop(seq)
         self._inflight.pop(seq, None)
         self.queued_bytes -= len(item.payload)
         out.acked.append(seq)
         out.acked_bytes += len(item.payload)
-        if item.sent_at is not None and item.sent_at > self._acked_sent_at:
-            self._acked_sent_at = item.sent_at
+        if item.sent_at is not None:
+            left = item.sent_at if self._fresh(item, now, rto_s) else item.first_sent_at
+            if left is not None and left > self._acked_sent_at:
+                self._acked_sent_at = left
         return item
 
     def restart_timers(self, start: float) -> None:

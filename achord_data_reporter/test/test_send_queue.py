@@ -155,3 +155,30 @@ def test_queued_bytes_is_exactly_the_sum_of_unacked_payloads(seed, n):
             acked |= set(range(1, cum + 1))
         assert q.queued_bytes == sum(len(i.payload) for i in q.items())
         assert not acked & {i.seq for i in q.items()}
+
+
+def test_a_late_ack_of_a_resent_message_is_evidence_only_for_its_first_copy():
+    q = SendQueue('base', 't')
+    _fill(q, 3)
+    assert [q.take_due(0.0, 1.0).seq for _ in range(2)] == [1, 2]  # then the link dies
+    assert q.take_due(1.0, 1.0).seq == 1  # the probe
+    assert q.take_due(1.2, 1.0).seq == 3  # handed over after the probe
+    q.restart_timers(20.0)  # back at 20 s; the transport still holds every copy
+    q.ack(1, [], 20.5, rto_s=1.0)  # 19.5 s after the probe: the first copy crossed
+    assert q.take_due(22.0, 1.0).seq == 2 and q.probes == 2, \
+        'seq 2 taken for lost on the evidence of a copy sent with it'
+    assert q.take_due(22.0, 1.0) is None, 'seq 3 taken for lost, sent after that copy'
+    q2 = SendQueue('base', 't')
+    _fill(q2, 2)
+    assert [q2.take_due(0.0, 1.0).seq for _ in range(2)] == [1, 2]
+    assert q2.take_due(1.0, 1.0).seq == 1
+    q2.ack(1, [], 1.05, rto_s=1.0)  # soon after the probe: the probe crossed, 2 is lost
+    assert q2.take_due(1.05, 1.0).seq == 2 and q2.probes == 1
+    q3 = SendQueue('base', 't')
+    _fill(q3, 2)
+    assert [q3.take_due(0.0, 1.0).seq for _ in range(2)] == [1, 2]
+    assert q3.take_due(1.0, 1.0, queued_s=0.5).seq == 1  # probe behind 0.5 s of queue
+    q3.ack(1, [], 1.2, rto_s=1.0)  # before the probe could leave: the first copy's ACK
+    assert q3.spurious_resends == 1
+    assert q3.take_due(2.19, 1.0) is None, 'the transport is slow, not lossy: wait again'
+    assert q3.take_due(2.2, 1.0).seq == 2 and q3.probes == 2
