@@ -1,7 +1,8 @@
 # The simulated mission that `./achord mission` runs: a base and two robots on one machine.
-# spot1 drives 130 m down the tunnel and back (it loses comms beyond ~96 m, where the SNR
-# falls to 0 dB; its backlog passes the 300 kB return-to-comms threshold while it is out, and
-# drains when it returns); spot2 stays within weak comms.
+# spot1 sets off down a 150 m tunnel at 3 m/s and loses comms beyond ~96 m (SNR 0 dB); while
+# it is out its backlog passes the 300 kB return-to-comms threshold, the behaviour says
+# RETURNING and the world drives spot1 back towards the base (before the tunnel's end) until
+# the backlog has drained below 200 kB and it heads out again; spot2 stays within weak comms.
 # Every robot's bridge talks to the base through a simulated radio link (a UDP relay run by
 # the world node) whose loss and rate follow the SNR of the path-loss model.
 /world:
@@ -11,8 +12,8 @@
     base_position: [0.0, 0.0]
     base_bridge_port: 7400
     update_period_s: 0.1
-    routes.spot1.waypoints: [0.0, 0.0, 130.0, 0.0]
-    routes.spot1.speed_m_s: 4.0
+    routes.spot1.waypoints: [0.0, 0.0, 150.0, 0.0]
+    routes.spot1.speed_m_s: 3.0
     routes.spot1.start_s: 3.0
     routes.spot2.waypoints: [0.0, 0.0, 0.0, 70.0]
     routes.spot2.speed_m_s: 2.0

@@ -4,11 +4,13 @@ The simulated mission of `./achord mission`, shortened, delivers every report ex
 It runs the real executables (world with simulated radio links, bridges, reporters, traffic
 generators, monitor) as separate processes from the same deployment file as the main job,
 with faster robots and fewer reports, and on other ports so it can run beside a mission.
-spot1 still drives beyond the 0 dB boundary, so its link goes down and comes back.
+spot1 still drives beyond the 0 dB boundary, so its link goes down; its tunnel is long enough
+that only its return-to-comms behaviour brings it back (the world makes it obey RETURNING).
 """
 
 import os
 import pathlib
+import re
 import subprocess
 
 import yaml
@@ -26,10 +28,10 @@ def _shortened(tmp_path: pathlib.Path) -> pathlib.Path:
             if key.endswith(('port', 'bridge_port', 'relay_port')) and isinstance(value, int):
                 params[key] = value + PORT_SHIFT
     world = doc['/world']['ros__parameters']
-    world['routes.spot1.waypoints'] = [0.0, 0.0, 115.0, 0.0]
+    world['routes.spot1.waypoints'] = [0.0, 0.0, 160.0, 0.0]  # the far end only at 13 s
     world['routes.spot1.speed_m_s'] = 12.0
     world['routes.spot2.speed_m_s'] = 10.0
-    world['routes.spot1.start_s'] = world['routes.spot2.start_s'] = 0.0  # out of comms 8-11 s
+    world['routes.spot1.start_s'] = world['routes.spot2.start_s'] = 0.0  # out of comms 8-12 s
     for name in ('/spot1/traffic_generator', '/spot2/traffic_generator',
                  '/base/mission_monitor'):
         params = doc[name]['ros__parameters']
@@ -55,3 +57,13 @@ def test_shortened_mission_delivers_everything_exactly_once(tmp_path):
     assert 'link spot1-base: none comms' in out, 'spot1 never lost its link: ' + out[-3000:]
     table = [line for line in out.splitlines() if 'telemetry' in line and ' ok' in line]
     assert len(table) == 2, out[-3000:]
+    # The world logs every mode change of spot1 with what it does and its distance from base.
+    turns = re.findall(r'spot1 \w+ -> (RETURNING|EXPLORING): (.*) at (\d+) m from the base', out)
+    returns = [i for i, (mode, _, _) in enumerate(turns) if mode == 'RETURNING']
+    assert returns, 'spot1 never went RETURNING: ' + out[-3000:]
+    assert turns[returns[0]][1] == 'turns back towards the base', turns
+    for i in returns:
+        if i + 1 < len(turns):
+            assert int(turns[i + 1][2]) < int(turns[i][2]), \
+                f'spot1 did not drive back towards the base while RETURNING: {turns}'
+

@@ -1,8 +1,9 @@
 """
 The simulated site: robots moving along a tunnel from the base and back.
 
-Positions are a pure function of time, so the radio channel, the comms model and the tests
-all agree on where every robot is without sharing state.
+A scripted route's positions are a pure function of time, so tests and tools agree on where a
+robot would be without sharing state; motion.py drives the same path when a behaviour turns
+the robot round.
 """
 
 from __future__ import annotations
@@ -52,14 +53,17 @@ class Route:
         one_way = self.length_m
         dwell_m = self.dwell_s * self.speed_m_s
         if travelled <= one_way:
-            return _along(self.waypoints, travelled)
+            return along(self.waypoints, travelled)
         if not self.return_to_start or travelled <= one_way + dwell_m:
             return self.waypoints[-1]
         back = min(one_way, travelled - one_way - dwell_m)
-        return _along(self.waypoints, one_way - back)
+        return along(self.waypoints, one_way - back)
 
 
-def _along(points: Sequence[Point], distance_m: float) -> Point:
+def along(points: Sequence[Point], distance_m: float) -> Point:
+    """Return the point distance_m along the polyline, clamped to its ends."""
+    if distance_m <= 0.0:
+        return points[0]
     for a, b in zip(points, points[1:]):
         leg = math.dist(a, b)
         if distance_m <= leg:

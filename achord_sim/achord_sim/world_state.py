@@ -8,11 +8,12 @@ comes back.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 from typing import Mapping
 
 from achord_comms_model.comms_class import CommsClass, CommsThresholds
+from achord_sim.motion import MotionState
 from achord_sim.radio_channel import ChannelModel
 from achord_sim.world import Point, Route
 
@@ -36,17 +37,32 @@ class LinkState:
 
 @dataclass(frozen=True)
 class WorldState:
-    """Robot positions and link states at time t_s."""
+    """Robot positions, link states and (when behaviours drive them) motions at time t_s."""
 
     t_s: float
     positions: Mapping[str, Point]
     links: Mapping[str, LinkState]
+    motions: Mapping[str, MotionState] = field(default_factory=dict)
 
 
 def world_at(t_s: float, *, base: Point, routes: Mapping[str, Route], channel: ChannelModel,
              thresholds: CommsThresholds = CommsThresholds()) -> WorldState:
-    """Return the world at time t_s."""
+    """Return the world at time t_s with every robot on its scripted route."""
     positions = {robot: route.position(t_s) for robot, route in routes.items()}
+    return WorldState(t_s, positions, _links(positions, base, channel, thresholds))
+
+
+def world_with(t_s: float, motions: Mapping[str, MotionState], *, base: Point,
+               channel: ChannelModel,
+               thresholds: CommsThresholds = CommsThresholds()) -> WorldState:
+    """Return the world at time t_s with the robots where their motions put them."""
+    positions = {robot: motion.position for robot, motion in motions.items()}
+    return WorldState(t_s, positions, _links(positions, base, channel, thresholds),
+                      dict(motions))
+
+
+def _links(positions: Mapping[str, Point], base: Point, channel: ChannelModel,
+           thresholds: CommsThresholds) -> dict[str, LinkState]:
     links = {}
     for robot, position in positions.items():
         distance = math.dist(position, base)
@@ -54,7 +70,7 @@ def world_at(t_s: float, *, base: Point, routes: Mapping[str, Route], channel: C
         rate = channel.rate_bytes_per_s(snr)
         comms = thresholds.classify(snr) if rate > 0 else CommsClass.NONE
         links[robot] = LinkState(robot, distance, snr, channel.loss(snr), rate, comms)
-    return WorldState(t_s, positions, links)
+    return links
 
 
 def mission_duration_s(routes: Mapping[str, Route]) -> float:
