@@ -263,6 +263,10 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
         if not netlab.wait_until(lambda: len(source.matched) == len(sc.streams), 90.0):
             raise RuntimeError(f'{system}: publishers never matched: {source.other[-5:]} '
                                + ' '.join(n.log(10) for n in nodes))
+        if system == 'achord' and not netlab.wait_until(
+                lambda: _transport_matched(source) and _transport_matched(sink), 60.0):
+            raise RuntimeError('achord: a data_reporter never matched its mm_bridge: '
+                               f'{source.diagnostics} {sink.diagnostics}')
         stream_start = time.monotonic()
         stream_start_ns = time.time_ns()
         heal_ns = None
@@ -314,6 +318,15 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                 probe.close()
         for node in nodes:
             node.stop()
+
+
+def _transport_matched(probe) -> bool:
+    """Whether the probe's data_reporter sees a bridge on all four transport topics."""
+    for name, values in dict(probe.diagnostics).items():
+        if 'data_reporter' in name:
+            return all(values.get(f'matched.achord/{t}', '0') != '0'
+                       for t in ('outbox', 'ack_in', 'inbox', 'ack_out'))
+    return False
 
 
 def _counters(values: dict[str, str]) -> dict[str, str]:

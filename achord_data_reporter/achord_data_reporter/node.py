@@ -31,6 +31,8 @@ from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 
 # Most messages one subscription callback takes from its queue before yielding to timers.
 DRAIN_LIMIT = 200
+# A transport topic without its bridge counterpart this long after start is a problem.
+TRANSPORT_GRACE_S = 10.0
 _BAD_INPUT = ('decompress_failed', 'bad_codec', 'bad_data_class', 'out_of_window',
               'invalid_seq', 'unknown_type', 'unconfigured_topic', 'store_errors',
               'topics_disabled')
@@ -60,8 +62,9 @@ class DataReporterNode(Node):
         self._ack_out = self.create_publisher(Ack, 'achord/ack_out', qos.TRANSPORT)
         self._status_pub = self.create_publisher(BufferStatus, 'buffer_status', qos.STATUS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
-        self._draining(Envelope, 'achord/inbox', self._on_envelope, qos.TRANSPORT)
-        self._draining(Ack, 'achord/ack_in', self._on_ack, qos.TRANSPORT)
+        self._inbox = self._draining(Envelope, 'achord/inbox', self._on_envelope, qos.TRANSPORT)
+        self._ack_in = self._draining(Ack, 'achord/ack_in', self._on_ack, qos.TRANSPORT)
+        self._started = self._now()
         self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS)
         self._republishers: dict[tuple[str, str], Any] = {}
         self._bad_types: set[tuple[str, str]] = set()
@@ -216,16 +219,36 @@ class DataReporterNode(Node):
         problems = [k for k in _BAD_INPUT if health.get(k)]
         if self.store.moved_aside:
             problems.append(f'store moved aside to {self.store.moved_aside}')
+        transport = self._transport_matches()
+        missing = self._missing_transport(transport)
+        if missing and now - self._started > TRANSPORT_GRACE_S:
+            problems.append('no transport (mm_bridge) matched on ' + ', '.join(missing))
         diag.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
         diag.message = ('problems: ' + ', '.join(problems)) if problems else 'ok'
         values = {'queued_messages': status.total_messages, 'queued_bytes': status.total_bytes,
-                  'eta_s': status.total_eta_s, **health}
+                  'eta_s': status.total_eta_s, **health,
+                  **{f'matched.{name}': count for name, count in transport.items()}}
         if self.disabled_topics:
             values['disabled_topics'] = ','.join(self.disabled_topics)  # type: ignore[assignment]
         diag.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())]
         array = DiagnosticArray(status=[diag])
         array.header.stamp = convert.to_time(now)
         self._diag_pub.publish(array)
+
+    def _transport_matches(self) -> dict[str, int]:
+        """Count the endpoints (a bridge's) this node's transport topics are matched with."""
+        return {'achord/outbox': self._outbox.get_subscription_count(),
+                'achord/ack_in': self.count_publishers(self._ack_in.topic_name),
+                'achord/inbox': self.count_publishers(self._inbox.topic_name),
+                'achord/ack_out': self._ack_out.get_subscription_count()}
+
+    def _missing_transport(self, counts: dict[str, int]) -> list[str]:
+        """Return what is unmatched: a sender needs outbox and ack_in; anyone, some bridge."""
+        if not any(counts.values()):
+            return list(counts)
+        if any(t.destinations for t in self.config.topics):
+            return [name for name in ('achord/outbox', 'achord/ack_in') if not counts[name]]
+        return []
 
     def destroy_node(self) -> None:
         """Release what is ready while ROS still runs, then commit everything and close."""

@@ -192,3 +192,27 @@ def test_topic_qos_overrides_reach_the_local_subscription(context, tmp_path):
         assert subs[f'{w.spot_ns}/artifacts'].history.name == 'KEEP_ALL'
     finally:
         w.close()
+
+
+def test_diagnostics_count_the_transport_endpoints_and_flag_a_missing_one(
+        context, tmp_path, monkeypatch):
+    import achord_data_reporter.node as node_module
+    monkeypatch.setattr(node_module, 'TRANSPORT_GRACE_S', 0.0)
+    w = Wired(context, tmp_path, connect_acks=False)  # nothing publishes spot1's ack_in
+    try:
+        def spot_status():
+            for array in reversed(w.diagnostics):
+                for status in array.status:
+                    if status.name.startswith(w.spot.get_fully_qualified_name()):
+                        return status, {kv.key: kv.value for kv in status.values}
+            return None, {}
+
+        def flagged():
+            status, values = spot_status()
+            return status is not None and values.get('matched.achord/outbox') == '1' and \
+                'no transport (mm_bridge) matched on achord/ack_in' in status.message
+        assert _spin_until(w.executor, flagged), spot_status()
+        assert spot_status()[0].level == b'\x01'
+        assert spot_status()[1]['matched.achord/ack_in'] == '0'
+    finally:
+        w.close()
