@@ -15,7 +15,7 @@ from typing import Mapping
 from achord_comms_model.comms_class import CommsClass, CommsThresholds
 from achord_sim.motion import MotionState
 from achord_sim.radio_channel import ChannelModel
-from achord_sim.world import Point, Route
+from achord_sim.world import Point
 
 
 @dataclass(frozen=True)
@@ -45,13 +45,6 @@ class WorldState:
     motions: Mapping[str, MotionState] = field(default_factory=dict)
 
 
-def world_at(t_s: float, *, base: Point, routes: Mapping[str, Route], channel: ChannelModel,
-             thresholds: CommsThresholds = CommsThresholds()) -> WorldState:
-    """Return the world at time t_s with every robot on its scripted route."""
-    positions = {robot: route.position(t_s) for robot, route in routes.items()}
-    return WorldState(t_s, positions, _links(positions, base, channel, thresholds))
-
-
 def world_with(t_s: float, motions: Mapping[str, MotionState], *, base: Point,
                channel: ChannelModel,
                thresholds: CommsThresholds = CommsThresholds()) -> WorldState:
@@ -71,8 +64,3 @@ def _links(positions: Mapping[str, Point], base: Point, channel: ChannelModel,
         comms = thresholds.classify(snr) if rate > 0 else CommsClass.NONE
         links[robot] = LinkState(robot, distance, snr, channel.loss(snr), rate, comms)
     return links
-
-
-def mission_duration_s(routes: Mapping[str, Route]) -> float:
-    """Return when the last robot is back, in s."""
-    return max((route.duration_s for route in routes.values()), default=0.0)
