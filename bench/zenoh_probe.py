@@ -33,14 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 
 import netlab  # noqa: E402
 
-_lock = threading.Lock()
-
-
-def say(text: str) -> None:
-    """Write one protocol line whole: publisher threads and zenoh callbacks share stdout."""
-    with _lock:
-        sys.stdout.write(text + '\n')
-        sys.stdout.flush()
+say = netlab.say
 
 
 def open_session(spec: dict) -> zenoh.Session:
@@ -77,23 +70,7 @@ def publish(session: zenoh.Session, namespace: str, pub_spec: dict,
     while not pub.matching_status.matching and time.monotonic() < deadline:
         time.sleep(0.05)
     say(f'MATCHED {topic} {int(pub.matching_status.matching)}')
-    period = 1.0 / float(pub_spec['rate_hz'])
-    start = time.monotonic()
-    sent = 0
-    for i in range(int(pub_spec['count'])):
-        if stopped.is_set():
-            break
-        delay = start + i * period - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        try:
-            pub.put(netlab.probe_payload(i + 1, int(pub_spec['size'])))
-        except zenoh.ZError as error:
-            say(f'ERROR {topic} {error!r}')
-            break
-        sent += 1
-        say(f'P {topic} {i + 1} {time.time_ns()}')
-    say(f'DONE {topic} {sent}')
+    netlab.publish_paced(topic, pub_spec, pub.put, lambda: not stopped.is_set())
 
 
 def main(argv: list[str]) -> int:
@@ -101,12 +78,7 @@ def main(argv: list[str]) -> int:
     session = open_session(spec)
     subscribers = [subscribe(session, sub['topic']) for sub in spec.get('subscribe', [])]
     stopped = threading.Event()
-
-    def read_stdin() -> None:
-        for line in sys.stdin:
-            if line.strip() == 'stop':
-                stopped.set()
-    threading.Thread(target=read_stdin, daemon=True).start()
+    netlab.stop_on_stdin(stopped)
     say('READY')
     for pub_spec in spec.get('publish', []):
         threading.Thread(target=publish, args=(session, spec.get('namespace', ''), pub_spec,

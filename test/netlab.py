@@ -29,6 +29,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from typing import Sequence
 
@@ -596,19 +597,52 @@ def probe_parse(raw: bytes) -> tuple[int, int, bool, int]:
     return seq, sent_ns, zlib.crc32(body) == crc and len(body) == length - 20, length
 
 
+_SAY_LOCK = threading.Lock()
+
+
+def say(text: str) -> None:
+    """Write one probe protocol line whole: publisher threads and callbacks share stdout."""
+    with _SAY_LOCK:
+        sys.stdout.write(text + '\n')
+        sys.stdout.flush()
+
+
+def stop_on_stdin(stopped: threading.Event) -> None:
+    """Set `stopped` when the benchmark writes 'stop' on stdin (a daemon thread reads it)."""
+    def read() -> None:
+        for line in sys.stdin:
+            if line.strip() == 'stop':
+                stopped.set()
+    threading.Thread(target=read, daemon=True).start()
+
+
+def publish_paced(topic: str, pub_spec: dict, send, keep_going) -> None:
+    """Send pub_spec's count probe payloads at its rate_hz; print P lines, then DONE."""
+    period = 1.0 / float(pub_spec['rate_hz'])
+    start = time.monotonic()
+    sent = 0
+    for i in range(int(pub_spec['count'])):
+        if not keep_going():
+            break
+        delay = start + i * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        try:
+            send(probe_payload(i + 1, int(pub_spec['size'])))
+        except Exception as error:  # noqa: B902 - the middleware is shutting down
+            say(f'ERROR {topic} {error!r}')
+            break
+        sent += 1
+        say(f'P {topic} {i + 1} {time.time_ns()}')
+    say(f'DONE {topic} {sent}')
+
+
 def probe_main(argv: Sequence[str]) -> int:
-    import threading
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from std_msgs.msg import UInt8MultiArray
 
     spec = json.loads(argv[0])
-    lock = threading.Lock()
-
-    def say(text: str) -> None:
-        with lock:
-            sys.stdout.write(text + '\n')
-            sys.stdout.flush()
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -647,12 +681,7 @@ def probe_main(argv: Sequence[str]) -> int:
                     'goodput': p.goodput_bytes_per_s, 'rtt': p.rtt_s}))
         node.create_subscription(LinkStatus, 'link_status', on_link, achord_qos.STATUS)
     stopped = threading.Event()
-
-    def read_stdin() -> None:
-        for line in sys.stdin:
-            if line.strip() == 'stop':
-                stopped.set()
-    threading.Thread(target=read_stdin, daemon=True).start()
+    stop_on_stdin(stopped)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     spinner = threading.Thread(target=_spin_quietly, args=(executor,), daemon=True)
@@ -666,24 +695,8 @@ def probe_main(argv: Sequence[str]) -> int:
         while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
             time.sleep(0.05)
         say(f'MATCHED {topic} {pub.get_subscription_count()}')
-        period = 1.0 / float(pub_spec['rate_hz'])
-        start = time.monotonic()
-        sent = 0
-        for i in range(int(pub_spec['count'])):
-            if stopped.is_set() or not context.ok():
-                break
-            delay = start + i * period - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            raw = probe_payload(i + 1, int(pub_spec['size']))
-            try:
-                pub.publish(raw)
-            except Exception as error:  # noqa: B902 - shutting down
-                say(f'ERROR {topic} {error!r}')
-                break
-            sent += 1
-            say(f'P {topic} {i + 1} {time.time_ns()}')
-        say(f'DONE {topic} {sent}')
+        publish_paced(topic, pub_spec, pub.publish,
+                      lambda: not stopped.is_set() and context.ok())
 
     threads = [threading.Thread(target=publish, args=(p,), daemon=True)
                for p in spec.get('publish', [])]
