@@ -303,9 +303,13 @@ class ArqReceiver:
 class Liveness:
     """Whether a peer answers: down after `dead_after_s` of silence, up on the next word."""
 
-    def __init__(self, *, dead_after_s: float, keepalive_s: float) -> None:
+    def __init__(self, *, dead_after_s: float, keepalive_s: float,
+                 unreachable_probe_s: float | None = None) -> None:
         self.dead_after_s = dead_after_s
         self.keepalive_s = keepalive_s
+        # A returning peer is found within about this: it sets when a drain can start.
+        self.unreachable_probe_s = keepalive_s if unreachable_probe_s is None \
+            else unreachable_probe_s
         self.connected = False
         self.last_heard = -math.inf
         self.last_probe = -math.inf
@@ -329,10 +333,15 @@ class Liveness:
             return True
         return False
 
+    @property
+    def probe_period_s(self) -> float:
+        """Return the probe period: keepalive while connected, faster while unreachable."""
+        return self.keepalive_s if self.connected else self.unreachable_probe_s
+
     def probe_due(self, now: float) -> bool:
         """Return whether to send a keepalive / probe now."""
-        quiet = now - self.last_heard >= self.keepalive_s
-        return quiet and now - self.last_probe >= self.keepalive_s
+        period = self.probe_period_s
+        return now - self.last_heard >= period and now - self.last_probe >= period
 
     def probed(self, now: float) -> None:
         """Record that a probe was sent."""
@@ -340,7 +349,7 @@ class Liveness:
 
     def next_event(self) -> float:
         """Return the next time a probe or a down transition may happen."""
-        probe = max(self.last_heard, self.last_probe) + self.keepalive_s
+        probe = max(self.last_heard, self.last_probe) + self.probe_period_s
         if self.connected:
             return min(probe, self.last_heard + self.dead_after_s + 1e-6)
         return probe

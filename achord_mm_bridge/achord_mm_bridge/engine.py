@@ -50,6 +50,7 @@ class EngineConfig:
     rto_max_s: float = 10.0
     dead_after_s: float = 2.0
     keepalive_s: float = 0.5
+    unreachable_probe_s: float = 0.1
     reassembly_timeout_s: float = 30.0
     max_partial_bytes: int = 64 * 1024 * 1024
     max_message_bytes: int = 32 * 1024 * 1024

@@ -90,7 +90,8 @@ class PeerLink:
         self.sender = ArqSender(window=config.window, rto=RtoEstimator(
             initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
         self.liveness = Liveness(dead_after_s=config.dead_after_s,
-                                 keepalive_s=config.keepalive_s)
+                                 keepalive_s=config.keepalive_s,
+                                 unreachable_probe_s=config.unreachable_probe_s)
         self.queues: dict[str, deque[OutMessage]] = {}
         self.backlog: dict[str, int] = {}
         self.queued_bytes = 0

@@ -157,3 +157,16 @@ def test_liveness_goes_down_after_silence_and_up_at_once():
     assert not live.connected
     assert live.probe_due(2.01) and not live.probe_due(0.9)
     assert live.heard(3.0) and live.connected and live.came_up == 2
+
+
+def test_an_unreachable_peer_is_probed_faster_than_a_quiet_one():
+    live = Liveness(dead_after_s=2.0, keepalive_s=0.5, unreachable_probe_s=0.1)
+    live.heard(0.0)
+    live.probed(0.0)
+    assert live.next_event() == pytest.approx(0.5) and not live.probe_due(0.3)
+    assert live.update(2.01) and not live.connected
+    live.probed(2.01)
+    assert not live.probe_due(2.1) and live.probe_due(2.11)
+    assert live.next_event() == pytest.approx(2.11)
+    live.heard(2.2)
+    assert live.probe_period_s == 0.5

@@ -85,8 +85,9 @@ def test_cut_link_stops_sending_then_resumes_and_replays_only_unacked():
     assert net.run_until(lambda: not a.links['b'].liveness.connected, limit_s=10)
     sent_while_down = net.sent
     net.run_until(lambda: False, limit_s=20)
-    # Only small probes while down: a handful per second, no data.
-    assert net.sent - sent_while_down < 20 * 2 * 3
+    # Only probes while down (each side one per unreachable_probe_s), no data.
+    probes = 2 * 20 / a.config.unreachable_probe_s
+    assert probes * 0.8 < net.sent - sent_while_down < probes * 1.2
     retx_before = a.links['b'].sender.retransmitted
     inflight = len(a.links['b'].sender.inflight)
     net.cut = False
