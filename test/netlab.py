@@ -204,35 +204,32 @@ class Port:
         self.host.restore_routes()
 
 
-def _set_ingress_loss(host: Host, dev: str, fraction: float) -> None:
+def _drop_rule(host: Host, family: str, table: str, chain: str, match: str,
+               fraction: float) -> None:
+    """(Re)install an nft table whose one chain drops `fraction` of what `match` selects."""
     if not 0.0 <= fraction <= 1.0:
         raise ValueError(f'loss {fraction} is out of range 0..1')
     per_mille = int(round(fraction * 1000))
-    table = f'achlab_{dev}'.replace('-', '_')
-    host.run(['nft', 'delete', 'table', 'inet', table], check=False)
+    host.run(['nft', 'delete', 'table', family, table], check=False)
     if per_mille == 0:
         return
-    match = '' if per_mille >= 1000 else f'numgen random mod 1000 < {per_mille} '
-    rules = (f'table inet {table} {{ chain input {{ type filter hook input priority 0; '
-             f'policy accept; iifname "{dev}" {match}counter drop; }}; }}')
-    host.run(['nft', rules])
+    if per_mille < 1000:
+        match += f'numgen random mod 1000 < {per_mille} '
+    host.run(['nft', f'table {family} {table} {{ chain {chain}; policy accept; '
+                     f'{match}counter drop; }}; }}'])
+
+
+def _set_ingress_loss(host: Host, dev: str, fraction: float) -> None:
+    _drop_rule(host, 'inet', f'achlab_{dev}'.replace('-', '_'),
+               'input { type filter hook input priority 0', f'iifname "{dev}" ', fraction)
 
 
 def set_frame_loss(host: Host, dev: str, fraction: float) -> None:
     """Drop a random share of IPv4 frames arriving on `dev` (netdev ingress: per frame)."""
-    if not 0.0 <= fraction <= 1.0:
-        raise ValueError(f'loss {fraction} is out of range 0..1')
-    per_mille = int(round(fraction * 1000))
-    table = f'achlab_frames_{dev}'.replace('-', '_')
-    host.run(['nft', 'delete', 'table', 'netdev', table], check=False)
-    if per_mille == 0:
-        return
     # IPv4 frames only: ARP stays reliable, so a healed link is not also an ARP lottery.
-    match = 'meta protocol ip ' + ('' if per_mille >= 1000 else
-                                   f'numgen random mod 1000 < {per_mille} ')
-    rules = (f'table netdev {table} {{ chain ingress {{ type filter hook ingress device '
-             f'"{dev}" priority 0; policy accept; {match}counter drop; }}; }}')
-    host.run(['nft', rules])
+    _drop_rule(host, 'netdev', f'achlab_frames_{dev}'.replace('-', '_'),
+               f'ingress {{ type filter hook ingress device "{dev}" priority 0',
+               'meta protocol ip ', fraction)
 
 
 class NetLab:

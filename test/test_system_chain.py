@@ -6,11 +6,8 @@ mid-transfer. Key data arrives in order and everything exactly once.
 
 from __future__ import annotations
 
-import time
-
 import netlab
-from test_system_exactly_once import complete, CUT_S, DEADLINE_S, judge, KEY_COUNT, \
-    RATE_BIT_S, start_robots
+from test_system_exactly_once import cut_mid_transfer, judge, RATE_BIT_S, start_robots
 
 HOP_LOSS = 0.05
 
@@ -34,16 +31,8 @@ def test_exactly_once_through_a_forwarding_middle_host(tmp_path):
             lab, near, tmp_path, base_host=base, base_addr=far.addr_b, spot_addr=near.addr_a,
             domains=(63, 64))
         try:
-            assert netlab.wait_until(
-                lambda: len(sink.seqs('spot1/telemetry')) >= KEY_COUNT // 3, DEADLINE_S), (
-                'nothing crossed the chain\n' + spot_stack[1].log() + base_stack[1].log())
-            far.cut()
-            time.sleep(CUT_S)
-            at_heal = len(sink.seqs('spot1/telemetry'))
-            far.heal()
-            print(f'far hop cut for {CUT_S} s after {at_heal} key messages had arrived')
-            assert at_heal < KEY_COUNT, 'the cut came after the transfer'
-            netlab.wait_until(lambda: complete(sink), DEADLINE_S)
+            cut_mid_transfer(sink, far, lambda: spot_stack[1].log() + base_stack[1].log(),
+                             'far hop cut')
             judge(spot_stack, base_stack, source, sink)
             forwarded = sum(netlab.dev_bytes(relay, dev)[1] for dev in (near.dev_b, far.dev_a))
             print(f'the relay forwarded {forwarded} bytes')

@@ -53,6 +53,25 @@ def start_robots(lab, link, tmp_path, *, base_host=None, base_addr=None, spot_ad
     return spot, base, source, sink
 
 
+def wait_for_a_third(sink, logs) -> None:
+    """Wait until a third of the key data arrived, so what follows hits a running transfer."""
+    assert netlab.wait_until(
+        lambda: len(sink.seqs('spot1/telemetry')) >= KEY_COUNT // 3, DEADLINE_S), (
+        'the transfer never got going\n' + logs())
+
+
+def cut_mid_transfer(sink, hop, logs, what: str = 'cut') -> None:
+    """Cut `hop` for CUT_S once a third of the key data arrived, heal it, then wait for all."""
+    wait_for_a_third(sink, logs)
+    hop.cut()
+    time.sleep(CUT_S)
+    at_heal = len(sink.seqs('spot1/telemetry'))
+    hop.heal()
+    print(f'{what} for {CUT_S} s after {at_heal} key messages had arrived')
+    assert at_heal < KEY_COUNT, 'the cut came after the transfer'
+    netlab.wait_until(lambda: complete(sink), DEADLINE_S)
+
+
 def complete(sink) -> bool:
     return (len(set(sink.seqs('spot1/telemetry'))) >= KEY_COUNT
             and len(set(sink.seqs('spot1/artifacts'))) >= MC_COUNT)
@@ -84,16 +103,7 @@ def test_exactly_once_in_order_across_loss_and_a_cut(tmp_path):
         link = lab.connect(a, b, rate_bit_s=RATE_BIT_S, loss=LOSS)
         spot, base, source, sink = start_robots(lab, link, tmp_path)
         try:
-            assert netlab.wait_until(
-                lambda: len(sink.seqs('spot1/telemetry')) >= KEY_COUNT // 3, DEADLINE_S), (
-                'the transfer never got going\n' + spot[0].log() + spot[1].log())
-            link.cut()
-            time.sleep(CUT_S)
-            at_heal = len(sink.seqs('spot1/telemetry'))
-            link.heal()
-            print(f'cut for {CUT_S} s after {at_heal} key messages had arrived')
-            assert at_heal < KEY_COUNT, 'the cut came after the transfer'
-            netlab.wait_until(lambda: complete(sink), DEADLINE_S)
+            cut_mid_transfer(sink, link, lambda: spot[0].log() + spot[1].log())
             judge(spot, base, source, sink)
         finally:
             source.close()

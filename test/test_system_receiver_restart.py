@@ -11,7 +11,7 @@ import time
 
 import netlab
 from test_system_exactly_once import complete, DEADLINE_S, judge, KEY_COUNT, RATE_BIT_S, \
-    start_robots
+    start_robots, wait_for_a_third
 
 LOSS = 0.05
 
@@ -25,9 +25,7 @@ def test_receiver_killed_9_and_restarted_still_gets_everything_exactly_once(tmp_
         link = lab.connect(a, b, rate_bit_s=RATE_BIT_S, loss=LOSS)
         spot, base, source, sink = start_robots(lab, link, tmp_path, domains=(65, 66))
         try:
-            assert netlab.wait_until(
-                lambda: len(sink.seqs('spot1/telemetry')) >= KEY_COUNT // 3, DEADLINE_S), (
-                'the transfer never got going\n' + base[0].log())
+            wait_for_a_third(sink, base[0].log)
             base[0].kill9()
             at_kill = len(sink.seqs('spot1/telemetry'))
             time.sleep(1.0)

@@ -27,6 +27,7 @@ from achord_data_reporter.params import declare_all
 from achord_data_reporter.records import Delivery
 from achord_data_reporter.reporter import Reporter
 from achord_data_reporter.store import Store, StoreError
+from achord_data_reporter.transport_match import missing_transport
 from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 
 # Most messages one subscription callback takes from its queue before yielding to timers.
@@ -220,7 +221,8 @@ class DataReporterNode(Node):
         if self.store.moved_aside:
             problems.append(f'store moved aside to {self.store.moved_aside}')
         transport = self._transport_matches()
-        missing = self._missing_transport(transport)
+        missing = missing_transport(
+            transport, sending=any(t.destinations for t in self.config.topics))
         if missing and now - self._started > TRANSPORT_GRACE_S:
             problems.append('no transport (mm_bridge) matched on ' + ', '.join(missing))
         diag.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
@@ -241,14 +243,6 @@ class DataReporterNode(Node):
                 'achord/ack_in': self.count_publishers(self._ack_in.topic_name),
                 'achord/inbox': self.count_publishers(self._inbox.topic_name),
                 'achord/ack_out': self._ack_out.get_subscription_count()}
-
-    def _missing_transport(self, counts: dict[str, int]) -> list[str]:
-        """Return what is unmatched: a sender needs outbox and ack_in; anyone, some bridge."""
-        if not any(counts.values()):
-            return list(counts)
-        if any(t.destinations for t in self.config.topics):
-            return [name for name in ('achord/outbox', 'achord/ack_in') if not counts[name]]
-        return []
 
     def destroy_node(self) -> None:
         """Release what is ready while ROS still runs, then commit everything and close."""

@@ -119,22 +119,9 @@ def test_a_transport_slower_than_the_timeout_does_not_make_every_message_cross_t
     # 1 s minimum RTO (as behind a bridge queue of a second of data).
     pair = Pair(clock, min_rto_s=1.0, initial_rto_s=1.0)
     in_transit = []
-    for i in range(100):
+    for i in range(500):
         if i < 60:
             _publish(pair, 'artifacts', 1, start=i)
-        now = clock.advance(0.05)
-        for env in pair.sender.tick(now).envelopes:
-            in_transit.append((now + 0.75, 'env', env))
-        arrived = [x for x in in_transit if x[0] <= now]
-        in_transit = [x for x in in_transit if x[0] > now]
-        for _, kind, item in arrived:
-            if kind == 'env':
-                pair.receiver.on_envelope(item, now)
-            else:
-                pair.sender.on_ack(item, now)
-        for ack in pair.receiver.tick(now).acks:
-            in_transit.append((now + 0.75, 'ack', ack))
-    for _ in range(400):
         now = clock.advance(0.05)
         for env in pair.sender.tick(now).envelopes:
             in_transit.append((now + 0.75, 'env', env))

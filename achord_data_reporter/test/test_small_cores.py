@@ -122,3 +122,13 @@ def test_acks_are_batched_by_count_or_delay(clock):
     assert b.due(clock()) == []
     clock.advance(0.002)
     assert b.due(clock()) == ['s'] and b.pending() == 0
+
+
+def test_missing_transport_names_what_a_sender_or_any_reporter_lacks():
+    from achord_data_reporter.transport_match import missing_transport
+    none = {'achord/outbox': 0, 'achord/ack_in': 0, 'achord/inbox': 0, 'achord/ack_out': 0}
+    assert missing_transport(none, sending=False) == list(none)
+    acks_lost = dict(none, **{'achord/outbox': 1, 'achord/inbox': 1, 'achord/ack_out': 1})
+    assert missing_transport(acks_lost, sending=True) == ['achord/ack_in']
+    assert missing_transport(acks_lost, sending=False) == []
+    assert missing_transport({k: 1 for k in none}, sending=True) == []
