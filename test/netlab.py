@@ -564,15 +564,25 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
 # `R topic seq sent_ns recv_ns ok bytes`, and `DONE topic n` when a publisher finishes. A line
 # 'stop' on stdin ends every publisher.
 
-def _probe_qos(name: str):
+PROBE_KEY_READER_DEPTH = 1000
+
+
+def _probe_qos(name: str, *, subscriber: bool = False):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from achord_data_reporter import qos
     if name == 'reliable-keep-all':
         return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL,
                           history=HistoryPolicy.KEEP_ALL)
-    return {'key': qos.KEY, 'mission-critical': qos.MISSION_CRITICAL,
-            'time-sensitive': qos.TIME_SENSITIVE}[name]
+    profile = {'key': qos.KEY, 'mission-critical': qos.MISSION_CRITICAL,
+               'time-sensitive': qos.TIME_SENSITIVE}[name]
+    if subscriber and name == 'key':
+        # As deep as the lab's base republishers (qos.depth 1000): the reporter releases
+        # key data held behind a gap in one burst, and a probe reader of the default depth
+        # 100 that falls behind it loses the oldest (seen once in CI: 28 of 150).
+        profile = QoSProfile(reliability=profile.reliability, durability=profile.durability,
+                             history=profile.history, depth=PROBE_KEY_READER_DEPTH)
+    return profile
 
 
 def probe_payload(seq: int, size: int) -> bytes:
@@ -654,8 +664,8 @@ def probe_main(argv: Sequence[str]) -> int:
                 say(f'R {topic} 0 0 {now} 0 {len(raw)}')
                 return
             say(f'R {topic} {seq} {sent} {now} {int(ok)} {size}')
-        node.create_subscription(UInt8MultiArray, sub['topic'], on_raw, _probe_qos(sub['qos']),
-                                 raw=True)
+        node.create_subscription(UInt8MultiArray, sub['topic'], on_raw,
+                                 _probe_qos(sub['qos'], subscriber=True), raw=True)
     if spec.get('diagnostics'):
         from diagnostic_msgs.msg import DiagnosticArray
         from achord_data_reporter import qos as achord_qos
