@@ -25,3 +25,9 @@ uint32 jams
 uint32 timeouts
 # True while the serial link to the dispenser is open.
 bool link_up
+# Drops skipped because a teammate's intended or dropped radio would cover the place (count).
+uint32 skipped_for_teammate
+# Drops whose site was a backtrack along the robot's path, not where the trigger fired (count).
+uint32 backtracks
+# True when no loaded slot is left: the robot keeps exploring without dropping.
+bool empty
