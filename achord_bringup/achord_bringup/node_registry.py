@@ -16,6 +16,8 @@ KNOWN_NODES = {
     'comms_model': 'achord_comms_model.comms_model_node:CommsModelNode',
     'irm_server': 'achord_comms_model.irm_server_node:IrmServerNode',
     'return_to_comms': 'achord_behaviors.node:ReturnToCommsNode',
+    'goal_arbiter': 'achord_behaviors.goal_arbiter_node:GoalArbiterNode',
+    'explorer': 'achord_behaviors.explorer_node:ExplorerNode',
     'ncds_driver': 'achord_ncds.node:NcdsDriverNode',
 }
 

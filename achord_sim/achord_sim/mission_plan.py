@@ -1,11 +1,12 @@
 """
 Which processes a simulated mission runs: the world, then one bring-up per robot.
 
-The simulated world (robot motion and the radio links between bridges) runs first, in the
-root namespace. Each robot then runs as on real hardware: one `achord_bringup robot` process
-(one DDS participant) with its MM bridge, its Data Reporter and a traffic generator; the base
-runs its bridge, its reporter and the mission monitor. Every process gets the same deployment
-parameter file, whose blocks are addressed by full node name (/spot1/data_reporter).
+The simulated world (tunnels, robot motion, the mesh radio channel) runs first, in the root
+namespace. Each robot then runs as on real hardware: one `achord_bringup robot` process (one
+DDS participant) with the whole ACHORD node set and a traffic generator standing in for its
+sensors; the base runs its bridge, its reporter, its IRM and the mission monitor. Every
+process gets the same deployment parameter file, whose blocks are addressed by full node name
+(/spot1/data_reporter).
 """
 
 from __future__ import annotations
@@ -17,20 +18,16 @@ from achord_sim.process_group import ProcessSpec
 
 WORLD = ('achord_sim', 'world')
 BRINGUP = ('achord_bringup', 'robot')
-ROBOT_NODES = ('mm_bridge', 'data_reporter', 'return_to_comms',
+ROBOT_NODES = ('mm_bridge', 'data_reporter', 'comms_model', 'irm_server', 'ncds_driver',
+               'return_to_comms', 'goal_arbiter', 'explorer',
                'achord_sim.traffic_node:TrafficGenerator')
-BASE_NODES = ('mm_bridge', 'data_reporter', 'achord_sim.monitor_node:MissionMonitor')
+BASE_NODES = ('mm_bridge', 'data_reporter', 'irm_server',
+              'achord_sim.monitor_node:MissionMonitor')
 
 
 def executable(install: pathlib.Path, package: str, name: str) -> pathlib.Path:
     """Return the path colcon installs a package executable at (what ros2 run starts)."""
     return install / package / 'lib' / package / name
-
-
-def store_params(run_dir: pathlib.Path, ids: Sequence[str]) -> str:
-    """Return a parameter file giving each robot's Data Reporter its own store in run_dir."""
-    return ''.join(f'/{robot}/data_reporter:\n  ros__parameters:\n'
-                   f"    store_dir: '{run_dir / 'store' / robot}'\n" for robot in ids)
 
 
 def monitor_name(base: str) -> str:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import os
+import pathlib
 import sys
 
 from achord_data_reporter import qos
@@ -22,6 +25,8 @@ PARAMS = [
               'Local topic a received stream is republished on ({robot}, {topic} replaced)'),
     ParamSpec('report_period_s', 2.0, 'Seconds between progress lines', minimum=0.1),
     ParamSpec('exit_when_complete', True, 'Shut down once every expected report arrived'),
+    ParamSpec('report_path', '',
+              "Write the delivery account here as JSON, every period and at the end ('': no)"),
 ]
 
 
@@ -32,6 +37,7 @@ class MissionMonitor(Node):
         super().__init__('mission_monitor')
         values = declare_all(self, PARAMS)
         self._exit_when_complete = values['exit_when_complete']
+        self._report_path = pathlib.Path(values['report_path']) if values['report_path'] else None
         streams = {}
         for robot in values['robots']:
             for topic, count, ordered, profile in (
@@ -59,12 +65,21 @@ class MissionMonitor(Node):
         got = sum(len(s.seen) for s in self.tally.streams.values())
         want = sum(s.expected for s in self.tally.streams.values())
         self.get_logger().info(f'received {got}/{want} reports')
+        self._write_report()
+
+    def _write_report(self) -> None:
+        if self._report_path is None:
+            return
+        tmp = self._report_path.with_suffix('.tmp')
+        tmp.write_text(json.dumps(self.tally.as_dict(), indent=1))
+        os.replace(tmp, self._report_path)
 
     def _finish(self) -> None:
         for line in self.tally.report_lines():
             self.get_logger().info(line)
         self.get_logger().info('MISSION OK' if self.tally.ok else 'MISSION FAILED')
         self.exit_code = 0 if self.tally.ok else 1
+        self._write_report()
         rclpy.try_shutdown(context=self.context)
 
 

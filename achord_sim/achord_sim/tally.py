@@ -77,6 +77,17 @@ class MissionTally:
         return (all(s.ok for s in self.streams.values())
                 and self.rejected == 0 and self.unexpected == 0)
 
+    def as_dict(self) -> dict:
+        """Return the account as JSON-able data (what the mission report reads)."""
+        return {
+            'complete': self.complete, 'ok': self.ok, 'rejected': self.rejected,
+            'unexpected': self.unexpected,
+            'streams': [{'robot': robot, 'topic': topic, 'expected': s.expected,
+                         'delivered': len(s.seen), 'missing': s.missing,
+                         'duplicates': s.duplicates, 'out_of_order': s.out_of_order,
+                         'ordered': s.ordered, 'ok': s.ok}
+                        for (robot, topic), s in sorted(self.streams.items())]}
+
     def report_lines(self) -> list[str]:
         """Return a human-readable table of the mission's delivery."""
         lines = [f"{'robot':<8} {'topic':<12} {'got':>5} {'expected':>8} {'missing':>7} "

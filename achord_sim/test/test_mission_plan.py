@@ -25,7 +25,8 @@ def test_every_robot_is_one_bringup_in_its_namespace(tmp_path):
     assert specs[0].argv[-1] == '__ns:=/'
     spot2 = specs[-1].argv
     assert spot2[0].endswith('install/achord_bringup/lib/achord_bringup/robot')
-    assert spot2[1:3] == ['--nodes', 'mm_bridge,data_reporter,return_to_comms,'
+    assert spot2[1:3] == ['--nodes', 'mm_bridge,data_reporter,comms_model,irm_server,'
+                          'ncds_driver,return_to_comms,goal_arbiter,explorer,'
                           'achord_sim.traffic_node:TrafficGenerator']
     assert spot2[3:] == ['--ros-args', '--params-file', str(params), '--params-file',
                          str(stores), '-r', '__ns:=/spot2']

@@ -1,0 +1,257 @@
+"""
+The deployment of a simulated mission for N robots, generated from one template.
+
+A team's parameter file repeats the same blocks for every robot with other ids, ports and
+peers; written by hand for 8 robots it is 600 lines that drift apart. The template
+(`config/mission.yaml`) says once what every robot and the base run with; this module expands
+it into the full `node_name: ros__parameters:` file for the robots asked for, adding the wiring
+that follows from the team: ids, ports, peers, shared topics and their destinations, stores,
+the mesh key, the radio API URL and the world's endpoints. Pure: no rclpy, no processes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import pathlib
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+MAX_ROBOTS = 8
+HOST = '127.0.0.1'
+TEAM = 'team'
+"""A shared topic whose `to` is `team` goes to the base and every other robot."""
+
+
+class DeploymentError(ValueError):
+    """The template or the team asked for cannot make a deployment (says which entry)."""
+
+
+@dataclass(frozen=True)
+class SharedTopic:
+    """One topic that crosses the radio through the Data Reporter and the MM bridge."""
+
+    name: str
+    type_name: str
+    data_class: str
+    rate_bytes_per_s: float
+    # 'base' (robots send to the base) or TEAM (everybody sends to everybody).
+    to: str
+    local_topic: str = ''
+    remote_topic: str = ''
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Who is in the mission and on which ports everything listens."""
+
+    base: str
+    robots: tuple[str, ...]
+    port_base: int
+
+    def members(self) -> tuple[str, ...]:
+        """Return the base, then the robots: the members with an MM bridge."""
+        return (self.base,) + self.robots
+
+    def bridge_port(self, member: str) -> int:
+        """Return the UDP port a member's MM bridge binds."""
+        return self.port_base + self.members().index(member)
+
+    def mesh_port(self, member: str) -> int:
+        """Return the member's address on the simulated mesh (what its peers send to)."""
+        return self.port_base + 100 + self.members().index(member)
+
+    @property
+    def radio_api_port(self) -> int:
+        """Return the port of the simulated radios' management API."""
+        return self.port_base + 200
+
+
+def robot_ids(count: int, prefix: str = 'spot') -> tuple[str, ...]:
+    """Return `count` robot ids: spot1, spot2, ..."""
+    if not 1 <= count <= MAX_ROBOTS:
+        raise DeploymentError(f'robots = {count} is out of range 1..{MAX_ROBOTS}')
+    return tuple(f'{prefix}{i}' for i in range(1, count + 1))
+
+
+def load_template(path: pathlib.Path) -> dict[str, Any]:
+    """Read a mission template; raise DeploymentError naming the file when it is unusable."""
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise DeploymentError(f'mission template {path}: {error.strerror}') from None
+    except yaml.YAMLError as error:
+        raise DeploymentError(f'mission template {path} is not valid YAML: {error}') from None
+    if not isinstance(doc, dict):
+        raise DeploymentError(f'mission template {path} must be a mapping')
+    for section in ('mission', 'robot', 'base', 'world'):
+        if not isinstance(doc.get(section), dict):
+            raise DeploymentError(f"mission template {path} has no '{section}:' mapping")
+    return doc
+
+
+def shared_topics(mission: Mapping[str, Any]) -> tuple[SharedTopic, ...]:
+    """Read `mission.shared_topics` of a template."""
+    entries = mission.get('shared_topics')
+    if not isinstance(entries, dict) or not entries:
+        raise DeploymentError("template 'mission.shared_topics' must map topic names to entries")
+    topics = []
+    for name, entry in entries.items():
+        where = f"template 'mission.shared_topics.{name}'"
+        if not isinstance(entry, dict):
+            raise DeploymentError(f'{where} must be a mapping')
+        try:
+            topic = SharedTopic(name=str(name), type_name=str(entry['type']),
+                                data_class=str(entry['data_class']),
+                                rate_bytes_per_s=float(entry.get('rate_bytes_per_s', 0.0)),
+                                to=str(entry.get('to', 'base')),
+                                local_topic=str(entry.get('local_topic', '')),
+                                remote_topic=str(entry.get('remote_topic', '')))
+        except KeyError as missing:
+            raise DeploymentError(f'{where} needs {missing}') from None
+        except (TypeError, ValueError) as error:
+            raise DeploymentError(f'{where}: {error}') from None
+        if topic.to not in ('base', TEAM):
+            raise DeploymentError(f"{where}.to = {topic.to!r} must be 'base' or '{TEAM}'")
+        if not (math.isfinite(topic.rate_bytes_per_s) and topic.rate_bytes_per_s >= 0):
+            raise DeploymentError(f'{where}.rate_bytes_per_s must be a number >= 0')
+        topics.append(topic)
+    return tuple(topics)
+
+
+def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path,
+           key_file: pathlib.Path, world_file: pathlib.Path,
+           base_position: Sequence[float]) -> dict[str, dict[str, Any]]:
+    """Return the whole deployment: `/<ns>/<node>` -> {'ros__parameters': {...}}."""
+    mission = template['mission']
+    topics = shared_topics(mission)
+    budgets = {'base': float(mission.get('budget_to_base_bytes_per_s', 250_000.0)),
+               TEAM: float(mission.get('budget_to_teammate_bytes_per_s', 50_000.0))}
+    doc: dict[str, dict[str, Any]] = {}
+    members = layout.members()
+    for member in members:
+        role = 'base' if member == layout.base else 'robot'
+        subs = {'robot': member, 'base': layout.base, 'run_dir': str(run_dir)}
+        for node, params in template[role].items():
+            block = {key: _substitute(value, subs) for key, value in (params or {}).items()}
+            if 'robot_id' in _ROBOT_ID_NODES.get(node, ()):
+                block.setdefault('robot_id', member)
+            doc[f'/{member}/{node}'] = {'ros__parameters': block}
+        _add(doc, member, 'mm_bridge', _bridge(layout, member, topics, budgets, key_file))
+        _add(doc, member, 'data_reporter', _reporter(layout, member, topics, run_dir))
+    x, y = float(base_position[0]), float(base_position[1])
+    for index, robot in enumerate(layout.robots):
+        _add(doc, robot, 'comms_model', {
+            'base.id': layout.base, 'base.position_m': [x, y, 0.0],
+            'pose_robots': [robot], 'pose_topic': 'pose',
+            'link_source.kind': 'radio_api', 'link_source.node_id': robot,
+            'link_source.url': f'http://{HOST}:{layout.radio_api_port}/{robot}'})
+        _add(doc, robot, 'ncds_driver', {'sim_seed': int(mission.get('seed', 1)) + index})
+        _add(doc, robot, 'return_to_comms', {'backlog_destinations': [layout.base]})
+        _add(doc, robot, 'explorer', {'base_position': [x, y]})
+    traffic = template['robot'].get('traffic_generator') or {}
+    _add(doc, layout.base, 'mission_monitor', {
+        'robots': list(layout.robots), 'report_path': str(run_dir / 'deliveries.json'),
+        **{k: traffic[k] for k in ('artifact_count', 'telemetry_count') if k in traffic}})
+    doc['/world'] = {'ros__parameters': _world(template['world'], layout, mission,
+                                               run_dir=run_dir, world_file=world_file)}
+    return doc
+
+
+# Nodes that take the member's id as `robot_id` (the others know it from their namespace).
+_ROBOT_ID_NODES: dict[str, tuple[str, ...]] = {
+    node: ('robot_id',) for node in (
+        'mm_bridge', 'data_reporter', 'comms_model', 'irm_server', 'ncds_driver',
+        'return_to_comms', 'goal_arbiter', 'explorer', 'traffic_generator')}
+
+
+def _add(doc: dict[str, dict[str, Any]], member: str, node: str, params: dict[str, Any]) -> None:
+    block = doc.setdefault(f'/{member}/{node}', {'ros__parameters': {}})['ros__parameters']
+    block.update(params)
+
+
+def _substitute(value: Any, subs: Mapping[str, str]) -> Any:
+    if isinstance(value, str):
+        for name, text in subs.items():
+            value = value.replace('{' + name + '}', text)
+        return value
+    if isinstance(value, list):
+        return [_substitute(v, subs) for v in value]
+    return value
+
+
+def _bridge(layout: Layout, member: str, topics: Sequence[SharedTopic],
+            budgets: Mapping[str, float], key_file: pathlib.Path) -> dict[str, Any]:
+    is_base = member == layout.base
+    # The base talks to every robot; a robot to the base and, for team topics, its teammates.
+    talks_to_team = any(t.to == TEAM for t in topics)
+    peers = [m for m in layout.members() if m != member
+             and (is_base or m == layout.base or talks_to_team)]
+    params: dict[str, Any] = {
+        'bind_host': HOST, 'bind_port': layout.bridge_port(member),
+        'announce_period_s': 0.0, 'accept_announced_peers': False,
+        'key_file': str(key_file), 'peer_ids': peers,
+        'topic_names': [t.name for t in topics],
+    }
+    for peer in peers:
+        budget = budgets['base'] if layout.base in (peer, member) else budgets[TEAM]
+        params[f'peers.{peer}.host'] = HOST
+        params[f'peers.{peer}.port'] = layout.mesh_port(peer)
+        params[f'peers.{peer}.rate_bytes_per_s'] = budget
+    for topic in topics:
+        params[f'topics.{topic.name}.data_class'] = topic.data_class
+        params[f'topics.{topic.name}.rate_bytes_per_s'] = topic.rate_bytes_per_s
+    return params
+
+
+def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
+              run_dir: pathlib.Path) -> dict[str, Any]:
+    is_base = member == layout.base
+    params: dict[str, Any] = {'store_dir': str(run_dir / 'store' / member)}
+    names = []
+    for topic in topics:
+        if topic.to == 'base' and is_base:
+            continue  # the base only receives these: accept_unconfigured republishes them
+        if topic.to == 'base':
+            destinations = [layout.base]
+        else:
+            destinations = [m for m in layout.members() if m != member]
+        names.append(topic.name)
+        p = f'topics.{topic.name}.'
+        params.update({p + 'type': topic.type_name, p + 'data_class': topic.data_class,
+                       p + 'destinations': destinations})
+        if topic.local_topic:
+            params[p + 'local_topic'] = topic.local_topic
+        if topic.remote_topic:
+            params[p + 'remote_topic'] = topic.remote_topic
+    params['topic_names'] = names
+    if is_base:
+        params.update({'accept_unconfigured': True, 'remote_topic_default': '{source}/{topic}'})
+    return params
+
+
+def _world(block: Mapping[str, Any], layout: Layout, mission: Mapping[str, Any], *,
+           run_dir: pathlib.Path, world_file: pathlib.Path) -> dict[str, Any]:
+    params = dict(block)
+    params.update({
+        'world_file': str(world_file), 'robots': list(layout.robots), 'base_id': layout.base,
+        'seed': int(mission.get('seed', 1)), 'radio_api_port': layout.radio_api_port,
+        'stats_path': str(run_dir / 'world_stats.json')})
+    stagger = float(mission.get('start_stagger_s', 2.0))
+    speed = float(mission.get('speed_m_s', 2.0))
+    for index, robot in enumerate(layout.robots):
+        params[f'robots_cfg.{robot}.start_s'] = stagger * index
+        params[f'robots_cfg.{robot}.speed_m_s'] = speed
+    for member in layout.members():
+        params[f'mesh.{member}.mesh_port'] = layout.mesh_port(member)
+        params[f'mesh.{member}.bridge_port'] = layout.bridge_port(member)
+    return params
+
+
+def dump(doc: Mapping[str, Any]) -> str:
+    """Return the deployment as YAML text, with a header saying where it came from."""
+    header = ('# Generated by `achord_sim mission` from the mission template: every robot\'s\n'
+              '# blocks, ports and peers follow from the team. Edit the template, not this.\n')
+    return header + yaml.safe_dump(dict(doc), sort_keys=False, default_flow_style=None,
+                                   width=100)

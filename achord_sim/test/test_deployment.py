@@ -1,0 +1,100 @@
+"""The mission's deployment is generated from one template for any team size."""
+
+import pathlib
+
+from achord_sim import deployment
+import pytest
+import yaml
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+TEMPLATE = ROOT / 'config' / 'mission.yaml'
+
+
+def _expand(count: int, tmp_path: pathlib.Path) -> dict:
+    template = deployment.load_template(TEMPLATE)
+    layout = deployment.Layout('base', deployment.robot_ids(count), 7400)
+    return deployment.expand(template, layout, run_dir=tmp_path, key_file=tmp_path / 'k',
+                             world_file=tmp_path / 'w.yaml', base_position=(1.0, 2.0))
+
+
+def params(doc: dict, name: str) -> dict:
+    return doc[name]['ros__parameters']
+
+
+@pytest.mark.parametrize('count', [1, 4, 8])
+def test_every_robot_gets_every_node_with_its_own_ports_and_store(count, tmp_path):
+    doc = _expand(count, tmp_path)
+    robots = deployment.robot_ids(count)
+    ports = {params(doc, f'/{m}/mm_bridge')['bind_port'] for m in ('base',) + robots}
+    assert len(ports) == count + 1
+    stores = {params(doc, f'/{m}/data_reporter')['store_dir'] for m in ('base',) + robots}
+    assert len(stores) == count + 1
+    for robot in robots:
+        for node in ('comms_model', 'irm_server', 'ncds_driver', 'return_to_comms',
+                     'goal_arbiter', 'explorer', 'traffic_generator'):
+            assert params(doc, f'/{robot}/{node}')['robot_id'] == robot
+
+
+def test_peers_are_addressed_on_the_simulated_mesh_and_authenticated(tmp_path):
+    doc = _expand(3, tmp_path)
+    layout = deployment.Layout('base', deployment.robot_ids(3), 7400)
+    spot2 = params(doc, '/spot2/mm_bridge')
+    assert spot2['peer_ids'] == ['base', 'spot1', 'spot3']
+    assert spot2['peers.base.port'] == layout.mesh_port('base')
+    assert spot2['peers.spot3.port'] == layout.mesh_port('spot3')
+    assert spot2['key_file'] == str(tmp_path / 'k')
+    assert spot2['peers.base.rate_bytes_per_s'] > spot2['peers.spot1.rate_bytes_per_s']
+    world = params(doc, '/world')
+    assert world['mesh.spot2.bridge_port'] == spot2['bind_port']
+    assert world['mesh.spot2.mesh_port'] == layout.mesh_port('spot2')
+    assert params(doc, '/spot2/comms_model')['link_source.url'].endswith(
+        f':{layout.radio_api_port}/spot2')
+
+
+def test_irm_deltas_go_to_the_whole_team_and_mission_data_to_the_base(tmp_path):
+    doc = _expand(3, tmp_path)
+    spot1 = params(doc, '/spot1/data_reporter')
+    assert spot1['topics.irm_delta.destinations'] == ['base', 'spot2', 'spot3']
+    assert spot1['topics.irm_delta.remote_topic'] == 'irm/delta_in'
+    assert spot1['topics.telemetry.destinations'] == ['base']
+    base = params(doc, '/base/data_reporter')
+    assert base['topic_names'] == ['irm_delta']
+    assert base['topics.irm_delta.destinations'] == ['spot1', 'spot2', 'spot3']
+    assert params(doc, '/spot1/return_to_comms')['backlog_destinations'] == ['base']
+
+
+def test_the_monitor_expects_what_the_generators_send(tmp_path):
+    doc = _expand(2, tmp_path)
+    monitor = params(doc, '/base/mission_monitor')
+    traffic = params(doc, '/spot1/traffic_generator')
+    assert monitor['robots'] == ['spot1', 'spot2']
+    assert monitor['telemetry_count'] == traffic['telemetry_count']
+    assert monitor['artifact_count'] == traffic['artifact_count']
+
+
+def test_the_generated_file_is_a_ros_parameter_file(tmp_path):
+    text = deployment.dump(_expand(2, tmp_path))
+    doc = yaml.safe_load(text)
+    assert all(set(block) == {'ros__parameters'} for block in doc.values())
+
+
+@pytest.mark.parametrize('count', [0, 9])
+def test_team_size_out_of_range_is_refused(count):
+    with pytest.raises(deployment.DeploymentError, match='out of range 1..8'):
+        deployment.robot_ids(count)
+
+
+def test_a_template_without_a_section_names_it(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('mission: {}\nrobot: {}\nbase: {}\n')
+    with pytest.raises(deployment.DeploymentError, match="no 'world:'"):
+        deployment.load_template(bad)
+    bad.write_text('mission: [\n')
+    with pytest.raises(deployment.DeploymentError, match='not valid YAML'):
+        deployment.load_template(bad)
+
+
+def test_a_shared_topic_with_an_unknown_destination_is_refused():
+    with pytest.raises(deployment.DeploymentError, match="'base' or 'team'"):
+        deployment.shared_topics({'shared_topics': {
+            'x': {'type': 'std_msgs/msg/String', 'data_class': 'key', 'to': 'everyone'}}})

@@ -1,0 +1,66 @@
+# The simulated mission's template: `./achord mission` expands it into the whole deployment for
+# the robots asked for (`--robots N`, 1..8), written to <run dir>/deployment.yaml. What is the
+# same for every robot is said once here; ids, ports, peers, shared topics' destinations, the
+# queue stores, the mesh key, the radio API URL and the world's endpoints are generated.
+# In the node blocks, '{robot}', '{base}' and '{run_dir}' are replaced.
+
+mission:
+  robots: 4                  # default team size (--robots)
+  robot_prefix: spot         # robot ids spot1, spot2, ...
+  base_id: base
+  world: compact             # worlds/<name>.yaml beside this file (--world)
+  worlds_dir: worlds
+  seed: 1                    # seeds the channel, the dispensers' jams (--seed)
+  port_base: 7400            # bridges 7400.., mesh addresses 7500.., radio API 7600 (--port-base)
+  timeout_s: 300             # the mission fails if the base lacks a report by then (--timeout)
+  start_stagger_s: 4.0       # robot k sets off k * this after the first
+  speed_m_s: 2.0
+  budget_to_base_bytes_per_s: 120000.0      # each bridge's link budget towards the base
+  budget_to_teammate_bytes_per_s: 30000.0   # ... and towards each teammate (IRM deltas)
+  # Topics that cross the radio (Data Reporter + MM bridge). to: base | team.
+  shared_topics:
+    artifacts: {type: std_msgs/msg/String, data_class: mission-critical,
+                rate_bytes_per_s: 20000.0, to: base}
+    telemetry: {type: std_msgs/msg/String, data_class: key, rate_bytes_per_s: 60000.0,
+                to: base}
+    irm_delta: {type: achord_msgs/msg/IrmDelta, data_class: key, rate_bytes_per_s: 20000.0,
+                to: team, local_topic: irm/delta, remote_topic: irm/delta_in}
+
+# Every robot's nodes (one bring-up process per robot, namespace /<robot>).
+robot:
+  mm_bridge: {}
+  data_reporter: {}
+  comms_model:
+    map.resolution_m: 2.0
+    map.margin_m: 40.0
+  irm_server:
+    recorder.enabled: true
+  ncds_driver:
+    serial_port: sim           # the simulated dispenser on a pty
+    sim_jam_probability: 0.25  # seeded: some drops jam and are retried
+  return_to_comms:
+    upper_bytes: 300000        # T_B^u
+    lower_bytes: 200000        # T_B^l
+    timeout_s: 60.0
+  goal_arbiter: {}
+  explorer: {}
+  traffic_generator:
+    start_delay_s: 4.0
+    artifact_period_s: 3.0
+    artifact_count: 40
+    artifact_bytes: 400
+    telemetry_period_s: 0.2
+    telemetry_count: 600       # 120 s of telemetry
+    telemetry_bytes: 6000
+
+# The base's nodes.
+base:
+  mm_bridge: {}
+  data_reporter: {}
+  irm_server: {}
+  mission_monitor:             # expects what every robot's traffic_generator sends
+    topic_pattern: '{robot}/{topic}'
+
+# The simulated world (tunnels, motion, the mesh radio channel).
+world:
+  update_period_s: 0.1
