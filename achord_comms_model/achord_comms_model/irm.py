@@ -33,6 +33,14 @@ from achord_comms_model.geometry import as_position, distance, Position
 NodeId = str
 EdgeKey = tuple[str, str]
 
+# IRM id of a dropped radio: this prefix and the radio's mesh id (e.g. 'radio:spot1/radio0').
+RADIO_NODE_PREFIX = 'radio:'
+
+
+def radio_node_id(radio_id: str) -> NodeId:
+    """Return the IRM id of a radio, the same for whoever writes it (mesh/nodes, drop claims)."""
+    return f'{RADIO_NODE_PREFIX}{radio_id}'
+
 
 class IrmNodeType(enum.IntEnum):
     """Values equal achord_msgs/IrmNode.TYPE_*."""
@@ -219,6 +227,19 @@ class Irm:
         if entry is None or entry[0].deleted:
             raise UnknownNodeError(f"IRM has no node '{node_id}'")
         return entry[0]
+
+    def record(self, node_id: NodeId) -> IrmNode | None:
+        """Return the node record held for an id, tombstone included (None: never heard of)."""
+        entry = self._nodes.get(node_id)
+        return None if entry is None else entry[0]
+
+    def nodes_within(self, position: Sequence[float], radius_m: float,
+                     node_type: IrmNodeType | None = None) -> list[IrmNode]:
+        """Return the live nodes (optionally of one type) within radius_m of a position."""
+        pos = as_position(position, what='query position')
+        names = self._spatial.ids
+        found = (self._nodes[names[k]][0] for k in self._spatial.within(pos, radius_m))
+        return [n for n in found if node_type is None or n.type is node_type]
 
     def nodes(self, node_type: IrmNodeType | None = None) -> list[IrmNode]:
         """Return the live nodes, optionally of one type."""
@@ -546,6 +567,28 @@ class Irm:
         return changed
 
 
+def write_radio(irm: Irm, radio_id: str, position: Sequence[float] | None) -> bool:
+    """
+    Write a dropped radio as node 'radio:<id>' (position None: it is gone, tombstone it).
+
+    The one place radios become IRM nodes, whoever reports them (mesh/nodes, drop claims).
+    Identical content is a no-op, so servers that all hear the radio converge.
+    Returns whether the IRM changed.
+    """
+    if not radio_id:
+        raise CommsModelError('radio id must not be empty')
+    node_id = radio_node_id(radio_id)
+    if position is None:
+        try:
+            irm.remove_node(node_id)
+        except UnknownNodeError:
+            return False  # never seen, or removed already: nothing to delete
+        return True
+    before = irm.version
+    irm.upsert_node(node_id, IrmNodeType.DROPPED_RADIO, position, label=radio_id)
+    return irm.version != before
+
+
 def split_delta(delta: IrmDelta, max_records: int) -> list[IrmDelta]:
     """
     Cut a delta into parts of at most max_records records (nodes first), same versions.
@@ -592,6 +635,15 @@ class _SpatialIndex:
         slot = self.slot.get(node_id)
         if slot is not None:
             self._pos[slot] = np.nan
+
+    def within(self, position: Position, radius_m: float) -> list[int]:
+        """Return the live slots within radius_m of a position."""
+        n = len(self.ids)
+        if n == 0:
+            return []
+        d2 = ((self._pos[:n] - np.asarray(position)) ** 2).sum(axis=1)
+        with np.errstate(invalid='ignore'):
+            return [int(k) for k in np.flatnonzero(d2 <= radius_m * radius_m)]
 
     def nearest(self, position: Position, count: int, radius_m: float) -> dict[int, float]:
         """Return up to `count` live slots within radius (at least the nearest) -> distance."""
