@@ -31,6 +31,8 @@ def test_every_config_file_is_a_parameter_file_by_full_node_name():
     for path in sorted((ROOT / 'config').glob('*.yaml')):
         doc = yaml.safe_load(path.read_text())
         assert isinstance(doc, dict) and doc, path
+        if 'mission' in doc:
+            continue  # a mission template: achord_sim/test/test_deployment.py expands it
         for key, block in doc.items():
             assert key.startswith('/') and 'ros__parameters' in block, f'{path.name}: {key}'
 
