@@ -12,6 +12,7 @@ from achord_comms_model.comms_class import CommsThresholds
 from achord_comms_model.connectivity_map import MapScaling
 from achord_comms_model.errors import CommsModelError
 from achord_comms_model.irm import IrmConfig
+from achord_comms_model.irm_recorder import RecorderConfig
 from achord_comms_model.mesh import MeshConfig
 from achord_comms_model.propagation import PathLossModel
 
@@ -108,6 +109,27 @@ IRM_SERVER_SPECS: tuple[ParamSpec, ...] = _MODEL_SPECS[5:] + (
     ParamSpec('refresh.tolerance_db', 0.5, 'Smallest SNR change that rewrites a checkpoint, dB',
               minimum=0.0, maximum=100.0),
     ParamSpec('refresh.keep_better', True, 'Keep a recorded checkpoint SNR above the prediction'),
+    ParamSpec('announce_teammate_radios', True,
+              'Publish on mesh/nodes each dropped radio merged from another robot, so this '
+              "robot's comms model counts teammates' relays"),
+    ParamSpec('recorder.enabled', False,
+              'Record breadcrumbs, checkpoints, frontiers and drop claims from pose, '
+              'comms/bottleneck_snr, perception/topology and ncds/drop_claims (robots: true)'),
+    ParamSpec('recorder.breadcrumb_spacing_m', 5.0, 'Travel between breadcrumbs, m',
+              minimum=0.5, maximum=1000.0),
+    ParamSpec('recorder.checkpoint_spacing_m', 15.0,
+              'Travel between comms checkpoints while the bottleneck SNR is strong, m',
+              minimum=0.5, maximum=10_000.0),
+    ParamSpec('recorder.visit_radius_m', 3.0,
+              'A frontier this close to the robot (or a breadcrumb) counts as visited, and a '
+              'junction checkpoint this close as the same junction, m', minimum=0.1,
+              maximum=100.0),
+    ParamSpec('recorder.join_radius_m', 10.0,
+              "The first breadcrumb of a run joins the nearest base, breadcrumb or checkpoint "
+              'this close (0: never), m', minimum=0.0, maximum=1000.0),
+    ParamSpec('recorder.fresh_for_s', 5.0,
+              'A bottleneck SNR or topology older than this is unknown to the recorder, s',
+              minimum=0.1, maximum=3600.0),
 )
 
 
@@ -171,6 +193,9 @@ class IrmServerConfig:
     refresh_enabled: bool
     refresh_tolerance_db: float
     refresh_keep_better: bool
+    announce_teammate_radios: bool
+    recorder_enabled: bool
+    recorder: RecorderConfig
 
 
 def comms_model_config(values: Mapping[str, Any]) -> CommsModelConfig:
@@ -231,8 +256,25 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
     """Build the irm_server config from declared values; raise ParameterError naming the cause."""
     v = dict(values)
     _non_empty(v, 'robot_id')
-    irm = IrmConfig(_thresholds(v), v['max_future_skew_s'], v['attach_neighbours'],
+    thresholds = _thresholds(v)
+    irm = IrmConfig(thresholds, v['max_future_skew_s'], v['attach_neighbours'],
                     v['attach_radius_m'], v['base_is_strong'])
+    if v['recorder.checkpoint_spacing_m'] < v['recorder.breadcrumb_spacing_m']:
+        raise ParameterError(
+            f"parameter 'recorder.checkpoint_spacing_m' = {v['recorder.checkpoint_spacing_m']} "
+            f"must be >= 'recorder.breadcrumb_spacing_m' = "
+            f"{v['recorder.breadcrumb_spacing_m']} (checkpoints hang off breadcrumbs)")
+    try:
+        recorder = RecorderConfig(
+            breadcrumb_spacing_m=v['recorder.breadcrumb_spacing_m'],
+            checkpoint_spacing_m=v['recorder.checkpoint_spacing_m'],
+            visit_radius_m=v['recorder.visit_radius_m'],
+            join_radius_m=v['recorder.join_radius_m'],
+            fresh_for_s=v['recorder.fresh_for_s'],
+            strong_snr_db=thresholds.strong_snr_db,
+            radios_as_nodes=v['radios_as_nodes'])
+    except CommsModelError as error:
+        raise ParameterError(f'recorder parameters: {error}') from None
     return IrmServerConfig(
         robot_id=v['robot_id'], frame_id=v['frame_id'], irm=irm,
         delta_period_s=v['delta_period_s'], delta_max_records=v['delta_max_records'],
@@ -240,7 +282,9 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
         markers_period_s=v['markers_period_s'], radios_as_nodes=v['radios_as_nodes'],
         refresh_enabled=v['refresh.enabled'],
         refresh_tolerance_db=v['refresh.tolerance_db'],
-        refresh_keep_better=v['refresh.keep_better'])
+        refresh_keep_better=v['refresh.keep_better'],
+        announce_teammate_radios=v['announce_teammate_radios'],
+        recorder_enabled=v['recorder.enabled'], recorder=recorder)
 
 
 def _thresholds(v: Mapping[str, Any]) -> CommsThresholds:

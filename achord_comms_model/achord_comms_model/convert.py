@@ -6,11 +6,12 @@ from dataclasses import dataclass, field
 import math
 from typing import Iterable, Mapping
 
-from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, IrmDelta as IrmDeltaMsg,
-                             IrmEdge as IrmEdgeMsg, IrmNode as IrmNodeMsg, MeshNodeState)
+from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent,
+                             IrmDelta as IrmDeltaMsg, IrmEdge as IrmEdgeMsg,
+                             IrmNode as IrmNodeMsg, LocalTopology, MeshNodeState)
 from builtin_interfaces.msg import Duration as DurationMsg, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +23,7 @@ from achord_comms_model.connectivity_map import GridSpec
 from achord_comms_model.errors import CommsModelError
 from achord_comms_model.geometry import as_position
 from achord_comms_model.irm import Irm, IrmDelta, IrmEdge, IrmNode, IrmNodeType
+from achord_comms_model.irm_recorder import DropClaim, DropKind
 from achord_comms_model.mesh import MeshNodeKind, Route
 from achord_comms_model.propagation import spectral_efficiency
 
@@ -109,6 +111,54 @@ def occupancy_grid(grid: GridSpec, cells: NDArray[np.int8], *, frame_id: str,
     msg.info.origin.position = Point(x=grid.origin_x_m, y=grid.origin_y_m, z=grid.z_m)
     msg.info.origin.orientation.w = 1.0
     msg.data = np.ascontiguousarray(cells, dtype=np.int8).ravel().tobytes()
+    return msg
+
+
+# ----------------------------------------------------------------- recorder inputs
+def _check_frame(frame_id: str, expected: str, what: str) -> None:
+    if frame_id and frame_id != expected:
+        raise CommsModelError(f"{what} in frame '{frame_id}', expected '{expected}'")
+
+
+def pose_position(msg: PoseStamped, frame_id: str) -> tuple[float, float, float]:
+    """Return a pose's position; raise on another frame or a non-finite position."""
+    _check_frame(msg.header.frame_id, frame_id, 'pose')
+    return _position(msg.pose.position, 'pose')
+
+
+def bottleneck_by_robot(msg: BottleneckSnrArray) -> dict[str, float]:
+    """Return each member's bottleneck SNR by mesh id (-inf: no route)."""
+    return {entry.node_id: float(entry.snr_db) for entry in msg.robots}
+
+
+def topology_from_msg(msg: LocalTopology, frame_id: str
+                      ) -> tuple[list[tuple[float, float, float]], bool]:
+    """Return (openings, at_junction); openings unchecked, the recorder counts bad ones."""
+    _check_frame(msg.header.frame_id, frame_id, 'local topology')
+    return [(p.x, p.y, p.z) for p in msg.openings], bool(msg.at_junction)
+
+
+def drop_claim_from_msg(msg: DropIntent, frame_id: str) -> DropClaim:
+    """Check a DropIntent; raises CommsModelError subclasses on bad input."""
+    _check_frame(msg.header.frame_id, frame_id, 'drop claim')
+    if not msg.robot:
+        raise CommsModelError('drop claim with an empty robot id')
+    try:
+        kind = DropKind(int(msg.kind))
+    except ValueError:
+        raise CommsModelError(f'drop claim of unknown kind {msg.kind}') from None
+    return DropClaim(msg.robot, kind, _position(msg.position, 'drop claim'), int(msg.slot))
+
+
+def radio_mesh_state(radio_id: str, position: Iterable[float] | None, *, frame_id: str,
+                     stamp: Time) -> MeshNodeState:
+    """Return the mesh/nodes message of a radio (position None: removed)."""
+    msg = MeshNodeState(id=radio_id, kind=MeshNodeState.KIND_RADIO, tx_power_dbm=math.nan,
+                        noise_dbm=math.nan, removed=position is None)
+    if position is not None:
+        msg.position = _point(position)
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
     return msg
 
 

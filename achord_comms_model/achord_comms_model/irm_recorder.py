@@ -140,6 +140,11 @@ class IrmRecorder:
         self._junction = False
         self._junction_at_s = -math.inf
 
+    @property
+    def position(self) -> Position | None:
+        """Return the latest pose taken (None before the first)."""
+        return self._position
+
     # ----------------------------------------------------------------- inputs
     def on_pose(self, position: Sequence[float]) -> None:
         """Take the robot's position: travel, breadcrumbs, checkpoints, visited frontiers."""

@@ -8,6 +8,11 @@ Topics and services (relative, so `-r __ns:=/spot1` applies):
   pub  irm/delta                achord_msgs/IrmDelta (key QoS)    changes, for the Data Reporter
   sub  irm/delta_in             achord_msgs/IrmDelta (key QoS)    deltas from other robots
   sub  mesh/nodes               achord_msgs/MeshNodeState         radios -> IRM nodes, refresh
+  pub  mesh/nodes               achord_msgs/MeshNodeState (key)   teammates' radios from the IRM
+  sub  pose                     geometry_msgs/PoseStamped         recorder (recorder.enabled)
+  sub  comms/bottleneck_snr     achord_msgs/BottleneckSnrArray    recorder: this robot's SNR
+  sub  perception/topology      achord_msgs/LocalTopology         recorder: frontiers, junctions
+  sub  ncds/drop_claims         achord_msgs/DropIntent            recorder: intents, radios
   cli  comms/predict_snr        achord_msgs/PredictSnr            checkpoint SNR refresh (async)
   pub  irm/markers              visualization_msgs/MarkerArray    stable namespaces and ids
   pub  /diagnostics             diagnostic_msgs/DiagnosticArray
@@ -21,10 +26,11 @@ from achord_data_reporter import qos
 from achord_data_reporter.counters import Counters, LogOnce
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.params import declare_all
-from achord_msgs.msg import IrmDelta as IrmDeltaMsg, MeshNodeState
+from achord_msgs.msg import (BottleneckSnrArray, DropIntent, IrmDelta as IrmDeltaMsg,
+                             LocalTopology, MeshNodeState)
 from achord_msgs.srv import IrmGetGraph, IrmNearestCheckpoint, IrmUpdate, PredictSnr
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseStamped
 import numpy as np
 from rclpy.node import Node
 from rclpy.task import Future
@@ -32,13 +38,15 @@ from visualization_msgs.msg import MarkerArray
 
 from achord_comms_model import convert
 from achord_comms_model.config import IRM_SERVER_SPECS, irm_server_config
-from achord_comms_model.errors import CommsModelError, UnknownNodeError
-from achord_comms_model.irm import Irm, IrmDelta, IrmNodeType, split_delta
+from achord_comms_model.errors import CommsModelError
+from achord_comms_model.irm import (Irm, IrmDelta, IrmNodeType, RADIO_NODE_PREFIX,  # noqa: F401
+                                    split_delta, write_radio)
+from achord_comms_model.irm_recorder import IrmRecorder
 from achord_comms_model.mesh import MeshNodeKind
+from achord_comms_model.teammate_radios import TeammateRadios
 
-
-# IRM id of a radio seen on mesh/nodes.
-RADIO_NODE_PREFIX = 'radio:'
+# Bad recorder inputs are counted each time and logged at most this often.
+REJECT_LOG_PERIOD_S = 10.0
 
 
 class IrmServerNode(Node):
@@ -58,7 +66,10 @@ class IrmServerNode(Node):
         self._radios: dict[str, tuple[float, float, float]] = {}
         self._refresh_wanted = False
         self._refresh_pending: Future | None = None
+        self._teammate_radios = TeammateRadios(cfg.robot_id)
         opts = qos.overriding_options()
+        self._mesh_pub = self.create_publisher(MeshNodeState, 'mesh/nodes', qos.KEY,
+                                               qos_overriding_options=opts)
         self._delta_pub = self.create_publisher(IrmDeltaMsg, 'irm/delta', qos.KEY,
                                                 qos_overriding_options=opts)
         self._marker_pub = self.create_publisher(MarkerArray, 'irm/markers', qos.STATUS,
@@ -74,6 +85,43 @@ class IrmServerNode(Node):
         self._predict = self.create_client(PredictSnr, 'comms/predict_snr')
         self.create_timer(cfg.delta_period_s, self._on_delta_tick)
         self.create_timer(cfg.markers_period_s, self._on_markers_tick)
+        self.recorder: IrmRecorder | None = None
+        if cfg.recorder_enabled:
+            self._start_recorder(opts)
+
+    # ----------------------------------------------------------------- recorder
+    def _start_recorder(self, opts: object) -> None:
+        """Feed the recorder core from this robot's pose, comms, perception and NCDS."""
+        self.recorder = IrmRecorder(self.irm, robot_id=self.config.robot_id,
+                                    config=self.config.recorder,
+                                    now_s=lambda: self.get_clock().now().nanoseconds / 1e9)
+        frame = self.config.frame_id
+        recorder = self.recorder
+        inputs = (
+            (PoseStamped, 'pose', qos.TIME_SENSITIVE,
+             lambda m: recorder.on_pose(convert.pose_position(m, frame))),
+            (BottleneckSnrArray, 'comms/bottleneck_snr', qos.STATUS,
+             lambda m: recorder.on_bottleneck(convert.bottleneck_by_robot(m))),
+            (LocalTopology, 'perception/topology', qos.STATUS,
+             lambda m: recorder.on_topology(*convert.topology_from_msg(m, frame))),
+            (DropIntent, 'ncds/drop_claims', qos.MISSION_CRITICAL,
+             lambda m: recorder.on_drop_claim(convert.drop_claim_from_msg(m, frame))))
+        for msg_type, topic, profile, handle in inputs:
+            self.create_subscription(
+                msg_type, topic,
+                lambda m, topic=topic, handle=handle: self._record(topic, handle, m),
+                profile, qos_overriding_options=opts)
+
+    def _record(self, topic: str, handle: object, msg: object) -> None:
+        try:
+            handle(msg)  # type: ignore[operator]
+        except CommsModelError as error:
+            name = topic.replace('/', '_')
+            self.counters.inc(f'recorder_rejected_{name}')
+            self.get_logger().warning(
+                f'{topic}: {type(error).__name__}: {error} (counted in '
+                f'recorder_rejected_{name}; logged at most every {REJECT_LOG_PERIOD_S:.0f} s)',
+                throttle_duration_sec=REJECT_LOG_PERIOD_S)
 
     # ----------------------------------------------------------------- services
     def _on_update(self, request: IrmUpdate.Request,
@@ -125,6 +173,7 @@ class IrmServerNode(Node):
         result = self.irm.merge_records(nodes, edges)
         for reason, count in result.rejected.items():
             reasons.extend([f'{reason}: {what}'] * count)
+        self._announce_radios(n.id for n in nodes)
         return result.applied
 
     def _on_get_graph(self, request: IrmGetGraph.Request,
@@ -179,6 +228,21 @@ class IrmServerNode(Node):
                            '(clock skew?)')
         self.counters.inc('deltas_merged')
         self.counters.inc('records_applied', result.applied)
+        self.counters.inc('records_unchanged', result.unchanged)
+        self._announce_radios(n.id for n in conversion.delta.nodes
+                              if n.type is IrmNodeType.DROPPED_RADIO)
+
+    def _announce_radios(self, node_ids: object) -> None:
+        """Tell this robot's comms model about teammates' radios just merged into the IRM."""
+        if not self.config.announce_teammate_radios:
+            return
+        changes = self._teammate_radios.changes(self.irm, node_ids)  # type: ignore[arg-type]
+        stamp = self.get_clock().now().to_msg()
+        for radio, position in changes:
+            self._mesh_pub.publish(convert.radio_mesh_state(
+                radio, position, frame_id=self.config.frame_id, stamp=stamp))
+            self.counters.inc('teammate_radios_removed' if position is None
+                              else 'teammate_radios_announced')
 
     def _on_delta_tick(self) -> None:
         if self.irm.version == self._published_version:
@@ -203,25 +267,27 @@ class IrmServerNode(Node):
     def _on_mesh_node(self, msg: MeshNodeState) -> None:
         if msg.kind != MeshNodeKind.RADIO:
             return
-        node_id = f'{RADIO_NODE_PREFIX}{msg.id}'
-        if msg.removed:
-            self._radios.pop(msg.id, None)
-            if self.config.radios_as_nodes:
-                try:
-                    self.irm.remove_node(node_id)
-                except UnknownNodeError:
-                    pass  # never seen, or removed already: nothing to delete
-            return
-        position = (msg.position.x, msg.position.y, msg.position.z)
-        if not all(math.isfinite(c) for c in position):
+        if not msg.id:
             self.counters.inc('mesh_node_rejected')
             return
-        if self._radios.get(msg.id) != position:
+        position = None if msg.removed else (msg.position.x, msg.position.y, msg.position.z)
+        if position is not None and not all(math.isfinite(c) for c in position):
+            self.counters.inc('mesh_node_rejected')
+            return
+        # What we announced ourselves (a teammate's radio) is already in the IRM as the
+        # teammate wrote it: rewriting it would restamp it and send it round again.
+        echo = self._teammate_radios.is_echo(msg.id, position)
+        if echo:
+            self.counters.inc('mesh_node_own_announcements')
+        if position is None:
+            self._radios.pop(msg.id, None)
+        elif self._radios.get(msg.id) != position:
             self._radios[msg.id] = position
             self._refresh_wanted = True
-            if self.config.radios_as_nodes:
-                # Identical content is a no-op, so servers that all hear the radio converge.
-                self.irm.upsert_node(node_id, IrmNodeType.DROPPED_RADIO, position, label=msg.id)
+        else:
+            return
+        if self.config.radios_as_nodes and not echo:
+            write_radio(self.irm, msg.id, position)
 
     def _maybe_refresh(self) -> None:
         """Ask the comms model for checkpoint SNRs, asynchronously, after a radio appeared."""
@@ -276,6 +342,10 @@ class IrmServerNode(Node):
             'edges': len(self.irm.edges()), 'published_version': self._published_version}
         values.update(sorted(self.counters.items()))
         values.update((f'irm.{k}', v) for k, v in sorted(self.irm.counters.items()))
+        if self.recorder is not None:
+            values.update((f'recorder.{k}', v) for k, v in sorted(self.recorder.counters.items()))
+        values.update((f'radios.{k}', v)
+                      for k, v in sorted(self._teammate_radios.counters.items()))
         rejected = sum(v for k, v in self.counters.items() if 'rejected' in k)
         level = DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
         message = f'{rejected} records rejected since start' if rejected else 'ok'
