@@ -8,10 +8,12 @@ from achord_comms_model.connectivity_map import GridSpec
 from achord_comms_model.errors import (CommsModelError, InvalidPositionError,
                                        UnknownNodeTypeError)
 from achord_comms_model.irm import IrmDelta, IrmEdge, IrmNode, IrmNodeType
+from achord_comms_model.irm_recorder import DropKind
 from achord_comms_model.mesh import Route
-from achord_msgs.msg import (BottleneckSnr, IrmDelta as IrmDeltaMsg, IrmNode as IrmNodeMsg,
-                             MeshNodeState)
-from geometry_msgs.msg import Point
+from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray as BottleneckSnrArrayMsg,
+                             DropIntent, IrmDelta as IrmDeltaMsg, IrmNode as IrmNodeMsg,
+                             LocalTopology, MeshNodeState)
+from geometry_msgs.msg import Point, PoseStamped
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -83,3 +85,34 @@ def test_occupancy_grid_is_row_major_from_the_origin():
     assert list(msg.data) == [0, 1, 2, 50, 100, -1]
     assert (msg.info.width, msg.info.height) == (3, 2)
     assert msg.info.origin.position.x == -5.0 and msg.info.origin.position.y == 10.0
+
+
+def test_recorder_inputs_are_checked_and_radios_announced_as_mesh_states():
+    pose = PoseStamped()
+    pose.header.frame_id = 'map'
+    pose.pose.position = Point(x=1.0, y=2.0)
+    assert convert.pose_position(pose, 'map') == (1.0, 2.0, 0.0)
+    pose.header.frame_id = 'odom'
+    with pytest.raises(CommsModelError, match="'odom'"):
+        convert.pose_position(pose, 'map')
+    pose.header.frame_id = ''
+    pose.pose.position.x = math.nan
+    with pytest.raises(InvalidPositionError):
+        convert.pose_position(pose, 'map')
+    topology = LocalTopology(openings=[Point(x=3.0)], at_junction=True)
+    assert convert.topology_from_msg(topology, 'map') == ([(3.0, 0.0, 0.0)], True)
+    claim = convert.drop_claim_from_msg(
+        DropIntent(robot='spot1', kind=3, position=Point(x=4.0), slot=255), 'map')
+    assert claim.kind is DropKind.WITHDRAWN and claim.position == (4.0, 0.0, 0.0)
+    with pytest.raises(CommsModelError, match='kind 7'):
+        convert.drop_claim_from_msg(DropIntent(robot='spot1', kind=7), 'map')
+    with pytest.raises(CommsModelError, match='empty robot'):
+        convert.drop_claim_from_msg(DropIntent(kind=1), 'map')
+    stamp = convert.ns_to_time(5)
+    up = convert.radio_mesh_state('spot2/radio0', (1.0, 2.0, 0.0), frame_id='map', stamp=stamp)
+    assert up.kind == up.KIND_RADIO and up.position.y == 2.0 and not up.removed
+    gone = convert.radio_mesh_state('spot2/radio0', None, frame_id='map', stamp=stamp)
+    assert gone.removed and gone.header.frame_id == 'map'
+    snr = convert.bottleneck_by_robot(BottleneckSnrArrayMsg(robots=[
+        BottleneckSnr(node_id='spot1', snr_db=-math.inf)]))
+    assert snr == {'spot1': -math.inf}
