@@ -137,8 +137,13 @@ class IrmServerNode(Node):
                     self.irm.remove_node(msg.id)
                     accepted += 1
                 else:
+                    kind = IrmNodeType.parse(msg.type)
+                    held = self.irm.record(msg.id)
+                    if kind is IrmNodeType.FRONTIER and held is not None and held.deleted:
+                        # Explored for good: a late claim must not bring the frontier back.
+                        raise CommsModelError('frontier was explored (tombstoned); not re-added')
                     before = self.irm.version
-                    self.irm.upsert_node(msg.id, IrmNodeType.parse(msg.type),
+                    self.irm.upsert_node(msg.id, kind,
                                          (msg.position.x, msg.position.y, msg.position.z),
                                          snr_db=msg.snr_db, label=msg.label)
                     accepted += int(self.irm.version != before)

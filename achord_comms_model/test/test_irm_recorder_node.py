@@ -14,7 +14,7 @@ from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.testing import fresh_context
 from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, IrmDelta, IrmNode,
                              LocalTopology, MeshNodeState)
-from achord_msgs.srv import IrmGetGraph
+from achord_msgs.srv import IrmGetGraph, IrmUpdate
 from geometry_msgs.msg import Point, PoseStamped
 from node_harness import call, namespace, spin_until
 import pytest
@@ -53,6 +53,7 @@ class Robot:
         p.create_subscription(IrmDelta, 'irm/delta', self.deltas.append, qos.KEY)
         p.create_subscription(MeshNodeState, 'mesh/nodes', self.mesh.append, qos.KEY)
         self.get_graph = p.create_client(IrmGetGraph, 'irm/get_graph')
+        self.update = p.create_client(IrmUpdate, 'irm/update')
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(p)
@@ -207,3 +208,19 @@ def test_wrong_recorder_parameters_name_the_parameter(context):
     with pytest.raises(ParameterError, match="'recorder.visit_radius_m'"):
         IrmServerNode(context=context, cli_args=[
             '--ros-args', '-p', 'recorder.visit_radius_m:=0.0'])
+
+
+def test_a_claim_on_an_explored_frontier_does_not_bring_it_back(robot):
+    r = robot
+    r.drive_to(0.0)
+    topology = LocalTopology(robot='spot1', openings=[Point(x=8.0)])
+    r.topology.publish(topology)
+    assert r.wait_for(lambda: 'frontier/8_0' in {n.id for n in r.node.irm.nodes()})
+    for k in range(1, 13):
+        r.drive_to(0.5 * k)
+    assert r.node.irm.record('frontier/8_0').deleted
+    claim = IrmNode(id='frontier/8_0', type=IrmNode.TYPE_FRONTIER, position=Point(x=8.0),
+                    snr_db=math.nan, label='spot2')
+    response = call(r.executor, r.update, IrmUpdate.Request(nodes=[claim]))
+    assert response.accepted == 0 and 'explored' in response.rejection_reasons[0]
+    assert r.node.irm.record('frontier/8_0').deleted
