@@ -22,6 +22,8 @@
   <exec_depend>achord_comms_model</exec_depend>
   <exec_depend>achord_bringup</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-networkx</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

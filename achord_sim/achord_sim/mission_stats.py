@@ -177,3 +177,26 @@ class MissionStats:
                   for r in self._radios.values()]
         return {'t_s': round(t_s, 3), 'robots': robots, 'radios': radios,
                 'relay': dict(relay_stats)}
+
+
+def announcer_places(radio: str, announcer: str, robots: Iterable[str]) -> bool:
+    """
+    Return whether a robot's mesh/nodes announcement of a radio places (or removes) it.
+
+    Robots also republish teammates' radios learnt from the IRM on their mesh/nodes; only the
+    dropping robot (radio id `<robot>/radio<slot>`) says where its radio fell. A radio id that
+    names no robot of the team: whoever announces it first.
+    """
+    owner = radio.split('/', 1)[0] if '/' in radio else None
+    return owner not in set(robots) or owner == announcer
+
+
+def max_hops_to_base(relay_stats: Mapping[str, Any], robots: Iterable[str],
+                     base_id: str) -> dict[str, int]:
+    """Return, per robot, the most hops a datagram from it took to reach the base (0: none)."""
+    pairs = relay_stats.get('pairs', {}) if isinstance(relay_stats, Mapping) else {}
+    out = {}
+    for robot in robots:
+        pair = pairs.get(f'{robot}->{base_id}', {})
+        out[robot] = int(pair.get('max_hops', 0)) if isinstance(pair, Mapping) else 0
+    return out

@@ -3,18 +3,28 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import os
+import pathlib
 from typing import Any, Callable, Mapping
 
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_sim.perception import DEFAULT_SENSING_RANGE_M
 from achord_sim.radio_channel import ChannelModel
-from achord_sim.world import Point, Route
+from achord_sim.tunnel_world import (DEFAULT_FRONTIER_STEP_M, DEFAULT_NLOS_PENALTY_DB,
+                                     load_world, TunnelWorld, WorldFileError)
+
+DEFAULT_WORLD = 'compact'
+WORLDS_DIR = pathlib.Path('config') / 'worlds'
+# Ports when the deployment does not set them: bridges from 7400, mesh addresses from 7500,
+# the base first, then the robots in list order (what the mission generator uses too).
+BRIDGE_PORT_BASE, MESH_PORT_BASE = 7400, 7500
 
 STATIC_PARAMS = [
+    ParamSpec('world_file', DEFAULT_WORLD,
+              'Tunnel world YAML: a path, or a name looked up in config/worlds of the '
+              'workspace (compact, multi_branch)'),
     ParamSpec('robots', ['spot1'], 'Robot ids driving in the world'),
-    ParamSpec('base_id', 'base', 'Robot id of the base station'),
-    ParamSpec('base_position', [0.0, 0.0], 'Base station position [x, y] in m'),
-    ParamSpec('base_bridge_port', 7400, 'UDP port the base MM bridge listens on',
-              minimum=1, maximum=65535),
+    ParamSpec('base_id', 'base', 'Mesh member id of the base station'),
     ParamSpec('update_period_s', 0.2, 'Seconds between world updates', minimum=0.01,
               maximum=10.0),
     ParamSpec('seed', 1, 'Seed of the channel loss draws', minimum=0),
@@ -32,79 +42,113 @@ STATIC_PARAMS = [
               minimum=0.0, maximum=40.0),
     ParamSpec('channel.loss_width_db', 1.5, 'Width of the loss curve around its midpoint, dB',
               minimum=0.01, maximum=20.0),
+    ParamSpec('nlos_penalty_db', DEFAULT_NLOS_PENALTY_DB,
+              'Extra loss of a link whose straight line leaves the tunnels (rock), dB',
+              minimum=0.0, maximum=300.0),
+    ParamSpec('sensing_range_m', DEFAULT_SENSING_RANGE_M,
+              'How far perception sees tunnel openings, m', minimum=0.1, maximum=1000.0),
+    ParamSpec('frontier_step_m', DEFAULT_FRONTIER_STEP_M,
+              'Largest spacing of the perception waypoints along a tunnel, m', minimum=0.5,
+              maximum=1000.0),
+    ParamSpec('saturation_snr_db', 20.0,
+              'SNR above which links count as equally good for routing, dB', minimum=0.1,
+              maximum=100.0),
+    ParamSpec('radio_api_port', 7600,
+              'TCP port of the radio management API on 127.0.0.1 (0: no API)', minimum=0,
+              maximum=65535),
+    ParamSpec('stats_path', '', "JSON file the mission's account is written to ('': none)"),
 ]
 
 
-def robot_params(robot: str) -> list[ParamSpec]:
-    """Return the per-robot parameters, declared once the robot list is known."""
-    return [
-        ParamSpec(f'routes.{robot}.waypoints', [0.0, 0.0, 100.0, 0.0],
-                  'Route waypoints as flat [x0, y0, x1, y1, ...] in m'),
-        ParamSpec(f'routes.{robot}.speed_m_s', 1.0, 'Driving speed, m/s', minimum=0.01,
-                  maximum=50.0),
-        ParamSpec(f'routes.{robot}.start_s', 0.0, 'Seconds before the robot sets off',
-                  minimum=0.0),
-        ParamSpec(f'routes.{robot}.dwell_s', 0.0, 'Seconds spent at the far end', minimum=0.0),
-        ParamSpec(f'links.{robot}.bridge_port', 7401, "UDP port of the robot's MM bridge",
+def member_params(member: str, index: int, *, robot: bool) -> list[ParamSpec]:
+    """Return one mesh member's parameters (index: 0 for the base, k for the k-th robot)."""
+    specs = [
+        ParamSpec(f'mesh.{member}.mesh_port', MESH_PORT_BASE + index,
+                  f"UDP port of {member}'s mesh address (its bridge's peers send there)",
                   minimum=1, maximum=65535),
-        ParamSpec(f'links.{robot}.relay_port', 7501,
-                  'UDP port of the simulated radio link; both bridges send to it',
+        ParamSpec(f'mesh.{member}.bridge_port', BRIDGE_PORT_BASE + index,
+                  f"UDP port {member}'s MM bridge listens on (the mesh delivers there)",
                   minimum=1, maximum=65535),
     ]
+    if robot:
+        specs += [
+            ParamSpec(f'robots_cfg.{member}.speed_m_s', 2.0, 'Driving speed, m/s',
+                      minimum=0.01, maximum=50.0),
+            ParamSpec(f'robots_cfg.{member}.start_s', 0.0,
+                      'Seconds after the world starts before the robot may set off',
+                      minimum=0.0),
+        ]
+    return specs
 
 
 @dataclass(frozen=True)
-class LinkPorts:
-    """Where one simulated link listens and whom it joins."""
+class MemberPorts:
+    """Where one mesh member (base or robot) is reached."""
 
-    robot_port: int
-    relay_port: int
+    mesh_port: int
+    bridge_port: int
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """How one robot drives."""
+
+    speed_m_s: float
+    start_s: float
 
 
 @dataclass(frozen=True)
 class WorldConfig:
     """Everything the world node needs, validated."""
 
+    world: TunnelWorld
     base_id: str
-    base: Point
-    base_bridge_port: int
-    routes: Mapping[str, Route]
-    links: Mapping[str, LinkPorts]
+    robots: Mapping[str, RobotConfig]
+    ports: Mapping[str, MemberPorts]
     channel: ChannelModel
     update_period_s: float
     seed: int
+    sensing_range_m: float
+    saturation_snr_db: float
+    radio_api_port: int
+    stats_path: str
+
+
+def resolve_world_file(value: str, *, search_from: list[pathlib.Path]) -> pathlib.Path:
+    """
+    Return the world file a `world_file` value names.
+
+    A value with a path separator or a .yaml suffix is a path; a bare name (`compact`) is
+    looked up in config/worlds of the first directory above any of search_from that has one,
+    so the default works from the source tree and from the install tree alike.
+    """
+    if os.sep in value or '/' in value or value.endswith(('.yaml', '.yml')):
+        return pathlib.Path(value).expanduser()
+    for start in search_from:
+        for folder in [start, *start.parents]:
+            candidate = folder / WORLDS_DIR / f'{value}.yaml'
+            if candidate.is_file():
+                return candidate
+    raise ParameterError(
+        f"parameter 'world_file' = {value!r}: no {WORLDS_DIR}/{value}.yaml above "
+        f"{', '.join(str(p) for p in search_from)}; give a path")
 
 
 def make_config(values: Mapping[str, Any],
-                declare_more: Callable[[list[ParamSpec]], Mapping[str, Any]]) -> WorldConfig:
-    """Build the config; declare_more declares the per-robot parameters and returns them."""
-    robots = values['robots']
-    if len(set(robots)) != len(robots) or values['base_id'] in robots:
+                declare_more: Callable[[list[ParamSpec]], Mapping[str, Any]], *,
+                search_from: list[pathlib.Path] | None = None) -> WorldConfig:
+    """Build the config; declare_more declares the per-member parameters and returns them."""
+    robots = list(values['robots'])
+    base_id = values['base_id']
+    if not robots:
+        raise ParameterError("parameter 'robots' is empty: the world needs at least one robot")
+    if len(set(robots)) != len(robots) or base_id in robots:
         raise ParameterError(f"parameter 'robots' = {robots} must be unique and not contain "
-                             f"the base id '{values['base_id']}'")
-    base = _point(values['base_position'], 'base_position')
-    routes, links = {}, {}
-    ports = {values['base_bridge_port']: 'base_bridge_port'}
-    for robot in robots:
-        more = declare_more(robot_params(robot))
-        flat = more[f'routes.{robot}.waypoints']
-        if len(flat) < 2 or len(flat) % 2:
-            raise ParameterError(f"parameter 'routes.{robot}.waypoints' needs an even number "
-                                 f'(>= 2) of coordinates, got {len(flat)}')
-        try:
-            routes[robot] = Route(
-                waypoints=tuple(zip(flat[0::2], flat[1::2])),
-                speed_m_s=more[f'routes.{robot}.speed_m_s'],
-                start_s=more[f'routes.{robot}.start_s'], dwell_s=more[f'routes.{robot}.dwell_s'])
-        except ValueError as error:
-            raise ParameterError(f"parameters 'routes.{robot}.*': {error}") from None
-        links[robot] = LinkPorts(more[f'links.{robot}.bridge_port'],
-                                 more[f'links.{robot}.relay_port'])
-        for name in (f'links.{robot}.bridge_port', f'links.{robot}.relay_port'):
-            if more[name] in ports:
-                raise ParameterError(
-                    f"parameter '{name}' = {more[name]} is already used by '{ports[more[name]]}'")
-            ports[more[name]] = name
+                             f"the base id '{base_id}'")
+    for name in robots + [base_id]:
+        if not name or '/' in name or '.' in name:
+            raise ParameterError(f"parameter '{'base_id' if name == base_id else 'robots'}': "
+                                 f'{name!r} must be a non-empty name without / or .')
     channel = ChannelModel(
         tx_power_dbm=values['channel.tx_power_dbm'], noise_dbm=values['channel.noise_dbm'],
         bandwidth_hz=values['channel.bandwidth_hz'],
@@ -112,11 +156,32 @@ def make_config(values: Mapping[str, Any],
         max_rate_bytes_per_s=values['channel.max_rate_bytes_per_s'],
         loss_midpoint_db=values['channel.loss_midpoint_db'],
         loss_width_db=values['channel.loss_width_db'])
-    return WorldConfig(values['base_id'], base, values['base_bridge_port'], routes, links,
-                       channel, values['update_period_s'], values['seed'])
-
-
-def _point(values: list[float], name: str) -> Point:
-    if len(values) != 2:
-        raise ParameterError(f"parameter '{name}' = {values} must be [x, y]")
-    return (float(values[0]), float(values[1]))
+    here = pathlib.Path(__file__).resolve().parent
+    path = resolve_world_file(values['world_file'],
+                              search_from=search_from or [pathlib.Path.cwd(), here])
+    try:
+        world = load_world(path, frontier_step_m=values['frontier_step_m'],
+                           nlos_penalty_db=values['nlos_penalty_db'], channel=channel)
+    except WorldFileError as error:
+        raise ParameterError(f"parameter 'world_file': {error}") from None
+    ports: dict[str, MemberPorts] = {}
+    robot_cfg: dict[str, RobotConfig] = {}
+    used: dict[int, str] = {}
+    if values['radio_api_port']:
+        used[values['radio_api_port']] = 'radio_api_port'
+    for index, member in enumerate([base_id] + robots):
+        more = declare_more(member_params(member, index, robot=member != base_id))
+        for kind in ('mesh_port', 'bridge_port'):
+            name = f'mesh.{member}.{kind}'
+            if more[name] in used:
+                raise ParameterError(
+                    f"parameter '{name}' = {more[name]} is already used by '{used[more[name]]}'")
+            used[more[name]] = name
+        ports[member] = MemberPorts(more[f'mesh.{member}.mesh_port'],
+                                    more[f'mesh.{member}.bridge_port'])
+        if member != base_id:
+            robot_cfg[member] = RobotConfig(more[f'robots_cfg.{member}.speed_m_s'],
+                                            more[f'robots_cfg.{member}.start_s'])
+    return WorldConfig(world, base_id, robot_cfg, ports, channel, values['update_period_s'],
+                       values['seed'], values['sensing_range_m'], values['saturation_snr_db'],
+                       values['radio_api_port'], values['stats_path'])

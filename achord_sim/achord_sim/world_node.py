@@ -1,13 +1,31 @@
 """
-The simulated world: robots drive their routes and their radio links follow the SNR.
+The simulated world: robots drive the tunnels to their goals; the radio mesh follows the rock.
 
-Each robot obeys its return-to-comms behaviour ({robot}/behavior/state), as its navigation
-would: RETURNING drives it back along its path towards the base, EXPLORING resumes its route.
+Each update the world moves every robot towards the newest goal its goal arbiter published
+(`<r>/goal`), publishes where it is (`<r>/pose`) and what it sees (`<r>/perception/topology`),
+and rebuilds the mesh snapshot from the base, robot and dropped-radio positions; the mesh relay
+forwards every bridge datagram hop by hop over it and the radio API serves its links. A radio
+becomes a relay where its robot truly is when the robot's NCDS announces it on `<r>/mesh/nodes`.
+Behaviour states, dispenser status and the checkpoints reaching the base's IRM feed the
+mission's account, written as JSON to `stats_path` every second and at shutdown:
+
+    {"t_s": float,
+     "robots": {r: {"radios_dropped": int, "radios": [id], "jams": int,
+                    "skipped_for_teammate": int, "backtracks": int,
+                    "rtc_episodes": [{"episode": int, "reached_waiting": bool,
+                                      "ended_by": str}],
+                    "checkpoints_at_base": int, "max_hops_to_base": int,
+                    "max_distance_from_base_m": float, "travelled_m": float,
+                    "time_with_route_to_base_s": float}},
+     "radios": [{"id", "by", "x", "y", "t_s", "removed_t_s"}],
+     "relay": MeshRelay.stats()}
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import sys
 from typing import Any
 
@@ -15,122 +33,239 @@ from achord_data_reporter import qos
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
-from achord_comms_model.comms_class import CommsClass
+from achord_msgs.msg import BehaviorState, IrmDelta, LocalTopology, MeshNodeState, NcdsStatus
 from achord_sim import convert
-from achord_sim.motion import BEHAVIOR_STATES, ModeChange, RouteMotion
-from achord_sim.udp_channel import UdpLinkRelay
+from achord_sim.mesh_channel import build_snapshot, MeshSnapshot
+from achord_sim.mesh_relay import Endpoint, MeshRelay
+from achord_sim.mission_stats import announcer_places, max_hops_to_base, MissionStats
+from achord_sim.motion import GoalMotion
+from achord_sim.perception import perceive
+from achord_sim.radio_api import RadioApiServer
 from achord_sim.world_config import make_config, STATIC_PARAMS
-from achord_sim.world_state import world_with
+from achord_sim.world_state import BEHAVIOR_NAMES, mesh_members, world_with
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 HOST = '127.0.0.1'
 
 
 class WorldNode(Node):
-    """Moves each robot as its behaviour says; sets each link's loss and rate from its SNR."""
+    """Drives robots to their goals, places dropped radios, runs the mesh channel."""
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__('world', **node_options)
         values = declare_all(self, STATIC_PARAMS)
-        self._config = make_config(values, lambda specs: declare_all(self, specs))
-        self._robots = list(self._config.routes)
-        base_addr = (HOST, self._config.base_bridge_port)
-        self._relays = {}
-        try:
-            for i, robot in enumerate(self._robots):
-                ports = self._config.links[robot]
-                self._relays[robot] = UdpLinkRelay(
-                    (HOST, ports.robot_port), base_addr, seed=self._config.seed + i,
-                    host=HOST, port=ports.relay_port).start()
-        except OSError as error:
-            for relay in self._relays.values():
-                relay.stop()
-            raise ParameterError(f"parameter 'links.{robot}.relay_port' = {ports.relay_port}: "
-                                 f'cannot open the simulated link: {error}') from None
+        self._config = config = make_config(values, lambda specs: declare_all(self, specs))
+        self._world = config.world
+        self._robots = list(config.robots)
+        self._base_id = config.base_id
+        self._start_ns = self.get_clock().now().nanoseconds
+        self._motions = {r: GoalMotion(self._world, speed_m_s=c.speed_m_s, start_s=c.start_s)
+                         for r, c in config.robots.items()}
+        self._behaviors: dict[str, str] = {}
+        self._stats = MissionStats(self._robots, base=self._world.base)
+        self._counters = {'goals': 0, 'radios_placed': 0, 'radios_removed': 0,
+                          'radio_announcements_ignored': 0, 'unknown_behavior_states': 0,
+                          'irm_deltas_at_base': 0, 'stats_writes': 0, 'stats_write_errors': 0}
+        self._snapshot: MeshSnapshot = self._build_snapshot()
+        self._relay: MeshRelay | None = None
+        self._radio_api: RadioApiServer | None = None
+        self._start_channel()
         self._poses = {r: self.create_publisher(PoseStamped, f'{r}/pose', qos.TIME_SENSITIVE)
                        for r in self._robots}
+        self._topology = {r: self.create_publisher(LocalTopology, f'{r}/perception/topology',
+                                                   qos.STATUS) for r in self._robots}
         self._markers = self.create_publisher(MarkerArray, 'sim/markers', qos.STATUS)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', qos.STATUS)
-        self._start_ns = self.get_clock().now().nanoseconds
-        self._motions = {r: RouteMotion(self._config.routes[r]) for r in self._robots}
         for robot in self._robots:
-            self.create_subscription(String, f'{robot}/behavior/state',
-                                     lambda msg, robot=robot: self._on_state(robot, msg.data),
-                                     qos.STATUS)
+            self.create_subscription(PoseStamped, f'{robot}/goal',
+                                     lambda m, r=robot: self._on_goal(r, m), qos.STATUS)
+            self.create_subscription(MeshNodeState, f'{robot}/mesh/nodes',
+                                     lambda m, r=robot: self._on_mesh_node(r, m), qos.KEY)
+            self.create_subscription(BehaviorState, f'{robot}/behavior/state',
+                                     lambda m, r=robot: self._on_behavior(r, m), qos.STATUS)
+            self.create_subscription(NcdsStatus, f'{robot}/ncds/status',
+                                     lambda m, r=robot: self._on_ncds(r, m), qos.STATUS)
+        self.create_subscription(IrmDelta, f'{self._base_id}/irm/delta', self._on_base_delta,
+                                 qos.KEY)
         self._ticks = 0
-        self._comms: dict[str, CommsClass] = {}
-        self.create_timer(self._config.update_period_s, self._update)
+        self._per_second = max(1, round(1.0 / config.update_period_s))
+        self.create_timer(config.update_period_s, self._update)
         self._update()
+        api = (f'radio API http://{HOST}:{config.radio_api_port}/<member>'
+               if self._radio_api is not None else 'no radio API')
         self.get_logger().info(
-            f'world with {len(self._robots)} robots; links: ' + ', '.join(
-                f'{r} via udp/{self._config.links[r].relay_port}' for r in self._robots))
+            f"world '{self._world.name}' ({self._world.length_m:.0f} m of tunnel, "
+            f'{len(self._world.nodes)} nodes) with {len(self._robots)} robots; mesh: '
+            + ', '.join(f'{m} at udp/{p.mesh_port} -> bridge udp/{p.bridge_port}'
+                        for m, p in config.ports.items()) + f'; {api}')
 
+    # --- set-up ---------------------------------------------------------------------------
+    def _start_channel(self) -> None:
+        config = self._config
+        endpoints = {m: Endpoint(p.mesh_port, p.bridge_port) for m, p in config.ports.items()}
+        try:
+            self._relay = MeshRelay(endpoints, seed=config.seed, host=HOST)
+            self._relay.start()
+            self._relay.set_snapshot(self._snapshot)
+        except OSError as error:
+            self._stop_channel()
+            raise ParameterError(
+                "parameters 'mesh.*.mesh_port': cannot open the simulated mesh: "
+                f'{error}') from None
+        if config.radio_api_port:
+            try:
+                self._radio_api = RadioApiServer(lambda: self._snapshot, host=HOST,
+                                                 port=config.radio_api_port)
+                self._radio_api.start()
+            except OSError as error:
+                self._stop_channel()
+                raise ParameterError(
+                    f"parameter 'radio_api_port' = {config.radio_api_port}: cannot serve "
+                    f'the radio API: {error}') from None
+
+    def _stop_channel(self) -> None:
+        for part in (self._radio_api, self._relay):
+            if part is not None:
+                part.stop()
+        self._radio_api = self._relay = None
+
+    # --- inputs ---------------------------------------------------------------------------
     def _elapsed_s(self) -> float:
         return (self.get_clock().now().nanoseconds - self._start_ns) / 1e9
 
-    def _on_state(self, robot: str, text: str) -> None:
-        motion = self._motions[robot]
-        motion.step(self._elapsed_s())  # the time before the message ran in the old mode
-        seen_unknown = motion.unknown_states
-        change = motion.behavior_state(text)
-        if change is not None:
-            self._log_change(robot, change)
-        elif motion.unknown_states and not seen_unknown:
-            self.get_logger().warning(
-                f'{robot}/behavior/state {text!r} is not one of '
-                f'{", ".join(BEHAVIOR_STATES)}: ignored (further ones are only counted in '
-                '/diagnostics)')
+    def _on_goal(self, robot: str, msg: PoseStamped) -> None:
+        goal = (msg.pose.position.x, msg.pose.position.y)
+        if not all(math.isfinite(v) for v in goal):
+            return
+        self._counters['goals'] += 1
+        self._motions[robot].set_goal(goal, self._elapsed_s())
 
-    def _log_change(self, robot: str, change: ModeChange) -> None:
-        state = change.state
-        distance = math.dist(state.position, self._config.base)
-        self.get_logger().info(
-            f'{robot} {change.previous.value} -> {change.mode.value}: {change.summary} at '
-            f'{distance:.0f} m from the base ({state.progress_m:.0f} m along its route, '
-            f'{state.leg.value} leg)')
+    def _on_mesh_node(self, robot: str, msg: MeshNodeState) -> None:
+        if msg.kind != MeshNodeState.KIND_RADIO or not msg.id:
+            return
+        if not announcer_places(msg.id, robot, self._motions):
+            self._counters['radio_announcements_ignored'] += 1
+            return
+        t_s = self._elapsed_s()
+        if msg.removed:
+            if self._stats.on_radio_removed(msg.id, t_s):
+                self._counters['radios_removed'] += 1
+                self.get_logger().info(f'radio {msg.id} left the mesh')
+            return
+        position = self._motions[robot].step(t_s)  # it falls where the robot truly is
+        if self._stats.on_radio_placed(msg.id, robot, position, t_s):
+            self._counters['radios_placed'] += 1
+            self._rebuild()
+            self.get_logger().info(
+                f'{robot} dropped radio {msg.id} at ({position[0]:.1f}, {position[1]:.1f}), '
+                f'{math.dist(position, self._world.base):.0f} m from the base')
+
+    def _on_behavior(self, robot: str, msg: BehaviorState) -> None:
+        name = BEHAVIOR_NAMES.get(msg.state)
+        if name is None:
+            self._counters['unknown_behavior_states'] += 1
+            return
+        if self._behaviors.get(robot) != name:
+            self.get_logger().info(f'{robot} {name} ({msg.reason or "start"}, episode '
+                                   f'{msg.episode})')
+        self._behaviors[robot] = name
+        self._stats.on_behavior(robot, msg.state, msg.reason, msg.episode)
+
+    def _on_ncds(self, robot: str, msg: NcdsStatus) -> None:
+        self._stats.on_ncds(robot, jams=msg.jams, skipped_for_teammate=msg.skipped_for_teammate,
+                            backtracks=msg.backtracks)
+
+    def _on_base_delta(self, msg: IrmDelta) -> None:
+        self._counters['irm_deltas_at_base'] += 1
+        self._stats.on_irm_nodes(
+            (n.id, n.type, (n.stamp.sec * 10**9 + n.stamp.nanosec, n.origin), n.deleted)
+            for n in msg.nodes)
+
+    # --- the update -----------------------------------------------------------------------
+    def _build_snapshot(self) -> MeshSnapshot:
+        members = mesh_members(self._base_id, self._world.base,
+                               {r: m.position for r, m in self._motions.items()},
+                               self._stats.live_radios())
+        return build_snapshot(members, channel=self._config.channel,
+                              snr_db=self._world.snr_db,
+                              saturation_snr_db=self._config.saturation_snr_db)
+
+    def _rebuild(self) -> None:
+        self._snapshot = self._build_snapshot()
+        if self._relay is not None:
+            self._relay.set_snapshot(self._snapshot)
 
     def _update(self) -> None:
         now = self.get_clock().now()
         t_s = (now.nanoseconds - self._start_ns) / 1e9
         for motion in self._motions.values():
             motion.step(t_s)
-        world = world_with(t_s, {r: m.state() for r, m in self._motions.items()},
-                           base=self._config.base, channel=self._config.channel)
+        self._rebuild()
+        motions = {r: m.state() for r, m in self._motions.items()}
+        world = world_with(t_s, motions, base_id=self._base_id, base=self._world.base,
+                           radios=self._stats.live_radios(), snapshot=self._snapshot,
+                           behaviors=self._behaviors)
+        self._stats.on_tick(t_s, world.positions,
+                            {r: s.travelled_m for r, s in motions.items()},
+                            {r: route.up for r, route in world.to_base.items()})
         stamp = now.to_msg()
-        for robot, link in world.links.items():
-            self._relays[robot].set_quality(loss=link.loss,
-                                            rate_bytes_per_s=link.rate_bytes_per_s)
-            if self._comms.get(robot) != link.comms:
-                self._comms[robot] = link.comms
-                self.get_logger().info(
-                    f'link {robot}-{self._config.base_id}: {link.comms.name.lower()} comms '
-                    f'at {link.distance_m:.0f} m (SNR {link.snr_db:.1f} dB, loss '
-                    f'{link.loss:.0%}, {link.rate_bytes_per_s / 1000:.0f} kB/s)')
-            self._poses[robot].publish(convert.pose(world.positions[robot], stamp))
+        for robot in self._robots:
+            position = world.positions[robot]
+            self._poses[robot].publish(convert.pose(position, stamp))
+            view = perceive(self._world, position,
+                            sensing_range_m=self._config.sensing_range_m)
+            self._topology[robot].publish(convert.topology(robot, view, stamp))
         self._ticks += 1
-        if self._ticks % max(1, round(1.0 / self._config.update_period_s)) == 0:
-            self._markers.publish(convert.markers(world, self._config.base, self._robots, stamp))
+        if self._ticks % self._per_second == 0:
+            self._markers.publish(convert.markers(world, self._robots, stamp, self._world))
+            relay_stats = self._relay_stats()
             diag = DiagnosticArray()
             diag.header.stamp = stamp
-            for robot, link in world.links.items():
-                relay = self._relays[robot]
-                counters = {robot if addr[1] == self._config.links[robot].robot_port
-                            else self._config.base_id: air.counters
-                            for addr, air in relay.directions.items()}
-                diag.status.append(convert.link_diagnostic(
-                    f'{robot}-{self._config.base_id}', link, counters))
+            for robot in self._robots:
+                diag.status.append(convert.route_diagnostic(self._base_id,
+                                                            world.to_base[robot]))
                 diag.status.append(convert.robot_diagnostic(
-                    robot, world.motions[robot], link.distance_m))
+                    robot, motions[robot], world.behaviors[robot],
+                    world.to_base[robot].distance_m))
+            diag.status.append(convert.mesh_diagnostic(world, relay_stats, self._counters))
             self._diagnostics.publish(diag)
+            self._write_stats(t_s, relay_stats)
+
+    def _relay_stats(self) -> dict[str, Any]:
+        return dict(self._relay.stats()) if self._relay is not None else {}
+
+    def stats_document(self) -> dict[str, Any]:
+        """Return the mission's account as of now (what stats_path holds)."""
+        relay_stats = self._relay_stats()
+        return self._stats.snapshot(self._elapsed_s(), relay_stats,
+                                    max_hops_to_base(relay_stats, self._robots, self._base_id))
+
+    def _write_stats(self, t_s: float, relay_stats: dict[str, Any]) -> None:
+        path = self._config.stats_path
+        if not path:
+            return
+        doc = self._stats.snapshot(t_s, relay_stats,
+                                   max_hops_to_base(relay_stats, self._robots, self._base_id))
+        tmp = f'{path}.tmp'
+        try:
+            with open(tmp, 'w', encoding='utf-8') as stream:
+                json.dump(doc, stream, indent=1, default=str)
+            os.replace(tmp, path)
+            self._counters['stats_writes'] += 1
+        except OSError as error:
+            if not self._counters['stats_write_errors']:
+                self.get_logger().error(f"cannot write stats_path '{path}': {error}")
+            self._counters['stats_write_errors'] += 1
 
     def destroy_node(self) -> None:
-        """Stop the relays with the node."""
-        for relay in getattr(self, '_relays', {}).values():
-            relay.stop()
+        """Write the final account, then stop the mesh with the node."""
+        if hasattr(self, '_stats') and hasattr(self, '_config'):
+            self._write_stats(self._elapsed_s(), self._relay_stats())
+        if hasattr(self, '_relay'):
+            self._stop_channel()
         super().destroy_node()
 
 

@@ -1,7 +1,8 @@
 """The world's account: episodes, radios, checkpoints at the base, distances and routes."""
 
-from achord_sim.mission_stats import (MissionStats, STATE_EXPLORING, STATE_RETURNING,
-                                      STATE_WAITING, TYPE_COMMS_CHECKPOINT)
+from achord_sim.mission_stats import (announcer_places, max_hops_to_base, MissionStats,
+                                      STATE_EXPLORING, STATE_RETURNING, STATE_WAITING,
+                                      TYPE_COMMS_CHECKPOINT)
 import pytest
 
 BREADCRUMB = 2
@@ -109,3 +110,19 @@ def test_ncds_counters_and_unknown_robots():
     robot = stats.snapshot(0.0, {}, {})['robots']['spot1']
     assert (robot['jams'], robot['skipped_for_teammate'], robot['backtracks']) == (2, 1, 3)
     assert set(stats.snapshot(0.0, {}, {})['robots']) == {'spot1', 'spot2'}
+
+
+def test_max_hops_come_from_the_datagrams_the_relay_delivered_to_the_base():
+    relay = {'pairs': {'spot1->base': {'src': 'spot1', 'dst': 'base', 'max_hops': 3},
+                       'base->spot2': {'src': 'base', 'dst': 'spot2', 'max_hops': 2},
+                       'spot2->spot1': {'src': 'spot2', 'dst': 'spot1', 'max_hops': 4}}}
+    assert max_hops_to_base(relay, ['spot1', 'spot2'], 'base') == {'spot1': 3, 'spot2': 0}
+    assert max_hops_to_base({}, ['spot1'], 'base') == {'spot1': 0}
+
+
+def test_only_the_dropping_robot_says_where_its_radio_fell():
+    team = ['spot1', 'spot2']
+    assert announcer_places('spot1/radio0', 'spot1', team)
+    assert not announcer_places('spot1/radio0', 'spot2', team)  # learnt from the IRM
+    assert announcer_places('relay7', 'spot2', team)             # names no robot: first says
+    assert announcer_places('other/radio1', 'spot2', team)

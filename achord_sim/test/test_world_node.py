@@ -1,29 +1,37 @@
-"""The world node drives robots away, fades their links, obeys behaviours, says what it does."""
+"""The world node drives a robot to its goal, places its dropped radio, and keeps the account."""
 
+import json
 import os
 import pathlib
 import socket
-import time
+import urllib.request
 
 from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.testing import fresh_context, spin_until
+from achord_msgs.msg import BehaviorState, IrmDelta, IrmNode, LocalTopology, MeshNodeState
 from achord_sim.world_node import WorldNode
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-
+DOMAIN_ID = '57'  # this engineer's range of the shared machine (20..99)
 NS = f'/world_test_{os.getpid()}'  # other test processes on this host use other names
-ROBOT = f'rover{os.getpid()}'  # /diagnostics is global: tell this test's robot apart
+ROBOT = f'rover{os.getpid()}'
+WORLD = """
+name: line
+base: [0.0, 1.0]
+tunnel_width_m: 4.0
+start: portal
+nodes: {portal: [0, 0], j: [40, 0], east: [200, 0], north: [40, 60]}
+edges: [[portal, j], [j, east], [j, north]]
+"""
 
 
-def _free_ports(n):
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+def _free_ports(n, kind=socket.SOCK_DGRAM):
+    socks = [socket.socket(socket.AF_INET, kind) for _ in range(n)]
     for s in socks:
         s.bind(('127.0.0.1', 0))
     ports = [s.getsockname()[1] for s in socks]
@@ -32,119 +40,148 @@ def _free_ports(n):
     return ports
 
 
-def _params(tmp_path: pathlib.Path, text: str) -> list[str]:
-    path = tmp_path / 'world.yaml'
-    path.write_text(text)
+def _args(tmp_path: pathlib.Path, params: str) -> list[str]:
+    (tmp_path / 'line.yaml').write_text(WORLD)
+    path = tmp_path / 'params.yaml'
+    path.write_text(f'{NS}/world:\n  ros__parameters:\n    world_file: {tmp_path}/line.yaml\n'
+                    + params)
     return ['--ros-args', '--params-file', str(path), '-r', f'__ns:={NS}']
 
 
-def test_robot_drives_away_and_its_link_fades(tmp_path):
-    base_port, bridge_port, relay_port = _free_ports(3)
-    args = _params(tmp_path, f"""
-{NS}/world:
-  ros__parameters:
-    robots: [rover]
-    base_bridge_port: {base_port}
-    update_period_s: 0.05
-    routes.rover.waypoints: [0.0, 0.0, 1000.0, 0.0]
-    routes.rover.speed_m_s: 50.0
-    links.rover.bridge_port: {bridge_port}
-    links.rover.relay_port: {relay_port}
-""")
-    context = rclpy.Context()
-    rclpy.init(args=args, context=context)
+@pytest.fixture(autouse=True)
+def _domain(monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN_ID)
+
+
+def _read(path):
     try:
-        node = WorldNode(context=context)
-        probe = rclpy.create_node('probe', namespace=NS, context=context)
-        poses, marks = [], []
-        probe.create_subscription(PoseStamped, 'rover/pose', poses.append, qos.TIME_SENSITIVE)
-        probe.create_subscription(MarkerArray, 'sim/markers', marks.append, qos.STATUS)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        executor.add_node(probe)
-        deadline = time.monotonic() + 20.0
-        while time.monotonic() < deadline and not (
-                poses and poses[-1].pose.position.x > 120.0 and marks):
-            executor.spin_once(timeout_sec=0.05)
-        assert poses and poses[-1].pose.position.x > 120.0, 'the robot never drove away'
-        relay = node._relays['rover']
-        assert all(air.rate_bytes_per_s == 0.0 for air in relay.directions.values())
-        assert {m.ns for m in marks[-1].markers} == {'base', 'robots', 'links', 'labels'}
-        node.destroy_node()
-    finally:
-        context.try_shutdown()
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
-def test_ports_used_twice_are_rejected_naming_the_parameter(tmp_path):
-    args = _params(tmp_path, f"""
-{NS}/world:
-  ros__parameters:
-    robots: [a, b]
-    links.a.bridge_port: 7601
-    links.a.relay_port: 7602
-    links.b.bridge_port: 7601
-    links.b.relay_port: 7603
-""")
-    context = rclpy.Context()
-    rclpy.init(args=args, context=context)
-    try:
-        with pytest.raises(ParameterError, match="'links.b.bridge_port' = 7601 is already used"):
-            WorldNode(context=context)
-    finally:
-        context.try_shutdown()
-
-
-def test_robot_turns_back_while_returning_and_heads_out_again_when_exploring(tmp_path):
-    base_port, bridge_port, relay_port = _free_ports(3)
-    args = _params(tmp_path, f"""
-{NS}/world:
-  ros__parameters:
-    robots: [{ROBOT}]
-    base_bridge_port: {base_port}
+def test_robot_drives_to_its_goal_drops_a_radio_and_the_account_says_so(tmp_path):
+    base_mesh, base_bridge, mesh, bridge = _free_ports(4)
+    (api_port,) = _free_ports(1, socket.SOCK_STREAM)
+    stats_path = tmp_path / 'stats.json'
+    args = _args(tmp_path, f"""    robots: [{ROBOT}]
     update_period_s: 0.05
-    routes.{ROBOT}.waypoints: [0.0, 0.0, 1000.0, 0.0]
-    routes.{ROBOT}.speed_m_s: 20.0
-    links.{ROBOT}.bridge_port: {bridge_port}
-    links.{ROBOT}.relay_port: {relay_port}
+    radio_api_port: {api_port}
+    stats_path: {stats_path}
+    robots_cfg.{ROBOT}.speed_m_s: 20.0
+    mesh.base.mesh_port: {base_mesh}
+    mesh.base.bridge_port: {base_bridge}
+    mesh.{ROBOT}.mesh_port: {mesh}
+    mesh.{ROBOT}.bridge_port: {bridge}
 """)
     with fresh_context(args) as context:
         node = WorldNode(context=context)
         probe = rclpy.create_node('probe', namespace=NS, context=context)
-        xs, labels, robot_status = [], [], []
-        probe.create_subscription(PoseStamped, f'{ROBOT}/pose',
-                                  lambda m: xs.append(m.pose.position.x), qos.TIME_SENSITIVE)
-        probe.create_subscription(
-            MarkerArray, 'sim/markers',
-            lambda m: labels.extend(k.text for k in m.markers if k.ns == 'labels'), qos.STATUS)
-        probe.create_subscription(
-            DiagnosticArray, '/diagnostics',
-            lambda m: robot_status.extend({v.key: v.value for v in s.values} for s in m.status
-                                          if s.name == f'achord_sim: robot {ROBOT}'), qos.STATUS)
-        state = probe.create_publisher(String, f'{ROBOT}/behavior/state', qos.STATUS)
+        poses, views, marks = [], [], []
+        probe.create_subscription(PoseStamped, f'{ROBOT}/pose', poses.append,
+                                  qos.TIME_SENSITIVE)
+        probe.create_subscription(LocalTopology, f'{ROBOT}/perception/topology', views.append,
+                                  qos.STATUS)
+        probe.create_subscription(MarkerArray, 'sim/markers', marks.append, qos.STATUS)
+        goal = probe.create_publisher(PoseStamped, f'{ROBOT}/goal', qos.STATUS)
+        mesh_nodes = probe.create_publisher(MeshNodeState, f'{ROBOT}/mesh/nodes', qos.KEY)
+        behavior = probe.create_publisher(BehaviorState, f'{ROBOT}/behavior/state', qos.STATUS)
+        base_delta = probe.create_publisher(IrmDelta, 'base/irm/delta', qos.KEY)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         executor.add_node(probe)
+        try:
+            assert spin_until(executor, lambda: poses and views), 'no pose or perception'
+            assert poses[-1].pose.position.x == pytest.approx(0.0)  # no goal: at the start
+            assert views[-1].branches == 1 and len(views[-1].openings) == 1
+            target = PoseStamped()
+            target.header.frame_id = 'map'
+            target.pose.position.x, target.pose.position.y = 41.0, 30.0  # up the branch
+            goal.publish(target)
+            assert spin_until(executor, lambda: poses[-1].pose.position.y > 5.0), \
+                'the robot never turned up the branch towards its goal'
+            assert poses[-1].pose.position.x == pytest.approx(40.0)
+            assert spin_until(executor, lambda: poses[-1].pose.position.y == pytest.approx(30.0))
 
-        def told(text, moving):
-            """Publish a state until the robot's poses show it obeyed (bounded)."""
-            end = time.monotonic() + 10.0
-            while time.monotonic() < end:
-                state.publish(String(data=text))
-                if spin_until(executor, moving, 0.3):
-                    return True
-            return False
+            radio = MeshNodeState(id=f'{ROBOT}/radio0', kind=MeshNodeState.KIND_RADIO)
+            radio.position.x = 999.0  # the world ignores where the robot thinks it is
+            mesh_nodes.publish(radio)
+            behavior.publish(BehaviorState(robot=ROBOT, state=BehaviorState.STATE_RETURNING,
+                                           reason='backlog_high', episode=1))
+            checkpoint = IrmNode(id=f'{ROBOT}/cp/1', type=IrmNode.TYPE_COMMS_CHECKPOINT,
+                                 origin=ROBOT)
+            base_delta.publish(IrmDelta(origin='base', to_version=1, nodes=[checkpoint]))
 
-        assert spin_until(executor, lambda: xs and xs[-1] > 20.0), 'the robot never set off'
-        assert told('RETURNING', lambda: len(xs) > 3 and xs[-1] < xs[-2] < xs[-3])
-        turned_at = max(xs)
-        assert spin_until(executor, lambda: xs[-1] < turned_at - 10.0), 'it did not drive back'
-        assert spin_until(executor, lambda: any(r['mode'] == 'RETURNING' for r in robot_status))
-        assert spin_until(executor, lambda: f'{ROBOT} RETURNING' in labels[-1:])
-        assert told('EXPLORING', lambda: len(xs) > 3 and xs[-1] > xs[-2] > xs[-3])
-        assert xs[-1] < turned_at, 'it resumed from where it was, not from the scripted spot'
-        assert told('DANCING', lambda: any(r['unknown_states'] != '0' for r in robot_status[-1:]))
-        assert spin_until(executor, lambda: xs[-1] > xs[-2] and robot_status[-1]['mode'] ==
-                          'EXPLORING'), 'an unknown state must change nothing'
-        executor.shutdown()
-        node.destroy_node()
-        probe.destroy_node()
+            def account():
+                doc = _read(stats_path)
+                mine = doc and doc['robots'][ROBOT]
+                return doc if mine and mine['radios_dropped'] == 1 and mine['rtc_episodes'] \
+                    and mine['checkpoints_at_base'] == 1 else None
+
+            assert spin_until(executor, lambda: account() is not None), _read(stats_path)
+            doc = account()
+            placed = {r['id']: r for r in doc['radios']}
+            assert placed[f'{ROBOT}/radio0']['by'] == ROBOT
+            assert (placed[f'{ROBOT}/radio0']['x'], placed[f'{ROBOT}/radio0']['y']) == \
+                pytest.approx((40.0, 30.0))
+            mine = doc['robots'][ROBOT]
+            assert mine['radios'] == [f'{ROBOT}/radio0']
+            assert mine['rtc_episodes'] == [{'episode': 1, 'reached_waiting': False,
+                                             'ended_by': 'mission_end'}]
+            assert mine['travelled_m'] == pytest.approx(70.0, abs=0.5)
+            assert mine['max_distance_from_base_m'] > 45.0
+            assert isinstance(doc['relay'], dict)
+
+            def drawn():
+                by_ns = {m.ns: m for m in marks[-1].markers} if marks else {}
+                return {'tunnels', 'base', 'robots', 'labels', 'radios', 'links'} <= set(
+                    by_ns) and len(by_ns['radios'].points) == 1 and by_ns['links'].points
+
+            assert spin_until(executor, drawn), 'no markers with the radios and links'
+            with urllib.request.urlopen(f'http://127.0.0.1:{api_port}/{ROBOT}',
+                                        timeout=5.0) as reply:
+                links = json.loads(reply.read())
+            assert links['node'] == ROBOT
+            assert {n['id'] for n in links['neighbors']} >= {f'{ROBOT}/radio0'}
+
+            removed = MeshNodeState(id=f'{ROBOT}/radio0', kind=MeshNodeState.KIND_RADIO,
+                                    removed=True)
+            mesh_nodes.publish(removed)
+            assert spin_until(executor, lambda: (_read(stats_path) or {}).get('radios') and [
+                r for r in _read(stats_path)['radios']
+                if r['id'] == f'{ROBOT}/radio0' and r['removed_t_s'] is not None])
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            probe.destroy_node()
+        final = _read(stats_path)
+        assert final is not None and final['robots'][ROBOT]['radios_dropped'] == 1
+        assert not (tmp_path / 'stats.json.tmp').exists()
+
+
+def test_a_missing_world_file_is_refused_naming_the_parameter(tmp_path):
+    args = _args(tmp_path, '    robots: [a]\n')
+    args[args.index('--params-file') + 1] = str(tmp_path / 'p2.yaml')
+    (tmp_path / 'p2.yaml').write_text(
+        f'{NS}/world:\n  ros__parameters:\n    world_file: {tmp_path}/nope.yaml\n')
+    with fresh_context(args) as context:
+        with pytest.raises(ParameterError, match=r"'world_file'.*nope.yaml: cannot read"):
+            WorldNode(context=context)
+
+
+def test_ports_used_twice_are_rejected_naming_the_parameter(tmp_path):
+    args = _args(tmp_path, """    robots: [a, b]
+    mesh.a.mesh_port: 7801
+    mesh.b.mesh_port: 7801
+""")
+    with fresh_context(args) as context:
+        with pytest.raises(ParameterError, match="'mesh.b.mesh_port' = 7801 is already used"):
+            WorldNode(context=context)
+
+
+def test_a_bad_world_file_is_refused_naming_file_and_entry(tmp_path):
+    args = _args(tmp_path, '    robots: [a]\n')
+    (tmp_path / 'line.yaml').write_text(WORLD.replace('[j, north]', '[j, nowhere]'))
+    with fresh_context(args) as context:
+        with pytest.raises(ParameterError, match=r"line.yaml: edges\[2\].*unknown node"):
+            WorldNode(context=context)
