@@ -5,7 +5,8 @@
   <version>0.1.0</version>
   <description>
     Comms-aware behaviours: the return-to-comms state machine driven by the reliable backlog,
-    and goal arbitration between exploration, return-to-comms and drop backtracking.
+    goal arbitration between exploration, return-to-comms and drop backtracking, and frontier
+    exploration that spreads the team out.
   </description>
   <maintainer email="achord-maintainers@example.org">ACHORD maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -14,7 +15,8 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>achord_msgs</exec_depend>
   <exec_depend>achord_data_reporter</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>achord_comms_model</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
 
   <test_depend>ament_flake8</test_depend>

@@ -99,3 +99,55 @@ def arbitrate(goals: Iterable[Goal], *, now_s: float,
     ordered = sorted(fresh, key=lambda g: (rank[g.source], -g.stamp_s, g.label))
     chosen = ordered[0] if ordered else None
     return Arbitration(chosen, tuple(ordered[1:]), tuple(stale))
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One arbitration by the board, and whether its choice differs from the previous one."""
+
+    arbitration: Arbitration
+    # True when the chosen goal (source, position, label) differs from the last decision's.
+    changed: bool
+
+
+class GoalBoard:
+    """
+    The newest proposal of each source, and the choice among them.
+
+    A proposal replaces the source's previous one (whatever its stamp: stamps are local receipt
+    times, so the newest received is the newest); a withdrawal removes it at once, so a lower
+    priority source takes over without waiting for the old goal to go stale.
+    """
+
+    def __init__(self, config: ArbitrationConfig = ArbitrationConfig()) -> None:
+        self._config = config
+        self._goals: dict[GoalSource, Goal] = {}
+        self._last: tuple[object, ...] | None = None
+        self.counters: dict[str, int] = {'proposals': 0, 'withdrawals': 0, 'decisions': 0,
+                                         'choice_changes': 0}
+
+    def goals(self) -> tuple[Goal, ...]:
+        """Return the newest goal of each source that has one."""
+        return tuple(self._goals.values())
+
+    def propose(self, goal: Goal) -> None:
+        """Record a source's newest goal."""
+        self.counters['proposals'] += 1
+        self._goals[goal.source] = goal
+
+    def withdraw(self, source: GoalSource) -> None:
+        """Forget a source's goal (it no longer wants one)."""
+        self.counters['withdrawals'] += 1
+        self._goals.pop(source, None)
+
+    def decide(self, now_s: float) -> Decision:
+        """Arbitrate now; `changed` tells a node whether to publish at once."""
+        result = arbitrate(self._goals.values(), now_s=now_s, config=self._config)
+        chosen = result.chosen
+        key = None if chosen is None else (chosen.source, chosen.x_m, chosen.y_m, chosen.label)
+        changed = key != self._last
+        self._last = key
+        self.counters['decisions'] += 1
+        if changed:
+            self.counters['choice_changes'] += 1
+        return Decision(result, changed)

@@ -24,8 +24,10 @@ class Clock:
 
 def corridor(clock=None, *, with_base=True):
     """
-    A straight corridor along x: base 0, near 30 (22 dB), mid 80 (30 dB), far 120 (25 dB),
-    weak 125 (12 dB), then breadcrumb bc/end at 140. Edges follow the corridor.
+    Return an IRM of a straight corridor along x, edges along it.
+
+    base 0, near 30 (22 dB), mid 80 (30 dB), far 120 (25 dB), weak 125 (12 dB), then the
+    breadcrumb bc/end at 140.
     """
     clock = clock or Clock()
     irm = Irm(origin='test', now_ns=clock.ns, config=IrmConfig(max_future_skew_s=1e8))

@@ -3,7 +3,7 @@
 import math
 
 from achord_behaviors.goal_arbitration import (ArbitrationConfig, arbitrate, DEFAULT_PRIORITY,
-                                               Goal, GoalSource)
+                                               Goal, GoalBoard, GoalSource)
 from hypothesis import given, settings, strategies as st
 import pytest
 
@@ -116,3 +116,39 @@ def test_chosen_goal_is_the_newest_fresh_one_of_the_best_source(proposed, priori
     # The choice does not depend on the order the goals were proposed in.
     assert arbitrate(list(reversed(proposed)), now_s=100.0, config=config).chosen == \
         result.chosen
+
+
+def test_board_keeps_the_newest_proposal_per_source_and_reports_changes():
+    board = GoalBoard()
+    board.propose(goal(EXPLORE, 99.0, 'f1'))
+    first = board.decide(100.0)
+    assert first.changed and first.arbitration.chosen.label == 'f1'
+    assert not board.decide(100.5).changed  # same choice
+    board.propose(goal(EXPLORE, 95.0, 'f2'))  # newest received wins, whatever its stamp
+    assert board.decide(100.5).arbitration.chosen.label == 'f2'
+    assert len(board.goals()) == 1
+
+
+def test_board_return_to_comms_overrides_exploration_and_withdraw_falls_back():
+    board = GoalBoard()
+    board.propose(goal(EXPLORE, 99.0, 'frontier'))
+    board.decide(100.0)
+    board.propose(goal(RETURN, 99.5, 'cp'))
+    decision = board.decide(100.0)
+    assert decision.changed and decision.arbitration.chosen.source is RETURN
+    assert [g.label for g in decision.arbitration.suppressed] == ['frontier']
+    board.withdraw(RETURN)
+    decision = board.decide(100.0)
+    assert decision.changed and decision.arbitration.chosen.source is EXPLORE
+    assert board.counters['withdrawals'] == 1 and board.counters['choice_changes'] == 3
+
+
+def test_board_with_only_stale_goals_chooses_nothing():
+    board = GoalBoard(ArbitrationConfig(max_age_s=5.0))
+    board.propose(goal(EXPLORE, 90.0))
+    decision = board.decide(100.0)
+    assert decision.arbitration.chosen is None and len(decision.arbitration.stale) == 1
+    assert not decision.changed  # nothing before, nothing now: nothing to publish
+    board.propose(goal(EXPLORE, 100.0))
+    assert board.decide(101.0).changed
+    assert board.decide(106.0).changed  # gone stale: the choice changed to nothing

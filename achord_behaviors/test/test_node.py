@@ -1,20 +1,24 @@
-"""The return_to_comms node, real rclpy: BufferStatus in, behavior/state and diagnostics out."""
-
-import os
-import time
+"""The return_to_comms node, real rclpy: backlog, pose and IRM in; state, proposals out."""
 
 from achord_behaviors.node import main, ReturnToCommsNode
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.qos import STATUS
+from achord_data_reporter.qos import KEY, STATUS, TIME_SENSITIVE
 from achord_data_reporter.testing import fresh_context, spin_until
-from achord_msgs.msg import BufferStatus
+from achord_msgs.msg import BehaviorState, BufferStatus, GoalProposal, IrmDelta, TopicBuffer
+from behaviors_testing import corridor
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from node_testing import delta_msg, namespace, pose_msg, publish_until
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from std_msgs.msg import String
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-DEADLINE_S = 10.0
+NAMES = {BehaviorState.STATE_EXPLORING: 'EXPLORING', BehaviorState.STATE_RETURNING: 'RETURNING',
+         BehaviorState.STATE_WAITING: 'WAITING'}
+PROPOSALS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
+                       depth=10)
 
 
 @pytest.fixture
@@ -23,43 +27,51 @@ def context():
         yield ctx
 
 
-def _namespace(name):
-    return f'/rtc_test_{os.getpid()}_{name}'
-
-
 class Harness:
-    """The node under test plus a probe node that publishes BufferStatus and listens."""
+    """The node under test plus a probe node that publishes its inputs and listens."""
 
-    def __init__(self, ctx, namespace, params=()):
-        args = ['--ros-args', '-r', f'__ns:={namespace}']
+    def __init__(self, ctx, name, params=()):
+        self.namespace = namespace(f'rtc_{name}')
+        args = ['--ros-args', '-r', f'__ns:={self.namespace}']
         for param in ('period_s:=0.1',) + tuple(params):
             args += ['-p', param]
         self.node = ReturnToCommsNode(context=ctx, cli_args=args)
-        self.probe = Node('probe', namespace=namespace, context=ctx)
-        self.states = []
+        self.probe = Node('probe', namespace=self.namespace, context=ctx)
+        self.messages = []
+        self.proposals = []
         self.diagnostics = []
-        self.probe.create_subscription(String, 'behavior/state',
-                                       lambda m: self.states.append(m.data), STATUS)
+        self.probe.create_subscription(BehaviorState, 'behavior/state',
+                                       self.messages.append, STATUS)
+        self.probe.create_subscription(GoalProposal, 'goals/proposals', self.proposals.append,
+                                       PROPOSALS)
         self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, STATUS)
-        self.pub = self.probe.create_publisher(BufferStatus, 'buffer_status', STATUS)
+        self.status_pub = self.probe.create_publisher(BufferStatus, 'buffer_status', STATUS)
+        self.pose_pub = self.probe.create_publisher(PoseStamped, 'pose', TIME_SENSITIVE)
+        self.delta_pub = self.probe.create_publisher(IrmDelta, 'irm/delta', KEY)
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(self.probe)
-        self.namespace = namespace
+
+    @property
+    def states(self):
+        return [NAMES[m.state] for m in self.messages]
 
     def _on_diag(self, msg):
         for status in msg.status:
             if status.hardware_id == self.namespace:
                 self.diagnostics.append(status)
 
-    def send_until_state(self, total_bytes, state):
+    def send_until_state(self, total_bytes, state, topics=()):
         """Publish the backlog until the node reports the expected state (bounded)."""
-        end = time.monotonic() + DEADLINE_S
-        while time.monotonic() < end:
-            self.pub.publish(BufferStatus(robot='spot1', total_bytes=total_bytes))
-            if spin_until(self.executor, lambda: self.states[-1:] == [state], 0.3):
-                return True
-        return False
+        return publish_until(
+            self.executor,
+            lambda: self.status_pub.publish(BufferStatus(robot='spot1', total_bytes=total_bytes,
+                                                         topics=list(topics))),
+            lambda: self.states[-1:] == [state])
+
+    def pose_until_state(self, x, y, state):
+        return publish_until(self.executor, lambda: self.pose_pub.publish(pose_msg(x, y)),
+                             lambda: self.states[-1:] == [state])
 
     def close(self):
         self.executor.shutdown()
@@ -68,27 +80,79 @@ class Harness:
 
 
 def test_backlog_above_upper_returns_and_below_lower_resumes(context):
-    harness = Harness(context, _namespace('cycle'))
+    harness = Harness(context, 'cycle')
     try:
         assert spin_until(harness.executor, lambda: harness.states[-1:] == ['EXPLORING'])
         assert harness.send_until_state(350_000, 'RETURNING')
 
         # Inside the band: the state holds (hysteresis).
         def band_sample_seen():
-            harness.pub.publish(BufferStatus(total_bytes=250_000))
-            return any(v.key == 'backlog_bytes' and v.value == '250000'
-                       for s in harness.diagnostics[-1:] for v in s.values)
+            harness.status_pub.publish(BufferStatus(total_bytes=250_000))
+            return harness.messages[-1].backlog_bytes == 250_000
         assert spin_until(harness.executor, band_sample_seen)
-        assert harness.diagnostics[-1].message == 'RETURNING'
         assert harness.states[-1] == 'RETURNING'
         assert harness.send_until_state(150_000, 'EXPLORING')
+        last = harness.messages[-1]
+        assert (last.episode, last.reason, last.has_target) == (1, 'backlog_low', False)
+    finally:
+        harness.close()
+
+
+def test_reaches_waiting_at_the_checkpoint_of_a_published_irm_delta(context):
+    harness = Harness(context, 'waiting', ['robot_id:=spot1'])
+    try:
+        irm = corridor()
+        assert publish_until(harness.executor,
+                             lambda: harness.delta_pub.publish(delta_msg(irm)),
+                             lambda: harness.node._replica.irm.version > 0)
+        assert harness.pose_until_state(140.0, 0.0, 'EXPLORING')
+        assert harness.send_until_state(400_000, 'RETURNING')
+        returning = harness.messages[-1]
+        assert (returning.robot, returning.target_id, returning.target_snr_db,
+                returning.reason, returning.episode) == ('spot1', 'far', 25.0, 'backlog_high', 1)
+        assert returning.target_pose.position.x == 120.0
+        # The goal goes to the arbiter: active, at the checkpoint.
+        assert spin_until(harness.executor, lambda: any(
+            p.active and p.label == 'far' for p in harness.proposals))
+        proposal = [p for p in harness.proposals if p.active][-1]
+        assert proposal.source == GoalProposal.SOURCE_RETURN_TO_COMMS
+        assert (proposal.pose.position.x, proposal.header.frame_id) == (120.0, 'map')
+        # The robot drives there.
+        assert harness.pose_until_state(121.0, 1.0, 'WAITING')
+        waiting = harness.messages[-1]
+        assert (waiting.target_id, waiting.reason, waiting.has_target) == ('far', 'arrived', True)
+        # Still proposed while waiting; one withdrawal when the backlog drains.
+        count = len(harness.proposals)
+        assert spin_until(harness.executor, lambda: len(harness.proposals) > count + 1)
+        assert all(p.active for p in harness.proposals)
+        assert harness.send_until_state(100_000, 'EXPLORING')
+        assert spin_until(harness.executor, lambda: not harness.proposals[-1].active)
+        spin_until(harness.executor, lambda: False, 0.5)
+        assert [p.active for p in harness.proposals].count(False) == 1
+    finally:
+        harness.close()
+
+
+def test_backlog_destinations_limit_the_backlog_to_those_queues(context):
+    harness = Harness(context, 'dest', ['backlog_destinations:=[base]'])
+    topics = [TopicBuffer(topic='irm_delta', destination='spot2', queued_bytes=900_000),
+              TopicBuffer(topic='map', destination='base', queued_bytes=250_000)]
+    try:
+        # 1.15 MB in total, but only 250 kB towards the base: keeps exploring.
+        assert publish_until(
+            harness.executor,
+            lambda: harness.status_pub.publish(BufferStatus(total_bytes=1_150_000,
+                                                            topics=topics)),
+            lambda: harness.messages[-1].backlog_bytes == 250_000)
+        assert harness.states[-1] == 'EXPLORING'
+        topics[1].queued_bytes = 300_000
+        assert harness.send_until_state(1_200_000, 'RETURNING', topics)
     finally:
         harness.close()
 
 
 def test_thresholds_come_from_parameters(context):
-    harness = Harness(context, _namespace('params'),
-                      ['upper_bytes:=1000', 'lower_bytes:=10'])
+    harness = Harness(context, 'params', ['upper_bytes:=1000', 'lower_bytes:=10'])
     try:
         assert harness.send_until_state(1000, 'RETURNING')
         assert harness.send_until_state(9, 'EXPLORING')
@@ -97,8 +161,9 @@ def test_thresholds_come_from_parameters(context):
 
 
 def test_diagnostics_report_state_and_counters(context):
-    harness = Harness(context, _namespace('diag'))
+    harness = Harness(context, 'diag')
     try:
+        assert harness.pose_until_state(50.0, 0.0, 'EXPLORING')
         assert harness.send_until_state(400_000, 'RETURNING')
 
         def returning_reported():
@@ -106,6 +171,7 @@ def test_diagnostics_report_state_and_counters(context):
         assert spin_until(harness.executor, returning_reported)
         status = [s for s in harness.diagnostics if s.message == 'RETURNING'][-1]
         values = {kv.key: kv.value for kv in status.values}
+        # No IRM received: the base from base_position.
         assert values['state'] == 'RETURNING' and values['target'] == 'base'
         assert values['returns'] == '1' and values['backlog_bytes'] == '400000'
         assert status.level == b'\x00'
@@ -113,8 +179,19 @@ def test_diagnostics_report_state_and_counters(context):
         harness.close()
 
 
+def test_diagnostics_warn_when_returning_without_a_pose(context):
+    harness = Harness(context, 'nopose')
+    try:
+        assert harness.send_until_state(400_000, 'RETURNING')
+        assert spin_until(harness.executor, lambda: any(
+            s.message == 'returning without any pose received' and s.level == b'\x01'
+            for s in harness.diagnostics))
+    finally:
+        harness.close()
+
+
 def test_diagnostics_warn_before_any_buffer_status(context):
-    harness = Harness(context, _namespace('nodata'))
+    harness = Harness(context, 'nodata')
     try:
         assert spin_until(harness.executor, lambda: bool(harness.diagnostics))
         assert harness.diagnostics[0].level == b'\x01'
@@ -131,6 +208,11 @@ def test_lower_not_below_upper_stops_the_node_naming_both(context):
     assert "'upper_bytes' = 1000" in str(raised.value)
 
 
+def test_without_robot_id_or_namespace_the_node_refuses_to_start(context):
+    with pytest.raises(ParameterError, match="parameter 'robot_id' is empty"):
+        ReturnToCommsNode(context=context, cli_args=['--ros-args'])
+
+
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     code = main(['return_to_comms', '--ros-args', '-p', 'timeout_s:=0.5'])
     assert code == 2
@@ -138,7 +220,7 @@ def test_entry_point_exits_2_on_a_bad_parameter(capsys):
 
 
 def test_diagnostics_warn_when_buffer_status_goes_stale(context):
-    harness = Harness(context, _namespace('stale'), ['stale_after_s:=0.2'])
+    harness = Harness(context, 'stale', ['stale_after_s:=0.2'])
     try:
         assert harness.send_until_state(1, 'EXPLORING')
 
