@@ -1,14 +1,19 @@
 """
-One direction of a simulated radio link: datagrams queue for airtime, then may be lost.
+One radio transmitter: datagrams queue for airtime, then may be lost.
 
 A lost frame still used its airtime, as on a real radio; a datagram that would wait longer
 than the queue allows is dropped on arrival (tail drop). Time and randomness are injected.
+`admit` uses the link quality set by `set_quality` (one direction of a point-to-point link);
+`transmit` takes the rate and loss per datagram, so one mesh radio can send to whichever
+neighbour each datagram's next hop is while all of them share its airtime.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import enum
 import random
+from typing import NamedTuple
 
 
 @dataclass
@@ -20,6 +25,25 @@ class AirtimeCounters:
     queue_drops: int = 0
     link_down_drops: int = 0
     delivered_bytes: int = 0
+    # Datagrams that used airtime (delivered or lost) and the airtime they used, in s.
+    sent: int = 0
+    busy_s: float = 0.0
+
+
+class Outcome(enum.Enum):
+    """What became of one datagram offered to a transmitter."""
+
+    DELIVERED = 'delivered'
+    LOST = 'lost'
+    QUEUE_DROP = 'queue_drop'
+    LINK_DOWN = 'link_down'
+
+
+class Transmission(NamedTuple):
+    """The outcome of one datagram and, when delivered, when it reaches the far end."""
+
+    outcome: Outcome
+    arrive_s: float | None = None
 
 
 class Airtime:
@@ -46,17 +70,26 @@ class Airtime:
 
     def admit(self, now_s: float, size_bytes: int) -> float | None:
         """Return when the datagram arrives at the far end, or None when it does not."""
-        if self.rate_bytes_per_s <= 0.0:
+        return self.transmit(now_s, size_bytes, loss=self.loss,
+                             rate_bytes_per_s=self.rate_bytes_per_s).arrive_s
+
+    def transmit(self, now_s: float, size_bytes: int, *, loss: float,
+                 rate_bytes_per_s: float) -> Transmission:
+        """Queue one datagram at this rate and loss (0 rate: link down) and say what happened."""
+        if rate_bytes_per_s <= 0.0:
             self.counters.link_down_drops += 1
-            return None
+            return Transmission(Outcome.LINK_DOWN)
         start = max(now_s, self._next_free_s)
         if start - now_s > self._max_queue_s:
             self.counters.queue_drops += 1
-            return None
-        self._next_free_s = start + size_bytes / self.rate_bytes_per_s
-        if self._rng.random() < self.loss:
+            return Transmission(Outcome.QUEUE_DROP)
+        airtime_s = size_bytes / rate_bytes_per_s
+        self._next_free_s = start + airtime_s
+        self.counters.sent += 1
+        self.counters.busy_s += airtime_s
+        if self._rng.random() < loss:
             self.counters.lost += 1
-            return None
+            return Transmission(Outcome.LOST)
         self.counters.delivered += 1
         self.counters.delivered_bytes += size_bytes
-        return self._next_free_s + self._latency_s
+        return Transmission(Outcome.DELIVERED, self._next_free_s + self._latency_s)
