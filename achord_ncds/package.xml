@@ -5,7 +5,8 @@
   <version>0.1.0</version>
   <description>
     Node-Communication Deployment System: the droppable-radio dispenser's serial protocol and a
-    simulated device, the drop scheduler, jam handling and drop coordination between robots.
+    simulated device, the drop scheduler (predicted-coverage overlap, backtracking to a better
+    site on the robot's trail), jam handling and drop coordination through IRM intent nodes.
   </description>
   <maintainer email="achord-maintainers@example.org">ACHORD maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -14,6 +15,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>achord_msgs</exec_depend>
   <exec_depend>achord_data_reporter</exec_depend>
+  <exec_depend>achord_comms_model</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -1,10 +1,17 @@
 """
-Deployment coordination: two robots must not drop radios in the same place.
+Deployment coordination: two robots must not drop radios whose coverage is the same.
 
-A robot announces an INTENT before it drops and a DROPPED claim after. A claim by another robot
-within `radius_m` that is recent (within `window_s`) makes this robot back off when it has
-precedence: a DROPPED claim always has; between two intents the earlier one wins, and the
-smaller robot id when both are stamped alike, so both robots agree without another round.
+Teammates' plans and radios reach this robot as IRM nodes (RADIO_DEPLOYMENT_INTENT
+`<robot>/intent`, DROPPED_RADIO `radio:<radio id>`), relayed by the robot's own IRM server.
+The robots' clocks are not synchronised, so no sender stamp is ever compared with this robot's
+clock or with another sender's: an intent counts for `window_s` from when THIS robot first saw
+it (its local clock), and two intents that conflict are settled by robot id alone (the smaller
+id keeps its intent, the other withdraws), which both robots compute alike. A robot that saw a
+teammate's intent before announcing its own does not announce at all. The robot that keeps
+its intent does not drop while the other's intent is still live: the other may have dropped
+before learning of this one, and its radio then arrives and makes this robot withdraw. Both
+robots drop only if each one's intent reached the other after the other's hold ended, i.e.
+when the round trip of intents through the IRM exceeds twice `intent_hold_s`.
 """
 
 from __future__ import annotations
@@ -12,30 +19,33 @@ from __future__ import annotations
 from dataclasses import dataclass
 import enum
 import math
-from typing import Callable
+from typing import Callable, Iterable
+
+from achord_ncds.coverage import Coverage, Disc
 
 
 class ClaimKind(enum.Enum):
-    """Whether a claim is a plan or a fact."""
+    """Whether an own claim is a plan, a fact, or a plan given up."""
 
     INTENT = 1
     DROPPED = 2
+    WITHDRAWN = 3
 
 
 @dataclass(frozen=True)
 class DropClaim:
-    """A robot's claim on a drop location."""
+    """This robot's claim on a drop location, as published on ncds/drop_claims."""
 
     robot: str
     kind: ClaimKind
     # Drop position in the shared map frame, in metres.
     x_m: float
     y_m: float
-    # When the claim was made, in seconds of the shared clock.
+    # When the claim was made, on this robot's clock (receivers never compare it).
     stamp_s: float
 
     def __post_init__(self) -> None:
-        """Refuse a claim that cannot be compared with others."""
+        """Refuse a claim that cannot be published."""
         if not self.robot:
             raise ValueError('claim without a robot id')
         for name in ('x_m', 'y_m', 'stamp_s'):
@@ -43,56 +53,116 @@ class DropClaim:
                 raise ValueError(f"claim by '{self.robot}': {name} = {getattr(self, name)!r}, "
                                  'expected a finite number')
 
-    def distance_m(self, x_m: float, y_m: float) -> float:
-        """Return the distance from this claim to a point, in metres."""
-        return math.hypot(self.x_m - x_m, self.y_m - y_m)
 
-    def precedes(self, other: 'DropClaim') -> bool:
-        """Return whether this claim wins over another one."""
-        if self.kind is ClaimKind.DROPPED:
-            return True
-        if other.kind is ClaimKind.DROPPED:
-            return False
-        return (self.stamp_s, self.robot) < (other.stamp_s, other.robot)
+@dataclass(frozen=True)
+class TeamIntent:
+    """A teammate's live intent to drop at a place (from its IRM intent node)."""
+
+    robot: str
+    x_m: float
+    y_m: float
+
+
+@dataclass(frozen=True)
+class TeamRadio:
+    """A radio a teammate dropped (from its IRM DROPPED_RADIO node); never expires."""
+
+    radio: str
+    robot: str
+    x_m: float
+    y_m: float
 
 
 class Coordinator:
-    """Recent claims by other robots, asked whether this robot may drop at a point."""
+    """Teammates' intents (with local receipt times) and radios, asked about overlap."""
 
-    def __init__(self, robot_id: str, *, radius_m: float, window_s: float,
+    def __init__(self, robot_id: str, *, coverage: Coverage, window_s: float,
                  now: Callable[[], float]) -> None:
         self._robot = robot_id
-        self._radius_m = radius_m
+        self._coverage = coverage
         self._window_s = window_s
         self._now = now
-        self._claims: dict[str, DropClaim] = {}
-        self._dropped: list[DropClaim] = []
-        self.counters: dict[str, int] = {'claims': 0, 'own_claims_ignored': 0}
+        # Per teammate: its live intent and when this robot first received it (local clock).
+        self._intents: dict[str, tuple[TeamIntent, float]] = {}
+        self._radios: dict[str, TeamRadio] = {}
+        self.counters: dict[str, int] = {'intents_seen': 0, 'intents_gone': 0,
+                                         'radios_seen': 0, 'own_records_ignored': 0}
 
     @property
-    def dropped(self) -> tuple[DropClaim, ...]:
-        """Return the radios other robots placed; unlike intents they never expire."""
-        return tuple(self._dropped)
+    def radios(self) -> tuple[TeamRadio, ...]:
+        """Return the radios teammates placed."""
+        return tuple(self._radios.values())
 
-    def observe(self, claim: DropClaim) -> None:
-        """Record another robot's claim (our own echo is ignored)."""
-        if claim.robot == self._robot:
-            self.counters['own_claims_ignored'] += 1
-            return
-        self.counters['claims'] += 1
-        if claim.kind is ClaimKind.DROPPED:
-            self._dropped.append(claim)
-        # One live claim per robot: the latest one replaces the earlier intent.
-        latest = self._claims.get(claim.robot)
-        if latest is None or claim.stamp_s >= latest.stamp_s:
-            self._claims[claim.robot] = claim
+    def update(self, intents: Iterable[TeamIntent], radios: Iterable[TeamRadio]) -> None:
+        """
+        Take the teammates' live intents and radios (a snapshot of the replica IRM).
 
-    def blocking(self, mine: DropClaim) -> DropClaim | None:
-        """Return a recent nearby claim of another robot that wins over mine, if any."""
+        An intent not seen before (or moved) starts its window now; one gone from the
+        snapshot (tombstoned: dropped or withdrawn) stops counting at once.
+        """
         now = self._now()
-        for claim in sorted(self._claims.values(), key=lambda c: (c.stamp_s, c.robot)):
-            recent = now - claim.stamp_s <= self._window_s
-            near = claim.distance_m(mine.x_m, mine.y_m) <= self._radius_m
-            if recent and near and claim.precedes(mine):
-                return claim
+        current: dict[str, tuple[TeamIntent, float]] = {}
+        for intent in intents:
+            if intent.robot == self._robot:
+                self.counters['own_records_ignored'] += 1
+                continue
+            known = self._intents.get(intent.robot)
+            if known is not None and known[0] == intent:
+                current[intent.robot] = known
+            else:
+                self.counters['intents_seen'] += 1
+                current[intent.robot] = (intent, now)
+        self.counters['intents_gone'] += len(self._intents.keys() - current.keys())
+        self._intents = current
+        for radio in radios:
+            if radio.robot == self._robot:
+                self.counters['own_records_ignored'] += 1
+            elif radio.radio not in self._radios:
+                self.counters['radios_seen'] += 1
+                self._radios[radio.radio] = radio
+
+    def live_intents(self) -> list[TeamIntent]:
+        """Return the intents still counting (received no more than window_s ago, locally)."""
+        now = self._now()
+        return [intent for intent, received_s in self._intents.values()
+                if now - received_s <= self._window_s]
+
+    def discs(self) -> list[Disc]:
+        """Return the discs of teammates' live intents and of their radios."""
+        return ([Disc(i.x_m, i.y_m, i.robot) for i in self.live_intents()]
+                + [Disc(r.x_m, r.y_m, r.robot) for r in self._radios.values()])
+
+    def covering(self, x_m: float, y_m: float) -> Disc | None:
+        """Return a teammate's intended or dropped radio that makes a drop at (x, y) redundant."""
+        return self._coverage.first_overlapping(x_m, y_m, self.discs())
+
+    def conflict(self, mine: DropClaim) -> Disc | None:
+        """
+        Return what makes this robot withdraw its announced intent, if anything.
+
+        A teammate's radio overlapping it always does; a teammate's overlapping intent does
+        when that teammate's id is smaller (it keeps its intent, and computes the same).
+        """
+        cov = self._coverage
+        for radio in self._radios.values():
+            if cov.overlaps(mine.x_m, mine.y_m, Disc(radio.x_m, radio.y_m)):
+                return Disc(radio.x_m, radio.y_m, radio.robot)
+        for intent in sorted(self.live_intents(), key=lambda i: i.robot):
+            if intent.robot < self._robot and cov.overlaps(
+                    mine.x_m, mine.y_m, Disc(intent.x_m, intent.y_m)):
+                return Disc(intent.x_m, intent.y_m, intent.robot)
         return None
+
+    def pending(self, mine: DropClaim) -> TeamIntent | None:
+        """
+        Return an overlapping live intent of a teammate with a larger id, if any.
+
+        That teammate withdraws when it learns of this intent, but it may have dropped
+        before it did: this robot waits until the intent is tombstoned (withdrawn: drop) or
+        its radio appears (dropped: conflict, withdraw), or the window ends. Waiting only on
+        larger ids cannot deadlock.
+        """
+        cov = self._coverage
+        return next((i for i in sorted(self.live_intents(), key=lambda i: i.robot)
+                     if i.robot > self._robot and cov.overlaps(
+                         mine.x_m, mine.y_m, Disc(i.x_m, i.y_m))), None)

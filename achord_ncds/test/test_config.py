@@ -10,6 +10,16 @@ def test_defaults_are_the_design_values():
     assert config.scheduler.slots == 6 and config.scheduler.drop_below_snr_db == 20.0
     assert config.serial_port == 'sim' and config.baud == 115200
     assert config.base_xy == (0.0, 0.0)
+    scheduler = config.scheduler
+    assert scheduler.coverage_radius_m == pytest.approx(28.98, abs=0.005)
+    assert (scheduler.max_coverage_overlap, scheduler.site_min_snr_db) == (0.5, 3.0)
+    assert config.goal_period_s == 1.0
+
+
+def test_coverage_radius_follows_the_radio_and_model_parameters():
+    louder = build_config({'radio.tx_power_dbm': 30.0}).scheduler.coverage_radius_m
+    steeper = build_config({'model.exponent': 4.5}).scheduler.coverage_radius_m
+    assert louder > 28.99 > steeper
 
 
 def test_every_numeric_parameter_has_a_range():
@@ -27,6 +37,12 @@ def test_every_numeric_parameter_has_a_range():
     ({'robot_id': ' '}, "parameter 'robot_id' is empty"),
     ({'slots': 0}, "parameter 'slots' = 0 is out of range 1..255"),
     ({'sim.jam_probability': 2.0}, "parameter 'sim.jam_probability' = 2.0 is out of range"),
+    ({'site_min_snr_db': -1.0},
+     "parameter 'site_min_snr_db' = -1.0 must be at least parameter 'comms_floor_snr_db' = 0.0"),
+    ({'max_coverage_overlap': 0.0}, "parameter 'max_coverage_overlap' = 0.0 must be > 0"),
+    ({'max_coverage_overlap': 1.1}, "parameter 'max_coverage_overlap' = 1.1 is out of range"),
+    ({'arrival_radius_m': 0.0}, "parameter 'arrival_radius_m' = 0.0 is out of range"),
+    ({'backtrack_timeout_s': 0.5}, "parameter 'backtrack_timeout_s' = 0.5 is out of range"),
 ])
 def test_bad_values_are_rejected_naming_the_parameter(values, message):
     with pytest.raises(ParameterError) as raised:

@@ -1,92 +1,86 @@
-"""Coordination: a recent nearby claim by another robot blocks a drop; precedence is agreed."""
+"""Coordination: teammates' intents count from local receipt; conflicts go by robot id."""
 
 import math
 
-from achord_ncds.deployment_coordination import ClaimKind, Coordinator, DropClaim
+from achord_ncds.coverage import Coverage
+from achord_ncds.deployment_coordination import (ClaimKind, Coordinator, DropClaim, TeamIntent,
+                                                 TeamRadio)
 import pytest
 
-INTENT, DROPPED = ClaimKind.INTENT, ClaimKind.DROPPED
+R = 28.98  # default strong radius; half overlap at ~23.4 m
 
 
 class Clock:
-    def __init__(self):
-        self.t = 100.0
+    def __init__(self, t=100.0):
+        self.t = t
 
     def __call__(self):
         return self.t
 
 
-def make(robot='spot1'):
-    clock = Clock()
-    return Coordinator(robot, radius_m=10.0, window_s=30.0, now=clock), clock
+def make(robot='spot1', t=100.0):
+    clock = Clock(t)
+    return Coordinator(robot, coverage=Coverage(R, 0.5), window_s=30.0, now=clock), clock
 
 
-def mine(stamp=100.0):
-    return DropClaim('spot1', INTENT, 0.0, 0.0, stamp)
+def mine(robot='spot1', x=0.0, t=100.0):
+    return DropClaim(robot, ClaimKind.INTENT, x, 0.0, t)
 
 
-def test_nearby_recent_drop_blocks():
+def test_intent_counts_for_the_window_from_local_receipt_not_from_any_stamp():
+    coordinator, clock = make(t=5000.0)
+    coordinator.update([TeamIntent('spot2', 1.0, 0.0)], [])
+    clock.t = 5030.0
+    assert coordinator.covering(0.0, 0.0) is not None
+    # Re-delivered unchanged (a later delta): the window does not restart.
+    coordinator.update([TeamIntent('spot2', 1.0, 0.0)], [])
+    clock.t = 5030.001
+    assert coordinator.covering(0.0, 0.0) is None
+    # The teammate moved its intent: a new intent, a new window.
+    coordinator.update([TeamIntent('spot2', 2.0, 0.0)], [])
+    assert coordinator.covering(0.0, 0.0) is not None
+    assert coordinator.counters['intents_seen'] == 2
+
+
+def test_tombstoned_intent_stops_counting_at_once():
     coordinator, _ = make()
-    other = DropClaim('spot2', DROPPED, 6.0, 8.0, 90.0)  # exactly 10 m away
-    coordinator.observe(other)
-    assert coordinator.blocking(mine()) == other
+    coordinator.update([TeamIntent('spot2', 1.0, 0.0)], [])
+    coordinator.update([], [])
+    assert coordinator.covering(0.0, 0.0) is None
+    assert coordinator.counters['intents_gone'] == 1
 
 
-def test_claim_just_outside_the_radius_does_not_block():
-    coordinator, _ = make()
-    coordinator.observe(DropClaim('spot2', DROPPED, 10.001, 0.0, 99.0))
-    assert coordinator.blocking(mine()) is None
-
-
-def test_old_claim_does_not_block():
+def test_radios_never_expire_and_block_by_overlap_only():
     coordinator, clock = make()
-    coordinator.observe(DropClaim('spot2', INTENT, 1.0, 0.0, 50.0))
-    clock.t = 80.0
-    assert coordinator.blocking(mine(80.0)) == DropClaim('spot2', INTENT, 1.0, 0.0, 50.0)
-    clock.t = 80.001
-    assert coordinator.blocking(mine(80.001)) is None
+    coordinator.update([], [TeamRadio('spot2/radio0', 'spot2', 50.0, 0.0)])
+    clock.t += 1e6
+    assert coordinator.covering(50.0 + 23.4, 0.0) is not None
+    assert coordinator.covering(50.0 + 23.5, 0.0) is None
 
 
-def test_earlier_intent_wins_and_later_one_loses():
+def test_conflict_goes_to_the_smaller_robot_id_on_both_sides():
+    a, _ = make('spot1', t=100.0)
+    b, _ = make('spot2', t=1100.0)  # clocks 1000 s apart: nothing compares them
+    a.update([TeamIntent('spot2', 5.0, 0.0)], [])
+    b.update([TeamIntent('spot1', 0.0, 0.0)], [])
+    assert a.conflict(mine('spot1', 0.0, 100.0)) is None
+    assert b.conflict(mine('spot2', 5.0, 1100.0)).owner == 'spot1'
+
+
+def test_teammate_radio_always_conflicts_and_far_intents_never_do():
+    coordinator, _ = make('spot1')
+    coordinator.update([TeamIntent('spot0', 40.0, 0.0)], [])
+    assert coordinator.conflict(mine()) is None  # smaller id, but no overlap
+    coordinator.update([], [TeamRadio('spot9/radio1', 'spot9', 3.0, 0.0)])
+    assert coordinator.conflict(mine()).owner == 'spot9'
+
+
+def test_own_records_are_ignored():
     coordinator, _ = make()
-    earlier = DropClaim('spot2', INTENT, 1.0, 0.0, 99.0)
-    coordinator.observe(earlier)
-    assert coordinator.blocking(mine(100.0)) == earlier
-    coordinator2, _ = make()
-    coordinator2.observe(DropClaim('spot2', INTENT, 1.0, 0.0, 100.5))
-    assert coordinator2.blocking(mine(100.0)) is None
-
-
-def test_equal_stamps_go_to_the_smaller_robot_id_on_both_sides():
-    a, _ = make('spot1')
-    b, _ = make('spot2')
-    claim_a = DropClaim('spot1', INTENT, 0.0, 0.0, 100.0)
-    claim_b = DropClaim('spot2', INTENT, 1.0, 0.0, 100.0)
-    a.observe(claim_b)
-    b.observe(claim_a)
-    assert a.blocking(claim_a) is None
-    assert b.blocking(claim_b) == claim_a
-
-
-def test_own_claims_echoed_back_are_ignored():
-    coordinator, _ = make()
-    coordinator.observe(DropClaim('spot1', DROPPED, 0.0, 0.0, 99.0))
-    assert coordinator.blocking(mine()) is None
-    assert coordinator.counters['own_claims_ignored'] == 1
-
-
-def test_dropped_radios_are_remembered_after_the_intent_is_replaced():
-    coordinator, _ = make()
-    coordinator.observe(DropClaim('spot2', DROPPED, 50.0, 0.0, 90.0))
-    coordinator.observe(DropClaim('spot2', INTENT, 90.0, 0.0, 95.0))
-    assert [c.x_m for c in coordinator.dropped] == [50.0]
-
-
-def test_out_of_order_claims_keep_the_newest_per_robot():
-    coordinator, _ = make()
-    coordinator.observe(DropClaim('spot2', INTENT, 1.0, 0.0, 99.0))
-    coordinator.observe(DropClaim('spot2', INTENT, 500.0, 0.0, 90.0))  # late, older
-    assert coordinator.blocking(mine()).x_m == 1.0
+    coordinator.update([TeamIntent('spot1', 0.0, 0.0)],
+                       [TeamRadio('spot1/radio0', 'spot1', 0.0, 0.0)])
+    assert coordinator.covering(0.0, 0.0) is None
+    assert coordinator.counters['own_records_ignored'] == 2
 
 
 @pytest.mark.parametrize('kwargs, message', [
@@ -95,7 +89,7 @@ def test_out_of_order_claims_keep_the_newest_per_robot():
     ({'stamp_s': math.nan}, "claim by 'spot2': stamp_s = nan"),
 ])
 def test_malformed_claim_is_refused(kwargs, message):
-    values = {'robot': 'spot2', 'kind': INTENT, 'x_m': 0.0, 'y_m': 0.0, 'stamp_s': 1.0,
-              **kwargs}
+    values = {'robot': 'spot2', 'kind': ClaimKind.INTENT, 'x_m': 0.0, 'y_m': 0.0,
+              'stamp_s': 1.0, **kwargs}
     with pytest.raises(ValueError, match=message):
         DropClaim(**values)
