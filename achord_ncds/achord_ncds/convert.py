@@ -5,17 +5,22 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from achord_msgs.msg import BottleneckSnrArray, DropIntent, MeshNodeState, NcdsStatus
+from achord_msgs.msg import (BottleneckSnrArray, DropIntent, GoalProposal, MeshNodeState,
+                             NcdsStatus)
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 
 from achord_ncds.deployment_coordination import ClaimKind, DropClaim
+from achord_ncds.drop_scheduler import ProposeGoal, radio_id
 from achord_ncds.slots import SlotUse
 
+__all__ = ['claim_to_msg', 'diagnostics', 'dropped_radio', 'goal_proposal',
+           'own_bottleneck_snr_db', 'pose_xy', 'radio_id', 'seconds', 'stamp', 'status_msg']
+
 _KIND_TO_MSG = {ClaimKind.INTENT: DropIntent.KIND_INTENT,
-                ClaimKind.DROPPED: DropIntent.KIND_DROPPED}
-_KIND_FROM_MSG = {value: kind for kind, value in _KIND_TO_MSG.items()}
+                ClaimKind.DROPPED: DropIntent.KIND_DROPPED,
+                ClaimKind.WITHDRAWN: DropIntent.KIND_WITHDRAWN}
 _SLOT_USE_TO_MSG = {SlotUse.LOADED: NcdsStatus.SLOT_LOADED, SlotUse.USED: NcdsStatus.SLOT_USED,
                     SlotUse.JAMMED: NcdsStatus.SLOT_JAMMED, SlotUse.EMPTY: NcdsStatus.SLOT_EMPTY,
                     SlotUse.FAILED: NcdsStatus.SLOT_FAILED}
@@ -30,17 +35,6 @@ def stamp(seconds_: float) -> Time:
     """Return seconds as a message stamp."""
     sec = math.floor(seconds_)
     return Time(sec=int(sec), nanosec=min(int(round((seconds_ - sec) * 1e9)), 999_999_999))
-
-
-def claim_from_msg(msg: DropIntent) -> DropClaim:
-    """Return the claim a DropIntent carries; raise ValueError when it is malformed."""
-    kind = _KIND_FROM_MSG.get(msg.kind)
-    if kind is None:
-        raise ValueError(f"claim by '{msg.robot}': kind = {msg.kind}, expected "
-                         f'{DropIntent.KIND_INTENT} (intent) or {DropIntent.KIND_DROPPED} '
-                         '(dropped)')
-    return DropClaim(msg.robot, kind, msg.position.x, msg.position.y,
-                     seconds(msg.header.stamp))
 
 
 def claim_to_msg(claim: DropClaim, *, frame_id: str, slot: int | None = None) -> DropIntent:
@@ -68,11 +62,6 @@ def pose_xy(msg: PoseStamped, frame_id: str) -> tuple[float, float]:
     return msg.pose.position.x, msg.pose.position.y
 
 
-def radio_id(robot_id: str, slot: int) -> str:
-    """Return the mesh id of the radio a robot dropped from a slot."""
-    return f'{robot_id}/radio{slot}'
-
-
 def dropped_radio(claim: DropClaim, *, radio: str, frame_id: str) -> MeshNodeState:
     """Return the mesh/nodes message announcing a dropped radio to the comms model."""
     msg = MeshNodeState(id=radio, kind=MeshNodeState.KIND_RADIO, tx_power_dbm=math.nan,
@@ -84,13 +73,26 @@ def dropped_radio(claim: DropClaim, *, radio: str, frame_id: str) -> MeshNodeSta
 
 
 def status_msg(*, now_s: float, robot: str, phase: str, uses: tuple[SlotUse, ...],
-               remaining: int, drops: int, jams: int, timeouts: int,
-               link_up: bool) -> NcdsStatus:
+               remaining: int, drops: int, jams: int, timeouts: int, link_up: bool,
+               skipped_for_teammate: int, backtracks: int, empty: bool) -> NcdsStatus:
     """Return the ncds/status message."""
     msg = NcdsStatus(robot=robot, phase=phase, slots=[_SLOT_USE_TO_MSG[u] for u in uses],
                      remaining=remaining, drops=drops, jams=jams, timeouts=timeouts,
-                     link_up=link_up)
+                     link_up=link_up, skipped_for_teammate=skipped_for_teammate,
+                     backtracks=backtracks, empty=empty)
     msg.header.stamp = stamp(now_s)
+    return msg
+
+
+def goal_proposal(goal: ProposeGoal | None, *, now_s: float, frame_id: str) -> GoalProposal:
+    """Return the goals/proposals message for the drop goal (None: withdrawn, active=false)."""
+    msg = GoalProposal(source=GoalProposal.SOURCE_DROP_BACKTRACK, active=goal is not None)
+    msg.header.stamp = stamp(now_s)
+    msg.header.frame_id = frame_id
+    msg.pose.orientation.w = 1.0
+    if goal is not None:
+        msg.pose.position.x, msg.pose.position.y = goal.x_m, goal.y_m
+        msg.label = goal.label
     return msg
 
 

@@ -1,4 +1,11 @@
-"""rclpy shell of the NCDS: pose, bottleneck SNR and peer claims in; DROP frames, claims out."""
+"""
+rclpy shell of the NCDS: pose, bottleneck SNR and the IRM in; DROP frames, claims, goals out.
+
+Teammates' intents and radios arrive as IRM nodes on `irm/delta` (from this robot's own IRM
+server, which relays what teammates wrote); the node keeps a replica Irm that it only merges
+into. Its own claims go out on `ncds/drop_claims`, which stays inside the robot: the IRM server
+turns them into the IRM nodes teammates see.
+"""
 
 from __future__ import annotations
 
@@ -6,12 +13,15 @@ import queue
 import random
 from typing import Any, Sequence
 
+from achord_comms_model.convert import delta_from_msg
+from achord_comms_model.irm import Irm, IrmConfig
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
 from achord_data_reporter.qos import (KEY, MISSION_CRITICAL, overriding_options, STATUS,
                                       TIME_SENSITIVE)
-from achord_msgs.msg import BottleneckSnrArray, DropIntent, MeshNodeState, NcdsStatus
+from achord_msgs.msg import (BottleneckSnrArray, DropIntent, GoalProposal, IrmDelta,
+                             MeshNodeState, NcdsStatus)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
@@ -20,14 +30,19 @@ from achord_ncds import convert
 from achord_ncds.config import build_config, SIM_PORT, SPECS
 from achord_ncds.deployment_coordination import ClaimKind
 from achord_ncds.dispenser_protocol import Command, data_of, Frame, Reply, request, tag_of
-from achord_ncds.drop_scheduler import (Action, Announce, BackOff, DropScheduler, Exhausted,
-                                        SendDrop)
+from achord_ncds.drop_scheduler import (Action, Announce, BackOff, ClearGoal, DropScheduler,
+                                        Exhausted, ProposeGoal, SendDrop)
+from achord_ncds.drop_site import team_records, trail_sites
 from achord_ncds.pty_dispenser import PtyDispenser
 from achord_ncds.serial_link import LinkError, SerialLink
 from achord_ncds.simulated_dispenser import SimulatedDispenser
 from achord_ncds.slots import result_of
 
 _STATUS_ATTEMPTS = 5
+# The replica never writes, so a teammate's clock running ahead cannot freeze its writes: it
+# takes records whatever their stamps (the IRM server applies the real skew limit).
+_REPLICA_SKEW_S = 1e9
+_GOALS_DEPTH = 10  # goals/proposals: reliable, volatile, keep last 10
 
 
 class NcdsDriverNode(Node):
@@ -36,14 +51,18 @@ class NcdsDriverNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('ncds_driver', **kwargs)
         self._config = config = build_config(declare_all(self, SPECS))
-        self._scheduler = DropScheduler(config.scheduler, config.robot_id, now=self._now_s,
-                                        radios=[config.base_xy])
+        self._irm = Irm(origin=f'{config.robot_id}/ncds', now_ns=self._now_ns,
+                        config=IrmConfig(max_future_skew_s=_REPLICA_SKEW_S))
+        self._scheduler = DropScheduler(
+            config.scheduler, config.robot_id, now=self._now_s, radios=[config.base_xy],
+            trail=lambda x, y: trail_sites(self._irm, config.robot_id, x, y,
+                                           config.scheduler.backtrack_range_m))
         self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
         self._counters = {'rejected_poses': 0, 'no_pose': 0, 'stale_pose': 0,
-                          'no_own_bottleneck': 0, 'rejected_claims': 0,
+                          'no_own_bottleneck': 0, 'irm_deltas': 0, 'irm_rejected_records': 0,
+                          'goal_proposals': 0,
                           'status_requests': 0, 'status_syncs': 0, 'sync_errors': 0,
                           'send_failures': 0, 'stale_replies': 0}
-        self._last_drop_slot: int | None = None
         self._pose: tuple[float, float, float] | None = None  # x_m, y_m, received at (s)
         self._next_tag = 0
         self._status_tag: int | None = None
@@ -58,15 +77,17 @@ class NcdsDriverNode(Node):
                                                qos_overriding_options=qos_options)
         self._status_pub = self.create_publisher(NcdsStatus, 'ncds/status', STATUS,
                                                  qos_overriding_options=qos_options)
+        self._goal_pub = self.create_publisher(GoalProposal, 'goals/proposals', _GOALS_DEPTH)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STATUS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose, TIME_SENSITIVE,
                                  qos_overriding_options=qos_options)
         self.create_subscription(BottleneckSnrArray, 'comms/bottleneck_snr',
                                  self._on_bottleneck, STATUS,
                                  qos_overriding_options=qos_options)
-        self.create_subscription(DropIntent, 'ncds/drop_claims', self._on_claim,
-                                 MISSION_CRITICAL, qos_overriding_options=qos_options)
+        self.create_subscription(IrmDelta, 'irm/delta', self._on_irm_delta, KEY,
+                                 qos_overriding_options=qos_options)
         self.create_timer(config.tick_period_s, self._on_tick)
+        self.create_timer(config.goal_period_s, self._on_goal_timer)
         self.create_timer(config.status_period_s, self._on_status_timer)
         # Learn which slots are already empty before the first drop decision.
         self._request_status()
@@ -107,6 +128,9 @@ class NcdsDriverNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
             x_m, y_m = convert.pose_xy(msg, self._config.frame_id)
@@ -115,6 +139,13 @@ class NcdsDriverNode(Node):
             self.get_logger().warning(f'pose rejected: {error}', throttle_duration_sec=5.0)
             return
         self._pose = (x_m, y_m, self._now_s())
+        try:
+            actions = self._scheduler.observe_pose(x_m, y_m)
+        except ValueError as error:
+            self._counters['rejected_poses'] += 1
+            self.get_logger().warning(f'pose rejected: {error}', throttle_duration_sec=5.0)
+            return
+        self._execute(actions)
 
     def _on_bottleneck(self, msg: BottleneckSnrArray) -> None:
         snr_db = convert.own_bottleneck_snr_db(msg, self._config.robot_id)
@@ -139,15 +170,16 @@ class NcdsDriverNode(Node):
             return
         self._execute(actions)
 
-    def _on_claim(self, msg: DropIntent) -> None:
-        try:
-            claim = convert.claim_from_msg(msg)
-        except ValueError as error:
-            self._counters['rejected_claims'] += 1
-            self.get_logger().warning(f'drop claim rejected: {error}',
+    def _on_irm_delta(self, msg: IrmDelta) -> None:
+        converted = delta_from_msg(msg)
+        self._counters['irm_deltas'] += 1
+        if converted.rejections:
+            self._counters['irm_rejected_records'] += len(converted.rejections)
+            self.get_logger().warning(f'IRM records rejected: {converted.rejections[0]}',
                                       throttle_duration_sec=5.0)
-            return
-        self._execute(self._scheduler.observe_claim(claim))
+        if self._irm.merge(converted.delta).applied:
+            self._execute(self._scheduler.observe_team(
+                team_records(self._irm, self._config.robot_id)))
 
     def _on_tick(self) -> None:
         while True:
@@ -161,7 +193,6 @@ class NcdsDriverNode(Node):
                 self._sync(data_of(reply))
             elif tag is not None and tag == self._drop_tag:
                 self._drop_tag = None
-                self._last_drop_slot = reply.slot
                 self._execute(self._scheduler.on_result(reply.slot, result_of(reply)))
             else:
                 # Answer to a request already given up (timed out and retried), or noise
@@ -186,23 +217,37 @@ class NcdsDriverNode(Node):
                 self._drop_tag = self._take_tag()
                 self._send(request(Command.DROP, tag=self._drop_tag, slot=action.slot))
             elif isinstance(action, Announce):
-                dropped = action.claim.kind is ClaimKind.DROPPED
-                slot = self._last_drop_slot if dropped else None
-                self._claims_pub.publish(convert.claim_to_msg(
-                    action.claim, frame_id=self._config.frame_id, slot=slot))
-                if dropped and slot is not None:
-                    self._mesh_pub.publish(convert.dropped_radio(
-                        action.claim, radio=convert.radio_id(self._config.robot_id, slot),
-                        frame_id=self._config.frame_id))
-                self.get_logger().info(
-                    f'{action.claim.kind.name.lower()} drop at ({action.claim.x_m:.1f}, '
-                    f'{action.claim.y_m:.1f})', throttle_duration_sec=1.0)
+                self._announce(action)
+            elif isinstance(action, (ProposeGoal, ClearGoal)):
+                self._publish_goal()
             elif isinstance(action, BackOff):
-                self.get_logger().info(f'giving way to {action.blocking.robot}',
-                                       throttle_duration_sec=5.0)
+                self.get_logger().info(
+                    f'giving way to {action.blocking.owner or "a radio"} at '
+                    f'({action.blocking.x_m:.1f}, {action.blocking.y_m:.1f})',
+                    throttle_duration_sec=5.0)
             elif isinstance(action, Exhausted):
-                self.get_logger().warning('dispenser exhausted: no loaded slot left',
-                                          throttle_duration_sec=60.0)
+                self.get_logger().warning('dispenser empty: exploring without drops')
+
+    def _announce(self, action: Announce) -> None:
+        claim, frame_id = action.claim, self._config.frame_id
+        self._claims_pub.publish(convert.claim_to_msg(claim, frame_id=frame_id, slot=action.slot))
+        if claim.kind is ClaimKind.DROPPED and action.slot is not None:
+            self._mesh_pub.publish(convert.dropped_radio(
+                claim, radio=convert.radio_id(self._config.robot_id, action.slot),
+                frame_id=frame_id))
+        self.get_logger().info(f'{claim.kind.name.lower()} drop at ({claim.x_m:.1f}, '
+                               f'{claim.y_m:.1f})', throttle_duration_sec=1.0)
+
+    def _publish_goal(self) -> None:
+        """Publish the drop goal now (active), or its withdrawal (active=false)."""
+        self._counters['goal_proposals'] += 1
+        self._goal_pub.publish(convert.goal_proposal(
+            self._scheduler.goal, now_s=self._now_s(), frame_id=self._config.frame_id))
+
+    def _on_goal_timer(self) -> None:
+        # Proposals expire at the arbiter: republish while the goal is wanted.
+        if self._scheduler.goal is not None:
+            self._publish_goal()
 
     def _take_tag(self) -> int:
         tag = self._next_tag
@@ -231,11 +276,13 @@ class NcdsDriverNode(Node):
             now_s=now, robot=self._config.robot_id, phase=scheduler.phase.value,
             uses=scheduler.slots.uses, remaining=scheduler.slots.remaining,
             drops=scheduler.counters['drops'], jams=slot_counts['jammed'],
-            timeouts=scheduler.counters['timeouts'], link_up=self._link.link_up))
+            timeouts=scheduler.counters['timeouts'], link_up=self._link.link_up,
+            skipped_for_teammate=scheduler.counters['skipped_for_teammate'],
+            backtracks=scheduler.counters['backtracks'], empty=scheduler.empty))
         if not self._link.link_up:
             level, message = DiagnosticStatus.ERROR, 'serial line to the dispenser is down'
-        elif scheduler.slots.remaining == 0:
-            level, message = DiagnosticStatus.WARN, 'dispenser exhausted'
+        elif scheduler.empty:
+            level, message = DiagnosticStatus.WARN, 'dispenser empty: exploring without drops'
         else:
             level, message = DiagnosticStatus.OK, scheduler.phase.value
         values: dict[str, object] = {

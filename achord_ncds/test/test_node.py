@@ -2,15 +2,19 @@
 
 import os
 
+from achord_comms_model.comms_class import CommsThresholds
+from achord_comms_model.convert import delta_to_msg
+from achord_comms_model.irm import IrmNodeType
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.qos import KEY, MISSION_CRITICAL, STATUS, TIME_SENSITIVE
+from builtin_interfaces.msg import Time
 from achord_data_reporter.testing import fresh_context, spin_until
-from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, MeshNodeState,
-                             NcdsStatus)
-from achord_ncds.convert import stamp
+from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, GoalProposal,
+                             IrmDelta, IrmNode, MeshNodeState, NcdsStatus)
 from achord_ncds.node import main, NcdsDriverNode
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from irm_trail import add_trail, irm_of
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -36,6 +40,8 @@ class Harness:
         self.node = NcdsDriverNode(context=ctx, cli_args=args)
         self.probe = Node('probe', namespace=self.namespace, context=ctx)
         self.claims, self.status, self.diagnostics, self.radios = [], [], [], []
+        self.goals = []
+        self.probe.create_subscription(GoalProposal, 'goals/proposals', self.goals.append, 10)
         self.probe.create_subscription(MeshNodeState, 'mesh/nodes', self.radios.append, KEY)
         self.probe.create_subscription(DropIntent, 'ncds/drop_claims', self.claims.append,
                                        MISSION_CRITICAL)
@@ -44,8 +50,7 @@ class Harness:
         self.pose_pub = self.probe.create_publisher(PoseStamped, 'pose', TIME_SENSITIVE)
         self.snr_pub = self.probe.create_publisher(BottleneckSnrArray, 'comms/bottleneck_snr',
                                                    STATUS)
-        self.claim_pub = self.probe.create_publisher(DropIntent, 'ncds/drop_claims',
-                                                     MISSION_CRITICAL)
+        self.irm_pub = self.probe.create_publisher(IrmDelta, 'irm/delta', KEY)
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
         self.executor.add_node(self.probe)
@@ -53,12 +58,16 @@ class Harness:
     def _on_diag(self, msg):
         self.diagnostics += [s for s in msg.status if s.hardware_id == self.namespace]
 
-    def sample(self, x, snr_db, *, robot='spot1', frame_id='map'):
-        """Publish the robot's pose, then the comms model's bottleneck array."""
+    def pose(self, x, *, frame_id='map'):
+        """Publish the robot's pose."""
         pose = PoseStamped()
         pose.header.frame_id = frame_id
         pose.pose.position.x = x
         self.pose_pub.publish(pose)
+
+    def sample(self, x, snr_db, *, robot='spot1', frame_id='map'):
+        """Publish the robot's pose, then the comms model's bottleneck array."""
+        self.pose(x, frame_id=frame_id)
         self.spin_until(lambda: False, 0.02)
         self.snr_pub.publish(BottleneckSnrArray(robots=[
             BottleneckSnr(node_id='spot9', snr_db=30.0),
@@ -103,6 +112,8 @@ def test_weak_link_leads_to_intent_drop_and_dropped_claim(harness_factory):
     intent = h.own_claims(DropIntent.KIND_INTENT)[0]
     done = h.own_claims(DropIntent.KIND_DROPPED)[0]
     assert (intent.position.x, intent.slot) == (50.0, DropIntent.SLOT_NONE)
+    assert h.goals[0].active and h.goals[0].label == 'hold'
+    assert h.spin_until(lambda: not h.goals[-1].active)
     assert (done.position.x, done.slot, done.header.frame_id) == (50.0, 0, 'map')
     assert h.spin_until(lambda: h.status and h.status[-1].drops == 1)
     status = h.status[-1]
@@ -128,29 +139,79 @@ def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
     # then stale by its tag and the retry goes out): jams and timeouts share the 12 attempts.
     assert status.jams + status.timeouts == 12 and status.remaining == 0
     assert h.node.simulated_dispenser.device.counters['jams'] == 12
+    assert status.empty
     assert h.spin_until(lambda: h.diagnostics and h.diagnostics[-1].message ==
-                        'dispenser exhausted')
+                        'dispenser empty: exploring without drops')
+    assert h.diagnostics[-1].level == b'\x01'
+    assert h.goals == [] or not h.goals[-1].active
 
 
-def test_earlier_claim_of_another_robot_nearby_blocks_the_drop(harness_factory):
-    h = harness_factory('claim', ['intent_hold_s:=5.0'])
-    claim = DropIntent(robot='spot2', kind=DropIntent.KIND_INTENT)
-    claim.position.x = 52.0
-    claim.header.stamp = stamp(h.node.get_clock().now().nanoseconds * 1e-9)
-    h.claim_pub.publish(claim)
-    assert h.spin_until(lambda: h.diag_value('claims') == '1')
+def delta_of(irm, origin):
+    """Return a whole IRM as the IrmDelta message the robot's IRM server would publish."""
+    msg = delta_to_msg(irm.delta_since(0), CommsThresholds(), Time(), 'map')
+    msg.origin = origin
+    return msg
 
-    def blocked():
+
+def test_teammate_intent_in_the_irm_makes_the_robot_skip_the_drop(harness_factory):
+    h = harness_factory('teammate')
+    # spot2's clock runs 1000 s ahead of this robot's: its stamps must not matter.
+    now_ns = h.node.get_clock().now().nanoseconds + 1000 * 10**9
+    spot2 = irm_of('spot2', now_ns=now_ns)
+    spot2.upsert_node('spot2/intent', IrmNodeType.RADIO_DEPLOYMENT_INTENT, (55.0, 0.0, 0.0),
+                      label='spot2')
+    h.irm_pub.publish(delta_of(spot2, 'spot2'))
+    assert h.spin_until(lambda: h.diag_value('intents_seen') == '1')
+
+    def skipped():
         h.sample(50.0, 15.0)
-        return h.diag_value('blocked_by_claims') not in (None, '0')
-    assert h.spin_until(blocked)
+        return bool(h.status) and h.status[-1].skipped_for_teammate >= 1
+    assert h.spin_until(skipped)
+    for _ in range(5):
+        h.sample(50.0, 15.0)
+    h.spin_until(lambda: False, 0.5)
+    assert h.status[-1].skipped_for_teammate == 1 and h.status[-1].drops == 0
+    assert h.own_claims(DropIntent.KIND_INTENT) == [] and h.goals == []
+    assert h.node.simulated_dispenser.device.counters['drops'] == 0
+
+
+def test_backtrack_goal_then_drop_at_the_junction_behind(harness_factory):
+    h = harness_factory('backtrack')
+    trail = irm_of('spot1', now_ns=h.node.get_clock().now().nanoseconds)
+    add_trail(trail, 'spot1', [(70.0, 25.0, 'junction'), (80.0, 22.0), (90.0, 18.0)])
+    h.irm_pub.publish(delta_of(trail, 'spot1'))
+    assert h.spin_until(lambda: h.diag_value('irm_deltas') == '1')
+
+    def proposed():
+        h.sample(95.0, 15.0)
+        return len([g for g in h.goals if g.active]) >= 2  # proposed, and republished
+    assert h.spin_until(proposed)
+    goal = h.goals[0]
+    assert (goal.source, goal.active, goal.label) == (
+        GoalProposal.SOURCE_DROP_BACKTRACK, True, 'spot1/bc/0')
+    assert (goal.pose.position.x, goal.header.frame_id) == (70.0, 'map')
+    assert h.spin_until(lambda: h.status and h.status[-1].phase == 'backtracking')
     assert h.own_claims(DropIntent.KIND_INTENT) == []
 
+    def dropped():
+        h.pose(70.5)
+        return bool(h.own_claims(DropIntent.KIND_DROPPED))
+    assert h.spin_until(dropped)
+    intent = h.own_claims(DropIntent.KIND_INTENT)[0]
+    done = h.own_claims(DropIntent.KIND_DROPPED)[0]
+    assert intent.position.x == done.position.x == 70.5
+    assert any(g.active and g.label == 'hold' and g.pose.position.x == 70.5 for g in h.goals)
+    assert h.spin_until(lambda: h.goals and not h.goals[-1].active)
+    assert h.spin_until(lambda: h.status and h.status[-1].backtracks == 1)
+    assert h.status[-1].drops == 1 and h.status[-1].phase == 'idle'
+    assert h.spin_until(lambda: bool(h.radios))
+    assert (h.radios[-1].id, h.radios[-1].position.x) == ('spot1/radio0', 70.5)
 
-def test_malformed_claim_is_counted_not_fatal(harness_factory):
-    h = harness_factory('bad_claim')
-    h.claim_pub.publish(DropIntent(robot='spot2', kind=7))
-    assert h.spin_until(lambda: h.diag_value('rejected_claims') == '1')
+
+def test_malformed_irm_record_is_counted_not_fatal(harness_factory):
+    h = harness_factory('bad_irm')
+    h.irm_pub.publish(IrmDelta(origin='spot2', nodes=[IrmNode(id='x', type=99)]))
+    assert h.spin_until(lambda: h.diag_value('irm_rejected_records') == '1')
 
 
 def test_status_sync_at_start_is_reported(harness_factory):
@@ -191,11 +252,11 @@ def test_reply_with_an_unknown_tag_is_stale_and_counted(harness_factory):
 
 def test_entry_point_refuses_a_misspelt_parameter_file_entry(tmp_path, capsys):
     params = tmp_path / 'typo.yaml'
-    params.write_text('/typo/ncds_driver:\n  ros__parameters:\n    min_spacing: 5.0\n')
+    params.write_text('/typo/ncds_driver:\n  ros__parameters:\n    backtrack_range: 5.0\n')
     code = main(['ncds_driver', '--ros-args', '--params-file', str(params),
                  '-r', '__ns:=/typo'])
     assert code == 2
-    assert "did you mean 'min_spacing_m'?" in capsys.readouterr().err
+    assert "did you mean 'backtrack_range_m'?" in capsys.readouterr().err
 
 
 def test_bottleneck_without_this_robot_or_pose_in_another_frame_is_counted(harness_factory):
