@@ -112,6 +112,10 @@ IRM_SERVER_SPECS: tuple[ParamSpec, ...] = _MODEL_SPECS[5:] + (
     ParamSpec('announce_teammate_radios', True,
               'Publish on mesh/nodes each dropped radio merged from another robot, so this '
               "robot's comms model counts teammates' relays"),
+    ParamSpec('base.id', 'base', 'IRM node id of the base station'),
+    ParamSpec('base.position_m', [0.0, 0.0, 0.0],
+              "Where the base is, [x, y, z] in m: written as the IRM's BASE node at start, so "
+              'paths to the base exist before any teammate is heard ([] = learn it by merge)'),
     ParamSpec('recorder.enabled', False,
               'Record breadcrumbs, checkpoints, frontiers and drop claims from pose, '
               'comms/bottleneck_snr, perception/topology and ncds/drop_claims (robots: true)'),
@@ -196,6 +200,9 @@ class IrmServerConfig:
     announce_teammate_radios: bool
     recorder_enabled: bool
     recorder: RecorderConfig
+    base_id: str = 'base'
+    # None: the base node is learnt from a merge.
+    base_position: tuple[float, float, float] | None = None
 
 
 def comms_model_config(values: Mapping[str, Any]) -> CommsModelConfig:
@@ -284,7 +291,19 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
         refresh_tolerance_db=v['refresh.tolerance_db'],
         refresh_keep_better=v['refresh.keep_better'],
         announce_teammate_radios=v['announce_teammate_radios'],
-        recorder_enabled=v['recorder.enabled'], recorder=recorder)
+        recorder_enabled=v['recorder.enabled'], recorder=recorder,
+        base_id=v['base.id'], base_position=_optional_position(v, 'base.position_m'))
+
+
+def _optional_position(v: Mapping[str, Any], name: str) -> tuple[float, float, float] | None:
+    values = v[name]
+    if len(values) == 0:
+        return None
+    if len(values) not in (2, 3) or not all(math.isfinite(float(x)) for x in values):
+        raise ParameterError(f"parameter '{name}' = {list(values)} must be [x, y] or [x, y, z] "
+                             'in m (finite), or [] to learn it by merge')
+    x, y, *z = (float(c) for c in values)
+    return (x, y, z[0] if z else 0.0)
 
 
 def _thresholds(v: Mapping[str, Any]) -> CommsThresholds:

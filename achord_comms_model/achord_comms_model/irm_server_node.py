@@ -60,6 +60,10 @@ class IrmServerNode(Node):
         self._log_once = LogOnce(self.get_logger().warning)
         self.irm = Irm(origin=cfg.robot_id, now_ns=lambda: self.get_clock().now().nanoseconds,
                        config=cfg.irm)
+        if cfg.base_position is not None:
+            # Paths to the base (checkpoint queries, distances) need the base in the graph
+            # from the start, not only once a teammate's IRM is merged.
+            self.irm.upsert_node(cfg.base_id, IrmNodeType.BASE, cfg.base_position)
         self._published_version = 0
         self._markers_version = -1
         self._marker_ids = convert.MarkerIds()

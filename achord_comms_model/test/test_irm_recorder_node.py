@@ -180,8 +180,12 @@ def test_teammate_radios_go_to_mesh_nodes_once_and_merged_records_are_relayed_on
     assert r.mesh[0].position.x == 50.0 and not r.mesh[0].removed
     assert r.wait_for(lambda: r.node.counters['mesh_node_own_announcements'] == 1)
     # Relayed once, as the teammate wrote it (origin, stamp); our echo did not restamp it.
-    assert r.wait_for(lambda: r.deltas)
-    relayed = {n.id: n for d in r.deltas for n in d.nodes}
+
+    def relayed_ids():
+        # The base node, written by the server itself at start, is not a relayed record.
+        return {n.id: n for d in r.deltas for n in d.nodes if n.id != 'base'}
+    assert r.wait_for(lambda: len(relayed_ids()) == 2)
+    relayed = relayed_ids()
     assert set(relayed) == {'spot2/bc/0', 'radio:spot2/radio1'}
     assert relayed['radio:spot2/radio1'].origin == 'spot2'
     assert r.node.irm.node('radio:spot2/radio1').stamp_ns == now

@@ -84,7 +84,8 @@ def test_update_query_and_get_graph_through_the_services(context):
         bad = [_node('x', 42, 0), _node('y', IrmNodeType.FRONTIER, math.inf)]
         bad_edge = _edge('b1', 'b2', -7.0, origin='z', stamp=ns_to_time(1))
         response = h.call(h.update, IrmUpdate.Request(nodes=nodes + bad, edges=edges + [bad_edge]))
-        assert response.accepted == 9
+        # The server wrote the base from base.position_m at start: the same base is no change.
+        assert response.accepted == 8
         assert response.rejected == 3
         assert any('UnknownNodeTypeError' in r for r in response.rejection_reasons)
         assert any('InvalidPositionError' in r for r in response.rejection_reasons)
