@@ -124,6 +124,11 @@ class TunnelWorld:
         self._seg_d = self._segments[:, 1] - self._seg_a
         self._seg_dd = (self._seg_d * self._seg_d).sum(axis=1)
         self._half2 = (self.tunnel_width_m / 2 + _EPS) ** 2
+        self._plain_segments = [((float(a[0]), float(a[1])), (float(d[0]), float(d[1])),
+                                 float(dd)) for a, d, dd in zip(self._seg_a, self._seg_d,
+                                                                self._seg_dd)]
+        self._box_lo = self._segments.min(axis=1) - self.tunnel_width_m / 2
+        self._box_hi = self._segments.max(axis=1) + self.tunnel_width_m / 2
         if self.project(self.base).offset_m > self.tunnel_width_m / 2 + _EPS:
             raise fail(f'base {list(self.base)} is outside the tunnels (more than '
                        f'tunnel_width_m / 2 = {self.tunnel_width_m / 2} m from every edge)')
@@ -194,30 +199,70 @@ class TunnelWorld:
 
     def inside(self, points: np.ndarray) -> np.ndarray:
         """Return, per point (n x 2), whether it lies within a tunnel (half the width)."""
-        rel = points[:, None, :] - self._seg_a[None, :, :]
-        t = np.clip((rel * self._seg_d).sum(axis=2) / self._seg_dd, 0.0, 1.0)
-        off = rel - t[:, :, None] * self._seg_d
-        return ((off * off).sum(axis=2) <= self._half2).any(axis=1)
+        return self._capsules(points).any(axis=1)
+
+    def _capsules(self, points: np.ndarray, edges: np.ndarray | None = None) -> np.ndarray:
+        """Return, per point (n x 2) and edge (all or the masked), whether it is in the tunnel."""
+        a, d, dd = self._seg_a, self._seg_d, self._seg_dd
+        if edges is not None:
+            a, d, dd = a[edges], d[edges], dd[edges]
+        rel = points[:, None, :] - a[None, :, :]
+        t = np.clip((rel * d).sum(axis=2) / dd, 0.0, 1.0)
+        off = rel - t[:, :, None] * d
+        return (off * off).sum(axis=2) <= self._half2
+
+    def _tunnels_holding(self, p: Point) -> set[int]:
+        """Return the edges whose tunnel holds p (plain Python: cheaper than numpy for one)."""
+        out = set()
+        px, py = p
+        for i, ((ax, ay), (dx, dy), dd) in enumerate(self._plain_segments):
+            t = min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / dd))
+            ox, oy = px - ax - t * dx, py - ay - t * dy
+            if ox * ox + oy * oy <= self._half2:
+                out.add(i)
+        return out
 
     def line_of_sight(self, a: Point, b: Point) -> bool:
         """Return whether the straight segment a-b stays inside the tunnels (sampled at 1 m)."""
+        # Rounded to the micrometre: the cache then serves radios and the base, which stay put.
         return self._los(_key(a), _key(b))
 
     @functools.lru_cache(maxsize=65536)
     def _los(self, a: Point, b: Point) -> bool:
+        # A tunnel (a capsule round its edge) is convex: two points inside the same one see
+        # each other, whatever the sampling would say. That settles most pairs at once.
+        in_a, in_b = self._tunnels_holding(a), self._tunnels_holding(b)
+        if in_a & in_b:
+            return True
+        if not (in_a and in_b):
+            return False
+        # Only tunnels whose bounding box meets the segment's can hold its samples; a coarse
+        # pass over every 8th sample finds most rock before the full pass (same samples).
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        near = (self._box_lo <= hi).all(axis=1) & (self._box_hi >= lo).all(axis=1)
         n = max(1, math.ceil(math.dist(a, b) / LOS_SAMPLE_STEP_M))
         f = (np.arange(n + 1, dtype=float) / n)[:, None]
         samples = np.asarray(a) + f * (np.asarray(b) - np.asarray(a))
-        return bool(self.inside(samples).all())
+        if not self._capsules(samples[::8], near).any(axis=1).all():
+            return False
+        return bool(self._capsules(samples, near).any(axis=1).all())
 
     def snr_db(self, a: Point, b: Point) -> float:
-        """Return the SNR of a radio link between a and b, in dB (NLOS: minus the penalty)."""
+        """
+        Return the SNR of a radio link between a and b, in dB (NLOS: minus the penalty).
+
+        When the path loss alone already leaves no link (SNR <= 0 dB) that value is returned
+        without the line-of-sight test: rock cannot make a dead link deader, and the test is
+        the costly part of the mesh snapshot every world update.
+        """
         # The channel's path-loss model, written out: this runs for every pair of mesh members
         # at every world update, and the array version costs ten times as much per call.
         model, channel = self.channel.path_loss, self.channel
         ratio = max(math.dist(a, b), model.reference_distance_m) / model.reference_distance_m
         loss = model.reference_loss_db + model.db_per_decade * math.log10(ratio)
         snr = channel.tx_power_dbm - loss - channel.noise_dbm
+        if snr <= 0.0:
+            return snr
         return snr if self.line_of_sight(a, b) else snr - self.nlos_penalty_db
 
     def waypoint(self, edge: int, station: int) -> Point:

@@ -9,9 +9,9 @@ import pytest
 
 WORLDS = pathlib.Path(__file__).resolve().parents[2] / 'config' / 'worlds'
 
-# A T: the main tunnel east to a junction at 40 m, on to 100 m; a branch north at the junction.
+# A T: the main tunnel east to a junction at 40 m, on to 100 m; a 100 m branch north there.
 T = {'name': 't', 'base': [0.0, 1.0], 'tunnel_width_m': 4.0, 'start': 'portal',
-     'nodes': {'portal': [0, 0], 'j': [40, 0], 'east': [100, 0], 'north': [40, 50]},
+     'nodes': {'portal': [0, 0], 'j': [40, 0], 'east': [100, 0], 'north': [40, 100]},
      'edges': [['portal', 'j'], ['j', 'east'], ['j', 'north']]}
 
 
@@ -52,7 +52,7 @@ def test_edges_are_subdivided_at_most_frontier_step_apart():
     world = world_from_dict(T, frontier_step_m=15.0)
     assert world.edges[0].stations_m == pytest.approx((0.0, 13.333333, 26.666667, 40.0))
     assert world.edges[1].stations_m == pytest.approx((0, 15, 30, 45, 60))
-    assert len(world.waypoints()) == 3 + 4 + 4 + 1  # shared junction counted once
+    assert len(world.waypoints()) == 4 + 4 + 7  # the junction is counted once
     assert world.start == (0.0, 0.0)
 
 
@@ -98,6 +98,9 @@ def test_snr_is_path_loss_in_line_of_sight_and_penalised_through_rock():
     assert penalised.snr_db((0.0, 0.0), (40.0, 30.0)) == pytest.approx(
         channel.snr_db(50.0) - 10.0)
     assert world.snr_db((40.0, 30.0), (0.0, 0.0)) == world.snr_db((0.0, 0.0), (40.0, 30.0))
+    # Beyond the line-of-sight range there is no link anyway: path loss alone, no LOS test.
+    assert world.snr_db((0.0, 0.0), (40.0, 100.0)) == pytest.approx(
+        channel.snr_db(math.hypot(40.0, 100.0)))
 
 
 @pytest.mark.parametrize('changes, message', [

@@ -1,0 +1,51 @@
+"""The world's parameters: world names resolve to the shipped files; bad values name themselves."""
+
+import pathlib
+
+from achord_data_reporter.param_spec import check_all, ParameterError
+from achord_sim.world_config import make_config, resolve_world_file, STATIC_PARAMS
+import pytest
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+def _config(**values):
+    static = check_all(STATIC_PARAMS, values)
+    return make_config(static, lambda specs: check_all(specs, values), search_from=[HERE])
+
+
+def test_the_default_is_the_compact_world_with_ports_from_7400_and_7500():
+    config = _config(robots=['spot1', 'spot2'])
+    assert config.world.name == 'compact'
+    assert {m: (p.mesh_port, p.bridge_port) for m, p in config.ports.items()} == {
+        'base': (7500, 7400), 'spot1': (7501, 7401), 'spot2': (7502, 7402)}
+    assert config.robots['spot2'].speed_m_s == 2.0 and config.radio_api_port == 7600
+    assert _config(world_file='multi_branch').world.name == 'multi_branch'
+
+
+def test_paths_are_paths_and_unknown_names_are_refused():
+    assert resolve_world_file('/x/y.yaml', search_from=[HERE]) == pathlib.Path('/x/y.yaml')
+    with pytest.raises(ParameterError, match="'world_file' = 'atlantis': no config/worlds"):
+        _config(world_file='atlantis')
+
+
+def test_world_parameters_reach_the_world():
+    config = _config(nlos_penalty_db=12.0, frontier_step_m=5.0, **{'channel.noise_dbm': -80.0})
+    assert config.world.nlos_penalty_db == 12.0 and config.world.frontier_step_m == 5.0
+    assert config.world.channel.noise_dbm == -80.0
+
+
+@pytest.mark.parametrize('values, message', [
+    ({'robots': []}, "'robots' is empty"),
+    ({'robots': ['a', 'a']}, "'robots' = ['a', 'a'] must be unique"),
+    ({'robots': ['base']}, 'must be unique and not contain the base id'),
+    ({'robots': ['a/b']}, "'robots': 'a/b' must be a non-empty name"),
+    ({'robots': ['a'], 'radio_api_port': 7501}, "'mesh.a.mesh_port' = 7501 is already used "
+                                                "by 'radio_api_port'"),
+    ({'robots': ['a'], 'mesh.a.bridge_port': 7400}, "'mesh.a.bridge_port' = 7400 is already"),
+    ({'robots': ['a'], 'robots_cfg.a.speed_m_s': 0.0}, "'robots_cfg.a.speed_m_s' = 0.0 is out"),
+])
+def test_bad_values_name_the_parameter(values, message):
+    with pytest.raises(ParameterError) as caught:
+        _config(**values)
+    assert message in str(caught.value)
