@@ -150,7 +150,7 @@ def test_received_deltas_with_skewed_or_bad_records_are_counted(context):
             edges=[_edge('f1', 'f2', -5.0, origin='spot9', stamp=ok)])
         h.delta_in.publish(delta)
         assert h.wait_for(lambda: h.node.counters['deltas_merged'] == 1)
-        assert {n.id for n in h.node.irm.nodes()} == {'f1'}
+        assert {n.id for n in h.node.irm.nodes()} == {'base', 'f1'}  # base: written at start
         assert h.node.counters['delta_rejected_future_stamp'] == 1
         assert h.node.counters['delta_rejected_UnknownNodeTypeError'] == 1
         assert h.node.counters['delta_rejected_InvalidDistanceError'] == 1
