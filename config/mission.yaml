@@ -31,6 +31,7 @@ robot:
   mm_bridge: {}
   data_reporter: {}
   comms_model:
+    mesh.robots_relay: false   # drop decisions count on placed radios, not on moving robots
     map.resolution_m: 2.0
     map.margin_m: 40.0
   irm_server:

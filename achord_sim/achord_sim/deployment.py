@@ -141,6 +141,9 @@ def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path
         _add(doc, member, 'mm_bridge', _bridge(layout, member, topics, budgets, key_file))
         _add(doc, member, 'data_reporter', _reporter(layout, member, topics, run_dir))
     x, y = float(base_position[0]), float(base_position[1])
+    for member in members:
+        _add(doc, member, 'irm_server', {'base.id': layout.base,
+                                         'base.position_m': [x, y, 0.0]})
     for index, robot in enumerate(layout.robots):
         _add(doc, robot, 'comms_model', {
             'base.id': layout.base, 'base.position_m': [x, y, 0.0],
