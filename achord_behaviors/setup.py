@@ -15,12 +15,14 @@ setup(
     zip_safe=True,
     maintainer='ACHORD maintainers',
     maintainer_email='achord-maintainers@example.org',
-    description='Return-to-comms state machine and goal arbitration.',
+    description='Return to comms, goal arbitration and frontier exploration.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'return_to_comms = achord_behaviors.node:main',
+            'goal_arbiter = achord_behaviors.goal_arbiter_node:main',
+            'explorer = achord_behaviors.explorer_node:main',
         ],
     },
 )

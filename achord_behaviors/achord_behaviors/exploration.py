@@ -18,9 +18,9 @@ skip the frontier, so one that shows up on our goal was made concurrently (neith
 other's; the IRM keeps one of the two labels by its last-writer-wins order). That is a tie, and
 the smaller robot id wins (string order; no clocks compared): the winner writes its claim once
 more so the loser sees it, the loser yields and writes nothing, so claims never fight. Expired
-claims are ignored (kept goal, no rewrite). When no live frontier is left the goal is the base (label
-'explored'); before any frontier was ever seen, or while every frontier is a teammate's, there
-is no goal (the robot keeps its last one).
+claims are ignored (kept goal, no rewrite). When no live frontier is left the goal is the base
+(label 'explored'); before any frontier was ever seen, or while every frontier is a teammate's,
+there is no goal (the robot keeps its last one).
 """
 
 from __future__ import annotations
@@ -122,14 +122,15 @@ class Explorer:
         self._answered: set[tuple[str, str, float]] = set()
         self._ever_seen_frontier = False
         self.counters: dict[str, int] = {
-            'pose_samples': 0, 'choices': 0, 'goals_gone': 0, 'yielded_tie': 0, 'ties_won': 0, 'claims_requested': 0, 'claims_failed': 0,
+            'pose_samples': 0, 'choices': 0, 'goals_gone': 0, 'yielded_tie': 0, 'ties_won': 0,
+            'claims_requested': 0, 'claims_failed': 0,
             'explored': 0,
         }
 
     # ----------------------------------------------------------------- reading
     @property
     def goal(self) -> ExplorationGoal | None:
-        """Return the current goal (None: nothing to propose)."""
+        """Return where the explorer wants to go now (None: nothing to propose)."""
         return self._goal
 
     def teammate_claims(self) -> dict[str, str]:

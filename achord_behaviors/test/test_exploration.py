@@ -10,8 +10,10 @@ ME = 'spot2'
 
 def junction(clock):
     """
-    A T: base (0,0) - bc/0 (10,0) - bc/j (20,0); from the junction a north branch bc/n (20,10)
-    and a south branch bc/s (20,-10). Frontiers at the branch ends and one far east.
+    Return an IRM of a T junction with a frontier at the end of each branch.
+
+    base (0,0) - bc/0 (10,0) - bc/j (20,0); from the junction a north branch bc/n (20,10)
+    and a south branch bc/s (20,-10); frontiers at (20,14) and (20,-15).
     """
     irm = Irm(origin='test', now_ns=clock.ns, config=IrmConfig(max_future_skew_s=1e8))
     irm.upsert_node('base', IrmNodeType.BASE, (0.0, 0.0, 0.0))
