@@ -199,6 +199,8 @@ class WorldNode(Node):
             self._relay.set_snapshot(self._snapshot)
 
     def _update(self) -> None:
+        if not self.context.ok():
+            return  # shutting down: publishers are gone, destroy_node writes the account
         now = self.get_clock().now()
         t_s = (now.nanoseconds - self._start_ns) / 1e9
         for motion in self._motions.values():
