@@ -113,7 +113,6 @@
     serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
     slots: 6
     drop_below_snr_db: 20.0
-    min_spacing_m: 10.0
 # --- spot2 -----------------------------------------------------------------------------------
 /spot2/mm_bridge:
   ros__parameters:
@@ -175,4 +174,3 @@
     serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
     slots: 6
     drop_below_snr_db: 20.0
-    min_spacing_m: 10.0

@@ -38,7 +38,7 @@ robot:
     recorder.enabled: true
   ncds_driver:
     serial_port: sim           # the simulated dispenser on a pty
-    sim_jam_probability: 0.25  # seeded: some drops jam and are retried
+    sim.jam_probability: 0.25  # seeded: some drops jam and are retried
   return_to_comms:
     upper_bytes: 300000        # T_B^u
     lower_bytes: 200000        # T_B^l

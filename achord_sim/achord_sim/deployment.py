@@ -150,7 +150,8 @@ def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path
             'pose_robots': [robot], 'pose_topic': 'pose',
             'link_source.kind': 'radio_api', 'link_source.node_id': robot,
             'link_source.url': f'http://{HOST}:{layout.radio_api_port}/{robot}'})
-        _add(doc, robot, 'ncds_driver', {'sim_seed': int(mission.get('seed', 1)) + index})
+        _add(doc, robot, 'ncds_driver', {'sim.seed': int(mission.get('seed', 1)) + index,
+                                         'base_x_m': x, 'base_y_m': y})
         _add(doc, robot, 'return_to_comms', {'backlog_destinations': [layout.base]})
         _add(doc, robot, 'explorer', {'base_position': [x, y]})
     traffic = template['robot'].get('traffic_generator') or {}
