@@ -143,7 +143,7 @@ def test_backlog_destinations_limit_the_backlog_to_those_queues(context):
             harness.executor,
             lambda: harness.status_pub.publish(BufferStatus(total_bytes=1_150_000,
                                                             topics=topics)),
-            lambda: harness.messages[-1].backlog_bytes == 250_000)
+            lambda: harness.messages[-1:] and harness.messages[-1].backlog_bytes == 250_000)
         assert harness.states[-1] == 'EXPLORING'
         topics[1].queued_bytes = 300_000
         assert harness.send_until_state(1_200_000, 'RETURNING', topics)
