@@ -2,7 +2,7 @@
 # the robots asked for (`--robots N`, 1..8), written to <run dir>/deployment.yaml. What is the
 # same for every robot is said once here; ids, ports, peers, shared topics' destinations, the
 # queue stores, the mesh key, the radio API URL and the world's endpoints are generated.
-# In the node blocks, '{robot}', '{base}' and '{run_dir}' are replaced.
+# In the node blocks, '${robot}', '${base}' and '${run_dir}' are replaced.
 
 mission:
   robots: 4                  # default team size (--robots)
@@ -16,7 +16,7 @@ mission:
   start_stagger_s: 4.0       # robot k sets off k * this after the first
   speed_m_s: 2.0
   budget_to_base_bytes_per_s: 120000.0      # each bridge's link budget towards the base
-  budget_to_teammate_bytes_per_s: 30000.0   # ... and towards each teammate (IRM deltas)
+  budget_to_teammate_bytes_per_s: 100000.0  # ... and each teammate (>= the topics' sum)
   # Topics that cross the radio (Data Reporter + MM bridge). to: base | team.
   shared_topics:
     artifacts: {type: std_msgs/msg/String, data_class: mission-critical,

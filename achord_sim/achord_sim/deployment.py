@@ -178,7 +178,7 @@ def _add(doc: dict[str, dict[str, Any]], member: str, node: str, params: dict[st
 def _substitute(value: Any, subs: Mapping[str, str]) -> Any:
     if isinstance(value, str):
         for name, text in subs.items():
-            value = value.replace('{' + name + '}', text)
+            value = value.replace('${' + name + '}', text)
         return value
     if isinstance(value, list):
         return [_substitute(v, subs) for v in value]

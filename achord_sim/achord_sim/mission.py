@@ -120,6 +120,21 @@ def _read_json(path: pathlib.Path) -> dict[str, Any]:
         return {}
 
 
+def _wait(group: ProcessGroup, monitor: str, timeout_s: float) -> int | None:
+    """Wait for the monitor's exit code; None on timeout or when another process died."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        code = group.wait(monitor, min(0.5, max(0.0, deadline - time.monotonic())))
+        if code is not None:
+            return code
+        dead = {name: c for name, c in group.exited().items() if name != monitor}
+        if dead:
+            print(f'[mission] FAILED: {", ".join(sorted(dead))} stopped early: {dead}',
+                  flush=True)
+            return None
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run the mission, return its exit code."""
     args = _parser().parse_args(argv)
@@ -140,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     try:
         with ProcessGroup(specs, grace_s=STOP_GRACE_S) as group:
-            code = group.wait(monitor_name(layout.base), timeout)
+            code = _wait(group, monitor_name(layout.base), timeout)
             crashed = {n: c for n, c in group.exited().items() if c not in (0, None)}
     except KeyboardInterrupt:
         print('[mission] interrupted', flush=True)

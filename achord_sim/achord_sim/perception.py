@@ -2,11 +2,12 @@
 What a robot's perception reports about the tunnel around it (LocalTopology), from the world.
 
 On a robot this comes from the SLAM map's topological layer; here it comes from the tunnel
-network. Openings are the perception waypoints next to the robot: on a plain stretch the next
-one each way along its tunnel, at a node the first one along every tunnel that meets there;
-only those within sensing range and in line of sight count. The IRM server turns openings
-into frontiers and tombstones them once a robot has been there, so every waypoint on the way
-is a frontier in turn and exploration proceeds step by step. No rclpy.
+network. An opening is where the robot's view along a tunnel ends: the farthest perception
+waypoint within sensing range and in line of sight, each way along the tunnel it is on, or
+along every tunnel that meets at the node it stands at. The IRM server turns openings into
+frontiers and tombstones them once a robot has been there; since the view reaches past the
+waypoint a robot is driving to (sensing range > step + visit radius), the next frontier is in
+the IRM before the current one is visited and exploration never runs dry mid-tunnel. No rclpy.
 """
 
 from __future__ import annotations
@@ -41,25 +42,33 @@ def perceive(world: TunnelWorld, position: Point, *,
              vertex_radius_m: float = VERTEX_RADIUS_M) -> TopologyView:
     """Return what a robot at position sees."""
     node = _node_near(world, position, vertex_radius_m)
+    directions: list[list[Point]] = []
     if node is not None:
-        candidates = []
         for _, _, data in world.graph.edges(node, data=True):
             index = data['index']
             edge = world.edges[index]
-            station = 1 if edge.a == node else len(edge.stations_m) - 2
-            candidates.append(world.waypoint(index, station))
+            count = len(edge.stations_m)
+            order = range(1, count) if edge.a == node else range(count - 2, -1, -1)
+            directions.append([world.waypoint(index, station) for station in order])
         branches = world.degree(node)
     else:
         place = world.project(position)
         stations = world.edges[place.edge].stations_m
         ahead = [s for s in stations if s > place.along_m + _ON_WAYPOINT_M]
         behind = [s for s in stations if s < place.along_m - _ON_WAYPOINT_M]
-        candidates = [world.point_on(place.edge, s) for s in (ahead[:1] + behind[-1:])]
+        directions = [[world.point_on(place.edge, s) for s in ahead],
+                      [world.point_on(place.edge, s) for s in reversed(behind)]]
         branches = 2
-    openings = tuple(p for p in candidates
-                     if math.dist(p, position) <= sensing_range_m
-                     and world.line_of_sight(position, p))
-    return TopologyView(openings, branches, node)
+    openings = []
+    for points in directions:
+        seen = None
+        for p in points:  # nearest first: the view ends at the first one out of range or sight
+            if math.dist(p, position) > sensing_range_m or not world.line_of_sight(position, p):
+                break
+            seen = p
+        if seen is not None:
+            openings.append(seen)
+    return TopologyView(tuple(openings), branches, node)
 
 
 def _node_near(world: TunnelWorld, position: Point, radius_m: float) -> str | None:

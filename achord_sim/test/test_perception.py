@@ -1,4 +1,4 @@
-"""Perception sees the next waypoints along the tunnel and counts the branches where it stands."""
+"""Perception sees how far the tunnels go and counts the branches where it stands."""
 
 from achord_sim.perception import perceive
 from achord_sim.tunnel_world import world_from_dict
@@ -22,12 +22,18 @@ def test_at_a_dead_end_only_the_way_back_opens():
     assert view.openings == ((40.0, 20.0),)
 
 
-def test_on_a_plain_stretch_the_next_waypoint_each_way():
+def test_on_a_plain_stretch_the_view_ends_at_the_farthest_waypoint_in_range_each_way():
     view = perceive(WORLD, (65.0, 0.0))
     assert (view.node, view.branches, view.at_junction) == (None, 2, False)
-    assert sorted(view.openings) == [(60.0, 0.0), (70.0, 0.0)]
+    assert sorted(view.openings) == [(50.0, 0.0), (80.0, 0.0)]
     on_a_waypoint = perceive(WORLD, (70.0, 0.0))
     assert sorted(on_a_waypoint.openings) == [(60.0, 0.0), (80.0, 0.0)]
+
+
+def test_the_next_opening_is_in_view_before_the_one_ahead_is_reached():
+    # Driving to the waypoint at 10 m, the robot counts it visited 3 m before it (the IRM's
+    # visit radius); by then the view must already hold the next one, or exploration stops.
+    assert (20.0, 0.0) in perceive(WORLD, (7.0, 0.0)).openings
 
 
 def test_openings_beyond_range_are_not_seen():
