@@ -44,7 +44,8 @@ robot:
     lower_bytes: 200000        # T_B^l
     timeout_s: 60.0
   goal_arbiter: {}
-  explorer: {}
+  explorer:
+    explore_for_s: 130.0       # then home with what was found (telemetry ends at ~124 s)
   traffic_generator:
     start_delay_s: 4.0
     artifact_period_s: 3.0

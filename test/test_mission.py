@@ -30,6 +30,7 @@ def _shortened(tmp_path: pathlib.Path) -> pathlib.Path:
                             f"{mission['world']}.yaml").resolve())
     traffic = doc['robot']['traffic_generator']
     traffic.update(SHORT_TRAFFIC)
+    doc['robot']['explorer']['explore_for_s'] = 95.0  # telemetry ends at ~94 s
     path = tmp_path / 'mission.yaml'
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path

@@ -101,6 +101,9 @@ EXPLORER_SPECS: tuple[ParamSpec, ...] = (
               minimum=0.0, maximum=_MAX_M),
     ParamSpec('spread_penalty_m', 50.0,
               'Extra travel cost of such a frontier, m', minimum=0.0, maximum=_MAX_M),
+    ParamSpec('explore_for_s', 0.0,
+              'Exploration time from the start; after it the robot heads for the base with '
+              'what it found, in seconds (0: no limit)', minimum=0.0, maximum=1e7),
     _base_spec(),
     _frame_spec('the goal proposals'),
     ParamSpec('period_s', 1.0,
@@ -224,7 +227,8 @@ def build_explorer_config(values: Mapping[str, Any], namespace: str = '/') -> Ex
     robot_id = robot_id_of(checked['robot_id'], namespace)
     core = ExplorationConfig(robot_id=robot_id, claim_timeout_s=checked['claim_timeout_s'],
                              spread_radius_m=checked['spread_radius_m'],
-                             spread_penalty_m=checked['spread_penalty_m'], base_position=base)
+                             spread_penalty_m=checked['spread_penalty_m'], base_position=base,
+                             explore_for_s=checked['explore_for_s'])
     return ExplorerNodeConfig(robot_id=robot_id, core=core, irm=_replica_config(),
                               frame_id=_non_empty(checked, 'frame_id'),
                               period_s=checked['period_s'])

@@ -35,6 +35,7 @@ from achord_comms_model.geometry import as_position, distance, Position
 from achord_comms_model.irm import Irm, IrmNode, IrmNodeType
 
 EXPLORED_LABEL = 'explored'
+TIME_UP_LABEL = 'mission_over'
 """Label of the base goal proposed when no frontier is left."""
 
 BASE_GOAL_ID = 'base'
@@ -54,6 +55,9 @@ class ExplorationConfig:
     spread_penalty_m: float = 50.0
     # Where to go when everything is explored, map frame, metres.
     base_position: Position = (0.0, 0.0, 0.0)
+    # Exploration time, counted from the explorer's start; after it the robot heads for the
+    # base with what it found, in seconds (0: no limit).
+    explore_for_s: float = 0.0
 
     def __post_init__(self) -> None:
         """Refuse values that would make the choice meaningless."""
@@ -62,6 +66,9 @@ class ExplorationConfig:
         if not (math.isfinite(self.claim_timeout_s) and self.claim_timeout_s > 0):
             raise ValueError(f'claim_timeout_s = {self.claim_timeout_s!r}, expected a finite '
                              'time > 0 s')
+        if not (math.isfinite(self.explore_for_s) and self.explore_for_s >= 0):
+            raise ValueError(f'explore_for_s = {self.explore_for_s!r}, expected a finite '
+                             'time >= 0 s (0: no limit)')
         for name in ('spread_radius_m', 'spread_penalty_m'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -121,10 +128,11 @@ class Explorer:
         # (frontier, label, first seen) of tie claims we already answered with a re-claim.
         self._answered: set[tuple[str, str, float]] = set()
         self._ever_seen_frontier = False
+        self._started_s = now()
         self.counters: dict[str, int] = {
             'pose_samples': 0, 'choices': 0, 'goals_gone': 0, 'yielded_tie': 0, 'ties_won': 0,
             'claims_requested': 0, 'claims_failed': 0,
-            'explored': 0,
+            'explored': 0, 'time_up': 0,
         }
 
     # ----------------------------------------------------------------- reading
@@ -160,6 +168,15 @@ class Explorer:
         """Keep the current frontier if it is still ours, else choose again."""
         self._refresh_claims()
         previous = self._goal
+        limit = self._config.explore_for_s
+        if limit > 0 and self._now() - self._started_s >= limit:
+            if previous is None or previous.label != TIME_UP_LABEL:
+                self.counters['time_up'] += 1
+            base = self._config.base_position
+            self._goal = ExplorationGoal(BASE_GOAL_ID, base, TIME_UP_LABEL,
+                                         self._travel_gap(base), frontier=False)
+            self._claim_wanted = False
+            return self._result(previous, 'time_up')
         reason = self._check_current()
         if reason == 'kept':
             return self._result(previous, reason)

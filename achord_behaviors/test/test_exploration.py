@@ -173,6 +173,19 @@ def test_no_frontier_left_goes_to_the_base_and_new_frontiers_are_taken_again():
     assert explorer.step().goal.id == 'frontier/10_5'
 
 
+def test_after_the_exploration_time_the_robot_heads_for_the_base_with_what_it_found():
+    explorer, clock, _ = make(base_position=(1.0, 2.0), explore_for_s=100.0)
+    assert explorer.step().goal.id == 'frontier/20_14'
+    clock.t += 99.9
+    assert explorer.step().reason == 'kept'
+    clock.t += 0.1
+    step = explorer.step()
+    assert (step.goal.label, step.goal.position, step.goal.frontier, step.reason,
+            step.changed) == ('mission_over', (1.0, 2.0, 0.0), False, 'time_up', True)
+    assert explorer.step().changed is False
+    assert explorer.counters['time_up'] == 1
+
+
 def test_no_goal_before_any_frontier_or_without_a_pose():
     clock = Clock()
     empty = Irm(origin='test', now_ns=clock.ns)
@@ -196,6 +209,7 @@ def test_our_own_label_is_not_a_teammates_claim():
     ({'robot_id': ''}, 'robot_id must not be empty'),
     ({'claim_timeout_s': 0.0}, 'claim_timeout_s = 0.0'),
     ({'spread_radius_m': -1.0}, 'spread_radius_m = -1.0'),
+    ({'explore_for_s': -1.0}, 'explore_for_s = -1.0'),
     ({'base_position': (1.0,)}, 'base_position has 1 coordinates'),
 ])
 def test_bad_config_is_rejected(kwargs, message):
