@@ -13,6 +13,7 @@ mission:
   seed: 1                    # seeds the channel, the dispensers' jams (--seed)
   port_base: 7400            # bridges 7400.., mesh addresses 7500.., radio API 7600 (--port-base)
   timeout_s: 300             # the mission fails if the base lacks a report by then (--timeout)
+  executor: single           # how each bring-up spins its nodes: multi | single | events
   start_stagger_s: 4.0       # robot k sets off k * this after the first
   speed_m_s: 2.0
   budget_to_base_bytes_per_s: 120000.0      # each bridge's link budget towards the base
@@ -29,16 +30,19 @@ mission:
 # Every robot's nodes (one bring-up process per robot, namespace /<robot>).
 robot:
   mm_bridge: {}
-  data_reporter: {}
+  data_reporter:
+    commit_period_s: 0.05      # five robots share two cores: fewer, larger store commits
   comms_model:
     mesh.robots_relay: false   # drop decisions count on placed radios, not on moving robots
     map.resolution_m: 2.0
     map.margin_m: 40.0
   irm_server:
     recorder.enabled: true
+    markers_period_s: 5.0
   ncds_driver:
     serial_port: sim           # the simulated dispenser on a pty
     sim.jam_probability: 0.25  # seeded: some drops jam and are retried
+    tick_period_s: 0.2
   return_to_comms:
     upper_bytes: 300000        # T_B^u
     lower_bytes: 200000        # T_B^l
@@ -65,4 +69,4 @@ base:
 
 # The simulated world (tunnels, motion, the mesh radio channel).
 world:
-  update_period_s: 0.1
+  update_period_s: 0.2

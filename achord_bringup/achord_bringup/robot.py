@@ -15,7 +15,7 @@ import sys
 from typing import Sequence
 
 from achord_bringup.node_registry import KNOWN_NODES, parse_list, resolve, UnknownNodeError
-from achord_data_reporter.entrypoint import run_nodes
+from achord_data_reporter.entrypoint import EXECUTORS, run_nodes
 from rclpy.utilities import remove_ros_args
 
 DEFAULT_NODES = 'mm_bridge,data_reporter'
@@ -28,13 +28,15 @@ def main(args: Sequence[str] | None = None) -> int:
     parser.add_argument('--nodes', default=DEFAULT_NODES,
                         help=f"comma-separated: {', '.join(KNOWN_NODES)} or module:Class "
                              f'(default: {DEFAULT_NODES})')
+    parser.add_argument('--executor', choices=EXECUTORS, default='multi',
+                        help='how the nodes are spun (events: least CPU; default: multi)')
     options = parser.parse_args(remove_ros_args(argv)[1:])
     try:
         classes = [resolve(name) for name in parse_list(options.nodes)]
     except UnknownNodeError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
-    return run_nodes(classes, argv)
+    return run_nodes(classes, argv, executor_kind=options.executor)
 
 
 if __name__ == '__main__':

@@ -6,7 +6,9 @@ import sys
 from typing import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.event_handler import EventHandler
+from rclpy.executors import (Executor, ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
 from rclpy.node import Node
 
 from achord_data_reporter.param_spec import ParameterError
@@ -26,8 +28,54 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     return run_nodes([make_node], args, threads=threads)
 
 
+EXECUTORS = ('multi', 'single', 'events')
+"""How a bring-up spins its nodes: rclpy's MultiThreadedExecutor, SingleThreadedExecutor or
+the (experimental in Jazzy) EventsExecutor, which dispatches from C++ without rebuilding a
+wait set per callback: with a whole robot's nodes in one process it costs far less CPU."""
+
+
+def drop_default_event_handlers(node: Node) -> int:
+    """
+    Remove rclpy's default QoS-event handlers from a node's endpoints; return how many.
+
+    rclpy gives every publisher and subscription two event handlers (incompatible QoS and
+    incompatible type) that only log a warning, and rebuilds the wait set with all of them on
+    every executor wake-up. A robot's bring-up holds about a hundred endpoints: profiled in
+    the simulated mission, those handlers took about a third of each robot process's CPU
+    (`py-spy record`, EventHandler.add_to_wait_set and its context managers). The suite's
+    endpoints share one set of profiles (achord_data_reporter.qos), and the Data Reporter
+    reports bridge matches in /diagnostics, so the warnings are not worth that CPU. Handlers
+    a node registered itself keep working.
+    """
+    dropped = 0
+    for endpoint in list(node.publishers) + list(node.subscriptions):
+        handlers = getattr(endpoint, 'event_handlers', None)
+        if not isinstance(handlers, list):
+            continue
+        for handler in list(handlers):
+            name = getattr(getattr(handler, 'callback', None), '__name__', '')
+            if isinstance(handler, EventHandler) and name.startswith('_default_'):
+                # The endpoint's list too: destroying it later removes what it still lists.
+                handlers.remove(handler)
+                node.remove_waitable(handler)
+                handler.destroy()
+                dropped += 1
+    return dropped
+
+
+def _executor(kind: str, workers: int) -> Executor:
+    if kind == 'single':
+        return SingleThreadedExecutor()
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind != 'multi':
+        raise ParameterError(f"executor '{kind}' is not one of {', '.join(EXECUTORS)}")
+    return MultiThreadedExecutor(num_threads=max(2, workers))
+
+
 def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
-              *, threads: int | None = None) -> int:
+              *, threads: int | None = None, executor_kind: str = 'multi') -> int:
     """
     Create several nodes in one process (one DDS participant) and spin them together.
 
@@ -41,11 +89,12 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
         for make in makers:
             nodes.append(make())
             reject_unknown(nodes[-1], warn_only=warn_only)
+            drop_default_event_handlers(nodes[-1])
         workers = threads if threads is not None else len(nodes) + 1
-        if len(nodes) == 1 and workers <= 1:
+        if len(nodes) == 1 and workers <= 1 and executor_kind == 'multi':
             rclpy.spin(nodes[0])
         else:
-            executor = MultiThreadedExecutor(num_threads=max(2, workers))
+            executor = _executor(executor_kind, workers)
             for node in nodes:
                 executor.add_node(node)
             executor.spin()

@@ -86,7 +86,7 @@ def _base_position(world_file: pathlib.Path) -> tuple[float, float]:
             f"world {world_file}: 'base' must be [x, y], got {base!r}") from None
 
 
-Prepared = tuple[deployment.Layout, pathlib.Path, float]
+Prepared = tuple[deployment.Layout, pathlib.Path, float, str]
 
 
 def prepare(args: argparse.Namespace, run_dir: pathlib.Path) -> Prepared:
@@ -110,7 +110,7 @@ def prepare(args: argparse.Namespace, run_dir: pathlib.Path) -> Prepared:
     params = run_dir / 'deployment.yaml'
     params.write_text(deployment.dump(doc))
     timeout = args.timeout if args.timeout is not None else float(mission.get('timeout_s', 300))
-    return layout, params, timeout
+    return layout, params, timeout, str(mission.get('executor', 'multi'))
 
 
 def _read_json(path: pathlib.Path) -> dict[str, Any]:
@@ -143,9 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                            'LOCALHOST')}
     try:
-        layout, params, timeout = prepare(args, run_dir)
+        layout, params, timeout, executor = prepare(args, run_dir)
         specs = plan(install=_install_dir(), params_file=params, base=layout.base,
-                     robots=list(layout.robots), env=env)
+                     robots=list(layout.robots), env=env, executor=executor)
     except (FileNotFoundError, ValueError) as error:
         print(f'error: {error}', file=sys.stderr)
         return 2

@@ -37,7 +37,8 @@ def monitor_name(base: str) -> str:
 
 def plan(*, install: pathlib.Path, params_file: pathlib.Path, base: str,
          robots: Sequence[str], env: Mapping[str, str] | None = None,
-         extra_params: Sequence[pathlib.Path] = ()) -> list[ProcessSpec]:
+         extra_params: Sequence[pathlib.Path] = (), executor: str = 'multi'
+         ) -> list[ProcessSpec]:
     """
     Return the process specs of a mission; raise FileNotFoundError for a missing part.
 
@@ -57,7 +58,8 @@ def plan(*, install: pathlib.Path, params_file: pathlib.Path, base: str,
     specs = [ProcessSpec('world', [str(world), '--ros-args', *params, '-r', '__ns:=/'],
                          env=dict(env or {}))]
     for robot, nodes in [(base, BASE_NODES)] + [(r, ROBOT_NODES) for r in robots]:
-        argv = [str(bringup), '--nodes', ','.join(nodes), '--ros-args', *params]
+        argv = [str(bringup), '--nodes', ','.join(nodes), '--executor', executor,
+                '--ros-args', *params]
         for extra in extra_params:
             argv += ['--params-file', str(extra)]
         specs.append(ProcessSpec(robot, argv + ['-r', f'__ns:=/{robot}'], env=dict(env or {})))

@@ -36,10 +36,18 @@ def encode(report: Report, *, size_bytes: int = 0, rng: random.Random | None = N
     text = json.dumps(doc, separators=(',', ':'))
     if size_bytes > len(text):
         count = size_bytes - len(text)
-        doc['pad'] = ('x' * count if rng is None
-                      else ''.join(rng.choices(string.ascii_letters, k=count)))
+        doc['pad'] = 'x' * count if rng is None else random_letters(rng, count)
         text = json.dumps(doc, separators=(',', ':'))
     return text
+
+
+# Byte value -> one of 52 letters (the 256 values cover them almost evenly).
+_LETTERS = bytes(ord(string.ascii_letters[i % 52]) for i in range(256))
+
+
+def random_letters(rng: random.Random, count: int) -> str:
+    """Return count random ASCII letters (in C: a team of robots pads 30 kB/s each)."""
+    return rng.randbytes(count).translate(_LETTERS).decode('ascii')
 
 
 def decode(text: str) -> Report:

@@ -66,7 +66,10 @@ class TrafficGenerator(Node):
         self._start_ns = self.get_clock().now().nanoseconds
         seed = zlib.crc32(self._config.robot_id.encode())
         self._rng = random.Random(seed) if self._config.random_padding else None
-        self.create_timer(0.01, self._tick)
+        # Catch-up scheduling (Stream.due) keeps the rate exact; waking more often than the
+        # fastest stream only costs CPU that a 2-core machine running a team needs.
+        fastest = min(s.period_s for s in self._config.streams)
+        self.create_timer(min(0.1, max(0.01, fastest / 2)), self._tick)
 
     def _tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
