@@ -16,15 +16,15 @@ mission:
   executor: single           # how each bring-up spins its nodes: multi | single | events
   start_stagger_s: 4.0       # robot k sets off k * this after the first
   speed_m_s: 2.0
-  budget_to_base_bytes_per_s: 120000.0      # each bridge's link budget towards the base
-  budget_to_teammate_bytes_per_s: 100000.0  # ... and each teammate (>= the topics' sum)
+  budget_to_base_bytes_per_s: 60000.0       # each bridge's link budget towards the base
+  budget_to_teammate_bytes_per_s: 60000.0   # ... and each teammate (>= the topics' sum)
   # Topics that cross the radio (Data Reporter + MM bridge). to: base | team.
   shared_topics:
     artifacts: {type: std_msgs/msg/String, data_class: mission-critical,
-                rate_bytes_per_s: 20000.0, to: base}
-    telemetry: {type: std_msgs/msg/String, data_class: key, rate_bytes_per_s: 60000.0,
+                rate_bytes_per_s: 15000.0, to: base}
+    telemetry: {type: std_msgs/msg/String, data_class: key, rate_bytes_per_s: 35000.0,
                 to: base}
-    irm_delta: {type: achord_msgs/msg/IrmDelta, data_class: key, rate_bytes_per_s: 20000.0,
+    irm_delta: {type: achord_msgs/msg/IrmDelta, data_class: key, rate_bytes_per_s: 10000.0,
                 to: team, local_topic: irm/delta, remote_topic: irm/delta_in}
 
 # Every robot's nodes (one bring-up process per robot, namespace /<robot>).
@@ -38,6 +38,7 @@ robot:
     map.margin_m: 40.0
   irm_server:
     recorder.enabled: true
+    recorder.checkpoint_spacing_m: 5.0   # the last strong place is never far behind
     markers_period_s: 5.0
   ncds_driver:
     serial_port: sim           # the simulated dispenser on a pty
