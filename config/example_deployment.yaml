@@ -1,7 +1,7 @@
 # Example deployment: a base station and two robots (spot1, spot2) on one mesh.
 # One block per node, addressed by its full name (namespace/node), so every robot starts with
 # this same file:
-#   ros2 run achord_bringup robot --nodes mm_bridge,data_reporter,comms_model,irm_server,return_to_comms,ncds_driver \
+#   ros2 run achord_bringup robot --nodes mm_bridge,data_reporter,comms_model,irm_server,ncds_driver,return_to_comms,explorer,goal_arbiter \
 #     --ros-args --params-file config/example_deployment.yaml -r __ns:=/spot1
 # (the base: --nodes mm_bridge,data_reporter,comms_model,irm_server -r __ns:=/base)
 # Bridge addresses are on loopback so the example runs on one machine (test/test_config_files.py
@@ -102,8 +102,10 @@
 /spot1/irm_server:
   ros__parameters:
     robot_id: spot1
+    recorder.enabled: true   # breadcrumbs, checkpoints, frontiers, drop intents into the IRM
 /spot1/return_to_comms:
   ros__parameters:
+    backlog_destinations: [base]   # the backlog that counts: data for the base
     upper_bytes: 300000   # T_B^u: backlog that triggers a return to comms
     lower_bytes: 200000   # T_B^l: backlog below which exploration resumes
     timeout_s: 60.0
@@ -113,6 +115,12 @@
     serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
     slots: 6
     drop_below_snr_db: 20.0
+/spot1/explorer:
+  ros__parameters:
+    robot_id: spot1
+/spot1/goal_arbiter:
+  ros__parameters:
+    robot_id: spot1
 # --- spot2 -----------------------------------------------------------------------------------
 /spot2/mm_bridge:
   ros__parameters:
@@ -163,8 +171,10 @@
 /spot2/irm_server:
   ros__parameters:
     robot_id: spot2
+    recorder.enabled: true   # breadcrumbs, checkpoints, frontiers, drop intents into the IRM
 /spot2/return_to_comms:
   ros__parameters:
+    backlog_destinations: [base]   # the backlog that counts: data for the base
     upper_bytes: 300000   # T_B^u: backlog that triggers a return to comms
     lower_bytes: 200000   # T_B^l: backlog below which exploration resumes
     timeout_s: 60.0
@@ -174,3 +184,9 @@
     serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
     slots: 6
     drop_below_snr_db: 20.0
+/spot2/explorer:
+  ros__parameters:
+    robot_id: spot2
+/spot2/goal_arbiter:
+  ros__parameters:
+    robot_id: spot2
