@@ -8,11 +8,11 @@ bridges must find each other, and every process must stop cleanly on SIGINT.
 
 import os
 import pathlib
-import signal
 import subprocess
 import time
 
 from achord_data_reporter import qos
+from achord_data_reporter.testing import interrupt_all
 from achord_msgs.msg import LinkStatus
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -68,16 +68,7 @@ def test_example_deployment_starts_connects_and_stops_cleanly(tmp_path):
             f'base link status {latest}\n' + _outputs(procs))
     finally:
         context.try_shutdown()
-        for proc in procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        codes = {}
-        for robot, proc in procs.items():
-            try:
-                codes[robot] = proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                codes[robot] = 'hung'
+        codes = interrupt_all(procs, timeout_s=20)
     out = _outputs(procs)
     assert codes == {r: 0 for r in robots}, out
     assert 'Traceback' not in out and 'error:' not in out, out

@@ -12,12 +12,11 @@ records, then a tombstone written on one robot must reach the other.
 import json
 import os
 import pathlib
-import signal
 import socket
 import subprocess
 import time
 
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_data_reporter.testing import fresh_context, interrupt_all, spin_until
 from achord_msgs.msg import IrmEdge, IrmNode
 from achord_msgs.srv import IrmGetGraph, IrmUpdate
 from geometry_msgs.msg import Point
@@ -150,7 +149,8 @@ def test_two_robots_irms_converge_through_reporters_and_bridges(context, tmp_pat
                 {rec[0] for rec in records[0]} == expect_ids
 
         latest = {}
-        every = {f'{r}/bc/{k}' for r in ROBOTS for k in range(3)}
+        # Each server also writes the base (base.position_m) at start; the newer one wins.
+        every = {f'{r}/bc/{k}' for r in ROBOTS for k in range(3)} | {'base'}
         assert spin_until(executor, lambda: converged(every, latest), CONVERGE_DEADLINE_S,
                           step_s=0.2), f'IRMs differ: {latest}\n' + output()
         for r in ROBOTS:
@@ -166,16 +166,6 @@ def test_two_robots_irms_converge_through_reporters_and_bridges(context, tmp_pat
     finally:
         executor.remove_node(probe)
         probe.destroy_node()
-        for proc in procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        codes = {}
-        for robot, proc in procs.items():
-            try:
-                codes[robot] = proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
-                codes[robot] = 'hung'
+        codes = interrupt_all(procs, timeout_s=15)
     assert codes == {r: 0 for r in ROBOTS}, output()
     assert 'Traceback' not in output(), output()

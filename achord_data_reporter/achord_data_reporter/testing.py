@@ -8,8 +8,10 @@ state) and a spin loop that ends at a deadline instead of waiting forever for a 
 from __future__ import annotations
 
 import contextlib
+import signal
+import subprocess
 import time
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Iterator, Mapping, Sequence
 
 import rclpy
 from rclpy.executors import Executor
@@ -37,3 +39,20 @@ def spin_until(executor: Executor, predicate: Callable[[], bool],
             return True
         executor.spin_once(timeout_sec=step_s)
     return predicate()
+
+
+def interrupt_all(procs: Mapping[str, subprocess.Popen], *, timeout_s: float = 15.0
+                  ) -> dict[str, int | str]:
+    """SIGINT every process still running; return each exit code ('hung' if it was killed)."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    codes: dict[str, int | str] = {}
+    for name, proc in procs.items():
+        try:
+            codes[name] = proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+            codes[name] = 'hung'
+    return codes

@@ -43,7 +43,9 @@ def test_peers_are_addressed_on_the_simulated_mesh_and_authenticated(tmp_path):
     assert spot2['peers.base.port'] == layout.mesh_port('base')
     assert spot2['peers.spot3.port'] == layout.mesh_port('spot3')
     assert spot2['key_file'] == str(tmp_path / 'k')
-    assert spot2['peers.base.rate_bytes_per_s'] > spot2['peers.spot1.rate_bytes_per_s']
+    mission = deployment.load_template(TEMPLATE)['mission']
+    assert spot2['peers.base.rate_bytes_per_s'] == mission['budget_to_base_bytes_per_s']
+    assert spot2['peers.spot1.rate_bytes_per_s'] == mission['budget_to_teammate_bytes_per_s']
     world = params(doc, '/world')
     assert world['mesh.spot2.bridge_port'] == spot2['bind_port']
     assert world['mesh.spot2.mesh_port'] == layout.mesh_port('spot2')

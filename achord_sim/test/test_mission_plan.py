@@ -28,7 +28,8 @@ def test_every_robot_is_one_bringup_in_its_namespace(tmp_path):
     assert spot2[1:3] == ['--nodes', 'mm_bridge,data_reporter,comms_model,irm_server,'
                           'ncds_driver,return_to_comms,goal_arbiter,explorer,'
                           'achord_sim.traffic_node:TrafficGenerator']
-    assert spot2[3:] == ['--ros-args', '--params-file', str(params), '--params-file',
+    assert spot2[3:5] == ['--executor', 'multi']
+    assert spot2[5:] == ['--ros-args', '--params-file', str(params), '--params-file',
                          str(stores), '-r', '__ns:=/spot2']
     assert 'MissionMonitor' in specs[1].argv[2]
 
