@@ -45,6 +45,7 @@ def test_short_mission_runs_the_whole_team_loop(tmp_path):
                            '--run-dir', str(run_dir)],
                           env=dict(os.environ), capture_output=True, text=True, timeout=175)
     out = done.stdout + done.stderr
+    (tmp_path / 'mission.log').write_text(out)  # the whole run, for a failure's post-mortem
     report_file = run_dir / 'report.json'
     assert report_file.is_file(), out[-6000:]
     report = json.loads(report_file.read_text())
