@@ -39,6 +39,8 @@ robot:
   irm_server:
     recorder.enabled: true
     recorder.checkpoint_spacing_m: 5.0   # the last strong place is never far behind
+    recorder.visit_radius_m: 1.0   # a frontier is explored once reached, not when near: at a
+                                   # junction the branches come into view only there
     markers_period_s: 5.0
   ncds_driver:
     serial_port: sim           # the simulated dispenser on a pty

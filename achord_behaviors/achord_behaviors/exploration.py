@@ -36,6 +36,8 @@ from achord_comms_model.irm import Irm, IrmNode, IrmNodeType
 
 EXPLORED_LABEL = 'explored'
 TIME_UP_LABEL = 'mission_over'
+REACHED_M = 2.0
+"""A robot this close to where its frontier was has seen what there is to see from there."""
 """Label of the base goal proposed when no frontier is left."""
 
 BASE_GOAL_ID = 'base'
@@ -108,7 +110,7 @@ class Step:
     claim: Claim | None
     # Whether the goal differs from the previous step's.
     changed: bool
-    # Why: kept, chosen, explored, no_frontiers_yet, no_pose, all_claimed.
+    # Why: kept, chosen, reaching, explored, time_up, no_frontiers_yet, no_pose, all_claimed.
     reason: str
 
 
@@ -182,6 +184,13 @@ class Explorer:
             return self._result(previous, reason)
         choice = self._choose()
         if isinstance(choice, str):
+            if choice == EXPLORED_LABEL and previous is not None and previous.frontier and \
+                    self._travel_gap(previous.position) > REACHED_M:
+                # Our frontier was marked visited before we stood on it (a teammate, or our
+                # own recorder a metre early): drive on to it; the view from there may hold
+                # the next frontiers, such as the branches of a junction.
+                self._claim_wanted = False
+                return self._result(previous, 'reaching')
             # No frontier to choose: no goal, or the base when everything is explored.
             if choice == EXPLORED_LABEL:
                 if previous is None or previous.frontier:

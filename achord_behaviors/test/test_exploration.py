@@ -158,12 +158,26 @@ def test_failed_claim_is_requested_again():
     assert explorer.step().claim is None
 
 
+def test_a_frontier_visited_before_we_reach_it_is_still_driven_to():
+    explorer, _, irm = make(base_position=(1.0, 2.0))
+    assert explorer.step().goal.id == 'frontier/20_14'
+    for name in ('frontier/20_14', 'frontier/20_-15'):
+        irm.remove_node(name)
+    explorer.irm_changed()
+    step = explorer.step()
+    assert (step.goal.id, step.reason, step.changed, step.claim) == (
+        'frontier/20_14', 'reaching', False, None)
+    explorer.observe_pose((20.0, 12.5))
+    assert explorer.step().goal.label == 'explored'
+
+
 def test_no_frontier_left_goes_to_the_base_and_new_frontiers_are_taken_again():
     explorer, _, irm = make(base_position=(1.0, 2.0))
     explorer.step()
     for name in ('frontier/20_14', 'frontier/20_-15'):
         irm.remove_node(name)
     explorer.irm_changed()
+    explorer.observe_pose((20.0, 13.0))  # where the frontier was: seen all there is
     step = explorer.step()
     assert (step.goal.label, step.goal.position, step.goal.frontier, step.claim) == (
         'explored', (1.0, 2.0, 0.0), False, None)

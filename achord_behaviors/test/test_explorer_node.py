@@ -122,10 +122,13 @@ def test_yields_to_a_smaller_robot_id_and_goes_to_the_base_when_all_is_explored(
         # spot1 claimed the same frontier at the same time (its delta merged in the server).
         harness.write([node('frontier/20_14', IrmNodeType.FRONTIER, 20, 14, label='spot1')])
         assert publish_until(harness.executor, pose, harness.proposes('frontier/20_-15'))
-        # Both frontiers visited: nothing left, back to the base.
+        # Both frontiers visited: nothing left; once it stands where its goal was, the base.
         harness.write([IrmNode(id='frontier/20_14', deleted=True),
                        IrmNode(id='frontier/20_-15', deleted=True)])
-        assert publish_until(harness.executor, pose, harness.proposes('explored'))
+
+        def at_the_last_goal():
+            harness.pose_pub.publish(pose_msg(20.0, -15.0))
+        assert publish_until(harness.executor, at_the_last_goal, harness.proposes('explored'))
         assert (harness.proposals[-1].pose.position.x,
                 harness.proposals[-1].pose.position.y) == (1.0, 2.0)
         assert spin_until(harness.executor, lambda: any(
