@@ -56,7 +56,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--port-base', type=int, default=None,
                         help='first UDP port of the run (uses port-base .. port-base+200)')
     parser.add_argument('--timeout', type=float, default=None,
-                        help='seconds to wait for every report before the mission fails')
+                        help="seconds to wait for every report before the mission fails "
+                             "(default: the template's timeout_s per four robots)")
     parser.add_argument('--run-dir', type=pathlib.Path, default=None,
                         help='directory for this run (deployment, stores, report.json); '
                              'default: a new temporary one')
@@ -109,7 +110,9 @@ def prepare(args: argparse.Namespace, run_dir: pathlib.Path) -> Prepared:
                             world_file=world_file, base_position=_base_position(world_file))
     params = run_dir / 'deployment.yaml'
     params.write_text(deployment.dump(doc))
-    timeout = args.timeout if args.timeout is not None else float(mission.get('timeout_s', 300))
+    # One radio channel carries the whole team's data: a larger team needs longer to deliver.
+    per_four = float(mission.get('timeout_s', 300)) * max(1.0, count / 4)
+    timeout = args.timeout if args.timeout is not None else per_four
     return layout, params, timeout, str(mission.get('executor', 'multi'))
 
 
