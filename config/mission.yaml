@@ -16,6 +16,7 @@ mission:
   executor: single           # how each bring-up spins its nodes: multi | single | events
   start_stagger_s: 4.0       # robot k sets off k * this after the first
   speed_m_s: 2.0
+  republish_depth: 1000      # history of the base's republished key topics (bursts after gaps)
   budget_to_base_bytes_per_s: 60000.0       # each bridge's link budget towards the base
   budget_to_teammate_bytes_per_s: 60000.0   # ... and each teammate (>= the topics' sum)
   # Topics that cross the radio (Data Reporter + MM bridge). to: base | team.

@@ -139,7 +139,8 @@ def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path
                 block.setdefault('robot_id', member)
             doc[f'/{member}/{node}'] = {'ros__parameters': block}
         _add(doc, member, 'mm_bridge', _bridge(layout, member, topics, budgets, key_file))
-        _add(doc, member, 'data_reporter', _reporter(layout, member, topics, run_dir))
+        _add(doc, member, 'data_reporter', _reporter(
+            layout, member, topics, run_dir, int(mission.get('republish_depth', 1000))))
     x, y = float(base_position[0]), float(base_position[1])
     for member in members:
         _add(doc, member, 'irm_server', {'base.id': layout.base,
@@ -210,13 +211,21 @@ def _bridge(layout: Layout, member: str, topics: Sequence[SharedTopic],
 
 
 def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
-              run_dir: pathlib.Path) -> dict[str, Any]:
+              run_dir: pathlib.Path, republish_depth: int) -> dict[str, Any]:
     is_base = member == layout.base
     params: dict[str, Any] = {'store_dir': str(run_dir / 'store' / member)}
     names = []
     for topic in topics:
         if topic.to == 'base' and is_base:
-            continue  # the base only receives these: accept_unconfigured republishes them
+            # Received only. Key data held behind a gap is released in one burst: the
+            # republisher's history must hold it all, or a local reader loses data that
+            # was already acknowledged end to end.
+            names.append(topic.name)
+            p = f'topics.{topic.name}.'
+            params.update({p + 'type': topic.type_name, p + 'data_class': topic.data_class,
+                           p + 'destinations': [], p + 'remote_topic': '{source}/{topic}',
+                           p + 'qos.depth': republish_depth})
+            continue
         if topic.to == 'base':
             destinations = [layout.base]
         else:

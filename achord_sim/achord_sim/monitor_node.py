@@ -8,6 +8,7 @@ import pathlib
 import sys
 
 from achord_data_reporter import qos
+from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParamSpec
 from achord_data_reporter.params import declare_all
@@ -25,6 +26,10 @@ PARAMS = [
               'Local topic a received stream is republished on ({robot}, {topic} replaced)'),
     ParamSpec('report_period_s', 2.0, 'Seconds between progress lines', minimum=0.1),
     ParamSpec('exit_when_complete', True, 'Shut down once every expected report arrived'),
+    ParamSpec('key_depth', 1000,
+              'History depth of the key-data subscriptions: a burst released after a gap '
+              'must fit, or the monitor misses what was delivered', minimum=1,
+              maximum=1_000_000),
     ParamSpec('report_path', '',
               "Write the delivery account here as JSON, every period and at the end ('': no)"),
 ]
@@ -42,7 +47,8 @@ class MissionMonitor(Node):
         for robot in values['robots']:
             for topic, count, ordered, profile in (
                     ('artifacts', values['artifact_count'], False, qos.MISSION_CRITICAL),
-                    ('telemetry', values['telemetry_count'], True, qos.KEY)):
+                    ('telemetry', values['telemetry_count'], True,
+                     qos.profile_for(DataClass.KEY, {'depth': values['key_depth']}))):
                 streams[(robot, topic)] = StreamTally(expected=count, ordered=ordered)
                 name = values['topic_pattern'].format(robot=robot, topic=topic)
                 self.create_subscription(String, name, self._on_report, profile)

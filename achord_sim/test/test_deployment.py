@@ -60,7 +60,9 @@ def test_irm_deltas_go_to_the_whole_team_and_mission_data_to_the_base(tmp_path):
     assert spot1['topics.irm_delta.remote_topic'] == 'irm/delta_in'
     assert spot1['topics.telemetry.destinations'] == ['base']
     base = params(doc, '/base/data_reporter')
-    assert base['topic_names'] == ['irm_delta']
+    assert base['topic_names'] == ['artifacts', 'telemetry', 'irm_delta']
+    assert base['topics.telemetry.destinations'] == []
+    assert base['topics.telemetry.qos.depth'] >= 1000  # deep enough for a released burst
     assert base['topics.irm_delta.destinations'] == ['spot1', 'spot2', 'spot3']
     assert params(doc, '/spot1/return_to_comms')['backlog_destinations'] == ['base']
 
