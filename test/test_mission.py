@@ -31,6 +31,10 @@ def _shortened(tmp_path: pathlib.Path) -> pathlib.Path:
     traffic = doc['robot']['traffic_generator']
     traffic.update(SHORT_TRAFFIC)
     doc['robot']['explorer']['explore_for_s'] = 95.0  # telemetry ends at ~94 s
+    # A deeper hysteresis than the paper's 200 kB: in a mission this short, most returns
+    # drained below 200 kB on the way (the link comes back before the checkpoint) and only a
+    # third of them waited; resuming at 100 kB makes a wait at the checkpoint the rule.
+    doc['robot']['return_to_comms']['lower_bytes'] = 100000
     path = tmp_path / 'mission.yaml'
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
