@@ -39,7 +39,7 @@ def start_robots(lab, link, tmp_path, *, base_host=None, base_addr=None, spot_ad
     spot = netlab.start_robot(link.a, robot_id='spot1', peer_id='base', bind_addr=spot_addr,
                               peer_addr=base_addr, domain_id=domains[0], sends=True, **common)
     sink = netlab.Probe(base_host, {
-        'namespace': '/base',
+        'namespace': '/base', 'diagnostics': True,
         'subscribe': [{'topic': 'spot1/telemetry', 'qos': 'key'},
                       {'topic': 'spot1/artifacts', 'qos': 'mission-critical'}]},
         netlab.ros_env(domains[1]))
@@ -88,6 +88,8 @@ def judge(spot, base, source, sink) -> None:
         ('spot1 reporter', spot[0]), ('spot1 bridge', spot[1]), ('base reporter', base[0]),
         ('base bridge', base[1])))
     detail += f'\n--- probes: {source.other[-10:]} {sink.other[-10:]} published {source.done}'
+    detail += ''.join(f'\n--- {name}: {values}' for name, values in sink.diagnostics.items()
+                      if 'data reporter' in name)
     print(f"delivered key {len(sink.seqs('spot1/telemetry'))}/{KEY_COUNT}, mission-critical "
           f"{len(sink.seqs('spot1/artifacts'))}/{MC_COUNT}")
     assert source.done == {'telemetry': KEY_COUNT, 'artifacts': MC_COUNT}, detail
