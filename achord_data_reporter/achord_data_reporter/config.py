@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 from achord_data_reporter.data_classes import DataClass, qos_spec
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
-from achord_data_reporter.payload_codec import Codec, CODEC_NAMES
+from achord_data_reporter.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
@@ -59,6 +59,10 @@ BASE_SPECS = (
               minimum=1, maximum=1_000_000),
     ParamSpec('rate_window_s', 5.0, 'Window of the measured delivery rate, in s',
               minimum=0.1, maximum=600.0),
+    ParamSpec('max_message_bytes', DEFAULT_MAX_MESSAGE_BYTES,
+              'Largest serialized message, in bytes: a local message above it is refused at '
+              "intake (ERROR, counted), a received one above it is refused; the bridge's "
+              'max_message_bytes must be at least this', minimum=1024, maximum=2**31),
     ParamSpec('accept_unconfigured', True,
               'Republish data of topics not listed here, under remote_topic_default'),
     ParamSpec('remote_topic_default', '{source}/{topic}',
@@ -141,6 +145,7 @@ class ReporterConfig:
     replay_memory: int
     rate_window_s: float
     accept_unconfigured: bool
+    max_message_bytes: int
     remote_topic_default: str
     topics: tuple[TopicConfig, ...] = ()
 
@@ -237,6 +242,7 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         replay_memory=base['replay_memory'],
         rate_window_s=base['rate_window_s'],
         accept_unconfigured=base['accept_unconfigured'],
+        max_message_bytes=base['max_message_bytes'],
         remote_topic_default=base['remote_topic_default'],
         topics=tuple(topics),
     )

@@ -34,9 +34,9 @@ from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 DRAIN_LIMIT = 200
 # A transport topic without its bridge counterpart this long after start is a problem.
 TRANSPORT_GRACE_S = 10.0
-_BAD_INPUT = ('decompress_failed', 'bad_codec', 'bad_data_class', 'out_of_window',
-              'invalid_seq', 'unknown_type', 'unconfigured_topic', 'store_errors',
-              'topics_disabled')
+_BAD_INPUT = ('decompress_failed', 'payload_too_large', 'local_too_large', 'bad_codec',
+              'bad_data_class', 'out_of_window', 'invalid_seq', 'unknown_type',
+              'unconfigured_topic', 'store_errors', 'topics_disabled', 'type_mismatch')
 
 
 class DataReporterNode(Node):
@@ -45,6 +45,14 @@ class DataReporterNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('data_reporter', **kwargs)
         self.config = self._read_config()
+        # Every configured type must exist, or nothing starts (before the store is locked).
+        self._msg_types: dict[str, Any] = {}
+        for topic in self.config.topics:
+            try:
+                self._msg_types[topic.name] = load_message_type(topic.type_name)
+            except UnknownTypeError as error:
+                raise ParameterError(f"parameter 'topics.{topic.name}.type' = "
+                                     f'{topic.type_name!r}: {error}') from None
         self._now = time.time
         self._log_once = LogOnce(lambda text: self.get_logger().warning(text))
         try:
@@ -56,7 +64,8 @@ class DataReporterNode(Node):
             self.get_logger().warning("store_dir is '': queues are in memory only and do not "
                                       'survive a restart')
         self.core = Reporter(self.config, self.store, now=self._now(),
-                             log=lambda text: self.get_logger().warning(text))
+                             log=lambda text: self.get_logger().warning(text),
+                             log_error=lambda text: self.get_logger().error(text))
         if self.store.moved_aside:
             self.core.counters.inc('store_moved_aside')
         self._outbox = self.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
@@ -69,7 +78,7 @@ class DataReporterNode(Node):
         self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS)
         self._republishers: dict[tuple[str, str], Any] = {}
         self._bad_types: set[tuple[str, str]] = set()
-        self.disabled_topics: list[str] = []
+        self.disabled_topics: list[str] = []  # always empty: a bad type stops start-up
         for topic in self.config.topics:
             if topic.destinations:
                 self._subscribe_local(topic.name, topic.local_topic, topic.type_name,
@@ -92,15 +101,7 @@ class DataReporterNode(Node):
 
     def _subscribe_local(self, name: str, local_topic: str, type_name: str,
                          data_class: DataClass, overrides: dict[str, Any]) -> None:
-        try:
-            msg_type = load_message_type(type_name)
-        except UnknownTypeError as error:
-            self.core.counters.inc('unknown_type')
-            self.core.counters.inc('topics_disabled')
-            self.disabled_topics.append(name)
-            self.get_logger().error(f"topic '{name}' is disabled: {error} (check "
-                                    f"'topics.{name}.type')")
-            return
+        msg_type = self._msg_types[name]
 
         def on_message(raw: bytes, info: dict) -> None:
             ident = None
@@ -147,11 +148,6 @@ class DataReporterNode(Node):
         if pub is not None or key in self._bad_types:
             return pub
         configured = self.config.topic(topic)
-        if configured is not None and configured.type_name != type_name:
-            self._log_once(f'typemismatch:{key}',
-                           f"Envelopes from '{source}' on '{topic}' carry type {type_name}, "
-                           f'configured here as {configured.type_name}; republishing as '
-                           f'{type_name}')
         try:
             msg_type = load_message_type(type_name)
         except UnknownTypeError as error:
@@ -170,8 +166,11 @@ class DataReporterNode(Node):
     # -- callbacks ------------------------------------------------------------------------
 
     def _on_envelope(self, msg: Envelope) -> None:
+        configured = self.config.topic(msg.topic)
         if msg.destination == self.config.robot_id and msg.data_class in (1, 2) and not (
-                msg.raw_size == 0 and len(msg.payload) == 0):
+                msg.raw_size == 0 and len(msg.payload) == 0) and (
+                configured is None or configured.type_name == msg.type_name):
+            # (a type other than the configured one is refused and counted by the core)
             if self._republisher(msg.source, msg.topic, msg.type_name, msg.data_class) is None:
                 self.core.counters.inc('unknown_type')
                 return

@@ -63,7 +63,8 @@ class Reporter:
     """Per-topic reliable queues between this robot and its peers."""
 
     def __init__(self, config: ReporterConfig, store: Store, *, now: float,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None,
+                 log_error: Callable[[str], None] | None = None) -> None:
         self._started = now
         self.config = config
         self.robot_id = config.robot_id
@@ -71,6 +72,7 @@ class Reporter:
         self.epoch = store.epoch
         self.counters = Counters()
         self._log_once = LogOnce(log or (lambda text: None))
+        self._error_once = LogOnce(log_error or log or (lambda text: None))
         self._topics = {t.name: t for t in config.topics}
         self._by_local = {t.local_topic: t for t in config.topics if t.destinations}
         loaded = store.load()
@@ -163,13 +165,28 @@ class Reporter:
         """Return whether a local topic is read for sending."""
         return local_topic in self._by_local
 
-    def on_local(self, topic_name: str, raw: bytes, ident: Identity | None, now: float) -> None:
-        """Take one serialized message from a local publisher of a shared topic."""
+    def on_local(self, topic_name: str, raw: bytes, ident: Identity | None, now: float) -> bool:
+        """
+        Take one serialized message from a local publisher of a shared topic.
+
+        A message above `max_message_bytes` is refused here, before it takes a sequence
+        number (ERROR once per topic, counted as `local_too_large`): nothing is queued that
+        the path could not carry, so the stream behind it is never blocked. Returns whether
+        the message was taken.
+        """
         topic = self._topics[topic_name]
+        if len(raw) > self.config.max_message_bytes:
+            self.counters.inc('local_too_large')
+            self._error_once(f'toolarge:{topic_name}',
+                             f'a message of {len(raw)} bytes on {topic.local_topic!r} (topic '
+                             f'{topic_name!r}) exceeds max_message_bytes = '
+                             f'{self.config.max_message_bytes}; it is refused, not sent '
+                             '(later ones are counted as local_too_large)')
+            return False
         if ident is not None:
             if self._replays.seen(topic.name, ident):
                 self.counters.inc('local_replays_dropped')
-                return
+                return False
             self._replays.remember(topic.name, ident)
             self.store.stage_seen(topic.name, ident)
         seq = self._seqs.take(topic.name)
@@ -187,6 +204,7 @@ class Reporter:
             self._staged_items.append(item)
         self.store.stage_next_seq(topic.name, seq + 1)
         self.counters.inc('local_messages')
+        return True
 
     def on_envelope(self, env: EnvelopeData, now: float) -> None:
         """Take one Envelope from the transport."""
@@ -201,6 +219,18 @@ class Reporter:
             return
         key = (env.source, env.topic)
         stream = self._streams.get(key)
+        configured = self._topics.get(env.topic)
+        expected = (configured.type_name if configured is not None
+                    else stream.type_name if stream is not None else env.type_name)
+        if env.type_name != expected:
+            # Republishing it would put another type's bytes on the topic (and then drop
+            # the real message with that seq as a duplicate): refused, not acknowledged.
+            self.counters.inc('type_mismatch')
+            self._error_once(f'type:{key}:{env.type_name}',
+                             f'Envelope seq {env.seq} from {env.source!r} on {env.topic!r} '
+                             f'carries type {env.type_name}, expected {expected}; refused '
+                             '(later ones are counted as type_mismatch)')
+            return
         if stream is None:
             if self._topics.get(env.topic) is None and not self.config.accept_unconfigured:
                 self.counters.inc('unconfigured_topic')
@@ -238,7 +268,8 @@ class Reporter:
                            f'{self.config.reorder_window})')
             return
         try:
-            raw = decompress(env.codec, env.payload, env.raw_size)
+            raw = decompress(env.codec, env.payload, env.raw_size,
+                             max_bytes=self.config.max_message_bytes)
         except CodecError as error:
             self.counters.inc(error.reason)
             self._log_once(f'{error.reason}:{key}',

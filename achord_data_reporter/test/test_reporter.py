@@ -6,7 +6,9 @@ import random
 from achord_data_reporter.records import AckData, EnvelopeData, PeerLinkData
 from hypothesis import given, settings, strategies as st
 import pytest
-from reporter_harness import FakeClock, Pair
+from achord_data_reporter.reporter import Reporter
+from achord_data_reporter.store import Store
+from reporter_harness import FakeClock, make_config, Pair
 
 
 def _publish(pair, topic, n, start=0, size=200):
@@ -381,3 +383,59 @@ def test_key_data_held_for_a_gap_is_delivered_when_the_source_changes_epoch(cloc
     assert [(d.epoch, d.seq) for d in out.deliveries] == [(11, 3), (11, 4), (22, 1)]
     acks = r.tick(clock.advance(0.1)).acks + out.acks
     assert acks and all(a.epoch == 22 for a in acks)
+
+
+def test_a_local_message_above_the_limit_is_refused_and_the_stream_behind_it_continues(clock):
+    pair = Pair(clock, max_message_bytes=4096)
+    _publish(pair, 'map', 2, size=200)
+    assert pair.sender.on_local('map', b'x' * 4097, None, clock()) is False
+    _publish(pair, 'map', 3, start=2, size=4096)
+    pair.run(1.0)
+    assert pair.sender.counters['local_too_large'] == 1
+    # The refused message took no sequence number: nothing is missing behind it.
+    assert pair.seqs('map') == [1, 2, 3, 4, 5]
+    assert pair.sender.buffer_status(clock()).total_messages == 0
+
+
+def test_a_received_envelope_above_the_limit_is_refused_before_decoding(clock):
+    pair = Pair(clock, max_message_bytes=4096)
+    r = pair.receiver
+    r.on_envelope(EnvelopeData('spot1', 'base', 'map', 'std_msgs/msg/String', 1, 1, 2,
+                               4 << 30, b'\x78\x9c' + b'\x00' * 100, 0.0), clock())
+    out = r.tick(clock.advance(1.0))
+    assert out.deliveries == [] and out.acks == []
+    assert r.counters['payload_too_large'] == 1
+
+
+def test_an_envelope_of_another_type_than_the_topics_is_refused_and_counted(clock):
+    topics = [{'name': 'map', 'type': 'std_msgs/msg/String', 'data_class': 'key',
+               'destinations': ['base'], 'codec': 'none'}]
+    pair = Pair(clock, topics=topics)
+    # The receiver knows the topic as std_msgs/msg/String too (receive only).
+    receiving = [dict(topics[0], destinations=[])]
+    pair.receiver = Reporter(make_config('base', receiving), Store(''), now=clock())
+    r = pair.receiver
+    wrong = EnvelopeData('spot1', 'base', 'map', 'std_msgs/msg/Int32', 1, 1, 0, 4,
+                         b'\x00\x01\x00\x00', 0.0)
+    r.on_envelope(wrong, clock())
+    assert r.counters['type_mismatch'] == 1
+    assert r.tick(clock.advance(0.1)).deliveries == []
+    # The real message with that seq is still taken (not dropped as a duplicate).
+    _publish(pair, 'map', 1)
+    pair.run(0.5)
+    assert pair.seqs('map') == [1]
+    assert pair.delivered[0].type_name == 'std_msgs/msg/String'
+
+
+def test_an_unconfigured_stream_keeps_the_type_it_started_with(clock):
+    pair = Pair(clock)
+    r = pair.receiver
+    _publish(pair, 'map', 1)
+    pair.run(0.5)
+    wrong = EnvelopeData('spot1', 'base', 'map', 'std_msgs/msg/Int32', 1, 2, 0, 4,
+                         b'\x00\x01\x00\x00', 0.0, pair.sender.epoch)
+    r.on_envelope(wrong, clock())
+    assert r.counters['type_mismatch'] == 1
+    _publish(pair, 'map', 1, start=1)
+    pair.run(0.5)
+    assert pair.seqs('map') == [1, 2]

@@ -6,6 +6,9 @@ import bz2
 import lzma
 import zlib
 
+from achord_data_reporter.payload_codec import Codec, CodecError as PayloadCodecError
+from achord_data_reporter.payload_codec import inflate_bounded
+
 CODEC_NONE = 0
 CODEC_BZIP2 = 1
 CODEC_ZLIB = 2
@@ -45,24 +48,19 @@ def compress(codec: int, data: bytes) -> tuple[int, bytes]:
 
 
 def decompress(codec: int, data: bytes, *, max_bytes: int) -> bytes:
-    """Decompress, refusing output larger than max_bytes (a peer's bug must not eat memory)."""
-    if codec == CODEC_NONE:
-        return data
-    if codec == CODEC_BZIP2:
-        engine = bz2.BZ2Decompressor()
-    elif codec == CODEC_ZLIB:
-        engine = zlib.decompressobj()
-    elif codec == CODEC_LZMA:
-        engine = lzma.LZMADecompressor()
-    else:
-        raise CodecError(f'unknown codec id {codec}')
+    """
+    Decompress, refusing output larger than max_bytes (a peer's bug must not eat memory).
+
+    Decoded in steps (achord_data_reporter.payload_codec.inflate_bounded): refused as soon as
+    the output passes max_bytes, so nothing beyond the bound is ever allocated.
+    """
     try:
-        out = engine.decompress(data, max_bytes + 1)
-    except (OSError, EOFError, ValueError, lzma.LZMAError, zlib.error) as error:
+        kind = Codec(codec)
+    except ValueError:
+        raise CodecError(f'unknown codec id {codec}') from None
+    try:
+        return inflate_bounded(kind, data, max_bytes)
+    except PayloadCodecError as error:
+        if error.reason == 'payload_too_large':
+            raise CodecError(f'codec {codec}: output exceeds {max_bytes} bytes') from None
         raise CodecError(f'codec {codec}: {error}') from None
-    if len(out) > max_bytes:
-        raise CodecError(f'codec {codec}: output exceeds {max_bytes} bytes')
-    finished = engine.eof if hasattr(engine, 'eof') else True
-    if not finished:
-        raise CodecError(f'codec {codec}: truncated stream')
-    return out

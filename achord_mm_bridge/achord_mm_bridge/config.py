@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_data_reporter.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.engine import EngineConfig
@@ -72,11 +73,14 @@ BASE_SPECS = (
     ParamSpec('reassembly_timeout_s', 30.0,
               'A partial message with no new chunk this long, its peer reachable, is freed, s',
               minimum=0.1, maximum=3600.0),
-    ParamSpec('max_message_bytes', 16 * 1024 * 1024, 'Largest message carried, in bytes',
-              minimum=1024, maximum=2**31),
-    ParamSpec('max_partial_bytes', 64 * 1024 * 1024,
-              'Most bytes of partial messages held per peer', minimum=1024, maximum=2**34),
-    ParamSpec('max_queued_bytes', 16 * 1024 * 1024,
+    ParamSpec('max_message_bytes', DEFAULT_MAX_MESSAGE_BYTES,
+              "Largest message carried, in bytes: the Data Reporter's limit of the same name "
+              '(at least the reporter\'s); Envelopes up to this plus a compression and '
+              'framing margin are carried', minimum=1024, maximum=2**31),
+    ParamSpec('max_partial_bytes', 128 * 1024 * 1024,
+              'Most bytes of partial messages held per peer (at least one largest Envelope)',
+              minimum=1024, maximum=2**34),
+    ParamSpec('max_queued_bytes', 128 * 1024 * 1024,
               'Most bytes handed to the bridge and not yet acknowledged, per peer',
               minimum=1024, maximum=2**34),
     ParamSpec('max_deliveries', 4096,
@@ -145,6 +149,7 @@ class BridgeConfig:
     announce_period_s: float
     accept_announced_peers: bool
     key_file: str
+    max_message_bytes: int
     max_deliveries: int
     socket_buffer_bytes: int
     default_rate_bytes_per_s: float
@@ -181,6 +186,42 @@ def _check_host(name: str, value: str, *, allow_empty: bool = False) -> None:
         raise _fail(name, value, 'is not an IP address or host name')
 
 
+def _address_key(host: str) -> str:
+    """Return a host as compared for clashes ('localhost' and 127.x are one loopback)."""
+    name = host.strip().lower().rstrip('.')
+    if name == 'localhost':
+        return '127.0.0.1'
+    try:
+        ip = ipaddress.ip_address(name)
+    except ValueError:
+        return name
+    return '127.0.0.1' if ip.is_loopback and ip.version == 4 else str(ip)
+
+
+def _check_addresses(peers: list[Peer], base: Mapping[str, Any]) -> None:
+    """Refuse two peers at one address, and a peer at this bridge's own address."""
+    own_port = base['bind_port']
+    own_hosts = {_address_key(base['bind_host'])}
+    if base['announce_host']:
+        own_hosts.add(_address_key(base['announce_host']))
+    if base['bind_host'] in ('0.0.0.0', '::'):
+        own_hosts.add('127.0.0.1')  # a wildcard bind also listens on loopback
+    seen: dict[tuple[str, int], str] = {}
+    for peer in peers:
+        key = (_address_key(peer.host), peer.port)
+        name = f'peers.{peer.robot_id}.host'
+        if peer.port == own_port and key[0] in own_hosts:
+            raise _fail(name, peer.host,
+                        f"with port {peer.port} is this bridge's own address (bind_host "
+                        f"{base['bind_host']}, bind_port {own_port}); datagrams would loop "
+                        'back to it')
+        if key in seen:
+            raise _fail(name, peer.host,
+                        f"with port {peer.port} is the address of peer '{seen[key]}' too; "
+                        'each peer needs its own address')
+        seen[key] = peer.robot_id
+
+
 def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     """Validate every declared value and build the config; raise ParameterError naming one."""
     base = {spec.name: spec.check(values.get(spec.name, spec.default)) for spec in BASE_SPECS}
@@ -198,13 +239,17 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         raise _fail('keepalive_s', base['keepalive_s'],
                     f"must be below dead_after_s = {base['dead_after_s']} (a quiet peer "
                     'would be declared dead before it was probed)')
-    if base['max_message_bytes'] > base['max_queued_bytes']:
-        raise _fail('max_message_bytes', base['max_message_bytes'],
-                    f"must not exceed max_queued_bytes = {base['max_queued_bytes']}")
+    wire_limit = envelope_bytes_for(base['max_message_bytes'])
+    for bound in ('max_queued_bytes', 'max_partial_bytes'):
+        if wire_limit > base[bound]:
+            raise _fail('max_message_bytes', base['max_message_bytes'],
+                        f'needs {bound} >= {wire_limit} (its largest Envelope), found '
+                        f'{base[bound]}')
     chunk = base['datagram_bytes'] - HEADER_BYTES - TAG_BYTES
-    if base['max_message_bytes'] > chunk * 0xFFFF:
+    if wire_limit > chunk * 0xFFFF:
         raise _fail('max_message_bytes', base['max_message_bytes'],
-                    f'needs more than 65535 chunks of {chunk} bytes; raise datagram_bytes')
+                    f'needs more than 65535 chunks of {chunk} bytes (its largest Envelope is '
+                    f'{wire_limit} bytes); raise datagram_bytes')
     peers = []
     routes: dict[str, str] = {}
     ids = base['peer_ids']
@@ -230,6 +275,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         _check_host(p + 'host', host)
         peers.append(Peer(peer_id, host, spec_values[p + 'port'],
                           spec_values[p + 'rate_bytes_per_s']))
+    _check_addresses(peers, base)
     for target, via in routes.items():
         if via in routes:
             raise _fail(f'peers.{target}.via', via,
@@ -264,7 +310,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         keepalive_s=base['keepalive_s'], unreachable_probe_s=base['unreachable_probe_s'],
         reassembly_timeout_s=base['reassembly_timeout_s'],
         max_partial_bytes=base['max_partial_bytes'],
-        max_message_bytes=base['max_message_bytes'],
+        max_message_bytes=wire_limit,
         max_queued_bytes=base['max_queued_bytes'], link_burst_s=base['link_burst_s'],
         work_conserving=base['work_conserving'], allocations=allocations,
         priorities=priorities)
@@ -274,6 +320,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
             '' if base['bind_host'] == '0.0.0.0' else base['bind_host']),
         announce_period_s=base['announce_period_s'],
         accept_announced_peers=base['accept_announced_peers'], key_file=base['key_file'],
+        max_message_bytes=base['max_message_bytes'],
         max_deliveries=base['max_deliveries'], socket_buffer_bytes=base['socket_buffer_bytes'],
         default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
         default_codec=codecs.parse(base['default_codec']),

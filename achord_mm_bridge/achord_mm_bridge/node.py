@@ -143,8 +143,12 @@ class BridgeNode(Node):
             self._drop('queue_full', f"queue towards '{destination}' is full; the reporter "
                        'will resend (link_status.queued_bytes says how much waits)')
         else:
-            self._drop('too_large', f"message for '{destination}' on '{topic}' exceeds "
-                       'max_message_bytes')
+            self.counters['drop_too_large'] += 1
+            self.get_logger().error(
+                f"message of {len(data)} bytes for '{destination}' on '{topic}' exceeds "
+                f'max_message_bytes = {self.config.max_message_bytes} (plus margin); refused '
+                "(the data_reporter's max_message_bytes must not exceed the bridge's)",
+                throttle_duration_sec=LOG_THROTTLE_S)
         return result
 
     # -- incoming ---------------------------------------------------------------------------
