@@ -73,3 +73,68 @@ def test_every_node_executable_stops_on_an_unknown_parameter(tmp_path, package, 
                           env=dict(os.environ), capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done.stdout + done.stderr
     assert "parameter '" in done.stderr, done.stderr
+
+
+# Bad configurations that only show in several parameters together (issue 15).
+_BRIDGE = ('robot_id: base\n    bind_host: 127.0.0.1\n    bind_port: {port}\n'
+           '    peer_ids: [spot1, spot2]\n')
+BAD_CONFIGS = [
+    ('achord_data_reporter', 'data_reporter',
+     'robot_id: base\n    store_dir: ""\n    topic_names: [map]\n'
+     '    topics.map.type: nope_msgs/msg/Nothing\n    topics.map.destinations: [spot1]\n',
+     "parameter 'topics.map.type' = 'nope_msgs/msg/Nothing': type 'nope_msgs/msg/Nothing': "
+     "package 'nope_msgs' is not installed"),
+    ('achord_data_reporter', 'data_reporter',
+     'robot_id: base\n    store_dir: ""\n    topic_names: [map]\n'
+     '    topics.map.type: std_msgs/msg/NoSuchMessage\n',
+     "parameter 'topics.map.type' = 'std_msgs/msg/NoSuchMessage'"),
+    ('achord_mm_bridge', 'mm_bridge',
+     _BRIDGE + '    peers.spot1.host: 10.0.0.7\n    peers.spot1.port: 47400\n'
+     '    peers.spot2.host: 10.0.0.7\n    peers.spot2.port: 47400\n',
+     "parameter 'peers.spot2.host' = '10.0.0.7' with port 47400 is the address of peer "
+     "'spot1' too"),
+    ('achord_mm_bridge', 'mm_bridge',
+     _BRIDGE + '    peers.spot1.host: localhost\n    peers.spot1.port: {port}\n'
+     '    peers.spot2.host: 10.0.0.8\n',
+     "parameter 'peers.spot1.host' = 'localhost' with port {port} is this bridge's own "
+     'address'),
+    ('achord_mm_bridge', 'mm_bridge',
+     'robot_id: base\n    max_message_bytes: 134217728\n',
+     "parameter 'max_message_bytes' = 134217728 needs max_queued_bytes >="),
+]
+
+
+@pytest.mark.parametrize('package, name, body, message', BAD_CONFIGS,
+                         ids=['unknown-type-package', 'unknown-type-name',
+                              'duplicate-peer-address', 'peer-at-own-address',
+                              'message-limit-above-queue'])
+def test_bad_configuration_stops_the_executable_naming_it(tmp_path, package, name, body,
+                                                          message):
+    port = 10400 + os.getpid() % 50
+    exe = INSTALL / package / 'lib' / package / name
+    params = tmp_path / 'bad.yaml'
+    params.write_text(f'/bad_params/{name}:\n  ros__parameters:\n    '
+                      + body.format(port=port))
+    done = subprocess.run([str(exe), '--ros-args', '--params-file', str(params),
+                           '-r', '__ns:=/bad_params'],
+                          env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert message.format(port=port) in done.stderr, done.stderr
+
+
+def test_a_bring_up_whose_reporter_accepts_more_than_its_bridge_carries_stops(tmp_path):
+    port = 10450 + os.getpid() % 50
+    params = tmp_path / 'limits.yaml'
+    params.write_text(
+        '/bad_params/mm_bridge:\n  ros__parameters:\n    robot_id: base\n'
+        f'    bind_host: 127.0.0.1\n    bind_port: {port}\n'
+        '    max_message_bytes: 1048576\n'
+        '/bad_params/data_reporter:\n  ros__parameters:\n    robot_id: base\n'
+        '    store_dir: ""\n')
+    done = subprocess.run([str(INSTALL / 'achord_bringup' / 'lib' / 'achord_bringup' / 'robot'),
+                           '--nodes', 'mm_bridge,data_reporter', '--ros-args',
+                           '--params-file', str(params), '-r', '__ns:=/bad_params'],
+                          env=dict(os.environ), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert ("parameter 'max_message_bytes' = 67108864 of /bad_params/data_reporter exceeds "
+            'max_message_bytes = 1048576 of /bad_params/mm_bridge') in done.stderr, done.stderr

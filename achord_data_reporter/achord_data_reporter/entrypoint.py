@@ -63,6 +63,30 @@ def drop_default_event_handlers(node: Node) -> int:
     return dropped
 
 
+def check_message_limits(nodes: Sequence[Node]) -> None:
+    """
+    Refuse a bring-up whose Data Reporter accepts messages its MM bridge would refuse.
+
+    Nodes say what they take with integer attributes: `sends_up_to_bytes` (a reporter's
+    `max_message_bytes`: the largest message it queues) and `carries_up_to_bytes` (a bridge's:
+    the largest it carries). One limit holds for the whole path only if every sender's is at
+    most every carrier's; otherwise a message between them would be queued and then refused
+    by the bridge on every resend, blocking its stream for good.
+    """
+    senders = [(n, int(n.sends_up_to_bytes)) for n in nodes
+               if isinstance(getattr(n, 'sends_up_to_bytes', None), int)]
+    carriers = [(n, int(n.carries_up_to_bytes)) for n in nodes
+                if isinstance(getattr(n, 'carries_up_to_bytes', None), int)]
+    for sender, sends in senders:
+        for carrier, carries in carriers:
+            if sends > carries:
+                raise ParameterError(
+                    f"parameter 'max_message_bytes' = {sends} of "
+                    f'{sender.get_fully_qualified_name()} exceeds max_message_bytes = '
+                    f'{carries} of {carrier.get_fully_qualified_name()}: messages between '
+                    'the two would be refused by the bridge; give both the same value')
+
+
 def _executor(kind: str, workers: int) -> Executor:
     if kind == 'single':
         return SingleThreadedExecutor()
@@ -90,6 +114,7 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
             nodes.append(make())
             reject_unknown(nodes[-1], warn_only=warn_only)
             drop_default_event_handlers(nodes[-1])
+        check_message_limits(nodes)
         workers = threads if threads is not None else len(nodes) + 1
         if len(nodes) == 1 and workers <= 1 and executor_kind == 'multi':
             rclpy.spin(nodes[0])

@@ -45,6 +45,8 @@ class DataReporterNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('data_reporter', **kwargs)
         self.config = self._read_config()
+        #: Largest message this node queues (entrypoint.check_message_limits).
+        self.sends_up_to_bytes = self.config.max_message_bytes
         # Every configured type must exist, or nothing starts (before the store is locked).
         self._msg_types: dict[str, Any] = {}
         for topic in self.config.topics:

@@ -37,13 +37,12 @@ def _args(ns, params, remaps=()):
 
 
 SPOT_TOPICS = [
-    'topic_names:=[chatter,artifacts,bogus]',
+    'topic_names:=[chatter,artifacts]',
     'topics.chatter.type:=std_msgs/msg/String', 'topics.chatter.data_class:=key',
     'topics.chatter.destinations:=[base]',
     'topics.artifacts.type:=std_msgs/msg/String',
     'topics.artifacts.data_class:=mission-critical', 'topics.artifacts.codec:=none',
     'topics.artifacts.destinations:=[base]',
-    'topics.bogus.type:=nope_msgs/msg/Nothing', 'topics.bogus.destinations:=[base]',
 ]
 
 
@@ -129,19 +128,16 @@ def test_buffer_bytes_are_exact_while_acks_do_not_come_back(context, tmp_path):
         w.close()
 
 
-def test_unknown_type_disables_only_that_topic_and_shows_in_diagnostics(context, tmp_path):
-    w = Wired(context, tmp_path)
-    try:
-        assert w.spot.disabled_topics == ['bogus']
-
-        def warned():
-            return any(s.name.startswith(w.spot_ns) and 'topics_disabled' in s.message
-                       for d in w.diagnostics for s in d.status)
-        assert _spin_until(w.executor, warned)
-        w.chatter.publish(String(data='still works'))
-        assert _spin_until(w.executor, lambda: w.got['chatter'] == ['still works'])
-    finally:
-        w.close()
+def test_a_topic_type_that_does_not_exist_stops_start_up_naming_it(context, tmp_path):
+    with pytest.raises(ParameterError, match="'topics.bogus.type' = 'nope_msgs/msg/Nothing'"):
+        DataReporterNode(context=context, cli_args=_args('/dr_badtype', [
+            'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[bogus]',
+            'topics.bogus.type:=nope_msgs/msg/Nothing', 'topics.bogus.destinations:=[base]']))
+    # Nothing was locked: a corrected node starts on the same store.
+    node = DataReporterNode(context=context, cli_args=_args('/dr_badtype', [
+        'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[ok]',
+        'topics.ok.type:=std_msgs/msg/String', 'topics.ok.destinations:=[base]']))
+    node.destroy_node()
 
 
 def test_envelopes_for_another_robot_and_bad_payloads_are_counted(context, tmp_path):

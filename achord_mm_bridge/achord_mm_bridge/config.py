@@ -187,15 +187,21 @@ def _check_host(name: str, value: str, *, allow_empty: bool = False) -> None:
 
 
 def _address_key(host: str) -> str:
-    """Return a host as compared for clashes ('localhost' and 127.x are one loopback)."""
+    """Return a host as compared for clashes ('localhost' is 127.0.0.1)."""
     name = host.strip().lower().rstrip('.')
     if name == 'localhost':
         return '127.0.0.1'
     try:
-        ip = ipaddress.ip_address(name)
+        return str(ipaddress.ip_address(name))
     except ValueError:
         return name
-    return '127.0.0.1' if ip.is_loopback and ip.version == 4 else str(ip)
+
+
+def _is_loopback(key: str) -> bool:
+    try:
+        return ipaddress.ip_address(key).is_loopback
+    except ValueError:
+        return False
 
 
 def _check_addresses(peers: list[Peer], base: Mapping[str, Any]) -> None:
@@ -204,13 +210,12 @@ def _check_addresses(peers: list[Peer], base: Mapping[str, Any]) -> None:
     own_hosts = {_address_key(base['bind_host'])}
     if base['announce_host']:
         own_hosts.add(_address_key(base['announce_host']))
-    if base['bind_host'] in ('0.0.0.0', '::'):
-        own_hosts.add('127.0.0.1')  # a wildcard bind also listens on loopback
+    wildcard = base['bind_host'] in ('0.0.0.0', '::')  # it listens on loopback too
     seen: dict[tuple[str, int], str] = {}
     for peer in peers:
         key = (_address_key(peer.host), peer.port)
         name = f'peers.{peer.robot_id}.host'
-        if peer.port == own_port and key[0] in own_hosts:
+        if peer.port == own_port and (key[0] in own_hosts or wildcard and _is_loopback(key[0])):
             raise _fail(name, peer.host,
                         f"with port {peer.port} is this bridge's own address (bind_host "
                         f"{base['bind_host']}, bind_port {own_port}); datagrams would loop "

@@ -47,6 +47,8 @@ class BridgeNode(Node):
             values.update(declare_all(self, topic_specs(name)))
         self.config: BridgeConfig = build_config(values, epoch=time.time_ns())
         cfg = self.config
+        #: Largest message this bridge carries (entrypoint.check_message_limits).
+        self.carries_up_to_bytes = cfg.max_message_bytes
         key = None
         if cfg.key_file:
             try:
