@@ -70,7 +70,7 @@ def from_link_status(msg) -> list[PeerLinkData]:
     """Read the peers of a LinkStatus message."""
     return [PeerLinkData(peer=p.peer, connected=p.connected,
                          send_rate_bytes_per_s=p.send_rate_bytes_per_s,
-                         queued_bytes=p.queued_bytes) for p in msg.peers]
+                         queued_bytes=p.queued_bytes, rtt_s=p.rtt_s) for p in msg.peers]
 
 
 def to_buffer_status(status: BufferStatusData) -> BufferStatus:

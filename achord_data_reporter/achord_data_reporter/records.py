@@ -8,6 +8,7 @@ generated type.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ class PeerLinkData:
     connected: bool
     send_rate_bytes_per_s: float
     queued_bytes: int
+    rtt_s: float = math.nan
 
 
 @dataclass(frozen=True)

@@ -344,6 +344,7 @@ class Reporter:
             if pacer is None:
                 continue
             was_connected = pacer.connected
+            self._rtt[peer.peer].note_link_rtt(peer.rtt_s)
             pacer.report(connected=peer.connected, rate_bytes_per_s=peer.send_rate_bytes_per_s,
                          queued_bytes=peer.queued_bytes, now=now)
             if pacer.connected and not was_connected:
@@ -437,14 +438,14 @@ class Reporter:
             pacer = self._pacers[dest]
             if not pacer.connected:
                 continue
-            rto = self._rtt[dest].rto_s
+            rtt = self._rtt[dest]
             for queues in rows:
-                self._release_group(queues, pacer, rto, now, envelopes)
+                self._release_group(queues, pacer, rtt, now, envelopes)
         if envelopes:
             self.counters.inc('envelopes_sent', len(envelopes))
         return envelopes
 
-    def _release_group(self, queues: list[SendQueue], pacer: LinkPacer, rto: float,
+    def _release_group(self, queues: list[SendQueue], pacer: LinkPacer, rtt: RttEstimator,
                        now: float, out: list[EnvelopeData]) -> None:
         """Round-robin over queues of one priority while the pacer allows."""
         active = queues
@@ -454,11 +455,11 @@ class Reporter:
                 if not pacer.may_send(now):
                     return
                 queued_s = pacer.level(now) / pacer.rate_bytes_per_s
-                item = queue.take_due(now, rto, self.config.max_rto_s, queued_s)
+                item = queue.take_due(now, rtt.rto_s, rtt.ceiling_s, queued_s)
                 if item is None:
                     continue
                 if isinstance(item, Outgoing) and item.sends > 1:
-                    self._rtt[queue.destination].back_off(now)
+                    rtt.back_off(now)
                 env = self._envelope(queue, item)
                 pacer.sent(len(env.payload) + ENVELOPE_OVERHEAD_BYTES, now)
                 out.append(env)
@@ -539,6 +540,8 @@ class Reporter:
         out['spurious_resends'] = sum(q.spurious_resends for q in self._queues.values())
         for dest, rtt in sorted(self._rtt.items()):
             out[f'rto_s.{dest}'] = rtt.rto_s
+            out[f'rto_ceiling_s.{dest}'] = rtt.ceiling_s
+            out[f'rtt_outliers.{dest}'] = rtt.outliers
             out[f'srtt_s.{dest}'] = rtt.srtt_s if not math.isnan(rtt.srtt_s) else -1.0
             out[f'connected.{dest}'] = float(self._pacers[dest].connected)
         return out

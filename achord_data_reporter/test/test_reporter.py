@@ -381,3 +381,58 @@ def test_key_data_held_for_a_gap_is_delivered_when_the_source_changes_epoch(cloc
     assert [(d.epoch, d.seq) for d in out.deliveries] == [(11, 3), (11, 4), (22, 1)]
     acks = r.tick(clock.advance(0.1)).acks + out.acks
     assert acks and all(a.epoch == 22 for a in acks)
+
+
+def _resume_after_receiver_outage(tmp_path, link_rtt_s: float, clock) -> float:
+    """Seconds from a receiver's restart after a 6 s outage to the last delivery."""
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')))
+    # The transport hears the peer all along (its bridge is up): only the reporter is down.
+    link = [PeerLinkData('base', True, 1e6, 0, rtt_s=link_rtt_s)]
+    for i in range(1, 101):
+        _local(pair, 'map', i)
+        _local(pair, 'artifacts', i)
+        pair.sender.on_link_status(link, clock())
+        pair.step(0.03)
+        if i == 30:
+            pair.connected = False  # the base reporter is killed: nothing in, nothing out
+    for _ in range(200):  # 6 s down, the sender's timers expire and back off meanwhile
+        pair.sender.on_link_status(link, clock())
+        pair.step(0.03)
+    pair.restart('receiver')
+    pair.connected = True
+    restarted = clock()
+    for _ in range(2000):
+        pair.sender.on_link_status(link, clock())
+        pair.step(0.03)
+        if len(pair.seqs('map')) == 100 and len(set(pair.seqs('artifacts'))) == 100:
+            break
+    assert pair.seqs('map') == list(range(1, 101))
+    assert sorted(pair.seqs('artifacts')) == list(range(1, 101))
+    return clock() - restarted
+
+
+def test_a_restarted_receiver_gets_the_rest_within_what_the_link_explains(tmp_path, clock):
+    # The bridge measures 10 ms to the peer: a silence of seconds is the far reporter, so the
+    # sender keeps probing about every min_rto_s + 4 RTT instead of backing off to max_rto_s.
+    fast = _resume_after_receiver_outage(tmp_path / 'a', 0.010, clock)
+    assert fast < 2.5, f'delivery resumed {fast:.1f} s after the restart'
+    # Without the transport's RTT nothing bounds the back-off (the earlier behaviour).
+    slow = _resume_after_receiver_outage(tmp_path / 'b', math.nan, clock)
+    print(f"resumed after {fast:.2f} s with the link RTT, {slow:.2f} s without")
+    assert slow > 2 * fast, (fast, slow)
+
+
+def test_an_outage_sized_round_trip_does_not_inflate_the_timeout():
+    from achord_data_reporter.rtt_estimator import RttEstimator
+    est = RttEstimator(initial_rto_s=1.0, min_rto_s=1.0, max_rto_s=30.0)
+    est.note_link_rtt(0.01)
+    for _ in range(20):
+        est.sample(0.05)
+    est.sample(6.0)  # sent just before the receiver died, acknowledged after its restart
+    assert est.outliers == 1 and est.rto_s == 1.0
+    for _ in range(5):
+        est.back_off(1e9)
+    assert est.rto_s == pytest.approx(est.ceiling_s) and est.ceiling_s == pytest.approx(1.04)
+    for _ in range(3):  # a path that really got slower is followed after a few samples
+        est.sample(6.0)
+    assert est.srtt_s > 0.5
