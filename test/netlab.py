@@ -438,10 +438,17 @@ def rss_bytes(pid: int) -> int | None:
     return None
 
 
-def write_params(path: str, params: dict) -> str:
-    """Write a `/**: ros__parameters:` file (JSON values are valid YAML)."""
-    lines = ['/**:', '  ros__parameters:']
-    lines += [f'    {key}: {json.dumps(value)}' for key, value in params.items()]
+def write_params(path: str, params: dict, *, node: str = '/**') -> str:
+    """Write a `<node>: ros__parameters:` file (JSON values are valid YAML)."""
+    return write_node_params(path, {node: params})
+
+
+def write_node_params(path: str, blocks: dict[str, dict]) -> str:
+    """Write one parameter file with a `ros__parameters` block per node name."""
+    lines = []
+    for node, params in blocks.items():
+        lines += [f'{node}:', '  ros__parameters:']
+        lines += [f'    {key}: {json.dumps(value)}' for key, value in params.items()]
     with open(path, 'w') as out:
         out.write('\n'.join(lines) + '\n')
     return path
@@ -507,7 +514,8 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
                 workdir: str, domain_id: int, topics: dict[str, str], sends: bool,
                 link_bytes_per_s: float, key_file: str, port: int = 47500,
                 reporter_extra: dict | None = None, bridge_extra: dict | None = None,
-                topic_extra: dict | None = None) -> tuple[NodeProcess, NodeProcess]:
+                topic_extra: dict | None = None,
+                bringup: bool = False) -> tuple[NodeProcess, NodeProcess]:
     """
     Start one robot's data_reporter and mm_bridge (the installed executables) in a host.
 
@@ -515,10 +523,12 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
     std_msgs/msg/UInt8MultiArray. A sending robot sends them to `peer_id`; a receiving one
     lists them receive-only, so `topic_extra` (e.g. a history depth) applies to the
     republisher. The reporters' DDS stays on the host's loopback; only the bridge's UDP
-    crosses the lab's links.
+    crosses the lab's links. With `bringup` both nodes run in one process, the bring-up's
+    `robot` (one parameter file, a block per node), returned twice.
     """
     exes = {exe: installed_executable(pkg, exe) for pkg, exe in
-            (('achord_data_reporter', 'data_reporter'), ('achord_mm_bridge', 'mm_bridge'))}
+            (('achord_data_reporter', 'data_reporter'), ('achord_mm_bridge', 'mm_bridge'),
+             ('achord_bringup', 'robot'))}
     for exe, path in exes.items():
         if path is None:
             raise RuntimeError(f'{exe} is not installed (run ./achord setup)')
@@ -540,6 +550,13 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
         bridge[f'topics.{name}.data_class'] = data_class
     reporter.update(reporter_extra or {})
     bridge.update(bridge_extra or {})
+    if bringup:
+        path = write_node_params(os.path.join(workdir, f'{robot_id}_robot.yaml'), {
+            f'/{robot_id}/mm_bridge': bridge, f'/{robot_id}/data_reporter': reporter})
+        argv = [exes['robot'], '--nodes', 'mm_bridge,data_reporter', '--ros-args',
+                '--params-file', path, '-r', f'__ns:=/{robot_id}']
+        robot = NodeProcess(host, argv, env, os.path.join(workdir, f'{robot_id}_robot.log'))
+        return robot.start(), robot
     procs = []
     for exe, params in (('mm_bridge', bridge), ('data_reporter', reporter)):
         path = write_params(os.path.join(workdir, f'{robot_id}_{exe}.yaml'), params)
@@ -554,7 +571,8 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
 #
 #   python test/netlab.py probe '<json spec>'
 #
-# spec: {"namespace": "/spot1", "publish": [{"topic", "qos", "count", "rate_hz", "size"}],
+# spec: {"namespace": "/spot1", "publish": [{"topic", "qos", "count", "rate_hz", "size",
+#        optional "depth" (history of a keep-last publisher)}],
 #        "subscribe": [{"topic", "qos"}]}; qos is a data class ('key', 'mission-critical',
 # 'time-sensitive') or 'reliable-keep-all' (plain ROS 2: reliable, transient local, keep all).
 # Payloads are std_msgs/msg/UInt8MultiArray of random bytes led by (seq, send time, CRC-32).
@@ -567,7 +585,7 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
 PROBE_KEY_READER_DEPTH = 1000
 
 
-def _probe_qos(name: str, *, subscriber: bool = False):
+def _probe_qos(name: str, *, subscriber: bool = False, depth: int | None = None):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from achord_data_reporter import qos
     if name == 'reliable-keep-all':
@@ -582,6 +600,9 @@ def _probe_qos(name: str, *, subscriber: bool = False):
         # 100 that falls behind it loses the oldest (seen once in CI: 28 of 150).
         profile = QoSProfile(reliability=profile.reliability, durability=profile.durability,
                              history=profile.history, depth=PROBE_KEY_READER_DEPTH)
+    if depth is not None and profile.history == HistoryPolicy.KEEP_LAST:
+        profile = QoSProfile(reliability=profile.reliability, durability=profile.durability,
+                             history=profile.history, depth=int(depth))
     return profile
 
 
@@ -697,7 +718,8 @@ def probe_main(argv: Sequence[str]) -> int:
 
     def publish(pub_spec: dict) -> None:
         topic = pub_spec['topic']
-        pub = node.create_publisher(UInt8MultiArray, topic, _probe_qos(pub_spec['qos']))
+        pub = node.create_publisher(UInt8MultiArray, topic,
+                                    _probe_qos(pub_spec['qos'], depth=pub_spec.get('depth')))
         deadline = time.monotonic() + float(pub_spec.get('match_timeout_s', 60.0))
         while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
             time.sleep(0.05)
