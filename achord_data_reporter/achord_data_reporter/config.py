@@ -63,6 +63,10 @@ BASE_SPECS = (
               'Largest serialized message, in bytes: a local message above it is refused at '
               "intake (ERROR, counted), a received one above it is refused; the bridge's "
               'max_message_bytes must be at least this', minimum=1024, maximum=2**31),
+    ParamSpec('republish_depth', 100,
+              'History depth of every republisher (mission-critical ones too) and the most '
+              'deliveries each has out unacknowledged by its local subscribers',
+              minimum=1, maximum=100_000),
     ParamSpec('accept_unconfigured', True,
               'Republish data of topics not listed here, under remote_topic_default'),
     ParamSpec('remote_topic_default', '{source}/{topic}',
@@ -146,6 +150,7 @@ class ReporterConfig:
     rate_window_s: float
     accept_unconfigured: bool
     max_message_bytes: int
+    republish_depth: int
     remote_topic_default: str
     topics: tuple[TopicConfig, ...] = ()
 
@@ -243,6 +248,7 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         rate_window_s=base['rate_window_s'],
         accept_unconfigured=base['accept_unconfigured'],
         max_message_bytes=base['max_message_bytes'],
+        republish_depth=base['republish_depth'],
         remote_topic_default=base['remote_topic_default'],
         topics=tuple(topics),
     )

@@ -135,3 +135,22 @@ def qos_spec(data_class: DataClass, overrides: Mapping[str, object] | None = Non
     """Return the local QoS of a data class, with optional per-topic overrides applied."""
     spec = _DEFAULTS[data_class]
     return spec.with_overrides(overrides) if overrides else spec
+
+
+def republisher_spec(data_class: DataClass, overrides: Mapping[str, object] | None,
+                     depth: int) -> QosSpec:
+    """
+    Return the QoS of a Data Reporter's republisher: the class's, with a bounded history.
+
+    The republisher releases at most `depth` unacknowledged deliveries (local_release.py),
+    so its keep-last history of at least `depth` never drops a sample a subscriber has not
+    acknowledged, and memory does not grow with everything ever delivered (a keep-all
+    transient-local writer keeps every sample for late joiners). An explicit `history`
+    override of the topic is kept as written.
+    """
+    spec = qos_spec(data_class, overrides)
+    if spec.history is History.KEEP_ALL and 'history' not in (overrides or {}):
+        return replace(spec, history=History.KEEP_LAST, depth=depth)
+    if spec.history is History.KEEP_LAST and spec.depth < depth:
+        return replace(spec, depth=depth)
+    return spec

@@ -13,6 +13,7 @@ from typing import Any, Callable
 
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -23,6 +24,7 @@ from achord_data_reporter.counters import LogOnce
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.local_release import LocalRelease
 from achord_data_reporter.params import declare_all
 from achord_data_reporter.records import Delivery
 from achord_data_reporter.reporter import Reporter
@@ -34,6 +36,7 @@ from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 DRAIN_LIMIT = 200
 # A transport topic without its bridge counterpart this long after start is a problem.
 TRANSPORT_GRACE_S = 10.0
+_NO_WAIT = Duration(seconds=0)
 _BAD_INPUT = ('decompress_failed', 'payload_too_large', 'local_too_large', 'bad_codec',
               'bad_data_class', 'out_of_window', 'invalid_seq', 'unknown_type',
               'unconfigured_topic', 'store_errors', 'topics_disabled', 'type_mismatch')
@@ -79,6 +82,7 @@ class DataReporterNode(Node):
         self._started = self._now()
         self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS)
         self._republishers: dict[tuple[str, str], Any] = {}
+        self._local: LocalRelease[tuple[str, str]] = LocalRelease(self.config.republish_depth)
         self._bad_types: set[tuple[str, str]] = set()
         self.disabled_topics: list[str] = []  # always empty: a bad type stops start-up
         for topic in self.config.topics:
@@ -159,8 +163,9 @@ class DataReporterNode(Node):
             return None
         name = self.config.republish_name(source, topic)
         overrides = dict(configured.qos_overrides) if configured is not None else {}
-        pub = self.create_publisher(msg_type, name,
-                                    qos.profile_for(DataClass(data_class), overrides),
+        profile = qos.republisher_profile(DataClass(data_class), overrides,
+                                          self.config.republish_depth)
+        pub = self.create_publisher(msg_type, name, profile,
                                     qos_overriding_options=qos.overriding_options())
         self._republishers[key] = pub
         return pub
@@ -192,9 +197,10 @@ class DataReporterNode(Node):
             self.get_logger().error(str(error), throttle_duration_sec=10.0)
             return
         for delivery in out.deliveries:
-            self._deliver(delivery)
+            self._local.add((delivery.source, delivery.topic), delivery)
+        confirmed = self._local.pump(self._deliver, self._all_acked) if self._local else []
         try:
-            self.core.mark_published()
+            self.core.mark_published(confirmed)
         except StoreError as error:  # the next tick commits it
             self.core.counters.inc('store_errors')
             self.get_logger().error(str(error), throttle_duration_sec=10.0)
@@ -203,13 +209,19 @@ class DataReporterNode(Node):
         for env in out.envelopes:
             self._outbox.publish(convert.to_envelope(env))
 
-    def _deliver(self, delivery: Delivery) -> None:
+    def _deliver(self, key: tuple[str, str], delivery: Delivery) -> bool:
+        """Publish one delivery on its republisher; False if it has none (counted)."""
         pub = self._republisher(delivery.source, delivery.topic, delivery.type_name,
                                 delivery.data_class)
         if pub is None:
             self.core.counters.inc('undeliverable')
-            return
+            return False
         pub.publish(delivery.payload)
+        return True
+
+    def _all_acked(self, key: tuple[str, str]) -> bool:
+        """Return whether every matched subscriber acknowledged all the republisher holds."""
+        return self._republishers[key].wait_for_all_acked(_NO_WAIT)
 
     def _publish_status(self) -> None:
         now = self._now()
@@ -229,7 +241,9 @@ class DataReporterNode(Node):
         diag.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
         diag.message = ('problems: ' + ', '.join(problems)) if problems else 'ok'
         values = {'queued_messages': status.total_messages, 'queued_bytes': status.total_bytes,
-                  'eta_s': status.total_eta_s, **health,
+                  'eta_s': status.total_eta_s, 'local_waiting': self._local.waiting,
+                  'local_unacked': self._local.unacked,
+                  'local_peak_waiting': self._local.peak_waiting, **health,
                   **{f'matched.{name}': count for name, count in transport.items()}}
         if self.disabled_topics:
             values['disabled_topics'] = ','.join(self.disabled_topics)  # type: ignore[assignment]

@@ -15,7 +15,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from achord_data_reporter.data_classes import (DataClass, Durability, History, QosSpec,
-                                               qos_spec, Reliability, TRANSPORT_QOS)
+                                               qos_spec, Reliability, republisher_spec,
+                                               TRANSPORT_QOS)
 
 _RELIABILITY = {Reliability.RELIABLE: ReliabilityPolicy.RELIABLE,
                 Reliability.BEST_EFFORT: ReliabilityPolicy.BEST_EFFORT}
@@ -41,6 +42,12 @@ def profile_for(data_class: DataClass,
                 overrides: Mapping[str, object] | None = None) -> QoSProfile:
     """Return the rclpy profile of a data class, with optional per-topic overrides."""
     return to_profile(qos_spec(data_class, overrides))
+
+
+def republisher_profile(data_class: DataClass, overrides: Mapping[str, object] | None,
+                        depth: int) -> QoSProfile:
+    """Return the rclpy profile of a Data Reporter republisher (bounded history)."""
+    return to_profile(republisher_spec(data_class, overrides, depth))
 
 
 KEY = profile_for(DataClass.KEY)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Callable
+from typing import Callable, Iterable
 
 from achord_data_reporter.ack_batcher import AckBatcher
 from achord_data_reporter.ack_ranges import encode_ranges, SeqRangeSet
@@ -107,8 +107,9 @@ class Reporter:
             Delivery(source, topic, type_name, data_class, seq, payload, epoch)
             for source, topic, epoch, seq, data_class, type_name, payload in loaded.pending]
         self.counters.inc('redelivered_after_restart', len(self._deliveries))
-        # Deliveries the last tick handed out (published since): cleared by the next commit.
-        self._handed_out: list[tuple[str, str, int, int]] = []
+        # Deliveries handed out and not yet confirmed published (`mark_published`).
+        self._handed_out: dict[tuple[str, str, int, int], None] = {}
+        self._confirmed: list[tuple[str, str, int, int]] = []
 
     # -- setup ----------------------------------------------------------------------------
 
@@ -392,10 +393,11 @@ class Reporter:
         """
         Commit staged state, then release deliveries, ACKs and Envelopes.
 
-        The caller publishes the deliveries, then calls `mark_published` (else the next
-        tick counts them as published).
+        The caller publishes the deliveries, then calls `mark_published` with those every
+        local subscriber has acknowledged (at once, or in later ticks): until then each stays
+        pending in the store and is published again after a restart.
         """
-        self._stage_handed_out()
+        self._stage_confirmed()
         self._stage_recv_states()
         self.store.flush()
         for item in self._staged_items:
@@ -403,7 +405,8 @@ class Reporter:
         self._staged_items.clear()
         out = TickOutput(deliveries=self._deliveries)
         self._deliveries = []
-        self._handed_out = [(d.source, d.topic, d.epoch, d.seq) for d in out.deliveries]
+        for d in out.deliveries:
+            self._handed_out[(d.source, d.topic, d.epoch, d.seq)] = None
         self.counters.inc('delivered', len(out.deliveries))
         for key, count in self._touched.items():
             self._acks.received(key, now, count)
@@ -423,30 +426,44 @@ class Reporter:
                                         s.epoch, s.retired)
         self._dirty_streams.clear()
 
-    def _stage_handed_out(self) -> None:
-        for source, topic, epoch, seq in self._handed_out:
+    def _stage_confirmed(self) -> None:
+        for source, topic, epoch, seq in self._confirmed:
             self.store.stage_published(source, topic, epoch, seq)
-        self._handed_out = []
+        self._confirmed = []
 
-    def mark_published(self) -> None:
+    def mark_published(self, deliveries: Iterable[Delivery] | None = None) -> None:
         """
-        Commit that the last tick's deliveries were published.
+        Commit that deliveries were published and acknowledged locally (None: all handed out).
 
         A second, small commit right after the publish: a kill now republishes a delivery
         only if it lands between the publish and this commit.
         """
-        if self._handed_out:
-            self._stage_handed_out()
+        if deliveries is None:
+            keys = list(self._handed_out)
+            self._handed_out.clear()
+        else:
+            keys = [(d.source, d.topic, d.epoch, d.seq) for d in deliveries]
+            for key in keys:
+                self._handed_out.pop(key, None)
+        self._confirmed.extend(keys)
+        if self._confirmed:
+            self._stage_confirmed()
             self.store.flush()
+
+    @property
+    def unconfirmed_deliveries(self) -> int:
+        """Return how many deliveries were handed out and not yet confirmed published."""
+        return len(self._handed_out)
 
     def close(self) -> None:
         """
         Commit everything and close the store; call after publishing the last tick's output.
 
-        What was received but not yet published is committed as pending, so it is published
-        at the next start, and the source is not asked to resend what it sent.
+        What was received but not yet published (or not acknowledged by the local
+        subscribers) is committed as pending, so it is published at the next start, and the
+        source is not asked to resend what it sent.
         """
-        self._stage_handed_out()
+        self._stage_confirmed()
         self._stage_recv_states()
         self.store.close()
 

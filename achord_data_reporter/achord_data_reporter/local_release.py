@@ -1,0 +1,86 @@
+"""
+Local delivery paced by the local subscribers' acknowledgements (pure; no rclpy).
+
+A received message is acknowledged end to end once it is committed, so the base must not
+lose it afterwards to its own local subscribers. Each republisher has a bounded history
+(keep last N), and a DDS writer with a full keep-last history drops its oldest sample even if
+a slow reader has not acknowledged it yet. So per republisher at most `max_unacked`
+deliveries are out unacknowledged (N, the history depth): the rest wait here, and what waits
+or is out unacknowledged stays pending in the reporter's store (published again after a
+restart). Each tick, an outlet whose published samples every matched reliable subscriber
+has acknowledged (rclpy `Publisher.wait_for_all_acked` with a zero timeout) confirms them
+and publishes the next ones. Work per tick is proportional to the outlets with something
+waiting or unacknowledged, not to the number of topics.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable, Generic, Hashable, TypeVar
+
+from achord_data_reporter.records import Delivery
+
+K = TypeVar('K', bound=Hashable)
+
+
+class _Outlet:
+    __slots__ = ('waiting', 'unacked')
+
+    def __init__(self) -> None:
+        self.waiting: deque[Delivery] = deque()
+        self.unacked: list[Delivery] = []
+
+
+class LocalRelease(Generic[K]):
+    """Deliveries per republisher: waiting, and published but not yet acknowledged."""
+
+    def __init__(self, max_unacked: int) -> None:
+        if max_unacked < 1:
+            raise ValueError(f'max_unacked = {max_unacked} must be >= 1')
+        self.max_unacked = max_unacked
+        self._outlets: dict[K, _Outlet] = {}
+        self._active: dict[K, None] = {}
+        self.waiting = 0
+        self.unacked = 0
+        self.peak_waiting = 0
+
+    def add(self, key: K, delivery: Delivery) -> None:
+        """Queue a delivery for the republisher `key` (published by the next `pump`)."""
+        outlet = self._outlets.get(key)
+        if outlet is None:
+            outlet = self._outlets[key] = _Outlet()
+        outlet.waiting.append(delivery)
+        self._active[key] = None
+        self.waiting += 1
+        self.peak_waiting = max(self.peak_waiting, self.waiting)
+
+    def pump(self, publish: Callable[[K, Delivery], bool],
+             all_acked: Callable[[K], bool]) -> list[Delivery]:
+        """
+        Confirm what was acknowledged, publish what fits; return the confirmed deliveries.
+
+        `publish` returns False when a delivery cannot be published at all (no republisher
+        for its type): it counts as done, so it is confirmed and not retried.
+        """
+        confirmed: list[Delivery] = []
+        for key in list(self._active):
+            outlet = self._outlets[key]
+            if outlet.unacked and all_acked(key):
+                confirmed.extend(outlet.unacked)
+                self.unacked -= len(outlet.unacked)
+                outlet.unacked = []
+            while outlet.waiting and len(outlet.unacked) < self.max_unacked:
+                delivery = outlet.waiting.popleft()
+                self.waiting -= 1
+                if publish(key, delivery):
+                    outlet.unacked.append(delivery)
+                    self.unacked += 1
+                else:
+                    confirmed.append(delivery)
+            if not outlet.waiting and not outlet.unacked:
+                del self._active[key]
+        return confirmed
+
+    def __len__(self) -> int:
+        """Return the deliveries waiting or out unacknowledged."""
+        return self.waiting + self.unacked
