@@ -43,6 +43,7 @@ class LocalRelease(Generic[K]):
         self.waiting = 0
         self.unacked = 0
         self.peak_waiting = 0
+        self.peak_unacked = 0
 
     def add(self, key: K, delivery: Delivery) -> None:
         """Queue a delivery for the republisher `key` (published by the next `pump`)."""
@@ -75,6 +76,7 @@ class LocalRelease(Generic[K]):
                 if publish(key, delivery):
                     outlet.unacked.append(delivery)
                     self.unacked += 1
+                    self.peak_unacked = max(self.peak_unacked, self.unacked)
                 else:
                     confirmed.append(delivery)
             if not outlet.waiting and not outlet.unacked:

@@ -89,7 +89,8 @@ class DataReporterNode(Node):
             if topic.destinations:
                 self._subscribe_local(topic.name, topic.local_topic, topic.type_name,
                                       topic.data_class, dict(topic.qos_overrides))
-        self.create_timer(self.config.commit_period_s, self._tick)
+        # Runs only while there is work (`_wake` restarts it): idle topics cost nothing.
+        self._tick_timer = self.create_timer(self.config.commit_period_s, self._tick)
         self.create_timer(self.config.status_period_s, self._publish_status)
         self.get_logger().info(
             f'data_reporter {self.config.robot_id}: sending '
@@ -115,6 +116,7 @@ class DataReporterNode(Node):
             if stamp is not None and pub_seq is not None:
                 ident = (int(stamp), int(pub_seq))
             self.core.on_local(name, raw, ident, self._now())
+            self._wake()
 
         self._draining(msg_type, local_topic, on_message, qos.profile_for(data_class, overrides),
                        with_info=True, raw=True,
@@ -182,12 +184,20 @@ class DataReporterNode(Node):
                 self.core.counters.inc('unknown_type')
                 return
         self.core.on_envelope(convert.from_envelope(msg), self._now())
+        self._wake()
 
     def _on_ack(self, msg: Ack) -> None:
         self.core.on_ack(convert.from_ack(msg), self._now())
+        self._wake()
 
     def _on_link_status(self, msg: LinkStatus) -> None:
         self.core.on_link_status(convert.from_link_status(msg), self._now())
+        self._wake()
+
+    def _wake(self) -> None:
+        """Restart the commit timer if an idle tick stopped it."""
+        if self._tick_timer.is_canceled():
+            self._tick_timer.reset()
 
     def _tick(self) -> None:
         try:
@@ -208,6 +218,9 @@ class DataReporterNode(Node):
             self._ack_out.publish(convert.to_ack(ack))
         for env in out.envelopes:
             self._outbox.publish(convert.to_envelope(env))
+        if not self._local and self.core.idle():
+            self._tick_timer.cancel()
+            self.core.counters.inc('idle_stops')
 
     def _deliver(self, key: tuple[str, str], delivery: Delivery) -> bool:
         """Publish one delivery on its republisher; False if it has none (counted)."""

@@ -82,6 +82,8 @@ class Reporter:
             for ident in idents:
                 self._replays.remember(topic, ident)
         self._queues: dict[tuple[str, str], SendQueue] = {}
+        # Queues holding messages or an unacknowledged skip marker, in insertion order.
+        self._busy: dict[tuple[str, str], None] = {}
         self._meters: dict[tuple[str, str], DrainRateMeter] = {}
         self._pacers: dict[str, LinkPacer] = {}
         self._rtt: dict[str, RttEstimator] = {}
@@ -142,6 +144,8 @@ class Reporter:
             queue = self._queues.get((dest, topic))
             if queue is not None:
                 queue.restore_skip(skip, acked)
+                if not acked:
+                    self._busy[(dest, topic)] = None
         for dest, topic, seq, codec, raw_size, stamp, payload in loaded.queue:
             config = self._topics.get(topic)
             if config is None or dest not in config.destinations:
@@ -155,12 +159,24 @@ class Reporter:
             shed = queue.push(Outgoing(seq=seq, payload=bytes(payload), raw_size=raw_size,
                                        codec=codec, stamp=stamp, durable=True))
             self.counters.inc('restored_messages')
+            self._busy[(dest, topic)] = None
             for gone in shed:
                 self.store.stage_dequeue(dest, topic, gone)
             if shed:
                 self.store.stage_skip(dest, topic, queue.skip_through, False)
 
     # -- inputs -----------------------------------------------------------------------------
+
+    def idle(self) -> bool:
+        """
+        Return whether a tick now would do nothing: nothing queued, staged, held back or due.
+
+        The node stops its commit timer then and restarts it on the next input, so that
+        idle topics cost no CPU, however many are configured.
+        """
+        return not (self._busy or self._deliveries or self._touched or self._dirty_streams
+                    or self._confirmed or self._staged_items or self._acks.pending()
+                    or self.store.staged())
 
     def is_local_topic(self, local_topic: str) -> bool:
         """Return whether a local topic is read for sending."""
@@ -200,6 +216,7 @@ class Reporter:
                                       payload))
             for shed in queue.push(item):
                 self.store.stage_dequeue(dest, topic.name, shed)
+            self._busy[(dest, topic.name)] = None
             if not queue.skip_acked:
                 self.store.stage_skip(dest, topic.name, queue.skip_through, False)
             self._staged_items.append(item)
@@ -478,7 +495,13 @@ class Reporter:
     def _release(self, now: float) -> list[EnvelopeData]:
         envelopes: list[EnvelopeData] = []
         groups: dict[str, list[list[SendQueue]]] = {}
-        for (dest, topic), queue in self._queues.items():
+        # Only queues with something to send or to wait for: idle topics cost nothing.
+        for key in list(self._busy):
+            queue = self._queues[key]
+            if not len(queue) and queue.skip_acked:
+                del self._busy[key]
+                continue
+            dest, topic = key
             priority = self._topics[topic].data_class.release_priority
             rows = groups.setdefault(dest, [[], [], []])
             rows[priority].append(queue)

@@ -4,6 +4,7 @@ import os
 import time
 
 from achord_data_reporter import qos
+from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.node import DataReporterNode
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.testing import fresh_context, spin_until
@@ -212,3 +213,74 @@ def test_diagnostics_count_the_transport_endpoints_and_flag_a_missing_one(
         assert spot_status()[1]['matched.achord/ack_in'] == '0'
     finally:
         w.close()
+
+
+def _slow_subscriber_run(context, tmp_path, n):
+    """Base gets seq 2..n held, then seq 1: n deliveries at once to a subscriber that sleeps."""
+    import threading
+
+    from achord_data_reporter.data_classes import History, qos_spec
+    from achord_data_reporter.testing import fresh_context as other_context
+    from rclpy.serialization import serialize_message
+
+    root = f'/dr_slow_{os.getpid()}_{time.monotonic_ns() % 10**6}'
+    base = DataReporterNode(context=context, cli_args=_args(
+        f'{root}/base', ['robot_id:=base', f'store_dir:={tmp_path}', 'status_period_s:=0.2']))
+    probe = Node('probe', namespace=root, context=context)
+    inbox = probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
+    executor = SingleThreadedExecutor(context=context)
+    for node in (base, probe):
+        executor.add_node(node)
+    got = []
+    with other_context() as sub_ctx:
+        # Another participant (not intra-process), reliable keep-all: it wants every message.
+        listener = Node('slow', namespace=root, context=sub_ctx)
+        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
+
+        def slow(msg):
+            time.sleep(0.002)
+            got.append(msg.data)
+        listener.create_subscription(String, 'base/spot1/chatter', slow, profile)
+        sub_exec = SingleThreadedExecutor(context=sub_ctx)
+        sub_exec.add_node(listener)
+        stop = threading.Event()
+        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
+                                                  for _ in iter(stop.is_set, True)])
+        thread.start()
+        try:
+            def envelope(seq):
+                raw = serialize_message(String(data=f'm{seq:05d}'.ljust(4000, '.')))
+                return Envelope(source='spot1', destination='base', topic='chatter',
+                                type_name='std_msgs/msg/String', data_class=1, seq=seq,
+                                codec=0, raw_size=len(raw), payload=raw, epoch=5)
+            assert _spin_until(executor, lambda: inbox.get_subscription_count() > 0)
+            for seq in range(2, n + 1):
+                inbox.publish(envelope(seq))
+            assert _spin_until(executor, lambda: base.core.counters['held'] == n - 1)
+            # The republisher exists once the first Envelope arrived: wait for the match.
+            pub = base._republishers[('spot1', 'chatter')]
+            assert _spin_until(executor, lambda: pub.get_subscription_count() == 1)
+            inbox.publish(envelope(1))
+            _spin_until(executor, lambda: len(got) >= n and len(base._local) == 0,
+                        deadline_s=40.0)
+            _spin_until(executor, lambda: False, deadline_s=0.5)
+        finally:
+            stop.set()
+            thread.join()
+            listener.destroy_node()
+    counters = dict(base.core.counters)
+    peak = (base._local.peak_waiting, base._local.peak_unacked)
+    executor.remove_node(base)
+    base.destroy_node()
+    return got, counters, peak
+
+
+def test_a_slow_local_subscriber_gets_every_acknowledged_message(context, tmp_path):
+    n = 600
+    got, counters, peak = _slow_subscriber_run(context, tmp_path, n)
+    assert counters['delivered'] == n  # every one acknowledged end to end
+    assert got == [f'm{seq:05d}'.ljust(4000, '.') for seq in range(1, n + 1)]
+    waiting, unacked = peak
+    # The burst waited for the subscriber's acknowledgements instead of overrunning the
+    # republisher's keep-last-100 history.
+    assert waiting == n and unacked <= 100
