@@ -8,6 +8,7 @@ achord/ack_in, link_status, and every shared topic it sends (serialized, any typ
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any, Callable
 
@@ -239,7 +240,12 @@ class DataReporterNode(Node):
     def _publish_status(self) -> None:
         now = self._now()
         status = self.core.buffer_status(now)
-        self._status_pub.publish(convert.to_buffer_status(status))
+        # Only queues with something queued, shed or draining: an idle topic's entry is all
+        # zeros, and 200 of them would make the 1 Hz message most of the idle cost.
+        shown = dataclasses.replace(status, topics=tuple(
+            t for t in status.topics if t.queued_messages or t.shed_messages
+            or t.rate_bytes_per_s))
+        self._status_pub.publish(convert.to_buffer_status(shown))
         health = self.core.health()
         diag = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: data reporter',
                                 hardware_id=self.config.robot_id)

@@ -284,3 +284,25 @@ def test_a_slow_local_subscriber_gets_every_acknowledged_message(context, tmp_pa
     # The burst waited for the subscriber's acknowledgements instead of overrunning the
     # republisher's keep-last-100 history.
     assert waiting == n and unacked <= 100
+
+
+def test_a_message_above_the_limit_is_refused_and_the_stream_behind_it_continues(
+        context, tmp_path):
+    w = Wired(context, tmp_path, extra=['max_message_bytes:=4096'])
+    try:
+        w.chatter.publish(String(data='before'))
+        w.chatter.publish(String(data='x' * 5000))  # over 4096 bytes serialized
+        for i in range(5):
+            w.chatter.publish(String(data=f'after {i}'))
+        assert _spin_until(w.executor, lambda: len(w.got['chatter']) >= 6)
+        _spin_until(w.executor, lambda: False, deadline_s=0.3)
+        assert w.got['chatter'] == ['before'] + [f'after {i}' for i in range(5)]
+        assert w.spot.core.counters['local_too_large'] == 1
+        assert _spin_until(w.executor, lambda: w.status and w.status[-1].total_messages == 0)
+
+        def flagged():
+            return any(s.name.startswith(w.spot_ns) and 'local_too_large' in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, flagged)
+    finally:
+        w.close()
