@@ -83,6 +83,7 @@ class DataReporterNode(Node):
         self._started = self._now()
         self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS)
         self._republishers: dict[tuple[str, str], Any] = {}
+        self._shed_reported: dict[tuple[str, str], int] = {}
         self._local: LocalRelease[tuple[str, str]] = LocalRelease(self.config.republish_depth)
         self._bad_types: set[tuple[str, str]] = set()
         self.disabled_topics: list[str] = []  # always empty: a bad type stops start-up
@@ -250,6 +251,13 @@ class DataReporterNode(Node):
         diag = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: data reporter',
                                 hardware_id=self.config.robot_id)
         problems = [k for k in _BAD_INPUT if health.get(k)]
+        for entry in status.topics:  # overload: bounds dropped data since the last report
+            key = (entry.topic, entry.destination)
+            if entry.shed_messages > self._shed_reported.get(key, 0):
+                problems.append(f'{entry.topic} to {entry.destination}: shed '
+                                f'{entry.shed_messages - self._shed_reported.get(key, 0)} '
+                                'messages by its queue bounds')
+                self._shed_reported[key] = entry.shed_messages
         if self.store.moved_aside:
             problems.append(f'store moved aside to {self.store.moved_aside}')
         transport = self._transport_matches()

@@ -306,3 +306,19 @@ def test_a_message_above_the_limit_is_refused_and_the_stream_behind_it_continues
         assert _spin_until(w.executor, flagged)
     finally:
         w.close()
+
+
+def test_queue_bounds_shed_with_a_count_and_a_warning_naming_the_topic(context, tmp_path):
+    w = Wired(context, tmp_path, connect_acks=False, extra=['topics.chatter.max_messages:=5'])
+    try:
+        for i in range(20):
+            w.chatter.publish(String(data=f'c{i}'))
+
+        def warned():
+            return any(s.name.startswith(w.spot_ns) and s.level == s.WARN
+                       and 'chatter to base: shed' in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, warned)
+        assert w.spot.core._queues[('base', 'chatter')].shed_messages == 15
+    finally:
+        w.close()
