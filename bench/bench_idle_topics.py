@@ -7,6 +7,7 @@ the number of topics (work proportional to what is queued and arriving).
 
     python bench/bench_idle_topics.py                  # N = 2, 50, 200; 20 s windows
     python bench/bench_idle_topics.py --topics 200 --window-s 30
+    python bench/bench_idle_topics.py --exe /path/to/other/install/.../data_reporter
 """
 
 from __future__ import annotations
@@ -38,12 +39,12 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def measure(n: int, settle_s: float, window_s: float) -> float:
+def measure(n: int, settle_s: float, window_s: float, exe: pathlib.Path = EXE) -> float:
     """Return the idle CPU share (of one core) of a reporter with n topics."""
     with tempfile.TemporaryDirectory() as tmp:
         params = pathlib.Path(tmp) / 'p.yaml'
         params.write_text(_params(n, tmp))
-        proc = subprocess.Popen([str(EXE), '--ros-args', '--params-file', str(params),
+        proc = subprocess.Popen([str(exe), '--ros-args', '--params-file', str(params),
                                  '-r', '__ns:=/bench_idle'], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         try:
@@ -65,11 +66,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--topics', default='2,50,200')
     parser.add_argument('--settle-s', type=float, default=8.0)
     parser.add_argument('--window-s', type=float, default=20.0)
+    parser.add_argument('--exe', type=pathlib.Path, default=EXE,
+                        help='data_reporter executable (another build, for a baseline)')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     print(f"{'topics':>7} {'idle CPU (% of a core)':>24}")
     for n in (int(x) for x in args.topics.split(',')):
-        share = measure(n, args.settle_s, args.window_s)
+        share = measure(n, args.settle_s, args.window_s, args.exe)
         print(f'{n:>7} {100 * share:>23.2f}%', flush=True)
     return 0
 

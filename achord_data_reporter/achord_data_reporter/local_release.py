@@ -5,11 +5,12 @@ A received message is acknowledged end to end once it is committed, so the base 
 lose it afterwards to its own local subscribers. Each republisher has a bounded history
 (keep last N), and a DDS writer with a full keep-last history drops its oldest sample even if
 a slow reader has not acknowledged it yet. So per republisher at most `max_unacked`
-deliveries are out unacknowledged (N, the history depth): the rest wait here, and what waits
-or is out unacknowledged stays pending in the reporter's store (published again after a
-restart). Each tick, an outlet whose published samples every matched reliable subscriber
-has acknowledged (rclpy `Publisher.wait_for_all_acked` with a zero timeout) confirms them
-and publishes the next ones. Work per tick is proportional to the outlets with something
+deliveries are out unacknowledged (N, the history depth): the rest wait here, pending in the
+reporter's store (published after a restart if the process dies first). Each tick, an
+outlet whose published samples every matched reliable subscriber has acknowledged (rclpy
+`Publisher.wait_for_all_acked` with a zero timeout) publishes the next ones. A delivery is
+confirmed (its pending row cleared) as soon as it is published, as before: waiting for the
+acknowledgement too would republish, after a kill -9, what the subscriber already got. Work per tick is proportional to the outlets with something
 waiting or unacknowledged, not to the number of topics.
 """
 
@@ -58,27 +59,25 @@ class LocalRelease(Generic[K]):
     def pump(self, publish: Callable[[K, Delivery], bool],
              all_acked: Callable[[K], bool]) -> list[Delivery]:
         """
-        Confirm what was acknowledged, publish what fits; return the confirmed deliveries.
+        Publish what the acknowledgements allow; return the deliveries published (done).
 
         `publish` returns False when a delivery cannot be published at all (no republisher
-        for its type): it counts as done, so it is confirmed and not retried.
+        for its type): it counts as done too, and is not retried.
         """
         confirmed: list[Delivery] = []
         for key in list(self._active):
             outlet = self._outlets[key]
             if outlet.unacked and all_acked(key):
-                confirmed.extend(outlet.unacked)
                 self.unacked -= len(outlet.unacked)
                 outlet.unacked = []
             while outlet.waiting and len(outlet.unacked) < self.max_unacked:
                 delivery = outlet.waiting.popleft()
                 self.waiting -= 1
+                confirmed.append(delivery)
                 if publish(key, delivery):
                     outlet.unacked.append(delivery)
                     self.unacked += 1
                     self.peak_unacked = max(self.peak_unacked, self.unacked)
-                else:
-                    confirmed.append(delivery)
             if not outlet.waiting and not outlet.unacked:
                 del self._active[key]
         return confirmed

@@ -410,9 +410,9 @@ class Reporter:
         """
         Commit staged state, then release deliveries, ACKs and Envelopes.
 
-        The caller publishes the deliveries, then calls `mark_published` with those every
-        local subscriber has acknowledged (at once, or in later ticks): until then each stays
-        pending in the store and is published again after a restart.
+        The caller publishes the deliveries (at once, or paced over later ticks), then calls
+        `mark_published` with those published: until then each stays pending in the store
+        and is published after a restart.
         """
         self._stage_confirmed()
         self._stage_recv_states()
@@ -450,7 +450,7 @@ class Reporter:
 
     def mark_published(self, deliveries: Iterable[Delivery] | None = None) -> None:
         """
-        Commit that deliveries were published and acknowledged locally (None: all handed out).
+        Commit that deliveries were published (None: all handed out).
 
         A second, small commit right after the publish: a kill now republishes a delivery
         only if it lands between the publish and this commit.

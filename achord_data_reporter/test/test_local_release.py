@@ -17,7 +17,8 @@ def test_at_most_the_bound_is_out_unacknowledged_and_acks_release_the_rest():
     for seq in range(1, 11):
         release.add('map', _d(seq))
     publish = lambda key, d: published.append(d.seq) or True  # noqa: E731
-    assert release.pump(publish, lambda key: acked[key]) == []
+    # What is published is done (its pending row goes); the rest waits for the acks.
+    assert [d.seq for d in release.pump(publish, lambda key: acked[key])] == [1, 2, 3]
     assert published == [1, 2, 3] and release.waiting == 7 and release.unacked == 3
     # Not acknowledged yet: nothing more goes out, however many ticks pass.
     for _ in range(5):
@@ -25,11 +26,11 @@ def test_at_most_the_bound_is_out_unacknowledged_and_acks_release_the_rest():
     assert published == [1, 2, 3]
     acked['map'] = True
     confirmed = release.pump(publish, lambda key: acked[key])
-    assert [d.seq for d in confirmed] == [1, 2, 3]
+    assert [d.seq for d in confirmed] == [4, 5, 6]
     assert published == [1, 2, 3, 4, 5, 6]
     while len(release):
         confirmed += release.pump(publish, lambda key: True)
-    assert [d.seq for d in confirmed] == list(range(1, 11))
+    assert [d.seq for d in confirmed] == list(range(4, 11))
     assert published == list(range(1, 11))
 
 
