@@ -13,7 +13,7 @@ mission:
   seed: 1                    # seeds the channel, the dispensers' jams (--seed)
   port_base: 7400            # bridges 7400.., mesh addresses 7500.., radio API 7600 (--port-base)
   timeout_s: 300             # per 4 robots: the mission fails if the base lacks a report by then
-  executor: single           # how each bring-up spins its nodes: multi | single | events
+  executor: single           # how each bring-up spins its nodes: multi | single
   start_stagger_s: 4.0       # robot k sets off k * this after the first
   speed_m_s: 2.0
   republish_depth: 1000      # history of the base's republished key topics (bursts after gaps)

@@ -14,7 +14,7 @@ from typing import Any, Sequence
 from achord_comms_model.errors import CommsModelError
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.params import declare_all
-from achord_data_reporter.qos import overriding_options, STATUS, TIME_SENSITIVE
+from achord_data_reporter.qos import GOAL_PROPOSALS, overriding_options, STATUS, TIME_SENSITIVE
 from achord_msgs.msg import GoalProposal
 from achord_msgs.srv import IrmUpdate
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -25,7 +25,6 @@ from rclpy.task import Future
 from achord_behaviors import convert
 from achord_behaviors.config import build_explorer_config, EXPLORER_SPECS
 from achord_behaviors.exploration import Claim, Explorer, Step
-from achord_behaviors.qos_profiles import PROPOSALS
 from achord_behaviors.replica import IrmReplica
 
 
@@ -47,7 +46,7 @@ class ExplorerNode(Node):
         self._unsent_claim: Claim | None = None
         self._last_step: Step | None = None
         self._last_rejection = ''
-        self._proposal_pub = self.create_publisher(GoalProposal, 'goals/proposals', PROPOSALS)
+        self._proposal_pub = self.create_publisher(GoalProposal, 'goals/proposals', GOAL_PROPOSALS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STATUS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose, TIME_SENSITIVE,
                                  qos_overriding_options=overriding_options())

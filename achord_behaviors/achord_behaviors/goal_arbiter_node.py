@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.params import declare_all
-from achord_data_reporter.qos import overriding_options, STATUS
+from achord_data_reporter.qos import GOAL_PROPOSALS, overriding_options, STATUS
 from achord_msgs.msg import GoalProposal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
@@ -25,7 +25,6 @@ from rclpy.node import Node
 from achord_behaviors import convert
 from achord_behaviors.config import ARBITER_SPECS, build_arbiter_config
 from achord_behaviors.goal_arbitration import Arbitration, Goal, GoalBoard, GoalSource
-from achord_behaviors.qos_profiles import PROPOSALS
 
 
 class GoalArbiterNode(Node):
@@ -43,7 +42,8 @@ class GoalArbiterNode(Node):
         self._goal_pub = self.create_publisher(PoseStamped, 'goal', STATUS,
                                                qos_overriding_options=overriding_options())
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STATUS)
-        self.create_subscription(GoalProposal, 'goals/proposals', self._on_proposal, PROPOSALS)
+        self.create_subscription(GoalProposal, 'goals/proposals', self._on_proposal,
+                                 GOAL_PROPOSALS)
         self.create_timer(self._config.republish_period_s, self._on_timer)
 
     def _now_s(self) -> float:

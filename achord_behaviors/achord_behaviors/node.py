@@ -13,7 +13,7 @@ from typing import Any, Sequence
 from achord_comms_model.errors import CommsModelError
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.params import declare_all
-from achord_data_reporter.qos import overriding_options, STATUS, TIME_SENSITIVE
+from achord_data_reporter.qos import GOAL_PROPOSALS, overriding_options, STATUS, TIME_SENSITIVE
 from achord_msgs.msg import BehaviorState, BufferStatus, GoalProposal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
@@ -21,7 +21,6 @@ from rclpy.node import Node
 
 from achord_behaviors import convert
 from achord_behaviors.config import build_config, SPECS
-from achord_behaviors.qos_profiles import PROPOSALS
 from achord_behaviors.replica import IrmReplica
 from achord_behaviors.return_to_comms import BehaviorState as State, ReturnToComms, Transition
 
@@ -43,7 +42,7 @@ class ReturnToCommsNode(Node):
         opts = overriding_options()
         self._state_pub = self.create_publisher(BehaviorState, 'behavior/state', STATUS,
                                                 qos_overriding_options=opts)
-        self._proposal_pub = self.create_publisher(GoalProposal, 'goals/proposals', PROPOSALS)
+        self._proposal_pub = self.create_publisher(GoalProposal, 'goals/proposals', GOAL_PROPOSALS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STATUS)
         self.create_subscription(BufferStatus, 'buffer_status', self._on_buffer_status, STATUS,
                                  qos_overriding_options=opts)

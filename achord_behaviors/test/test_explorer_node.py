@@ -5,7 +5,7 @@ import math
 from achord_behaviors.explorer_node import ExplorerNode
 from achord_comms_model.irm import IrmNodeType
 from achord_comms_model.irm_server_node import IrmServerNode
-from achord_data_reporter.qos import STATUS, TIME_SENSITIVE
+from achord_data_reporter.qos import GOAL_PROPOSALS as PROPOSALS, STATUS, TIME_SENSITIVE
 from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import GoalProposal, IrmEdge, IrmNode
 from achord_msgs.srv import IrmUpdate
@@ -15,11 +15,7 @@ from node_testing import namespace, pose_msg, publish_until
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-PROPOSALS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
-                       depth=10)
 ME = 'spot2'
 
 

@@ -1,7 +1,7 @@
 """The goal_arbiter node, real rclpy: proposals in, one goal out, diagnostics say why."""
 
 from achord_behaviors.goal_arbiter_node import GoalArbiterNode, main
-from achord_data_reporter.qos import STATUS
+from achord_data_reporter.qos import GOAL_PROPOSALS as PROPOSALS, STATUS
 from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import GoalProposal
 from diagnostic_msgs.msg import DiagnosticArray
@@ -10,11 +10,7 @@ from node_testing import namespace, pose_msg, publish_until
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-PROPOSALS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
-                       depth=10)
 EXPLORE, RETURN = GoalProposal.SOURCE_EXPLORATION, GoalProposal.SOURCE_RETURN_TO_COMMS
 
 

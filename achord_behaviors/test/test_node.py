@@ -2,7 +2,7 @@
 
 from achord_behaviors.node import main, ReturnToCommsNode
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.qos import KEY, STATUS, TIME_SENSITIVE
+from achord_data_reporter.qos import GOAL_PROPOSALS as PROPOSALS, KEY, STATUS, TIME_SENSITIVE
 from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import BehaviorState, BufferStatus, GoalProposal, IrmDelta, TopicBuffer
 from behaviors_testing import corridor
@@ -12,13 +12,9 @@ from node_testing import delta_msg, namespace, pose_msg, publish_until
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 NAMES = {BehaviorState.STATE_EXPLORING: 'EXPLORING', BehaviorState.STATE_RETURNING: 'RETURNING',
          BehaviorState.STATE_WAITING: 'WAITING'}
-PROPOSALS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
-                       depth=10)
 
 
 @pytest.fixture

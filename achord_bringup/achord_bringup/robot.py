@@ -29,7 +29,7 @@ def main(args: Sequence[str] | None = None) -> int:
                         help=f"comma-separated: {', '.join(KNOWN_NODES)} or module:Class "
                              f'(default: {DEFAULT_NODES})')
     parser.add_argument('--executor', choices=EXECUTORS, default='multi',
-                        help='how the nodes are spun (events: least CPU; default: multi)')
+                        help='how the nodes are spun (single: less CPU; default: multi)')
     options = parser.parse_args(remove_ros_args(argv)[1:])
     try:
         classes = [resolve(name) for name in parse_list(options.nodes)]

@@ -28,10 +28,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     return run_nodes([make_node], args, threads=threads)
 
 
-EXECUTORS = ('multi', 'single', 'events')
-"""How a bring-up spins its nodes: rclpy's MultiThreadedExecutor, SingleThreadedExecutor or
-the (experimental in Jazzy) EventsExecutor, which dispatches from C++ without rebuilding a
-wait set per callback: with a whole robot's nodes in one process it costs far less CPU."""
+EXECUTORS = ('multi', 'single')
+"""How a bring-up spins its nodes: rclpy's MultiThreadedExecutor or SingleThreadedExecutor.
+Jazzy's experimental EventsExecutor would cost less CPU but refuses guard conditions
+("Guard conditions not supported"), which rclpy's own nodes use, so it is not offered."""
 
 
 def drop_default_event_handlers(node: Node) -> int:
@@ -66,9 +66,6 @@ def drop_default_event_handlers(node: Node) -> int:
 def _executor(kind: str, workers: int) -> Executor:
     if kind == 'single':
         return SingleThreadedExecutor()
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
     if kind != 'multi':
         raise ParameterError(f"executor '{kind}' is not one of {', '.join(EXECUTORS)}")
     return MultiThreadedExecutor(num_threads=max(2, workers))

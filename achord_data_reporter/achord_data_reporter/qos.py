@@ -48,6 +48,10 @@ MISSION_CRITICAL = profile_for(DataClass.MISSION_CRITICAL)
 TIME_SENSITIVE = profile_for(DataClass.TIME_SENSITIVE)
 STATUS = profile_for(DataClass.STATUS)
 TRANSPORT = to_profile(TRANSPORT_QOS)
+GOAL_PROPOSALS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE,
+                            history=HistoryPolicy.KEEP_LAST, depth=10)
+"""goals/proposals: every proposal counts (a withdrawal must not be lost), none is replayed."""
 
 
 def overriding_options() -> QoSOverridingOptions:

@@ -18,8 +18,8 @@ from achord_comms_model.irm import Irm, IrmConfig
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
-from achord_data_reporter.qos import (KEY, MISSION_CRITICAL, overriding_options, STATUS,
-                                      TIME_SENSITIVE)
+from achord_data_reporter.qos import (GOAL_PROPOSALS, KEY, MISSION_CRITICAL, overriding_options,
+                                      STATUS, TIME_SENSITIVE)
 from achord_msgs.msg import (BottleneckSnrArray, DropIntent, GoalProposal, IrmDelta,
                              MeshNodeState, NcdsStatus)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -42,7 +42,6 @@ _STATUS_ATTEMPTS = 5
 # The replica never writes, so a teammate's clock running ahead cannot freeze its writes: it
 # takes records whatever their stamps (the IRM server applies the real skew limit).
 _REPLICA_SKEW_S = 1e9
-_GOALS_DEPTH = 10  # goals/proposals: reliable, volatile, keep last 10
 
 
 class NcdsDriverNode(Node):
@@ -77,7 +76,7 @@ class NcdsDriverNode(Node):
                                                qos_overriding_options=qos_options)
         self._status_pub = self.create_publisher(NcdsStatus, 'ncds/status', STATUS,
                                                  qos_overriding_options=qos_options)
-        self._goal_pub = self.create_publisher(GoalProposal, 'goals/proposals', _GOALS_DEPTH)
+        self._goal_pub = self.create_publisher(GoalProposal, 'goals/proposals', GOAL_PROPOSALS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', STATUS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose, TIME_SENSITIVE,
                                  qos_overriding_options=qos_options)
