@@ -79,6 +79,10 @@ def topic_specs(name: str) -> tuple[ParamSpec, ...]:
                   'Local topic received data is republished on ({source}, {topic} '
                   'substituted; default: remote_topic_default)'),
         ParamSpec(p + 'codec', 'bzip2', 'Payload codec', choices=CODEC_NAMES),
+        ParamSpec(p + 'ordered', False,
+                  'Mission-critical only, set on the receiver: deliver in sequence order and '
+                  'acknowledge only what was delivered (the paper\'s first design; off: in any '
+                  'order, as it arrives). Key data is always ordered'),
         ParamSpec(p + 'max_messages', 0, 'Most queued messages per destination (0: no bound)',
                   minimum=0),
         ParamSpec(p + 'max_bytes', 0, 'Most queued payload bytes per destination (0: no bound)',
@@ -111,6 +115,8 @@ class TopicConfig:
     max_messages: int = 0
     max_bytes: int = 0
     keep_newest: int = 0
+    #: Delivered in sequence order (always for key; the `ordered` option for mission-critical).
+    ordered: bool = False
     #: Local QoS fields that replace the data class's (`QosSpec.with_overrides` keys).
     qos_overrides: tuple[tuple[str, Any], ...] = ()
 
@@ -283,4 +289,4 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
         destinations=tuple(v['destinations']), local_topic=local_topic,
         remote_topic=remote_topic, codec=Codec.parse(v['codec']),
         max_messages=v['max_messages'], max_bytes=v['max_bytes'], keep_newest=v['keep_newest'],
-        qos_overrides=overrides)
+        ordered=data_class is DataClass.KEY or v['ordered'], qos_overrides=overrides)

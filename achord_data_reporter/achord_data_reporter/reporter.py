@@ -89,7 +89,7 @@ class Reporter:
         self._restore_queues(loaded, now)
         self._streams: dict[tuple[str, str], _Stream] = {}
         for (source, topic), row in loaded.recv.items():
-            state = ReceiveStream(ordered=row.data_class == DataClass.KEY,
+            state = ReceiveStream(ordered=self._ordered(topic, row.data_class),
                                   window=config.reorder_window,
                                   received=SeqRangeSet(row.cumulative, row.ranges),
                                   held=row.held)
@@ -253,8 +253,33 @@ class Reporter:
             self._deliver(stream, ready, arrived=env.seq)
         self._mark(key)
 
+    def _ordered(self, topic: str, data_class: int) -> bool:
+        """
+        Return whether a received stream is delivered in order: the receiver decides.
+
+        Key data always is; mission-critical data only when this reporter configures the
+        topic with `ordered` (the Envelope carries no ordering flag: the receiver must know
+        it before the first message, and its own configuration is what it knows then).
+        """
+        if data_class == DataClass.KEY:
+            return True
+        known = self._topics.get(topic)
+        return known is not None and known.ordered
+
+    def _acks_held(self, key: tuple[str, str]) -> bool:
+        """
+        Return whether an ACK covers held messages (selective ranges beyond a gap).
+
+        Key data held behind a gap is in the store, so it is acknowledged at once. Ordered
+        mission-critical data is the paper's first design: acknowledged only once delivered,
+        in order, so its source keeps (and resends) what arrived after a loss until the gap
+        fills.
+        """
+        stream = self._streams[key]
+        return not (stream.state.ordered and stream.data_class == DataClass.MISSION_CRITICAL)
+
     def _fresh_state(self, env: EnvelopeData) -> ReceiveStream:
-        state = ReceiveStream(ordered=env.data_class == DataClass.KEY,
+        state = ReceiveStream(ordered=self._ordered(env.topic, env.data_class),
                               window=self.config.reorder_window)
         if env.floor > 1:
             state.received.advance_to(env.floor - 1)
@@ -421,9 +446,10 @@ class Reporter:
     def _ack_for(self, key: tuple[str, str], now: float) -> AckData:
         stream = self._streams[key]
         received = stream.state.received
+        ranges = received.ranges(limit=self.config.max_ack_ranges) if self._acks_held(key) \
+            else ()
         return AckData(source=self.robot_id, destination=key[0], topic=key[1],
-                       cumulative=received.cumulative,
-                       ranges=tuple(received.ranges(limit=self.config.max_ack_ranges)),
+                       cumulative=received.cumulative, ranges=tuple(ranges),
                        stamp_s=now, epoch=stream.epoch)
 
     def _release(self, now: float) -> list[EnvelopeData]:

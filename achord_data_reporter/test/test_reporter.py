@@ -6,7 +6,9 @@ import random
 from achord_data_reporter.records import AckData, EnvelopeData, PeerLinkData
 from hypothesis import given, settings, strategies as st
 import pytest
-from reporter_harness import FakeClock, Pair
+from achord_data_reporter.reporter import Reporter
+from achord_data_reporter.store import Store
+from reporter_harness import FakeClock, make_config, Pair
 
 
 def _publish(pair, topic, n, start=0, size=200):
@@ -381,3 +383,50 @@ def test_key_data_held_for_a_gap_is_delivered_when_the_source_changes_epoch(cloc
     assert [(d.epoch, d.seq) for d in out.deliveries] == [(11, 3), (11, 4), (22, 1)]
     acks = r.tick(clock.advance(0.1)).acks + out.acks
     assert acks and all(a.epoch == 22 for a in acks)
+
+
+def _receiver(clock, *, ordered):
+    cfg = make_config('base', [{'name': 'artifacts', 'type': 'std_msgs/msg/String',
+                                'data_class': 'mission-critical', 'destinations': [],
+                                'ordered': ordered}])
+    return Reporter(cfg, Store(''), now=clock())
+
+
+@pytest.mark.parametrize('ordered', [False, True])
+def test_ordered_mission_critical_is_held_behind_a_gap_and_stays_queued_at_the_source(
+        clock, ordered):
+    pair = Pair(clock)
+    pair.receiver = _receiver(clock, ordered=ordered)
+    _publish(pair, 'artifacts', 4)
+    out = pair.sender.tick(clock.advance(0.01))
+    for env in out.envelopes:
+        if env.seq != 1:  # the first is lost on the way
+            pair.receiver.on_envelope(env, clock())
+    got = pair.receiver.tick(clock())
+    got.acks = pair.receiver.tick(clock.advance(0.06)).acks
+    for ack in got.acks:
+        pair.sender.on_ack(ack, clock())
+    queued = pair.sender.buffer_status(clock()).total_messages
+    if ordered:
+        assert got.deliveries == []
+        assert [(a.cumulative, a.ranges) for a in got.acks] == [(0, ())]
+        assert queued == 4  # nothing delivered, so nothing acknowledged: all resent
+    else:
+        assert sorted(d.seq for d in got.deliveries) == [2, 3, 4]
+        assert [(a.cumulative, a.ranges) for a in got.acks] == [(0, ((2, 4),))]
+        assert queued == 1
+    pair.run(3.0)  # the resend of seq 1 fills the gap
+    assert sorted(d.seq for d in pair.delivered + got.deliveries) == [1, 2, 3, 4]
+    if ordered:
+        assert [d.seq for d in pair.delivered] == [1, 2, 3, 4]
+        assert pair.sender.counters['resends'] >= 1
+    assert pair.sender.buffer_status(clock()).total_bytes == 0
+
+
+def test_the_ordered_option_is_for_mission_critical_and_key_is_always_ordered():
+    cfg = make_config('base', [
+        {'name': 'a', 'type': 'std_msgs/msg/String', 'data_class': 'mission-critical'},
+        {'name': 'b', 'type': 'std_msgs/msg/String', 'data_class': 'mission-critical',
+         'ordered': True},
+        {'name': 'k', 'type': 'std_msgs/msg/String', 'data_class': 'key'}])
+    assert [t.ordered for t in cfg.topics] == [False, True, True]
