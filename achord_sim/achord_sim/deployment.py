@@ -40,6 +40,8 @@ class SharedTopic:
     to: str
     local_topic: str = ''
     remote_topic: str = ''
+    # Mission-critical only: delivered in order (the receiver's Data Reporter is told).
+    ordered: bool = False
 
 
 @dataclass(frozen=True)
@@ -107,11 +109,15 @@ def shared_topics(mission: Mapping[str, Any]) -> tuple[SharedTopic, ...]:
                                 rate_bytes_per_s=float(entry.get('rate_bytes_per_s', 0.0)),
                                 to=str(entry.get('to', 'base')),
                                 local_topic=str(entry.get('local_topic', '')),
-                                remote_topic=str(entry.get('remote_topic', '')))
+                                remote_topic=str(entry.get('remote_topic', '')),
+                                ordered=bool(entry.get('ordered', False)))
         except KeyError as missing:
             raise DeploymentError(f'{where} needs {missing}') from None
         except (TypeError, ValueError) as error:
             raise DeploymentError(f'{where}: {error}') from None
+        if topic.ordered and topic.data_class != 'mission-critical':
+            raise DeploymentError(f'{where}.ordered is for mission-critical topics (key data '
+                                  'is always ordered)')
         if topic.to not in ('base', TEAM):
             raise DeploymentError(f"{where}.to = {topic.to!r} must be 'base' or '{TEAM}'")
         if not (math.isfinite(topic.rate_bytes_per_s) and topic.rate_bytes_per_s >= 0):
@@ -155,10 +161,17 @@ def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path
                                          'base_x_m': x, 'base_y_m': y})
         _add(doc, robot, 'return_to_comms', {'backlog_destinations': [layout.base]})
         _add(doc, robot, 'explorer', {'base_position': [x, y]})
+        _add(doc, robot, 'traffic_generator',
+             {'log_path': str(run_dir / f'traffic_{robot}.json')})
     traffic = template['robot'].get('traffic_generator') or {}
     _add(doc, layout.base, 'mission_monitor', {
         'robots': list(layout.robots), 'report_path': str(run_dir / 'deliveries.json'),
+        'log_path': str(run_dir / 'deliveries.jsonl'),
         **{k: traffic[k] for k in ('artifact_count', 'telemetry_count') if k in traffic}})
+    _add(doc, layout.base, 'mission_recorder', {
+        'robots': list(layout.robots), 'mcap_path': str(run_dir / 'mission.mcap'),
+        'log_path': str(run_dir / 'robots.jsonl'),
+        'received_topics': [t.name for t in topics if t.to == 'base']})
     doc['/world'] = {'ros__parameters': _world(template['world'], layout, mission,
                                                run_dir=run_dir, world_file=world_file)}
     return doc
@@ -225,6 +238,8 @@ def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
             params.update({p + 'type': topic.type_name, p + 'data_class': topic.data_class,
                            p + 'destinations': [], p + 'remote_topic': '{source}/{topic}',
                            p + 'qos.depth': republish_depth})
+            if topic.ordered:
+                params[p + 'ordered'] = True
             continue
         if topic.to == 'base':
             destinations = [layout.base]
@@ -234,6 +249,8 @@ def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
         p = f'topics.{topic.name}.'
         params.update({p + 'type': topic.type_name, p + 'data_class': topic.data_class,
                        p + 'destinations': destinations})
+        if topic.ordered:
+            params[p + 'ordered'] = True
         if topic.local_topic:
             params[p + 'local_topic'] = topic.local_topic
         if topic.remote_topic:
@@ -250,7 +267,8 @@ def _world(block: Mapping[str, Any], layout: Layout, mission: Mapping[str, Any],
     params.update({
         'world_file': str(world_file), 'robots': list(layout.robots), 'base_id': layout.base,
         'seed': int(mission.get('seed', 1)), 'radio_api_port': layout.radio_api_port,
-        'stats_path': str(run_dir / 'world_stats.json')})
+        'stats_path': str(run_dir / 'world_stats.json'),
+        'track_path': str(run_dir / 'world_track.jsonl')})
     stagger = float(mission.get('start_stagger_s', 2.0))
     speed = float(mission.get('speed_m_s', 2.0))
     for index, robot in enumerate(layout.robots):

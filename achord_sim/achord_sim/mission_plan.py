@@ -22,6 +22,7 @@ ROBOT_NODES = ('mm_bridge', 'data_reporter', 'comms_model', 'irm_server', 'ncds_
                'return_to_comms', 'goal_arbiter', 'explorer',
                'achord_sim.traffic_node:TrafficGenerator')
 BASE_NODES = ('mm_bridge', 'data_reporter', 'irm_server',
+              'achord_sim.recorder_node:MissionRecorder',
               'achord_sim.monitor_node:MissionMonitor')
 
 

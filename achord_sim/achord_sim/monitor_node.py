@@ -12,6 +12,7 @@ from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParamSpec
 from achord_data_reporter.params import declare_all
+from achord_sim.run_log import JsonLines
 from achord_sim.tally import MissionTally, StreamTally
 from achord_sim.traffic import decode
 import rclpy
@@ -32,6 +33,8 @@ PARAMS = [
               maximum=1_000_000),
     ParamSpec('report_path', '',
               "Write the delivery account here as JSON, every period and at the end ('': no)"),
+    ParamSpec('log_path', '',
+              "Append one JSON line per arrival here (time, stamp, size; '': no)"),
 ]
 
 
@@ -53,6 +56,7 @@ class MissionMonitor(Node):
                 name = values['topic_pattern'].format(robot=robot, topic=topic)
                 self.create_subscription(String, name, self._on_report, profile)
         self.tally = MissionTally(streams)
+        self._log = JsonLines(values['log_path'] or None)
         self.exit_code = 1  # until every report has arrived
         self.create_timer(values['report_period_s'], self._progress)
 
@@ -63,7 +67,13 @@ class MissionMonitor(Node):
             self.tally.rejected += 1
             self.get_logger().warn(str(error), throttle_duration_sec=5.0)
             return
-        self.tally.add(report, self.get_clock().now().nanoseconds / 1e9)
+        now_s = self.get_clock().now().nanoseconds / 1e9
+        stream = self.tally.streams.get((report.robot, report.topic))
+        dup = stream is not None and report.index in stream.seen
+        self.tally.add(report, now_s)
+        self._log.write({'t': round(now_s, 6), 'robot': report.robot, 'topic': report.topic,
+                         'index': report.index, 'stamp': report.stamp_s,
+                         'bytes': len(msg.data), 'dup': dup})
         if self._exit_when_complete and self.tally.complete:
             self._finish()
 
@@ -74,6 +84,7 @@ class MissionMonitor(Node):
         self._write_report()
 
     def _write_report(self) -> None:
+        self._log.flush()
         if self._report_path is None:
             return
         tmp = self._report_path.with_suffix('.tmp')
@@ -86,7 +97,14 @@ class MissionMonitor(Node):
         self.get_logger().info('MISSION OK' if self.tally.ok else 'MISSION FAILED')
         self.exit_code = 0 if self.tally.ok else 1
         self._write_report()
+        self._log.close()
         rclpy.try_shutdown(context=self.context)
+
+    def destroy_node(self) -> None:
+        """Close the arrival log with the node."""
+        if hasattr(self, '_log'):
+            self._log.close()
+        super().destroy_node()
 
 
 def main(args=None) -> int:

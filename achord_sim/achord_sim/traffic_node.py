@@ -11,6 +11,7 @@ from achord_data_reporter import qos
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParamSpec
 from achord_data_reporter.params import declare_all
+from achord_sim.run_log import write_json
 from achord_sim.traffic import encode, Report, Stream
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -28,6 +29,9 @@ PARAMS = [
     ParamSpec('start_delay_s', 2.0, 'Seconds to wait before the first report', minimum=0.0),
     ParamSpec('random_padding', True,
               'Pad reports with random letters (compress like sensor data) instead of one letter'),
+    ParamSpec('log_path', '',
+              "Write what was generated (per topic: count, bytes, first and last stamp) here "
+              "as JSON, every second and at the end ('': no)"),
 ]
 
 
@@ -39,6 +43,7 @@ class TrafficConfig:
     streams: tuple[Stream, ...]
     start_delay_s: float
     random_padding: bool
+    log_path: str = ''
 
 
 def make_config(values: dict) -> TrafficConfig:
@@ -49,7 +54,8 @@ def make_config(values: dict) -> TrafficConfig:
                         values['artifact_bytes']),
                  Stream('telemetry', values['telemetry_period_s'], values['telemetry_count'],
                         values['telemetry_bytes'])),
-        start_delay_s=values['start_delay_s'], random_padding=values['random_padding'])
+        start_delay_s=values['start_delay_s'], random_padding=values['random_padding'],
+        log_path=values['log_path'])
 
 
 class TrafficGenerator(Node):
@@ -63,6 +69,10 @@ class TrafficGenerator(Node):
             String, s.topic, profiles[s.topic], qos_overriding_options=qos.overriding_options())
             for s in self._config.streams}
         self._sent = {s.topic: 0 for s in self._config.streams}
+        self._account = {s.topic: {'generated': 0, 'bytes': 0, 'first_stamp': None,
+                                   'last_stamp': None} for s in self._config.streams}
+        self._log_errors = 0
+        self._written_ns = 0
         self._start_ns = self.get_clock().now().nanoseconds
         seed = zlib.crc32(self._config.robot_id.encode())
         self._rng = random.Random(seed) if self._config.random_padding else None
@@ -78,9 +88,29 @@ class TrafficGenerator(Node):
             for _ in range(stream.due(elapsed, self._sent[stream.topic])):
                 report = Report(self._config.robot_id, stream.topic, self._sent[stream.topic],
                                 now_ns / 1e9)
-                self._pubs[stream.topic].publish(
-                    String(data=encode(report, size_bytes=stream.size_bytes, rng=self._rng)))
+                text = encode(report, size_bytes=stream.size_bytes, rng=self._rng)
+                self._pubs[stream.topic].publish(String(data=text))
                 self._sent[stream.topic] += 1
+                account = self._account[stream.topic]
+                account['generated'] += 1
+                account['bytes'] += len(text)
+                account['first_stamp'] = account['first_stamp'] or report.stamp_s
+                account['last_stamp'] = report.stamp_s
+        if now_ns - self._written_ns >= 10**9:
+            self._written_ns = now_ns
+            self._write_account()
+
+    def _write_account(self) -> None:
+        if self._config.log_path and not write_json(
+                self._config.log_path, {'robot': self._config.robot_id,
+                                        'topics': self._account}):
+            self._log_errors += 1
+
+    def destroy_node(self) -> None:
+        """Write the final account with the node."""
+        if hasattr(self, '_account'):
+            self._write_account()
+        super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -57,6 +57,9 @@ STATIC_PARAMS = [
               'TCP port of the radio management API on 127.0.0.1 (0: no API)', minimum=0,
               maximum=65535),
     ParamSpec('stats_path', '', "JSON file the mission's account is written to ('': none)"),
+    ParamSpec('track_path', '',
+              "JSON-lines file a row of positions, routes, links and base traffic is appended "
+              "to every second ('': none)"),
 ]
 
 
@@ -112,6 +115,7 @@ class WorldConfig:
     saturation_snr_db: float
     radio_api_port: int
     stats_path: str
+    track_path: str = ''
 
 
 def resolve_world_file(value: str, *, search_from: list[pathlib.Path]) -> pathlib.Path:
@@ -184,4 +188,4 @@ def make_config(values: Mapping[str, Any],
                                             more[f'robots_cfg.{member}.start_s'])
     return WorldConfig(world, base_id, robot_cfg, ports, channel, values['update_period_s'],
                        values['seed'], values['sensing_range_m'], values['saturation_snr_db'],
-                       values['radio_api_port'], values['stats_path'])
+                       values['radio_api_port'], values['stats_path'], values['track_path'])

@@ -41,6 +41,7 @@ from achord_sim.mission_stats import announcer_places, max_hops_to_base, Mission
 from achord_sim.motion import GoalMotion
 from achord_sim.perception import perceive
 from achord_sim.radio_api import RadioApiServer
+from achord_sim.run_log import JsonLines
 from achord_sim.world_config import make_config, STATIC_PARAMS
 from achord_sim.world_state import BEHAVIOR_NAMES, mesh_members, world_with
 from diagnostic_msgs.msg import DiagnosticArray
@@ -90,6 +91,7 @@ class WorldNode(Node):
                                      lambda m, r=robot: self._on_ncds(r, m), qos.STATUS)
         self.create_subscription(IrmDelta, f'{self._base_id}/irm/delta', self._on_base_delta,
                                  qos.KEY)
+        self._track = JsonLines(config.track_path or None)
         self._ticks = 0
         self._per_second = max(1, round(1.0 / config.update_period_s))
         self.create_timer(config.update_period_s, self._update)
@@ -235,6 +237,8 @@ class WorldNode(Node):
             diag.status.append(convert.mesh_diagnostic(world, relay_stats, self._counters))
             self._diagnostics.publish(diag)
             self._write_stats(t_s, relay_stats)
+            self._track.write(track_row(now.nanoseconds / 1e9, world, relay_stats))
+            self._track.flush()
 
     def _relay_stats(self) -> dict[str, Any]:
         return dict(self._relay.stats()) if self._relay is not None else {}
@@ -268,7 +272,26 @@ class WorldNode(Node):
             self._write_stats(self._elapsed_s(), self._relay_stats())
         if hasattr(self, '_relay'):
             self._stop_channel()
+        if hasattr(self, '_track'):
+            self._track.close()
         super().destroy_node()
+
+
+def track_row(t: float, world: Any, relay_stats: dict[str, Any]) -> dict[str, Any]:
+    """Return one world_track.jsonl row (see achord_sim.run_log) for the world now."""
+    base = world.base_id
+    pairs = relay_stats.get('pairs', {})
+    rx = sum(int(p.get('delivered_bytes', 0)) for p in pairs.values() if p.get('dst') == base)
+    tx = sum(int(p.get('delivered_bytes', 0)) for p in pairs.values() if p.get('src') == base)
+    return {
+        't': round(t, 3), 't_s': round(world.t_s, 3), 'base': [world.base[0], world.base[1]],
+        'positions': {r: [round(p[0], 2), round(p[1], 2)] for r, p in world.positions.items()},
+        'routes': {r: {'hops': route.hops,
+                       'snr_db': round(route.bottleneck_snr_db, 2) if route.up else None}
+                   for r, route in world.to_base.items()},
+        'radios': {r: [round(p[0], 2), round(p[1], 2)] for r, p in world.radios.items()},
+        'links': [[link.a, link.b, round(link.snr_db, 1)] for link in world.links],
+        'behaviors': dict(world.behaviors), 'base_rx_bytes': rx, 'base_tx_bytes': tx}
 
 
 def main(args=None) -> int:
