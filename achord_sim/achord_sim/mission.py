@@ -10,12 +10,20 @@ DDS participant, as on real robots), waits until the base has every report, then
 retried, teammates' drops it skipped, checkpoints that reached the base, the deepest hop count
 its data took, its return-to-comms episodes and its delivery. Exit 0 only when every reliable
 message arrived exactly once (key data in order).
+
+The run directory also gets the raw logs (`run_log`), the paper's Table I computed from them
+(`report.json` key `table_i`, and `report.md`), the plots and `mission.mcap`. While it runs a
+terminal shows one refreshing status block; a log that is not a terminal gets a status line
+every 10 s; `--quiet` shows only the result. `--compare ordered` runs the same seeded mission
+twice, mission-critical data ordered and unordered, into `ordered/` and `unordered/` of the run
+directory, and writes one report comparing the backlog after reconnection.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pathlib
 import secrets
@@ -26,7 +34,7 @@ from typing import Any
 
 import yaml
 
-from achord_sim import deployment, mission_report
+from achord_sim import deployment, mission_metrics, mission_report, progress, report_md
 from achord_sim.mission_plan import monitor_name, plan
 from achord_sim.process_group import ProcessGroup
 
@@ -61,6 +69,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--run-dir', type=pathlib.Path, default=None,
                         help='directory for this run (deployment, stores, report.json); '
                              'default: a new temporary one')
+    parser.add_argument('--compare', choices=('ordered',), default=None,
+                        help='run the mission twice, mission-critical data ordered and '
+                             'unordered, and report both side by side')
+    parser.add_argument('--quiet', action='store_true',
+                        help='no progress and no process output (the run directory has '
+                             'mission.log); only the result')
     return parser
 
 
@@ -90,10 +104,15 @@ def _base_position(world_file: pathlib.Path) -> tuple[float, float]:
 Prepared = tuple[deployment.Layout, pathlib.Path, float, str]
 
 
-def prepare(args: argparse.Namespace, run_dir: pathlib.Path) -> Prepared:
+def prepare(args: argparse.Namespace, run_dir: pathlib.Path, *,
+            mc_ordered: bool | None = None) -> Prepared:
     """Write the run's key and deployment; return the layout, deployment path and timeout."""
     template = deployment.load_template(args.template)
     mission = template['mission']
+    if mc_ordered is not None:
+        for entry in (mission.get('shared_topics') or {}).values():
+            if isinstance(entry, dict) and entry.get('data_class') == 'mission-critical':
+                entry['ordered'] = mc_ordered
     if args.seed is not None:
         mission['seed'] = args.seed
     count = args.robots if args.robots is not None else int(mission.get('robots', 4))
@@ -123,61 +142,237 @@ def _read_json(path: pathlib.Path) -> dict[str, Any]:
         return {}
 
 
-def _wait(group: ProcessGroup, monitor: str, timeout_s: float) -> int | None:
+class Display:
+    """Where a run's output goes: the status block on a terminal, log lines, or nothing."""
+
+    def __init__(self, *, quiet: bool, tty: bool, log_file: pathlib.Path) -> None:
+        self.quiet, self.tty = quiet, tty
+        self._log = open(log_file, 'a', encoding='utf-8')
+        self._board: progress.Board | None = None
+        self._drawn = 0
+        self._last_line = -math.inf
+
+    def follow(self, board: progress.Board | None) -> None:
+        """Show this board (None: stop showing one)."""
+        self._board, self._drawn = board, 0
+
+    def process_output(self, name: str, line: str) -> None:
+        """Take one line of a child's output: to mission.log, and on screen unless hidden."""
+        self._log.write(f'[{name}] {line}\n')
+        if not self.quiet and not self.tty:
+            sys.stdout.write(f'[{name}] {line}\n')
+            sys.stdout.flush()
+
+    def say(self, text: str, *, always: bool = False) -> None:
+        """Print a line of the mission's own (the result is printed even when quiet)."""
+        self._log.write(text + '\n')
+        self._log.flush()
+        if always or not self.quiet:
+            if self.tty and self._drawn:
+                sys.stdout.write('\n')
+                self._drawn = 0
+            print(text, flush=True)
+
+    def tick(self, elapsed_s: float) -> None:
+        """Refresh the status block (terminal) or print a status line every 10 s (log)."""
+        if self._board is None:
+            return
+        self._board.update()
+        if self.quiet:
+            return
+        if self.tty:
+            lines = self._board.lines(elapsed_s)
+            sys.stdout.write(progress.redraw(lines, self._drawn))
+            sys.stdout.flush()
+            self._drawn = len(lines)
+        elif elapsed_s - self._last_line >= 10.0:
+            self._last_line = elapsed_s
+            print(self._board.one_line(elapsed_s), flush=True)
+
+    def close(self) -> None:
+        """Close mission.log."""
+        self._log.close()
+
+
+def _wait(group: ProcessGroup, monitor: str, timeout_s: float, display: Display
+          ) -> int | None:
     """Wait for the monitor's exit code; None on timeout or when another process died."""
-    deadline = time.monotonic() + timeout_s
+    started = time.monotonic()
+    deadline = started + timeout_s
     while time.monotonic() < deadline:
         code = group.wait(monitor, min(0.5, max(0.0, deadline - time.monotonic())))
+        display.tick(time.monotonic() - started)
         if code is not None:
             return code
         dead = {name: c for name, c in group.exited().items() if name != monitor}
         if dead:
-            print(f'[mission] FAILED: {", ".join(sorted(dead))} stopped early: {dead}',
-                  flush=True)
+            display.say(f'[mission] FAILED: {", ".join(sorted(dead))} stopped early: {dead}',
+                        always=True)
             return None
     return None
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Parse arguments, run the mission, return its exit code."""
-    args = _parser().parse_args(argv)
-    run_dir = (args.run_dir or pathlib.Path(tempfile.mkdtemp(prefix='achord-mission-'))).resolve()
+def topic_classes(template: pathlib.Path) -> dict[str, str]:
+    """Return each shared topic's data class, as the mission template declares it."""
+    topics = deployment.shared_topics(deployment.load_template(template)['mission'])
+    return {t.name: t.data_class for t in topics}
+
+
+def write_report(run_dir: pathlib.Path, report: dict[str, Any], robots: tuple[str, ...],
+                 classes: dict[str, str], *, title: str = 'Simulated mission') -> dict[str, Any]:
+    """Add the metrics and plots computed from the run's logs; write report.json and .md."""
+    from achord_sim import mission_plots  # matplotlib only when a report is written
+    logs = mission_metrics.load(run_dir, robots)
+    metrics = mission_metrics.compute(logs, robots, classes)
+    report['table_i'] = metrics.pop('table_i')
+    report['metrics'] = metrics
+    plots = {}
+    for key, draw in (
+            ('backlog', lambda p: mission_plots.backlog(logs.track, logs.robots_log, robots, p)),
+            ('network', lambda p: mission_plots.network_snapshots(logs.track, p)),
+            ('connectivity', lambda p: mission_plots.connectivity_map(logs.track, p)),
+            ('rates', lambda p: mission_plots.rates(logs.track, logs.deliveries, p))):
+        try:
+            plots[key] = draw(run_dir / f'{key}.png').name
+        except (ValueError, KeyError, IndexError, TypeError) as error:
+            report.setdefault('plot_errors', {})[key] = str(error)
+    report['plots'] = plots
+    (run_dir / 'report.json').write_text(json.dumps(report, indent=1))
+    (run_dir / 'report.md').write_text(report_md.render(report, title=title))
+    return report
+
+
+def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: Display, *,
+             mc_ordered: bool | None = None, title: str = 'Simulated mission'
+             ) -> dict[str, Any] | int:
+    """Run one mission into run_dir; return its report (or an exit code when it cannot)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                            'LOCALHOST')}
     try:
-        layout, params, timeout, executor = prepare(args, run_dir)
+        layout, params, timeout, executor = prepare(args, run_dir, mc_ordered=mc_ordered)
         specs = plan(install=_install_dir(), params_file=params, base=layout.base,
                      robots=list(layout.robots), env=env, executor=executor)
+        classes = topic_classes(args.template)
     except (FileNotFoundError, ValueError) as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
-    print(f'[mission] base {layout.base}, robots {", ".join(layout.robots)}: '
-          f'{len(specs)} processes, timeout {timeout:.0f} s, run directory {run_dir}',
-          flush=True)
+    display.say(f'[mission] base {layout.base}, robots {", ".join(layout.robots)}: '
+                f'{len(specs)} processes, timeout {timeout:.0f} s, run directory {run_dir}')
     started = time.monotonic()
+    display.follow(progress.Board(run_dir, layout.robots))
     try:
-        with ProcessGroup(specs, grace_s=STOP_GRACE_S) as group:
-            code = _wait(group, monitor_name(layout.base), timeout)
+        with ProcessGroup(specs, grace_s=STOP_GRACE_S, output=display.process_output) as group:
+            code = _wait(group, monitor_name(layout.base), timeout, display)
             crashed = {n: c for n, c in group.exited().items() if c not in (0, None)}
     except KeyboardInterrupt:
-        print('[mission] interrupted', flush=True)
+        display.say('[mission] interrupted', always=True)
         return 130
+    finally:
+        display.follow(None)
     elapsed = time.monotonic() - started
     report = mission_report.compose(
         world=_read_json(run_dir / 'world_stats.json'),
         deliveries=_read_json(run_dir / 'deliveries.json'), robots=layout.robots,
         elapsed_s=elapsed, finished=code == 0)
-    (run_dir / 'report.json').write_text(json.dumps(report, indent=1))
+    report = write_report(run_dir, report, layout.robots, classes, title=title)
     for line in mission_report.table_lines(report):
-        print(f'[mission] {line}', flush=True)
+        display.say(f'[mission] {line}')
+    t = report['table_i']
+    display.say(f"[mission] Table I: exploring {t['time_exploring_s']:.0f} s by "
+                f"{t['exploring_robots']} robots, {t['radios_deployed']} radios, max delay "
+                f"{t['max_delay_s']:.1f} s, range {t['effective_range_m']:.0f} m, up time "
+                f"{100 * t['up_time_fraction']:.0f} %, peak "
+                f"{t['peak_rate_robots_to_base_mbit_s']:.2f} / "
+                f"{t['peak_rate_base_to_robots_mbit_s']:.2f} Mbit/s to / from the base")
     if code is None:
-        print(f'[mission] FAILED: not every report arrived within {timeout:.0f} s', flush=True)
+        display.say(f'[mission] FAILED: not every report arrived within {timeout:.0f} s',
+                    always=True)
     if crashed:
-        print(f'[mission] processes that failed: {crashed}', flush=True)
-    print(f'[mission] {"OK" if report["ok"] else "FAILED"} after {elapsed:.1f} s; report: '
-          f'{run_dir / "report.json"}', flush=True)
-    return 0 if report['ok'] else 1
+        display.say(f'[mission] processes that failed: {crashed}', always=True)
+    display.say(f'[mission] {"OK" if report["ok"] else "FAILED"} after {elapsed:.1f} s; '
+                f'report: {run_dir / "report.md"}', always=True)
+    return report
+
+
+def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Display) -> int:
+    """Run the mission with mission-critical data ordered, then unordered; report both."""
+    from achord_sim import mission_plots
+    runs: dict[str, dict[str, Any]] = {}
+    events: dict[str, list[dict[str, Any]]] = {}
+    for name, ordered in (('ordered', True), ('unordered', False)):
+        result = run_once(args, run_dir / name, display, mc_ordered=ordered,
+                          title=f'Simulated mission, mission-critical data {name}')
+        if isinstance(result, int):
+            return result
+        runs[name] = result
+        logs = mission_metrics.load(run_dir / name, tuple(result['robots']))
+        events[name] = mission_metrics.backlog_after_reconnect(
+            logs.track, logs.robots_log, tuple(result['robots']))['events']
+    compare = {}
+    for name, report in runs.items():
+        curves = [b for e in events[name] for _, b in e['curve']]
+        compare[name] = {
+            'peak_backlog_after_reconnect_bytes':
+                report['table_i']['peak_backlog_after_reconnect_bytes'],
+            'mean_backlog_after_reconnect_bytes': int(sum(curves) / len(curves)) if curves
+            else 0,
+            'reconnects': len(events[name]),
+            'max_delay_mission_critical_s':
+                report['metrics']['max_delay_by_class_s'].get('mission-critical', 0.0),
+            'ok': report['ok'], 'table_i': report['table_i'], 'run_dir': name}
+    plot = mission_plots.backlog_after_reconnect(events, run_dir / 'backlog_after_reconnect.png')
+    doc = {'ok': all(r['ok'] for r in runs.values()), 'compare': compare,
+           'plots': {'backlog_after_reconnect': plot.name},
+           'machine': machine()}
+    (run_dir / 'report.json').write_text(json.dumps(doc, indent=1))
+    columns = {n: r['table_i'] for n, r in runs.items()}
+    md = ['# Ordered vs unordered mission-critical data', '',
+          f"Machine: {doc['machine']}.", '',
+          *report_md.compare_section(compare), '## Table I of both runs', '',
+          *report_md.table(columns, reference=False), '',
+          '![backlog after reconnect](backlog_after_reconnect.png)', '',
+          'Each run\'s own report: `ordered/report.md`, `unordered/report.md`.', '']
+    (run_dir / 'report.md').write_text('\n'.join(md))
+    for name, c in compare.items():
+        display.say(f"[mission] {name}: peak backlog after reconnect "
+                    f"{c['peak_backlog_after_reconnect_bytes'] / 1000:.0f} kB, mean "
+                    f"{c['mean_backlog_after_reconnect_bytes'] / 1000:.0f} kB over "
+                    f"{c['reconnects']} reconnects", always=True)
+    display.say(f'[mission] compare report: {run_dir / "report.md"}', always=True)
+    return 0 if doc['ok'] else 1
+
+
+def machine() -> str:
+    """Return the machine a run was on: CPU model and cores (lscpu's model name, nproc)."""
+    model = ''
+    try:
+        for line in pathlib.Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    usable = len(os.sched_getaffinity(0))
+    return f'{model or "unknown CPU"}, {os.cpu_count()} cores (nproc {usable})'
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments, run the mission (or the comparison), return its exit code."""
+    args = _parser().parse_args(argv)
+    run_dir = (args.run_dir or pathlib.Path(tempfile.mkdtemp(prefix='achord-mission-'))).resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    display = Display(quiet=args.quiet, tty=sys.stdout.isatty(),
+                      log_file=run_dir / 'mission.log')
+    try:
+        if args.compare == 'ordered':
+            return compare_ordered(args, run_dir, display)
+        result = run_once(args, run_dir, display)
+        if isinstance(result, int):
+            return result
+        return 0 if result['ok'] else 1
+    finally:
+        display.close()
 
 
 if __name__ == '__main__':

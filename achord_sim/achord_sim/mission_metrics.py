@@ -9,8 +9,9 @@ reads a run directory into `RunLogs`).
 Definitions:
 - delay of a message: arrival at the base minus its publish stamp (first copies only); the
   largest per data class.
-- outage of a robot: the longest time between two arrivals from it while some of its data
-  published before the first was still on its way (it had data that could not reach the base).
+- outage of a robot: the longest time in which nothing of it arrived although some of its data
+  was already published (from the later of the last arrival and that publish stamp to the
+  next arrival): the longest time its reliable data could not reach the base.
 - effective range: the farthest a robot was from the base at an arrival of its data; direct
   when the world's route had one hop at that moment, through hops when more.
 - up time: the share of the world's samples in which a robot had a route to the base.
@@ -87,9 +88,10 @@ def longest_outage_s(deliveries: Iterable[Row]) -> dict[str, float]:
             suffix[i] = min(float(rows[i]['stamp']), suffix[i + 1])
         best = 0.0
         for i in range(len(rows) - 1):
-            gap = float(rows[i + 1]['t']) - float(rows[i]['t'])
-            if suffix[i + 1] < float(rows[i]['t']):
-                best = max(best, gap)
+            # Nothing arrived in (a_i, a_i+1) although data published at suffix[i+1] was on
+            # its way: it could not reach the base from max(a_i, that stamp) on.
+            waited_from = max(float(rows[i]['t']), suffix[i + 1])
+            best = max(best, float(rows[i + 1]['t']) - waited_from)
         out[robot] = best
     return out
 

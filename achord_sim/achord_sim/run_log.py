@@ -10,7 +10,7 @@ mission share the machine's clock).
   `{"t": arrival, "robot", "topic", "index", "stamp": publish time, "bytes", "dup": bool}`.
 - `traffic_<robot>.json` (each robot's traffic generator): per topic, `generated`, `bytes`,
   `first_stamp`, `last_stamp`.
-- `world_track.jsonl` (the world, once a second): `{"t", "t_s", "base": [x, y],
+- `world_track.jsonl` (the world, once a second): `{"t", "t_s", "base_id", "base": [x, y],
   "positions": {r: [x, y]},
   "routes": {r: {"hops", "snr_db"}}, "radios": {id: [x, y]}, "links": [[a, b, snr_db]],
   "behaviors": {r: name}, "base_rx_bytes", "base_tx_bytes"}` (the last two: datagram bytes

@@ -284,7 +284,8 @@ def track_row(t: float, world: Any, relay_stats: dict[str, Any]) -> dict[str, An
     rx = sum(int(p.get('delivered_bytes', 0)) for p in pairs.values() if p.get('dst') == base)
     tx = sum(int(p.get('delivered_bytes', 0)) for p in pairs.values() if p.get('src') == base)
     return {
-        't': round(t, 3), 't_s': round(world.t_s, 3), 'base': [world.base[0], world.base[1]],
+        't': round(t, 3), 't_s': round(world.t_s, 3), 'base_id': base,
+        'base': [world.base[0], world.base[1]],
         'positions': {r: [round(p[0], 2), round(p[1], 2)] for r, p in world.positions.items()},
         'routes': {r: {'hops': route.hops,
                        'snr_db': round(route.bottleneck_snr_db, 2) if route.up else None}

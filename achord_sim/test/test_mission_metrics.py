@@ -29,7 +29,7 @@ def test_delay_is_arrival_minus_publish_stamp_largest_per_class_duplicates_ignor
 
 def test_outage_counts_a_gap_only_while_older_data_was_waiting():
     # 10 -> 30: a message stamped 9 arrives at 30, so data waited through the gap.
-    # 30 -> 50: the message arriving at 50 was published at 49: nothing was waiting.
+    # 30 -> 50: the message arriving at 50 was published at 49: it waited 1 s only.
     rows = [_d(10.0, 's1', 'telemetry', 0, 9.9), _d(30.0, 's1', 'telemetry', 1, 9.0),
             _d(50.0, 's1', 'telemetry', 2, 49.0)]
     assert mm.longest_outage_s(rows) == {'s1': 20.0}
