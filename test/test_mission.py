@@ -40,7 +40,6 @@ def _shortened(tmp_path: pathlib.Path) -> pathlib.Path:
     return path
 
 
-
 def test_short_mission_runs_the_whole_team_loop(tmp_path):
     assert MISSION.is_file(), f'{MISSION} is not installed: run ./achord setup'
     run_dir = tmp_path / 'run'
@@ -65,3 +64,56 @@ def test_short_mission_runs_the_whole_team_loop(tmp_path):
     waited = [e for r in robots.values() for e in r['rtc_episodes']
               if e['reached_waiting'] and e['ended_by'] == 'backlog_low']
     assert waited, summary
+    _check_report_against_the_raw_logs(run_dir, report)
+
+
+def _lines(path):
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _check_report_against_the_raw_logs(run_dir, report):
+    """Recompute delay, rates and range from the raw logs, here, and compare with table_i."""
+    from achord_sim.mission_recorder import bag_counts
+    import numpy as np
+    table = report['table_i']
+    arrivals = _lines(run_dir / 'deliveries.jsonl')
+    track = sorted(_lines(run_dir / 'world_track.jsonl'), key=lambda r: r['t'])
+    firsts = [a for a in arrivals if not a['dup']]
+    assert len(firsts) == sum(r['expected'] for r in report['robots'].values())
+    delay = max(a['t'] - a['stamp'] for a in firsts)
+    assert abs(table['max_delay_s'] - delay) < 0.01, (table, delay)
+    assert delay > 0
+    # Datagram bytes the mesh delivered to / from the base per world sample (1 s).
+    for key, field in (('peak_rate_robots_to_base_mbit_s', 'base_rx_bytes'),
+                       ('peak_rate_base_to_robots_mbit_s', 'base_tx_bytes')):
+        peak = max((b[field] - a[field]) * 8 / (b['t'] - a['t']) / 1e6
+                   for a, b in zip(track, track[1:]))
+        assert abs(table[key] - peak) < 0.001, (key, table[key], peak)
+    assert table['peak_rate_robots_to_base_mbit_s'] > table['peak_rate_base_to_robots_mbit_s']
+    # Effective range: the robot's distance from the base when its data arrived.
+    times = np.array([r['t'] for r in track])
+    base = np.array(track[0]['base'])
+    farthest = 0.0
+    for a in firsts:
+        xs = np.array([r['positions'][a['robot']][0] for r in track])
+        ys = np.array([r['positions'][a['robot']][1] for r in track])
+        at = np.array([np.interp(a['t'], times, xs), np.interp(a['t'], times, ys)])
+        i = int(np.argmin(np.abs(times - a['t'])))
+        if track[i]['routes'][a['robot']]['hops'] > 0:
+            farthest = max(farthest, float(np.linalg.norm(at - base)))
+    assert abs(table['effective_range_m'] - farthest) < 2.0, (table, farthest)
+    assert table['effective_range_through_hops_m'] > 0
+    assert table['radios_deployed'] == len(report['radios']) >= 2
+    assert table['exploring_robots'] == 4
+    assert 0 < table['up_time_fraction'] <= 1
+    for plot in ('backlog', 'network', 'connectivity', 'rates'):
+        assert (run_dir / f'{plot}.png').stat().st_size > 1000, plot
+        assert f'({plot}.png)' in (run_dir / 'report.md').read_text()
+    counts = bag_counts(run_dir / 'mission.mcap')
+    for robot in report['robots']:
+        for topic in ('artifacts', 'telemetry'):
+            logged = sum(1 for a in arrivals if (a['robot'], a['topic']) == (robot, topic))
+            assert counts.get(f'/base/{robot}/{topic}') == logged, (robot, topic, counts)
+        assert counts.get(f'/{robot}/buffer_status', 0) > 10
+        assert counts.get(f'/{robot}/behavior/state', 0) > 0
+        assert counts.get(f'/{robot}/pose', 0) > 10

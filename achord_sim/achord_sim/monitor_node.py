@@ -38,6 +38,9 @@ PARAMS = [
 ]
 
 
+LINGER_S = 1.0
+
+
 class MissionMonitor(Node):
     """Subscribes to every robot's republished streams and prints a delivery table."""
 
@@ -58,6 +61,7 @@ class MissionMonitor(Node):
         self.tally = MissionTally(streams)
         self._log = JsonLines(values['log_path'] or None)
         self.exit_code = 1  # until every report has arrived
+        self._finishing = None
         self.create_timer(values['report_period_s'], self._progress)
 
     def _on_report(self, msg: String) -> None:
@@ -74,8 +78,10 @@ class MissionMonitor(Node):
         self._log.write({'t': round(now_s, 6), 'robot': report.robot, 'topic': report.topic,
                          'index': report.index, 'stamp': report.stamp_s,
                          'bytes': len(msg.data), 'dup': dup})
-        if self._exit_when_complete and self.tally.complete:
-            self._finish()
+        if self._exit_when_complete and self.tally.complete and self._finishing is None:
+            # Linger a second: the process's other nodes (the recorder) take their copies of
+            # the last arrivals before it shuts down.
+            self._finishing = self.create_timer(LINGER_S, self._finish)
 
     def _progress(self) -> None:
         got = sum(len(s.seen) for s in self.tally.streams.values())
@@ -92,12 +98,12 @@ class MissionMonitor(Node):
         os.replace(tmp, self._report_path)
 
     def _finish(self) -> None:
+        self._finishing.cancel()
         for line in self.tally.report_lines():
             self.get_logger().info(line)
         self.get_logger().info('MISSION OK' if self.tally.ok else 'MISSION FAILED')
         self.exit_code = 0 if self.tally.ok else 1
         self._write_report()
-        self._log.close()
         rclpy.try_shutdown(context=self.context)
 
     def destroy_node(self) -> None:
