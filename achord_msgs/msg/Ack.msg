@@ -17,3 +17,7 @@ builtin_interfaces/Time stamp
 # The epoch of the acknowledged data (its Envelopes' epoch): a source ignores Acks of
 # another epoch, which describe a store it no longer has.
 uint64 epoch
+# End-to-end authentication tag: truncated HMAC-SHA256 with the team key's Ack subkey over
+# every field above except `stamp` (achord_data_reporter/envelope_auth.py). Empty when the
+# receiver runs without a key (allow_unauthenticated).
+uint8[] auth

@@ -39,3 +39,7 @@ uint64 epoch
 # Every seq below `floor` was acknowledged by the destination or shed by the source, so a
 # receiver that lost its state for this stream starts here instead of waiting for them.
 uint64 floor
+# End-to-end authentication tag: truncated HMAC-SHA256 with the team key's Envelope subkey
+# over every field above except `stamp` (achord_data_reporter/envelope_auth.py says exactly
+# what and how). Empty when the source runs without a key (allow_unauthenticated).
+uint8[] auth
