@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'mm_bridge = achord_mm_bridge.node:main',
+            'keygen = achord_mm_bridge.keygen:main',
         ],
     },
 )

@@ -36,9 +36,11 @@ def test_a_bad_parameter_of_the_second_node_stops_the_bringup(tmp_path):
     robot_id: spot9
     bind_host: 127.0.0.1
     bind_port: {_free_udp_port()}
+    allow_unauthenticated: true
 /bringup_test/data_reporter:
   ros__parameters:
     robot_id: spot9
+    allow_unauthenticated: true
     store_dir: '{tmp_path / 'store'}'
     status_period_s: -1.0
 """)

@@ -1,10 +1,12 @@
 """
 Datagram authentication (truncated HMAC-SHA256) and the per-sender replay window.
 
-A bridge with no key runs open (tag length 0) and says so at start-up; with a key every
-datagram carries a tag over header and payload, and anything with a wrong tag is dropped
-before any state changes. The replay window is also the ARQ receiver's record of which
-sequence numbers arrived, so "seen" lives in exactly one place.
+A bridge with no key runs open (tag length 0) only when its deployment allows it, and says
+so at start-up; with a key every datagram carries a tag over header and payload, and
+anything with a wrong tag is dropped before any state changes. During a key rotation a
+second (previous) key is accepted when verifying, never used to sign. The replay window is
+also the ARQ receiver's record of which sequence numbers arrived, so "seen" lives in
+exactly one place.
 """
 
 from __future__ import annotations
@@ -12,35 +14,10 @@ from __future__ import annotations
 import enum
 import hashlib
 import hmac
-from pathlib import Path
+
+from achord_data_reporter.team_key import KeyFileError, load_key  # noqa: F401 - re-exported
 
 from achord_mm_bridge.framing import TAG_BYTES
-
-MIN_KEY_BYTES = 16
-
-
-class KeyFileError(ValueError):
-    """The key file is missing, unreadable or too short."""
-
-
-def load_key(path: str | Path) -> bytes:
-    """Read a pre-shared key: hex text (64+ hex digits) or raw bytes, at least 16 bytes."""
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as error:
-        raise KeyFileError(f"key file '{path}' cannot be read: {error.strerror}") from None
-    text = raw.strip()
-    key = text
-    try:
-        if len(text) >= 2 * MIN_KEY_BYTES and len(text) % 2 == 0:
-            key = bytes.fromhex(text.decode('ascii'))
-    except (UnicodeDecodeError, ValueError):
-        key = text
-    if len(key) < MIN_KEY_BYTES:
-        raise KeyFileError(
-            f"key file '{path}' holds {len(key)} bytes, expected at least {MIN_KEY_BYTES} "
-            '(write e.g. 64 hex digits from `openssl rand -hex 32`)')
-    return key
 
 
 def _keyed_sha256(key: bytes):
@@ -60,10 +37,15 @@ def _keyed_sha256(key: bytes):
 class Authenticator:
     """Sign and verify datagrams with one pre-shared key, or pass everything when open."""
 
-    def __init__(self, key: bytes | None) -> None:
+    def __init__(self, key: bytes | None, *, previous: bytes | None = None) -> None:
+        if previous is not None and key is None:
+            raise ValueError('a previous key needs a current key')
         self.key = key
         self.tag_bytes = TAG_BYTES if key else 0
         self._inner = _keyed_sha256(key) if key else None
+        self._previous = _keyed_sha256(previous) if previous else None
+        #: Datagrams that verified only with the previous key (a peer not yet rotated).
+        self.verified_with_previous = 0
 
     @property
     def enabled(self) -> bool:
@@ -85,9 +67,19 @@ class Authenticator:
         view = memoryview(datagram)
         if len(view) < TAG_BYTES:
             return False
+        body, tag = view[:-TAG_BYTES], view[-TAG_BYTES:]
         mac = self._inner.copy()
-        mac.update(view[:-TAG_BYTES])
-        return hmac.compare_digest(mac.digest()[:TAG_BYTES], view[-TAG_BYTES:])
+        mac.update(body)
+        if hmac.compare_digest(mac.digest()[:TAG_BYTES], tag):
+            return True
+        if self._previous is None:
+            return False
+        mac = self._previous.copy()
+        mac.update(body)
+        if hmac.compare_digest(mac.digest()[:TAG_BYTES], tag):
+            self.verified_with_previous += 1
+            return True
+        return False
 
 
 class Verdict(enum.IntEnum):

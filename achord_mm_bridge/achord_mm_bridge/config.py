@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_data_reporter.team_key import KEY_SPECS
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.engine import EngineConfig
@@ -43,8 +44,7 @@ BASE_SPECS = (
               minimum=0.0, maximum=3600.0),
     ParamSpec('accept_announced_peers', True,
               'Add robots that announce themselves but are not in peer_ids'),
-    ParamSpec('key_file', '',
-              "Pre-shared key file for HMAC-SHA256 ('' runs unauthenticated, with a warning)"),
+    *KEY_SPECS,
     ParamSpec('datagram_bytes', 1200,
               'Largest UDP payload sent, in bytes (keep under the path MTU minus 28)',
               minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
@@ -145,6 +145,8 @@ class BridgeConfig:
     announce_period_s: float
     accept_announced_peers: bool
     key_file: str
+    previous_key_file: str
+    allow_unauthenticated: bool
     max_deliveries: int
     socket_buffer_bytes: int
     default_rate_bytes_per_s: float
@@ -274,6 +276,8 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
             '' if base['bind_host'] == '0.0.0.0' else base['bind_host']),
         announce_period_s=base['announce_period_s'],
         accept_announced_peers=base['accept_announced_peers'], key_file=base['key_file'],
+        previous_key_file=base['previous_key_file'],
+        allow_unauthenticated=base['allow_unauthenticated'],
         max_deliveries=base['max_deliveries'], socket_buffer_bytes=base['socket_buffer_bytes'],
         default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
         default_codec=codecs.parse(base['default_codec']),

@@ -38,7 +38,7 @@ def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
     status = DiagnosticStatus(name=name, hardware_id=robot)
     if not authenticated:
         status.level = DiagnosticStatus.WARN
-        status.message = 'running without authentication (no key_file)'
+        status.message = 'NOT authenticated (allow_unauthenticated: true, no key_file)'
     elif down:
         status.level = DiagnosticStatus.WARN
         status.message = 'unreachable: ' + ', '.join(sorted(down))

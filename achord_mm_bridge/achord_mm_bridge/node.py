@@ -17,12 +17,13 @@ from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
+from achord_data_reporter.team_key import require_key
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from achord_mm_bridge import codecs
-from achord_mm_bridge.auth import Authenticator, KeyFileError, load_key
+from achord_mm_bridge.auth import Authenticator
 from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope, Route
 from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
                                      peer_specs, topic_specs)
@@ -47,17 +48,15 @@ class BridgeNode(Node):
             values.update(declare_all(self, topic_specs(name)))
         self.config: BridgeConfig = build_config(values, epoch=time.time_ns())
         cfg = self.config
-        key = None
-        if cfg.key_file:
-            try:
-                key = load_key(cfg.key_file)
-            except KeyFileError as error:
-                raise ParameterError(f"parameter 'key_file': {error}") from None
-        else:
+        keys = require_key({'key_file': cfg.key_file,
+                            'previous_key_file': cfg.previous_key_file,
+                            'allow_unauthenticated': cfg.allow_unauthenticated},
+                           what='datagrams between bridges')
+        if not keys.enabled:
             self.get_logger().warning(
-                'no key_file: datagrams are NOT authenticated; anyone who can reach '
-                f'port {cfg.bind_port} can inject data')
-        self.auth = Authenticator(key)
+                'allow_unauthenticated is true and there is no key_file: datagrams are NOT '
+                f'authenticated; anyone who can reach port {cfg.bind_port} can inject data')
+        self.auth = Authenticator(keys.current, previous=keys.previous)
         try:
             self.peers = PeerTable(cfg.robot_id, list(cfg.peers),
                                    default_rate_bytes_per_s=cfg.default_rate_bytes_per_s,
@@ -219,6 +218,8 @@ class BridgeNode(Node):
     def _publish_status(self) -> None:
         links, counters = self.transport.stats()
         counters.update(self.counters)
+        if self.auth.verified_with_previous:
+            counters['verified_with_previous_key'] = self.auth.verified_with_previous
         stamp = self.get_clock().now().to_msg()
         self.link_status.publish(to_link_status(self.config.robot_id, links, stamp))
         self.diagnostics.publish(to_diagnostics(
