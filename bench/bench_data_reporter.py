@@ -25,6 +25,7 @@ import tempfile
 import time
 
 from achord_data_reporter import qos
+from achord_data_reporter.testing import team_key
 from achord_msgs.msg import BufferStatus, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
 from ament_index_python.packages import get_package_prefix
@@ -53,6 +54,7 @@ def params(robot: str, store: str, root: str, codec: str, data_class: str, depth
   ros__parameters:
     robot_id: {robot}
     store_dir: {store}
+    key_file: {team_key(store)}
     default_rate_bytes_per_s: 1.0e9
     pacing_window_s: 0.5
     max_in_flight: 20000

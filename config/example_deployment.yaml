@@ -7,6 +7,9 @@
 # Bridge addresses are on loopback so the example runs on one machine (test/test_config_files.py
 # starts it); on robots, put each bridge's mesh address in peers.<id>.host.
 # Every parameter, with its range, is in the package READMEs.
+# Bridges and reporters refuse to start without the team key (README "Security"):
+#   mkdir -p ~/.ros/achord && ros2 run achord_mm_bridge keygen ~/.ros/achord/team.key
+# and copy that one file to every robot and the base.
 
 # --- base ------------------------------------------------------------------------------------
 /base/mm_bridge:
@@ -14,7 +17,7 @@
     robot_id: base
     bind_host: 127.0.0.1
     bind_port: 47400
-    key_file: ''                # a pre-shared key file enables HMAC authentication
+    key_file: ~/.ros/achord/team.key   # the team key (README "Security": keygen, rotation)
     peer_ids: [spot1, spot2]
     peers.spot1.host: 127.0.0.1
     peers.spot1.port: 47401
@@ -32,6 +35,7 @@
 /base/data_reporter:
   ros__parameters:
     robot_id: base
+    key_file: ~/.ros/achord/team.key   # the same key: Envelopes and Acks signed end to end
     store_dir: ~/.ros/achord_data_reporter
     topic_names: [irm_delta]
     topics.irm_delta.type: achord_msgs/msg/IrmDelta
@@ -58,7 +62,7 @@
     robot_id: spot1
     bind_host: 127.0.0.1
     bind_port: 47401
-    key_file: ''                # a pre-shared key file enables HMAC authentication
+    key_file: ~/.ros/achord/team.key   # the team key (README "Security": keygen, rotation)
     peer_ids: [base, spot2]
     peers.base.host: 127.0.0.1
     peers.base.port: 47400
@@ -76,6 +80,7 @@
 /spot1/data_reporter:
   ros__parameters:
     robot_id: spot1
+    key_file: ~/.ros/achord/team.key   # the same key: Envelopes and Acks signed end to end
     store_dir: ~/.ros/achord_data_reporter
     topic_names: [artifacts, telemetry, irm_delta]
     topics.artifacts.type: std_msgs/msg/String
@@ -127,7 +132,7 @@
     robot_id: spot2
     bind_host: 127.0.0.1
     bind_port: 47402
-    key_file: ''                # a pre-shared key file enables HMAC authentication
+    key_file: ~/.ros/achord/team.key   # the team key (README "Security": keygen, rotation)
     peer_ids: [base, spot1]
     peers.base.host: 127.0.0.1
     peers.base.port: 47400
@@ -145,6 +150,7 @@
 /spot2/data_reporter:
   ros__parameters:
     robot_id: spot2
+    key_file: ~/.ros/achord/team.key   # the same key: Envelopes and Acks signed end to end
     store_dir: ~/.ros/achord_data_reporter
     topic_names: [artifacts, telemetry, irm_delta]
     topics.artifacts.type: std_msgs/msg/String

@@ -515,7 +515,8 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
     std_msgs/msg/UInt8MultiArray. A sending robot sends them to `peer_id`; a receiving one
     lists them receive-only, so `topic_extra` (e.g. a history depth) applies to the
     republisher. The reporters' DDS stays on the host's loopback; only the bridge's UDP
-    crosses the lab's links.
+    crosses the lab's links. Bridge and reporter both use `key_file` (the team key); a test
+    of a keyless bridge says so in `bridge_extra` (key_file '', allow_unauthenticated).
     """
     exes = {exe: installed_executable(pkg, exe) for pkg, exe in
             (('achord_data_reporter', 'data_reporter'), ('achord_mm_bridge', 'mm_bridge'))}
@@ -524,7 +525,7 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
             raise RuntimeError(f'{exe} is not installed (run ./achord setup)')
     env = ros_env(domain_id)
     reporter = {'robot_id': robot_id, 'store_dir': os.path.join(workdir, f'store_{robot_id}'),
-                'topic_names': list(topics)}
+                'key_file': key_file, 'topic_names': list(topics)}
     bridge = {'robot_id': robot_id, 'bind_host': bind_addr, 'bind_port': port,
               'announce_period_s': 0.0, 'accept_announced_peers': False,
               'key_file': key_file, 'peer_ids': [peer_id], f'peers.{peer_id}.host': peer_addr,

@@ -12,7 +12,7 @@ import subprocess
 import time
 
 from achord_data_reporter import qos
-from achord_data_reporter.testing import interrupt_all
+from achord_data_reporter.testing import interrupt_all, team_key
 from achord_msgs.msg import LinkStatus
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -41,9 +41,16 @@ def test_example_deployment_starts_connects_and_stops_cleanly(tmp_path):
     doc = yaml.safe_load(EXAMPLE.read_text())
     robots = sorted({key.split('/')[1] for key in doc})
     assert robots == ['base', 'spot1', 'spot2']
+    # The example's stores and key (~/.ros/achord/team.key) are replaced by the test's.
+    key = team_key(tmp_path)
     stores = tmp_path / 'stores.yaml'
     stores.write_text(''.join(f'/{r}/data_reporter:\n  ros__parameters:\n'
-                              f"    store_dir: '{tmp_path / r}'\n" for r in robots))
+                              f"    store_dir: '{tmp_path / r}'\n    key_file: '{key}'\n"
+                              f"/{r}/mm_bridge:\n  ros__parameters:\n    key_file: '{key}'\n"
+                              for r in robots))
+    for block in doc.values():
+        if 'key_file' in block['ros__parameters']:
+            assert block['ros__parameters']['key_file'] == '~/.ros/achord/team.key'
     procs = {r: subprocess.Popen(
         [str(ROBOT), '--nodes', ','.join(_nodes_of(doc, r)), '--ros-args', '--params-file',
          str(EXAMPLE), '--params-file', str(stores), '-r', f'__ns:=/{r}'],

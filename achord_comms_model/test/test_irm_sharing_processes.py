@@ -63,7 +63,7 @@ def _params(root, tmp_path, key_file):
             'topic_names': ['irm_delta'], 'topics.irm_delta.data_class': 'key'}
         doc[f'{ns}/data_reporter'] = {
             'robot_id': robot, 'store_dir': str(tmp_path / f'store_{robot}'),
-            'topic_names': ['irm_delta'], 'min_rto_s': 0.1,
+            'key_file': str(key_file), 'topic_names': ['irm_delta'], 'min_rto_s': 0.1,
             'topics.irm_delta.type': 'achord_msgs/msg/IrmDelta',
             'topics.irm_delta.data_class': 'key',
             'topics.irm_delta.destinations': [other],

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 from achord_data_reporter.data_classes import DataClass, qos_spec
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.payload_codec import Codec, CODEC_NAMES
+from achord_data_reporter.team_key import KEY_SPECS
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
@@ -64,6 +65,7 @@ BASE_SPECS = (
     ParamSpec('remote_topic_default', '{source}/{topic}',
               'Local republish name of received data ({source}, {topic} substituted)'),
     ParamSpec('topic_names', [], 'Shared topics this robot sends or receives'),
+    *KEY_SPECS,
 )
 
 
@@ -143,6 +145,9 @@ class ReporterConfig:
     accept_unconfigured: bool
     remote_topic_default: str
     topics: tuple[TopicConfig, ...] = ()
+    key_file: str = ''
+    previous_key_file: str = ''
+    allow_unauthenticated: bool = False
 
     def topic(self, name: str) -> TopicConfig | None:
         """Return the config of a shared topic, or None."""
@@ -239,6 +244,9 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         accept_unconfigured=base['accept_unconfigured'],
         remote_topic_default=base['remote_topic_default'],
         topics=tuple(topics),
+        key_file=base['key_file'],
+        previous_key_file=base['previous_key_file'],
+        allow_unauthenticated=base['allow_unauthenticated'],
     )
 
 

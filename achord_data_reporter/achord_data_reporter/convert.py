@@ -39,6 +39,7 @@ def to_envelope(env: EnvelopeData) -> Envelope:
     msg.stamp = to_time(env.stamp_s)
     msg.epoch = env.epoch
     msg.floor = env.floor
+    msg.auth = env.auth
     return msg
 
 
@@ -47,7 +48,8 @@ def from_envelope(msg: Envelope) -> EnvelopeData:
     return EnvelopeData(source=msg.source, destination=msg.destination, topic=msg.topic,
                         type_name=msg.type_name, data_class=msg.data_class, seq=msg.seq,
                         codec=msg.codec, raw_size=msg.raw_size, payload=bytes(msg.payload),
-                        stamp_s=from_time(msg.stamp), epoch=msg.epoch, floor=msg.floor)
+                        stamp_s=from_time(msg.stamp), epoch=msg.epoch, floor=msg.floor,
+                        auth=bytes(msg.auth))
 
 
 def to_ack(ack: AckData) -> Ack:
@@ -55,7 +57,7 @@ def to_ack(ack: AckData) -> Ack:
     return Ack(source=ack.source, destination=ack.destination, topic=ack.topic,
                cumulative=ack.cumulative,
                ranges=[SeqRange(first=a, last=b) for a, b in ack.ranges],
-               stamp=to_time(ack.stamp_s), epoch=ack.epoch)
+               stamp=to_time(ack.stamp_s), epoch=ack.epoch, auth=ack.auth)
 
 
 def from_ack(msg: Ack) -> AckData:
@@ -63,7 +65,7 @@ def from_ack(msg: Ack) -> AckData:
     return AckData(source=msg.source, destination=msg.destination, topic=msg.topic,
                    cumulative=msg.cumulative,
                    ranges=tuple((r.first, r.last) for r in msg.ranges),
-                   stamp_s=from_time(msg.stamp), epoch=msg.epoch)
+                   stamp_s=from_time(msg.stamp), epoch=msg.epoch, auth=bytes(msg.auth))
 
 
 def from_link_status(msg) -> list[PeerLinkData]:

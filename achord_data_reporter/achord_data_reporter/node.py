@@ -22,11 +22,13 @@ from achord_data_reporter.config import BASE_SPECS, build_config, ReporterConfig
 from achord_data_reporter.counters import LogOnce
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
 from achord_data_reporter.records import Delivery
 from achord_data_reporter.reporter import Reporter
 from achord_data_reporter.store import Store, StoreError
+from achord_data_reporter.team_key import require_key
 from achord_data_reporter.transport_match import missing_transport
 from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 
@@ -36,7 +38,11 @@ DRAIN_LIMIT = 200
 TRANSPORT_GRACE_S = 10.0
 _BAD_INPUT = ('decompress_failed', 'bad_codec', 'bad_data_class', 'out_of_window',
               'invalid_seq', 'unknown_type', 'unconfigured_topic', 'store_errors',
-              'topics_disabled')
+              'topics_disabled', 'stale_epoch', 'acks_beyond_sent')
+# Messages that failed end-to-end authentication or the stream's consistency rules: somebody
+# without the key is forging or altering them (or a peer runs with another key). ERROR.
+_REJECTED = ('envelopes_unauthenticated', 'envelopes_bad_auth', 'acks_unauthenticated',
+             'acks_bad_auth', 'inconsistent_floor')
 
 
 class DataReporterNode(Node):
@@ -45,6 +51,15 @@ class DataReporterNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('data_reporter', **kwargs)
         self.config = self._read_config()
+        keys = require_key({'key_file': self.config.key_file,
+                            'previous_key_file': self.config.previous_key_file,
+                            'allow_unauthenticated': self.config.allow_unauthenticated},
+                           what='Envelopes and Acks between reporters')
+        if not keys.enabled:
+            self.get_logger().warning(
+                'allow_unauthenticated is true and there is no key_file: Envelopes and Acks '
+                'are NOT authenticated; any DDS participant or bridge can forge, alter or '
+                'reset a stream')
         self._now = time.time
         self._log_once = LogOnce(lambda text: self.get_logger().warning(text))
         try:
@@ -56,7 +71,8 @@ class DataReporterNode(Node):
             self.get_logger().warning("store_dir is '': queues are in memory only and do not "
                                       'survive a restart')
         self.core = Reporter(self.config, self.store, now=self._now(),
-                             log=lambda text: self.get_logger().warning(text))
+                             log=lambda text: self.get_logger().warning(text),
+                             auth=EndToEndAuth(keys))
         if self.store.moved_aside:
             self.core.counters.inc('store_moved_aside')
         self._outbox = self.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
@@ -170,12 +186,15 @@ class DataReporterNode(Node):
     # -- callbacks ------------------------------------------------------------------------
 
     def _on_envelope(self, msg: Envelope) -> None:
+        env = convert.from_envelope(msg)
+        if not self.core.check_envelope(env):
+            return  # counted; a forgery must not even create a republisher
         if msg.destination == self.config.robot_id and msg.data_class in (1, 2) and not (
                 msg.raw_size == 0 and len(msg.payload) == 0):
             if self._republisher(msg.source, msg.topic, msg.type_name, msg.data_class) is None:
                 self.core.counters.inc('unknown_type')
                 return
-        self.core.on_envelope(convert.from_envelope(msg), self._now())
+        self.core.on_envelope(env, self._now(), checked=True)
 
     def _on_ack(self, msg: Ack) -> None:
         self.core.on_ack(convert.from_ack(msg), self._now())
@@ -217,7 +236,10 @@ class DataReporterNode(Node):
         health = self.core.health()
         diag = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: data reporter',
                                 hardware_id=self.config.robot_id)
-        problems = [k for k in _BAD_INPUT if health.get(k)]
+        rejected = [k for k in _REJECTED if health.get(k)]
+        problems = rejected + [k for k in _BAD_INPUT if health.get(k)]
+        if not self.core.auth.enabled:
+            problems.append('NOT authenticated (allow_unauthenticated: true, no key_file)')
         if self.store.moved_aside:
             problems.append(f'store moved aside to {self.store.moved_aside}')
         transport = self._transport_matches()
@@ -225,7 +247,8 @@ class DataReporterNode(Node):
             transport, sending=any(t.destinations for t in self.config.topics))
         if missing and now - self._started > TRANSPORT_GRACE_S:
             problems.append('no transport (mm_bridge) matched on ' + ', '.join(missing))
-        diag.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        diag.level = (DiagnosticStatus.ERROR if rejected else
+                      DiagnosticStatus.WARN if problems else DiagnosticStatus.OK)
         diag.message = ('problems: ' + ', '.join(problems)) if problems else 'ok'
         values = {'queued_messages': status.total_messages, 'queued_bytes': status.total_bytes,
                   'eta_s': status.total_eta_s, **health,

@@ -26,6 +26,7 @@ class EnvelopeData:
     stamp_s: float
     epoch: int = 0
     floor: int = 0
+    auth: bytes = b''  # end-to-end tag (envelope_auth.py); empty from a source without a key
 
     @property
     def is_skip_marker(self) -> bool:
@@ -46,6 +47,7 @@ class AckData:
     ranges: tuple[tuple[int, int], ...]
     stamp_s: float
     epoch: int = 0
+    auth: bytes = b''  # end-to-end tag (envelope_auth.py); empty from a receiver without a key
 
 
 @dataclass(frozen=True)

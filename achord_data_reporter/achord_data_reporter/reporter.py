@@ -16,7 +16,7 @@ Crash semantics (the store commits every tick, in `tick`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Callable
 
@@ -26,6 +26,7 @@ from achord_data_reporter.buffer_metrics import DrainRateMeter, eta_s
 from achord_data_reporter.config import ReporterConfig, TopicConfig
 from achord_data_reporter.counters import Counters, LogOnce
 from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.envelope_auth import Check, EndToEndAuth
 from achord_data_reporter.local_replay_filter import Identity, LocalReplayFilter
 from achord_data_reporter.pacing import LinkPacer
 from achord_data_reporter.payload_codec import CodecError, compress, decompress
@@ -35,7 +36,8 @@ from achord_data_reporter.reorder import ReceiveStream, Verdict
 from achord_data_reporter.rtt_estimator import RttEstimator
 from achord_data_reporter.send_queue import Outgoing, QueueBounds, SendQueue, SkipMarker
 from achord_data_reporter.sequencing import SequenceCounter
-from achord_data_reporter.store import Store, StoreState
+from achord_data_reporter.store import new_epoch, Store, StoreState
+from achord_data_reporter.team_key import TeamKeys
 
 # Bytes an Envelope adds around its payload on the way (names, numbers, CDR framing).
 ENVELOPE_OVERHEAD_BYTES = 96
@@ -63,9 +65,12 @@ class Reporter:
     """Per-topic reliable queues between this robot and its peers."""
 
     def __init__(self, config: ReporterConfig, store: Store, *, now: float,
-                 log: Callable[[str], None] | None = None) -> None:
+                 log: Callable[[str], None] | None = None,
+                 auth: EndToEndAuth | None = None) -> None:
         self._started = now
         self.config = config
+        # Without one (unit tests, allow_unauthenticated) nothing is tagged or checked.
+        self.auth = auth if auth is not None else EndToEndAuth(TeamKeys(None))
         self.robot_id = config.robot_id
         self.store = store
         self.epoch = store.epoch
@@ -188,8 +193,33 @@ class Reporter:
         self.store.stage_next_seq(topic.name, seq + 1)
         self.counters.inc('local_messages')
 
-    def on_envelope(self, env: EnvelopeData, now: float) -> None:
-        """Take one Envelope from the transport."""
+    def check_envelope(self, env: EnvelopeData) -> bool:
+        """
+        Return whether an Envelope is authentic (always, running open); count every refusal.
+
+        Nothing of an Envelope that fails here touches any state: no stream, no epoch, no
+        floor, no republisher.
+        """
+        check = self.auth.check_envelope(env)
+        if check is Check.VALID or check is Check.OPEN:
+            return True
+        if check is Check.VALID_PREVIOUS_KEY:
+            self.counters.inc('envelopes_previous_key')
+            return True
+        name = 'envelopes_unauthenticated' if check is Check.MISSING else 'envelopes_bad_auth'
+        self.counters.inc(name)
+        self._log_once(f'{name}:{env.source}:{env.topic}',
+                       f'Envelope claiming to be from {env.source!r} on {env.topic!r} '
+                       f'(seq {env.seq}, epoch {env.epoch}, floor {env.floor}) rejected: '
+                       + ('it has no auth tag (is its source running without key_file?)'
+                          if check is Check.MISSING else
+                          'its auth tag does not match (forged, altered, or another key)'))
+        return False
+
+    def on_envelope(self, env: EnvelopeData, now: float, *, checked: bool = False) -> None:
+        """Take one Envelope from the transport (`checked`: check_envelope passed it)."""
+        if not checked and not self.check_envelope(env):
+            return
         if env.destination != self.robot_id:
             self.counters.inc('envelopes_not_for_us')
             return
@@ -198,6 +228,14 @@ class Reporter:
             self._log_once(f'dc:{env.source}:{env.topic}',
                            f'Envelope from {env.source!r} on {env.topic!r} has data_class '
                            f'{env.data_class} (expected 1 key or 2 mission-critical); dropped')
+            return
+        # An honest source's floor is the lowest seq it still holds: at most the seq of the
+        # data it sends, one above a skip marker's. Anything else is no stream of ours.
+        if env.floor > env.seq + (1 if env.is_skip_marker else 0):
+            self.counters.inc('inconsistent_floor')
+            self._log_once(f'floor:{env.source}:{env.topic}',
+                           f'Envelope from {env.source!r} on {env.topic!r} has floor '
+                           f'{env.floor} above its seq {env.seq}; rejected')
             return
         key = (env.source, env.topic)
         stream = self._streams.get(key)
@@ -272,8 +310,16 @@ class Reporter:
             stream.epoch = env.epoch
             self._mark(key)
             return True
-        if env.epoch in stream.retired:
+        if env.epoch < stream.epoch or env.epoch in stream.retired:
+            # Epochs only move forward: a late or replayed copy from a former store. The
+            # Ack it earns carries the epoch followed here, so a source whose store was
+            # made with its clock behind learns that it must move past it.
             self.counters.inc('stale_epoch')
+            self._touched[key] = self._touched.get(key, 0) + 1
+            self._log_once(f'stale:{key}:{env.epoch}',
+                           f'Envelope from {env.source!r} on {env.topic!r} of epoch '
+                           f'{env.epoch}, older than the epoch {stream.epoch} followed; '
+                           'dropped')
             return False
         self._deliver(stream, sorted(stream.state.held.items()))
         stream.state.held.clear()
@@ -303,8 +349,27 @@ class Reporter:
 
     def on_ack(self, ack: AckData, now: float) -> None:
         """Take one end-to-end Ack from the transport."""
+        check = self.auth.check_ack(ack)
+        if check is Check.VALID_PREVIOUS_KEY:
+            self.counters.inc('acks_previous_key')
+        elif check is Check.MISSING or check is Check.BAD:
+            name = 'acks_unauthenticated' if check is Check.MISSING else 'acks_bad_auth'
+            self.counters.inc(name)
+            self._log_once(f'{name}:{ack.source}:{ack.topic}',
+                           f'Ack claiming to be from {ack.source!r} on {ack.topic!r} '
+                           f'(cumulative {ack.cumulative}) rejected: '
+                           + ('no auth tag' if check is Check.MISSING else
+                              'its auth tag does not match'))
+            return
         if ack.destination != self.robot_id:
             self.counters.inc('acks_not_for_us')
+            return
+        if ack.epoch > self.epoch and self.auth.enabled:
+            # The receiver follows an epoch of ours newer than this store's (made while the
+            # clock was behind, or restored from an old copy): move past it, so it starts a
+            # fresh stream from our floor instead of dropping everything as stale.
+            self._move_epoch_past(ack.epoch, f'{ack.source!r} acknowledges {ack.topic!r} '
+                                  f'of epoch {ack.epoch}, newer than this store\'s')
             return
         if ack.epoch != self.epoch:
             self.counters.inc('acks_other_epoch')
@@ -326,6 +391,13 @@ class Reporter:
                            f'{ack.cumulative}, above anything sent (next seq '
                            f'{self._seqs.peek(ack.topic)}): the peer kept state of an older '
                            'store of this robot')
+            if self.auth.enabled:
+                # Authentic, so this store went back in time (restored from a copy): its
+                # sequence numbers were reused. Applying the Ack would drop what the peer
+                # never had; a new epoch makes the peer start afresh from our floor.
+                self._move_epoch_past(ack.epoch, 'an authentic Ack covers sequence numbers '
+                                      'this store has not sent')
+                return
         out = queue.ack(ack.cumulative, ack.ranges, now, self._rtt[ack.source].rto_s)
         for seq in out.acked:
             self.store.stage_dequeue(ack.source, ack.topic, seq)
@@ -336,6 +408,14 @@ class Reporter:
             self._meters[key].acked(out.acked_bytes, now)
         if out.rtt_s is not None:
             self._rtt[ack.source].sample(out.rtt_s)
+
+    def _move_epoch_past(self, epoch: int, why: str) -> None:
+        old = self.epoch
+        self.epoch = new_epoch(above=max(epoch, old))
+        self.store.stage_epoch(self.epoch)  # committed before anything of it is sent
+        self.counters.inc('epoch_moves')
+        self._log_once(f'epochmove:{self.epoch}', f'{why}: this store moves from epoch {old} '
+                       f'to {self.epoch}; receivers restart its streams from the floor')
 
     def on_link_status(self, peers: list[PeerLinkData], now: float) -> None:
         """Take the transport's view of each peer link."""
@@ -421,10 +501,11 @@ class Reporter:
     def _ack_for(self, key: tuple[str, str], now: float) -> AckData:
         stream = self._streams[key]
         received = stream.state.received
-        return AckData(source=self.robot_id, destination=key[0], topic=key[1],
-                       cumulative=received.cumulative,
-                       ranges=tuple(received.ranges(limit=self.config.max_ack_ranges)),
-                       stamp_s=now, epoch=stream.epoch)
+        ack = AckData(source=self.robot_id, destination=key[0], topic=key[1],
+                      cumulative=received.cumulative,
+                      ranges=tuple(received.ranges(limit=self.config.max_ack_ranges)),
+                      stamp_s=now, epoch=stream.epoch)
+        return replace(ack, auth=self.auth.sign_ack(ack)) if self.auth.enabled else ack
 
     def _release(self, now: float) -> list[EnvelopeData]:
         envelopes: list[EnvelopeData] = []
@@ -469,14 +550,18 @@ class Reporter:
         topic = self._topics[queue.topic]
         floor = queue.lowest_seq(default=self._seqs.peek(topic.name))
         if isinstance(item, SkipMarker):
-            return EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
-                                int(topic.data_class), item.seq, 0, 0, b'', 0.0,
-                                self.epoch, floor)
-        if item.sends > 1:
-            self.counters.inc('resends')
-        return EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
-                            int(topic.data_class), item.seq, item.codec, item.raw_size,
-                            item.payload, item.stamp, self.epoch, floor)
+            # Everything below it not held was shed or acknowledged; the receivers' floor
+            # rule accepts at most one above a marker (later data carries the rest).
+            env = EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
+                               int(topic.data_class), item.seq, 0, 0, b'', 0.0,
+                               self.epoch, min(floor, item.seq + 1))
+        else:
+            if item.sends > 1:
+                self.counters.inc('resends')
+            env = EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
+                               int(topic.data_class), item.seq, item.codec, item.raw_size,
+                               item.payload, item.stamp, self.epoch, floor)
+        return replace(env, auth=self.auth.sign_envelope(env)) if self.auth.enabled else env
 
     # -- metrics ----------------------------------------------------------------------------
 

@@ -21,8 +21,8 @@ import datetime
 import fcntl
 import itertools
 import os
-import secrets
 import sqlite3
+import time
 from typing import Callable, IO
 
 from achord_data_reporter.ack_ranges import decode_ranges
@@ -93,9 +93,22 @@ class StoreState:
     pending: list[PendingRow] = field(default_factory=list)
 
 
-def new_epoch() -> int:
-    """Return a fresh store epoch: random, non-zero, fits a signed 64-bit SQLite integer."""
-    return secrets.randbits(62) + 1
+_last_epoch = 0
+
+
+def new_epoch(*, above: int = 0) -> int:
+    """
+    Return a fresh store epoch: the wall clock in ns, above every one this process made.
+
+    Epochs only move forward, so a receiver can refuse any epoch older than the one it
+    follows (a replayed Envelope of a former store cannot reset a stream). A store made
+    while the clock was behind gets an epoch that is too small: its receivers answer with
+    the newer epoch they know and the reporter moves past it (`above`, Reporter.on_ack).
+    Fits a signed 64-bit SQLite integer until the year 2262.
+    """
+    global _last_epoch
+    _last_epoch = max(time.time_ns(), _last_epoch + 1, above + 1)
+    return _last_epoch
 
 
 def _utc_stamp() -> str:
@@ -254,6 +267,11 @@ class Store:
         self._held_ops: list[tuple[bool, tuple]] = []
         self._pending_ins: list[PendingRow] = []
         self._pending_del: list[tuple[str, str, int, int]] = []
+        self._epoch: int | None = None
+
+    def stage_epoch(self, epoch: int) -> None:
+        """Stage a new epoch for this store (it moves past an epoch a receiver knows)."""
+        self._epoch = epoch
 
     def stage_enqueue(self, row: QueueRow) -> None:
         """Stage one queued message copy (destination, topic, seq, codec, raw, stamp, data)."""
@@ -304,7 +322,8 @@ class Store:
         """Return the number of staged changes."""
         return (len(self._q_ins) + len(self._q_del) + len(self._seq) + len(self._skip)
                 + len(self._seen) + len(self._recv) + len(self._held_ops)
-                + len(self._pending_ins) + len(self._pending_del))
+                + len(self._pending_ins) + len(self._pending_del)
+                + (self._epoch is not None))
 
     def flush(self) -> int:
         """Commit every staged change in one transaction; return how many there were."""
@@ -333,12 +352,16 @@ class Store:
                            'AND epoch = ? AND seq = ?', self._pending_del)
             db.executemany('INSERT OR REPLACE INTO recv_pending VALUES (?, ?, ?, ?, ?, ?, ?)',
                            self._pending_ins)
+            if self._epoch is not None:
+                db.execute("UPDATE meta SET value = ? WHERE key = 'epoch'", (str(self._epoch),))
             db.execute('COMMIT')
         except sqlite3.Error as error:
             if db.in_transaction:
                 db.execute('ROLLBACK')
             raise StoreError(f'store commit failed ({error}); the changes stay staged and are '
                              'retried') from error
+        if self._epoch is not None:
+            self.epoch = self._epoch
         self._reset_staged()
         self.commits += 1
         return count

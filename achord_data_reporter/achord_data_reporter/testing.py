@@ -8,6 +8,7 @@ state) and a spin loop that ends at a deadline instead of waiting forever for a 
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import subprocess
 import time
@@ -17,6 +18,16 @@ import rclpy
 from rclpy.executors import Executor
 
 DEADLINE_S = 10.0
+
+
+def team_key(directory: str | os.PathLike) -> str:
+    """Return a team key file in `directory`, made by keygen's code the first time."""
+    from achord_data_reporter.team_key import write_new_key
+    os.makedirs(directory, exist_ok=True)
+    path = os.path.join(os.fspath(directory), 'team.key')
+    if not os.path.exists(path):
+        write_new_key(path)
+    return path
 
 
 @contextlib.contextmanager

@@ -5,8 +5,10 @@ from __future__ import annotations
 import random
 
 from achord_data_reporter.config import build_config
+from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.reporter import Reporter
 from achord_data_reporter.store import Store
+from achord_data_reporter.team_key import TeamKeys
 
 
 class FakeClock:
@@ -45,13 +47,14 @@ class Pair:
     """spot1 sends to base; the wire loses/duplicates/reorders with a seeded RNG."""
 
     def __init__(self, clock, *, loss=0.0, dup=0.0, reorder=0.0, seed=0, paths=('', ''),
-                 topics=TOPICS, **extra):
+                 topics=TOPICS, keys=(TeamKeys(None), TeamKeys(None)), **extra):
         self.clock = clock
         self.rng = random.Random(seed)
         self.loss, self.dup, self.reorder = loss, dup, reorder
         self.topics = topics
         self.extra = extra
         self.paths = paths
+        self.keys = list(keys)  # (sender, receiver); change one, then restart() that side
         self.delivered = []
         self.wire_bytes = {'data': 0, 'ack': 0}
         self.connected = True
@@ -61,7 +64,7 @@ class Pair:
     def _make(self, robot, index):
         cfg = make_config(robot, self.topics if robot == 'spot1' else [], **self.extra)
         store = Store(self.paths[index])
-        return Reporter(cfg, store, now=self.clock())
+        return Reporter(cfg, store, now=self.clock(), auth=EndToEndAuth(self.keys[index]))
 
     def restart(self, which):
         old = getattr(self, which)

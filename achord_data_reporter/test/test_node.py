@@ -1,12 +1,16 @@
 """Two data_reporter nodes wired directly over DDS (no bridge), real rclpy, one process."""
 
+from dataclasses import replace
 import os
 import time
 
-from achord_data_reporter import qos
+from achord_data_reporter import convert, qos
+from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.node import DataReporterNode
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_data_reporter.records import EnvelopeData
+from achord_data_reporter.team_key import require_key
+from achord_data_reporter.testing import fresh_context, spin_until, team_key
 from achord_msgs.msg import BufferStatus, Envelope
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
@@ -55,12 +59,13 @@ class Wired:
         self.spot_ns, self.base_ns = f'{root}/spot1', f'{root}/base'
         ack_target = f'{self.spot_ns}/achord/ack_in' if connect_acks else f'{root}/nowhere'
         store = f'store_dir:={tmp_path}'
+        key = f'key_file:={team_key(tmp_path)}'
         self.spot = DataReporterNode(context=ctx, cli_args=_args(
-            self.spot_ns, ['robot_id:=spot1', store, 'status_period_s:=0.2',
+            self.spot_ns, ['robot_id:=spot1', store, key, 'status_period_s:=0.2',
                            *SPOT_TOPICS, *extra],
             [f'achord/outbox:={self.base_ns}/achord/inbox']))
         self.base = DataReporterNode(context=ctx, cli_args=_args(
-            self.base_ns, ['robot_id:=base', store, 'status_period_s:=0.2'],
+            self.base_ns, ['robot_id:=base', store, key, 'status_period_s:=0.2'],
             [f'achord/ack_out:={ack_target}']))
         self.probe = Node('probe', namespace=root, context=ctx)
         self.chatter = self.probe.create_publisher(String, 'spot1/chatter', qos.KEY)
@@ -144,19 +149,22 @@ def test_unknown_type_disables_only_that_topic_and_shows_in_diagnostics(context,
         w.close()
 
 
+def _signed(tmp_path, env: EnvelopeData, key_file=None) -> Envelope:
+    auth = EndToEndAuth(require_key({'key_file': key_file or team_key(tmp_path)}, what=''))
+    return convert.to_envelope(replace(env, auth=auth.sign_envelope(env)))
+
+
 def test_envelopes_for_another_robot_and_bad_payloads_are_counted(context, tmp_path):
     w = Wired(context, tmp_path)
     try:
         pub = w.probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
-        bad = [Envelope(source='spot9', destination='spot2', topic='x',
-                        type_name='std_msgs/msg/String', data_class=1, seq=1, codec=0,
-                        raw_size=3, payload=b'abc'),
-               Envelope(source='spot9', destination='base', topic='x',
-                        type_name='std_msgs/msg/String', data_class=1, seq=1, codec=1,
-                        raw_size=30, payload=b'not bzip2'),
-               Envelope(source='spot9', destination='base', topic='y',
-                        type_name='nope_msgs/msg/Nothing', data_class=2, seq=1, codec=0,
-                        raw_size=3, payload=b'abc')]
+        # Authentic (signed with the team key), but wrong in what they carry.
+        bad = [_signed(tmp_path, EnvelopeData('spot9', 'spot2', 'x', 'std_msgs/msg/String', 1,
+                                              1, 0, 3, b'abc', 0.0, 5, 1)),
+               _signed(tmp_path, EnvelopeData('spot9', 'base', 'x', 'std_msgs/msg/String', 1,
+                                              1, 1, 30, b'not bzip2', 0.0, 5, 1)),
+               _signed(tmp_path, EnvelopeData('spot9', 'base', 'y', 'nope_msgs/msg/Nothing',
+                                              2, 1, 0, 3, b'abc', 0.0, 5, 1))]
         counters = w.base.core.counters
 
         def counted():
@@ -170,10 +178,54 @@ def test_envelopes_for_another_robot_and_bad_payloads_are_counted(context, tmp_p
         w.close()
 
 
+def test_forged_and_unsigned_envelopes_are_rejected_and_raise_an_error(context, tmp_path):
+    w = Wired(context, tmp_path)
+    try:
+        pub = w.probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
+        other_key = tmp_path / 'other'
+        other_key.mkdir()
+        env = EnvelopeData('spot1', 'base', 'chatter', 'std_msgs/msg/String', 1, 1, 0, 3,
+                           b'abc', 0.0, 5, 1)
+        unsigned = convert.to_envelope(env)
+        forged = _signed(tmp_path, env, key_file=team_key(other_key))
+        counters = w.base.core.counters
+
+        def counted():
+            pub.publish(unsigned)
+            pub.publish(forged)
+            return counters['envelopes_unauthenticated'] and counters['envelopes_bad_auth']
+        assert _spin_until(w.executor, counted)
+        assert counters['delivered'] == 0 and not w.base.core.health()['receive_streams']
+        assert not w.base._republishers, 'a forgery must not create a republisher'
+
+        def error_level():
+            return any(s.level == 2 and 'envelopes_bad_auth' in s.message
+                       for d in w.diagnostics for s in d.status
+                       if s.name.startswith(w.base_ns))
+        assert _spin_until(w.executor, error_level)
+        w.chatter.publish(String(data='real'))
+        assert _spin_until(w.executor, lambda: w.got['chatter'] == ['real'])
+    finally:
+        w.close()
+
+
+def test_a_reporter_without_key_file_refuses_to_start_unless_allowed(context, tmp_path):
+    with pytest.raises(ParameterError, match="parameter 'key_file' is not set"):
+        DataReporterNode(context=context, cli_args=_args('/dr_nokey', [
+            'robot_id:=spot1', f'store_dir:={tmp_path}']))
+    node = DataReporterNode(context=context, cli_args=_args('/dr_open', [
+        'robot_id:=spot1', 'store_dir:=', 'allow_unauthenticated:=true']))
+    try:
+        assert not node.core.auth.enabled
+    finally:
+        node.destroy_node()
+
+
 def test_wrong_parameter_stops_start_up_naming_it(context, tmp_path):
     with pytest.raises(ParameterError, match="'topics.chatter.data_class' = 'fast'"):
         DataReporterNode(context=context, cli_args=_args('/dr_bad', [
             'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[chatter]',
+            f'key_file:={team_key(tmp_path)}',
             'topics.chatter.type:=std_msgs/msg/String', 'topics.chatter.data_class:=fast']))
     with pytest.raises(ParameterError, match="'robot_id'"):
         DataReporterNode(context=context, cli_args=_args('/dr_bad2', [f'store_dir:={tmp_path}']))

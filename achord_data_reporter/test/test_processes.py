@@ -13,7 +13,7 @@ import time
 
 from achord_data_reporter import qos
 from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_data_reporter.testing import fresh_context, spin_until, team_key
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
 from ament_index_python.packages import get_package_prefix, PackageNotFoundError
@@ -41,6 +41,7 @@ SPOT_PARAMS = """/**:
   ros__parameters:
     robot_id: spot1
     store_dir: {store}
+    key_file: {key}
     status_period_s: 0.2
     min_rto_s: 0.1
     topic_names: [chatter, artifacts]
@@ -57,6 +58,7 @@ BASE_PARAMS = """/**:
   ros__parameters:
     robot_id: base
     store_dir: {store}
+    key_file: {key}
     status_period_s: 0.2
     topic_names: [chatter]
     topics.chatter.type: std_msgs/msg/String
@@ -120,10 +122,11 @@ class World:
         self.root = f'/dr_proc_{os.getpid()}_{time.monotonic_ns() % 10**7}'
         self.spot_ns, self.base_ns = f'{self.root}/spot1', f'{self.root}/base'
         store = tmp_path / 'store'
-        spot_params = SPOT_PARAMS.format(store=store, codec=codec, depth=DEPTH)
+        key = team_key(tmp_path)
+        spot_params = SPOT_PARAMS.format(store=store, codec=codec, depth=DEPTH, key=key)
         self.spot = Reporter(tmp_path, 'spot1', spot_params, self.spot_ns,
                              [f'achord/outbox:={self.base_ns}/achord/inbox'])
-        base_params = BASE_PARAMS.format(store=store, depth=DEPTH)
+        base_params = BASE_PARAMS.format(store=store, depth=DEPTH, key=key)
         self.base = Reporter(tmp_path, 'base', base_params, self.base_ns,
                              [f'achord/ack_out:={self.spot_ns}/achord/ack_in'])
         self.probe = Node('probe', namespace=self.root, context=ctx)

@@ -194,3 +194,26 @@ def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_port:=0'])
     assert code == 2
     assert "parameter 'bind_port'" in capsys.readouterr().err
+
+
+def test_a_bridge_without_a_key_refuses_to_start_unless_allowed(ctx, capsys):
+    code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_host:=127.0.0.1',
+                 '-p', f'bind_port:={_port()}'])
+    assert code == 2
+    assert "parameter 'key_file' is not set" in capsys.readouterr().err
+    node = BridgeNode(context=ctx, parameter_overrides=_params(
+        'alpha', _port(), 'bravo', _port(), '', allow_unauthenticated=True))
+    try:
+        assert not node.auth.enabled
+        arrays = []
+        probe = rclpy.create_node('mmt_open_probe', context=ctx)
+        probe.create_subscription(DiagnosticArray, '/diagnostics', arrays.append, qos.STATUS)
+        executor = SingleThreadedExecutor(context=ctx)
+        for n in (node, probe):
+            executor.add_node(n)
+        assert spin_until(executor, lambda: any(
+            s.level == 1 and 'NOT authenticated' in s.message
+            for a in arrays for s in a.status if 'mm_bridge' in s.name), DEADLINE_S)
+        probe.destroy_node()
+    finally:
+        node.destroy_node()

@@ -51,9 +51,10 @@ def test_reporter_to_reporter_through_two_bridges(ctx, tmp_path):
         DataReporterNode(context=ctx, namespace=ns_s, parameter_overrides=_p(
             robot_id='spot1', store_dir='', topic_names=['chatter'],
             topics__chatter__type='std_msgs/msg/String', topics__chatter__data_class='key',
-            topics__chatter__destinations=['base'], status_period_s=0.2)),
+            topics__chatter__destinations=['base'], status_period_s=0.2,
+            key_file=str(key))),
         DataReporterNode(context=ctx, namespace=ns_b, parameter_overrides=_p(
-            robot_id='base', store_dir='', status_period_s=0.2)),
+            robot_id='base', store_dir='', status_period_s=0.2, key_file=str(key))),
     ]
     probe = rclpy.create_node('mmt_e2e_probe', context=ctx)
     nodes.append(probe)

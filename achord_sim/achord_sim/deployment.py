@@ -16,6 +16,7 @@ import math
 import pathlib
 from typing import Any, Mapping, Sequence
 
+from achord_data_reporter.team_key import write_new_key
 import yaml
 
 MAX_ROBOTS = 8
@@ -120,6 +121,18 @@ def shared_topics(mission: Mapping[str, Any]) -> tuple[SharedTopic, ...]:
     return tuple(topics)
 
 
+def fresh_key(run_dir: pathlib.Path) -> pathlib.Path:
+    """
+    Write a new random team key for this run (`run_dir/team.key`, mode 0600); return it.
+
+    Every bridge and reporter of the generated deployment reads it; a key left by an earlier
+    run in the same directory is replaced, so no two runs share a key.
+    """
+    path = run_dir / 'team.key'
+    path.unlink(missing_ok=True)
+    return pathlib.Path(write_new_key(path))
+
+
 def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path,
            key_file: pathlib.Path, world_file: pathlib.Path,
            base_position: Sequence[float]) -> dict[str, dict[str, Any]]:
@@ -140,7 +153,8 @@ def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path
             doc[f'/{member}/{node}'] = {'ros__parameters': block}
         _add(doc, member, 'mm_bridge', _bridge(layout, member, topics, budgets, key_file))
         _add(doc, member, 'data_reporter', _reporter(
-            layout, member, topics, run_dir, int(mission.get('republish_depth', 1000))))
+            layout, member, topics, run_dir, int(mission.get('republish_depth', 1000)),
+            key_file))
     x, y = float(base_position[0]), float(base_position[1])
     for member in members:
         _add(doc, member, 'irm_server', {'base.id': layout.base,
@@ -211,9 +225,11 @@ def _bridge(layout: Layout, member: str, topics: Sequence[SharedTopic],
 
 
 def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
-              run_dir: pathlib.Path, republish_depth: int) -> dict[str, Any]:
+              run_dir: pathlib.Path, republish_depth: int, key_file: pathlib.Path
+              ) -> dict[str, Any]:
     is_base = member == layout.base
-    params: dict[str, Any] = {'store_dir': str(run_dir / 'store' / member)}
+    params: dict[str, Any] = {'store_dir': str(run_dir / 'store' / member),
+                              'key_file': str(key_file)}
     names = []
     for topic in topics:
         if topic.to == 'base' and is_base:

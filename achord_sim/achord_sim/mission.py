@@ -18,7 +18,6 @@ import argparse
 import json
 import os
 import pathlib
-import secrets
 import sys
 import tempfile
 import time
@@ -103,9 +102,7 @@ def prepare(args: argparse.Namespace, run_dir: pathlib.Path) -> Prepared:
         port_base=args.port_base if args.port_base is not None
         else int(mission.get('port_base', 7400)))
     world_file = _world_file(args.template.resolve(), mission, args.world)
-    key_file = run_dir / 'mesh.key'
-    key_file.write_text(secrets.token_hex(32) + '\n')
-    key_file.chmod(0o600)
+    key_file = deployment.fresh_key(run_dir)
     doc = deployment.expand(template, layout, run_dir=run_dir, key_file=key_file,
                             world_file=world_file, base_position=_base_position(world_file))
     params = run_dir / 'deployment.yaml'

@@ -43,6 +43,10 @@ def test_peers_are_addressed_on_the_simulated_mesh_and_authenticated(tmp_path):
     assert spot2['peers.base.port'] == layout.mesh_port('base')
     assert spot2['peers.spot3.port'] == layout.mesh_port('spot3')
     assert spot2['key_file'] == str(tmp_path / 'k')
+    for member in ('base', 'spot1', 'spot2'):
+        assert doc[f'/{member}/mm_bridge']['ros__parameters']['key_file'] == str(tmp_path / 'k')
+        assert doc[f'/{member}/data_reporter']['ros__parameters']['key_file'] == str(
+            tmp_path / 'k')
     mission = deployment.load_template(TEMPLATE)['mission']
     assert spot2['peers.base.rate_bytes_per_s'] == mission['budget_to_base_bytes_per_s']
     assert spot2['peers.spot1.rate_bytes_per_s'] == mission['budget_to_teammate_bytes_per_s']
