@@ -37,6 +37,8 @@ def _keyed_sha256(key: bytes):
 class Authenticator:
     """Sign and verify datagrams with one pre-shared key, or pass everything when open."""
 
+    encrypts = False  # aead.AeadSealer is the encrypting counterpart
+
     def __init__(self, key: bytes | None, *, previous: bytes | None = None) -> None:
         if previous is not None and key is None:
             raise ValueError('a previous key needs a current key')
@@ -51,6 +53,19 @@ class Authenticator:
     def enabled(self) -> bool:
         """Return whether datagrams are authenticated."""
         return self._inner is not None
+
+    @property
+    def overhead_bytes(self) -> int:
+        """Return the bytes this adds to a datagram's header and payload."""
+        return self.tag_bytes
+
+    def seal(self, plain: bytes) -> bytes:
+        """Return header and payload with their tag appended (unchanged when open)."""
+        if self._inner is None:
+            return plain
+        mac = self._inner.copy()
+        mac.update(plain)
+        return plain + mac.digest()[:TAG_BYTES]
 
     def tag(self, data: bytes | memoryview) -> bytes:
         """Return the truncated tag of `data` (empty when open)."""

@@ -18,6 +18,7 @@ from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.team_key import KEY_SPECS
 
 from achord_mm_bridge import codecs
+from achord_mm_bridge.aead import CIPHERS, OVERHEAD_BYTES as AEAD_OVERHEAD_BYTES
 from achord_mm_bridge.engine import EngineConfig
 from achord_mm_bridge.peer_link import MAX_WINDOW
 from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
@@ -28,6 +29,7 @@ _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
 _HOST = re.compile(r'^[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?$')
 CODEC_CHOICES = tuple(codecs.NAMES)
+SECURITY_CHOICES = ('hmac', 'aead')
 RELIABLE_CLASSES = ('key', 'mission-critical')
 # Scheduling name of end-to-end Acks: small, and they unblock the peer's queues.
 ACK_TOPIC = 'achord/acks'
@@ -45,6 +47,14 @@ BASE_SPECS = (
     ParamSpec('accept_announced_peers', True,
               'Add robots that announce themselves but are not in peer_ids'),
     *KEY_SPECS,
+    ParamSpec('datagram_security', 'hmac',
+              'hmac: datagrams are authenticated (HMAC-SHA256), readable on the radio; aead: '
+              'authenticated and encrypted (nobody without the key reads payloads, epochs or '
+              'sequence numbers). Every bridge of a team must use the same',
+              choices=SECURITY_CHOICES),
+    ParamSpec('aead_cipher', 'chacha20-poly1305',
+              'Cipher of datagram_security aead (every bridge of a team the same)',
+              choices=tuple(CIPHERS)),
     ParamSpec('datagram_bytes', 1200,
               'Largest UDP payload sent, in bytes (keep under the path MTU minus 28)',
               minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
@@ -147,6 +157,8 @@ class BridgeConfig:
     key_file: str
     previous_key_file: str
     allow_unauthenticated: bool
+    datagram_security: str
+    aead_cipher: str
     max_deliveries: int
     socket_buffer_bytes: int
     default_rate_bytes_per_s: float
@@ -203,7 +215,11 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     if base['max_message_bytes'] > base['max_queued_bytes']:
         raise _fail('max_message_bytes', base['max_message_bytes'],
                     f"must not exceed max_queued_bytes = {base['max_queued_bytes']}")
-    chunk = base['datagram_bytes'] - HEADER_BYTES - TAG_BYTES
+    aead = base['datagram_security'] == 'aead'
+    if aead and not base['key_file']:
+        raise _fail('datagram_security', 'aead', "needs key_file (the team key it encrypts "
+                                                 'with)')
+    chunk = base['datagram_bytes'] - HEADER_BYTES - (AEAD_OVERHEAD_BYTES if aead else TAG_BYTES)
     if base['max_message_bytes'] > chunk * 0xFFFF:
         raise _fail('max_message_bytes', base['max_message_bytes'],
                     f'needs more than 65535 chunks of {chunk} bytes; raise datagram_bytes')
@@ -278,6 +294,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         accept_announced_peers=base['accept_announced_peers'], key_file=base['key_file'],
         previous_key_file=base['previous_key_file'],
         allow_unauthenticated=base['allow_unauthenticated'],
+        datagram_security=base['datagram_security'], aead_cipher=base['aead_cipher'],
         max_deliveries=base['max_deliveries'], socket_buffer_bytes=base['socket_buffer_bytes'],
         default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
         default_codec=codecs.parse(base['default_codec']),

@@ -30,8 +30,8 @@ def to_link_status(robot: str, links: Iterable[LinkStats], stamp: Time) -> LinkS
 
 
 def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
-                   counters: Mapping[str, int], stamp: Time, *, authenticated: bool
-                   ) -> DiagnosticArray:
+                   counters: Mapping[str, int], stamp: Time, *, authenticated: bool,
+                   security: str = '') -> DiagnosticArray:
     """Build the bridge's /diagnostics entry: health, per-peer state and every counter."""
     links = list(links)
     down = [link.peer for link in links if not link.connected]
@@ -48,6 +48,8 @@ def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
     if down and not authenticated:
         status.message += '; unreachable: ' + ', '.join(sorted(down))
     values = [KeyValue(key='authenticated', value=str(authenticated).lower())]
+    if security:
+        values.append(KeyValue(key='datagram_security', value=security))
     for link in links:
         p = f'peer.{link.peer}.'
         values += [KeyValue(key=p + 'connected', value=str(link.connected).lower()),

@@ -103,7 +103,7 @@ class Engine:
         self.resolve = resolve
         self.wire_id = sender_id_of(config.robot_id)
         self.epoch = config.epoch
-        self.chunk_bytes = config.datagram_bytes - HEADER_BYTES - auth.tag_bytes
+        self.chunk_bytes = config.datagram_bytes - HEADER_BYTES - auth.overhead_bytes
         self.counters: Counter[str] = Counter()
         self.delivered: deque[Delivery] = deque()
         self.links: dict[str, PeerLink] = {}
@@ -166,11 +166,11 @@ class Engine:
         flags = make_flags(frame, authenticated=self.auth.enabled)
         head = HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ctrl_seq, 0, 0,
                            0, 0, len(body)) + body
-        return head + self.auth.tag(head)
+        return self.auth.seal(head)
 
     def _ack_datagram(self, link: PeerLink) -> bytes:
         window = link.receiver.window
-        room = self.config.datagram_bytes - HEADER_BYTES - self.auth.tag_bytes - 16
+        room = self.config.datagram_bytes - HEADER_BYTES - self.auth.overhead_bytes - 16
         cum = window.cum if window.started else 0
         body = encode_ack_body(link.peer_epoch or 0, cum, window.mask, room)
         return self._control(link, FrameType.ACK, body)
@@ -221,7 +221,7 @@ class Engine:
         scheduler = link.scheduler
         backlog = link.backlog
         chunk_bytes = self.chunk_bytes
-        tag = self.auth.tag
+        seal = self.auth.seal
         pack = HEADER.pack
         wire_id = self.wire_id
         epoch = self.epoch
@@ -240,7 +240,7 @@ class Engine:
                 seq = sender.allocate()
                 head = pack(MAGIC, VERSION, msg.flags, wire_id, epoch, seq, msg.msg_id, index,
                             msg.count, msg.topic_id, len(chunk)) + chunk
-                datagram = head + tag(head)
+                datagram = seal(head)
                 sender.sent(seq, datagram, len(chunk), msg, now)
                 out.append((datagram, addr))
                 cost = len(datagram) + WIRE_OVERHEAD_BYTES
@@ -259,8 +259,15 @@ class Engine:
     def receive(self, datagram: bytes, now: float) -> None:
         """Take one datagram off the wire; every rejection increments a named counter."""
         counters = self.counters
+        if self.auth.encrypts:
+            plain, why = self.auth.open(datagram)
+            if plain is None:
+                counters['drop_' + why] += 1
+                return
+            datagram = plain
         try:
-            header, payload, _tag = decode(datagram, tag_bytes=self.auth.tag_bytes)
+            header, payload, _tag = decode(datagram, tag_bytes=self.auth.tag_bytes,
+                                           authenticated=self.auth.enabled)
         except FramingError as error:
             counters['drop_' + error.counter] += 1
             return

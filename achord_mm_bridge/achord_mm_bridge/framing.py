@@ -137,13 +137,18 @@ def pack_header(flags: int, sender_id: int, epoch: int, seq: int, msg_id: int,
 
 
 def decode(datagram: bytes | memoryview, *, tag_bytes: int,
-           max_datagram_bytes: int = MAX_DATAGRAM_BYTES) -> tuple[Header, memoryview, memoryview]:
+           max_datagram_bytes: int = MAX_DATAGRAM_BYTES,
+           authenticated: bool | None = None) -> tuple[Header, memoryview, memoryview]:
     """
     Split a datagram into header, payload and tag, or raise a FramingError subclass.
 
     `tag_bytes` is what this node expects: TAG_BYTES with a key, 0 running open. The tag
-    is returned unverified; checking it is auth's job.
+    is returned unverified; checking it is auth's job. `authenticated` (default: a tag is
+    expected) is what the authentication flag must say: an AEAD datagram, once decrypted,
+    is authenticated without a tag of its own.
     """
+    if authenticated is None:
+        authenticated = tag_bytes > 0
     size = len(datagram)
     if size > max_datagram_bytes:
         raise OversizedError(f'datagram of {size} bytes exceeds {max_datagram_bytes}')
@@ -157,7 +162,7 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
         raise WrongVersionError(f'protocol version {version}, this node speaks {VERSION}')
     if flags & FLAG_RESERVED:
         raise ContradictoryError(f'reserved flag bits set in 0x{flags:02x}')
-    if bool(flags & FLAG_AUTH) != (tag_bytes > 0):
+    if bool(flags & FLAG_AUTH) != authenticated:
         raise ContradictoryError('authentication flag does not match this node\'s key setup')
     expected = HEADER_BYTES + payload_len + tag_bytes
     if size < expected:

@@ -23,6 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from achord_mm_bridge import codecs
+from achord_mm_bridge.aead import AeadSealer
 from achord_mm_bridge.auth import Authenticator
 from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope, Route
 from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
@@ -56,7 +57,12 @@ class BridgeNode(Node):
             self.get_logger().warning(
                 'allow_unauthenticated is true and there is no key_file: datagrams are NOT '
                 f'authenticated; anyone who can reach port {cfg.bind_port} can inject data')
-        self.auth = Authenticator(keys.current, previous=keys.previous)
+        if cfg.datagram_security == 'aead':
+            assert keys.current is not None  # build_config refuses aead without key_file
+            self.auth: Authenticator | AeadSealer = AeadSealer(
+                keys.current, previous=keys.previous, cipher=cfg.aead_cipher)
+        else:
+            self.auth = Authenticator(keys.current, previous=keys.previous)
         try:
             self.peers = PeerTable(cfg.robot_id, list(cfg.peers),
                                    default_rate_bytes_per_s=cfg.default_rate_bytes_per_s,
@@ -104,7 +110,8 @@ class BridgeNode(Node):
         self.get_logger().info(
             f"bridge '{cfg.robot_id}' on {host}:{port}, peers: "
             f"{', '.join(p.robot_id for p in cfg.peers) or 'none yet'}, "
-            f"authentication {'on' if self.auth.enabled else 'OFF'}")
+            f"authentication {'on' if self.auth.enabled else 'OFF'}"
+            + (f', encrypted ({cfg.aead_cipher})' if self.auth.encrypts else ''))
 
     # -- outgoing ---------------------------------------------------------------------------
 
@@ -224,7 +231,9 @@ class BridgeNode(Node):
         self.link_status.publish(to_link_status(self.config.robot_id, links, stamp))
         self.diagnostics.publish(to_diagnostics(
             f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,
-            authenticated=self.auth.enabled))
+            authenticated=self.auth.enabled,
+            security=(self.config.aead_cipher if self.auth.encrypts else
+                      'hmac' if self.auth.enabled else 'none')))
         if self.transport.error is not None:
             self.get_logger().error(
                 f'socket thread stopped: {self.transport.error!r}',

@@ -6,6 +6,7 @@ import heapq
 import math
 import random
 
+from achord_mm_bridge.aead import AeadSealer
 from achord_mm_bridge.auth import Authenticator
 from achord_mm_bridge.engine import Engine, EngineConfig
 from achord_mm_bridge.peers import Peer, PeerTable
@@ -26,14 +27,19 @@ def make_mesh(names: list[str], *, rate: float = 1e6, key: bytes | None = KEY,
 
 
 def make_pair(*, rate: float = 1e6, key: bytes | None = KEY, epoch_a: int = 1,
-              epoch_b: int = 1, **overrides) -> tuple[Engine, Engine]:
-    """Return engines 'a' and 'b' that know each other (addresses are their names)."""
+              epoch_b: int = 1, aead: str | None = None, **overrides
+              ) -> tuple[Engine, Engine]:
+    """
+    Return engines 'a' and 'b' that know each other (addresses are their names).
+
+    `aead` names a cipher: the engines then encrypt (aead.AeadSealer) instead of HMAC.
+    """
     def engine(name: str, other: str, epoch: int) -> Engine:
         table = PeerTable(name, [Peer(other, other, 1, rate)], default_rate_bytes_per_s=rate,
                           accept_announced=True)
         config = EngineConfig(robot_id=name, epoch=epoch, **overrides)
-        return Engine(config, table, Authenticator(key), 0.0,
-                      resolve=lambda host, port: host)
+        auth = (AeadSealer(key, cipher=aead) if aead and key else Authenticator(key))
+        return Engine(config, table, auth, 0.0, resolve=lambda host, port: host)
     return engine('a', 'b', epoch_a), engine('b', 'a', epoch_b)
 
 

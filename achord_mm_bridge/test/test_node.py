@@ -47,12 +47,14 @@ def key_file(tmp_path):
     return path
 
 
-def test_envelopes_and_acks_cross_two_bridges(ctx, key_file):
+@pytest.mark.parametrize('security', ['hmac', 'aead'])
+def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
     pa, pb = _port(), _port()
-    a = BridgeNode(context=ctx, namespace='/mmt_a',
-                   parameter_overrides=_params('alpha', pa, 'bravo', pb, key_file))
-    b = BridgeNode(context=ctx, namespace='/mmt_b',
-                   parameter_overrides=_params('bravo', pb, 'alpha', pa, key_file))
+    a = BridgeNode(context=ctx, namespace='/mmt_a', parameter_overrides=_params(
+        'alpha', pa, 'bravo', pb, key_file, datagram_security=security))
+    b = BridgeNode(context=ctx, namespace='/mmt_b', parameter_overrides=_params(
+        'bravo', pb, 'alpha', pa, key_file, datagram_security=security))
+    assert a.auth.encrypts == (security == 'aead')
     probe = rclpy.create_node('mmt_probe', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     for node in (a, b, probe):
@@ -188,6 +190,10 @@ def test_wrong_parameter_stops_the_node_naming_it(ctx, key_file):
             'alpha', _port(), 'bravo', 1, key_file, **{'peers.bravo.via': 'nobody'}))
     with pytest.raises(ParameterError, match='robot_id'):
         BridgeNode(context=ctx, parameter_overrides=_params('', _port(), 'bravo', 1, key_file))
+    with pytest.raises(ParameterError, match="'datagram_security' = 'aead' needs key_file"):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', 1, '', allow_unauthenticated=True,
+            datagram_security='aead'))
 
 
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
