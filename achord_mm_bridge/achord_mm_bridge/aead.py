@@ -5,9 +5,9 @@ With HMAC (auth.py) anyone on the radio reads every header and payload; with thi
 datagram on the wire is a 3-byte prefix, a nonce and ciphertext: nobody without the team
 key reads payloads, topics, epochs or sequence numbers, or learns which robot sent it.
 
-Wire layout: magic b'\\xacE' (not the plain protocol's), version, a 12-byte nonce, then the
-plain datagram (framing.py header with FLAG_AUTH set, and payload, no HMAC tag) encrypted,
-followed by its 16-byte AEAD tag. The prefix is the associated data. The cipher is
+Wire layout: magic 0xAC 'E' (the plain protocol's is 0xAC 'H'), version, a 12-byte nonce,
+then the plain datagram (framing.py header with FLAG_AUTH set, and payload, no HMAC tag)
+encrypted, followed by its 16-byte AEAD tag. The prefix is the associated data. The cipher is
 ChaCha20-Poly1305 or AES-256-GCM from `cryptography`, keyed with the team key's
 'datagram aead' subkey.
 
