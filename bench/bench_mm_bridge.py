@@ -32,6 +32,7 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'achord_mm_bridge'))
 
+from achord_mm_bridge.aead import AeadSealer  # noqa: E402
 from achord_mm_bridge.auth import Authenticator  # noqa: E402
 from achord_mm_bridge.engine import Engine, EngineConfig, SubmitResult  # noqa: E402
 from achord_mm_bridge.peers import Peer, PeerTable  # noqa: E402
@@ -52,7 +53,17 @@ def _engine(name: str, other: str, port: int, args) -> Engine:
                       default_rate_bytes_per_s=LINK_RATE, accept_announced=False)
     config = EngineConfig(robot_id=name, epoch=time.time_ns(), datagram_bytes=args.datagram,
                           window=args.window, max_queued_bytes=64 * 1024 * 1024)
-    return Engine(config, table, Authenticator(KEY), time.monotonic(), resolve=resolve_udp)
+    return Engine(config, table, _auth(getattr(args, 'security', 'hmac')), time.monotonic(),
+                  resolve=resolve_udp)
+
+
+def _auth(security: str):
+    """Return the engine's datagram protection: hmac, none, or an AEAD cipher's name."""
+    if security == 'hmac':
+        return Authenticator(KEY)
+    if security == 'none':
+        return Authenticator(None)
+    return AeadSealer(KEY, cipher=security)
 
 
 def _receiver(port_self: int, port_peer: int, args, expect: int, conn) -> None:
@@ -119,7 +130,8 @@ def bench_loopback(args) -> dict:
     result = {
         'scenario': 'loopback', 'load_average': round(os.getloadavg()[0], 2),
         'messages': args.messages, 'message_bytes': args.size,
-        'datagram_bytes': args.datagram, 'window': args.window, 'auth': True,
+        'datagram_bytes': args.datagram, 'window': args.window,
+        'security': getattr(args, 'security', 'hmac'),
         'delivered': rx['got'], 'elapsed_s': round(elapsed, 3),
         'goodput_mbit_s': round(good_bytes * 8 / elapsed / 1e6, 1),
         'cpu_s_per_gb': round((tx_cpu + rx['cpu_s']) / gbytes, 2) if gbytes else None,
