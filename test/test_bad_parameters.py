@@ -21,6 +21,10 @@ CASES = [
      "parameter 'telemetry_count' = 'many' has type str, expected int"),
     ('achord_sim', 'mission_monitor', 'report_period_s: 0.0',
      "parameter 'report_period_s' = 0.0 is out of range"),
+    # Authenticated by default: no key_file, no start (unless allow_unauthenticated).
+    ('achord_mm_bridge', 'mm_bridge', 'robot_id: spot1', "parameter 'key_file' is not set"),
+    ('achord_data_reporter', 'data_reporter', 'robot_id: spot1',
+     "parameter 'key_file' is not set"),
 ]
 
 
@@ -56,7 +60,8 @@ def _node_executables():
     found = []
     for exe in sorted(INSTALL.glob('*/lib/*/*')):
         package, name = exe.parent.name, exe.name
-        if exe.is_file() and os.access(exe, os.X_OK) and name not in ('mission', 'robot'):
+        if exe.is_file() and os.access(exe, os.X_OK) and name not in ('mission', 'robot',
+                                                                        'keygen'):
             found.append((package, name))
     return found
 
@@ -73,3 +78,12 @@ def test_every_node_executable_stops_on_an_unknown_parameter(tmp_path, package, 
                           env=dict(os.environ), capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done.stdout + done.stderr
     assert "parameter '" in done.stderr, done.stderr
+
+
+def test_installed_keygen_makes_a_key_once(tmp_path):
+    exe = INSTALL / 'achord_mm_bridge' / 'lib' / 'achord_mm_bridge' / 'keygen'
+    key = tmp_path / 'team.key'
+    first = subprocess.run([str(exe), str(key)], capture_output=True, text=True, timeout=60)
+    assert first.returncode == 0 and len(key.read_text().strip()) == 64, first.stderr
+    again = subprocess.run([str(exe), str(key)], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and 'refusing to overwrite' in again.stderr
