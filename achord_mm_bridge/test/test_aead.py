@@ -73,3 +73,25 @@ def test_an_encrypted_and_a_plain_bridge_do_not_talk_and_count_why():
     assert not b.delivered and not a.delivered
     assert b.counters['drop_bad_magic'] > 0
     assert a.counters['drop_not_encrypted'] > 0
+
+
+def test_random_and_mutated_datagrams_are_counted_drops_never_crashes():
+    a, b = make_pair(aead='aes-256-gcm')
+    net = SimNet({'a': a, 'b': b})
+    a.submit('b', 't', bytes(5000))
+    net.run_until(lambda: len(b.delivered) == 1, limit_s=5)
+    real = [d for _, d in net.tap]
+    rng = random.Random(12)
+    before = sum(v for k, v in b.counters.items() if k.startswith('drop_'))
+    sealer = AeadSealer(KEY, cipher='aes-256-gcm')
+    junk = [rng.randbytes(rng.randint(0, 1500)) for _ in range(300)]
+    junk += [sealer.seal(rng.randbytes(rng.randint(0, 200))) for _ in range(300)]
+    for datagram in real[:50]:
+        mutated = bytearray(datagram)
+        mutated[rng.randrange(len(mutated))] ^= 1 << rng.randrange(8)
+        junk.append(bytes(mutated))
+    for datagram in junk:
+        b.receive(datagram, net.now)
+    after = sum(v for k, v in b.counters.items() if k.startswith('drop_'))
+    assert after - before == len(junk)
+    assert len(b.delivered) == 1
