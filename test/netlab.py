@@ -674,7 +674,10 @@ def probe_main(argv: Sequence[str]) -> int:
         def on_diagnostics(msg) -> None:
             for status in msg.status:
                 values = {kv.key: kv.value for kv in status.values}
-                say('DIAG ' + json.dumps({'name': status.name, 'values': values}))
+                say('DIAG ' + json.dumps({'name': status.name, 'values': values,
+                                          'level': int.from_bytes(status.level, 'little')
+                                          if isinstance(status.level, bytes)
+                                          else int(status.level)}))
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
                                  achord_qos.STATUS)
     if spec.get('link_status'):
@@ -742,6 +745,7 @@ class Probe:
         self.matched: dict[str, int] = {}
         self.other: list[str] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
+        self.levels: dict[str, list[int]] = {}  # every level each status was published at
         self.links: list[dict] = []
         self.ready = threading.Event()
         self._lock = threading.Lock()
@@ -770,6 +774,7 @@ class Probe:
                 elif words[0] == 'DIAG':
                     status = json.loads(line[5:])
                     self.diagnostics[status['name']] = status['values']
+                    self.levels.setdefault(status['name'], []).append(status.get('level', 0))
                 elif words[0] == 'LINK':
                     self.links.append(json.loads(line[5:]))
                 elif words[0] == 'READY':

@@ -60,8 +60,8 @@ def _node_executables():
     found = []
     for exe in sorted(INSTALL.glob('*/lib/*/*')):
         package, name = exe.parent.name, exe.name
-        if exe.is_file() and os.access(exe, os.X_OK) and name not in ('mission', 'robot',
-                                                                        'keygen'):
+        not_nodes = ('mission', 'robot', 'keygen')
+        if exe.is_file() and os.access(exe, os.X_OK) and name not in not_nodes:
             found.append((package, name))
     return found
 
