@@ -1,0 +1,172 @@
+"""
+The attacker of test_system_forgery: forges what a participant without the team key can.
+
+    python test/attacker.py envelopes '<json>'   a local DDS participant on a robot
+    python test/attacker.py datagrams '<json>'   anyone on the radio, against a keyless bridge
+
+`envelopes` (spec: namespace, topic, after, copies) reads the robot's real Envelopes on
+achord/outbox and, once `after` of `topic` went by, publishes on the same topic `copies`
+each of: a forged Envelope with a new epoch (epoch + 1, seq 1, no tag), one with epoch
+2^64-1, one with the real epoch and floor 10^9 (a random tag), and on achord/ack_in a
+forged Ack covering 10^9 (a random tag). It prints `FORGED {counts}` and stays up (reliable
+publishers must live until their data is read) until SIGINT.
+
+`datagrams` (spec: dev, robot, target, port, topic, after, count) sniffs the bridge
+datagrams `robot` sends to target:port on `dev` (AF_PACKET), learns their epoch and sequence
+numbers, and then sends `count` spoofed DATA datagrams in the name of `robot`, each one
+forged Envelope (with an epoch of 2^64-1, with floor 10^9, plain data; each with a random
+tag) that the keyless bridge cannot tell from real ones. Prints `SPOOFED n` and exits.
+
+Every forged payload is a probe payload with seq 777777, so a delivery would show.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import struct
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import netlab  # noqa: E402
+
+BOGUS_SEQ = 777777
+
+
+def _forged_envelope(real, **fields):
+    from achord_msgs.msg import Envelope
+    payload = netlab.probe_payload(BOGUS_SEQ, 64)
+    env = Envelope(source=real['source'], destination=real['destination'],
+                   topic=real['topic'], type_name=real['type_name'],
+                   data_class=real['data_class'], codec=0, raw_size=len(payload),
+                   payload=payload)
+    for name, value in fields.items():
+        setattr(env, name, value)
+    return env
+
+
+def envelopes(spec: dict) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from achord_data_reporter import qos
+    from achord_msgs.msg import Ack, Envelope
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('intruder', namespace=spec['namespace'], context=context)
+    outbox = node.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
+    ack_in = node.create_publisher(Ack, 'achord/ack_in', qos.TRANSPORT)
+    seen: list[Envelope] = []
+    node.create_subscription(
+        Envelope, 'achord/outbox',
+        lambda m: seen.append(m) if m.topic == spec['topic'] and m.auth else None,
+        qos.TRANSPORT)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    counts = {'new_epoch': 0, 'max_epoch': 0, 'floor': 0, 'ack': 0}
+    try:
+        while context.ok() and len(seen) < int(spec['after']):
+            executor.spin_once(timeout_sec=0.1)
+        real = seen[-1]
+        names = ('source', 'destination', 'topic', 'type_name', 'data_class')
+        fields = {k: getattr(real, k) for k in names}
+        for _ in range(int(spec['copies'])):
+            outbox.publish(_forged_envelope(fields, epoch=real.epoch + 1, seq=1, floor=1))
+            counts['new_epoch'] += 1
+            outbox.publish(_forged_envelope(fields, epoch=2**64 - 1, seq=1, floor=1))
+            counts['max_epoch'] += 1
+            outbox.publish(_forged_envelope(fields, epoch=real.epoch, seq=real.seq + 1,
+                                            floor=10**9, auth=os.urandom(16)))
+            counts['floor'] += 1
+            ack_in.publish(Ack(source=real.destination, destination=real.source,
+                               topic=real.topic, cumulative=10**9, epoch=real.epoch,
+                               auth=os.urandom(16)))
+            counts['ack'] += 1
+            executor.spin_once(timeout_sec=0.02)
+        print('FORGED ' + json.dumps(counts), flush=True)
+        while context.ok():
+            executor.spin_once(timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        context.try_shutdown()
+    return 0
+
+
+def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
+    """Return (epoch, highest seq, highest msg id) of `robot`'s DATA datagrams to target."""
+    from achord_mm_bridge.framing import decode, FramingError, FrameType
+    from achord_mm_bridge.peers import sender_id_of
+    wire_id = sender_id_of(robot)
+    raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.ntohs(0x0003))
+    raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 * 1024 * 1024)
+    raw.bind((dev, 0))
+    raw.settimeout(30.0)
+    seen, epoch, highest, msg_id = 0, 0, 0, 0
+    draining = False
+    while True:
+        if seen >= after and not draining:
+            raw.setblocking(False)  # then read what is buffered: the newest numbers count
+            draining = True
+        try:
+            frame = raw.recv(65535)
+        except BlockingIOError:
+            break
+        if len(frame) < 42 or frame[12:14] != b'\x08\x00' or frame[23] != 17:
+            continue
+        ihl = (frame[14] & 0x0F) * 4
+        dst = socket.inet_ntoa(frame[30:34])
+        udp = 14 + ihl
+        (dport,) = struct.unpack_from('!H', frame, udp + 2)
+        if (dst, dport) != target:
+            continue
+        try:
+            header, _, _ = decode(frame[udp + 8:], tag_bytes=0)
+        except FramingError:
+            continue
+        if header.sender_id == wire_id and header.frame_type is FrameType.DATA:
+            seen += 1
+            epoch, highest = header.epoch, max(highest, header.seq)
+            msg_id = max(msg_id, header.msg_id)
+    raw.close()
+    return epoch, highest, msg_id
+
+
+def datagrams(spec: dict) -> int:
+    from rclpy.serialization import serialize_message
+    from achord_mm_bridge.framing import Channel, FrameType, make_flags, pack_header
+    from achord_mm_bridge.peer_link import topic_id_of
+    from achord_mm_bridge.peers import sender_id_of
+
+    target = (spec['target'], int(spec['port']))
+    epoch, highest, msg_id = _sniff(spec['dev'], target, spec['robot'], int(spec['after']))
+    real = {'source': spec['robot'], 'destination': spec['destination'],
+            'topic': spec['topic'], 'type_name': 'std_msgs/msg/UInt8MultiArray',
+            'data_class': 1}
+    variants = [dict(epoch=2**64 - 1, seq=1, floor=1), dict(epoch=1, seq=5, floor=10**9),
+                dict(epoch=1, seq=3, floor=1)]
+    flags = make_flags(FrameType.DATA, authenticated=False, codec=0, channel=Channel.ENVELOPE)
+    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sent = 0
+    for i in range(int(spec['count'])):
+        forged = _forged_envelope(real, **variants[i % len(variants)], auth=os.urandom(16))
+        body = serialize_message(forged)
+        # Sequence numbers and message ids ahead of the real ones, inside the receiver's
+        # windows (2048 datagrams), so the keyless bridge takes them for real ones: far
+        # enough ahead that a sniffer running late on a loaded machine is still ahead.
+        datagram = pack_header(flags, sender_id_of(spec['robot']), epoch, highest + 1000 + i,
+                               msg_id + 1000 + i, 0, 1, topic_id_of(spec['topic']),
+                               len(body)) + body
+        out.sendto(datagram, target)
+        sent += 1
+        time.sleep(0.01)
+    print(f'SPOOFED {sent} epoch {epoch} after seq {highest}', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    mode, spec_text = sys.argv[1], sys.argv[2]
+    sys.exit({'envelopes': envelopes, 'datagrams': datagrams}[mode](json.loads(spec_text)))
