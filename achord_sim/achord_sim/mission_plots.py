@@ -57,11 +57,19 @@ def network_snapshots(track: Sequence[Row], path: pathlib.Path, *, count: int = 
                       ) -> pathlib.Path:
     """The mesh at `count` times: base, robots, radios, links coloured by SNR."""
     t0 = _t0(track)
-    picks = [track[round(i * (len(track) - 1) / max(1, count - 1))] for i in range(count)] \
+    # The mission's first sample is everybody at the base: take the ends of equal parts.
+    picks = [track[round((i + 1) * (len(track) - 1) / count)] for i in range(count)] \
         if track else []
-    fig, axes = plt.subplots(1, max(1, len(picks)), figsize=(4.2 * max(1, len(picks)), 4.2),
+    xs = [p[0] for r in track for p in list(r['positions'].values())
+          + list(r.get('radios', {}).values())] + [0.0]
+    ys = [p[1] for r in track for p in list(r['positions'].values())
+          + list(r.get('radios', {}).values())] + [0.0]
+    cols = 2 if len(picks) == 4 else max(1, len(picks))
+    rows = max(1, -(-len(picks) // cols))
+    aspect = (max(ys) - min(ys) + 10) / (max(xs) - min(xs) + 10)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.5 * cols + 1, (5.5 * aspect + 0.6) * rows),
                              squeeze=False)
-    for ax, row in zip(axes[0], picks):
+    for ax, row in zip(axes.flat, picks):
         where = {str(row.get('base_id', 'base')): tuple(row.get('base', (0.0, 0.0)))}
         where.update({r: tuple(p) for r, p in row['positions'].items()})
         where.update({r: tuple(p) for r, p in row.get('radios', {}).items()})
@@ -79,9 +87,11 @@ def network_snapshots(track: Sequence[Row], path: pathlib.Path, *, count: int = 
             ax.plot([p[0] for p in radios], [p[1] for p in radios], '^', color='tab:green',
                     ms=7, label='radio')
         ax.set_title(f't = {row["t"] - t0:.0f} s', fontsize=9)
-        ax.set_aspect('equal', adjustable='datalim')
+        ax.set_xlim(min(xs) - 5, max(xs) + 5)
+        ax.set_ylim(min(ys) - 5, max(ys) + 5)
+        ax.set_aspect('equal')
         ax.grid(alpha=0.3)
-    fig.colorbar(cm.ScalarMappable(norm=SNR_NORM, cmap=SNR_MAP), ax=list(axes[0]),
+    fig.colorbar(cm.ScalarMappable(norm=SNR_NORM, cmap=SNR_MAP), ax=list(axes.flat),
                  label='link SNR (dB)', shrink=0.8)
     return _save(fig, path, tight=False)
 
