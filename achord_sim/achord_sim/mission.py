@@ -72,6 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--compare', choices=('ordered',), default=None,
                         help='run the mission twice, mission-critical data ordered and '
                              'unordered, and report both side by side')
+    parser.add_argument('--artifact-bytes', type=int, default=None,
+                        help="size of each mission-critical artifact report (default: the "
+                             "template's; an artifact with an image crop is tens of kB)")
     parser.add_argument('--quiet', action='store_true',
                         help='no progress and no process output (the run directory has '
                              'mission.log); only the result')
@@ -115,6 +118,9 @@ def prepare(args: argparse.Namespace, run_dir: pathlib.Path, *,
                 entry['ordered'] = mc_ordered
     if args.seed is not None:
         mission['seed'] = args.seed
+    if args.artifact_bytes is not None:
+        template['robot'].setdefault('traffic_generator', {})['artifact_bytes'] = \
+            args.artifact_bytes
     count = args.robots if args.robots is not None else int(mission.get('robots', 4))
     layout = deployment.Layout(
         base=str(mission.get('base_id', 'base')),
@@ -309,6 +315,14 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
         logs = mission_metrics.load(run_dir / name, tuple(result['robots']))
         events[name] = mission_metrics.backlog_after_reconnect(
             logs.track, logs.robots_log, tuple(result['robots']))['events']
+        mc = mission_metrics.backlog_after_reconnect(
+            logs.track, logs.robots_log, tuple(result['robots']), data_class='2')
+        series = mission_metrics.backlog_series(logs.robots_log, data_class='2')
+        values = [b for points in series.values() for _, b in points]
+        result['mc'] = {'peak_mc_backlog_after_reconnect_bytes': int(mc['peak_bytes']),
+                        'peak_mc_backlog_bytes': max(values, default=0),
+                        'mean_mc_backlog_bytes': int(sum(values) / len(values)) if values
+                        else 0}
     compare = {}
     for name, report in runs.items():
         curves = [b for e in events[name] for _, b in e['curve']]
@@ -320,6 +334,7 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
             'reconnects': len(events[name]),
             'max_delay_mission_critical_s':
                 report['metrics']['max_delay_by_class_s'].get('mission-critical', 0.0),
+            **report['mc'],
             'ok': report['ok'], 'table_i': report['table_i'], 'run_dir': name}
     plot = mission_plots.backlog_after_reconnect(events, run_dir / 'backlog_after_reconnect.png')
     doc = {'ok': all(r['ok'] for r in runs.values()), 'compare': compare,

@@ -250,12 +250,15 @@ def exploring(robots_log: Iterable[Row], end_t: float) -> dict[str, Any]:
             'robots': sorted(r for r, t in per.items() if t > 0)}
 
 
-def backlog_series(robots_log: Iterable[Row]) -> dict[str, list[tuple[float, int]]]:
-    """Return, per robot, (time, queued bytes) from its buffer_status."""
+def backlog_series(robots_log: Iterable[Row], *, data_class: str | None = None
+                   ) -> dict[str, list[tuple[float, int]]]:
+    """Return, per robot, (time, queued bytes) from its buffer_status (of one class: '1', '2')."""
     out: dict[str, list[tuple[float, int]]] = defaultdict(list)
     for row in robots_log:
         if row.get('kind') == 'buffer':
-            out[row['robot']].append((float(row['t']), int(row['total_bytes'])))
+            queued = int(row['total_bytes']) if data_class is None \
+                else int(row.get('by_class', {}).get(data_class, 0))
+            out[row['robot']].append((float(row['t']), queued))
     return dict(out)
 
 
@@ -275,10 +278,10 @@ def reconnects(track: Sequence[Row], robot: str) -> list[float]:
 
 
 def backlog_after_reconnect(track: Sequence[Row], robots_log: Iterable[Row],
-                            robots: Iterable[str], *, window_s: float = RECONNECT_WINDOW_S
-                            ) -> dict[str, Any]:
+                            robots: Iterable[str], *, window_s: float = RECONNECT_WINDOW_S,
+                            data_class: str | None = None) -> dict[str, Any]:
     """Return every reconnect's backlog curve (s after it, bytes) and the peak over all."""
-    series = backlog_series(robots_log)
+    series = backlog_series(robots_log, data_class=data_class)
     events = []
     for robot in robots:
         points = series.get(robot, [])

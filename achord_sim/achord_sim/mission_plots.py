@@ -30,7 +30,7 @@ def _t0(track: Sequence[Row]) -> float:
 
 def backlog(track: Sequence[Row], robots_log: Sequence[Row], robots: Sequence[str],
             path: pathlib.Path) -> pathlib.Path:
-    """Backlog per robot over time; red where it had no route to the base, yellow weak."""
+    """Plot backlog per robot over time; red where it had no route to the base, yellow weak."""
     t0 = _t0(track)
     series = mm.backlog_series(robots_log)
     fig, axes = plt.subplots(len(robots), 1, figsize=(9, 1.8 * len(robots) + 0.6),
@@ -55,7 +55,7 @@ def backlog(track: Sequence[Row], robots_log: Sequence[Row], robots: Sequence[st
 
 def network_snapshots(track: Sequence[Row], path: pathlib.Path, *, count: int = 4
                       ) -> pathlib.Path:
-    """The mesh at `count` times: base, robots, radios, links coloured by SNR."""
+    """Draw the mesh at `count` times: base, robots, radios, links coloured by SNR."""
     t0 = _t0(track)
     # The mission's first sample is everybody at the base: take the ends of equal parts.
     picks = [track[round((i + 1) * (len(track) - 1) / count)] for i in range(count)] \
@@ -97,7 +97,7 @@ def network_snapshots(track: Sequence[Row], path: pathlib.Path, *, count: int = 
 
 
 def connectivity_map(track: Sequence[Row], path: pathlib.Path) -> pathlib.Path:
-    """Robot tracks coloured by the bottleneck SNR measured there (grey: no route)."""
+    """Draw robot tracks coloured by the bottleneck SNR measured there (grey: no route)."""
     fig, ax = plt.subplots(figsize=(7, 6))
     xs, ys, snrs, nx, ny = [], [], [], [], []
     for row in track:
@@ -129,7 +129,7 @@ def connectivity_map(track: Sequence[Row], path: pathlib.Path) -> pathlib.Path:
 
 def rates(track: Sequence[Row], deliveries: Sequence[Row], path: pathlib.Path
           ) -> pathlib.Path:
-    """Data rates at the base over 1 s windows: radio in, radio out, reports delivered."""
+    """Plot data rates at the base over 1 s windows: radio in, radio out, reports delivered."""
     t0 = _t0(track)
     fig, ax = plt.subplots(figsize=(9, 3.2))
     ts, rx, tx = [], [], []
@@ -154,7 +154,7 @@ def rates(track: Sequence[Row], deliveries: Sequence[Row], path: pathlib.Path
 
 def backlog_after_reconnect(runs: Mapping[str, Sequence[Mapping[str, Any]]],
                             path: pathlib.Path) -> pathlib.Path:
-    """Each run's backlog curves after every reconnect (thin) and their pointwise mean."""
+    """Plot each run's backlog curves after every reconnect (thin) and their pointwise mean."""
     fig, ax = plt.subplots(figsize=(8, 4))
     palette = ['tab:red', 'tab:blue', 'tab:green', 'tab:purple']
     for colour, (name, events) in zip(palette, runs.items()):

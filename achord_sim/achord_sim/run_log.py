@@ -70,7 +70,7 @@ class JsonLines:
                 self.errors += 1
 
     def close(self) -> None:
-        """Flush and close (writes after this are ignored)."""
+        """Flush and close the file; later writes are ignored."""
         if self._stream is not None:
             self.flush()
             self._stream.close()
