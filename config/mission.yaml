@@ -19,10 +19,12 @@ mission:
   republish_depth: 1000      # history of the base's republished key topics (bursts after gaps)
   budget_to_base_bytes_per_s: 60000.0       # each bridge's link budget towards the base
   budget_to_teammate_bytes_per_s: 60000.0   # ... and each teammate (>= the topics' sum)
-  # Topics that cross the radio (Data Reporter + MM bridge). to: base | team.
+  # Topics that cross the radio (Data Reporter + MM bridge). to: base | team. A mission-
+  # critical topic's `ordered: true` makes the receiver deliver it in order and acknowledge
+  # only what it delivered (the paper's first design; `--compare ordered` runs both).
   shared_topics:
     artifacts: {type: std_msgs/msg/String, data_class: mission-critical,
-                rate_bytes_per_s: 15000.0, to: base}
+                rate_bytes_per_s: 15000.0, to: base, ordered: false}
     telemetry: {type: std_msgs/msg/String, data_class: key, rate_bytes_per_s: 35000.0,
                 to: base}
     irm_delta: {type: achord_msgs/msg/IrmDelta, data_class: key, rate_bytes_per_s: 10000.0,

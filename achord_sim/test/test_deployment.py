@@ -102,3 +102,29 @@ def test_a_shared_topic_with_an_unknown_destination_is_refused():
     with pytest.raises(deployment.DeploymentError, match="'base' or 'team'"):
         deployment.shared_topics({'shared_topics': {
             'x': {'type': 'std_msgs/msg/String', 'data_class': 'key', 'to': 'everyone'}}})
+
+
+def test_ordered_mission_critical_reaches_the_base_reporter_and_key_cannot_ask(tmp_path):
+    template = deployment.load_template(TEMPLATE)
+    template['mission']['shared_topics']['artifacts']['ordered'] = True
+    layout = deployment.Layout('base', deployment.robot_ids(2), 7400)
+    doc = deployment.expand(template, layout, run_dir=tmp_path, key_file=tmp_path / 'k',
+                            world_file=tmp_path / 'w.yaml', base_position=(0.0, 0.0))
+    assert params(doc, '/base/data_reporter')['topics.artifacts.ordered'] is True
+    assert 'topics.telemetry.ordered' not in params(doc, '/base/data_reporter')
+    default = _expand(2, tmp_path)
+    assert 'topics.artifacts.ordered' not in params(default, '/base/data_reporter')
+    template['mission']['shared_topics']['telemetry']['ordered'] = True
+    with pytest.raises(deployment.DeploymentError,
+                       match=r"telemetry'.ordered is for mission-critical"):
+        deployment.expand(template, layout, run_dir=tmp_path, key_file=tmp_path / 'k',
+                          world_file=tmp_path / 'w.yaml', base_position=(0.0, 0.0))
+
+
+def test_the_run_writes_its_raw_logs_into_the_run_directory(tmp_path):
+    doc = _expand(2, tmp_path)
+    assert params(doc, '/base/mission_monitor')['log_path'] == str(tmp_path / 'deliveries.jsonl')
+    assert params(doc, '/base/mission_recorder')['mcap_path'] == str(tmp_path / 'mission.mcap')
+    assert params(doc, '/world')['track_path'] == str(tmp_path / 'world_track.jsonl')
+    assert params(doc, '/spot2/traffic_generator')['log_path'] == \
+        str(tmp_path / 'traffic_spot2.json')
