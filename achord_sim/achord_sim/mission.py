@@ -27,6 +27,7 @@ import math
 import os
 import pathlib
 import secrets
+import signal
 import sys
 import tempfile
 import time
@@ -174,10 +175,13 @@ class Display:
         self._log.write(text + '\n')
         self._log.flush()
         if always or not self.quiet:
-            if self.tty and self._drawn:
-                sys.stdout.write('\n')
-                self._drawn = 0
-            print(text, flush=True)
+            try:
+                if self.tty and self._drawn:
+                    sys.stdout.write('\n')
+                    self._drawn = 0
+                print(text, flush=True)
+            except OSError:  # the terminal went away: mission.log has it
+                pass
 
     def tick(self, elapsed_s: float) -> None:
         """Refresh the status block (terminal) or print a status line every 10 s (log)."""
@@ -372,9 +376,17 @@ def machine() -> str:
     return f'{model or "unknown CPU"}, {os.cpu_count()} cores (nproc {usable})'
 
 
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run the mission (or the comparison), return its exit code."""
     args = _parser().parse_args(argv)
+    # A closed terminal (SIGHUP) or a supervisor's SIGTERM stops the mission as Ctrl-C does:
+    # every process of the run is stopped, none is left behind.
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     run_dir = (args.run_dir or pathlib.Path(tempfile.mkdtemp(prefix='achord-mission-'))).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     display = Display(quiet=args.quiet, tty=sys.stdout.isatty(),
