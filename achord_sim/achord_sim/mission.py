@@ -323,7 +323,8 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
             logs.track, logs.robots_log, tuple(result['robots']), data_class='2')
         series = mission_metrics.backlog_series(logs.robots_log, data_class='2')
         values = [b for points in series.values() for _, b in points]
-        result['mc'] = {'peak_mc_backlog_after_reconnect_bytes': int(mc['peak_bytes']),
+        result['mc'] = {'peak_mc_backlog_after_reconnect_bytes': int(mc['peak_bytes'])
+                        if mc['events'] else None,
                         'peak_mc_backlog_bytes': max(values, default=0),
                         'mean_mc_backlog_bytes': int(sum(values) / len(values)) if values
                         else 0}
@@ -334,7 +335,7 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
             'peak_backlog_after_reconnect_bytes':
                 report['table_i']['peak_backlog_after_reconnect_bytes'],
             'mean_backlog_after_reconnect_bytes': int(sum(curves) / len(curves)) if curves
-            else 0,
+            else None,
             'reconnects': len(events[name]),
             'max_delay_mission_critical_s':
                 report['metrics']['max_delay_by_class_s'].get('mission-critical', 0.0),
@@ -354,9 +355,10 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
           'Each run\'s own report: `ordered/report.md`, `unordered/report.md`.', '']
     (run_dir / 'report.md').write_text('\n'.join(md))
     for name, c in compare.items():
+        peak = c['peak_backlog_after_reconnect_bytes']
         display.say(f"[mission] {name}: peak backlog after reconnect "
-                    f"{c['peak_backlog_after_reconnect_bytes'] / 1000:.0f} kB, mean "
-                    f"{c['mean_backlog_after_reconnect_bytes'] / 1000:.0f} kB over "
+                    f"{'-' if peak is None else round(peak / 1000)} kB, mean "
+                    f"{round((c['mean_backlog_after_reconnect_bytes'] or 0) / 1000)} kB over "
                     f"{c['reconnects']} reconnects", always=True)
     display.say(f'[mission] compare report: {run_dir / "report.md"}', always=True)
     return 0 if doc['ok'] else 1

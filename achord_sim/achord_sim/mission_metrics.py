@@ -323,7 +323,9 @@ def compute(logs: RunLogs, robots: Sequence[str], classes: Mapping[str, str]) ->
         'mean_rate_robots_to_base_mbit_s': round(radio['mean_robots_to_base'], 3),
         'mean_rate_base_to_robots_mbit_s': round(radio['mean_base_to_robots'], 3),
         'peak_delivered_rate_mbit_s': round(max(delivered, default=0.0), 3),
-        'peak_backlog_after_reconnect_bytes': int(after['peak_bytes']),
+        # None, not 0, when the route never came back after a loss: nothing to measure.
+        'peak_backlog_after_reconnect_bytes': int(after['peak_bytes']) if after['events']
+        else None,
     }
     per_robot = {}
     for robot in robots:

@@ -137,6 +137,7 @@ def compare_section(compare: Mapping[str, Mapping[str, Any]]) -> list[str]:
     for key, label, fmt in rows:
         if any(key in compare[n] for n in names):
             out.append(f'| {label} | ' + ' | '.join(
-                fmt(compare[n][key]) if key in compare[n] else '' for n in names) + ' |')
+                '' if key not in compare[n] else 'no reconnect' if compare[n][key] is None
+                else fmt(compare[n][key]) for n in names) + ' |')
     out.append('')
     return out
