@@ -22,6 +22,7 @@ setup(
         'console_scripts': [
             'traffic_generator = achord_sim.traffic_node:main',
             'mission_monitor = achord_sim.monitor_node:main',
+            'mission_recorder = achord_sim.recorder_node:main',
             'mission = achord_sim.mission:main',
             'world = achord_sim.world_node:main',
         ],

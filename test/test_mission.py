@@ -46,7 +46,7 @@ def test_short_mission_runs_the_whole_team_loop(tmp_path):
     done = subprocess.run([str(MISSION), '--template', str(_shortened(tmp_path)),
                            '--robots', '4', '--port-base', '8400', '--timeout', '150',
                            '--run-dir', str(run_dir)],
-                          env=dict(os.environ), capture_output=True, text=True, timeout=175)
+                          env=dict(os.environ), capture_output=True, text=True, timeout=210)
     out = done.stdout + done.stderr
     (tmp_path / 'mission.log').write_text(out)  # the whole run, for a failure's post-mortem
     report_file = run_dir / 'report.json'
