@@ -26,6 +26,7 @@ import json
 import math
 import os
 import pathlib
+import signal
 import sys
 import tempfile
 import time
@@ -71,6 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--compare', choices=('ordered',), default=None,
                         help='run the mission twice, mission-critical data ordered and '
                              'unordered, and report both side by side')
+    parser.add_argument('--artifact-bytes', type=int, default=None,
+                        help="size of each mission-critical artifact report (default: the "
+                             "template's; an artifact with an image crop is tens of kB)")
     parser.add_argument('--quiet', action='store_true',
                         help='no progress and no process output (the run directory has '
                              'mission.log); only the result')
@@ -114,6 +118,9 @@ def prepare(args: argparse.Namespace, run_dir: pathlib.Path, *,
                 entry['ordered'] = mc_ordered
     if args.seed is not None:
         mission['seed'] = args.seed
+    if args.artifact_bytes is not None:
+        template['robot'].setdefault('traffic_generator', {})['artifact_bytes'] = \
+            args.artifact_bytes
     count = args.robots if args.robots is not None else int(mission.get('robots', 4))
     layout = deployment.Layout(
         base=str(mission.get('base_id', 'base')),
@@ -165,10 +172,13 @@ class Display:
         self._log.write(text + '\n')
         self._log.flush()
         if always or not self.quiet:
-            if self.tty and self._drawn:
-                sys.stdout.write('\n')
-                self._drawn = 0
-            print(text, flush=True)
+            try:
+                if self.tty and self._drawn:
+                    sys.stdout.write('\n')
+                    self._drawn = 0
+                print(text, flush=True)
+            except OSError:  # the terminal went away: mission.log has it
+                pass
 
     def tick(self, elapsed_s: float) -> None:
         """Refresh the status block (terminal) or print a status line every 10 s (log)."""
@@ -306,6 +316,15 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
         logs = mission_metrics.load(run_dir / name, tuple(result['robots']))
         events[name] = mission_metrics.backlog_after_reconnect(
             logs.track, logs.robots_log, tuple(result['robots']))['events']
+        mc = mission_metrics.backlog_after_reconnect(
+            logs.track, logs.robots_log, tuple(result['robots']), data_class='2')
+        series = mission_metrics.backlog_series(logs.robots_log, data_class='2')
+        values = [b for points in series.values() for _, b in points]
+        result['mc'] = {'peak_mc_backlog_after_reconnect_bytes': int(mc['peak_bytes'])
+                        if mc['events'] else None,
+                        'peak_mc_backlog_bytes': max(values, default=0),
+                        'mean_mc_backlog_bytes': int(sum(values) / len(values)) if values
+                        else 0}
     compare = {}
     for name, report in runs.items():
         curves = [b for e in events[name] for _, b in e['curve']]
@@ -313,10 +332,11 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
             'peak_backlog_after_reconnect_bytes':
                 report['table_i']['peak_backlog_after_reconnect_bytes'],
             'mean_backlog_after_reconnect_bytes': int(sum(curves) / len(curves)) if curves
-            else 0,
+            else None,
             'reconnects': len(events[name]),
             'max_delay_mission_critical_s':
                 report['metrics']['max_delay_by_class_s'].get('mission-critical', 0.0),
+            **report['mc'],
             'ok': report['ok'], 'table_i': report['table_i'], 'run_dir': name}
     plot = mission_plots.backlog_after_reconnect(events, run_dir / 'backlog_after_reconnect.png')
     doc = {'ok': all(r['ok'] for r in runs.values()), 'compare': compare,
@@ -332,9 +352,10 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
           'Each run\'s own report: `ordered/report.md`, `unordered/report.md`.', '']
     (run_dir / 'report.md').write_text('\n'.join(md))
     for name, c in compare.items():
+        peak = c['peak_backlog_after_reconnect_bytes']
         display.say(f"[mission] {name}: peak backlog after reconnect "
-                    f"{c['peak_backlog_after_reconnect_bytes'] / 1000:.0f} kB, mean "
-                    f"{c['mean_backlog_after_reconnect_bytes'] / 1000:.0f} kB over "
+                    f"{'-' if peak is None else round(peak / 1000)} kB, mean "
+                    f"{round((c['mean_backlog_after_reconnect_bytes'] or 0) / 1000)} kB over "
                     f"{c['reconnects']} reconnects", always=True)
     display.say(f'[mission] compare report: {run_dir / "report.md"}', always=True)
     return 0 if doc['ok'] else 1
@@ -354,9 +375,17 @@ def machine() -> str:
     return f'{model or "unknown CPU"}, {os.cpu_count()} cores (nproc {usable})'
 
 
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run the mission (or the comparison), return its exit code."""
     args = _parser().parse_args(argv)
+    # A closed terminal (SIGHUP) or a supervisor's SIGTERM stops the mission as Ctrl-C does:
+    # every process of the run is stopped, none is left behind.
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     run_dir = (args.run_dir or pathlib.Path(tempfile.mkdtemp(prefix='achord-mission-'))).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     display = Display(quiet=args.quiet, tty=sys.stdout.isatty(),

@@ -124,14 +124,20 @@ def compare_section(compare: Mapping[str, Mapping[str, Any]]) -> list[str]:
              lambda v: f'{v / 1000:.0f} kB'),
             ('mean_backlog_after_reconnect_bytes', 'mean backlog in the 60 s after reconnect',
              lambda v: f'{v / 1000:.0f} kB'),
+            ('peak_mc_backlog_after_reconnect_bytes',
+             'peak mission-critical backlog after reconnect', lambda v: f'{v / 1000:.1f} kB'),
+            ('peak_mc_backlog_bytes', 'peak mission-critical backlog',
+             lambda v: f'{v / 1000:.1f} kB'),
+            ('mean_mc_backlog_bytes', 'mean mission-critical backlog',
+             lambda v: f'{v / 1000:.1f} kB'),
             ('reconnects', 'reconnects', lambda v: f'{v}'),
-            ('mc_resends', 'mission-critical resends (robots)', lambda v: f'{v}'),
             ('max_delay_mission_critical_s', 'max delay, mission-critical',
              lambda v: f'{v:.1f} s'),
             ('ok', 'every report exactly once', lambda v: 'yes' if v else 'NO'))
     for key, label, fmt in rows:
         if any(key in compare[n] for n in names):
             out.append(f'| {label} | ' + ' | '.join(
-                fmt(compare[n][key]) if key in compare[n] else '' for n in names) + ' |')
+                '' if key not in compare[n] else 'no reconnect' if compare[n][key] is None
+                else fmt(compare[n][key]) for n in names) + ' |')
     out.append('')
     return out
