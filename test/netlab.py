@@ -524,7 +524,9 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
     lists them receive-only, so `topic_extra` (e.g. a history depth) applies to the
     republisher. The reporters' DDS stays on the host's loopback; only the bridge's UDP
     crosses the lab's links. With `bringup` both nodes run in one process, the bring-up's
-    `robot` (one parameter file, a block per node), returned twice.
+    `robot` (one parameter file, a block per node), returned twice. Bridge and reporter both
+    use `key_file` (the team key); a test of a keyless bridge says so in `bridge_extra`
+    (key_file '', allow_unauthenticated).
     """
     exes = {exe: installed_executable(pkg, exe) for pkg, exe in
             (('achord_data_reporter', 'data_reporter'), ('achord_mm_bridge', 'mm_bridge'),
@@ -534,7 +536,7 @@ def start_robot(host: Host, *, robot_id: str, peer_id: str, bind_addr: str, peer
             raise RuntimeError(f'{exe} is not installed (run ./achord setup)')
     env = ros_env(domain_id)
     reporter = {'robot_id': robot_id, 'store_dir': os.path.join(workdir, f'store_{robot_id}'),
-                'topic_names': list(topics)}
+                'key_file': key_file, 'topic_names': list(topics)}
     bridge = {'robot_id': robot_id, 'bind_host': bind_addr, 'bind_port': port,
               'announce_period_s': 0.0, 'accept_announced_peers': False,
               'key_file': key_file, 'peer_ids': [peer_id], f'peers.{peer_id}.host': peer_addr,
@@ -694,7 +696,10 @@ def probe_main(argv: Sequence[str]) -> int:
         def on_diagnostics(msg) -> None:
             for status in msg.status:
                 values = {kv.key: kv.value for kv in status.values}
-                say('DIAG ' + json.dumps({'name': status.name, 'values': values}))
+                say('DIAG ' + json.dumps({'name': status.name, 'values': values,
+                                          'level': int.from_bytes(status.level, 'little')
+                                          if isinstance(status.level, bytes)
+                                          else int(status.level)}))
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
                                  achord_qos.STATUS)
     if spec.get('link_status'):
@@ -763,6 +768,7 @@ class Probe:
         self.matched: dict[str, int] = {}
         self.other: list[str] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
+        self.levels: dict[str, list[int]] = {}  # every level each status was published at
         self.links: list[dict] = []
         self.ready = threading.Event()
         self._lock = threading.Lock()
@@ -791,6 +797,7 @@ class Probe:
                 elif words[0] == 'DIAG':
                     status = json.loads(line[5:])
                     self.diagnostics[status['name']] = status['values']
+                    self.levels.setdefault(status['name'], []).append(status.get('level', 0))
                 elif words[0] == 'LINK':
                     self.links.append(json.loads(line[5:]))
                 elif words[0] == 'READY':

@@ -21,6 +21,10 @@ CASES = [
      "parameter 'telemetry_count' = 'many' has type str, expected int"),
     ('achord_sim', 'mission_monitor', 'report_period_s: 0.0',
      "parameter 'report_period_s' = 0.0 is out of range"),
+    # Authenticated by default: no key_file, no start (unless allow_unauthenticated).
+    ('achord_mm_bridge', 'mm_bridge', 'robot_id: spot1', "parameter 'key_file' is not set"),
+    ('achord_data_reporter', 'data_reporter', 'robot_id: spot1',
+     "parameter 'key_file' is not set"),
 ]
 
 
@@ -56,7 +60,8 @@ def _node_executables():
     found = []
     for exe in sorted(INSTALL.glob('*/lib/*/*')):
         package, name = exe.parent.name, exe.name
-        if exe.is_file() and os.access(exe, os.X_OK) and name not in ('mission', 'robot'):
+        not_nodes = ('mission', 'robot', 'keygen')
+        if exe.is_file() and os.access(exe, os.X_OK) and name not in not_nodes:
             found.append((package, name))
     return found
 
@@ -128,9 +133,9 @@ def test_a_bring_up_whose_reporter_accepts_more_than_its_bridge_carries_stops(tm
     params.write_text(
         '/bad_params/mm_bridge:\n  ros__parameters:\n    robot_id: base\n'
         f'    bind_host: 127.0.0.1\n    bind_port: {port}\n'
-        '    max_message_bytes: 1048576\n'
+        '    max_message_bytes: 1048576\n    allow_unauthenticated: true\n'
         '/bad_params/data_reporter:\n  ros__parameters:\n    robot_id: base\n'
-        '    store_dir: ""\n')
+        '    store_dir: ""\n    allow_unauthenticated: true\n')
     done = subprocess.run([str(INSTALL / 'achord_bringup' / 'lib' / 'achord_bringup' / 'robot'),
                            '--nodes', 'mm_bridge,data_reporter', '--ros-args',
                            '--params-file', str(params), '-r', '__ns:=/bad_params'],
@@ -138,3 +143,12 @@ def test_a_bring_up_whose_reporter_accepts_more_than_its_bridge_carries_stops(tm
     assert done.returncode == 2, done.stdout + done.stderr
     assert ("parameter 'max_message_bytes' = 67108864 of /bad_params/data_reporter exceeds "
             'max_message_bytes = 1048576 of /bad_params/mm_bridge') in done.stderr, done.stderr
+
+
+def test_installed_keygen_makes_a_key_once(tmp_path):
+    exe = INSTALL / 'achord_mm_bridge' / 'lib' / 'achord_mm_bridge' / 'keygen'
+    key = tmp_path / 'team.key'
+    first = subprocess.run([str(exe), str(key)], capture_output=True, text=True, timeout=60)
+    assert first.returncode == 0 and len(key.read_text().strip()) == 64, first.stderr
+    again = subprocess.run([str(exe), str(key)], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and 'refusing to overwrite' in again.stderr

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 from achord_data_reporter.data_classes import DataClass, qos_spec
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
+from achord_data_reporter.team_key import KEY_SPECS
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
@@ -72,6 +73,7 @@ BASE_SPECS = (
     ParamSpec('remote_topic_default', '{source}/{topic}',
               'Local republish name of received data ({source}, {topic} substituted)'),
     ParamSpec('topic_names', [], 'Shared topics this robot sends or receives'),
+    *KEY_SPECS,
 )
 
 
@@ -87,6 +89,10 @@ def topic_specs(name: str) -> tuple[ParamSpec, ...]:
                   'Local topic received data is republished on ({source}, {topic} '
                   'substituted; default: remote_topic_default)'),
         ParamSpec(p + 'codec', 'bzip2', 'Payload codec', choices=CODEC_NAMES),
+        ParamSpec(p + 'ordered', False,
+                  'Mission-critical only, set on the receiver: deliver in sequence order and '
+                  'acknowledge only what was delivered (the paper\'s first design; off: in any '
+                  'order, as it arrives). Key data is always ordered'),
         ParamSpec(p + 'max_messages', 0, 'Most queued messages per destination (0: no bound)',
                   minimum=0),
         ParamSpec(p + 'max_bytes', 0, 'Most queued payload bytes per destination (0: no bound)',
@@ -119,6 +125,8 @@ class TopicConfig:
     max_messages: int = 0
     max_bytes: int = 0
     keep_newest: int = 0
+    #: Delivered in sequence order (always for key; the `ordered` option for mission-critical).
+    ordered: bool = False
     #: Local QoS fields that replace the data class's (`QosSpec.with_overrides` keys).
     qos_overrides: tuple[tuple[str, Any], ...] = ()
 
@@ -153,6 +161,9 @@ class ReporterConfig:
     republish_depth: int
     remote_topic_default: str
     topics: tuple[TopicConfig, ...] = ()
+    key_file: str = ''
+    previous_key_file: str = ''
+    allow_unauthenticated: bool = False
 
     def topic(self, name: str) -> TopicConfig | None:
         """Return the config of a shared topic, or None."""
@@ -251,6 +262,9 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         republish_depth=base['republish_depth'],
         remote_topic_default=base['remote_topic_default'],
         topics=tuple(topics),
+        key_file=base['key_file'],
+        previous_key_file=base['previous_key_file'],
+        allow_unauthenticated=base['allow_unauthenticated'],
     )
 
 
@@ -295,4 +309,4 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
         destinations=tuple(v['destinations']), local_topic=local_topic,
         remote_topic=remote_topic, codec=Codec.parse(v['codec']),
         max_messages=v['max_messages'], max_bytes=v['max_bytes'], keep_newest=v['keep_newest'],
-        qos_overrides=overrides)
+        ordered=data_class is DataClass.KEY or v['ordered'], qos_overrides=overrides)

@@ -16,8 +16,10 @@ from typing import Any, Mapping
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
+from achord_data_reporter.team_key import KEY_SPECS
 
 from achord_mm_bridge import codecs
+from achord_mm_bridge.aead import CIPHERS, OVERHEAD_BYTES as AEAD_OVERHEAD_BYTES
 from achord_mm_bridge.engine import EngineConfig
 from achord_mm_bridge.peer_link import MAX_WINDOW
 from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
@@ -28,6 +30,7 @@ _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
 _HOST = re.compile(r'^[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?$')
 CODEC_CHOICES = tuple(codecs.NAMES)
+SECURITY_CHOICES = ('hmac', 'aead')
 RELIABLE_CLASSES = ('key', 'mission-critical')
 # Scheduling name of end-to-end Acks: small, and they unblock the peer's queues.
 ACK_TOPIC = 'achord/acks'
@@ -44,8 +47,15 @@ BASE_SPECS = (
               minimum=0.0, maximum=3600.0),
     ParamSpec('accept_announced_peers', True,
               'Add robots that announce themselves but are not in peer_ids'),
-    ParamSpec('key_file', '',
-              "Pre-shared key file for HMAC-SHA256 ('' runs unauthenticated, with a warning)"),
+    *KEY_SPECS,
+    ParamSpec('datagram_security', 'hmac',
+              'hmac: datagrams are authenticated (HMAC-SHA256), readable on the radio; aead: '
+              'authenticated and encrypted (nobody without the key reads payloads, epochs or '
+              'sequence numbers). Every bridge of a team must use the same',
+              choices=SECURITY_CHOICES),
+    ParamSpec('aead_cipher', 'chacha20-poly1305',
+              'Cipher of datagram_security aead (every bridge of a team the same)',
+              choices=tuple(CIPHERS)),
     ParamSpec('datagram_bytes', 1200,
               'Largest UDP payload sent, in bytes (keep under the path MTU minus 28)',
               minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
@@ -150,6 +160,10 @@ class BridgeConfig:
     accept_announced_peers: bool
     key_file: str
     max_message_bytes: int
+    previous_key_file: str
+    allow_unauthenticated: bool
+    datagram_security: str
+    aead_cipher: str
     max_deliveries: int
     socket_buffer_bytes: int
     default_rate_bytes_per_s: float
@@ -250,7 +264,11 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
             raise _fail('max_message_bytes', base['max_message_bytes'],
                         f'needs {bound} >= {wire_limit} (its largest Envelope), found '
                         f'{base[bound]}')
-    chunk = base['datagram_bytes'] - HEADER_BYTES - TAG_BYTES
+    aead = base['datagram_security'] == 'aead'
+    if aead and not base['key_file']:
+        raise _fail('datagram_security', 'aead', "needs key_file (the team key it encrypts "
+                                                 'with)')
+    chunk = base['datagram_bytes'] - HEADER_BYTES - (AEAD_OVERHEAD_BYTES if aead else TAG_BYTES)
     if wire_limit > chunk * 0xFFFF:
         raise _fail('max_message_bytes', base['max_message_bytes'],
                     f'needs more than 65535 chunks of {chunk} bytes (its largest Envelope is '
@@ -326,6 +344,9 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         announce_period_s=base['announce_period_s'],
         accept_announced_peers=base['accept_announced_peers'], key_file=base['key_file'],
         max_message_bytes=base['max_message_bytes'],
+        previous_key_file=base['previous_key_file'],
+        allow_unauthenticated=base['allow_unauthenticated'],
+        datagram_security=base['datagram_security'], aead_cipher=base['aead_cipher'],
         max_deliveries=base['max_deliveries'], socket_buffer_bytes=base['socket_buffer_bytes'],
         default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
         default_codec=codecs.parse(base['default_codec']),

@@ -17,12 +17,14 @@ from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
+from achord_data_reporter.team_key import require_key
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from achord_mm_bridge import codecs
-from achord_mm_bridge.auth import Authenticator, KeyFileError, load_key
+from achord_mm_bridge.aead import AeadSealer
+from achord_mm_bridge.auth import Authenticator
 from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope, Route
 from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
                                      peer_specs, topic_specs)
@@ -49,17 +51,20 @@ class BridgeNode(Node):
         cfg = self.config
         #: Largest message this bridge carries (entrypoint.check_message_limits).
         self.carries_up_to_bytes = cfg.max_message_bytes
-        key = None
-        if cfg.key_file:
-            try:
-                key = load_key(cfg.key_file)
-            except KeyFileError as error:
-                raise ParameterError(f"parameter 'key_file': {error}") from None
-        else:
+        keys = require_key({'key_file': cfg.key_file,
+                            'previous_key_file': cfg.previous_key_file,
+                            'allow_unauthenticated': cfg.allow_unauthenticated},
+                           what='datagrams between bridges')
+        if not keys.enabled:
             self.get_logger().warning(
-                'no key_file: datagrams are NOT authenticated; anyone who can reach '
-                f'port {cfg.bind_port} can inject data')
-        self.auth = Authenticator(key)
+                'allow_unauthenticated is true and there is no key_file: datagrams are NOT '
+                f'authenticated; anyone who can reach port {cfg.bind_port} can inject data')
+        if cfg.datagram_security == 'aead':
+            assert keys.current is not None  # build_config refuses aead without key_file
+            self.auth: Authenticator | AeadSealer = AeadSealer(
+                keys.current, previous=keys.previous, cipher=cfg.aead_cipher)
+        else:
+            self.auth = Authenticator(keys.current, previous=keys.previous)
         try:
             self.peers = PeerTable(cfg.robot_id, list(cfg.peers),
                                    default_rate_bytes_per_s=cfg.default_rate_bytes_per_s,
@@ -107,7 +112,8 @@ class BridgeNode(Node):
         self.get_logger().info(
             f"bridge '{cfg.robot_id}' on {host}:{port}, peers: "
             f"{', '.join(p.robot_id for p in cfg.peers) or 'none yet'}, "
-            f"authentication {'on' if self.auth.enabled else 'OFF'}")
+            f"authentication {'on' if self.auth.enabled else 'OFF'}"
+            + (f', encrypted ({cfg.aead_cipher})' if self.auth.encrypts else ''))
 
     # -- outgoing ---------------------------------------------------------------------------
 
@@ -225,11 +231,15 @@ class BridgeNode(Node):
     def _publish_status(self) -> None:
         links, counters = self.transport.stats()
         counters.update(self.counters)
+        if self.auth.verified_with_previous:
+            counters['verified_with_previous_key'] = self.auth.verified_with_previous
         stamp = self.get_clock().now().to_msg()
         self.link_status.publish(to_link_status(self.config.robot_id, links, stamp))
         self.diagnostics.publish(to_diagnostics(
             f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,
-            authenticated=self.auth.enabled))
+            authenticated=self.auth.enabled,
+            security=(self.config.aead_cipher if self.auth.encrypts else
+                      'hmac' if self.auth.enabled else 'none')))
         if self.transport.error is not None:
             self.get_logger().error(
                 f'socket thread stopped: {self.transport.error!r}',
