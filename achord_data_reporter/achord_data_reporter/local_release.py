@@ -10,8 +10,9 @@ reporter's store (published after a restart if the process dies first). Each tic
 outlet whose published samples every matched reliable subscriber has acknowledged (rclpy
 `Publisher.wait_for_all_acked` with a zero timeout) publishes the next ones. A delivery is
 confirmed (its pending row cleared) as soon as it is published, as before: waiting for the
-acknowledgement too would republish, after a kill -9, what the subscriber already got. Work per tick is proportional to the outlets with something
-waiting or unacknowledged, not to the number of topics.
+acknowledgement too would republish, after a kill -9, what the subscriber already got.
+Work per tick is proportional to the outlets with something waiting or unacknowledged, not
+to the number of topics.
 """
 
 from __future__ import annotations
