@@ -12,7 +12,7 @@ from achord_data_reporter.records import EnvelopeData
 from achord_data_reporter.team_key import require_key
 from achord_data_reporter.testing import fresh_context, spin_until, team_key
 from achord_msgs.msg import BufferStatus, Envelope
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -199,7 +199,7 @@ def test_forged_and_unsigned_envelopes_are_rejected_and_raise_an_error(context, 
         assert not w.base._republishers, 'a forgery must not create a republisher'
 
         def error_level():
-            return any(s.level == 2 and 'envelopes_bad_auth' in s.message
+            return any(s.level == DiagnosticStatus.ERROR and 'envelopes_bad_auth' in s.message
                        for d in w.diagnostics for s in d.status
                        if s.name.startswith(w.base_ns))
         assert _spin_until(w.executor, error_level)
@@ -214,7 +214,7 @@ def test_a_reporter_without_key_file_refuses_to_start_unless_allowed(context, tm
         DataReporterNode(context=context, cli_args=_args('/dr_nokey', [
             'robot_id:=spot1', f'store_dir:={tmp_path}']))
     node = DataReporterNode(context=context, cli_args=_args('/dr_open', [
-        'robot_id:=spot1', 'store_dir:=', 'allow_unauthenticated:=true']))
+        'robot_id:=spot1', f'store_dir:={tmp_path}', 'allow_unauthenticated:=true']))
     try:
         assert not node.core.auth.enabled
     finally:

@@ -6,13 +6,17 @@ the peer): it publishes with the data classes' QoS, so the key/mission-critical 
 are transient-local as in a deployment.
 """
 
+from dataclasses import replace
 import os
 import signal
 import subprocess
 import time
 
-from achord_data_reporter import qos
+from achord_data_reporter import convert, qos
 from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.envelope_auth import EndToEndAuth
+from achord_data_reporter.records import EnvelopeData
+from achord_data_reporter.team_key import require_key
 from achord_data_reporter.testing import fresh_context, spin_until, team_key
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
@@ -215,15 +219,18 @@ def test_exactly_once_across_kill_9_of_the_receiver(context, tmp_path):
     _exactly_once_across_a_kill(context, tmp_path, 'base')
 
 
-def _envelope(seq, data_class, topic, text):
+def _envelope(seq, data_class, topic, text, key_file):
+    """An Envelope from 'spot1' as its reporter would send it, tagged with the team key."""
     raw = serialize_message(String(data=text))
-    return Envelope(source='spot1', destination='base', topic=topic,
-                    type_name='std_msgs/msg/String', data_class=data_class, seq=seq, codec=0,
-                    raw_size=len(raw), payload=raw)
+    env = EnvelopeData('spot1', 'base', topic, 'std_msgs/msg/String', data_class, seq, 0,
+                       len(raw), raw, 0.0)
+    auth = EndToEndAuth(require_key({'key_file': key_file}, what='test'))
+    return convert.to_envelope(replace(env, auth=auth.sign_envelope(env)))
 
 
 def test_key_waits_in_order_and_mission_critical_is_not_blocked(context, tmp_path):
     w = World(context, tmp_path)
+    key = team_key(tmp_path)
     inbox = w.probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
     acks = []
     w.probe.create_subscription(Ack, 'spot1/achord/ack_in', acks.append, qos.TRANSPORT)
@@ -232,9 +239,9 @@ def test_key_waits_in_order_and_mission_critical_is_not_blocked(context, tmp_pat
         w.base.start()
         assert w.spin_until(lambda: inbox.get_subscription_count() > 0, 20.0), w.base.log()
         for seq in (2, 3):
-            inbox.publish(_envelope(seq, Envelope.DATA_CLASS_KEY, 'chatter', f'c{seq}'))
+            inbox.publish(_envelope(seq, Envelope.DATA_CLASS_KEY, 'chatter', f'c{seq}', key))
             inbox.publish(_envelope(seq, Envelope.DATA_CLASS_MISSION_CRITICAL, 'artifacts',
-                                    f'a{seq}'))
+                                    f'a{seq}', key))
         assert w.spin_until(lambda: len(w.got['artifacts']) == 2, 20.0), w.base.log()
 
         def acked_above_gap():
@@ -242,7 +249,7 @@ def test_key_waits_in_order_and_mission_critical_is_not_blocked(context, tmp_pat
                        [(r.first, r.last) for r in a.ranges] == [(2, 3)] for a in acks)
         assert w.spin_until(acked_above_gap, 10.0)
         assert w.got['chatter'] == [], 'key data must wait for seq 1'
-        inbox.publish(_envelope(1, Envelope.DATA_CLASS_KEY, 'chatter', 'c1'))
+        inbox.publish(_envelope(1, Envelope.DATA_CLASS_KEY, 'chatter', 'c1', key))
         assert w.spin_until(lambda: len(w.got['chatter']) == 3, 10.0)
         assert w.got['chatter'] == ['c1', 'c2', 'c3']
         assert sorted(w.got['artifacts']) == ['a2', 'a3']
