@@ -220,7 +220,7 @@ def test_exactly_once_across_kill_9_of_the_receiver(context, tmp_path):
 
 
 def _envelope(seq, data_class, topic, text, key_file):
-    """An Envelope from 'spot1' as its reporter would send it, tagged with the team key."""
+    """Return an Envelope from 'spot1' as its reporter sends it, tagged with the team key."""
     raw = serialize_message(String(data=text))
     env = EnvelopeData('spot1', 'base', topic, 'std_msgs/msg/String', data_class, seq, 0,
                        len(raw), raw, 0.0)
