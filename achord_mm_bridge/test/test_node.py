@@ -8,7 +8,7 @@ from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.testing import fresh_context, spin_until
 from achord_mm_bridge.node import BridgeNode, main
 from achord_msgs.msg import Ack, Envelope, LinkStatus, SeqRange
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -218,7 +218,7 @@ def test_a_bridge_without_a_key_refuses_to_start_unless_allowed(ctx, capsys):
         for n in (node, probe):
             executor.add_node(n)
         assert spin_until(executor, lambda: any(
-            s.level == 1 and 'NOT authenticated' in s.message
+            s.level == DiagnosticStatus.WARN and 'NOT authenticated' in s.message
             for a in arrays for s in a.status if 'mm_bridge' in s.name), DEADLINE_S)
         probe.destroy_node()
     finally:
