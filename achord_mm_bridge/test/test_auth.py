@@ -105,3 +105,16 @@ def test_tags_are_truncated_standard_hmac_sha256():
     key, body = b'k' * 32, b'some datagram bytes'
     expected = hmac.new(key, body, hashlib.sha256).digest()[:16]
     assert Authenticator(key).tag(body) == expected
+
+
+def test_rotation_verifies_with_the_previous_key_and_signs_with_the_new():
+    old, new = b'o' * 32, b'n' * 32
+    rotating = Authenticator(new, previous=old)
+    body = b'header and payload'
+    assert rotating.verify(Authenticator(old).seal(body))
+    assert rotating.verified_with_previous == 1
+    assert rotating.seal(body) == Authenticator(new).seal(body)
+    assert not Authenticator(old).verify(rotating.seal(body))
+    assert not rotating.verify(Authenticator(b'x' * 32).seal(body))
+    with pytest.raises(ValueError):
+        Authenticator(None, previous=old)
