@@ -59,6 +59,11 @@ class DataReporterNode(Node):
                              log=lambda text: self.get_logger().warning(text))
         if self.store.moved_aside:
             self.core.counters.inc('store_moved_aside')
+        if self.store.salvage is not None:
+            self.core.counters.inc('store_salvaged_rows', self.store.salvage.salvaged_rows)
+            self.core.counters.inc('store_salvaged_queued', self.store.salvage.queued_messages)
+            self.core.counters.inc('store_lost_rows', self.store.salvage.lost_rows)
+            self.core.counters.inc('store_unreadable_pages', self.store.salvage.unreadable_pages)
         self._outbox = self.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
         self._ack_out = self.create_publisher(Ack, 'achord/ack_out', qos.TRANSPORT)
         self._status_pub = self.create_publisher(BufferStatus, 'buffer_status', qos.STATUS)

@@ -11,7 +11,14 @@ row is deleted by the next commit, after it was published: a kill between the tw
 it again at start-up (at least once locally) instead of losing it.
 
 A file that is not a readable store of this schema is renamed to `<file>.corrupt-<UTC time>`
-(with its -wal/-shm files) and a fresh store is started: never deleted, never half-used.
+(with its -wal/-shm files) and a fresh store is started: never deleted, never half-used. Before
+the fresh store is used, every intact row is salvaged out of the damaged file into it
+(`store_salvage`, which reads the file page by page, so one bad page loses only the rows it
+held); `salvage` says how many rows were salvaged and lost. If anything on the sending side
+(next sequence numbers, queued messages, shed points) was damaged, the fresh store takes a new
+epoch and renumbers the salvaged queued messages of each topic from 1 in their order: a
+receiver then starts those streams afresh instead of waiting for a lost sequence number.
+A file written by a newer schema is moved aside without salvage.
 """
 
 from __future__ import annotations
@@ -23,40 +30,62 @@ import itertools
 import os
 import secrets
 import sqlite3
-from typing import Callable, IO
+from typing import Any, Callable, IO, Iterable, Sequence
+import zlib
 
 from achord_data_reporter.ack_ranges import decode_ranges
+from achord_data_reporter.payload_codec import CodecError, decompress
+from achord_data_reporter.store_salvage import Column, salvage, Table
 
-SCHEMA_VERSION = '2'
+SCHEMA_VERSION = '3'
 
+# Every row carries a CRC-32 of its other columns (`row_crc`): SQLite checks its b-trees,
+# not the bytes of a value, so a damaged payload would otherwise read back as a good one.
+_CRC = 'crc INTEGER NOT NULL DEFAULT -1'
 _SCHEMA = (
-    'CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL)',
-    'CREATE TABLE IF NOT EXISTS next_seq(topic TEXT PRIMARY KEY, next_seq INTEGER NOT NULL)',
+    f'CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL, {_CRC})',
+    'CREATE TABLE IF NOT EXISTS next_seq(topic TEXT PRIMARY KEY, next_seq INTEGER NOT NULL, '
+    f'{_CRC})',
     'CREATE TABLE IF NOT EXISTS send_queue(destination TEXT NOT NULL, topic TEXT NOT NULL, '
     'seq INTEGER NOT NULL, codec INTEGER NOT NULL, raw_size INTEGER NOT NULL, '
-    'stamp REAL NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(destination, topic, seq))',
+    f'stamp REAL NOT NULL, payload BLOB NOT NULL, {_CRC}, PRIMARY KEY(destination, topic, seq))',
     'CREATE TABLE IF NOT EXISTS send_skip(destination TEXT NOT NULL, topic TEXT NOT NULL, '
-    'skip_through INTEGER NOT NULL, acked INTEGER NOT NULL, PRIMARY KEY(destination, topic))',
+    f'skip_through INTEGER NOT NULL, acked INTEGER NOT NULL, {_CRC}, '
+    'PRIMARY KEY(destination, topic))',
     'CREATE TABLE IF NOT EXISTS local_seen(topic TEXT NOT NULL, slot INTEGER NOT NULL, '
-    'n INTEGER NOT NULL, stamp_ns INTEGER NOT NULL, pub_seq INTEGER NOT NULL, '
+    f'n INTEGER NOT NULL, stamp_ns INTEGER NOT NULL, pub_seq INTEGER NOT NULL, {_CRC}, '
     'PRIMARY KEY(topic, slot))',
     'CREATE TABLE IF NOT EXISTS recv_state(source TEXT NOT NULL, topic TEXT NOT NULL, '
     'data_class INTEGER NOT NULL, type_name TEXT NOT NULL, cumulative INTEGER NOT NULL, '
     "ranges TEXT NOT NULL, epoch INTEGER NOT NULL DEFAULT 0, retired TEXT NOT NULL DEFAULT '', "
-    'PRIMARY KEY(source, topic))',
+    f'{_CRC}, PRIMARY KEY(source, topic))',
     'CREATE TABLE IF NOT EXISTS recv_held(source TEXT NOT NULL, topic TEXT NOT NULL, '
-    'seq INTEGER NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(source, topic, seq))',
+    f'seq INTEGER NOT NULL, payload BLOB NOT NULL, {_CRC}, PRIMARY KEY(source, topic, seq))',
     'CREATE TABLE IF NOT EXISTS recv_pending(source TEXT NOT NULL, topic TEXT NOT NULL, '
     'epoch INTEGER NOT NULL, seq INTEGER NOT NULL, data_class INTEGER NOT NULL, '
-    'type_name TEXT NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(source, topic, epoch, seq))',
+    f'type_name TEXT NOT NULL, payload BLOB NOT NULL, {_CRC}, '
+    'PRIMARY KEY(source, topic, epoch, seq))',
 )
-# What a store of an older schema needs to read as this one (tables it lacks are created).
+# What a store of an older schema needs to read as this one (tables it lacks are created,
+# and every table without a crc column gets one: rows written before checksums read crc -1,
+# and are taken unverified).
 _MIGRATIONS = {
     '1': ('ALTER TABLE recv_state ADD COLUMN epoch INTEGER NOT NULL DEFAULT 0',
           "ALTER TABLE recv_state ADD COLUMN retired TEXT NOT NULL DEFAULT ''",
           # Schema 1 had no pending table (only development builds had one without epoch).
           'DROP TABLE recv_pending', _SCHEMA[-1]),
+    '2': (),
 }
+
+
+def _add_checksums(db: sqlite3.Connection) -> None:
+    """Give every table of an older schema its crc column."""
+    for (table,) in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")\
+            .fetchall():
+        names = [row[1] for row in db.execute(f'PRAGMA table_info({table})')]
+        if 'crc' not in names:
+            db.execute(f'ALTER TABLE {table} ADD COLUMN {_CRC}')
+
 
 QueueRow = tuple[str, str, int, int, int, float, bytes]
 # source, topic, epoch, seq, data_class, type_name, payload: accepted, maybe not published.
@@ -93,6 +122,78 @@ class StoreState:
     pending: list[PendingRow] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class SalvageSummary:
+    """What was carried over from a store that had to be moved aside."""
+
+    salvaged_rows: int
+    lost_rows: int
+    unreadable_pages: int
+    #: Queued messages among the salvaged rows (sent again from the fresh store).
+    queued_messages: int
+    #: Whether the fresh store kept the old epoch (nothing of the sending side was damaged).
+    epoch_kept: bool
+    #: Why nothing was salvaged ('' if rows were salvaged).
+    skipped: str = ''
+
+    def describe(self) -> str:
+        """Return the counts as one log phrase."""
+        if self.skipped:
+            return f'nothing salvaged ({self.skipped})'
+        epoch = ('epoch kept' if self.epoch_kept else
+                 'new epoch, queued messages renumbered from 1 per topic')
+        return (f'salvaged {self.salvaged_rows} rows ({self.queued_messages} queued messages), '
+                f'lost {self.lost_rows} rows, {self.unreadable_pages} unreadable pages; {epoch}')
+
+
+def _table_shapes() -> dict[str, Table]:
+    """Return each table's column types and key length, read from the schema itself."""
+    db = sqlite3.connect(':memory:')
+    try:
+        for statement in _SCHEMA:
+            db.execute(statement)
+        shapes = {}
+        for (name,) in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'"):
+            columns, keys = [], 0
+            for _, _, kind, _, default, pk in db.execute(f'PRAGMA table_info({name})'):
+                value = None
+                if default is not None:
+                    value = default.strip("'") if kind == 'TEXT' else int(default)
+                columns.append(Column(kind, value))
+                keys += pk > 0
+            shapes[name] = Table(tuple(columns), keys)
+        return shapes
+    finally:
+        db.close()
+
+
+_SHAPES = _table_shapes()
+
+
+def row_crc(table: str, values: Sequence[Any]) -> int:
+    """Return the CRC-32 of a row's columns (all but crc), each as its column type reads."""
+    crc = 0
+    for column, value in zip(_SHAPES[table].columns, values):
+        if column.kind == 'BLOB':
+            crc = zlib.crc32(bytes(value), crc)
+        else:
+            kind = {'TEXT': str, 'INTEGER': int, 'REAL': float}[column.kind]
+            crc = zlib.crc32(repr(kind(value)).encode() + b'\x1f', crc)
+    return crc
+
+
+def _with_crc(table: str, rows: Iterable[Sequence[Any]]) -> list[tuple]:
+    return [(*row, row_crc(table, row)) for row in rows]
+
+
+def _intact(table: str, row: Sequence[Any]) -> bool:
+    """Return whether a row read back (crc last) matches its checksum (-1: written without)."""
+    return row[-1] == -1 or row[-1] == row_crc(table, row[:-1])
+
+
+_SEND_TABLES = ('next_seq', 'send_queue', 'send_skip')
+
+
 def new_epoch() -> int:
     """Return a fresh store epoch: random, non-zero, fits a signed 64-bit SQLite integer."""
     return secrets.randbits(62) + 1
@@ -100,6 +201,19 @@ def new_epoch() -> int:
 
 def _utc_stamp() -> str:
     return datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+
+
+def _renumbered(queue: list[tuple]) -> dict[str, list[tuple]]:
+    """Return queued rows numbered 1, 2, ... per topic in their order, and the next seqs."""
+    by_topic: dict[str, set[int]] = {}
+    for _, topic, seq, *_ in queue:
+        by_topic.setdefault(topic, set()).add(seq)
+    number = {topic: {seq: i + 1 for i, seq in enumerate(sorted(seqs))}
+              for topic, seqs in by_topic.items()}
+    rows = [(dest, topic, number[topic][seq], *rest[:-1]) for dest, topic, seq, *rest in queue]
+    return {'send_queue': _with_crc('send_queue', rows),
+            'next_seq': _with_crc('next_seq', [(topic, len(seqs) + 1)
+                                               for topic, seqs in by_topic.items()])}
 
 
 class Store:
@@ -111,6 +225,7 @@ class Store:
         self.path = path
         self.seen_capacity = seen_capacity
         self.moved_aside: str | None = None
+        self.salvage: SalvageSummary | None = None
         self._log = log or (lambda text: None)
         self._stamp = stamp
         self._lock: IO[str] | None = None
@@ -124,11 +239,15 @@ class Store:
         except sqlite3.DatabaseError as error:
             if not path:
                 raise StoreError(f'in-memory store failed: {error}') from error
-            self._move_aside(error)
+            self._move_aside()
+            seed = self._salvage(self.moved_aside or '')
             try:
-                self._db = self._open()
+                self._db = self._open(seed)
             except sqlite3.Error as again:
                 raise StoreError(f'cannot create a fresh store at {path}: {again}') from again
+            assert self.salvage is not None
+            self._log(f'store {path} is unreadable ({error}); moved it to {self.moved_aside} '
+                      f'and started a fresh store: {self.salvage.describe()}')
 
     def _take_lock(self) -> None:
         directory = os.path.dirname(self.path) or '.'
@@ -146,7 +265,7 @@ class Store:
             raise StoreError(f'store {self.path} is in use by another running node; give each '
                              'node its own robot_id/node name or store_dir') from None
 
-    def _open(self) -> sqlite3.Connection:
+    def _open(self, seed: dict[str, list[tuple]] | None = None) -> sqlite3.Connection:
         db = sqlite3.connect(self.path or ':memory:', isolation_level=None,
                              check_same_thread=False)
         try:
@@ -163,16 +282,24 @@ class Store:
                 db.execute(statement)
             row = db.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
             if row is None:
-                db.execute("INSERT INTO meta VALUES ('schema', ?)", (SCHEMA_VERSION,))
+                db.executemany('INSERT INTO meta VALUES (?, ?, ?)',
+                               _with_crc('meta', [('schema', SCHEMA_VERSION)]))
             elif row[0] in _MIGRATIONS:
                 for statement in _MIGRATIONS[row[0]]:
                     db.execute(statement)
-                db.execute("UPDATE meta SET value = ? WHERE key = 'schema'", (SCHEMA_VERSION,))
+                _add_checksums(db)
+                db.executemany('INSERT OR REPLACE INTO meta VALUES (?, ?, ?)',
+                               _with_crc('meta', [('schema', SCHEMA_VERSION)]))
             elif row[0] != SCHEMA_VERSION:
                 raise sqlite3.DatabaseError(
                     f'schema version {row[0]!r}, this reporter reads {SCHEMA_VERSION!r}')
+            for table, rows in (seed or {}).items():
+                if rows:
+                    marks = ', '.join('?' * len(rows[0]))
+                    db.executemany(f'INSERT OR REPLACE INTO {table} VALUES ({marks})', rows)
             if db.execute("SELECT value FROM meta WHERE key = 'epoch'").fetchone() is None:
-                db.execute("INSERT INTO meta VALUES ('epoch', ?)", (str(new_epoch()),))
+                db.executemany('INSERT INTO meta VALUES (?, ?, ?)',
+                               _with_crc('meta', [('epoch', str(new_epoch()))]))
             db.execute('COMMIT')
             self._load_raw(db)
         except sqlite3.DatabaseError:
@@ -180,35 +307,95 @@ class Store:
             raise
         return db
 
-    def _move_aside(self, error: Exception) -> None:
+    def _move_aside(self) -> None:
         target = f'{self.path}.corrupt-{self._stamp()}'
         try:
             for suffix in ('', '-wal', '-shm'):
                 if os.path.exists(self.path + suffix):
                     os.replace(self.path + suffix, target + suffix)
         except OSError as move_error:
-            raise StoreError(f'store {self.path} is unreadable ({error}) and could not be '
-                             f'moved aside: {move_error.strerror}') from move_error
+            raise StoreError(f'store {self.path} is unreadable and could not be moved aside: '
+                             f'{move_error.strerror}') from move_error
         self.moved_aside = target
-        self._log(f'store {self.path} is unreadable ({error}); moved it to {target} and '
-                  'started a fresh store (queued data in the old file is not sent)')
+
+    def _salvage(self, aside: str) -> dict[str, list[tuple]]:
+        """Read the intact rows of the moved file; return what the fresh store starts with."""
+        try:
+            with open(aside, 'rb') as f:
+                data = f.read()
+            wal = b''
+            if os.path.exists(aside + '-wal'):
+                with open(aside + '-wal', 'rb') as f:
+                    wal = f.read()
+        except OSError as error:
+            self.salvage = SalvageSummary(0, 0, 0, 0, False, f'unreadable: {error.strerror}')
+            return {}
+        found = salvage(data, wal, _SHAPES, check=_intact)
+        meta = {row[0]: row[1] for row in found.rows['meta']}
+        if meta.get('schema', SCHEMA_VERSION) not in (SCHEMA_VERSION, *_MIGRATIONS):
+            self.salvage = SalvageSummary(0, 0, found.unreadable_pages, 0, False,
+                                          f"written by schema {meta['schema']!r}, this "
+                                          f'reporter reads {SCHEMA_VERSION!r}')
+            return {}
+        rows = {name: list(r) for name, r in found.rows.items() if name != 'meta'}
+        lost = found.lost_rows
+        queue = []
+        for row in rows['send_queue']:
+            try:  # a damaged payload that still decodes as a row is lost, not sent
+                decompress(row[3], row[6], row[4])
+                queue.append(row)
+            except CodecError:
+                lost += 1
+        streams = set()
+        recv = []
+        for row in rows['recv_state']:
+            try:
+                decode_ranges(row[5])
+                [int(e) for e in row[7].split(',') if e]
+            except ValueError:
+                lost += 1
+                continue
+            recv.append(row)
+            streams.add(row[:2])
+        held = [row for row in rows['recv_held'] if row[:2] in streams]
+        lost += len(rows['recv_held']) - len(held)
+        rows.update(send_queue=queue, recv_state=recv, recv_held=held)
+        epoch = meta.get('epoch', '')
+        damaged = len(queue) != len(found.rows['send_queue']) or any(
+            found.lost[t] or t not in found.complete for t in _SEND_TABLES)
+        nxt = {row[0]: row[1] for row in rows['next_seq']}
+        keep = epoch.isdigit() and int(epoch) > 0 and not damaged and all(
+            nxt.get(topic, 0) > seq for _, topic, seq, *_ in queue)
+        if not keep:
+            rows.update(_renumbered(queue), send_skip=[])
+            epoch = str(new_epoch())
+        rows['meta'] = _with_crc('meta', [('epoch', epoch)])
+        self.salvage = SalvageSummary(
+            salvaged_rows=sum(len(r) for r in rows.values()), lost_rows=lost,
+            unreadable_pages=found.unreadable_pages, queued_messages=len(queue),
+            epoch_kept=keep)
+        return rows
 
     def _load_raw(self, db: sqlite3.Connection) -> None:
+        def read(table: str, order: str = '') -> Iterable[tuple]:
+            for row in db.execute(f'SELECT * FROM {table} {order}'):
+                if not _intact(table, row):
+                    raise sqlite3.DatabaseError(f'a row of {table} fails its checksum: '
+                                                f'{row[:3]!r}...')
+                yield row[:-1]
+
         state = StoreState()
-        for topic, nxt in db.execute('SELECT topic, next_seq FROM next_seq'):
+        for topic, nxt in read('next_seq'):
             state.next_seq[topic] = int(nxt)
-        state.queue = [tuple(r) for r in db.execute(  # type: ignore[misc]
-            'SELECT destination, topic, seq, codec, raw_size, stamp, payload FROM send_queue '
-            'ORDER BY destination, topic, seq')]
-        for dest, topic, skip, acked in db.execute('SELECT * FROM send_skip'):
+        state.queue = [(d, t, int(q), int(c), int(r), float(st), bytes(p))
+                       for d, t, q, c, r, st, p in read('send_queue',
+                                                        'ORDER BY destination, topic, seq')]
+        for dest, topic, skip, acked in read('send_skip'):
             state.skips[(dest, topic)] = (int(skip), bool(acked))
-        for topic, _, n, ts, pub in db.execute(
-                'SELECT topic, slot, n, stamp_ns, pub_seq FROM local_seen ORDER BY topic, n'):
+        for topic, _, n, ts, pub in read('local_seen', 'ORDER BY topic, n'):
             state.seen.setdefault(topic, []).append((int(ts), int(pub)))
             state.seen_next[topic] = max(state.seen_next.get(topic, 0), int(n) + 1)
-        for src, topic, dc, type_name, cum, ranges, epoch, retired in db.execute(
-                'SELECT source, topic, data_class, type_name, cumulative, ranges, epoch, '
-                'retired FROM recv_state'):
+        for src, topic, dc, type_name, cum, ranges, epoch, retired in read('recv_state'):
             try:
                 parsed = decode_ranges(ranges)
                 old = tuple(int(e) for e in retired.split(',') if e)
@@ -218,20 +405,18 @@ class Store:
                     f'retired epochs {retired!r}') from None
             state.recv[(src, topic)] = RecvRow(int(dc), type_name, int(cum), parsed,
                                                epoch=int(epoch), retired=old)
-        for src, topic, seq, payload in db.execute(
-                'SELECT source, topic, seq, payload FROM recv_held ORDER BY seq'):
+        for src, topic, seq, payload in read('recv_held', 'ORDER BY seq'):
             row = state.recv.get((src, topic))
             if row is None:
                 raise sqlite3.DatabaseError(f'held message of unknown stream {src}/{topic}')
             row.held[int(seq)] = bytes(payload)
         state.pending = [(src, topic, int(epoch), int(seq), int(dc), type_name, bytes(payload))
-                         for src, topic, epoch, seq, dc, type_name, payload in db.execute(
-                             'SELECT source, topic, epoch, seq, data_class, type_name, payload '
-                             'FROM recv_pending ORDER BY source, topic, epoch, seq')]
+                         for src, topic, epoch, seq, dc, type_name, payload in read(
+                             'recv_pending', 'ORDER BY source, topic, epoch, seq')]
+        meta = dict(read('meta'))
         try:
-            self.epoch = int(db.execute("SELECT value FROM meta WHERE key = 'epoch'")
-                             .fetchone()[0])
-        except ValueError:
+            self.epoch = int(meta['epoch'])
+        except (KeyError, ValueError):
             raise sqlite3.DatabaseError('store epoch is not a number') from None
         self._loaded = state
         self._seen_next = dict(state.seen_next)
@@ -314,25 +499,31 @@ class Store:
         db = self._db
         try:
             db.execute('BEGIN')
-            db.executemany('INSERT OR REPLACE INTO send_queue VALUES (?, ?, ?, ?, ?, ?, ?)',
-                           self._q_ins)
+            db.executemany('INSERT OR REPLACE INTO send_queue VALUES (?, ?, ?, ?, ?, ?, ?, ?)',
+                           _with_crc('send_queue', self._q_ins))
             db.executemany('DELETE FROM send_queue WHERE destination = ? AND topic = ? '
                            'AND seq = ?', self._q_del)
-            db.executemany('INSERT OR REPLACE INTO next_seq VALUES (?, ?)', self._seq.items())
-            db.executemany('INSERT OR REPLACE INTO send_skip VALUES (?, ?, ?, ?)',
-                           [(d, t, s, int(a)) for (d, t), (s, a) in self._skip.items()])
-            db.executemany('INSERT OR REPLACE INTO local_seen VALUES (?, ?, ?, ?, ?)',
-                           self._seen)
-            db.executemany('INSERT OR REPLACE INTO recv_state VALUES (?, ?, ?, ?, ?, ?, ?, ?)',
-                           [k + v for k, v in self._recv.items()])
-            for insert, rows in itertools.groupby(self._held_ops, key=lambda op: op[0]):
-                db.executemany('INSERT OR REPLACE INTO recv_held VALUES (?, ?, ?, ?)' if insert
-                               else 'DELETE FROM recv_held WHERE source = ? AND topic = ? '
-                               'AND seq = ?', [row for _, row in rows])
+            db.executemany('INSERT OR REPLACE INTO next_seq VALUES (?, ?, ?)',
+                           _with_crc('next_seq', self._seq.items()))
+            db.executemany('INSERT OR REPLACE INTO send_skip VALUES (?, ?, ?, ?, ?)',
+                           _with_crc('send_skip', [(d, t, s, int(a))
+                                                   for (d, t), (s, a) in self._skip.items()]))
+            db.executemany('INSERT OR REPLACE INTO local_seen VALUES (?, ?, ?, ?, ?, ?)',
+                           _with_crc('local_seen', self._seen))
+            db.executemany('INSERT OR REPLACE INTO recv_state VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)',
+                           _with_crc('recv_state', [k + v for k, v in self._recv.items()]))
+            for insert, ops in itertools.groupby(self._held_ops, key=lambda op: op[0]):
+                rows = [row for _, row in ops]
+                if insert:
+                    db.executemany('INSERT OR REPLACE INTO recv_held VALUES (?, ?, ?, ?, ?)',
+                                   _with_crc('recv_held', rows))
+                else:
+                    db.executemany('DELETE FROM recv_held WHERE source = ? AND topic = ? '
+                                   'AND seq = ?', rows)
             db.executemany('DELETE FROM recv_pending WHERE source = ? AND topic = ? '
                            'AND epoch = ? AND seq = ?', self._pending_del)
-            db.executemany('INSERT OR REPLACE INTO recv_pending VALUES (?, ?, ?, ?, ?, ?, ?)',
-                           self._pending_ins)
+            db.executemany('INSERT OR REPLACE INTO recv_pending VALUES (?, ?, ?, ?, ?, ?, ?, ?)',
+                           _with_crc('recv_pending', self._pending_ins))
             db.execute('COMMIT')
         except sqlite3.Error as error:
             if db.in_transaction:

@@ -6,7 +6,7 @@ import subprocess
 import sys
 import textwrap
 
-from achord_data_reporter.store import Store, StoreError
+from achord_data_reporter.store import row_crc, Store, StoreError
 import pytest
 
 
@@ -84,7 +84,7 @@ def test_only_flushed_changes_survive_a_kill_9(tmp_path):
     path = str(tmp_path / 'k.sqlite3')
     code = textwrap.dedent(f'''
         import os, signal
-        from achord_data_reporter.store import Store
+        from achord_data_reporter.store import row_crc, Store
         s = Store({path!r})
         for seq in range(1, 501):
             s.stage_enqueue(('base', 't', seq, 0, 1, 0.0, b'x' * 1000))
@@ -126,7 +126,9 @@ def test_corrupt_file_is_moved_aside_with_a_timestamp_not_deleted(tmp_path, cont
         path.write_bytes(content)
     else:
         with sqlite3.connect(path) as db:
-            db.execute("UPDATE meta SET value = '99' WHERE key = 'schema'")
+            # As a newer reporter writes it: a valid checksum, a schema this one lacks.
+            db.execute("UPDATE meta SET value = '99', crc = ? WHERE key = 'schema'",
+                       (row_crc('meta', ('schema', '99')),))
         db.close()
     logs = []
     s = Store(str(path), log=logs.append, stamp=lambda: '20260101T000000Z')
