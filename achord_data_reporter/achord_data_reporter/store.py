@@ -170,15 +170,18 @@ def _table_shapes() -> dict[str, Table]:
 _SHAPES = _table_shapes()
 
 
+_KINDS = {name: tuple(c.kind for c in table.columns[:-1]) for name, table in _SHAPES.items()}
+_CAST = {'TEXT': str, 'INTEGER': int, 'REAL': float}
+
+
 def row_crc(table: str, values: Sequence[Any]) -> int:
     """Return the CRC-32 of a row's columns (all but crc), each as its column type reads."""
-    crc = 0
-    for column, value in zip(_SHAPES[table].columns, values):
-        if column.kind == 'BLOB':
-            crc = zlib.crc32(bytes(value), crc)
-        else:
-            kind = {'TEXT': str, 'INTEGER': int, 'REAL': float}[column.kind]
-            crc = zlib.crc32(repr(kind(value)).encode() + b'\x1f', crc)
+    kinds = _KINDS[table]
+    scalars = repr(tuple(_CAST[k](v) for k, v in zip(kinds, values) if k != 'BLOB'))
+    crc = zlib.crc32(scalars.encode())
+    for kind, value in zip(kinds, values):
+        if kind == 'BLOB':
+            crc = zlib.crc32(value, crc)
     return crc
 
 
