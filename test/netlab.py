@@ -673,7 +673,9 @@ def probe_main(argv: Sequence[str]) -> int:
         def on_diagnostics(msg) -> None:
             for status in msg.status:
                 values = {kv.key: kv.value for kv in status.values}
-                say('DIAG ' + json.dumps({'name': status.name, 'values': values}))
+                say('DIAG ' + json.dumps({'name': status.name, 'values': values,
+                                          'level': int.from_bytes(status.level, 'little'),
+                                          'message': status.message}))
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
                                  achord_qos.STATUS)
     if spec.get('link_status'):
@@ -741,6 +743,8 @@ class Probe:
         self.matched: dict[str, int] = {}
         self.other: list[str] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
+        #: (level, message) of each /diagnostics status, the newest.
+        self.levels: dict[str, tuple[int, str]] = {}
         self.links: list[dict] = []
         self.ready = threading.Event()
         self._lock = threading.Lock()
@@ -769,6 +773,7 @@ class Probe:
                 elif words[0] == 'DIAG':
                     status = json.loads(line[5:])
                     self.diagnostics[status['name']] = status['values']
+                    self.levels[status['name']] = (status['level'], status['message'])
                 elif words[0] == 'LINK':
                     self.links.append(json.loads(line[5:]))
                 elif words[0] == 'READY':

@@ -25,6 +25,16 @@ BASE_SPECS = (
     ParamSpec('robot_id', '', 'Robot id of this robot, as peers and Envelopes name it'),
     ParamSpec('store_dir', '~/.ros/achord_data_reporter',
               "Directory of the crash-safe queue store ('' keeps queues in memory only)"),
+    ParamSpec('max_unsaved_bytes', 16 * 1024 * 1024,
+              'Most payload bytes held in memory while store commits fail (a full disk); '
+              'local data beyond it is refused and counted, Envelopes are left unacknowledged',
+              minimum=65536, maximum=1 << 40),
+    ParamSpec('diagnostics.quiet_s', 30.0,
+              'A rejection counter raises WARN/ERROR while it grows and this long after, in s',
+              minimum=0.1, maximum=86400.0),
+    ParamSpec('diagnostics.stranded_after_s', 60.0,
+              'Queued data with no progress this long while the link is connected is ERROR, s',
+              minimum=0.1, maximum=86400.0),
     ParamSpec('status_period_s', 1.0, 'Period of buffer_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
     ParamSpec('commit_period_s', 0.01,
@@ -143,6 +153,9 @@ class ReporterConfig:
     accept_unconfigured: bool
     remote_topic_default: str
     topics: tuple[TopicConfig, ...] = ()
+    max_unsaved_bytes: int = 16 * 1024 * 1024
+    diagnostics_quiet_s: float = 30.0
+    diagnostics_stranded_after_s: float = 60.0
 
     def topic(self, name: str) -> TopicConfig | None:
         """Return the config of a shared topic, or None."""
@@ -239,6 +252,9 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         accept_unconfigured=base['accept_unconfigured'],
         remote_topic_default=base['remote_topic_default'],
         topics=tuple(topics),
+        max_unsaved_bytes=base['max_unsaved_bytes'],
+        diagnostics_quiet_s=base['diagnostics.quiet_s'],
+        diagnostics_stranded_after_s=base['diagnostics.stranded_after_s'],
     )
 
 

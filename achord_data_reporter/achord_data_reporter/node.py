@@ -22,6 +22,8 @@ from achord_data_reporter.config import BASE_SPECS, build_config, ReporterConfig
 from achord_data_reporter.counters import LogOnce
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.health import (CounterWatch, Level, Problem, ProgressWatch, Rule,
+                                         summary, worst)
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
 from achord_data_reporter.records import Delivery
@@ -34,9 +36,23 @@ from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 DRAIN_LIMIT = 200
 # A transport topic without its bridge counterpart this long after start is a problem.
 TRANSPORT_GRACE_S = 10.0
-_BAD_INPUT = ('decompress_failed', 'bad_codec', 'bad_data_class', 'out_of_window',
-              'invalid_seq', 'unknown_type', 'unconfigured_topic', 'store_errors',
-              'topics_disabled')
+# Counters whose growth raises the level (achord_data_reporter.health); the first match wins.
+# store_errors is not among them: a failing store is ERROR from its state, until a commit
+# succeeds again.
+HEALTH_RULES = (
+    Rule('store_lost_rows', Level.ERROR, 'store rows lost to corruption'),
+    Rule('acks_beyond_sent', Level.ERROR, 'Acks beyond anything sent (state of an older '
+                                          'store of this robot, or forged)'),
+    Rule('undeliverable', Level.ERROR, 'received data that cannot be republished'),
+    Rule('refused_unsaved_*', Level.WARN, 'data refused over max_unsaved_bytes'),
+    Rule('store_moved_aside', Level.WARN, 'unreadable store moved aside'),
+    Rule('stale_epoch', Level.WARN, 'Envelopes from a retired store epoch'),
+    Rule('floor_advances', Level.WARN, 'floor advances (data the source no longer has)'),
+    *(Rule(name, Level.WARN) for name in (
+        'acks_other_epoch', 'acks_unknown_queue', 'decompress_failed', 'bad_codec',
+        'bad_data_class', 'out_of_window', 'invalid_seq', 'unknown_type',
+        'unconfigured_topic')),
+)
 
 
 class DataReporterNode(Node):
@@ -79,6 +95,9 @@ class DataReporterNode(Node):
             if topic.destinations:
                 self._subscribe_local(topic.name, topic.local_topic, topic.type_name,
                                       topic.data_class, dict(topic.qos_overrides))
+        self._counter_watch = CounterWatch(HEALTH_RULES, quiet_s=self.config.diagnostics_quiet_s)
+        self._progress_watch = ProgressWatch(
+            stranded_after_s=self.config.diagnostics_stranded_after_s)
         self.create_timer(self.config.commit_period_s, self._tick)
         self.create_timer(self.config.status_period_s, self._publish_status)
         self.get_logger().info(
@@ -193,7 +212,12 @@ class DataReporterNode(Node):
             out = self.core.tick(self._now())
         except StoreError as error:
             self.core.counters.inc('store_errors')
-            self.get_logger().error(str(error), throttle_duration_sec=10.0)
+            self.get_logger().error(
+                f'{error} ({self.store.staged_bytes} bytes unsaved in memory, at most '
+                f'max_unsaved_bytes = {self.config.max_unsaved_bytes}; refused so far: '
+                f"{self.core.counters['refused_unsaved_local']} local messages, "
+                f"{self.core.counters['refused_unsaved_envelopes']} Envelopes)",
+                throttle_duration_sec=10.0)
             return
         for delivery in out.deliveries:
             self._deliver(delivery)
@@ -222,17 +246,31 @@ class DataReporterNode(Node):
         health = self.core.health()
         diag = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: data reporter',
                                 hardware_id=self.config.robot_id)
-        problems = [k for k in _BAD_INPUT if health.get(k)]
-        if self.store.moved_aside:
-            problems.append(f'store moved aside to {self.store.moved_aside}')
+        problems = self._counter_watch.update(health, now)
+        if self.store.failing:
+            problems.insert(0, Problem(Level.ERROR, f'store commits fail ({self.store.failing}); '
+                                                    f'{self.store.staged_bytes} bytes unsaved'))
+        if self.disabled_topics:
+            problems.append(Problem(Level.WARN, 'topics disabled: '
+                                                + ', '.join(self.disabled_topics)))
+        queued: dict[str, int] = {}
+        for entry in status.topics:
+            queued[entry.destination] = queued.get(entry.destination, 0) + entry.queued_messages
+        problems += self._progress_watch.update(
+            {dest: (count, bool(health.get(f'connected.{dest}')),
+                    health.get(f'acked_messages.{dest}', 0)) for dest, count in queued.items()},
+            now)
         transport = self._transport_matches()
         missing = missing_transport(
             transport, sending=any(t.destinations for t in self.config.topics))
         if missing and now - self._started > TRANSPORT_GRACE_S:
-            problems.append('no transport (mm_bridge) matched on ' + ', '.join(missing))
-        diag.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
-        diag.message = ('problems: ' + ', '.join(problems)) if problems else 'ok'
+            problems.append(Problem(Level.WARN, 'no transport (mm_bridge) matched on '
+                                                + ', '.join(missing)))
+        problems.sort(key=lambda p: -p.level)
+        diag.level = bytes([int(worst(problems))])
+        diag.message = summary(problems, 'ok')
         values = {'queued_messages': status.total_messages, 'queued_bytes': status.total_bytes,
+                  'unsaved_bytes': self.store.staged_bytes,
                   'eta_s': status.total_eta_s, **health,
                   **{f'matched.{name}': count for name, count in transport.items()}}
         if self.disabled_topics:

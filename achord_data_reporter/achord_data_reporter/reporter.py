@@ -165,6 +165,9 @@ class Reporter:
 
     def on_local(self, topic_name: str, raw: bytes, ident: Identity | None, now: float) -> None:
         """Take one serialized message from a local publisher of a shared topic."""
+        if self._over_unsaved(len(raw) * len(self._topics[topic_name].destinations),
+                              'refused_unsaved_local'):
+            return
         topic = self._topics[topic_name]
         if ident is not None:
             if self._replays.seen(topic.name, ident):
@@ -193,6 +196,8 @@ class Reporter:
         if env.destination != self.robot_id:
             self.counters.inc('envelopes_not_for_us')
             return
+        if self._over_unsaved(len(env.payload), 'refused_unsaved_envelopes'):
+            return  # not acknowledged: the source keeps it and resends
         if env.data_class not in RELIABLE:
             self.counters.inc('bad_data_class')
             self._log_once(f'dc:{env.source}:{env.topic}',
@@ -252,6 +257,19 @@ class Reporter:
         else:
             self._deliver(stream, ready, arrived=env.seq)
         self._mark(key)
+
+    def _over_unsaved(self, size: int, counter: str) -> bool:
+        """
+        Refuse data that would take the uncommitted bytes over max_unsaved_bytes.
+
+        Commits succeed every tick unless the disk fails (full): then staged data would
+        grow without bound. Local data refused here is counted (the node says so at ERROR);
+        a refused Envelope is not acknowledged, so its source keeps it and resends it.
+        """
+        if self.store.staged_bytes + size <= self.config.max_unsaved_bytes:
+            return False
+        self.counters.inc(counter)
+        return True
 
     def _fresh_state(self, env: EnvelopeData) -> ReceiveStream:
         state = ReceiveStream(ordered=env.data_class == DataClass.KEY,
@@ -333,6 +351,7 @@ class Reporter:
             self.store.stage_skip(ack.source, ack.topic, queue.skip_through, True)
         if out.acked:
             self.counters.inc('acked_messages', len(out.acked))
+            self.counters.inc(f'acked_messages.{ack.source}', len(out.acked))
             self._meters[key].acked(out.acked_bytes, now)
         if out.rtt_s is not None:
             self._rtt[ack.source].sample(out.rtt_s)

@@ -233,6 +233,8 @@ class Store:
         self._stamp = stamp
         self._lock: IO[str] | None = None
         self.commits = 0
+        #: The last commit's error while commits fail ('' once one succeeds again).
+        self.failing = ''
         self.epoch = 0
         self._reset_staged()
         if path:
@@ -431,6 +433,8 @@ class Store:
     # -- staging: nothing reaches the file before flush() ------------------------------------
 
     def _reset_staged(self) -> None:
+        #: Payload bytes staged but not committed: what a failing disk keeps in memory.
+        self.staged_bytes = 0
         self._q_ins: list[QueueRow] = []
         self._q_del: list[tuple[str, str, int]] = []
         self._seq: dict[str, int] = {}
@@ -446,6 +450,7 @@ class Store:
     def stage_enqueue(self, row: QueueRow) -> None:
         """Stage one queued message copy (destination, topic, seq, codec, raw, stamp, data)."""
         self._q_ins.append(row)
+        self.staged_bytes += len(row[6])
 
     def stage_dequeue(self, destination: str, topic: str, seq: int) -> None:
         """Stage removal of an acknowledged or shed message."""
@@ -475,6 +480,7 @@ class Store:
     def stage_hold(self, source: str, topic: str, seq: int, payload: bytes) -> None:
         """Stage a key message held for in-order delivery."""
         self._held_ops.append((True, (source, topic, seq, payload)))
+        self.staged_bytes += len(payload)
 
     def stage_release(self, source: str, topic: str, seq: int) -> None:
         """Stage removal of a held message that was delivered."""
@@ -483,6 +489,7 @@ class Store:
     def stage_pending(self, row: PendingRow) -> None:
         """Stage a delivery about to be published."""
         self._pending_ins.append(row)
+        self.staged_bytes += len(row[6])
 
     def stage_published(self, source: str, topic: str, epoch: int, seq: int) -> None:
         """Stage removal of a pending delivery that was published."""
@@ -530,10 +537,15 @@ class Store:
             db.execute('COMMIT')
         except sqlite3.Error as error:
             if db.in_transaction:
-                db.execute('ROLLBACK')
+                try:
+                    db.execute('ROLLBACK')
+                except sqlite3.Error:
+                    pass  # SQLite rolled back on its own (a full disk does)
+            self.failing = str(error)
             raise StoreError(f'store commit failed ({error}); the changes stay staged and are '
                              'retried') from error
         self._reset_staged()
+        self.failing = ''
         self.commits += 1
         return count
 
