@@ -97,6 +97,12 @@ BASE_SPECS = (
               'Forward data for another robot when it is a direct peer of this one'),
     ParamSpec('status_period_s', 1.0, 'Period of link_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
+    ParamSpec('diagnostics.quiet_s', 30.0,
+              'A rejection counter raises WARN/ERROR while it grows and this long after, in s',
+              minimum=0.1, maximum=86400.0),
+    ParamSpec('diagnostics.stranded_after_s', 60.0,
+              'Queued data with no acknowledged progress this long while its peer is '
+              'connected is ERROR, in s', minimum=0.1, maximum=86400.0),
     ParamSpec('peer_ids', [], 'Robot ids of the static peers (peers.<id>.* give each one)'),
     ParamSpec('topic_names', [],
               'Shared topics with a bandwidth allocation (topics.<name>.* give each one)'),
@@ -155,6 +161,8 @@ class BridgeConfig:
     routes: Mapping[str, str]
     topic_codecs: Mapping[str, int]
     engine: EngineConfig
+    diagnostics_quiet_s: float = 30.0
+    diagnostics_stranded_after_s: float = 60.0
 
     def next_hop(self, destination: str) -> str:
         """Return the peer a message for `destination` is handed to."""
@@ -279,4 +287,6 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         default_codec=codecs.parse(base['default_codec']),
         relay=base['relay'], status_period_s=base['status_period_s'], peers=tuple(peers),
         routes=routes,
-        topic_codecs=topic_codecs, engine=engine)
+        topic_codecs=topic_codecs, engine=engine,
+        diagnostics_quiet_s=base['diagnostics.quiet_s'],
+        diagnostics_stranded_after_s=base['diagnostics.stranded_after_s'])

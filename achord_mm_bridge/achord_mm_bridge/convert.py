@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
-from typing import Iterable, Mapping
+from typing import Iterable, Mapping, Sequence
+
+from achord_data_reporter.health import Level, Problem, summary, worst
 
 from achord_msgs.msg import LinkStatus, PeerLink
 from builtin_interfaces.msg import Time
@@ -30,23 +32,25 @@ def to_link_status(robot: str, links: Iterable[LinkStats], stamp: Time) -> LinkS
 
 
 def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
-                   counters: Mapping[str, int], stamp: Time, *, authenticated: bool
-                   ) -> DiagnosticArray:
-    """Build the bridge's /diagnostics entry: health, per-peer state and every counter."""
+                   counters: Mapping[str, int], stamp: Time, *, authenticated: bool,
+                   problems: Sequence[Problem] = ()) -> DiagnosticArray:
+    """
+    Build the bridge's /diagnostics entry: health, per-peer state and every counter.
+
+    `problems` (growing rejection counters, stranded data: achord_data_reporter.health)
+    come first in the message; running without authentication and unreachable peers WARN.
+    """
     links = list(links)
     down = [link.peer for link in links if not link.connected]
     status = DiagnosticStatus(name=name, hardware_id=robot)
+    found = list(problems)
     if not authenticated:
-        status.level = DiagnosticStatus.WARN
-        status.message = 'running without authentication (no key_file)'
-    elif down:
-        status.level = DiagnosticStatus.WARN
-        status.message = 'unreachable: ' + ', '.join(sorted(down))
-    else:
-        status.level = DiagnosticStatus.OK
-        status.message = f'{len(links)} peers connected'
-    if down and not authenticated:
-        status.message += '; unreachable: ' + ', '.join(sorted(down))
+        found.append(Problem(Level.WARN, 'running without authentication (no key_file)'))
+    if down:
+        found.append(Problem(Level.WARN, 'unreachable: ' + ', '.join(sorted(down))))
+    found.sort(key=lambda p: -p.level)
+    status.level = bytes([int(worst(found))])
+    status.message = summary(found, f'{len(links)} peers connected')
     values = [KeyValue(key='authenticated', value=str(authenticated).lower())]
     for link in links:
         p = f'peer.{link.peer}.'

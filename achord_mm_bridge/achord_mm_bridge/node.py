@@ -15,6 +15,7 @@ import time
 from achord_data_reporter import qos
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
+from achord_data_reporter.health import CounterWatch, Level, ProgressWatch, Rule
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
@@ -33,6 +34,18 @@ from achord_mm_bridge.peers import Change, PeerError, PeerTable
 from achord_mm_bridge.transport import resolve_udp, Transport
 
 LOG_THROTTLE_S = 10.0
+# Counters whose growth raises the level (achord_data_reporter.health); the first match wins.
+HEALTH_RULES = (
+    Rule('drop_bad_tag', Level.ERROR, 'datagrams with a bad tag (a wrong key, or forged)'),
+    Rule('socket_thread_died', Level.ERROR, 'socket thread died'),
+    Rule('drop_internal_error', Level.ERROR, 'datagrams that raised an internal error'),
+    Rule('drop_replayed', Level.WARN, 'replayed datagrams'),
+    Rule('drop_unknown_sender', Level.WARN, 'datagrams from unknown senders'),
+    Rule('drop_stale_epoch', Level.WARN, 'datagrams of a stale session epoch'),
+    Rule('drop_*', Level.WARN),
+    Rule('socket_error_*', Level.WARN),
+    Rule('send_error_*', Level.WARN),
+)
 
 
 class BridgeNode(Node):
@@ -97,6 +110,8 @@ class BridgeNode(Node):
                                  raw=True, qos_overriding_options=opts)
         self.create_subscription(PeerAnnouncement, '/achord/peers', self._on_announcement,
                                  qos.TRANSPORT)
+        self._counter_watch = CounterWatch(HEALTH_RULES, quiet_s=cfg.diagnostics_quiet_s)
+        self._progress_watch = ProgressWatch(stranded_after_s=cfg.diagnostics_stranded_after_s)
         self.create_timer(cfg.status_period_s, self._publish_status)
         if cfg.announce_period_s > 0 and cfg.announce_host:
             self.create_timer(cfg.announce_period_s, self._announce)
@@ -221,9 +236,15 @@ class BridgeNode(Node):
         counters.update(self.counters)
         stamp = self.get_clock().now().to_msg()
         self.link_status.publish(to_link_status(self.config.robot_id, links, stamp))
+        now = time.monotonic()
+        problems = self._counter_watch.update(counters, now)
+        # Hop-level progress is counted per bridge, not per peer: any acknowledged message.
+        problems += self._progress_watch.update(
+            {link.peer: (link.queued_bytes, link.connected, counters.get('messages_acked', 0))
+             for link in links}, now)
         self.diagnostics.publish(to_diagnostics(
             f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,
-            authenticated=self.auth.enabled))
+            authenticated=self.auth.enabled, problems=problems))
         if self.transport.error is not None:
             self.get_logger().error(
                 f'socket thread stopped: {self.transport.error!r}',

@@ -194,3 +194,60 @@ def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_port:=0'])
     assert code == 2
     assert "parameter 'bind_port'" in capsys.readouterr().err
+
+
+def _level(diags, name):
+    """Return (level, message) of the newest status named `name`, or None."""
+    for array in reversed(diags):
+        for status in array.status:
+            if status.name == name:
+                return int.from_bytes(status.level, 'little'), status.message
+    return None
+
+
+def test_a_flood_of_rejected_datagrams_raises_the_level_and_it_clears_when_quiet(
+        ctx, key_file, tmp_path):
+    """A flood once left the bridge at OK: rejected datagrams now raise WARN, bad tags ERROR."""
+    pa, pb, pm = _port(), _port(), _port()
+    quiet = {'diagnostics.quiet_s': 1.5}
+    a = BridgeNode(context=ctx, namespace='/mmt_fl_a',
+                   parameter_overrides=_params('flalpha', pa, 'flbravo', pb, key_file, **quiet))
+    b = BridgeNode(context=ctx, namespace='/mmt_fl_b',
+                   parameter_overrides=_params('flbravo', pb, 'flalpha', pa, key_file, **quiet))
+    probe = rclpy.create_node('mmt_fl_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    for node in (a, b, probe):
+        executor.add_node(node)
+    diags = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, qos.STATUS)
+    name = '/mmt_fl_b/mm_bridge'
+    mallory = None
+    try:
+        assert spin_until(executor, lambda: (_level(diags, name) or (9,))[0] == 0), \
+            _level(diags, name)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flood:
+            for i in range(20_000):
+                flood.sendto(b'not a datagram %d' % i, ('127.0.0.1', pb))
+        assert spin_until(executor, lambda: b.transport.stats()[1]['drop_truncated'] > 1000)
+        diags.clear()
+        assert spin_until(executor, lambda: (_level(diags, name) or (0,))[0] == 1)
+        assert 'drop_truncated' in _level(diags, name)[1]
+        assert spin_until(executor, lambda: (_level(diags, name) or (9,))[0] == 0)  # quiet
+        # Someone with the wrong key, claiming to be flalpha: bad tags are an ERROR.
+        wrong = tmp_path / 'wrong_key'
+        wrong.write_text('cd' * 32)
+        mallory = BridgeNode(context=ctx, namespace='/mmt_fl_m', parameter_overrides=_params(
+            'flalpha', pm, 'flbravo', pb, wrong, **quiet))
+        executor.add_node(mallory)
+        assert spin_until(executor, lambda: (_level(diags, name) or (0,))[0] == 2)
+        assert 'bad tag' in _level(diags, name)[1]
+        executor.remove_node(mallory)
+        mallory.destroy_node()
+        mallory = None
+        diags.clear()
+        assert spin_until(executor, lambda: (_level(diags, name) or (9,))[0] == 0), \
+            _level(diags, name)
+    finally:
+        for node in (a, b, probe) + ((mallory,) if mallory else ()):
+            executor.remove_node(node)
+            node.destroy_node()
