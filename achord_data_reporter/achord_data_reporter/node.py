@@ -251,7 +251,7 @@ class DataReporterNode(Node):
             problems.insert(0, Problem(Level.ERROR, f'store commits fail ({self.store.failing}); '
                                                     f'{self.store.staged_bytes} bytes unsaved'))
         if self.disabled_topics:
-            problems.append(Problem(Level.WARN, 'topics disabled: '
+            problems.append(Problem(Level.WARN, 'topics_disabled: '
                                                 + ', '.join(self.disabled_topics)))
         queued: dict[str, int] = {}
         for entry in status.topics:
