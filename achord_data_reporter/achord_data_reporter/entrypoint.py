@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import sys
-from typing import Callable, Sequence
+from typing import Callable, MutableMapping, Sequence
 
 import rclpy
 from rclpy.event_handler import EventHandler
@@ -26,6 +27,33 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     it becomes the process's exit code.
     """
     return run_nodes([make_node], args, threads=threads)
+
+
+DISCOVERY_RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+
+
+def confine_discovery(environ: MutableMapping[str, str]) -> str | None:
+    """
+    Keep DDS discovery on this host unless the deployment chose otherwise; return a warning.
+
+    DDS stays inside the robot: the radio carries only the MM bridge's authenticated UDP.
+    rcl reads ROS_AUTOMATIC_DISCOVERY_RANGE when rclpy.init runs, so this must run before
+    it; an unset (or empty) range becomes LOCALHOST. A range the deployment set is kept,
+    with a warning when it lets discovery leave the host (SUBNET, SYSTEM_DEFAULT, or static
+    peers).
+    """
+    value = environ.get(DISCOVERY_RANGE, '').strip()
+    if not value:
+        environ[DISCOVERY_RANGE] = value = 'LOCALHOST'
+    problems = []
+    if value.upper() not in ('LOCALHOST', 'OFF'):
+        problems.append(f'{DISCOVERY_RANGE}={value}')
+    if environ.get('ROS_STATIC_PEERS', '').strip():
+        problems.append(f"ROS_STATIC_PEERS={environ['ROS_STATIC_PEERS']}")
+    if not problems:
+        return None
+    return (f"{' and '.join(problems)}: DDS discovery may leave this robot (only the MM "
+            f'bridge should cross the radio); unset it or set {DISCOVERY_RANGE}=LOCALHOST')
 
 
 EXECUTORS = ('multi', 'single', 'events')
@@ -81,7 +109,11 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
 
     A robot's bring-up runs all of its nodes this way. Nodes are destroyed in reverse order
     of creation; the exit code is the largest `exit_code` any node set (0 by default).
+    DDS discovery is confined to the host first (`confine_discovery`).
     """
+    warning = confine_discovery(os.environ)
+    if warning:
+        print(f'warning: {warning}', file=sys.stderr)
     rclpy.init(args=args)
     nodes: list[Node] = []
     warn_only = files_have_wildcards(sys.argv if args is None else args)
