@@ -7,6 +7,10 @@
 # Bridge addresses are on loopback so the example runs on one machine (test/test_config_files.py
 # starts it); on robots, put each bridge's mesh address in peers.<id>.host.
 # Every parameter, with its range, is in the package READMEs.
+# DDS stays on each robot: every ACHORD process sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# before rclpy.init unless the environment already sets a range (export it as LOCALHOST in the
+# robot's service file too, for any other ROS process on the robot); only the bridges' UDP
+# crosses the radio.
 
 # --- base ------------------------------------------------------------------------------------
 /base/mm_bridge:
