@@ -1,4 +1,4 @@
-"""Diagnostics levels: growing counters raise them and clear after quiet; stranded data is ERROR."""
+"""Diagnostics levels: growing counters raise them, quiet clears them; stranded data is ERROR."""
 
 from achord_data_reporter.health import (CounterWatch, Level, ProgressWatch, Rule, summary,
                                          worst)
