@@ -212,3 +212,41 @@ def test_a_damaged_payload_that_still_parses_is_lost_not_sent(tmp_path):
     assert again.salvage.lost_rows == 1 and not again.salvage.epoch_kept
     assert again.load().queue[1][6] == compress(Codec.BZIP2, _payload(3))
     again.close()
+
+
+@pytest.mark.parametrize('damage', ['internal', 'leaf'])
+def test_a_salvaged_queue_reaches_the_receiver_in_order_once_without_a_stall(tmp_path, damage):
+    """The sender's store is damaged while it is down; after the restart nothing waits."""
+    from reporter_harness import FakeClock, Pair
+    clock = FakeClock()
+    spot = str(tmp_path / 's.sqlite3')
+    topics = [{'name': 'map', 'type': 'std_msgs/msg/String', 'data_class': 'key',
+               'destinations': ['base'], 'codec': 'none'}]
+    pair = Pair(clock, paths=(spot, str(tmp_path / 'r.sqlite3')), topics=topics,
+                min_rto_s=0.05)
+    for i in range(1, 51):
+        pair.sender.on_local('map', _payload(i), None, clock())
+    pair.run(2.0)
+    assert len(pair.delivered) == 50 and pair.sender.buffer_status(clock()).total_messages == 0
+    pair.connected = False
+    for i in range(51, 301):
+        pair.sender.on_local('map', _payload(i), None, clock())
+    pair.run(0.5)
+    pair.sender.close()
+    pair.receiver.store._db.close()  # the receiver stays as it is (restarted on its store)
+    pair.receiver.store._lock.close()
+    with sqlite3.connect(spot) as db:
+        pages = dict(db.execute("SELECT pageno, pagetype FROM dbstat "
+                                "WHERE name = 'send_queue'").fetchall())
+    db.close()
+    page = min(p for p, kind in pages.items() if kind == damage)
+    before = _overwrite(spot, (page - 1) * PAGE, PAGE, seed=6)
+    destroyed = _markers_in(before[(page - 1) * PAGE:page * PAGE]) if damage == 'leaf' else set()
+    pair.sender = pair._make('spot1', 0)
+    pair.receiver = pair._make('base', 1)
+    assert pair.sender.store.salvage.queued_messages == 250 - len(destroyed)
+    pair.connected = True
+    pair.run(5.0)
+    got = [int(d.payload[4:9]) for d in pair.delivered]
+    assert got == [i for i in range(1, 301) if i not in destroyed]  # in order, each once
+    assert pair.sender.buffer_status(clock()).total_messages == 0  # nothing stranded
