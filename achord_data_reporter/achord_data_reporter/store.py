@@ -247,7 +247,15 @@ class Store:
             self._move_aside()
             seed = self._salvage(self.moved_aside or '')
             try:
-                self._db = self._open(seed)
+                try:
+                    self._db = self._open(seed)
+                except sqlite3.Error as refused:
+                    if not seed:
+                        raise
+                    # Salvaged rows the fresh store refuses: start empty, the file keeps them.
+                    self.salvage = SalvageSummary(0, 0, 0, 0, False,
+                                                  f'the fresh store refused them: {refused}')
+                    self._db = self._open()
             except sqlite3.Error as again:
                 raise StoreError(f'cannot create a fresh store at {path}: {again}') from again
             assert self.salvage is not None
@@ -335,7 +343,11 @@ class Store:
         except OSError as error:
             self.salvage = SalvageSummary(0, 0, 0, 0, False, f'unreadable: {error.strerror}')
             return {}
-        found = salvage(data, wal, _SHAPES, check=_intact)
+        try:
+            found = salvage(data, wal, _SHAPES, check=_intact)
+        except Exception as error:  # noqa: B902 - a parser bug must not stop the node
+            self.salvage = SalvageSummary(0, 0, 0, 0, False, f'salvage failed: {error!r}')
+            return {}
         meta = {row[0]: row[1] for row in found.rows['meta']}
         if meta.get('schema', SCHEMA_VERSION) not in (SCHEMA_VERSION, *_MIGRATIONS):
             self.salvage = SalvageSummary(0, 0, found.unreadable_pages, 0, False,

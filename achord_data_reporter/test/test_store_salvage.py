@@ -250,3 +250,22 @@ def test_a_salvaged_queue_reaches_the_receiver_in_order_once_without_a_stall(tmp
     got = [int(d.payload[4:9]) for d in pair.delivered]
     assert got == [i for i in range(1, 301) if i not in destroyed]  # in order, each once
     assert pair.sender.buffer_status(clock()).total_messages == 0  # nothing stranded
+
+
+def test_salvage_never_raises_on_random_or_mutated_files(tmp_path):
+    """Whatever the bytes, salvage returns (possibly nothing); the node never crashes on it."""
+    from achord_data_reporter.store import _SHAPES
+    from achord_data_reporter.store_salvage import salvage
+    path = str(tmp_path / 'r.sqlite3')
+    _build(path)
+    good = open(path, 'rb').read()
+    rng = random.Random(7)
+    for trial in range(60):
+        data = bytearray(good)
+        for _ in range(rng.randrange(1, 40)):  # scattered damage: bytes, words, runs
+            at = rng.randrange(len(data))
+            data[at:at + rng.choice((1, 2, 4, 64))] = rng.randbytes(4)
+        found = salvage(bytes(data), rng.randbytes(rng.choice((0, 40, 5000))), _SHAPES)
+        assert found.salvaged_rows >= 0
+    assert salvage(b'', b'', _SHAPES).error
+    assert salvage(rng.randbytes(20000), b'', _SHAPES).salvaged_rows == 0
