@@ -10,6 +10,10 @@
 # Bridges and reporters refuse to start without the team key (README "Security"):
 #   mkdir -p ~/.ros/achord && ros2 run achord_mm_bridge keygen ~/.ros/achord/team.key
 # and copy that one file to every robot and the base.
+# DDS stays on each robot: every ACHORD process sets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# before rclpy.init unless the environment already sets a range (export it as LOCALHOST in the
+# robot's service file too, for any other ROS process on the robot); only the bridges' UDP
+# crosses the radio.
 
 # --- base ------------------------------------------------------------------------------------
 /base/mm_bridge:
