@@ -699,7 +699,8 @@ def probe_main(argv: Sequence[str]) -> int:
                 say('DIAG ' + json.dumps({'name': status.name, 'values': values,
                                           'level': int.from_bytes(status.level, 'little')
                                           if isinstance(status.level, bytes)
-                                          else int(status.level)}))
+                                          else int(status.level),
+                                          'message': status.message}))
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
                                  achord_qos.STATUS)
     if spec.get('link_status'):
@@ -768,7 +769,9 @@ class Probe:
         self.matched: dict[str, int] = {}
         self.other: list[str] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
-        self.levels: dict[str, list[int]] = {}  # every level each status was published at
+        #: (level, message) of each /diagnostics status, the newest.
+        self.levels: dict[str, tuple[int, str]] = {}
+        self.level_history: dict[str, list[int]] = {}  # every level each status was at
         self.links: list[dict] = []
         self.ready = threading.Event()
         self._lock = threading.Lock()
@@ -797,7 +800,8 @@ class Probe:
                 elif words[0] == 'DIAG':
                     status = json.loads(line[5:])
                     self.diagnostics[status['name']] = status['values']
-                    self.levels.setdefault(status['name'], []).append(status.get('level', 0))
+                    self.levels[status['name']] = (status['level'], status['message'])
+                    self.level_history.setdefault(status['name'], []).append(status['level'])
                 elif words[0] == 'LINK':
                     self.links.append(json.loads(line[5:]))
                 elif words[0] == 'READY':

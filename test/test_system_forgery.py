@@ -155,8 +155,8 @@ def test_forged_envelopes_acks_and_spoofed_datagrams_change_nothing(tmp_path):
                   f"reporter refused each one, and {rejected('envelopes_unauthenticated')} "
                   f'+ {copies} forged on the outbox, {copies} forged Acks at spot1')
             assert 1 <= got_in <= count
-            assert ERROR in sink.levels[BASE_REPORTER], 'the attacked base stayed OK'
-            assert ERROR in source.levels[SPOT_REPORTER], 'forged Acks left spot1 OK'
+            assert ERROR in sink.level_history[BASE_REPORTER], 'the attacked base stayed OK'
+            assert ERROR in source.level_history[SPOT_REPORTER], 'forged Acks left spot1 OK'
             assert _counter(source, SPOT_REPORTER, 'acks_beyond_sent') == 0
             assert sink.diagnostics['/base/mm_bridge']['authenticated'] == 'false'
             logs = _stop(intruder) + spoofed
