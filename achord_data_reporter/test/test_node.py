@@ -142,7 +142,8 @@ def test_a_topic_type_that_does_not_exist_stops_start_up_naming_it(context, tmp_
     # Nothing was locked: a corrected node starts on the same store.
     node = DataReporterNode(context=context, cli_args=_args('/dr_badtype', [
         'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[ok]',
-        'topics.ok.type:=std_msgs/msg/String', 'topics.ok.destinations:=[base]']))
+        'topics.ok.type:=std_msgs/msg/String', 'topics.ok.destinations:=[base]',
+        'allow_unauthenticated:=true']))
     node.destroy_node()
 
 
@@ -277,7 +278,8 @@ def _slow_subscriber_run(context, tmp_path, n):
 
     root = f'/dr_slow_{os.getpid()}_{time.monotonic_ns() % 10**6}'
     base = DataReporterNode(context=context, cli_args=_args(
-        f'{root}/base', ['robot_id:=base', f'store_dir:={tmp_path}', 'status_period_s:=0.2']))
+        f'{root}/base', ['robot_id:=base', f'store_dir:={tmp_path}', 'status_period_s:=0.2',
+                         'allow_unauthenticated:=true']))
     probe = Node('probe', namespace=root, context=context)
     inbox = probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
     executor = SingleThreadedExecutor(context=context)
