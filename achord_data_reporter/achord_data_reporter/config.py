@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 from achord_data_reporter.data_classes import DataClass, qos_spec
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
-from achord_data_reporter.payload_codec import Codec, CODEC_NAMES
+from achord_data_reporter.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
 from achord_data_reporter.team_key import KEY_SPECS
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
@@ -70,6 +70,14 @@ BASE_SPECS = (
               minimum=1, maximum=1_000_000),
     ParamSpec('rate_window_s', 5.0, 'Window of the measured delivery rate, in s',
               minimum=0.1, maximum=600.0),
+    ParamSpec('max_message_bytes', DEFAULT_MAX_MESSAGE_BYTES,
+              'Largest serialized message, in bytes: a local message above it is refused at '
+              "intake (ERROR, counted), a received one above it is refused; the bridge's "
+              'max_message_bytes must be at least this', minimum=1024, maximum=2**31),
+    ParamSpec('republish_depth', 100,
+              'History depth of every republisher (mission-critical ones too) and the most '
+              'deliveries each has out unacknowledged by its local subscribers',
+              minimum=1, maximum=100_000),
     ParamSpec('accept_unconfigured', True,
               'Republish data of topics not listed here, under remote_topic_default'),
     ParamSpec('remote_topic_default', '{source}/{topic}',
@@ -159,6 +167,8 @@ class ReporterConfig:
     replay_memory: int
     rate_window_s: float
     accept_unconfigured: bool
+    max_message_bytes: int
+    republish_depth: int
     remote_topic_default: str
     topics: tuple[TopicConfig, ...] = ()
     key_file: str = ''
@@ -261,6 +271,8 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         replay_memory=base['replay_memory'],
         rate_window_s=base['rate_window_s'],
         accept_unconfigured=base['accept_unconfigured'],
+        max_message_bytes=base['max_message_bytes'],
+        republish_depth=base['republish_depth'],
         remote_topic_default=base['remote_topic_default'],
         topics=tuple(topics),
         key_file=base['key_file'],

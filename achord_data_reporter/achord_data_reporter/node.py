@@ -8,11 +8,13 @@ achord/ack_in, link_status, and every shared topic it sends (serialized, any typ
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any, Callable
 
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -26,6 +28,7 @@ from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.health import (CounterWatch, Level, Problem, ProgressWatch, Rule,
                                          summary, worst)
 from achord_data_reporter.param_spec import ParameterError
+from achord_data_reporter.local_release import LocalRelease
 from achord_data_reporter.params import declare_all
 from achord_data_reporter.records import Delivery
 from achord_data_reporter.reporter import Reporter
@@ -38,6 +41,7 @@ from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 DRAIN_LIMIT = 200
 # A transport topic without its bridge counterpart this long after start is a problem.
 TRANSPORT_GRACE_S = 10.0
+_NO_WAIT = Duration(seconds=0)
 # Counters whose growth raises the level (achord_data_reporter.health); the first match wins.
 # store_errors is not among them: a failing store is ERROR from its state, until a commit
 # succeeds again.
@@ -51,6 +55,9 @@ HEALTH_RULES = (
     Rule('acks_beyond_sent', Level.ERROR, 'Acks beyond anything sent (state of an older '
                                           'store of this robot, or forged)'),
     Rule('undeliverable', Level.ERROR, 'received data that cannot be republished'),
+    Rule('local_too_large', Level.ERROR, 'local messages above max_message_bytes refused'),
+    Rule('type_mismatch', Level.WARN, 'Envelopes of another type than the topic\'s refused'),
+    Rule('payload_too_large', Level.WARN, 'Envelopes above max_message_bytes refused'),
     Rule('refused_unsaved_*', Level.WARN, 'data refused over max_unsaved_bytes'),
     Rule('store_moved_aside', Level.WARN, 'unreadable store moved aside'),
     Rule('stale_epoch', Level.WARN, 'Envelopes from a retired store epoch'),
@@ -68,6 +75,16 @@ class DataReporterNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('data_reporter', **kwargs)
         self.config = self._read_config()
+        #: Largest message this node queues (entrypoint.check_message_limits).
+        self.sends_up_to_bytes = self.config.max_message_bytes
+        # Every configured type must exist, or nothing starts (before the store is locked).
+        self._msg_types: dict[str, Any] = {}
+        for topic in self.config.topics:
+            try:
+                self._msg_types[topic.name] = load_message_type(topic.type_name)
+            except UnknownTypeError as error:
+                raise ParameterError(f"parameter 'topics.{topic.name}.type' = "
+                                     f'{topic.type_name!r}: {error}') from None
         keys = require_key({'key_file': self.config.key_file,
                             'previous_key_file': self.config.previous_key_file,
                             'allow_unauthenticated': self.config.allow_unauthenticated},
@@ -89,6 +106,7 @@ class DataReporterNode(Node):
                                       'survive a restart')
         self.core = Reporter(self.config, self.store, now=self._now(),
                              log=lambda text: self.get_logger().warning(text),
+                             log_error=lambda text: self.get_logger().error(text),
                              auth=EndToEndAuth(keys))
         if self.store.moved_aside:
             self.core.counters.inc('store_moved_aside')
@@ -106,8 +124,10 @@ class DataReporterNode(Node):
         self._started = self._now()
         self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS)
         self._republishers: dict[tuple[str, str], Any] = {}
+        self._shed_reported: dict[tuple[str, str], int] = {}
+        self._local: LocalRelease[tuple[str, str]] = LocalRelease(self.config.republish_depth)
         self._bad_types: set[tuple[str, str]] = set()
-        self.disabled_topics: list[str] = []
+        self.disabled_topics: list[str] = []  # always empty: a bad type stops start-up
         for topic in self.config.topics:
             if topic.destinations:
                 self._subscribe_local(topic.name, topic.local_topic, topic.type_name,
@@ -115,7 +135,8 @@ class DataReporterNode(Node):
         self._counter_watch = CounterWatch(HEALTH_RULES, quiet_s=self.config.diagnostics_quiet_s)
         self._progress_watch = ProgressWatch(
             stranded_after_s=self.config.diagnostics_stranded_after_s)
-        self.create_timer(self.config.commit_period_s, self._tick)
+        # Runs only while there is work (`_wake` restarts it): idle topics cost nothing.
+        self._tick_timer = self.create_timer(self.config.commit_period_s, self._tick)
         self.create_timer(self.config.status_period_s, self._publish_status)
         self.get_logger().info(
             f'data_reporter {self.config.robot_id}: sending '
@@ -133,15 +154,7 @@ class DataReporterNode(Node):
 
     def _subscribe_local(self, name: str, local_topic: str, type_name: str,
                          data_class: DataClass, overrides: dict[str, Any]) -> None:
-        try:
-            msg_type = load_message_type(type_name)
-        except UnknownTypeError as error:
-            self.core.counters.inc('unknown_type')
-            self.core.counters.inc('topics_disabled')
-            self.disabled_topics.append(name)
-            self.get_logger().error(f"topic '{name}' is disabled: {error} (check "
-                                    f"'topics.{name}.type')")
-            return
+        msg_type = self._msg_types[name]
 
         def on_message(raw: bytes, info: dict) -> None:
             ident = None
@@ -149,6 +162,7 @@ class DataReporterNode(Node):
             if stamp is not None and pub_seq is not None:
                 ident = (int(stamp), int(pub_seq))
             self.core.on_local(name, raw, ident, self._now())
+            self._wake()
 
         self._draining(msg_type, local_topic, on_message, qos.profile_for(data_class, overrides),
                        with_info=True, raw=True,
@@ -188,11 +202,6 @@ class DataReporterNode(Node):
         if pub is not None or key in self._bad_types:
             return pub
         configured = self.config.topic(topic)
-        if configured is not None and configured.type_name != type_name:
-            self._log_once(f'typemismatch:{key}',
-                           f"Envelopes from '{source}' on '{topic}' carry type {type_name}, "
-                           f'configured here as {configured.type_name}; republishing as '
-                           f'{type_name}')
         try:
             msg_type = load_message_type(type_name)
         except UnknownTypeError as error:
@@ -202,8 +211,9 @@ class DataReporterNode(Node):
             return None
         name = self.config.republish_name(source, topic)
         overrides = dict(configured.qos_overrides) if configured is not None else {}
-        pub = self.create_publisher(msg_type, name,
-                                    qos.profile_for(DataClass(data_class), overrides),
+        profile = qos.republisher_profile(DataClass(data_class), overrides,
+                                          self.config.republish_depth)
+        pub = self.create_publisher(msg_type, name, profile,
                                     qos_overriding_options=qos.overriding_options())
         self._republishers[key] = pub
         return pub
@@ -214,18 +224,29 @@ class DataReporterNode(Node):
         env = convert.from_envelope(msg)
         if not self.core.check_envelope(env):
             return  # counted; a forgery must not even create a republisher
+        configured = self.config.topic(msg.topic)
         if msg.destination == self.config.robot_id and msg.data_class in (1, 2) and not (
-                msg.raw_size == 0 and len(msg.payload) == 0):
+                msg.raw_size == 0 and len(msg.payload) == 0) and (
+                configured is None or configured.type_name == msg.type_name):
+            # (a type other than the configured one is refused and counted by the core)
             if self._republisher(msg.source, msg.topic, msg.type_name, msg.data_class) is None:
                 self.core.counters.inc('unknown_type')
                 return
         self.core.on_envelope(env, self._now(), checked=True)
+        self._wake()
 
     def _on_ack(self, msg: Ack) -> None:
         self.core.on_ack(convert.from_ack(msg), self._now())
+        self._wake()
 
     def _on_link_status(self, msg: LinkStatus) -> None:
         self.core.on_link_status(convert.from_link_status(msg), self._now())
+        self._wake()
+
+    def _wake(self) -> None:
+        """Restart the commit timer if an idle tick stopped it."""
+        if self._tick_timer.is_canceled():
+            self._tick_timer.reset()
 
     def _tick(self) -> None:
         try:
@@ -240,9 +261,10 @@ class DataReporterNode(Node):
                 throttle_duration_sec=10.0)
             return
         for delivery in out.deliveries:
-            self._deliver(delivery)
+            self._local.add((delivery.source, delivery.topic), delivery)
+        confirmed = self._local.pump(self._deliver, self._all_acked) if self._local else []
         try:
-            self.core.mark_published()
+            self.core.mark_published(confirmed)
         except StoreError as error:  # the next tick commits it
             self.core.counters.inc('store_errors')
             self.get_logger().error(str(error), throttle_duration_sec=10.0)
@@ -250,19 +272,33 @@ class DataReporterNode(Node):
             self._ack_out.publish(convert.to_ack(ack))
         for env in out.envelopes:
             self._outbox.publish(convert.to_envelope(env))
+        if not self._local and self.core.idle():
+            self._tick_timer.cancel()
+            self.core.counters.inc('idle_stops')
 
-    def _deliver(self, delivery: Delivery) -> None:
+    def _deliver(self, key: tuple[str, str], delivery: Delivery) -> bool:
+        """Publish one delivery on its republisher; False if it has none (counted)."""
         pub = self._republisher(delivery.source, delivery.topic, delivery.type_name,
                                 delivery.data_class)
         if pub is None:
             self.core.counters.inc('undeliverable')
-            return
+            return False
         pub.publish(delivery.payload)
+        return True
+
+    def _all_acked(self, key: tuple[str, str]) -> bool:
+        """Return whether every matched subscriber acknowledged all the republisher holds."""
+        return self._republishers[key].wait_for_all_acked(_NO_WAIT)
 
     def _publish_status(self) -> None:
         now = self._now()
         status = self.core.buffer_status(now)
-        self._status_pub.publish(convert.to_buffer_status(status))
+        # Only queues with something queued, shed or draining: an idle topic's entry is all
+        # zeros, and 200 of them would make the 1 Hz message most of the idle cost.
+        shown = dataclasses.replace(status, topics=tuple(
+            t for t in status.topics if t.queued_messages or t.shed_messages
+            or t.rate_bytes_per_s))
+        self._status_pub.publish(convert.to_buffer_status(shown))
         health = self.core.health()
         diag = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: data reporter',
                                 hardware_id=self.config.robot_id)
@@ -283,6 +319,13 @@ class DataReporterNode(Node):
             {dest: (count, bool(health.get(f'connected.{dest}')),
                     health.get(f'acked_messages.{dest}', 0)) for dest, count in queued.items()},
             now)
+        for entry in status.topics:  # overload: bounds dropped data since the last report
+            key = (entry.topic, entry.destination)
+            if entry.shed_messages > self._shed_reported.get(key, 0):
+                shed = entry.shed_messages - self._shed_reported.get(key, 0)
+                problems.append(Problem(Level.WARN, f'{entry.topic} to {entry.destination}: '
+                                                    f'shed {shed} messages by its queue bounds'))
+                self._shed_reported[key] = entry.shed_messages
         transport = self._transport_matches()
         missing = missing_transport(
             transport, sending=any(t.destinations for t in self.config.topics))
@@ -294,7 +337,9 @@ class DataReporterNode(Node):
         diag.message = summary(problems, 'ok')
         values = {'queued_messages': status.total_messages, 'queued_bytes': status.total_bytes,
                   'unsaved_bytes': self.store.staged_bytes,
-                  'eta_s': status.total_eta_s, **health,
+                  'eta_s': status.total_eta_s, 'local_waiting': self._local.waiting,
+                  'local_unacked': self._local.unacked,
+                  'local_peak_waiting': self._local.peak_waiting, **health,
                   **{f'matched.{name}': count for name, count in transport.items()}}
         if self.disabled_topics:
             values['disabled_topics'] = ','.join(self.disabled_topics)  # type: ignore[assignment]

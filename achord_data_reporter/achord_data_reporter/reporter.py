@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
-from typing import Callable
+from typing import Callable, Iterable
 
 from achord_data_reporter.ack_batcher import AckBatcher
 from achord_data_reporter.ack_ranges import encode_ranges, SeqRangeSet
@@ -66,6 +66,7 @@ class Reporter:
 
     def __init__(self, config: ReporterConfig, store: Store, *, now: float,
                  log: Callable[[str], None] | None = None,
+                 log_error: Callable[[str], None] | None = None,
                  auth: EndToEndAuth | None = None) -> None:
         self._started = now
         self.config = config
@@ -76,6 +77,7 @@ class Reporter:
         self.epoch = store.epoch
         self.counters = Counters()
         self._log_once = LogOnce(log or (lambda text: None))
+        self._error_once = LogOnce(log_error or log or (lambda text: None))
         self._topics = {t.name: t for t in config.topics}
         self._by_local = {t.local_topic: t for t in config.topics if t.destinations}
         loaded = store.load()
@@ -85,6 +87,8 @@ class Reporter:
             for ident in idents:
                 self._replays.remember(topic, ident)
         self._queues: dict[tuple[str, str], SendQueue] = {}
+        # Queues holding messages or an unacknowledged skip marker, in insertion order.
+        self._busy: dict[tuple[str, str], None] = {}
         self._meters: dict[tuple[str, str], DrainRateMeter] = {}
         self._pacers: dict[str, LinkPacer] = {}
         self._rtt: dict[str, RttEstimator] = {}
@@ -110,8 +114,9 @@ class Reporter:
             Delivery(source, topic, type_name, data_class, seq, payload, epoch)
             for source, topic, epoch, seq, data_class, type_name, payload in loaded.pending]
         self.counters.inc('redelivered_after_restart', len(self._deliveries))
-        # Deliveries the last tick handed out (published since): cleared by the next commit.
-        self._handed_out: list[tuple[str, str, int, int]] = []
+        # Deliveries handed out and not yet confirmed published (`mark_published`).
+        self._handed_out: dict[tuple[str, str, int, int], None] = {}
+        self._confirmed: list[tuple[str, str, int, int]] = []
 
     # -- setup ----------------------------------------------------------------------------
 
@@ -144,6 +149,8 @@ class Reporter:
             queue = self._queues.get((dest, topic))
             if queue is not None:
                 queue.restore_skip(skip, acked)
+                if not acked:
+                    self._busy[(dest, topic)] = None
         for dest, topic, seq, codec, raw_size, stamp, payload in loaded.queue:
             config = self._topics.get(topic)
             if config is None or dest not in config.destinations:
@@ -157,6 +164,7 @@ class Reporter:
             shed = queue.push(Outgoing(seq=seq, payload=bytes(payload), raw_size=raw_size,
                                        codec=codec, stamp=stamp, durable=True))
             self.counters.inc('restored_messages')
+            self._busy[(dest, topic)] = None
             for gone in shed:
                 self.store.stage_dequeue(dest, topic, gone)
             if shed:
@@ -164,20 +172,46 @@ class Reporter:
 
     # -- inputs -----------------------------------------------------------------------------
 
+    def idle(self) -> bool:
+        """
+        Return whether a tick now would do nothing: nothing queued, staged, held back or due.
+
+        The node stops its commit timer then and restarts it on the next input, so that
+        idle topics cost no CPU, however many are configured.
+        """
+        return not (self._busy or self._deliveries or self._touched or self._dirty_streams
+                    or self._confirmed or self._staged_items or self._acks.pending()
+                    or self.store.staged())
+
     def is_local_topic(self, local_topic: str) -> bool:
         """Return whether a local topic is read for sending."""
         return local_topic in self._by_local
 
-    def on_local(self, topic_name: str, raw: bytes, ident: Identity | None, now: float) -> None:
-        """Take one serialized message from a local publisher of a shared topic."""
+    def on_local(self, topic_name: str, raw: bytes, ident: Identity | None, now: float) -> bool:
+        """
+        Take one serialized message from a local publisher of a shared topic.
+
+        A message above `max_message_bytes` is refused here, before it takes a sequence
+        number (ERROR once per topic, counted as `local_too_large`): nothing is queued that
+        the path could not carry, so the stream behind it is never blocked. Returns whether
+        the message was taken.
+        """
         if self._over_unsaved(len(raw) * len(self._topics[topic_name].destinations),
                               'refused_unsaved_local'):
-            return
+            return False
         topic = self._topics[topic_name]
+        if len(raw) > self.config.max_message_bytes:
+            self.counters.inc('local_too_large')
+            self._error_once(f'toolarge:{topic_name}',
+                             f'a message of {len(raw)} bytes on {topic.local_topic!r} (topic '
+                             f'{topic_name!r}) exceeds max_message_bytes = '
+                             f'{self.config.max_message_bytes}; it is refused, not sent '
+                             '(later ones are counted as local_too_large)')
+            return False
         if ident is not None:
             if self._replays.seen(topic.name, ident):
                 self.counters.inc('local_replays_dropped')
-                return
+                return False
             self._replays.remember(topic.name, ident)
             self.store.stage_seen(topic.name, ident)
         seq = self._seqs.take(topic.name)
@@ -190,11 +224,13 @@ class Reporter:
                                       payload))
             for shed in queue.push(item):
                 self.store.stage_dequeue(dest, topic.name, shed)
+            self._busy[(dest, topic.name)] = None
             if not queue.skip_acked:
                 self.store.stage_skip(dest, topic.name, queue.skip_through, False)
             self._staged_items.append(item)
         self.store.stage_next_seq(topic.name, seq + 1)
         self.counters.inc('local_messages')
+        return True
 
     def check_envelope(self, env: EnvelopeData) -> bool:
         """
@@ -244,6 +280,18 @@ class Reporter:
             return
         key = (env.source, env.topic)
         stream = self._streams.get(key)
+        configured = self._topics.get(env.topic)
+        expected = (configured.type_name if configured is not None
+                    else stream.type_name if stream is not None else env.type_name)
+        if env.type_name != expected:
+            # Republishing it would put another type's bytes on the topic (and then drop
+            # the real message with that seq as a duplicate): refused, not acknowledged.
+            self.counters.inc('type_mismatch')
+            self._error_once(f'type:{key}:{env.type_name}',
+                             f'Envelope seq {env.seq} from {env.source!r} on {env.topic!r} '
+                             f'carries type {env.type_name}, expected {expected}; refused '
+                             '(later ones are counted as type_mismatch)')
+            return
         if stream is None:
             if self._topics.get(env.topic) is None and not self.config.accept_unconfigured:
                 self.counters.inc('unconfigured_topic')
@@ -281,7 +329,8 @@ class Reporter:
                            f'{self.config.reorder_window})')
             return
         try:
-            raw = decompress(env.codec, env.payload, env.raw_size)
+            raw = decompress(env.codec, env.payload, env.raw_size,
+                             max_bytes=self.config.max_message_bytes)
         except CodecError as error:
             self.counters.inc(error.reason)
             self._log_once(f'{error.reason}:{key}',
@@ -485,10 +534,11 @@ class Reporter:
         """
         Commit staged state, then release deliveries, ACKs and Envelopes.
 
-        The caller publishes the deliveries, then calls `mark_published` (else the next
-        tick counts them as published).
+        The caller publishes the deliveries (at once, or paced over later ticks), then calls
+        `mark_published` with those published: until then each stays pending in the store
+        and is published after a restart.
         """
-        self._stage_handed_out()
+        self._stage_confirmed()
         self._stage_recv_states()
         self.store.flush()
         for item in self._staged_items:
@@ -496,7 +546,8 @@ class Reporter:
         self._staged_items.clear()
         out = TickOutput(deliveries=self._deliveries)
         self._deliveries = []
-        self._handed_out = [(d.source, d.topic, d.epoch, d.seq) for d in out.deliveries]
+        for d in out.deliveries:
+            self._handed_out[(d.source, d.topic, d.epoch, d.seq)] = None
         self.counters.inc('delivered', len(out.deliveries))
         for key, count in self._touched.items():
             self._acks.received(key, now, count)
@@ -516,30 +567,44 @@ class Reporter:
                                         s.epoch, s.retired)
         self._dirty_streams.clear()
 
-    def _stage_handed_out(self) -> None:
-        for source, topic, epoch, seq in self._handed_out:
+    def _stage_confirmed(self) -> None:
+        for source, topic, epoch, seq in self._confirmed:
             self.store.stage_published(source, topic, epoch, seq)
-        self._handed_out = []
+        self._confirmed = []
 
-    def mark_published(self) -> None:
+    def mark_published(self, deliveries: Iterable[Delivery] | None = None) -> None:
         """
-        Commit that the last tick's deliveries were published.
+        Commit that deliveries were published (None: all handed out).
 
         A second, small commit right after the publish: a kill now republishes a delivery
         only if it lands between the publish and this commit.
         """
-        if self._handed_out:
-            self._stage_handed_out()
+        if deliveries is None:
+            keys = list(self._handed_out)
+            self._handed_out.clear()
+        else:
+            keys = [(d.source, d.topic, d.epoch, d.seq) for d in deliveries]
+            for key in keys:
+                self._handed_out.pop(key, None)
+        self._confirmed.extend(keys)
+        if self._confirmed:
+            self._stage_confirmed()
             self.store.flush()
+
+    @property
+    def unconfirmed_deliveries(self) -> int:
+        """Return how many deliveries were handed out and not yet confirmed published."""
+        return len(self._handed_out)
 
     def close(self) -> None:
         """
         Commit everything and close the store; call after publishing the last tick's output.
 
-        What was received but not yet published is committed as pending, so it is published
-        at the next start, and the source is not asked to resend what it sent.
+        What was received but not yet published (or not acknowledged by the local
+        subscribers) is committed as pending, so it is published at the next start, and the
+        source is not asked to resend what it sent.
         """
-        self._stage_handed_out()
+        self._stage_confirmed()
         self._stage_recv_states()
         self.store.close()
 
@@ -556,7 +621,13 @@ class Reporter:
     def _release(self, now: float) -> list[EnvelopeData]:
         envelopes: list[EnvelopeData] = []
         groups: dict[str, list[list[SendQueue]]] = {}
-        for (dest, topic), queue in self._queues.items():
+        # Only queues with something to send or to wait for: idle topics cost nothing.
+        for key in list(self._busy):
+            queue = self._queues[key]
+            if not len(queue) and queue.skip_acked:
+                del self._busy[key]
+                continue
+            dest, topic = key
             priority = self._topics[topic].data_class.release_priority
             rows = groups.setdefault(dest, [[], [], []])
             rows[priority].append(queue)

@@ -5,6 +5,7 @@ import os
 import time
 
 from achord_data_reporter import convert, qos
+from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.node import DataReporterNode
 from achord_data_reporter.param_spec import ParameterError
@@ -41,13 +42,12 @@ def _args(ns, params, remaps=()):
 
 
 SPOT_TOPICS = [
-    'topic_names:=[chatter,artifacts,bogus]',
+    'topic_names:=[chatter,artifacts]',
     'topics.chatter.type:=std_msgs/msg/String', 'topics.chatter.data_class:=key',
     'topics.chatter.destinations:=[base]',
     'topics.artifacts.type:=std_msgs/msg/String',
     'topics.artifacts.data_class:=mission-critical', 'topics.artifacts.codec:=none',
     'topics.artifacts.destinations:=[base]',
-    'topics.bogus.type:=nope_msgs/msg/Nothing', 'topics.bogus.destinations:=[base]',
 ]
 
 
@@ -134,19 +134,17 @@ def test_buffer_bytes_are_exact_while_acks_do_not_come_back(context, tmp_path):
         w.close()
 
 
-def test_unknown_type_disables_only_that_topic_and_shows_in_diagnostics(context, tmp_path):
-    w = Wired(context, tmp_path)
-    try:
-        assert w.spot.disabled_topics == ['bogus']
-
-        def warned():
-            return any(s.name.startswith(w.spot_ns) and 'topics_disabled' in s.message
-                       for d in w.diagnostics for s in d.status)
-        assert _spin_until(w.executor, warned)
-        w.chatter.publish(String(data='still works'))
-        assert _spin_until(w.executor, lambda: w.got['chatter'] == ['still works'])
-    finally:
-        w.close()
+def test_a_topic_type_that_does_not_exist_stops_start_up_naming_it(context, tmp_path):
+    with pytest.raises(ParameterError, match="'topics.bogus.type' = 'nope_msgs/msg/Nothing'"):
+        DataReporterNode(context=context, cli_args=_args('/dr_badtype', [
+            'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[bogus]',
+            'topics.bogus.type:=nope_msgs/msg/Nothing', 'topics.bogus.destinations:=[base]']))
+    # Nothing was locked: a corrected node starts on the same store.
+    node = DataReporterNode(context=context, cli_args=_args('/dr_badtype', [
+        'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[ok]',
+        'topics.ok.type:=std_msgs/msg/String', 'topics.ok.destinations:=[base]',
+        'allow_unauthenticated:=true']))
+    node.destroy_node()
 
 
 def _signed(tmp_path, env: EnvelopeData, key_file=None) -> Envelope:
@@ -266,5 +264,115 @@ def test_diagnostics_count_the_transport_endpoints_and_flag_a_missing_one(
         assert _spin_until(w.executor, flagged), spot_status()
         assert spot_status()[0].level == b'\x01'
         assert spot_status()[1]['matched.achord/ack_in'] == '0'
+    finally:
+        w.close()
+
+
+def _slow_subscriber_run(context, tmp_path, n):
+    """Hold seq 2..n at the base, then send seq 1: n deliveries at once to a slow subscriber."""
+    import threading
+
+    from achord_data_reporter.data_classes import History, qos_spec
+    from achord_data_reporter.testing import fresh_context as other_context
+    from rclpy.serialization import serialize_message
+
+    root = f'/dr_slow_{os.getpid()}_{time.monotonic_ns() % 10**6}'
+    base = DataReporterNode(context=context, cli_args=_args(
+        f'{root}/base', ['robot_id:=base', f'store_dir:={tmp_path}', 'status_period_s:=0.2',
+                         'allow_unauthenticated:=true']))
+    probe = Node('probe', namespace=root, context=context)
+    inbox = probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
+    executor = SingleThreadedExecutor(context=context)
+    for node in (base, probe):
+        executor.add_node(node)
+    got = []
+    with other_context() as sub_ctx:
+        # Another participant (not intra-process), reliable keep-all: it wants every message.
+        listener = Node('slow', namespace=root, context=sub_ctx)
+        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
+
+        def slow(msg):
+            time.sleep(0.002)
+            got.append(msg.data)
+        listener.create_subscription(String, 'base/spot1/chatter', slow, profile)
+        sub_exec = SingleThreadedExecutor(context=sub_ctx)
+        sub_exec.add_node(listener)
+        stop = threading.Event()
+        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
+                                                  for _ in iter(stop.is_set, True)])
+        thread.start()
+        try:
+            def envelope(seq):
+                raw = serialize_message(String(data=f'm{seq:05d}'.ljust(4000, '.')))
+                return Envelope(source='spot1', destination='base', topic='chatter',
+                                type_name='std_msgs/msg/String', data_class=1, seq=seq,
+                                codec=0, raw_size=len(raw), payload=raw, epoch=5)
+            assert _spin_until(executor, lambda: inbox.get_subscription_count() > 0)
+            for seq in range(2, n + 1):
+                inbox.publish(envelope(seq))
+            assert _spin_until(executor, lambda: base.core.counters['held'] == n - 1)
+            # The republisher exists once the first Envelope arrived: wait for the match.
+            pub = base._republishers[('spot1', 'chatter')]
+            assert _spin_until(executor, lambda: pub.get_subscription_count() == 1)
+            inbox.publish(envelope(1))
+            _spin_until(executor, lambda: len(got) >= n and len(base._local) == 0,
+                        deadline_s=40.0)
+            _spin_until(executor, lambda: False, deadline_s=0.5)
+        finally:
+            stop.set()
+            thread.join()
+            listener.destroy_node()
+    counters = dict(base.core.counters)
+    peak = (base._local.peak_waiting, base._local.peak_unacked)
+    executor.remove_node(base)
+    base.destroy_node()
+    return got, counters, peak
+
+
+def test_a_slow_local_subscriber_gets_every_acknowledged_message(context, tmp_path):
+    n = 600
+    got, counters, peak = _slow_subscriber_run(context, tmp_path, n)
+    assert counters['delivered'] == n  # every one acknowledged end to end
+    assert got == [f'm{seq:05d}'.ljust(4000, '.') for seq in range(1, n + 1)]
+    waiting, unacked = peak
+    # The burst waited for the subscriber's acknowledgements instead of overrunning the
+    # republisher's keep-last-100 history.
+    assert waiting == n and unacked <= 100
+
+
+def test_a_message_above_the_limit_is_refused_and_the_stream_behind_it_continues(
+        context, tmp_path):
+    w = Wired(context, tmp_path, extra=['max_message_bytes:=4096'])
+    try:
+        w.chatter.publish(String(data='before'))
+        w.chatter.publish(String(data='x' * 5000))  # over 4096 bytes serialized
+        for i in range(5):
+            w.chatter.publish(String(data=f'after {i}'))
+        assert _spin_until(w.executor, lambda: len(w.got['chatter']) >= 6)
+        _spin_until(w.executor, lambda: False, deadline_s=0.3)
+        assert w.got['chatter'] == ['before'] + [f'after {i}' for i in range(5)]
+        assert w.spot.core.counters['local_too_large'] == 1
+        assert _spin_until(w.executor, lambda: w.status and w.status[-1].total_messages == 0)
+
+        def flagged():
+            return any(s.name.startswith(w.spot_ns) and 'local_too_large' in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, flagged)
+    finally:
+        w.close()
+
+
+def test_queue_bounds_shed_with_a_count_and_a_warning_naming_the_topic(context, tmp_path):
+    w = Wired(context, tmp_path, connect_acks=False, extra=['topics.chatter.max_messages:=5'])
+    try:
+        for i in range(20):
+            w.chatter.publish(String(data=f'c{i}'))
+
+        def warned():
+            return any(s.name.startswith(w.spot_ns) and s.level == s.WARN
+                       and 'chatter to base: shed' in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, warned)
+        assert w.spot.core._queues[('base', 'chatter')].shed_messages == 15
     finally:
         w.close()

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_data_reporter.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 from achord_data_reporter.team_key import KEY_SPECS
 
 from achord_mm_bridge import codecs
@@ -82,11 +83,14 @@ BASE_SPECS = (
     ParamSpec('reassembly_timeout_s', 30.0,
               'A partial message with no new chunk this long, its peer reachable, is freed, s',
               minimum=0.1, maximum=3600.0),
-    ParamSpec('max_message_bytes', 16 * 1024 * 1024, 'Largest message carried, in bytes',
-              minimum=1024, maximum=2**31),
-    ParamSpec('max_partial_bytes', 64 * 1024 * 1024,
-              'Most bytes of partial messages held per peer', minimum=1024, maximum=2**34),
-    ParamSpec('max_queued_bytes', 16 * 1024 * 1024,
+    ParamSpec('max_message_bytes', DEFAULT_MAX_MESSAGE_BYTES,
+              "Largest message carried, in bytes: the Data Reporter's limit of the same name "
+              '(at least the reporter\'s); Envelopes up to this plus a compression and '
+              'framing margin are carried', minimum=1024, maximum=2**31),
+    ParamSpec('max_partial_bytes', 128 * 1024 * 1024,
+              'Most bytes of partial messages held per peer (at least one largest Envelope)',
+              minimum=1024, maximum=2**34),
+    ParamSpec('max_queued_bytes', 128 * 1024 * 1024,
               'Most bytes handed to the bridge and not yet acknowledged, per peer',
               minimum=1024, maximum=2**34),
     ParamSpec('max_deliveries', 4096,
@@ -161,6 +165,7 @@ class BridgeConfig:
     announce_period_s: float
     accept_announced_peers: bool
     key_file: str
+    max_message_bytes: int
     previous_key_file: str
     allow_unauthenticated: bool
     datagram_security: str
@@ -203,6 +208,47 @@ def _check_host(name: str, value: str, *, allow_empty: bool = False) -> None:
         raise _fail(name, value, 'is not an IP address or host name')
 
 
+def _address_key(host: str) -> str:
+    """Return a host as compared for clashes ('localhost' is 127.0.0.1)."""
+    name = host.strip().lower().rstrip('.')
+    if name == 'localhost':
+        return '127.0.0.1'
+    try:
+        return str(ipaddress.ip_address(name))
+    except ValueError:
+        return name
+
+
+def _is_loopback(key: str) -> bool:
+    try:
+        return ipaddress.ip_address(key).is_loopback
+    except ValueError:
+        return False
+
+
+def _check_addresses(peers: list[Peer], base: Mapping[str, Any]) -> None:
+    """Refuse two peers at one address, and a peer at this bridge's own address."""
+    own_port = base['bind_port']
+    own_hosts = {_address_key(base['bind_host'])}
+    if base['announce_host']:
+        own_hosts.add(_address_key(base['announce_host']))
+    wildcard = base['bind_host'] in ('0.0.0.0', '::')  # it listens on loopback too
+    seen: dict[tuple[str, int], str] = {}
+    for peer in peers:
+        key = (_address_key(peer.host), peer.port)
+        name = f'peers.{peer.robot_id}.host'
+        if peer.port == own_port and (key[0] in own_hosts or wildcard and _is_loopback(key[0])):
+            raise _fail(name, peer.host,
+                        f"with port {peer.port} is this bridge's own address (bind_host "
+                        f"{base['bind_host']}, bind_port {own_port}); datagrams would loop "
+                        'back to it')
+        if key in seen:
+            raise _fail(name, peer.host,
+                        f"with port {peer.port} is the address of peer '{seen[key]}' too; "
+                        'each peer needs its own address')
+        seen[key] = peer.robot_id
+
+
 def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     """Validate every declared value and build the config; raise ParameterError naming one."""
     base = {spec.name: spec.check(values.get(spec.name, spec.default)) for spec in BASE_SPECS}
@@ -220,17 +266,21 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         raise _fail('keepalive_s', base['keepalive_s'],
                     f"must be below dead_after_s = {base['dead_after_s']} (a quiet peer "
                     'would be declared dead before it was probed)')
-    if base['max_message_bytes'] > base['max_queued_bytes']:
-        raise _fail('max_message_bytes', base['max_message_bytes'],
-                    f"must not exceed max_queued_bytes = {base['max_queued_bytes']}")
+    wire_limit = envelope_bytes_for(base['max_message_bytes'])
+    for bound in ('max_queued_bytes', 'max_partial_bytes'):
+        if wire_limit > base[bound]:
+            raise _fail('max_message_bytes', base['max_message_bytes'],
+                        f'needs {bound} >= {wire_limit} (its largest Envelope), found '
+                        f'{base[bound]}')
     aead = base['datagram_security'] == 'aead'
     if aead and not base['key_file']:
         raise _fail('datagram_security', 'aead', "needs key_file (the team key it encrypts "
                                                  'with)')
     chunk = base['datagram_bytes'] - HEADER_BYTES - (AEAD_OVERHEAD_BYTES if aead else TAG_BYTES)
-    if base['max_message_bytes'] > chunk * 0xFFFF:
+    if wire_limit > chunk * 0xFFFF:
         raise _fail('max_message_bytes', base['max_message_bytes'],
-                    f'needs more than 65535 chunks of {chunk} bytes; raise datagram_bytes')
+                    f'needs more than 65535 chunks of {chunk} bytes (its largest Envelope is '
+                    f'{wire_limit} bytes); raise datagram_bytes')
     peers = []
     routes: dict[str, str] = {}
     ids = base['peer_ids']
@@ -256,6 +306,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         _check_host(p + 'host', host)
         peers.append(Peer(peer_id, host, spec_values[p + 'port'],
                           spec_values[p + 'rate_bytes_per_s']))
+    _check_addresses(peers, base)
     for target, via in routes.items():
         if via in routes:
             raise _fail(f'peers.{target}.via', via,
@@ -290,7 +341,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         keepalive_s=base['keepalive_s'], unreachable_probe_s=base['unreachable_probe_s'],
         reassembly_timeout_s=base['reassembly_timeout_s'],
         max_partial_bytes=base['max_partial_bytes'],
-        max_message_bytes=base['max_message_bytes'],
+        max_message_bytes=wire_limit,
         max_queued_bytes=base['max_queued_bytes'], link_burst_s=base['link_burst_s'],
         work_conserving=base['work_conserving'], allocations=allocations,
         priorities=priorities)
@@ -300,6 +351,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
             '' if base['bind_host'] == '0.0.0.0' else base['bind_host']),
         announce_period_s=base['announce_period_s'],
         accept_announced_peers=base['accept_announced_peers'], key_file=base['key_file'],
+        max_message_bytes=base['max_message_bytes'],
         previous_key_file=base['previous_key_file'],
         allow_unauthenticated=base['allow_unauthenticated'],
         datagram_security=base['datagram_security'], aead_cipher=base['aead_cipher'],
