@@ -20,3 +20,10 @@ float64 tokens_bytes
 float64 snr_db
 # Seconds since anything was heard from the peer (inf if never).
 float64 last_heard_age_s
+# Rate the bridge estimates the path to the peer carries now, in wire bytes per second: it
+# sends at the lower of this and budget_bytes_per_s (the budget until measured).
+float64 path_rate_bytes_per_s
+# Configured link budget towards the peer, in wire bytes per second.
+float64 budget_bytes_per_s
+# Smallest recent round-trip time (the path without queueing), in seconds (NaN until measured).
+float64 min_rtt_s
