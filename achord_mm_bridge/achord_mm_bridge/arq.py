@@ -5,6 +5,14 @@ The sender keeps every unacknowledged datagram exactly as sent, so a retransmiss
 the missing datagram byte for byte (same sequence number, same tag) and nothing else. The
 receiver side is a `ReplayWindow` (auth.py) plus an ACK schedule. Bitmaps are Python ints:
 setting and shifting thousands of bits costs far less than a loop over them.
+
+The timeout never locks below the real round trip (a queue that fills after the first
+samples were taken): an expiry with no valid sample since the previous one backs the
+timeout off, whether or not the peer still answers (RFC 6298 5.5 with Karn: only a first
+transmission's ACK clears it), and an ACK that comes back for a retransmission sooner than the
+fastest round trip ever measured answered the original: it counts as a spurious
+retransmission and gives the original's round trip as a sample (Eifel's response, without
+timestamps on the wire). Every ACK also yields a delivery-rate sample for path_rate.py.
 """
 
 from __future__ import annotations
@@ -14,6 +22,9 @@ import math
 from typing import Any
 
 from achord_mm_bridge.auth import ReplayWindow, Verdict
+
+# IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
+WIRE_OVERHEAD_BYTES = 28
 
 
 class RtoEstimator:
@@ -33,9 +44,12 @@ class RtoEstimator:
         self.rttvar = 0.0
         self.rto = initial_s
         self.backoffs = 0
+        self.min_rtt = math.inf
 
     def sample(self, rtt: float) -> None:
         """Take one RTT measurement (never from a retransmitted datagram: Karn)."""
+        if rtt < self.min_rtt:
+            self.min_rtt = rtt
         if self.srtt is None:
             self.srtt = rtt
             self.rttvar = rtt / 2
@@ -64,7 +78,11 @@ class RtoEstimator:
 class InFlight:
     """One sent, not yet acknowledged datagram."""
 
-    __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued')
+    # sent_at is the timer (reset when queued for retransmission); tx_at the last actual
+    # transmission, prev_tx_at the one before; delivered / delivered_at / first_sent_at the
+    # sender's delivery state at tx_at (BBR's delivery-rate sample).
+    __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
+                 'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at')
 
     def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any) -> None:
         self.datagram = datagram
@@ -73,6 +91,11 @@ class InFlight:
         self.size = size
         self.msg = msg
         self.queued = False
+        self.tx_at = sent_at
+        self.prev_tx_at = sent_at
+        self.delivered = 0
+        self.delivered_at = sent_at
+        self.first_sent_at = sent_at
 
 
 def _bits(value: int):
@@ -100,9 +123,18 @@ class ArqSender:
         self._scan = 1
         self.retransmitted = 0
         self.timeouts = 0
-        self._heard_since_timeout = True
-        self._last_timeout_at = -math.inf
+        self.spurious = 0
+        self.backoffs = 0
+        self._sampled_since_timeout = True
+        self._episode_at = -math.inf
+        self._acked_in_episode = False
         self.sent_datagrams = 0
+        # Delivery state (wire bytes acknowledged, when), and what the last ACK measured.
+        self.delivered_bytes = 0
+        self.delivered_at = -math.inf
+        self.first_sent_at = -math.inf
+        self.rtt_sample: float | None = None
+        self.rate_sample: float | None = None
 
     @property
     def room(self) -> int:
@@ -117,8 +149,20 @@ class ArqSender:
 
     def sent(self, seq: int, datagram: bytes, size: int, msg: Any, now: float) -> None:
         """Record a first transmission."""
-        self.inflight[seq] = InFlight(datagram, now, size, msg)
+        f = InFlight(datagram, now, size, msg)
+        self._stamp(f, now)
+        self.inflight[seq] = f
         self.sent_datagrams += 1
+
+    def _stamp(self, f: InFlight, now: float) -> None:
+        if not self.inflight:
+            # Nothing in flight: the delivery clock restarts here (an idle gap is not a
+            # slow path).
+            self.delivered_at = now
+            self.first_sent_at = now
+        f.delivered = self.delivered_bytes
+        f.delivered_at = self.delivered_at
+        f.first_sent_at = self.first_sent_at
 
     def on_ack(self, cum: int, mask: int, now: float) -> list[InFlight]:
         """Apply a selective ACK; return the datagrams it newly acknowledged."""
@@ -150,17 +194,44 @@ class ArqSender:
         if not inflight:
             self.base = self.next_seq
             self.sacked = 0
-        latest = -math.inf
-        for f in newly:
-            if f.tx_count == 1 and f.sent_at > latest:
-                latest = f.sent_at
-        if latest > -math.inf:
-            self.rto.sample(max(0.0, now - latest))
-        if newly:
-            self._heard_since_timeout = True
+        self._measure(newly, now)
         if self.sacked:
             self._fast_retransmit(self.base + self.sacked.bit_length() - 1, now)
         return newly
+
+    def _measure(self, newly: list[InFlight], now: float) -> None:
+        # RTT (Karn, plus spurious retransmissions detected) and one delivery-rate sample.
+        self.rtt_sample = None
+        self.rate_sample = None
+        if not newly:
+            return
+        self._acked_in_episode = True
+        latest = -math.inf
+        newest: InFlight | None = None
+        min_rtt = self.rto.min_rtt
+        for f in newly:
+            self.delivered_bytes += len(f.datagram) + WIRE_OVERHEAD_BYTES
+            if f.tx_count == 1:
+                if f.tx_at > latest:
+                    latest = f.tx_at
+            elif min_rtt < math.inf and now - f.tx_at < min_rtt:
+                # Back sooner than any round trip ever took: this ACK answered an earlier
+                # transmission, the retransmission was spurious.
+                self.spurious += 1
+                if f.prev_tx_at > latest:
+                    latest = f.prev_tx_at
+            if newest is None or f.tx_at > newest.tx_at:
+                newest = f
+        if latest > -math.inf:
+            self.rtt_sample = max(0.0, now - latest)
+            self.rto.sample(self.rtt_sample)
+            self._sampled_since_timeout = True
+        assert newest is not None
+        interval = max(now - newest.delivered_at, newest.tx_at - newest.first_sent_at)
+        if interval > 0 and newest.delivered_at > -math.inf:
+            self.rate_sample = (self.delivered_bytes - newest.delivered) / interval
+        self.delivered_at = now
+        self.first_sent_at = newest.tx_at
 
     def _fast_retransmit(self, highest_sacked: int, now: float) -> None:
         # A hole with `dupthresh` later arrivals reported is lost: queue it once; if the copy
@@ -184,9 +255,10 @@ class ArqSender:
         """
         Queue every datagram whose RTO expired.
 
-        Back off only if the peer said nothing since the previous expiry: a peer that keeps
-        answering is there and lost those datagrams (the token bucket, not the RTO, paces
-        the link); silence means slow down.
+        Back off (once per RTO) when no valid round trip was measured since the previous
+        expiry, once even if the peer keeps answering: ACKs for retransmissions only say
+        nothing about the round trip (Karn), and a timeout below the real round trip would
+        otherwise never learn it. A first transmission's ACK clears the backoff.
         """
         deadline = now - self.rto.rto
         expired = []
@@ -204,16 +276,21 @@ class ArqSender:
                 self._queue(seq, f, now)
         if expired:
             self.timeouts += 1
-            # Expiries within one RTO of the last belong to the same silence: back off once.
-            if not self._heard_since_timeout and now - self._last_timeout_at >= self.rto.rto:
-                self.rto.backoff()
-            self._heard_since_timeout = False
-            self._last_timeout_at = now
+            if self._sampled_since_timeout:
+                # The first expiry since a valid sample opens an episode.
+                self._sampled_since_timeout = False
+                self._acked_in_episode = False
+                self._episode_at = now
+            elif now - self._episode_at >= self.rto.rto:
+                # A whole RTO of expiries and no valid sample: back off, once per RTO; while
+                # the peer answers at most once (a lossy link's tail stays quick), in
+                # silence up to rto_max.
+                if not self._acked_in_episode or self.rto.backoffs < 1:
+                    self.rto.backoff()
+                    self.backoffs += 1
+                self._acked_in_episode = False
+                self._episode_at = now
         return len(expired)
-
-    def peer_heard(self) -> None:
-        """Note that the peer answered (an ACK, probe or datagram of any kind)."""
-        self._heard_since_timeout = True
 
     def next_timeout(self) -> float:
         """Return when the oldest datagram's RTO expires (inf with nothing in flight)."""
@@ -231,7 +308,10 @@ class ArqSender:
             f.queued = False
             f.tx_count += 1
             f.sent_at = now
+            f.prev_tx_at = f.tx_at
+            f.tx_at = now
             del self.inflight[seq]
+            self._stamp(f, now)
             self.inflight[seq] = f
             self.retransmitted += 1
             return f

@@ -334,7 +334,6 @@ class Engine:
             counters['probes_received'] += 1
 
     def _heard(self, link: PeerLink, now: float) -> None:
-        link.sender.peer_heard()
         if link.liveness.heard(now):
             self.counters['link_up'] += 1
             link.reassembler.restart_clocks(now)

@@ -77,19 +77,95 @@ def test_holes_three_below_the_highest_arrival_are_retransmitted_once():
     assert _drain(sender, 0.07) == []
 
 
-def test_timeout_retransmits_and_backs_off_only_in_silence():
+def test_timeout_backs_off_until_a_first_transmission_is_acknowledged():
     sender = _sender()
     _send(sender, 3, now=0.0)
     assert sender.check_timeouts(0.5) == 0
     assert sender.check_timeouts(1.0) == 3
-    assert sender.rto.rto == 1.0  # the peer had not been silent before: no backoff yet
+    assert sender.rto.rto == 1.0  # the first expiry after a sample (none yet): no backoff
     for _ in range(3):
         sender.pop_retransmission(1.0)
     assert sender.check_timeouts(2.0) == 3
-    assert sender.rto.rto == 2.0  # silence since the last expiry: back off
-    sender.peer_heard()
-    assert sender.check_timeouts(4.0) == 3
+    assert sender.rto.rto == 2.0  # no valid round trip since the last expiry: back off
+    for _ in range(3):
+        sender.pop_retransmission(2.0)
+    # The peer answers, but only for retransmissions: that says nothing about the round trip,
+    # and a timeout that backed off once already stays where it is while the peer answers.
+    sender.on_ack(2, 0, 2.5)
+    assert sender.rtt_sample is None
+    assert sender.check_timeouts(4.0) == 2
     assert sender.rto.rto == 2.0
+    # A first transmission's ACK is a valid sample and clears the backoff.
+    _send(sender, 1, now=8.0)
+    sender.on_ack(5, 0, 8.1)
+    assert sender.rtt_sample == pytest.approx(0.1) and sender.rto.backoffs == 0
+
+
+def test_an_rto_below_the_real_round_trip_does_not_lock():
+    # Measured while the queue was empty: 20 ms. Then the queue fills: every datagram takes
+    # 300 ms, so every one expires (RTO 200 ms) before its ACK, and each ACK comes for a
+    # retransmitted datagram: without a valid sample the RTO must still grow past 300 ms.
+    sender = _sender(window=100000)
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.02)
+    assert sender.rto.rto == pytest.approx(0.2)
+    now, rtt, first_retx = 0.0, 0.3, None
+    sent_at: dict[int, float] = {}
+    while now < 10.0:
+        now = round(now + 0.01, 6)
+        for seq in _send(sender, 1, now):
+            sent_at[seq] = now
+        sender.check_timeouts(now)
+        while sender.pop_retransmission(now) is not None:
+            first_retx = first_retx if first_retx is not None else now
+        arrived = [s for s, t in sent_at.items() if t + rtt <= now]  # the originals arrive
+        if arrived:
+            sender.on_ack(max(arrived) + 1, 0, now)
+            for s in arrived:
+                del sent_at[s]
+    assert first_retx is not None  # the lock happened: the queue outgrew the RTO
+    assert sender.rto.srtt > 0.25 and sender.rto.rto > rtt
+    # After the correction, new datagrams are no longer retransmitted.
+    retx = sender.retransmitted
+    sent = sender.sent_datagrams
+    for _ in range(200):
+        now = round(now + 0.01, 6)
+        for seq in _send(sender, 1, now):
+            sent_at[seq] = now
+        sender.check_timeouts(now)
+        while sender.pop_retransmission(now) is not None:
+            pass
+        arrived = [s for s, t in sent_at.items() if t + rtt <= now]
+        if arrived:
+            sender.on_ack(max(arrived) + 1, 0, now)
+            for s in arrived:
+                del sent_at[s]
+    assert sender.retransmitted - retx == 0, (sender.retransmitted - retx,
+                                              sender.sent_datagrams - sent)
+
+
+def test_an_ack_faster_than_any_round_trip_marks_the_retransmission_spurious():
+    sender = _sender()
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.1)  # min RTT 100 ms
+    _send(sender, 1, now=1.0)  # seq 2
+    sender.check_timeouts(1.3)
+    sender.pop_retransmission(1.3)
+    sender.on_ack(3, 0, 1.35)  # 50 ms after the copy: the original's ACK
+    assert sender.spurious == 1
+    assert sender.rtt_sample == pytest.approx(0.35)
+
+
+def test_delivery_rate_is_bytes_acknowledged_over_the_interval():
+    sender = _sender(window=1000)
+    for i in range(5):  # one datagram (2 bytes + 28 of IP/UDP) every 10 ms
+        _send(sender, 1, now=i * 0.01)
+    sender.on_ack(6, 0, 0.05)
+    for i in range(5, 10):
+        _send(sender, 1, now=i * 0.01)
+    sender.on_ack(11, 0, 0.1)
+    # d6..d10 (4 x 30 + 31 wire bytes) delivered between the ACK at 50 ms and the one at 100.
+    assert sender.rate_sample == pytest.approx(151 / 0.05)
 
 
 def test_requeue_and_abandon():
@@ -129,7 +205,6 @@ def test_sender_and_receiver_agree_under_random_loss(seed):
         if rng.random() < 0.7:
             w = receiver.window
             sender.on_ack(w.cum, w.mask, now)
-            sender.peer_heard()
     assert delivered == set(range(1, total + 1))
     assert not sender.inflight
 
