@@ -395,6 +395,9 @@ class Liveness:
         self.last_probe = -math.inf
         self.went_down = 0
         self.came_up = 0
+        # Sending is paused (a local send error, or a whole RTO of silence): probe as fast as
+        # for an unreachable peer, the link may be back any moment.
+        self.suspect = False
 
     def heard(self, now: float) -> bool:
         """Record a valid datagram from the peer; return True if the link just came up."""
@@ -416,11 +419,14 @@ class Liveness:
     @property
     def probe_period_s(self) -> float:
         """Return the probe period: keepalive while connected, faster while unreachable."""
-        return self.keepalive_s if self.connected else self.unreachable_probe_s
+        return self.keepalive_s if self.connected and not self.suspect \
+            else self.unreachable_probe_s
 
     def probe_due(self, now: float) -> bool:
         """Return whether to send a keepalive / probe now."""
         period = self.probe_period_s
+        if self.suspect:
+            return now - self.last_probe >= period
         return now - self.last_heard >= period and now - self.last_probe >= period
 
     def probed(self, now: float) -> None:
@@ -429,7 +435,8 @@ class Liveness:
 
     def next_event(self) -> float:
         """Return the next time a probe or a down transition may happen."""
-        probe = max(self.last_heard, self.last_probe) + self.probe_period_s
+        probe = (self.last_probe if self.suspect else max(self.last_heard, self.last_probe)) \
+            + self.probe_period_s
         if self.connected:
             return min(probe, self.last_heard + self.dead_after_s + 1e-6)
         return probe

@@ -29,6 +29,9 @@ from achord_mm_bridge.token_bucket import Allocation
 
 # Fastest repeat of a probe the peer asked for (it has no session for our stream yet).
 PROBE_RETRY_S = 0.01
+# Local send errors that mean the link is gone (no route, interface down).
+LINK_ERRORS = frozenset({'ENETUNREACH', 'EHOSTUNREACH', 'ENETDOWN', 'EHOSTDOWN',
+                         'EADDRNOTAVAIL'})
 
 _DATA = int(FrameType.DATA)
 _ACK = int(FrameType.ACK)
@@ -197,7 +200,7 @@ class Engine:
                 out.append((self._control(link, FrameType.PROBE, body), link.addr))
                 link.liveness.probed(now)
                 self.counters['probes_sent'] += 1
-            if not (liveness.connected and link.session_ok):
+            if not (liveness.connected and link.session_ok) or link.paused:
                 continue
             if budget > 0:
                 budget -= self._send_data(link, now, out, budget)
@@ -207,8 +210,12 @@ class Engine:
         bucket = link.link_bucket
         addr = link.addr
         sent = 0
-        if sender.inflight:
-            sender.check_timeouts(now)
+        if sender.inflight and sender.check_timeouts(now) and \
+                now - link.liveness.last_heard >= sender.rto.rto:
+            # Datagrams expired and the peer said nothing for a whole RTO: the link is dead
+            # or gone quiet. Retransmitting into it only takes airtime; probes find it again.
+            self._pause(link, 'silence', now)
+            return 0
         while sender.retx and sent < budget and bucket.can_send(now):
             f = sender.pop_retransmission(now)
             if f is None:
@@ -255,6 +262,28 @@ class Engine:
             if not queue:
                 backlog[grant.topic] = 0
         return sent
+
+    def _pause(self, link: PeerLink, reason: str, now: float) -> None:
+        if link.paused:
+            return
+        link.paused = reason
+        link.liveness.suspect = True
+        link.liveness.last_probe = -math.inf  # probe at once
+        self.counters['send_paused_' + reason] += 1
+
+    def send_failed(self, addr: tuple, error_name: str, now: float) -> None:
+        """
+        Take a local send error towards `addr` (ENETUNREACH and the like: no route, link down).
+
+        Sending to that peer pauses at once; probes go on and the first word from the peer
+        resumes it. Errors that say nothing about the link (a full buffer) are only counted
+        by the transport.
+        """
+        if error_name not in LINK_ERRORS:
+            return
+        for link in self.links.values():
+            if link.addr == addr:
+                self._pause(link, 'send_error', now)
 
     def receive(self, datagram: bytes, now: float) -> None:
         """Take one datagram off the wire; every rejection increments a named counter."""
@@ -334,9 +363,15 @@ class Engine:
             counters['probes_received'] += 1
 
     def _heard(self, link: PeerLink, now: float) -> None:
-        if link.liveness.heard(now):
+        came_up = link.liveness.heard(now)
+        if came_up:
             self.counters['link_up'] += 1
             link.reassembler.restart_clocks(now)
+        if came_up or link.paused:
+            if link.paused:
+                self.counters['send_resumed_after_' + link.paused] += 1
+                link.paused = ''
+                link.liveness.suspect = False
             link.sender.rto.clear_backoff()
             if link.sender.inflight:
                 link.sender.reset_timers(now)
@@ -417,7 +452,7 @@ class Engine:
         deadline = math.inf
         for link in self.links.values():
             deadline = min(deadline, link.receiver.ack_due, link.liveness.next_event())
-            if not (link.liveness.connected and link.session_ok):
+            if not (link.liveness.connected and link.session_ok) or link.paused:
                 continue
             sender = link.sender
             if sender.retx or (sender.room > 0 and any(link.backlog.values())):

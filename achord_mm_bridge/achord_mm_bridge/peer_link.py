@@ -99,6 +99,8 @@ class PeerLink:
         self.ctrl_seq = 0
         self.resync = False
         self.want_probe = False
+        # Why sending is paused ('' = it is not): 'send_error' or 'silence' (engine._pause).
+        self.paused = ''
         # True once the peer acknowledged a session for our stream (a probe echoing its
         # epoch reached it); DATA waits for that so it is never sent into the void.
         self.session_ok = False

@@ -179,13 +179,21 @@ class Transport:
                 full = len(delivered) >= self.max_deliveries
             if got_new and self.on_delivery is not None:
                 self.on_delivery()
+            failed: dict[tuple, str] = {}
             for datagram, addr in out:
                 try:
                     sendto(datagram, addr)
                 except (BlockingIOError, InterruptedError):
                     counters['send_would_block'] += 1
                 except OSError as error:
-                    counters['send_error_' + errno.errorcode.get(error.errno, 'other')] += 1
+                    name = errno.errorcode.get(error.errno, 'other')
+                    counters['send_error_' + name] += 1
+                    failed[addr] = name
+            if failed:
+                with lock:
+                    now = self.clock()
+                    for addr, name in failed.items():
+                        engine.send_failed(addr, name, now)
             counters['datagrams_received'] += received
             counters['datagrams_sent'] += len(out)
             if out or (received >= RECV_BATCH and not full):

@@ -221,3 +221,58 @@ def test_partial_message_survives_an_outage_longer_than_the_reassembly_timeout()
     assert net.run_until(lambda: len(b.delivered) == 1, limit_s=30)
     assert b.delivered[0].data == big
     assert b.counters['drop_partial_timeout'] == 0
+
+
+def _data_frames(tap, addr):
+    # Byte 3 of the header holds the flags; frame type DATA is 0 in the low two bits.
+    return sum(1 for to, d in tap if to == addr and d[3] & 0x03 == 0)
+
+
+def test_silence_pauses_retransmissions_within_an_rto_and_a_probe_resumes():
+    a, b = make_pair(rate=1e6)
+    net = SimNet({'a': a, 'b': b})
+    msgs = _messages(random.Random(7), 200, 5000)
+    for m in msgs:
+        a.submit('b', 't', m)
+    assert net.run_until(lambda: len(b.delivered) >= 20, limit_s=10)
+    net.cut = True
+    cut_at = net.now
+    link = a.links['b']
+    assert net.run_until(lambda: link.paused == 'silence', limit_s=5)
+    # Paused after about one RTO of silence, long before the peer counts as dead.
+    assert net.now - cut_at < 3 * link.sender.rto.rto < a.config.dead_after_s
+    assert link.liveness.connected
+    net.tap.clear()
+    net.run_until(lambda: False, limit_s=1.0)
+    assert _data_frames(net.tap, 'b') == 0  # no data, no retransmission: only probes
+    probes = sum(1 for to, d in net.tap if to == 'b' and d[3] & 0x03 == 2)
+    assert probes >= 0.8 / a.config.unreachable_probe_s
+    net.cut = False
+    assert net.run_until(lambda: len(b.delivered) == len(msgs), limit_s=30)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert a.counters['send_paused_silence'] == 1
+    assert a.counters['send_resumed_after_silence'] == 1
+    assert not link.paused
+
+
+def test_a_local_send_error_pauses_at_once_and_the_peer_resumes_it():
+    a, b = make_pair(rate=1e6)
+    net = SimNet({'a': a, 'b': b})
+    msgs = _messages(random.Random(8), 100, 5000)
+    for m in msgs:
+        a.submit('b', 't', m)
+    assert net.run_until(lambda: len(b.delivered) >= 10, limit_s=10)
+    a.send_failed('b', 'ENOBUFS', net.now)  # a full buffer says nothing about the link
+    assert not a.links['b'].paused
+    net.cut = True
+    a.send_failed('b', 'ENETUNREACH', net.now)
+    assert a.links['b'].paused == 'send_error'
+    out: list = []
+    a.poll(net.now, out)
+    assert _data_frames(out and [(to, d) for d, to in out], 'b') == 0
+    assert any(d[3] & 0x03 == 2 for d, _ in out)  # a probe goes out at once
+    net.cut = False
+    assert net.run_until(lambda: len(b.delivered) == len(msgs), limit_s=30)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert a.counters['send_paused_send_error'] == 1
+    assert a.counters['send_resumed_after_send_error'] == 1
