@@ -20,6 +20,7 @@ from achord_mm_bridge import codecs
 from achord_mm_bridge.engine import EngineConfig
 from achord_mm_bridge.peer_link import MAX_WINDOW
 from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
+from achord_mm_bridge.path_rate import PathRateConfig
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.token_bucket import Allocation
 
@@ -97,6 +98,21 @@ BASE_SPECS = (
               'Forward data for another robot when it is a direct peer of this one'),
     ParamSpec('status_period_s', 1.0, 'Period of link_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
+    ParamSpec('path_rate_control', True,
+              'Send at what the path to each peer carries (delivery rate and queueing '
+              'delay, not loss), within its budget; false sends at the budget'),
+    ParamSpec('path_target_delay_s', 0.02,
+              'Queueing delay above the smallest round trip that counts as a queue, s',
+              minimum=0.001, maximum=5.0),
+    ParamSpec('path_ramp_s', 2.0,
+              'A path that clears gives the whole budget back within about this, s',
+              minimum=0.05, maximum=600.0),
+    ParamSpec('warn_loss', 0.3,
+              'Diagnostics WARN naming a peer whose measured loss is above this (0..1)',
+              minimum=0.0, maximum=1.0),
+    ParamSpec('warn_retx_per_new', 1.0,
+              'Diagnostics WARN naming a peer with more retransmissions per new datagram',
+              minimum=0.0, maximum=1000.0),
     ParamSpec('peer_ids', [], 'Robot ids of the static peers (peers.<id>.* give each one)'),
     ParamSpec('topic_names', [],
               'Shared topics with a bandwidth allocation (topics.<name>.* give each one)'),
@@ -151,6 +167,8 @@ class BridgeConfig:
     default_codec: int
     relay: bool
     status_period_s: float
+    warn_loss: float
+    warn_retx_per_new: float
     peers: tuple[Peer, ...]
     routes: Mapping[str, str]
     topic_codecs: Mapping[str, int]
@@ -267,7 +285,9 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         max_message_bytes=base['max_message_bytes'],
         max_queued_bytes=base['max_queued_bytes'], link_burst_s=base['link_burst_s'],
         work_conserving=base['work_conserving'], allocations=allocations,
-        priorities=priorities)
+        priorities=priorities, path_rate_control=base['path_rate_control'],
+        path_rate=PathRateConfig(target_delay_s=base['path_target_delay_s'],
+                                 ramp_s=base['path_ramp_s']))
     return BridgeConfig(
         robot_id=robot_id, bind_host=base['bind_host'], bind_port=base['bind_port'],
         announce_host=base['announce_host'] or (
@@ -277,6 +297,8 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         max_deliveries=base['max_deliveries'], socket_buffer_bytes=base['socket_buffer_bytes'],
         default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
         default_codec=codecs.parse(base['default_codec']),
-        relay=base['relay'], status_period_s=base['status_period_s'], peers=tuple(peers),
+        relay=base['relay'], status_period_s=base['status_period_s'],
+        warn_loss=base['warn_loss'], warn_retx_per_new=base['warn_retx_per_new'],
+        peers=tuple(peers),
         routes=routes,
         topic_codecs=topic_codecs, engine=engine)

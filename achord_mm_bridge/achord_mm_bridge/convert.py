@@ -25,28 +25,52 @@ def to_link_status(robot: str, links: Iterable[LinkStats], stamp: Time) -> LinkS
             queued_bytes=int(link.queued_bytes),
             send_rate_bytes_per_s=float(link.send_rate_bytes_per_s),
             tokens_bytes=float(link.tokens_bytes), snr_db=math.nan,
-            last_heard_age_s=float(link.last_heard_age_s)))
+            last_heard_age_s=float(link.last_heard_age_s),
+            path_rate_bytes_per_s=float(link.path_rate_bytes_per_s),
+            budget_bytes_per_s=float(link.budget_bytes_per_s),
+            min_rtt_s=float(link.min_rtt_s)))
     return msg
 
 
+def lossy_peers(links: Iterable[LinkStats], *, warn_loss: float,
+                warn_retx_per_new: float) -> list[str]:
+    """Return 'peer (why)' for every connected peer whose loss or retransmissions are high."""
+    found = []
+    for link in links:
+        if not link.connected:
+            continue
+        why = []
+        if link.loss > warn_loss:
+            why.append(f'loss {link.loss:.2f}')
+        if link.retx_per_new > warn_retx_per_new:
+            why.append(f'{link.retx_per_new:.1f} retransmissions per new datagram')
+        if why:
+            found.append(f"{link.peer} ({', '.join(why)})")
+    return sorted(found)
+
+
 def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
-                   counters: Mapping[str, int], stamp: Time, *, authenticated: bool
+                   counters: Mapping[str, int], stamp: Time, *, authenticated: bool,
+                   warn_loss: float = 0.3, warn_retx_per_new: float = 1.0
                    ) -> DiagnosticArray:
     """Build the bridge's /diagnostics entry: health, per-peer state and every counter."""
     links = list(links)
     down = [link.peer for link in links if not link.connected]
+    lossy = lossy_peers(links, warn_loss=warn_loss, warn_retx_per_new=warn_retx_per_new)
     status = DiagnosticStatus(name=name, hardware_id=robot)
+    problems = []
     if not authenticated:
+        problems.append('running without authentication (no key_file)')
+    if down:
+        problems.append('unreachable: ' + ', '.join(sorted(down)))
+    if lossy:
+        problems.append('high loss towards ' + ', '.join(lossy))
+    if problems:
         status.level = DiagnosticStatus.WARN
-        status.message = 'running without authentication (no key_file)'
-    elif down:
-        status.level = DiagnosticStatus.WARN
-        status.message = 'unreachable: ' + ', '.join(sorted(down))
+        status.message = '; '.join(problems)
     else:
         status.level = DiagnosticStatus.OK
         status.message = f'{len(links)} peers connected'
-    if down and not authenticated:
-        status.message += '; unreachable: ' + ', '.join(sorted(down))
     values = [KeyValue(key='authenticated', value=str(authenticated).lower())]
     for link in links:
         p = f'peer.{link.peer}.'
@@ -58,7 +82,20 @@ def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
                    KeyValue(key=p + 'queued_bytes', value=str(link.queued_bytes)),
                    KeyValue(key=p + 'sent_datagrams', value=str(link.sent_datagrams)),
                    KeyValue(key=p + 'retransmitted', value=str(link.retransmitted)),
-                   KeyValue(key=p + 'timeouts', value=str(link.timeouts))]
+                   KeyValue(key=p + 'timeouts', value=str(link.timeouts)),
+                   KeyValue(key=p + 'paused', value=str(link.paused).lower()),
+                   KeyValue(key=p + 'budget_bytes_per_s', value=f'{link.budget_bytes_per_s:.0f}'),
+                   KeyValue(key=p + 'path_rate_bytes_per_s',
+                            value=f'{link.path_rate_bytes_per_s:.0f}'),
+                   KeyValue(key=p + 'delivery_rate_bytes_per_s',
+                            value=f'{link.delivery_rate_bytes_per_s:.0f}'),
+                   KeyValue(key=p + 'min_rtt_s', value=f'{link.min_rtt_s:.4f}'),
+                   KeyValue(key=p + 'queue_delay_s', value=f'{link.queue_delay_s:.4f}'),
+                   KeyValue(key=p + 'retx_per_new', value=f'{link.retx_per_new:.3f}'),
+                   KeyValue(key=p + 'spurious_retransmissions',
+                            value=str(link.spurious_retransmissions)),
+                   KeyValue(key=p + 'rto_backoffs', value=str(link.rto_backoffs)),
+                   KeyValue(key=p + 'rate_decreases', value=str(link.rate_decreases))]
     values += [KeyValue(key=key, value=str(counters[key])) for key in sorted(counters)]
     status.values = values
     return DiagnosticArray(header=Header(stamp=stamp), status=[status])

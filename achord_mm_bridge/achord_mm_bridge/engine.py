@@ -16,13 +16,14 @@ import enum
 import math
 from typing import Callable, Mapping, NamedTuple
 
+from achord_mm_bridge.arq import WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
     Channel, decode, decode_ack_body, encode_ack_body, FLAG_CHANNEL,
     FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC,
     make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY, VERSION)
-from achord_mm_bridge.peer_link import (LinkStats, MAX_WINDOW, OutMessage, PeerLink,
-                                        WIRE_OVERHEAD_BYTES)
+from achord_mm_bridge.path_rate import PathRateConfig
+from achord_mm_bridge.peer_link import LinkStats, MAX_WINDOW, OutMessage, PeerLink
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
 from achord_mm_bridge.reassembly import chunk_count, Outcome
 from achord_mm_bridge.token_bucket import Allocation
@@ -64,6 +65,8 @@ class EngineConfig:
     allocations: Mapping[str, Allocation] = field(default_factory=dict)
     priorities: Mapping[str, int] = field(default_factory=dict)
     max_batch: int = 256
+    path_rate_control: bool = True
+    path_rate: PathRateConfig = PathRateConfig()
 
     @property
     def chunk_bytes(self) -> int:
@@ -380,6 +383,7 @@ class Engine:
 
     def _on_ack(self, link: PeerLink, cum: int, mask: int, now: float) -> None:
         newly = link.sender.on_ack(cum, mask, now)
+        link.on_ack_measured(now)
         acked = 0
         for f in newly:
             acked += f.size

@@ -223,7 +223,8 @@ class BridgeNode(Node):
         self.link_status.publish(to_link_status(self.config.robot_id, links, stamp))
         self.diagnostics.publish(to_diagnostics(
             f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,
-            authenticated=self.auth.enabled))
+            authenticated=self.auth.enabled, warn_loss=self.config.warn_loss,
+            warn_retx_per_new=self.config.warn_retx_per_new))
         if self.transport.error is not None:
             self.get_logger().error(
                 f'socket thread stopped: {self.transport.error!r}',

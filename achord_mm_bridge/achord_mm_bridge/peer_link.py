@@ -16,6 +16,7 @@ import zlib
 
 from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
 from achord_mm_bridge.auth import SlidingWindow
+from achord_mm_bridge.path_rate import PathRate
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.reassembly import Reassembler
 from achord_mm_bridge.token_bucket import LinkScheduler, TokenBucket
@@ -23,8 +24,6 @@ from achord_mm_bridge.token_bucket import LinkScheduler, TokenBucket
 if TYPE_CHECKING:
     from achord_mm_bridge.engine import EngineConfig
 
-# IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
-WIRE_OVERHEAD_BYTES = 28
 # The receiver accepts sequence numbers this far ahead of its cumulative point; a sender's
 # window must not exceed it.
 MAX_WINDOW = 65536
@@ -53,6 +52,16 @@ class LinkStats:
     sent_datagrams: int = 0
     retransmitted: int = 0
     timeouts: int = 0
+    paused: bool = False
+    budget_bytes_per_s: float = math.nan
+    path_rate_bytes_per_s: float = math.nan
+    delivery_rate_bytes_per_s: float = math.nan
+    min_rtt_s: float = math.nan
+    queue_delay_s: float = math.nan
+    retx_per_new: float = 0.0
+    spurious_retransmissions: int = 0
+    rto_backoffs: int = 0
+    rate_decreases: int = 0
 
 
 class OutMessage:
@@ -87,6 +96,11 @@ class PeerLink:
         self.scheduler = LinkScheduler(self.link_bucket, config.allocations,
                                        work_conserving=config.work_conserving,
                                        priorities=config.priorities)
+        # What the path carries (None: send at the budget, as configured).
+        self.path: PathRate | None = PathRate(
+            budget_bytes_per_s=rate, now=now, config=config.path_rate) \
+            if config.path_rate_control else None
+        self.apply_rate()
         self.sender = ArqSender(window=config.window, rto=RtoEstimator(
             initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
         self.liveness = Liveness(dead_after_s=config.dead_after_s,
@@ -113,6 +127,7 @@ class PeerLink:
         self._stats_retx = 0
         self.goodput = 0.0
         self.loss = 0.0
+        self.retx_per_new = 0.0
         # Retransmissions an outage caused are not radio loss, and the loss estimate sets the
         # rate the Data Reporter paces to: the resync after a reconnect (`outage_retx`, added
         # by the engine) is left out, and when the peer is found unreachable the estimate
@@ -131,10 +146,35 @@ class PeerLink:
                                        max_partial_bytes=cfg.max_partial_bytes,
                                        max_message_bytes=cfg.max_message_bytes)
 
+    @property
+    def budget(self) -> float:
+        """Return the configured link budget, wire bytes per second."""
+        return self.peer.rate_bytes_per_s
+
     def set_rate(self, rate: float) -> None:
         """Change the link budget."""
+        if self.path is not None:
+            self.path.set_budget(rate)
+        self.apply_rate()
+
+    def apply_rate(self) -> None:
+        """Send at what the path allows within the budget; topic shares scale with it."""
+        budget = self.budget
+        rate = budget if self.path is None else self.path.send_rate
         burst = max(self.config.min_burst_bytes, rate * self.config.link_burst_s)
         self.link_bucket.set_rate(rate, burst)
+        self.scheduler.scale(rate / budget)
+
+    def on_ack_measured(self, now: float) -> None:
+        """Feed what the last ACK measured to the path estimate (engine, after on_ack)."""
+        path = self.path
+        if path is None:
+            return
+        sender = self.sender
+        backlogged = bool(sender.retx) or any(size > 0 for size in self.backlog.values())
+        if path.on_ack(now, rtt_s=sender.rtt_sample, delivery_rate=sender.rate_sample,
+                       srtt_s=sender.rto.srtt, backlogged=backlogged):
+            self.apply_rate()
 
     def stats(self, now: float, efficiency: float) -> LinkStats:
         """Return this link's figures, updating the smoothed goodput and loss."""
@@ -151,6 +191,8 @@ class PeerLink:
             if sent + retx and self.liveness.connected:
                 self.loss = 0.7 * self.loss + 0.3 * retx / (sent + retx)
                 self._loss_log.append((now, self.loss))
+                if sent:
+                    self.retx_per_new = 0.7 * self.retx_per_new + 0.3 * retx / sent
             self._stats_at = now
             self._stats_acked = self.acked_bytes
             self._stats_sent = sender.sent_datagrams
@@ -162,8 +204,11 @@ class PeerLink:
             if before:
                 self.loss = before[-1]
         self._was_connected = connected
-        rate = self.link_bucket.rate * efficiency * (1.0 - self.loss) if connected else 0.0
+        sending = connected and not self.paused
+        rate = self.link_bucket.rate * efficiency * (1.0 - self.loss) if sending else 0.0
         srtt = sender.rto.srtt
+        path = self.path
+        min_rtt = sender.rto.min_rtt if path is None else path.min_rtt.value
         return LinkStats(
             peer=self.peer.robot_id, connected=connected,
             rtt_s=srtt if srtt is not None else math.nan, loss=self.loss,
@@ -171,4 +216,12 @@ class PeerLink:
             send_rate_bytes_per_s=rate, tokens_bytes=self.link_bucket.refill(now),
             last_heard_age_s=now - self.liveness.last_heard,
             inflight_datagrams=len(sender.inflight), sent_datagrams=sender.sent_datagrams,
-            retransmitted=sender.retransmitted, timeouts=sender.timeouts)
+            retransmitted=sender.retransmitted, timeouts=sender.timeouts,
+            paused=bool(self.paused), budget_bytes_per_s=self.budget,
+            path_rate_bytes_per_s=self.link_bucket.rate,
+            delivery_rate_bytes_per_s=path.delivery_rate if path is not None else math.nan,
+            min_rtt_s=min_rtt if math.isfinite(min_rtt) else math.nan,
+            queue_delay_s=path.queue_delay_s if path is not None else math.nan,
+            retx_per_new=self.retx_per_new, spurious_retransmissions=sender.spurious,
+            rto_backoffs=sender.backoffs,
+            rate_decreases=path.decreases if path is not None else 0)

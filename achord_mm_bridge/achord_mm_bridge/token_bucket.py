@@ -98,6 +98,14 @@ class LinkScheduler:
                         for name, a in allocations.items()}
         self._turn = 0
 
+    def scale(self, factor: float) -> None:
+        """Run every topic allocation at `factor` of its configured rate (the path's share)."""
+        factor = min(1.0, max(factor, 1e-6))
+        for name, alloc in self.allocations.items():
+            bucket = self.buckets[name]
+            if bucket.rate != alloc.rate_bytes_per_s * factor:
+                bucket.set_rate(alloc.rate_bytes_per_s * factor)
+
     def priority(self, topic: str) -> int:
         """Return the priority of a topic: its allocation's, else `priorities`, else default."""
         alloc = self.allocations.get(topic)

@@ -87,3 +87,53 @@ class SimNet:
                 return True
             self.step()
         return done()
+
+
+class BottleneckNet(SimNet):
+    """
+    A star: every datagram to `bottleneck` (the base) queues in one FIFO of `rate` bytes/s.
+
+    The queue holds at most `buffer_s` seconds of its rate (tail drop beyond, counted in
+    `tail_drops`); random `loss` strikes after the queue, on arrival (a lost radio frame used
+    its airtime). Other directions only see `delay_s` and `loss`. Senders are not told `rate`.
+    """
+
+    def __init__(self, engines: dict[str, Engine], *, bottleneck: str, rate: float,
+                 buffer_s: float = 0.2, **kwargs) -> None:
+        super().__init__(engines, **kwargs)
+        self.bottleneck = bottleneck
+        self.rate = rate
+        self.buffer_s = buffer_s
+        self.free_at = 0.0
+        self.tail_drops = 0
+        self.carried: dict[str, int] = {}
+
+    def step(self) -> None:
+        """Send, queue at the bottleneck, deliver what is due, advance time."""
+        for name, engine in self.engines.items():
+            engine.expire(self.now)
+            out: list = []
+            engine.poll(self.now, out)
+            for datagram, addr in out:
+                self.sent += 1
+                self.tap.append((addr, datagram))
+                if self.cut:
+                    continue
+                depart = self.now
+                if addr == self.bottleneck:
+                    start = max(self.now, self.free_at)
+                    if start - self.now > self.buffer_s:
+                        self.tail_drops += 1
+                        continue
+                    depart = self.free_at = start + (len(datagram) + 28) / self.rate
+                    self.carried[name] = self.carried.get(name, 0) + len(datagram) + 28
+                if self.rng.random() < self.loss:
+                    continue
+                self._n += 1
+                heapq.heappush(self.queue, (depart + self.delay_s, self._n, addr, datagram))
+        while self.queue and self.queue[0][0] <= self.now:
+            _, _, addr, datagram = heapq.heappop(self.queue)
+            self.engines[addr].receive(datagram, self.now)
+        nxt = min([e.next_deadline(self.now) for e in self.engines.values()]
+                  + [self.queue[0][0] if self.queue else math.inf])
+        self.now = max(self.now + 1e-6, min(nxt, self.now + 0.5))

@@ -7,7 +7,7 @@ from achord_mm_bridge.framing import Channel
 from achord_mm_bridge.peer_link import topic_id_of
 from achord_mm_bridge.token_bucket import Allocation
 import pytest
-from simnet import make_mesh, make_pair, SimNet
+from simnet import BottleneckNet, make_mesh, make_pair, SimNet
 
 
 def _messages(rng: random.Random, count: int, max_size: int) -> list[bytes]:
@@ -47,7 +47,7 @@ def test_every_message_arrives_exactly_once_under_loss(loss):
 
 
 def test_retransmission_repeats_exactly_the_missing_datagram():
-    a, b = make_pair()
+    a, b = make_pair(path_rate_control=False)  # the whole message in one burst
     net = SimNet({'a': a, 'b': b})
     assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
     a.submit('b', 't', bytes(20 * a.chunk_bytes))
@@ -276,3 +276,36 @@ def test_a_local_send_error_pauses_at_once_and_the_peer_resumes_it():
     assert sorted(_delivered(b)) == sorted(msgs)
     assert a.counters['send_paused_send_error'] == 1
     assert a.counters['send_resumed_after_send_error'] == 1
+
+
+def test_robots_sharing_an_unknown_bottleneck_share_it_and_random_loss_costs_no_rate():
+    # Three robots, each with a budget of 1 MB/s (its own radio), through one 240 kB/s port
+    # into the base, 10 % random loss after the queue. Nobody is told the bottleneck.
+    names = ['base', 'r0', 'r1', 'r2']
+    engines = make_mesh(names, rate=1e6)
+    net = BottleneckNet(engines, bottleneck='base', rate=240e3, loss=0.1, seed=3)
+    rng = random.Random(3)
+    sent = {r: _messages(rng, 40, 8000) for r in names[1:]}
+    for r, msgs in sent.items():
+        for m in msgs:
+            engines[r].submit('base', 't', m)
+    links = [engines[r].links['base'] for r in names[1:]]
+    rates = []
+
+    def done():
+        if len(rates) < net.now / 0.1:
+            rates.append(sum(link.link_bucket.rate for link in links))
+        return len(engines['base'].delivered) == 120
+    assert net.run_until(done, limit_s=60)
+    got = sorted(d.data for d in engines['base'].delivered)
+    assert got == sorted(m for msgs in sent.values() for m in msgs)  # exactly once
+    middle = rates[len(rates) // 4: 3 * len(rates) // 4]
+    mean = sum(middle) / len(middle)
+    assert 0.5 * 240e3 < mean < 1.5 * 240e3, mean  # at the bottleneck, not at 3 MB/s
+    new = sum(link.sender.sent_datagrams for link in links)
+    retx = sum(link.sender.retransmitted for link in links)
+    # Random loss is not congestion: retransmissions stay near loss / (1 - loss) (the start-up
+    # transient of so short a transfer included), the queue rarely overflows.
+    assert retx / new < 2 * 0.1 / 0.9, (retx, new, net.tail_drops)
+    assert net.tail_drops < 0.1 * new
+    assert min(link.path.decreases for link in links) > 0

@@ -1,0 +1,194 @@
+"""
+What the path to one peer carries: the rate a peer link sends at, within its budget.
+
+A radio channel loses frames at random (10-20 % is common) and that is not congestion; a
+shared bottleneck (the base's port, a relay radio) that several robots fill is. The two look
+alike to a loss counter and differ in the round trip: a queue that builds in front of a
+bottleneck delays every datagram behind it, random loss delays none. So the estimate is
+driven by two measurements and never by loss:
+
+- the round trip of first transmissions (Karn), against the smallest one seen in the last
+  `min_rtt_window_s` (the path without a queue): the difference is the queueing delay;
+- the delivery rate, as BBR samples it: wire bytes acknowledged between a datagram's send
+  and its ACK, over that interval. While data waits, a path that delivers less than
+  `overload_ratio` of the send rate is overloaded whatever the round trip says (a queue full
+  before the first sample was taken inflates the minimum round trip); random radio loss
+  never takes half of what is sent.
+
+Once per control interval (about one round trip): a queueing delay above `target_delay_s`
+means the path carries less than we send, and the rate drops to `(1 - decrease)` times what
+the path delivered to us in that interval (at once to about our share, not by halving step by
+step); otherwise, while there is data waiting, the rate grows by `budget * interval / ramp_s`
+(a path that clears is back at the budget within `ramp_s`). The increase is additive and the
+decrease multiplicative, so senders sharing one bottleneck converge to equal shares (shares in
+proportion to their budgets when budgets differ). After a decrease the next round trip's
+samples still saw the old queue: decisions wait one round trip.
+
+Pure: time comes in as `now`; no sockets, no clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+
+@dataclass(frozen=True)
+class PathRateConfig:
+    """Tuning of the estimator (defaults suit a radio link of 1-100 ms round trip)."""
+
+    target_delay_s: float = 0.02
+    decrease: float = 0.2
+    ramp_s: float = 2.0
+    min_rate_fraction: float = 0.01
+    min_rate_bytes_per_s: float = 2000.0
+    min_interval_s: float = 0.02
+    min_rtt_window_s: float = 10.0
+    overload_ratio: float = 0.5
+    initial_fraction: float = 1 / 16
+
+    def __post_init__(self) -> None:
+        """Reject tunings that cannot work."""
+        if not self.target_delay_s > 0:
+            raise ValueError(f'target_delay_s {self.target_delay_s} must be > 0')
+        if not 0 < self.decrease < 1:
+            raise ValueError(f'decrease {self.decrease} must be in (0, 1)')
+        if not self.ramp_s > 0:
+            raise ValueError(f'ramp_s {self.ramp_s} must be > 0')
+        if not 0 < self.min_rate_fraction <= 1:
+            raise ValueError(f'min_rate_fraction {self.min_rate_fraction} must be in (0, 1]')
+
+
+class WindowedMin:
+    """Smallest value seen in the last one to two windows (two-bucket running minimum)."""
+
+    __slots__ = ('window_s', 'current', 'previous', 'started')
+
+    def __init__(self, window_s: float) -> None:
+        self.window_s = window_s
+        self.current = math.inf
+        self.previous = math.inf
+        self.started = -math.inf
+
+    def add(self, value: float, now: float) -> None:
+        """Take one value."""
+        if now - self.started >= self.window_s:
+            self.previous = self.current if now - self.started < 2 * self.window_s \
+                else math.inf
+            self.current = math.inf
+            self.started = now
+        if value < self.current:
+            self.current = value
+
+    @property
+    def value(self) -> float:
+        """Return the minimum (inf before any value)."""
+        return min(self.current, self.previous)
+
+
+class PathRate:
+    """The rate one peer link may send at, from its round trips and delivery rate."""
+
+    def __init__(self, *, budget_bytes_per_s: float, now: float,
+                 config: PathRateConfig = PathRateConfig()) -> None:
+        if not budget_bytes_per_s > 0:
+            raise ValueError(f'budget {budget_bytes_per_s} must be > 0')
+        self.config = config
+        self.budget = budget_bytes_per_s
+        # Start-up: from a fraction of the budget, doubling per interval until the first sign
+        # of a queue (several robots healed at once must not all open at their budget).
+        self.startup = True
+        self.rate = max(self.min_rate, budget_bytes_per_s * config.initial_fraction)
+        self.min_rtt = WindowedMin(config.min_rtt_window_s)
+        self.delivery_rate = 0.0
+        self.queue_delay_s = 0.0
+        self.decreases = 0
+        self.overloads = 0
+        self.increases = 0
+        self._interval_start = now
+        self._interval_rtt = math.inf
+        self._interval_delivery = 0.0
+        self._interval_backlogged = False
+        self._hold_until = -math.inf
+
+    @property
+    def min_rate(self) -> float:
+        """Return the floor of the rate (a probe's worth keeps samples coming)."""
+        return min(self.budget, max(self.config.min_rate_bytes_per_s,
+                                    self.budget * self.config.min_rate_fraction))
+
+    @property
+    def send_rate(self) -> float:
+        """Return the rate the link sends at now (never above the budget)."""
+        return min(self.rate, self.budget)
+
+    def set_budget(self, budget_bytes_per_s: float) -> None:
+        """Change the configured budget (the estimate keeps, capped by it)."""
+        if not budget_bytes_per_s > 0:
+            raise ValueError(f'budget {budget_bytes_per_s} must be > 0')
+        self.budget = budget_bytes_per_s
+        self.rate = min(max(self.rate, self.min_rate), budget_bytes_per_s)
+
+    def on_ack(self, now: float, *, rtt_s: float | None, delivery_rate: float | None,
+               srtt_s: float | None, backlogged: bool) -> bool:
+        """
+        Take what one ACK measured; return True when the rate changed.
+
+        `rtt_s` is a valid (Karn) round trip or None; `delivery_rate` a delivery-rate sample
+        in wire bytes/s or None; `srtt_s` the smoothed round trip (sets the interval);
+        `backlogged` whether data was waiting for the rate (only then may it grow).
+        """
+        cfg = self.config
+        if rtt_s is not None and rtt_s >= 0:
+            self.min_rtt.add(rtt_s, now)
+            if rtt_s < self._interval_rtt:
+                self._interval_rtt = rtt_s
+        if delivery_rate is not None and delivery_rate > self._interval_delivery:
+            self._interval_delivery = delivery_rate
+        self._interval_backlogged = self._interval_backlogged or backlogged
+        # About one round trip of the empty path (with the target's queue): a sender decides
+        # as often on a long queue as on a short one, and the queue drains sooner.
+        base_rtt = self.min_rtt.value
+        interval = max(cfg.min_interval_s, base_rtt + cfg.target_delay_s
+                       if math.isfinite(base_rtt) else (srtt_s or 0.0))
+        elapsed = now - self._interval_start
+        if elapsed < interval:
+            return False
+        changed = False
+        if self._interval_delivery > 0:
+            self.delivery_rate = self._interval_delivery
+        if math.isfinite(self._interval_rtt):
+            self.queue_delay_s = max(0.0, self._interval_rtt - self.min_rtt.value)
+        # The path delivered far less than we sent at: no random radio loss takes that much
+        # (a queue that was full before the first sample hides from the delay signal).
+        overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
+            self.send_rate * cfg.overload_ratio
+        if (math.isfinite(self._interval_rtt) or overloaded) and now >= self._hold_until:
+            if self.startup and self.queue_delay_s > cfg.target_delay_s / 2:
+                self.startup = False
+            if self.queue_delay_s > cfg.target_delay_s or overloaded:
+                base = self.send_rate
+                if overloaded:
+                    base = self._interval_delivery
+                self.rate = max(self.min_rate, base * (1.0 - cfg.decrease))
+                self.decreases += 1
+                self.overloads += overloaded
+                self.startup = False
+                self._hold_until = now + max(interval, srtt_s or 0.0)
+                changed = True
+            elif self._interval_backlogged and self.rate < self.budget:
+                step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
+                if self.startup:
+                    # Doubling per round trip (with its queue): the samples that say the queue
+                    # grew come one round trip after the rate that grew it.
+                    rtt = max(interval, srtt_s or 0.0, self._interval_rtt
+                              if math.isfinite(self._interval_rtt) else 0.0)
+                    step = max(step, self.send_rate * min(1.0, elapsed / rtt))
+                self.rate = min(self.budget, self.send_rate + step)
+                self.increases += 1
+                changed = True
+        self._interval_start = now
+        self._interval_rtt = math.inf
+        self._interval_delivery = 0.0
+        self._interval_backlogged = False
+        return changed

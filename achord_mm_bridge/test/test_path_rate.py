@@ -1,0 +1,126 @@
+"""The path-rate estimate on simulated traces: queueing delay cuts it, random loss does not."""
+
+from achord_mm_bridge.path_rate import PathRate, PathRateConfig, WindowedMin
+import pytest
+
+BUDGET = 1e6
+BASE_RTT = 0.01
+
+
+def _run(path: PathRate, now: float, until: float, *, rtt, delivery, backlogged=True,
+         step=0.002) -> float:
+    # One ACK every `step`; rtt and delivery are functions of the current rate.
+    while now < until:
+        now = round(now + step, 9)
+        path.on_ack(now, rtt_s=rtt(path.send_rate), delivery_rate=delivery(path.send_rate),
+                    srtt_s=rtt(path.send_rate), backlogged=backlogged)
+    return now
+
+
+def _bottleneck(capacity: float, loss: float = 0.0):
+    # A fluid queue: the round trip grows while we send above capacity (capped at 200 ms).
+    state = {'queue_s': 0.0, 'last': None}
+
+    def rtt(rate: float) -> float:
+        return BASE_RTT + state['queue_s']
+
+    def delivery(rate: float) -> float:
+        state['queue_s'] = min(0.2, max(0.0, state['queue_s'] + 0.002 * (rate - capacity)
+                                        / capacity))
+        return min(rate, capacity) * (1 - loss)
+    return rtt, delivery
+
+
+def test_random_loss_without_a_queue_leaves_the_rate_at_the_budget():
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.8 * r)
+    assert path.send_rate == BUDGET
+    assert path.decreases == 0
+
+
+def test_a_queue_that_builds_brings_the_rate_to_the_bottleneck():
+    capacity = 200e3  # the sender was not told
+    rtt, delivery = _bottleneck(capacity, loss=0.15)
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    rates = []
+    now = 0.0
+    for _ in range(100):
+        now = _run(path, now, now + 0.1, rtt=rtt, delivery=delivery)
+        rates.append(path.send_rate)
+    mean = sum(rates[20:]) / len(rates[20:])
+    assert 0.6 * capacity < mean < 1.3 * capacity, mean
+    assert path.decreases > 0
+
+
+def test_a_bottleneck_that_clears_gives_the_budget_back_within_the_ramp():
+    rtt, delivery = _bottleneck(100e3)
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    now = _run(path, 0.0, 5.0, rtt=rtt, delivery=delivery)
+    assert path.send_rate < 0.3 * BUDGET
+    now = _run(path, now, now + 0.5, rtt=lambda r: BASE_RTT, delivery=lambda r: r)
+    now = _run(path, now, now + path.config.ramp_s, rtt=lambda r: BASE_RTT,
+               delivery=lambda r: r)
+    assert path.send_rate == BUDGET
+
+
+def test_the_rate_grows_only_while_data_waits():
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    start = path.send_rate
+    _run(path, 0.0, 5.0, rtt=lambda r: BASE_RTT, delivery=lambda r: r / 10, backlogged=False)
+    assert path.send_rate == start
+
+
+def test_a_path_delivering_under_half_of_the_rate_is_overloaded_even_without_delay():
+    # A queue full before the first sample: the minimum RTT already holds it.
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    path.rate = BUDGET
+    path.startup = False
+    _run(path, 0.0, 1.0, rtt=lambda r: 0.2, delivery=lambda r: 100e3)
+    assert path.overloads >= 1
+    assert path.send_rate < 0.2 * BUDGET
+
+
+def test_two_senders_sharing_a_bottleneck_converge_to_equal_shares():
+    capacity = 300e3
+    paths = [PathRate(budget_bytes_per_s=BUDGET, now=0.0) for _ in range(2)]
+    paths[0].rate, paths[0].startup = 0.9 * BUDGET, False  # one starts far ahead
+    queue = [0.0]
+    now = 0.0
+    shares = []
+    while now < 30.0:
+        now = round(now + 0.002, 9)
+        total = sum(p.send_rate for p in paths)
+        queue[0] = min(0.2, max(0.0, queue[0] + 0.002 * (total - capacity) / capacity))
+        for p in paths:
+            p.on_ack(now, rtt_s=BASE_RTT + queue[0],
+                     delivery_rate=p.send_rate * min(1.0, capacity / total),
+                     srtt_s=BASE_RTT + queue[0], backlogged=True)
+        if now > 20:
+            shares.append(paths[0].send_rate / total)
+    mean = sum(shares) / len(shares)
+    assert 0.4 < mean < 0.6, mean
+
+
+def test_budget_caps_the_rate_and_a_new_budget_applies():
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    _run(path, 0.0, 3.0, rtt=lambda r: BASE_RTT, delivery=lambda r: r)
+    path.set_budget(50e3)
+    assert path.send_rate == 50e3
+
+
+def test_windowed_min_forgets_an_old_minimum():
+    w = WindowedMin(10.0)
+    w.add(0.01, 0.0)
+    w.add(0.2, 5.0)
+    assert w.value == 0.01
+    w.add(0.2, 12.0)
+    assert w.value == 0.01  # previous window still counts
+    w.add(0.2, 22.0)
+    assert w.value == 0.2
+
+
+def test_bad_tuning_is_refused():
+    with pytest.raises(ValueError):
+        PathRateConfig(decrease=1.5)
+    with pytest.raises(ValueError):
+        PathRate(budget_bytes_per_s=0.0, now=0.0)
