@@ -318,18 +318,32 @@ class ArqSender:
         return None
 
     def requeue_unacked(self, now: float) -> int:
-        """Mark every unacknowledged datagram for retransmission (after a link came back)."""
+        """
+        Mark every unacknowledged datagram for retransmission (after a link came back).
+
+        Return how many wait for retransmission now (also those queued before).
+        """
         count = 0
         for seq, f in list(self.inflight.items()):
             if not f.queued:
                 self._queue(seq, f, now)
-                count += 1
+            count += 1
         return count
 
     def reset_timers(self, now: float) -> None:
-        """Restart every timer (the link just came back; wait for its ACK before judging)."""
+        """
+        Restart every timer (the link just came back; wait for its ACK before judging).
+
+        The delivery clock restarts too: a delivery-rate sample across the outage would say
+        the path carries next to nothing.
+        """
+        self.delivered_at = now
+        self.first_sent_at = now
         for f in self.inflight.values():
             f.sent_at = now
+            f.delivered = self.delivered_bytes
+            f.delivered_at = now
+            f.first_sent_at = now
 
     def abandon(self) -> list[InFlight]:
         """Forget everything in flight (the peer restarted); return what was dropped."""

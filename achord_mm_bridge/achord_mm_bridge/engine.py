@@ -376,6 +376,8 @@ class Engine:
                 link.paused = ''
                 link.liveness.suspect = False
             link.sender.rto.clear_backoff()
+            if link.path is not None:
+                link.path.restart(now)
             if link.sender.inflight:
                 link.sender.reset_timers(now)
                 link.resync = True

@@ -16,13 +16,16 @@ driven by two measurements and never by loss:
   never takes half of what is sent.
 
 Once per control interval (about one round trip): a queueing delay above `target_delay_s`
-means the path carries less than we send, and the rate drops to `(1 - decrease)` times what
-the path delivered to us in that interval (at once to about our share, not by halving step by
-step); otherwise, while there is data waiting, the rate grows by `budget * interval / ramp_s`
-(a path that clears is back at the budget within `ramp_s`). The increase is additive and the
-decrease multiplicative, so senders sharing one bottleneck converge to equal shares (shares in
-proportion to their budgets when budgets differ). After a decrease the next round trip's
-samples still saw the old queue: decisions wait one round trip.
+in `confirm_intervals` intervals in a row means the path carries less than we send, and the
+rate drops by `decrease`, but not below `(1 - decrease)^2` of the most the path delivered to
+us in the last `delivery_window_s` (a round trip that jitters because a receiver is busy must
+not spiral the rate down); an overloaded path (also confirmed) sets it to `(1 - decrease)` of
+what it delivered, at once to about our share, with the same floor. Otherwise, while data
+waits, the rate grows by `budget * interval / ramp_s` (a path that clears is back at the
+budget within `ramp_s`). The increase is additive and the decrease multiplicative, so
+senders sharing one bottleneck converge to equal shares (in proportion to their budgets when
+budgets differ). After a decrease the next round trip's samples still saw the old queue:
+decisions wait one round trip.
 
 Pure: time comes in as `now`; no sockets, no clock.
 """
@@ -37,7 +40,7 @@ import math
 class PathRateConfig:
     """Tuning of the estimator (defaults suit a radio link of 1-100 ms round trip)."""
 
-    target_delay_s: float = 0.02
+    target_delay_s: float = 0.04
     decrease: float = 0.2
     ramp_s: float = 2.0
     min_rate_fraction: float = 0.01
@@ -45,6 +48,8 @@ class PathRateConfig:
     min_interval_s: float = 0.02
     min_rtt_window_s: float = 10.0
     overload_ratio: float = 0.5
+    delivery_window_s: float = 1.0
+    confirm_intervals: int = 2
     initial_fraction: float = 1 / 16
 
     def __post_init__(self) -> None:
@@ -86,6 +91,24 @@ class WindowedMin:
         return min(self.current, self.previous)
 
 
+class WindowedMax:
+    """Largest value seen in the last one to two windows (two-bucket running maximum)."""
+
+    __slots__ = ('_min',)
+
+    def __init__(self, window_s: float) -> None:
+        self._min = WindowedMin(window_s)
+
+    def add(self, value: float, now: float) -> None:
+        """Take one value."""
+        self._min.add(-value, now)
+
+    @property
+    def value(self) -> float:
+        """Return the maximum (0 before any value)."""
+        return max(0.0, -self._min.value)
+
+
 class PathRate:
     """The rate one peer link may send at, from its round trips and delivery rate."""
 
@@ -100,6 +123,8 @@ class PathRate:
         self.startup = True
         self.rate = max(self.min_rate, budget_bytes_per_s * config.initial_fraction)
         self.min_rtt = WindowedMin(config.min_rtt_window_s)
+        self.max_delivery = WindowedMax(config.delivery_window_s)
+        self._above = 0
         self.delivery_rate = 0.0
         self.queue_delay_s = 0.0
         self.decreases = 0
@@ -129,6 +154,15 @@ class PathRate:
         self.budget = budget_bytes_per_s
         self.rate = min(max(self.rate, self.min_rate), budget_bytes_per_s)
 
+    def restart(self, now: float) -> None:
+        """Start a fresh interval (the link came back: nothing measured before counts)."""
+        self._interval_start = now
+        self._interval_rtt = math.inf
+        self._interval_delivery = 0.0
+        self._interval_backlogged = False
+        self._above = 0
+        self._hold_until = -math.inf
+
     def on_ack(self, now: float, *, rtt_s: float | None, delivery_rate: float | None,
                srtt_s: float | None, backlogged: bool) -> bool:
         """
@@ -157,6 +191,7 @@ class PathRate:
         changed = False
         if self._interval_delivery > 0:
             self.delivery_rate = self._interval_delivery
+            self.max_delivery.add(self._interval_delivery, now)
         if math.isfinite(self._interval_rtt):
             self.queue_delay_s = max(0.0, self._interval_rtt - self.min_rtt.value)
         # The path delivered far less than we sent at: no random radio loss takes that much
@@ -164,19 +199,26 @@ class PathRate:
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
             self.send_rate * cfg.overload_ratio
         if (math.isfinite(self._interval_rtt) or overloaded) and now >= self._hold_until:
-            if self.startup and self.queue_delay_s > cfg.target_delay_s / 2:
+            if self.startup and math.isfinite(self._interval_rtt) and \
+                    self.queue_delay_s > cfg.target_delay_s / 2:
                 self.startup = False
-            if self.queue_delay_s > cfg.target_delay_s or overloaded:
-                base = self.send_rate
-                if overloaded:
-                    base = self._interval_delivery
-                self.rate = max(self.min_rate, base * (1.0 - cfg.decrease))
+            queued = math.isfinite(self._interval_rtt) and \
+                self.queue_delay_s > cfg.target_delay_s
+            self._above = self._above + 1 if queued or overloaded else 0
+            if self._above >= cfg.confirm_intervals:
+                keep = 1.0 - cfg.decrease
+                rate = self._interval_delivery * keep if overloaded else self.send_rate * keep
+                # Not below what the path delivered to us lately (less the cut): a round trip
+                # or an ACK stream that jitters (a busy receiver) must not spiral it down.
+                rate = max(rate, self.max_delivery.value * keep * keep)
+                self.rate = max(self.min_rate, min(self.send_rate, rate))
+                self._above = 0
                 self.decreases += 1
                 self.overloads += overloaded
                 self.startup = False
                 self._hold_until = now + max(interval, srtt_s or 0.0)
                 changed = True
-            elif self._interval_backlogged and self.rate < self.budget:
+            elif not queued and self._interval_backlogged and self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
                 if self.startup:
                     # Doubling per round trip (with its queue): the samples that say the queue
