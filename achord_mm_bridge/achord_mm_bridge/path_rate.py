@@ -19,8 +19,8 @@ Once per control interval (about one round trip): a queueing delay above `target
 in `confirm_intervals` intervals in a row means the path carries less than we send, and the
 rate drops by `decrease`, but not below `(1 - decrease)^2` of the most the path delivered to
 us in the last `delivery_window_s` (a round trip that jitters because a receiver is busy must
-not spiral the rate down); an overloaded path (also confirmed) sets it to `(1 - decrease)` of
-what it delivered, at once to about our share. Otherwise, while data
+not spiral the rate down); an overloaded path (also confirmed) halves it (or sets it to
+`(1 - decrease)` of what it delivered, if that is more). Otherwise, while data
 waits, the rate grows by `budget * interval / ramp_s` (a path that clears is back at the
 budget within `ramp_s`). The increase is additive and the decrease multiplicative, so
 senders sharing one bottleneck converge to equal shares (in proportion to their budgets when
@@ -208,7 +208,9 @@ class PathRate:
             if self._above >= cfg.confirm_intervals:
                 keep = 1.0 - cfg.decrease
                 if overloaded:
-                    rate = self._interval_delivery * keep
+                    # Halve, not jump to the delivery sample: a stalled ACK stream reads as
+                    # an overloaded path too, and a real overload is gone in a few halvings.
+                    rate = max(self.send_rate * 0.5, self._interval_delivery * keep)
                 else:
                     # Not below what the path delivered to us lately (less the cut): a round
                     # trip that jitters (a busy receiver) must not spiral the rate down.
@@ -220,7 +222,8 @@ class PathRate:
                 self.startup = False
                 self._hold_until = now + max(interval, srtt_s or 0.0)
                 changed = True
-            elif not queued and self._interval_backlogged and self.rate < self.budget:
+            elif not (queued or overloaded) and self._interval_backlogged and \
+                    self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
                 if self.startup:
                     # Doubling per round trip (with its queue): the samples that say the queue
