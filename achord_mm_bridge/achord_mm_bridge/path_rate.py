@@ -19,8 +19,8 @@ Once per control interval (about one round trip): a queueing delay above `target
 in `confirm_intervals` intervals in a row means the path carries less than we send, and the
 rate drops by `decrease`, but not below `(1 - decrease)^2` of the most the path delivered to
 us in the last `delivery_window_s` (a round trip that jitters because a receiver is busy must
-not spiral the rate down); an overloaded path (also confirmed) halves it (or sets it to
-`(1 - decrease)` of what it delivered, if that is more). Otherwise, while data
+not spiral the rate down); an overloaded path (also confirmed) sets it to `(1 - decrease)` of
+what it delivered, at once to about our share, with the same floor. Otherwise, while data
 waits, the rate grows by `budget * interval / ramp_s` (a path that clears is back at the
 budget within `ramp_s`). The increase is additive and the decrease multiplicative, so
 senders sharing one bottleneck converge to equal shares (in proportion to their budgets when
@@ -207,14 +207,10 @@ class PathRate:
             self._above = self._above + 1 if queued or overloaded else 0
             if self._above >= cfg.confirm_intervals:
                 keep = 1.0 - cfg.decrease
-                if overloaded:
-                    # Halve, not jump to the delivery sample: a stalled ACK stream reads as
-                    # an overloaded path too, and a real overload is gone in a few halvings.
-                    rate = max(self.send_rate * 0.5, self._interval_delivery * keep)
-                else:
-                    # Not below what the path delivered to us lately (less the cut): a round
-                    # trip that jitters (a busy receiver) must not spiral the rate down.
-                    rate = max(self.send_rate * keep, self.max_delivery.value * keep * keep)
+                rate = self._interval_delivery * keep if overloaded else self.send_rate * keep
+                # Not below what the path delivered to us lately (less the cut): a round trip
+                # or an ACK stream that jitters (a busy receiver) must not spiral it down.
+                rate = max(rate, self.max_delivery.value * keep * keep)
                 self.rate = max(self.min_rate, min(self.send_rate, rate))
                 self._above = 0
                 self.decreases += 1

@@ -75,9 +75,9 @@ def test_a_path_delivering_under_half_of_the_rate_is_overloaded_even_without_del
     path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
     path.rate = BUDGET
     path.startup = False
-    _run(path, 0.0, 1.5, rtt=lambda r: 0.2, delivery=lambda r: 100e3)
+    _run(path, 0.0, 0.55, rtt=lambda r: 0.2, delivery=lambda r: 100e3)
     assert path.overloads >= 1
-    assert path.send_rate < 0.2 * BUDGET
+    assert path.send_rate < 0.25 * BUDGET
 
 
 def test_two_senders_sharing_a_bottleneck_converge_to_equal_shares():
