@@ -218,8 +218,7 @@ class PathRate:
                 self.startup = False
                 self._hold_until = now + max(interval, srtt_s or 0.0)
                 changed = True
-            elif not (queued or overloaded) and self._interval_backlogged and \
-                    self.rate < self.budget:
+            elif not queued and self._interval_backlogged and self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
                 if self.startup:
                     # Doubling per round trip (with its queue): the samples that say the queue
