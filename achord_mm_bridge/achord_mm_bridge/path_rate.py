@@ -20,7 +20,7 @@ in `confirm_intervals` intervals in a row means the path carries less than we se
 rate drops by `decrease`, but not below `(1 - decrease)^2` of the most the path delivered to
 us in the last `delivery_window_s` (a round trip that jitters because a receiver is busy must
 not spiral the rate down); an overloaded path (also confirmed) sets it to `(1 - decrease)` of
-what it delivered, at once to about our share, with the same floor. Otherwise, while data
+what it delivered, at once to about our share. Otherwise, while data
 waits, the rate grows by `budget * interval / ramp_s` (a path that clears is back at the
 budget within `ramp_s`). The increase is additive and the decrease multiplicative, so
 senders sharing one bottleneck converge to equal shares (in proportion to their budgets when
@@ -198,7 +198,10 @@ class PathRate:
         # (a queue that was full before the first sample hides from the delay signal).
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
             self.send_rate * cfg.overload_ratio
-        if (math.isfinite(self._interval_rtt) or overloaded) and now >= self._hold_until:
+        # Decide also without a round-trip sample (every datagram of the interval was a
+        # retransmission): a path that delivers what we send may take more.
+        if (math.isfinite(self._interval_rtt) or self._interval_delivery > 0) and \
+                now >= self._hold_until:
             if self.startup and math.isfinite(self._interval_rtt) and \
                     self.queue_delay_s > cfg.target_delay_s / 2:
                 self.startup = False
@@ -207,10 +210,14 @@ class PathRate:
             self._above = self._above + 1 if queued or overloaded else 0
             if self._above >= cfg.confirm_intervals:
                 keep = 1.0 - cfg.decrease
-                rate = self._interval_delivery * keep if overloaded else self.send_rate * keep
-                # Not below what the path delivered to us lately (less the cut): a round trip
-                # or an ACK stream that jitters (a busy receiver) must not spiral it down.
-                rate = max(rate, self.max_delivery.value * keep * keep)
+                if overloaded:
+                    # Evidence, not noise: what the path delivered, whatever it did before
+                    # (a delivery peak from an ACK burst must not hold the rate up).
+                    rate = self._interval_delivery * keep
+                else:
+                    # Not below what the path delivered to us lately (less the cut): a round
+                    # trip that jitters (a busy receiver) must not spiral the rate down.
+                    rate = max(self.send_rate * keep, self.max_delivery.value * keep * keep)
                 self.rate = max(self.min_rate, min(self.send_rate, rate))
                 self._above = 0
                 self.decreases += 1
