@@ -260,7 +260,8 @@ class BridgeNode(Node):
             f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,
             authenticated=self.auth.enabled, problems=problems,
             security=(self.config.aead_cipher if self.auth.encrypts else
-                      'hmac' if self.auth.enabled else 'none')))
+                      'hmac' if self.auth.enabled else 'none'),
+            warn_loss=self.config.warn_loss, warn_retx_per_new=self.config.warn_retx_per_new))
         if self.transport.error is not None:
             self.get_logger().error(
                 f'socket thread stopped: {self.transport.error!r}',

@@ -7,7 +7,7 @@ from achord_mm_bridge.framing import Channel
 from achord_mm_bridge.peer_link import topic_id_of
 from achord_mm_bridge.token_bucket import Allocation
 import pytest
-from simnet import make_mesh, make_pair, SimNet
+from simnet import BottleneckNet, make_mesh, make_pair, SimNet
 
 
 def _messages(rng: random.Random, count: int, max_size: int) -> list[bytes]:
@@ -47,7 +47,7 @@ def test_every_message_arrives_exactly_once_under_loss(loss):
 
 
 def test_retransmission_repeats_exactly_the_missing_datagram():
-    a, b = make_pair()
+    a, b = make_pair(path_rate_control=False)  # the whole message in one burst
     net = SimNet({'a': a, 'b': b})
     assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
     a.submit('b', 't', bytes(20 * a.chunk_bytes))
@@ -221,3 +221,90 @@ def test_partial_message_survives_an_outage_longer_than_the_reassembly_timeout()
     assert net.run_until(lambda: len(b.delivered) == 1, limit_s=30)
     assert b.delivered[0].data == big
     assert b.counters['drop_partial_timeout'] == 0
+
+
+def _data_frames(tap, addr):
+    # Byte 3 of the header holds the flags; frame type DATA is 0 in the low two bits.
+    return sum(1 for to, d in tap if to == addr and d[3] & 0x03 == 0)
+
+
+def test_silence_pauses_retransmissions_within_an_rto_and_a_probe_resumes():
+    a, b = make_pair(rate=1e6)
+    net = SimNet({'a': a, 'b': b})
+    msgs = _messages(random.Random(7), 200, 5000)
+    for m in msgs:
+        a.submit('b', 't', m)
+    assert net.run_until(lambda: len(b.delivered) >= 20, limit_s=10)
+    net.cut = True
+    cut_at = net.now
+    link = a.links['b']
+    assert net.run_until(lambda: link.paused == 'silence', limit_s=5)
+    # Paused after about one RTO of silence, long before the peer counts as dead.
+    assert net.now - cut_at < 3 * link.sender.rto.rto < a.config.dead_after_s
+    assert link.liveness.connected
+    net.tap.clear()
+    net.run_until(lambda: False, limit_s=1.0)
+    assert _data_frames(net.tap, 'b') == 0  # no data, no retransmission: only probes
+    probes = sum(1 for to, d in net.tap if to == 'b' and d[3] & 0x03 == 2)
+    assert probes >= 0.8 / a.config.unreachable_probe_s
+    net.cut = False
+    assert net.run_until(lambda: len(b.delivered) == len(msgs), limit_s=30)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert a.counters['send_paused_silence'] == 1
+    assert a.counters['send_resumed_after_silence'] == 1
+    assert not link.paused
+
+
+def test_a_local_send_error_pauses_at_once_and_the_peer_resumes_it():
+    a, b = make_pair(rate=1e6)
+    net = SimNet({'a': a, 'b': b})
+    msgs = _messages(random.Random(8), 100, 5000)
+    for m in msgs:
+        a.submit('b', 't', m)
+    assert net.run_until(lambda: len(b.delivered) >= 10, limit_s=10)
+    a.send_failed('b', 'ENOBUFS', net.now)  # a full buffer says nothing about the link
+    assert not a.links['b'].paused
+    net.cut = True
+    a.send_failed('b', 'ENETUNREACH', net.now)
+    assert a.links['b'].paused == 'send_error'
+    out: list = []
+    a.poll(net.now, out)
+    assert _data_frames(out and [(to, d) for d, to in out], 'b') == 0
+    assert any(d[3] & 0x03 == 2 for d, _ in out)  # a probe goes out at once
+    net.cut = False
+    assert net.run_until(lambda: len(b.delivered) == len(msgs), limit_s=30)
+    assert sorted(_delivered(b)) == sorted(msgs)
+    assert a.counters['send_paused_send_error'] == 1
+    assert a.counters['send_resumed_after_send_error'] == 1
+
+
+def test_robots_sharing_an_unknown_bottleneck_share_it_and_random_loss_costs_no_rate():
+    # Three robots, each with a budget of 1 MB/s (its own radio), through one 240 kB/s port
+    # into the base, 10 % random loss after the queue. Nobody is told the bottleneck.
+    names = ['base', 'r0', 'r1', 'r2']
+    engines = make_mesh(names, rate=1e6)
+    net = BottleneckNet(engines, bottleneck='base', rate=240e3, loss=0.1, seed=3)
+    rng = random.Random(3)
+    sent = {r: _messages(rng, 40, 8000) for r in names[1:]}
+    for r, msgs in sent.items():
+        for m in msgs:
+            engines[r].submit('base', 't', m)
+    links = [engines[r].links['base'] for r in names[1:]]
+    rates = []
+
+    def done():
+        if len(rates) < net.now / 0.1:
+            rates.append(sum(link.link_bucket.rate for link in links))
+        return len(engines['base'].delivered) == 120
+    assert net.run_until(done, limit_s=60)
+    got = sorted(d.data for d in engines['base'].delivered)
+    assert got == sorted(m for msgs in sent.values() for m in msgs)  # exactly once
+    middle = rates[len(rates) // 4: 3 * len(rates) // 4]
+    mean = sum(middle) / len(middle)
+    assert 0.5 * 240e3 < mean < 2.0 * 240e3, mean  # near the bottleneck, not at 3 MB/s
+    new = sum(link.sender.sent_datagrams for link in links)
+    retx = sum(link.sender.retransmitted for link in links)
+    # Retransmissions: 0.11 per new datagram is the random loss; the rest is the start-up
+    # transient of so short a transfer (sending at the budget: several per new datagram).
+    assert retx / new < 0.6, (retx, new, net.tail_drops)
+    assert min(link.path.decreases for link in links) > 0
