@@ -12,6 +12,7 @@ start byte after anything it cannot trust, and counts every byte it throws away.
 
 from __future__ import annotations
 
+import binascii
 from dataclasses import dataclass
 import enum
 
@@ -102,13 +103,13 @@ class Frame:
 
 
 def crc16_ccitt(data: bytes, crc: int = 0xFFFF) -> int:
-    """Return the CRC-16/CCITT-FALSE of data (check value 0x29B1 for b'123456789')."""
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-            crc &= 0xFFFF
-    return crc
+    """
+    Return the CRC-16/CCITT-FALSE of data (check value 0x29B1 for b'123456789').
+
+    binascii.crc_hqx is this CRC (poly 0x1021, not reflected, no final XOR) from the initial
+    value given: 0xFFFF makes it CCITT-FALSE (0 would make it XMODEM).
+    """
+    return binascii.crc_hqx(data, crc)
 
 
 def encode(frame: Frame) -> bytes:
