@@ -2,6 +2,7 @@ cmake_minimum_required(VERSION 3.8)
 project(achord_msgs)
 
 find_package(ament_cmake REQUIRED)
+
 find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
@@ -20,6 +21,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
 )
 
 ament_export_dependencies(rosidl_default_runtime)
+
+# achord_msgs.names: the names of the enumeration constants, for logs and reports. One module
+# installed beside the generated Python package (ament_python_install_package would install a
+# second achord_msgs package over the generated one).
+install(FILES python/names.py DESTINATION "${PYTHON_INSTALL_DIR}/${PROJECT_NAME}")
 
 if(BUILD_TESTING)
   find_package(ament_cmake_pytest REQUIRED)

@@ -18,9 +18,9 @@ from achord_behaviors.exploration import Claim, ExplorationGoal
 from achord_behaviors.goal_arbitration import Goal, GoalSource
 from achord_behaviors.return_to_comms import BehaviorState, ReturnToComms, select_backlog
 
-_STATE = {BehaviorState.EXPLORING: BehaviorStateMsg.STATE_EXPLORING,
-          BehaviorState.RETURNING: BehaviorStateMsg.STATE_RETURNING,
-          BehaviorState.WAITING: BehaviorStateMsg.STATE_WAITING}
+STATE_TO_MSG = {BehaviorState.EXPLORING: BehaviorStateMsg.STATE_EXPLORING,
+                BehaviorState.RETURNING: BehaviorStateMsg.STATE_RETURNING,
+                BehaviorState.WAITING: BehaviorStateMsg.STATE_WAITING}
 SOURCE_OF_MSG = {GoalProposal.SOURCE_DROP_BACKTRACK: GoalSource.DROP_BACKTRACK,
                  GoalProposal.SOURCE_RETURN_TO_COMMS: GoalSource.RETURN_TO_COMMS,
                  GoalProposal.SOURCE_EXPLORATION: GoalSource.EXPLORATION}
@@ -52,7 +52,7 @@ def behavior_state(machine: ReturnToComms, *, robot: str, stamp: Time,
                    frame_id: str) -> BehaviorStateMsg:
     """Return the behavior/state message of the machine as it is now."""
     target: Target | None = machine.target
-    msg = BehaviorStateMsg(robot=robot, state=_STATE[machine.state],
+    msg = BehaviorStateMsg(robot=robot, state=STATE_TO_MSG[machine.state],
                            reason=machine.reason.value if machine.reason else '',
                            episode=machine.episode, has_target=target is not None,
                            target_id=target.id if target is not None else '',

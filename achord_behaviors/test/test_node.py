@@ -5,6 +5,7 @@ from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.qos import KEY, STATUS, TIME_SENSITIVE
 from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import BehaviorState, BufferStatus, GoalProposal, IrmDelta, TopicBuffer
+from achord_msgs.names import behavior_state_name
 from behaviors_testing import corridor
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -14,8 +15,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-NAMES = {BehaviorState.STATE_EXPLORING: 'EXPLORING', BehaviorState.STATE_RETURNING: 'RETURNING',
-         BehaviorState.STATE_WAITING: 'WAITING'}
 PROPOSALS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
                        depth=10)
@@ -54,7 +53,7 @@ class Harness:
 
     @property
     def states(self):
-        return [NAMES[m.state] for m in self.messages]
+        return [behavior_state_name(m.state) for m in self.messages]
 
     def _on_diag(self, msg):
         for status in msg.status:
@@ -239,3 +238,9 @@ def test_entry_point_refuses_a_misspelt_parameter_file_entry(tmp_path, capsys):
                  '-r', '__ns:=/typo'])
     assert code == 2
     assert "did you mean 'upper_bytes'?" in capsys.readouterr().err
+
+
+def test_every_core_state_has_its_message_constant_of_the_same_name():
+    from achord_behaviors.convert import STATE_TO_MSG
+    from achord_behaviors.return_to_comms import BehaviorState as State
+    assert {s: behavior_state_name(STATE_TO_MSG[s]) for s in State} == {s: s.value for s in State}

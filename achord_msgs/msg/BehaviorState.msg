@@ -9,7 +9,7 @@ uint8 STATE_WAITING=3
 std_msgs/Header header
 # Robot id of the robot the behaviour runs on.
 string robot
-# One of STATE_*.
+# One of STATE_* (achord_msgs.names.behavior_state_name gives its name).
 uint8 state
 # Why the behaviour entered this state or target: backlog_high, backlog_low, arrived,
 # no_progress ("" at start).

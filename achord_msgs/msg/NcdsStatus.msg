@@ -7,12 +7,20 @@ uint8 SLOT_JAMMED=2
 uint8 SLOT_EMPTY=3
 uint8 SLOT_FAILED=4
 
+# Drop scheduler phases.
+uint8 PHASE_IDLE=0
+uint8 PHASE_BACKTRACKING=1
+uint8 PHASE_ANNOUNCED=2
+uint8 PHASE_DROPPING=3
+uint8 PHASE_BACKOFF=4
+uint8 PHASE_EXHAUSTED=5
+
 # Stamp: when the status was taken.
 std_msgs/Header header
 # Robot id of the robot carrying the dispenser.
 string robot
-# Drop scheduler phase: idle, announced, dropping, backoff or exhausted.
-string phase
+# Drop scheduler phase: one of PHASE_* (achord_msgs.names.ncds_phase_name gives its name).
+uint8 phase
 # One SLOT_* value per dispenser slot, slot 0 first.
 uint8[] slots
 # Slots that may still hold a droppable radio (count).

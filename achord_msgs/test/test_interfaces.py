@@ -34,3 +34,23 @@ def test_data_class_and_codec_constants_are_distinct():
 def test_status_messages_hold_lists_of_entries():
     assert BufferStatus().topics == []
     assert LinkStatus().peers == []
+
+
+def test_enumeration_values_have_names_for_logs():
+    from achord_msgs.msg import BehaviorState, NcdsStatus
+    from achord_msgs.names import behavior_state_name, constant_name, ncds_phase_name
+    assert behavior_state_name(BehaviorState.STATE_EXPLORING) == 'EXPLORING'
+    assert behavior_state_name(BehaviorState.STATE_WAITING) == 'WAITING'
+    assert ncds_phase_name(NcdsStatus.PHASE_BACKTRACKING) == 'BACKTRACKING'
+    assert behavior_state_name(BehaviorState().state) is None  # 0: never published
+    assert behavior_state_name(200) is None and ncds_phase_name(200) is None
+    assert constant_name(NcdsStatus, 'SLOT_', NcdsStatus.SLOT_JAMMED) == 'JAMMED'
+
+
+def test_every_phase_and_state_constant_is_distinct():
+    from achord_msgs.msg import BehaviorState, NcdsStatus
+    from achord_msgs.names import constants
+    assert sorted(constants(NcdsStatus, 'PHASE_').values()) == [
+        'ANNOUNCED', 'BACKOFF', 'BACKTRACKING', 'DROPPING', 'EXHAUSTED', 'IDLE']
+    assert sorted(constants(BehaviorState, 'STATE_').values()) == [
+        'EXPLORING', 'RETURNING', 'WAITING']

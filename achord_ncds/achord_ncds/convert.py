@@ -12,10 +12,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 
 from achord_ncds.deployment_coordination import ClaimKind, DropClaim
-from achord_ncds.drop_scheduler import ProposeGoal, radio_id
+from achord_ncds.drop_scheduler import Phase, ProposeGoal, radio_id
 from achord_ncds.slots import SlotUse
 
-__all__ = ['claim_to_msg', 'diagnostics', 'dropped_radio', 'goal_proposal',
+__all__ = ['PHASE_TO_MSG', 'claim_to_msg', 'diagnostics', 'dropped_radio', 'goal_proposal',
            'own_bottleneck_snr_db', 'pose_xy', 'radio_id', 'seconds', 'stamp', 'status_msg']
 
 _KIND_TO_MSG = {ClaimKind.INTENT: DropIntent.KIND_INTENT,
@@ -24,6 +24,12 @@ _KIND_TO_MSG = {ClaimKind.INTENT: DropIntent.KIND_INTENT,
 _SLOT_USE_TO_MSG = {SlotUse.LOADED: NcdsStatus.SLOT_LOADED, SlotUse.USED: NcdsStatus.SLOT_USED,
                     SlotUse.JAMMED: NcdsStatus.SLOT_JAMMED, SlotUse.EMPTY: NcdsStatus.SLOT_EMPTY,
                     SlotUse.FAILED: NcdsStatus.SLOT_FAILED}
+PHASE_TO_MSG = {Phase.IDLE: NcdsStatus.PHASE_IDLE,
+                Phase.BACKTRACKING: NcdsStatus.PHASE_BACKTRACKING,
+                Phase.ANNOUNCED: NcdsStatus.PHASE_ANNOUNCED,
+                Phase.DROPPING: NcdsStatus.PHASE_DROPPING,
+                Phase.BACKOFF: NcdsStatus.PHASE_BACKOFF,
+                Phase.EXHAUSTED: NcdsStatus.PHASE_EXHAUSTED}
 
 
 def seconds(stamp: Time) -> float:
@@ -72,14 +78,15 @@ def dropped_radio(claim: DropClaim, *, radio: str, frame_id: str) -> MeshNodeSta
     return msg
 
 
-def status_msg(*, now_s: float, robot: str, phase: str, uses: tuple[SlotUse, ...],
+def status_msg(*, now_s: float, robot: str, phase: Phase, uses: tuple[SlotUse, ...],
                remaining: int, drops: int, jams: int, timeouts: int, link_up: bool,
                skipped_for_teammate: int, backtracks: int, empty: bool) -> NcdsStatus:
     """Return the ncds/status message."""
-    msg = NcdsStatus(robot=robot, phase=phase, slots=[_SLOT_USE_TO_MSG[u] for u in uses],
-                     remaining=remaining, drops=drops, jams=jams, timeouts=timeouts,
-                     link_up=link_up, skipped_for_teammate=skipped_for_teammate,
-                     backtracks=backtracks, empty=empty)
+    msg = NcdsStatus(robot=robot, phase=PHASE_TO_MSG[phase],
+                     slots=[_SLOT_USE_TO_MSG[u] for u in uses], remaining=remaining,
+                     drops=drops, jams=jams, timeouts=timeouts, link_up=link_up,
+                     skipped_for_teammate=skipped_for_teammate, backtracks=backtracks,
+                     empty=empty)
     msg.header.stamp = stamp(now_s)
     return msg
 

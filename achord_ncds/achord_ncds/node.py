@@ -273,7 +273,7 @@ class NcdsDriverNode(Node):
         scheduler = self._scheduler
         slot_counts = scheduler.slots.counters
         self._status_pub.publish(convert.status_msg(
-            now_s=now, robot=self._config.robot_id, phase=scheduler.phase.value,
+            now_s=now, robot=self._config.robot_id, phase=scheduler.phase,
             uses=scheduler.slots.uses, remaining=scheduler.slots.remaining,
             drops=scheduler.counters['drops'], jams=slot_counts['jammed'],
             timeouts=scheduler.counters['timeouts'], link_up=self._link.link_up,

@@ -118,7 +118,7 @@ def test_weak_link_leads_to_intent_drop_and_dropped_claim(harness_factory):
     assert h.spin_until(lambda: h.status and h.status[-1].drops == 1)
     status = h.status[-1]
     assert list(status.slots) == [NcdsStatus.SLOT_USED] + [NcdsStatus.SLOT_LOADED] * 5
-    assert status.remaining == 5 and status.link_up and status.phase == 'idle'
+    assert status.remaining == 5 and status.link_up and status.phase == NcdsStatus.PHASE_IDLE
     assert h.node.simulated_dispenser.device.counters['drops'] == 1
     assert h.spin_until(lambda: bool(h.radios))
     radio = h.radios[-1]
@@ -131,7 +131,7 @@ def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
 
     def exhausted():
         h.sample(50.0, 15.0)
-        return bool(h.status) and h.status[-1].phase == 'exhausted'
+        return bool(h.status) and h.status[-1].phase == NcdsStatus.PHASE_EXHAUSTED
     assert h.spin_until(exhausted)
     status = h.status[-1]
     assert list(status.slots) == [NcdsStatus.SLOT_JAMMED] * 6
@@ -190,7 +190,7 @@ def test_backtrack_goal_then_drop_at_the_junction_behind(harness_factory):
     assert (goal.source, goal.active, goal.label) == (
         GoalProposal.SOURCE_DROP_BACKTRACK, True, 'spot1/bc/0')
     assert (goal.pose.position.x, goal.header.frame_id) == (70.0, 'map')
-    assert h.spin_until(lambda: h.status and h.status[-1].phase == 'backtracking')
+    assert h.spin_until(lambda: h.status and h.status[-1].phase == NcdsStatus.PHASE_BACKTRACKING)
     assert h.own_claims(DropIntent.KIND_INTENT) == []
 
     def dropped():
@@ -203,7 +203,7 @@ def test_backtrack_goal_then_drop_at_the_junction_behind(harness_factory):
     assert any(g.active and g.label == 'hold' and g.pose.position.x == 70.5 for g in h.goals)
     assert h.spin_until(lambda: h.goals and not h.goals[-1].active)
     assert h.spin_until(lambda: h.status and h.status[-1].backtracks == 1)
-    assert h.status[-1].drops == 1 and h.status[-1].phase == 'idle'
+    assert h.status[-1].drops == 1 and h.status[-1].phase == NcdsStatus.PHASE_IDLE
     assert h.spin_until(lambda: bool(h.radios))
     assert (h.radios[-1].id, h.radios[-1].position.x) == ('spot1/radio0', 70.5)
 
@@ -269,3 +269,10 @@ def test_bottleneck_without_this_robot_or_pose_in_another_frame_is_counted(harne
             h.diag_value('rejected_poses') not in (None, '0')
     assert h.spin_until(counted)
     assert h.own_claims(DropIntent.KIND_INTENT) == []
+
+
+def test_every_scheduler_phase_has_its_message_constant_of_the_same_name():
+    from achord_msgs.names import ncds_phase_name
+    from achord_ncds.convert import PHASE_TO_MSG
+    from achord_ncds.drop_scheduler import Phase
+    assert {p: ncds_phase_name(PHASE_TO_MSG[p]) for p in Phase} == {p: p.name for p in Phase}

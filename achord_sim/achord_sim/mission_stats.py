@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import math
 from typing import Any, Iterable, Mapping
 
-STATE_EXPLORING, STATE_RETURNING, STATE_WAITING = 1, 2, 3  # achord_msgs/BehaviorState
+# BehaviorState.state by name, as achord_msgs.names.behavior_state_name gives it.
+STATE_EXPLORING, STATE_RETURNING, STATE_WAITING = 'EXPLORING', 'RETURNING', 'WAITING'
 TYPE_COMMS_CHECKPOINT = 3  # achord_msgs/IrmNode
 MISSION_END = 'mission_end'
 SUPERSEDED = 'new_episode'  # a RETURNING with a newer episode came before any EXPLORING
@@ -70,8 +71,8 @@ class MissionStats:
         self._last_tick_s: float | None = None
 
     # --- inputs -----------------------------------------------------------------------------
-    def on_behavior(self, robot: str, state: int, reason: str, episode: int) -> None:
-        """Record one BehaviorState of a robot."""
+    def on_behavior(self, robot: str, state: str, reason: str, episode: int) -> None:
+        """Record one BehaviorState of a robot (`state` by name: STATE_*)."""
         account = self._robots.get(robot)
         if account is None:
             return

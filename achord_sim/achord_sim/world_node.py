@@ -34,6 +34,7 @@ from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
 from achord_msgs.msg import BehaviorState, IrmDelta, LocalTopology, MeshNodeState, NcdsStatus
+from achord_msgs.names import behavior_state_name
 from achord_sim import convert
 from achord_sim.mesh_channel import build_snapshot, MeshSnapshot
 from achord_sim.mesh_relay import Endpoint, MeshRelay
@@ -42,7 +43,7 @@ from achord_sim.motion import GoalMotion
 from achord_sim.perception import perceive
 from achord_sim.radio_api import RadioApiServer
 from achord_sim.world_config import make_config, STATIC_PARAMS
-from achord_sim.world_state import BEHAVIOR_NAMES, mesh_members, world_with
+from achord_sim.world_state import mesh_members, world_with
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
@@ -164,7 +165,7 @@ class WorldNode(Node):
                 f'{math.dist(position, self._world.base):.0f} m from the base')
 
     def _on_behavior(self, robot: str, msg: BehaviorState) -> None:
-        name = BEHAVIOR_NAMES.get(msg.state)
+        name = behavior_state_name(msg.state)
         if name is None:
             self._counters['unknown_behavior_states'] += 1
             return
@@ -172,7 +173,7 @@ class WorldNode(Node):
             self.get_logger().info(f'{robot} {name} ({msg.reason or "start"}, episode '
                                    f'{msg.episode})')
         self._behaviors[robot] = name
-        self._stats.on_behavior(robot, msg.state, msg.reason, msg.episode)
+        self._stats.on_behavior(robot, name, msg.reason, msg.episode)
 
     def _on_ncds(self, robot: str, msg: NcdsStatus) -> None:
         self._stats.on_ncds(robot, jams=msg.jams, skipped_for_teammate=msg.skipped_for_teammate,

@@ -17,7 +17,6 @@ from achord_sim.mesh_channel import MeshSnapshot
 from achord_sim.motion import MotionState
 from achord_sim.tunnel_world import Point
 
-BEHAVIOR_NAMES = {1: 'EXPLORING', 2: 'RETURNING', 3: 'WAITING'}  # achord_msgs/BehaviorState
 NO_BEHAVIOR = 'NO_BEHAVIOR'
 
 
