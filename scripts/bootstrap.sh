@@ -50,7 +50,7 @@ REQS=("$ROOT/requirements/python.txt")
 STAMP="$VENV/.achord-requirements"
 WANT="$(cat "${REQS[@]}" | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$STAMP" 2>/dev/null)" != "$WANT" ]; then
-  say "installing pinned dependencies (${REQS[*]##*/})"
+  say "installing pinned dependencies (${REQS[*]##*/}; a fresh venv downloads the ROS 2 wheels, minutes)"
   PIP_ARGS=()
   for r in "${REQS[@]}"; do PIP_ARGS+=(-r "$r"); done
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check "${PIP_ARGS[@]}" \
@@ -75,10 +75,28 @@ if [ -f "$BUILD_STAMP" ] && [ -z "$(find . -path ./.venv -prune -o -path ./build
      -o -name .hypothesis -prune -o -newer "$BUILD_STAMP" -type f -print -quit)" ]; then
   say "workspace build up to date"
 else
-  say "colcon build"
-  colcon build --event-handlers console_cohesion- summary+ \
-    --cmake-args -DBUILD_TESTING=ON -DPython3_EXECUTABLE="$VENV/bin/python" \
-    || die "colcon build failed (see log/latest_build)"
+  # colcon's own output (per-package start/finish lines, setuptools' "byte-compiling is
+  # disabled" warnings, ...) goes to log/achord_build.log; this prints one line, or on a
+  # failure the full output of every package that failed. The build settings (BUILD_TESTING,
+  # the Python-only msgs, the venv's Python) are the workspace's colcon.meta.
+  mkdir -p "$ROOT/log"
+  BUILD_LOG="$ROOT/log/achord_build.log"
+  started=$SECONDS
+  say "colcon build (a first build takes minutes; its output goes to log/achord_build.log)"
+  if ! colcon build --metas "$ROOT/colcon.meta" --event-handlers console_cohesion+ \
+       console_stderr- console_package_list- status- summary+ \
+       >"$BUILD_LOG" 2>&1; then
+    failed="$(sed -n 's/^Failed *<<< \([^ ]*\).*/\1/p' "$BUILD_LOG")"
+    for pkg in $failed; do
+      printf '[achord setup] ---- output of %s (log/latest_build/%s/stdout_stderr.log)\n' \
+        "$pkg" "$pkg" >&2
+      cat "$ROOT/log/latest_build/$pkg/stdout_stderr.log" >&2 2>/dev/null || true
+    done
+    [ -n "$failed" ] || cat "$BUILD_LOG" >&2
+    die "colcon build failed${failed:+ in: $failed} (all of colcon's output: log/achord_build.log)"
+  fi
+  took=$((SECONDS - started))
+  say "colcon build: $(grep -c '^Finished <<<' "$BUILD_LOG") packages built in $((took / 60)) min $((took % 60)) s"
   touch "$BUILD_STAMP"
 fi
 # shellcheck source=scripts/env.sh
