@@ -15,6 +15,11 @@
   <exec_depend>achord_comms_model</exec_depend>
   <exec_depend>achord_behaviors</exec_depend>
   <exec_depend>achord_ncds</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- launch/*.launch.py (ROS 2 from apt; the PyPI wheels have no launch, `robot` works alone) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -1,6 +1,9 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'achord_bringup'
+share = 'share/' + package_name
 
 setup(
     name=package_name,
@@ -9,7 +12,12 @@ setup(
     package_data={package_name: ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml']),
+        (share, ['package.xml']),
+        # The deployments (config/ at the workspace root is a symlink to this folder) and the
+        # launch files, found by name: $(ros2 pkg prefix achord_bringup)/share/achord_bringup/.
+        (share + '/config', glob('config/*.yaml') + glob('config/*.xml')),
+        (share + '/config/worlds', glob('config/worlds/*.yaml')),
+        (share + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

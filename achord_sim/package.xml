@@ -21,6 +21,7 @@
   <exec_depend>achord_mm_bridge</exec_depend>
   <exec_depend>achord_comms_model</exec_depend>
   <exec_depend>achord_bringup</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-networkx</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -8,7 +8,7 @@ NCDS driver, and a bring-up can run any rclpy node class (a simulator's, a user'
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import Any, Mapping
 
 KNOWN_NODES = {
     'mm_bridge': 'achord_mm_bridge.node:BridgeNode',
@@ -51,3 +51,22 @@ def parse_list(text: str) -> list[str]:
     if len(set(names)) != len(names):
         raise UnknownNodeError(f"node list '{text}' names a node twice")
     return names
+
+
+def deployment_nodes(doc: Mapping[str, Any], robot_id: str) -> tuple[list[str], list[str]]:
+    """
+    Return (known, other): the nodes a deployment file has a block for in /robot_id/.
+
+    `known` are short names of KNOWN_NODES, in the file's order: what a bring-up of that robot
+    starts when not told otherwise (the launch files' default). `other` are the remaining
+    node names of that namespace (a simulator's traffic generator, a user's own node), which
+    a bring-up can start only by `module:Class`. ValueError when the robot has no block.
+    """
+    prefix = f'/{robot_id}/'
+    names = [key[len(prefix):] for key in doc if isinstance(key, str) and key.startswith(prefix)]
+    names = [n for n in names if n and '/' not in n]
+    if not names:
+        blocks = sorted({k.split('/')[1] for k in doc if isinstance(k, str) and k.count('/') == 2})
+        raise ValueError(f"no block for robot '{robot_id}' (/{robot_id}/<node>:) in the "
+                         f"deployment; it has: {', '.join(blocks) or 'none'}")
+    return [n for n in names if n in KNOWN_NODES], [n for n in names if n not in KNOWN_NODES]

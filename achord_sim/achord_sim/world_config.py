@@ -12,6 +12,7 @@ from achord_sim.perception import DEFAULT_SENSING_RANGE_M
 from achord_sim.radio_channel import ChannelModel
 from achord_sim.tunnel_world import (DEFAULT_FRONTIER_STEP_M, DEFAULT_NLOS_PENALTY_DB,
                                      load_world, TunnelWorld, WorldFileError)
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 
 DEFAULT_WORLD = 'compact'
 WORLDS_DIR = pathlib.Path('config') / 'worlds'
@@ -114,13 +115,22 @@ class WorldConfig:
     stats_path: str
 
 
+def installed_config_roots() -> list[pathlib.Path]:
+    """Return share/achord_bringup, where the configs are installed, when it is found."""
+    try:
+        return [pathlib.Path(get_package_share_directory('achord_bringup'))]
+    except (PackageNotFoundError, ValueError):
+        return []
+
+
 def resolve_world_file(value: str, *, search_from: list[pathlib.Path]) -> pathlib.Path:
     """
     Return the world file a `world_file` value names.
 
     A value with a path separator or a .yaml suffix is a path; a bare name (`compact`) is
     looked up in config/worlds of the first directory above any of search_from that has one,
-    so the default works from the source tree and from the install tree alike.
+    so the default works from the source tree and from the install tree alike (the make_config
+    default adds share/achord_bringup, where the worlds are installed).
     """
     if os.sep in value or '/' in value or value.endswith(('.yaml', '.yml')):
         return pathlib.Path(value).expanduser()
@@ -157,8 +167,8 @@ def make_config(values: Mapping[str, Any],
         loss_midpoint_db=values['channel.loss_midpoint_db'],
         loss_width_db=values['channel.loss_width_db'])
     here = pathlib.Path(__file__).resolve().parent
-    path = resolve_world_file(values['world_file'],
-                              search_from=search_from or [pathlib.Path.cwd(), here])
+    path = resolve_world_file(values['world_file'], search_from=search_from or [
+        pathlib.Path.cwd(), here, *installed_config_roots()])
     try:
         world = load_world(path, frontier_step_m=values['frontier_step_m'],
                            nlos_penalty_db=values['nlos_penalty_db'], channel=channel)
