@@ -22,6 +22,7 @@ setup(
         'console_scripts': [
             'comms_model = achord_comms_model.comms_model_node:main',
             'irm_server = achord_comms_model.irm_server_node:main',
+            'fit = achord_comms_model.fit_command:main',
         ],
     },
 )
