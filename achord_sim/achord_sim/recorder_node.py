@@ -19,10 +19,10 @@ from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParamSpec
 from achord_data_reporter.params import declare_all
 from achord_msgs.msg import BehaviorState, BufferStatus, IrmDelta, NcdsStatus
+from achord_msgs.names import behavior_state_name
 from achord_sim.mission_recorder import behavior_row, buffer_row, McapBag, ncds_row
 from achord_sim.msgdef import find_in_prefixes
 from achord_sim.run_log import JsonLines
-from achord_sim.world_state import BEHAVIOR_NAMES
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
@@ -41,7 +41,7 @@ PARAMS = [
 
 def behavior_name(msg: BehaviorState) -> str:
     """Return a behaviour state's name (the one place that reads BehaviorState.state)."""
-    return BEHAVIOR_NAMES.get(int(msg.state), f'UNKNOWN_{int(msg.state)}')
+    return behavior_state_name(msg.state) or f'UNKNOWN_{int(msg.state)}'
 
 
 class MissionRecorder(Node):
