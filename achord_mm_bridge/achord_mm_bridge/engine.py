@@ -371,6 +371,10 @@ class Engine:
             self.counters['link_up'] += 1
             link.reassembler.restart_clocks(now)
         if came_up or link.paused:
+            # After an outage, everything unacknowledged goes again at the first ACK (resync);
+            # after a pause for one RTO of silence (often a receiver that was busy) the
+            # timers restart and only what the next ACKs still miss is retransmitted.
+            resync = came_up or link.paused == 'send_error'
             if link.paused:
                 self.counters['send_resumed_after_' + link.paused] += 1
                 link.paused = ''
@@ -380,7 +384,7 @@ class Engine:
                 link.path.restart(now)
             if link.sender.inflight:
                 link.sender.reset_timers(now)
-                link.resync = True
+                link.resync = link.resync or resync
                 link.want_probe = True
 
     def _on_ack(self, link: PeerLink, cum: int, mask: int, now: float) -> None:
