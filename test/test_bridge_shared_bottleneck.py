@@ -132,7 +132,7 @@ def _role_main(argv: list[str]) -> int:
     me = args.robot
     params = {'robot_id': me, 'bind_host': args.bind, 'bind_port': PORT, 'key_file': args.key,
               'announce_period_s': 0.0, 'default_codec': 'none', 'status_period_s': 0.5,
-              'peer_ids': []}
+              'path_rate_control': True, 'peer_ids': []}
     for item in args.peer:
         name, host = item.split('=')
         params['peer_ids'].append(name)

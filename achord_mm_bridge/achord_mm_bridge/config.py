@@ -118,7 +118,7 @@ BASE_SPECS = (
     ParamSpec('diagnostics.stranded_after_s', 60.0,
               'Queued data with no acknowledged progress this long while its peer is '
               'connected is ERROR, in s', minimum=0.1, maximum=86400.0),
-    ParamSpec('path_rate_control', True,
+    ParamSpec('path_rate_control', False,
               'Send at what the path to each peer carries (delivery rate and queueing '
               'delay, not loss), within its budget; false sends at the budget'),
     ParamSpec('path_target_delay_s', 0.02,
