@@ -60,7 +60,7 @@ def _node_executables():
     found = []
     for exe in sorted(INSTALL.glob('*/lib/*/*')):
         package, name = exe.parent.name, exe.name
-        not_nodes = ('mission', 'robot', 'keygen')
+        not_nodes = ('mission', 'robot', 'keygen', 'fit')  # command-line tools, not nodes
         if exe.is_file() and os.access(exe, os.X_OK) and name not in not_nodes:
             found.append((package, name))
     return found

@@ -15,6 +15,7 @@ nothing of DDS is meant to reach the radio, so no profile is shipped.
 
 from __future__ import annotations
 
+from achord_data_reporter.testing import team_key
 import netlab
 
 COUNT = 40
@@ -26,6 +27,7 @@ def test_bring_up_keeps_dds_discovery_on_its_host(tmp_path):
     exe = netlab.require_executables(('achord_bringup', 'robot'))['robot']
     params = netlab.write_params(str(tmp_path / 'p.yaml'), {
         'robot_id': 'spot1', 'store_dir': '', 'status_period_s': 0.25,
+        'key_file': team_key(tmp_path),
         'topic_names': ['data'], 'topics.data.type': 'std_msgs/msg/UInt8MultiArray',
         'topics.data.data_class': 'mission-critical', 'topics.data.destinations': ['base']})
     procs = []

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import subprocess
 
+from achord_data_reporter.testing import team_key
 import netlab
 
 PUBLISHED = 1500
@@ -47,6 +48,7 @@ def test_full_store_directory_bounds_memory_says_error_and_recovers(tmp_path):
             filler.write(os.urandom(1_300_000))
         params = netlab.write_params(str(tmp_path / 'p.yaml'), {
             'robot_id': 'spot1', 'store_dir': str(store), 'status_period_s': 0.25,
+            'key_file': team_key(tmp_path),
             'max_unsaved_bytes': UNSAVED_BOUND, 'diagnostics.quiet_s': 2.0,
             'diagnostics.stranded_after_s': 3600.0, 'topic_names': ['data'],
             'topics.data.type': 'std_msgs/msg/UInt8MultiArray',

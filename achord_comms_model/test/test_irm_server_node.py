@@ -122,7 +122,9 @@ def test_deltas_flow_from_one_server_to_another_and_merge(context):
         nodes, edges = CORRIDOR
         a.call(a.update, IrmUpdate.Request(nodes=nodes, edges=edges))
         assert a.wait_for(lambda: len(b.node.irm.nodes()) == 5 and len(b.node.irm.edges()) == 4)
-        assert a.wait_for(lambda: len(a.deltas) == 3)
+        # The 9 records leave in deltas of at most delta_max_records (3) each; a later
+        # delta (a checkpoint refresh) may follow, so count records, not messages.
+        assert a.wait_for(lambda: sum(len(d.nodes) + len(d.edges) for d in a.deltas) >= 9)
         assert {d.origin for d in a.deltas} == {'spot1'}
         assert max(len(d.nodes) + len(d.edges) for d in a.deltas) == 3
         # b deletes c1; a does not hear b, so a keeps it; b's own answer changes.
