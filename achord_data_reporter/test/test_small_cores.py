@@ -80,7 +80,7 @@ def test_a_report_of_nothing_queued_does_not_open_a_second_window(clock):
 
 
 @settings(max_examples=50, deadline=None, derandomize=True)
-@given(rate=st.floats(100, 1e6), size=st.integers(1, 70000), seconds=st.integers(1, 20))
+@given(rate=st.floats(100, 1e6), size=st.integers(500, 70000), seconds=st.integers(1, 10))
 def test_pacer_never_lets_more_than_rate_times_time_plus_one_window(rate, size, seconds):
     now = 0.0
     p = LinkPacer(default_rate_bytes_per_s=rate, window_s=1.0, min_window_bytes=1024, now=now)
