@@ -15,7 +15,8 @@ publishers must live until their data is read) until SIGINT.
 datagrams `robot` sends to target:port on `dev` (AF_PACKET), learns their epoch and sequence
 numbers, and then sends `count` spoofed DATA datagrams in the name of `robot`, each one
 forged Envelope (with an epoch of 2^64-1, with floor 10^9, plain data; each with a random
-tag) that the keyless bridge cannot tell from real ones. Prints `SPOOFED n` and exits.
+tag, sent REPEATS times) that the keyless bridge cannot tell from real ones. Prints
+`SPOOFED n` and exits.
 
 Every forged payload is a probe payload with seq 777777, so a delivery would show.
 """
@@ -34,6 +35,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import netlab  # noqa: E402
 
 BOGUS_SEQ = 777777
+REPEATS = 3
 
 
 def _forged_envelope(real, **fields):
@@ -160,9 +162,12 @@ def datagrams(spec: dict) -> int:
         datagram = pack_header(flags, sender_id_of(spec['robot']), epoch, highest + 1000 + i,
                                msg_id + 1000 + i, 0, 1, topic_id_of(spec['topic']),
                                len(body)) + body
-        out.sendto(datagram, target)
+        # Three times each, spread out: the link drops some (loss, a full tbf queue behind
+        # the real stream) and the bridge counts the copies that cross twice as replays.
+        for _ in range(REPEATS):
+            out.sendto(datagram, target)
+            time.sleep(0.05)
         sent += 1
-        time.sleep(0.01)
     print(f'SPOOFED {sent} epoch {epoch} after seq {highest}', flush=True)
     return 0
 

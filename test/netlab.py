@@ -637,21 +637,36 @@ def say(text: str) -> None:
         sys.stdout.flush()
 
 
-def stop_on_stdin(stopped: threading.Event) -> None:
-    """Set `stopped` when the benchmark writes 'stop' on stdin (a daemon thread reads it)."""
+def stop_on_stdin(stopped: threading.Event, resumed: threading.Event | None = None) -> None:
+    """Set `stopped` on 'stop' and `resumed` on 'go' from stdin (a daemon thread reads it)."""
     def read() -> None:
         for line in sys.stdin:
             if line.strip() == 'stop':
                 stopped.set()
+            elif line.strip() == 'go' and resumed is not None:
+                resumed.set()
     threading.Thread(target=read, daemon=True).start()
 
 
-def publish_paced(topic: str, pub_spec: dict, send, keep_going) -> None:
-    """Send pub_spec's count probe payloads at its rate_hz; print P lines, then DONE."""
+def publish_paced(topic: str, pub_spec: dict, send, keep_going,
+                  resumed: threading.Event | None = None) -> None:
+    """
+    Send pub_spec's count probe payloads at its rate_hz; print P lines, then DONE.
+
+    With `hold_at` n, stop after n (print HELD) until `resumed` is set: a test that must act
+    mid-transfer then knows the transfer cannot have finished, however fast it went.
+    """
     period = 1.0 / float(pub_spec['rate_hz'])
+    hold_at = pub_spec.get('hold_at')
     start = time.monotonic()
     sent = 0
     for i in range(int(pub_spec['count'])):
+        if hold_at is not None and i == int(hold_at) and resumed is not None:
+            say(f'HELD {topic} {i}')
+            while not resumed.wait(0.1):
+                if not keep_going():
+                    break
+            start = time.monotonic() - i * period
         if not keep_going():
             break
         delay = start + i * period - time.monotonic()
@@ -714,8 +729,8 @@ def probe_main(argv: Sequence[str]) -> int:
                     'rate': p.send_rate_bytes_per_s, 'queued': p.queued_bytes, 'loss': p.loss,
                     'goodput': p.goodput_bytes_per_s, 'rtt': p.rtt_s}))
         node.create_subscription(LinkStatus, 'link_status', on_link, achord_qos.STATUS)
-    stopped = threading.Event()
-    stop_on_stdin(stopped)
+    stopped, resumed = threading.Event(), threading.Event()
+    stop_on_stdin(stopped, resumed)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     spinner = threading.Thread(target=_spin_quietly, args=(executor,), daemon=True)
@@ -731,7 +746,7 @@ def probe_main(argv: Sequence[str]) -> int:
             time.sleep(0.05)
         say(f'MATCHED {topic} {pub.get_subscription_count()}')
         publish_paced(topic, pub_spec, pub.publish,
-                      lambda: not stopped.is_set() and context.ok())
+                      lambda: not stopped.is_set() and context.ok(), resumed)
 
     threads = [threading.Thread(target=publish, args=(p,), daemon=True)
                for p in spec.get('publish', [])]
@@ -766,6 +781,7 @@ class Probe:
         self.received: dict[str, list[tuple[int, int, int, bool, int]]] = {}
         self.published: dict[str, list[tuple[int, int]]] = {}
         self.done: dict[str, int] = {}
+        self.held: dict[str, int] = {}  # topic -> messages published before its hold_at
         self.matched: dict[str, int] = {}
         self.other: list[str] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
@@ -795,6 +811,8 @@ class Probe:
                                                                     int(words[3])))
                 elif words[0] == 'DONE':
                     self.done[words[1]] = int(words[2])
+                elif words[0] == 'HELD':
+                    self.held[words[1]] = int(words[2])
                 elif words[0] == 'MATCHED':
                     self.matched[words[1]] = int(words[2])
                 elif words[0] == 'DIAG':
@@ -823,6 +841,12 @@ class Probe:
         """Tell every publisher of the probe to stop."""
         assert self.proc.stdin is not None
         self.proc.stdin.write('stop\n')
+        self.proc.stdin.flush()
+
+    def resume_publishing(self) -> None:
+        """Let publishers held at their hold_at go on."""
+        assert self.proc.stdin is not None
+        self.proc.stdin.write('go\n')
         self.proc.stdin.flush()
 
     def close(self) -> None:

@@ -31,7 +31,7 @@ def test_exactly_once_through_a_forwarding_middle_host(tmp_path):
             lab, near, tmp_path, base_host=base, base_addr=far.addr_b, spot_addr=near.addr_a,
             domains=(63, 64))
         try:
-            cut_mid_transfer(sink, far, lambda: spot_stack[1].log() + base_stack[1].log(),
+            cut_mid_transfer(source, sink, far, lambda: spot_stack[1].log() + base_stack[1].log(),
                              'far hop cut')
             judge(spot_stack, base_stack, source, sink)
             forwarded = sum(netlab.dev_bytes(relay, dev)[1] for dev in (near.dev_b, far.dev_a))

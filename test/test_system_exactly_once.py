@@ -21,6 +21,9 @@ MC_COUNT, MC_BYTES, MC_HZ = 60, 8192, 12.0
 CUT_S = 3.0
 DEADLINE_S = 40.0
 TOPICS = {'telemetry': 'key', 'artifacts': 'mission-critical'}
+# The source publishes two thirds, then waits for the test's go (Probe.resume_publishing):
+# what the test does "mid-transfer" then always meets a transfer with a third still to come.
+HOLD_KEY_AT, HOLD_MC_AT = KEY_COUNT * 2 // 3, MC_COUNT * 2 // 3
 
 
 def start_robots(lab, link, tmp_path, *, base_host=None, base_addr=None, spot_addr=None,
@@ -46,24 +49,33 @@ def start_robots(lab, link, tmp_path, *, base_host=None, base_addr=None, spot_ad
     source = netlab.Probe(link.a, {
         'namespace': '/spot1',
         'publish': [{'topic': 'telemetry', 'qos': 'key', 'count': KEY_COUNT,
-                     'rate_hz': KEY_HZ, 'size': KEY_BYTES},
+                     'rate_hz': KEY_HZ, 'size': KEY_BYTES, 'hold_at': HOLD_KEY_AT},
                     {'topic': 'artifacts', 'qos': 'mission-critical', 'count': MC_COUNT,
-                     'rate_hz': MC_HZ, 'size': MC_BYTES}]},
+                     'rate_hz': MC_HZ, 'size': MC_BYTES, 'hold_at': HOLD_MC_AT}]},
         netlab.ros_env(domains[0]))
     return spot, base, source, sink
 
 
 def wait_for_a_third(sink, logs) -> None:
-    """Wait until a third of the key data arrived, so what follows hits a running transfer."""
+    """
+    Wait until a third of the key data arrived, so what follows hits a running transfer.
+
+    The source holds at two thirds until the caller's `source.resume_publishing()`.
+    """
     assert netlab.wait_until(
         lambda: len(sink.seqs('spot1/telemetry')) >= KEY_COUNT // 3, DEADLINE_S), (
         'the transfer never got going\n' + logs())
 
 
-def cut_mid_transfer(sink, hop, logs, what: str = 'cut') -> None:
-    """Cut `hop` for CUT_S once a third of the key data arrived, heal it, then wait for all."""
+def cut_mid_transfer(source, sink, hop, logs, what: str = 'cut') -> None:
+    """
+    Cut `hop` for CUT_S once a third of the key data arrived, heal it, then wait for all.
+
+    The last third is published during the cut, so it must wait in the sender's store.
+    """
     wait_for_a_third(sink, logs)
     hop.cut()
+    source.resume_publishing()
     time.sleep(CUT_S)
     at_heal = len(sink.seqs('spot1/telemetry'))
     hop.heal()
@@ -105,7 +117,7 @@ def test_exactly_once_in_order_across_loss_and_a_cut(tmp_path):
         link = lab.connect(a, b, rate_bit_s=RATE_BIT_S, loss=LOSS)
         spot, base, source, sink = start_robots(lab, link, tmp_path)
         try:
-            cut_mid_transfer(sink, link, lambda: spot[0].log() + spot[1].log())
+            cut_mid_transfer(source, sink, link, lambda: spot[0].log() + spot[1].log())
             judge(spot, base, source, sink)
         finally:
             source.close()
