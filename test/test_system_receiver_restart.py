@@ -28,6 +28,7 @@ def test_receiver_killed_9_and_restarted_still_gets_everything_exactly_once(tmp_
             wait_for_a_third(sink, base[0].log)
             base[0].kill9()
             at_kill = len(sink.seqs('spot1/telemetry'))
+            source.resume_publishing()  # the last third is published while the base is down
             time.sleep(1.0)
             base[0].start()
             print(f'base reporter killed with SIGKILL after {at_kill} key messages arrived')
