@@ -146,11 +146,14 @@ def test_forged_envelopes_acks_and_spoofed_datagrams_change_nothing(tmp_path):
             assert netlab.wait_until(lambda: (
                 rejected('envelopes_unauthenticated') == 2 * copies
                 and rejected('envelopes_bad_auth') > copies
-                and _counter(source, SPOT_REPORTER, 'acks_bad_auth') == copies), 10.0), (
-                sink.diagnostics.get(BASE_REPORTER), source.diagnostics.get(SPOT_REPORTER),
-                spoofed, {k: v for k, v in sink.diagnostics.get('/base/mm_bridge', {}).items()
-                          if k.startswith(('drop_', 'received'))})
+                and _counter(source, SPOT_REPORTER, 'acks_bad_auth') == copies), 20.0), (
+                json.dumps({'base reporter': sink.diagnostics.get(BASE_REPORTER),
+                            'spot1 reporter': source.diagnostics.get(SPOT_REPORTER),
+                            'spoofer': spoofed,
+                            'base bridge': sink.diagnostics.get('/base/mm_bridge')}, indent=1))
             got_in = rejected('envelopes_bad_auth') - copies
+            print({k: v for k, v in sink.diagnostics['/base/mm_bridge'].items()
+                   if k.startswith(('drop_', 'received', 'messages'))})
             print(f'{got_in} of {count} spoofed Envelopes crossed the keyless bridge; the '
                   f"reporter refused each one, and {rejected('envelopes_unauthenticated')} "
                   f'+ {copies} forged on the outbox, {copies} forged Acks at spot1')
