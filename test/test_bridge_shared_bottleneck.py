@@ -24,7 +24,7 @@ import time
 
 HERE = Path(__file__).resolve().parent
 ROBOTS = 3
-COUNT = 60
+COUNT = 150
 SIZE = 6000
 BOTTLENECK_BIT_S = 2e6
 ROBOT_BIT_S = 16e6

@@ -16,16 +16,27 @@ driven by two measurements and never by loss:
   never takes half of what is sent.
 
 Once per control interval (about one round trip): a queueing delay above `target_delay_s`
-in `confirm_intervals` intervals in a row means the path carries less than we send, and the
-rate drops by `decrease`, but not below `(1 - decrease)^2` of the most the path delivered to
-us in the last `delivery_window_s` (a round trip that jitters because a receiver is busy must
-not spiral the rate down); an overloaded path (also confirmed) sets it to `(1 - decrease)` of
-what it delivered, at once to about our share. Otherwise, while data
-waits, the rate grows by `budget * interval / ramp_s` (a path that clears is back at the
-budget within `ramp_s`). The increase is additive and the decrease multiplicative, so
-senders sharing one bottleneck converge to equal shares (in proportion to their budgets when
-budgets differ). After a decrease the next round trip's samples still saw the old queue:
-decisions wait one round trip.
+in `confirm_intervals` intervals in a row (one noisy interval, a busy receiver, is not a
+queue) means the path carries less than we send, and the rate drops by `decrease`; an
+overloaded path (also confirmed) sets it to `(1 - decrease)` of what it delivered, at once
+to about our share. Otherwise, while data waits, the rate grows by `budget * interval /
+ramp_s` (a path that clears is back at the budget within `ramp_s`). The increase is additive
+and the decrease multiplicative with no floor from the past (a floor at what the path once
+delivered would keep a sender that was ahead ahead), so senders sharing one bottleneck
+converge to equal shares (in proportion to their budgets when budgets differ). After a
+decrease the next round trip's samples still saw the old queue: decisions wait one round
+trip.
+
+A minimum round trip measured behind a queue (a latecomer's, or everyone's after several
+robots opened at once) hides that queue: the sender with the true minimum sees it forever
+and sits at the floor while the others take the path. So, as LEDBAT++ does, a sender that
+has seen a queue (a confirmed decrease, or the end of its start-up) slows down to
+`slowdown_fraction` of its rate for `slowdown_rtts` round trips (with their queue, each
+counted as at most `slowdown_max_rtt_s`: a queue of seconds is not drained by one sender),
+every `slowdown_spacing` times as long as one slowdown lasts (about a tenth of the time),
+then resumes at the rate it had. While it is slow the queue it holds drains and its minimum
+round trip comes down to the empty path's. Not to the floor: the ARQ still has to carry the
+retransmissions of what was in flight. A sender that never saw a queue never slows down.
 
 Pure: time comes in as `now`; no sockets, no clock.
 """
@@ -48,9 +59,12 @@ class PathRateConfig:
     min_interval_s: float = 0.02
     min_rtt_window_s: float = 10.0
     overload_ratio: float = 0.5
-    delivery_window_s: float = 1.0
     confirm_intervals: int = 2
     initial_fraction: float = 1 / 16
+    slowdown_rtts: float = 2.0
+    slowdown_spacing: float = 9.0
+    slowdown_max_rtt_s: float = 0.5
+    slowdown_fraction: float = 0.25
 
     def __post_init__(self) -> None:
         """Reject tunings that cannot work."""
@@ -62,6 +76,13 @@ class PathRateConfig:
             raise ValueError(f'ramp_s {self.ramp_s} must be > 0')
         if not 0 < self.min_rate_fraction <= 1:
             raise ValueError(f'min_rate_fraction {self.min_rate_fraction} must be in (0, 1]')
+        if not (self.slowdown_rtts > 0 and self.slowdown_max_rtt_s > 0):
+            raise ValueError(f'slowdown_rtts {self.slowdown_rtts} and slowdown_max_rtt_s '
+                             f'{self.slowdown_max_rtt_s} must be > 0')
+        if not self.slowdown_spacing >= 1:
+            raise ValueError(f'slowdown_spacing {self.slowdown_spacing} must be >= 1')
+        if not 0 < self.slowdown_fraction < 1:
+            raise ValueError(f'slowdown_fraction {self.slowdown_fraction} must be in (0, 1)')
 
 
 class WindowedMin:
@@ -91,24 +112,6 @@ class WindowedMin:
         return min(self.current, self.previous)
 
 
-class WindowedMax:
-    """Largest value seen in the last one to two windows (two-bucket running maximum)."""
-
-    __slots__ = ('_min',)
-
-    def __init__(self, window_s: float) -> None:
-        self._min = WindowedMin(window_s)
-
-    def add(self, value: float, now: float) -> None:
-        """Take one value."""
-        self._min.add(-value, now)
-
-    @property
-    def value(self) -> float:
-        """Return the maximum (0 before any value)."""
-        return max(0.0, -self._min.value)
-
-
 class PathRate:
     """The rate one peer link may send at, from its round trips and delivery rate."""
 
@@ -123,18 +126,29 @@ class PathRate:
         self.startup = True
         self.rate = max(self.min_rate, budget_bytes_per_s * config.initial_fraction)
         self.min_rtt = WindowedMin(config.min_rtt_window_s)
-        self.max_delivery = WindowedMax(config.delivery_window_s)
         self._above = 0
         self.delivery_rate = 0.0
         self.queue_delay_s = 0.0
         self.decreases = 0
         self.overloads = 0
         self.increases = 0
+        self.slowdowns = 0
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
         self._interval_backlogged = False
         self._hold_until = -math.inf
+        # A slowdown: until when, the rate to resume at, and when the next may start.
+        self._slow_until = -math.inf
+        self._resume_rate = 0.0
+        self._slow_started = -math.inf
+        self._next_slowdown = -math.inf
+        self._queue_seen = False
+
+    @property
+    def slowed(self) -> bool:
+        """Return True while a slowdown holds the rate down (the queue we hold drains)."""
+        return math.isfinite(self._slow_until)
 
     @property
     def min_rate(self) -> float:
@@ -153,6 +167,7 @@ class PathRate:
             raise ValueError(f'budget {budget_bytes_per_s} must be > 0')
         self.budget = budget_bytes_per_s
         self.rate = min(max(self.rate, self.min_rate), budget_bytes_per_s)
+        self._resume_rate = min(self._resume_rate, budget_bytes_per_s)
 
     def restart(self, now: float) -> None:
         """Start a fresh interval (the link came back: nothing measured before counts)."""
@@ -162,6 +177,8 @@ class PathRate:
         self._interval_backlogged = False
         self._above = 0
         self._hold_until = -math.inf
+        if self.slowed:
+            self._end_slowdown(now)
 
     def on_ack(self, now: float, *, rtt_s: float | None, delivery_rate: float | None,
                srtt_s: float | None, backlogged: bool) -> bool:
@@ -191,9 +208,14 @@ class PathRate:
         changed = False
         if self._interval_delivery > 0:
             self.delivery_rate = self._interval_delivery
-            self.max_delivery.add(self._interval_delivery, now)
         if math.isfinite(self._interval_rtt):
             self.queue_delay_s = max(0.0, self._interval_rtt - self.min_rtt.value)
+        if self.slowed:
+            if now >= self._slow_until:
+                self._end_slowdown(now)
+                changed = True
+            self._next_interval(now)
+            return changed
         # The path delivered far less than we sent at: no random radio loss takes that much
         # (a queue that was full before the first sample hides from the delay signal).
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
@@ -205,6 +227,9 @@ class PathRate:
             if self.startup and math.isfinite(self._interval_rtt) and \
                     self.queue_delay_s > cfg.target_delay_s / 2:
                 self.startup = False
+                # The first slowdown once the queue the start-up built is measured.
+                self._next_slowdown = now + cfg.slowdown_rtts * interval
+                self._queue_seen = True
             queued = math.isfinite(self._interval_rtt) and \
                 self.queue_delay_s > cfg.target_delay_s
             self._above = self._above + 1 if queued or overloaded else 0
@@ -215,15 +240,16 @@ class PathRate:
                     # (a delivery peak from an ACK burst must not hold the rate up).
                     rate = self._interval_delivery * keep
                 else:
-                    # Not below what the path delivered to us lately (less the cut): a round
-                    # trip that jitters (a busy receiver) must not spiral the rate down.
-                    rate = max(self.send_rate * keep, self.max_delivery.value * keep * keep)
+                    # Proportional to the rate, with no floor from the past: a floor at what
+                    # the path once delivered would keep a sender that was ahead ahead.
+                    rate = self.send_rate * keep
                 self.rate = max(self.min_rate, min(self.send_rate, rate))
                 self._above = 0
                 self.decreases += 1
                 self.overloads += overloaded
                 self.startup = False
                 self._hold_until = now + max(interval, srtt_s or 0.0)
+                self._queue_seen = True
                 changed = True
             elif not queued and self._interval_backlogged and self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
@@ -236,8 +262,31 @@ class PathRate:
                 self.rate = min(self.budget, self.send_rate + step)
                 self.increases += 1
                 changed = True
+            if not self.startup and self._queue_seen and now >= self._next_slowdown:
+                self._start_slowdown(now, min(cfg.slowdown_max_rtt_s,
+                                              max(interval, srtt_s or 0.0)))
+                changed = True
+        self._next_interval(now)
+        return changed
+
+    def _start_slowdown(self, now: float, rtt: float) -> None:
+        self._resume_rate = self.send_rate
+        self.rate = max(self.min_rate, self.send_rate * self.config.slowdown_fraction)
+        self._slow_started = now
+        self._slow_until = now + self.config.slowdown_rtts * rtt
+        self._queue_seen = False
+        self.slowdowns += 1
+
+    def _end_slowdown(self, now: float) -> None:
+        self.rate = max(self.min_rate, min(self.budget, self._resume_rate))
+        self._next_slowdown = now + self.config.slowdown_spacing * (now - self._slow_started)
+        self._slow_until = -math.inf
+        # For one round trip the delivery samples still hold the slowdown.
+        self._above = 0
+        self._hold_until = now + (now - self._slow_started) / self.config.slowdown_rtts
+
+    def _next_interval(self, now: float) -> None:
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
         self._interval_backlogged = False
-        return changed

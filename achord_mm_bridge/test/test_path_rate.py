@@ -36,6 +36,7 @@ def test_random_loss_without_a_queue_leaves_the_rate_at_the_budget():
     _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.8 * r)
     assert path.send_rate == BUDGET
     assert path.decreases == 0
+    assert path.slowdowns == 0  # a path that never queued is never slowed
 
 
 def test_a_queue_that_builds_brings_the_rate_to_the_bottleneck():
@@ -123,4 +124,59 @@ def test_bad_tuning_is_refused():
     with pytest.raises(ValueError):
         PathRateConfig(decrease=1.5)
     with pytest.raises(ValueError):
+        PathRateConfig(slowdown_fraction=1.0)
+    with pytest.raises(ValueError):
         PathRate(budget_bytes_per_s=0.0, now=0.0)
+
+
+def _share_a_bottleneck(paths, starts, *, capacity, until, loss=0.0, queue_cap_s=0.2,
+                        step=0.002):
+    # A fluid FIFO all paths share: it grows while they send above capacity, drops what
+    # does not fit (capped at queue_cap_s) and, like the radio, loses `loss` at random.
+    # Returns each path's send rates sampled every step once all have started.
+    queue = 0.0
+    now = 0.0
+    trace = [[] for _ in paths]
+    while now < until:
+        now = round(now + step, 9)
+        live = [p for p, s in zip(paths, starts) if now >= s]
+        total = sum(p.send_rate for p in live)
+        queue = min(queue_cap_s, max(0.0, queue + step * (total - capacity) / capacity))
+        for p in live:
+            p.on_ack(now, rtt_s=BASE_RTT + queue,
+                     delivery_rate=p.send_rate * min(1.0, capacity / total) * (1 - loss),
+                     srtt_s=BASE_RTT + queue, backlogged=True)
+        if now >= max(starts):
+            for seen, p in zip(trace, paths):
+                seen.append(p.send_rate)
+    return trace
+
+
+def _jain(values):
+    return sum(values) ** 2 / (len(values) * sum(v * v for v in values))
+
+
+def test_latecomers_that_start_behind_a_full_queue_still_get_an_equal_share():
+    # The first sender fills the queue alone; the others' first round trips already hold
+    # it, so their minimum round trip is inflated by the whole queue (a latecomer).
+    capacity = 250e3
+    paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0) for _ in range(3)]
+    trace = _share_a_bottleneck(paths, [0.0, 1.0, 1.2], capacity=capacity, until=30.0,
+                                loss=0.1)
+    means = [sum(t[-5000:]) / 5000 for t in trace]  # the last 10 s
+    print(f'latecomers: Jain {_jain(means):.3f}, mean rates {[round(m) for m in means]}, '
+          f'slowdowns {[p.slowdowns for p in paths]}')
+    assert all(p.slowdowns > 0 for p in paths)
+    assert max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005  # all found the empty path
+    assert _jain(means) >= 0.95, means
+    assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
+
+
+def test_three_senders_that_start_together_share_equally():
+    capacity = 250e3
+    paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0) for _ in range(3)]
+    trace = _share_a_bottleneck(paths, [0.0, 0.0, 0.0], capacity=capacity, until=10.0,
+                                loss=0.1)
+    means = [sum(t[-2500:]) / 2500 for t in trace]
+    assert _jain(means) >= 0.95, means
+    assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
