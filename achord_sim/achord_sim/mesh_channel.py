@@ -13,6 +13,11 @@ following those next hops. The bottleneck of every route is the widest capped bo
 all paths; because the ranking is not isotone, hop count and sum are best given the neighbours'
 own routes (the equilibrium such a protocol converges to), which is what real meshes do.
 
+Members named in `leaves` never forward for others (a robot whose radio is set up as a mesh
+client: only the base and the dropped radios relay); they still send and receive over any
+route. That keeps what a robot measures about a place independent of where its teammates
+happen to stand, as the comms model assumes with `mesh.robots_relay: false`.
+
 Links are symmetric (radio reciprocity): the SNR function is called once per unordered pair,
 with the members in name order. Pure: no sockets, no threads; a snapshot never changes after
 `build_snapshot` returns, so threads can share it.
@@ -119,7 +124,8 @@ class MeshSnapshot:
 
 def build_snapshot(members: Mapping[str, Point], *, channel: ChannelModel, snr_db: SnrFn,
                    saturation_snr_db: float = 20.0,
-                   previous: MeshSnapshot | None = None) -> MeshSnapshot:
+                   previous: MeshSnapshot | None = None,
+                   leaves: frozenset[str] = frozenset()) -> MeshSnapshot:
     """
     Evaluate every link once and compute the next hop of every (member, destination).
 
@@ -147,11 +153,13 @@ def build_snapshot(members: Mapping[str, Point], *, channel: ChannelModel, snr_d
             else:
                 value = float(snr_db(positions[i], positions[j]))
             snr[i, j] = snr[j, i] = value if not math.isnan(value) else -math.inf
-    return MeshSnapshot(members, names, snr, _next_hops(snr, saturation_snr_db), channel,
-                        saturation_snr_db)
+    relay = np.array([name not in leaves for name in names], dtype=bool)
+    return MeshSnapshot(members, names, snr, _next_hops(snr, saturation_snr_db, relay),
+                        channel, saturation_snr_db)
 
 
-def _next_hops(snr: np.ndarray, saturation_snr_db: float) -> np.ndarray:
+def _next_hops(snr: np.ndarray, saturation_snr_db: float,
+               relay: np.ndarray | None = None) -> np.ndarray:
     """
     Return next[u, d]: the neighbour u forwards to for destination d (-1: none, or u == d).
 
@@ -162,6 +170,8 @@ def _next_hops(snr: np.ndarray, saturation_snr_db: float) -> np.ndarray:
     metric is strictly monotone (extending a route always makes it worse), so Dijkstra computes
     the equilibrium a distance-vector mesh settles in: every member takes the neighbour whose
     route, extended by the link to it, is best; and no candidate can beat a settled member.
+    A member with relay False is settled (it has its own route) but never extended through,
+    except as the destination itself.
     """
     n = snr.shape[0]
     parent = np.full((n, n), -1, dtype=np.int64)
@@ -198,6 +208,9 @@ def _next_hops(snr: np.ndarray, saturation_snr_db: float) -> np.ndarray:
         np.maximum(candidate, 0.0, out=candidate)
         np.subtract(step.take(u, axis=0), candidate, out=candidate)
         candidate += key_u[:, None]
+        if relay is not None:
+            # Row d extends from u: only a relay, or d itself (a leaf's own neighbours reach it).
+            candidate[~relay[u] & (u != rows), :] = -np.inf
         np.greater(candidate, key, out=better)
         np.copyto(key, candidate, where=better)
         np.copyto(open_key, candidate, where=better)

@@ -54,6 +54,10 @@ STATIC_PARAMS = [
     ParamSpec('saturation_snr_db', 20.0,
               'SNR above which links count as equally good for routing, dB', minimum=0.1,
               maximum=100.0),
+    ParamSpec('robots_relay', True,
+              'Whether robots forward datagrams for others (false: robots are mesh clients and '
+              'only the base and dropped radios relay, as the comms model assumes with '
+              'mesh.robots_relay false)'),
     ParamSpec('radio_api_port', 7600,
               'TCP port of the radio management API on 127.0.0.1 (0: no API)', minimum=0,
               maximum=65535),
@@ -117,6 +121,7 @@ class WorldConfig:
     radio_api_port: int
     stats_path: str
     track_path: str = ''
+    robots_relay: bool = True
 
 
 def installed_config_roots() -> list[pathlib.Path]:
@@ -198,4 +203,5 @@ def make_config(values: Mapping[str, Any],
                                             more[f'robots_cfg.{member}.start_s'])
     return WorldConfig(world, base_id, robot_cfg, ports, channel, values['update_period_s'],
                        values['seed'], values['sensing_range_m'], values['saturation_snr_db'],
-                       values['radio_api_port'], values['stats_path'], values['track_path'])
+                       values['radio_api_port'], values['stats_path'], values['track_path'],
+                       values['robots_relay'])

@@ -194,7 +194,9 @@ class WorldNode(Node):
                                self._stats.live_radios())
         return build_snapshot(members, channel=self._config.channel,
                               snr_db=self._world.snr_db,
-                              saturation_snr_db=self._config.saturation_snr_db)
+                              saturation_snr_db=self._config.saturation_snr_db,
+                              leaves=frozenset() if self._config.robots_relay
+                              else frozenset(self._motions))
 
     def _rebuild(self) -> None:
         self._snapshot = self._build_snapshot()

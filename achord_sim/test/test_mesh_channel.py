@@ -52,6 +52,30 @@ def test_equal_bottlenecks_take_fewest_hops_then_the_larger_sum():
     assert mesh.route('robot', 'base') == ('robot', 'b', 'base')
 
 
+def test_a_leaf_never_forwards_for_others_but_is_reached_and_sends():
+    # spot2 reaches the base only through spot1, which is a mesh client: no route; through
+    # a dropped radio it has one. spot1 itself still sends and receives.
+    links = {('base', 'spot1'): 25.0, ('spot1', 'spot2'): 25.0, ('base', 'radio'): 12.0,
+             ('radio', 'spot3'): 30.0, ('spot1', 'radio'): 30.0}
+    relayed = _snapshot(links)
+    assert relayed.route('spot2', 'base') == ('spot2', 'spot1', 'base')
+    leaves = _snapshot(links, leaves=frozenset({'spot1', 'spot2', 'spot3'}))
+    assert leaves.route('spot2', 'base') == ()
+    assert leaves.bottleneck_snr_db('spot2', 'base') == -math.inf
+    assert leaves.route('spot1', 'base') == ('spot1', 'base')
+    assert leaves.route('base', 'spot1') == ('base', 'spot1')
+    assert leaves.route('spot3', 'base') == ('spot3', 'radio', 'base')
+    assert leaves.route('spot3', 'spot1') == ('spot3', 'radio', 'spot1')
+    # Randomized: no route of a leaf mesh passes through a leaf.
+    rng = random.Random(7)
+    names = ['base'] + [f'r{i}' for i in range(6)] + [f'spot{i}' for i in range(5)]
+    for _ in range(20):
+        table = {pair: rng.uniform(-5.0, 40.0) for pair in itertools.combinations(names, 2)}
+        mesh = _snapshot(table, leaves=frozenset(n for n in names if n.startswith('spot')))
+        for a, b in itertools.permutations(names, 2):
+            assert not any(hop.startswith('spot') for hop in mesh.route(a, b)[1:-1])
+
+
 def test_exact_ties_are_deterministic():
     links = {('base', 'b'): 12.0, ('b', 'robot'): 12.0, ('base', 'a'): 12.0, ('a', 'robot'): 12.0}
     routes = {_snapshot(links).route('robot', 'base') for _ in range(5)}
