@@ -216,6 +216,27 @@ class Mesh:
         self._graph.add_edge(a, b, snr_db=float(snr_db), stamp_s=float(stamp_s))
         self.counters['link_measurements'] += 1
 
+    def report_no_link(self, node: str, heard: set[str], stamp_s: float) -> int:
+        """
+        Record that `node`'s radio hears no known node outside `heard` (its neighbour table).
+
+        A radio's neighbour table is complete: a member it does not list is not in range,
+        whatever the model predicts from distance (a corner, rock). Those pairs are measured
+        as no link (-inf) until fresher news. Returns how many pairs were marked.
+        """
+        if node not in self._graph:
+            self.counters['no_link_rejected_unknown_node'] += 1
+            raise UnknownNodeError(f"neighbour table of '{node}': mesh has no such node")
+        if not math.isfinite(stamp_s):
+            raise CommsModelError(f'neighbour table of {node}: stamp_s = {stamp_s} must be finite')
+        marked = 0
+        for other in list(self._graph.nodes):
+            if other != node and other not in heard:
+                self._graph.add_edge(node, other, snr_db=-math.inf, stamp_s=float(stamp_s))
+                marked += 1
+        self.counters['links_measured_absent'] += marked
+        return marked
+
     def link_snr(self, a: str, b: str) -> tuple[float, bool]:
         """Return (SNR in dB, measured?) of the link between two nodes."""
         self._refresh()

@@ -65,6 +65,30 @@ def test_stale_measurements_fall_back_to_the_prediction():
     assert mesh.link_snr('base', 'spot1')[1] is False
 
 
+def test_a_neighbour_table_that_omits_a_predicted_link_means_no_link():
+    # A radio 15 m away around a corner: the model predicts a strong link, the robot's radio
+    # does not list it. Its route is then the one it measured, through the weaker radio.
+    clock = Clock()
+    mesh = Mesh(MeshConfig(fresh_for_s=5.0), now=clock)
+    mesh.set_node('base', 'base', (0, 0))
+    mesh.set_node('r1', 'radio', (25, 0))
+    mesh.set_node('r2', 'radio', (25, -20))
+    mesh.set_node('spot1', 'robot', (30, -12))
+    assert mesh.route('spot1').snr_db > 20.0  # predicted, through either radio
+    mesh.report_link('spot1', 'r1', 3.0, clock.t)
+    assert mesh.report_no_link('spot1', {'r1'}, clock.t) == 2  # base and r2
+    route = mesh.route('spot1')
+    assert route.path == ('spot1', 'r1', 'base') and route.snr_db == 3.0
+    assert mesh.link_snr('spot1', 'r2') == (-math.inf, True)
+    # The other radios' links are not this robot's to judge: r1-base stays predicted.
+    assert mesh.link_snr('r1', 'base')[1] is False
+    # Old news: the prediction is back once the table is stale.
+    clock.t += 5.1
+    assert mesh.link_snr('spot1', 'r2')[1] is False
+    with pytest.raises(UnknownNodeError):
+        mesh.report_no_link('ghost', set(), clock.t)
+
+
 def test_robot_moving_away_loses_snr_and_a_radio_between_restores_it():
     mesh = Mesh(now=Clock())
     mesh.set_node('base', 'base', (0, 0))
