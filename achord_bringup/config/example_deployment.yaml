@@ -60,6 +60,7 @@
 /base/irm_server:
   ros__parameters:
     robot_id: base
+    refresh.enabled: false   # checkpoints stay as measured (the path-loss model has no walls)
 # --- spot1 -----------------------------------------------------------------------------------
 /spot1/mm_bridge:
   ros__parameters:
@@ -112,6 +113,7 @@
   ros__parameters:
     robot_id: spot1
     recorder.enabled: true   # breadcrumbs, checkpoints, frontiers, drop intents into the IRM
+    refresh.enabled: false   # checkpoints stay as measured (the path-loss model has no walls)
 /spot1/return_to_comms:
   ros__parameters:
     backlog_destinations: [base]   # the backlog that counts: data for the base
@@ -123,7 +125,7 @@
     robot_id: spot1
     serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
     slots: 6
-    drop_below_snr_db: 20.0
+    drop_below_snr_db: 23.0
 /spot1/explorer:
   ros__parameters:
     robot_id: spot1
@@ -182,6 +184,7 @@
   ros__parameters:
     robot_id: spot2
     recorder.enabled: true   # breadcrumbs, checkpoints, frontiers, drop intents into the IRM
+    refresh.enabled: false   # checkpoints stay as measured (the path-loss model has no walls)
 /spot2/return_to_comms:
   ros__parameters:
     backlog_destinations: [base]   # the backlog that counts: data for the base
@@ -193,7 +196,7 @@
     robot_id: spot2
     serial_port: sim        # the dispenser's serial device, e.g. /dev/ttyUSB0
     slots: 6
-    drop_below_snr_db: 20.0
+    drop_below_snr_db: 23.0
 /spot2/explorer:
   ros__parameters:
     robot_id: spot2

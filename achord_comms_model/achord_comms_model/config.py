@@ -131,6 +131,16 @@ IRM_SERVER_SPECS: tuple[ParamSpec, ...] = _MODEL_SPECS[5:] + (
     ParamSpec('recorder.join_radius_m', 10.0,
               "The first breadcrumb of a run joins the nearest base, breadcrumb or checkpoint "
               'this close (0: never), m', minimum=0.0, maximum=1000.0),
+    ParamSpec('recorder.base_heard_within_s', 1.0,
+              'The bottleneck SNR counts (checkpoints, crumbs) only while the bridge heard the '
+              'base this recently (link_status last_heard_age_s; the bridge probes a quiet '
+              'peer every keepalive_s): the comms model predicts unmeasured hops from '
+              'distance alone, and past a corner that says strong where nothing passes, s',
+              minimum=0.05, maximum=60.0),
+    ParamSpec('recorder.checkpoint_confirm_s', 1.0,
+              'A strong checkpoint is written once the bridge heard the base this long after '
+              'the robot stood there (a link that dies on the way out is seen seconds late), s',
+              minimum=0.05, maximum=60.0),
     ParamSpec('recorder.fresh_for_s', 5.0,
               'A bottleneck SNR or topology older than this is unknown to the recorder, s',
               minimum=0.1, maximum=3600.0),
@@ -278,6 +288,8 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
             visit_radius_m=v['recorder.visit_radius_m'],
             join_radius_m=v['recorder.join_radius_m'],
             fresh_for_s=v['recorder.fresh_for_s'],
+            base_heard_within_s=v['recorder.base_heard_within_s'],
+            checkpoint_confirm_s=v['recorder.checkpoint_confirm_s'],
             strong_snr_db=thresholds.strong_snr_db,
             radios_as_nodes=v['radios_as_nodes'])
     except CommsModelError as error:

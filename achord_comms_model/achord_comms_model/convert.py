@@ -8,7 +8,8 @@ from typing import Iterable, Mapping
 
 from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent,
                              IrmDelta as IrmDeltaMsg, IrmEdge as IrmEdgeMsg,
-                             IrmNode as IrmNodeMsg, LocalTopology, MeshNodeState)
+                             IrmNode as IrmNodeMsg, LinkStatus, LocalTopology,
+                             MeshNodeState)
 from builtin_interfaces.msg import Duration as DurationMsg, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped
@@ -129,6 +130,15 @@ def pose_position(msg: PoseStamped, frame_id: str) -> tuple[float, float, float]
 def bottleneck_by_robot(msg: BottleneckSnrArray) -> dict[str, float]:
     """Return each member's bottleneck SNR by mesh id (-inf: no route)."""
     return {entry.node_id: float(entry.snr_db) for entry in msg.robots}
+
+
+def peer_heard_age_s(msg: LinkStatus, peer: str) -> float | None:
+    """Return how long ago a bridge heard `peer` (inf: unreachable; None: not its peer)."""
+    for link in msg.peers:
+        if link.peer == peer:
+            age = float(link.last_heard_age_s)
+            return age if link.connected and age >= 0 else math.inf
+    return None
 
 
 def topology_from_msg(msg: LocalTopology, frame_id: str

@@ -13,6 +13,16 @@ Rules (ids are unique across the team, see the README):
   snr_db = the robot's bottleneck SNR (NaN if unknown or stale), edge to the previous one
   (cost = metres travelled); label `junction` when recorded at a junction. The first one of a
   run joins the nearest base / breadcrumb / checkpoint within `join_radius_m`.
+- the bottleneck SNR counts only while the robot's bridge says its link to base works
+  (`on_base_link`: heard within `base_heard_within_s`): the comms model predicts links it
+  cannot measure (radio to radio) from distance alone, and behind a corner that prediction
+  says strong where no datagram passes.
+  Once the bridge has reported, a base link it calls down is no route (-inf), and a report
+  older than `fresh_for_s` makes the SNR unknown (NaN); a robot whose bridge never reported
+  keeps the model's SNR. A strong checkpoint is then written only once the bridge heard the
+  base `checkpoint_confirm_s` after the robot stood there (a link that dies on the way out
+  is noticed seconds late, and the last checkpoint before it is the one a returning robot
+  picks); if the bridge stops hearing the base first, the candidate is dropped.
 - checkpoint `<robot>/cp/<n>` when strong (SNR >= T_C) and no checkpoint was recorded yet or
   `checkpoint_spacing_m` was travelled since the last strong one, and at every junction first
   reached (no junction checkpoint within `visit_radius_m` yet), label `junction` there; edge
@@ -91,12 +101,16 @@ class RecorderConfig:
     join_radius_m: float = 10.0
     # A bottleneck SNR or topology older than this is unknown, in s.
     fresh_for_s: float = 5.0
+    # The SNR counts only while the bridge heard the base this recently, in s.
+    base_heard_within_s: float = 1.0
+    # A strong checkpoint waits until the base is heard this long after it, in s.
+    checkpoint_confirm_s: float = 1.0
     strong_snr_db: float = 20.0
     radios_as_nodes: bool = True
 
     def __post_init__(self) -> None:
         for name in ('breadcrumb_spacing_m', 'checkpoint_spacing_m', 'visit_radius_m',
-                     'fresh_for_s'):
+                     'fresh_for_s', 'base_heard_within_s', 'checkpoint_confirm_s'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise CommsModelError(f'{name} = {value} must be finite and > 0')
@@ -139,6 +153,10 @@ class IrmRecorder:
         self._snr_at_s = -math.inf
         self._junction = False
         self._junction_at_s = -math.inf
+        self._base_link: bool | None = None
+        self._base_link_at_s = -math.inf
+        # A strong checkpoint waiting for the base to be heard after it (module doc).
+        self._candidate: tuple[float, Position, float, NodeId, Position] | None = None
 
     @property
     def position(self) -> Position | None:
@@ -173,6 +191,24 @@ class IrmRecorder:
         self._snr_db = float(snr)
         self._snr_at_s = self._now_s()
         if self._position is not None:
+            self._maybe_checkpoint()
+
+    def on_base_link(self, heard_age_s: float) -> None:
+        """Take how long ago the robot's bridge last heard the base (inf: unreachable)."""
+        was = self._base_link
+        connected = heard_age_s <= self.config.base_heard_within_s
+        now = self._now_s()
+        self._base_link = connected
+        self._base_link_at_s = now
+        if not connected:
+            self.counters['base_link_down_reports'] += 1
+        if self._candidate is not None:
+            if not connected:
+                self._candidate = None
+                self.counters['checkpoints_unconfirmed'] += 1
+            elif now - heard_age_s >= self._candidate[0] + self.config.checkpoint_confirm_s:
+                self._write_checkpoint(*self._candidate[1:], label='')
+        if was is False and connected and self._position is not None:
             self._maybe_checkpoint()
 
     def on_topology(self, openings: Iterable[Sequence[float]], at_junction: bool) -> None:
@@ -218,8 +254,14 @@ class IrmRecorder:
         return self._now_s() - at_s <= self.config.fresh_for_s
 
     def current_snr_db(self) -> float:
-        """Return this robot's bottleneck SNR, NaN when unknown or stale."""
-        return self._snr_db if self._fresh(self._snr_at_s) else math.nan
+        """Return this robot's bottleneck SNR: NaN when unknown or stale, -inf with no link."""
+        if not self._fresh(self._snr_at_s):
+            return math.nan
+        if self._base_link is None:
+            return self._snr_db
+        if not self._fresh(self._base_link_at_s):
+            return math.nan
+        return self._snr_db if self._base_link else -math.inf
 
     def at_junction(self) -> bool:
         """Return whether the latest (fresh) topology says the robot stands at a junction."""
@@ -273,16 +315,26 @@ class IrmRecorder:
                              self._since_checkpoint_m >= self.config.checkpoint_spacing_m)
         if not (junction or spaced):
             return
-        node_id = self._new_id('cp')
-        self.irm.upsert_node(node_id, IrmNodeType.COMMS_CHECKPOINT, pos,
-                             snr_db=recordable_snr(snr), label=self._label())
-        self.irm.upsert_edge(crumb[0], node_id, cost_m=distance(crumb[1], pos))
         if strong:
             self._strong_checkpoints += 1
             self._since_checkpoint_m = 0.0
-        self.counters['checkpoints_recorded'] += 1
         if junction:
             self.counters['junction_checkpoints_recorded'] += 1
+        elif self._base_link is not None:
+            # Strong by the model and heard now: written once heard again a little later.
+            if self._candidate is None:
+                self._candidate = (self._now_s(), pos, snr, crumb[0], crumb[1])
+            return
+        self._write_checkpoint(pos, snr, crumb[0], crumb[1], label=self._label())
+
+    def _write_checkpoint(self, pos: Position, snr: float, crumb_id: NodeId,
+                          crumb_pos: Position, *, label: str) -> None:
+        self._candidate = None
+        node_id = self._new_id('cp')
+        self.irm.upsert_node(node_id, IrmNodeType.COMMS_CHECKPOINT, pos,
+                             snr_db=recordable_snr(snr), label=label)
+        self.irm.upsert_edge(crumb_id, node_id, cost_m=distance(crumb_pos, pos))
+        self.counters['checkpoints_recorded'] += 1
 
     def _add_frontier(self, pos: Position) -> None:
         node_id = frontier_id(pos[0], pos[1])

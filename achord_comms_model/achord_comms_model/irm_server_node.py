@@ -27,7 +27,7 @@ from achord_data_reporter.counters import Counters, LogOnce
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.params import declare_all
 from achord_msgs.msg import (BottleneckSnrArray, DropIntent, IrmDelta as IrmDeltaMsg,
-                             LocalTopology, MeshNodeState)
+                             LinkStatus, LocalTopology, MeshNodeState)
 from achord_msgs.srv import IrmGetGraph, IrmNearestCheckpoint, IrmUpdate, PredictSnr
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PoseStamped
@@ -109,12 +109,19 @@ class IrmServerNode(Node):
             (LocalTopology, 'perception/topology', qos.STATUS,
              lambda m: recorder.on_topology(*convert.topology_from_msg(m, frame))),
             (DropIntent, 'ncds/drop_claims', qos.MISSION_CRITICAL,
-             lambda m: recorder.on_drop_claim(convert.drop_claim_from_msg(m, frame))))
+             lambda m: recorder.on_drop_claim(convert.drop_claim_from_msg(m, frame))),
+            (LinkStatus, 'link_status', qos.STATUS,
+             lambda m: self._on_link_status(recorder, m)))
         for msg_type, topic, profile, handle in inputs:
             self.create_subscription(
                 msg_type, topic,
                 lambda m, topic=topic, handle=handle: self._record(topic, handle, m),
                 profile, qos_overriding_options=opts)
+
+    def _on_link_status(self, recorder: IrmRecorder, msg: LinkStatus) -> None:
+        age_s = convert.peer_heard_age_s(msg, self.config.base_id)
+        if age_s is not None:
+            recorder.on_base_link(age_s)
 
     def _record(self, topic: str, handle: object, msg: object) -> None:
         try:

@@ -89,6 +89,63 @@ def test_checkpoints_while_strong_every_spacing_and_none_when_weak():
     assert len(irm.nodes(IrmNodeType.COMMS_CHECKPOINT)) == 4
 
 
+def _drive_heard(rec, clock, xs, *, age_s, snr=25.0, settle_s=0.0):
+    # The bridge reports (here at every step) how long ago it heard the base.
+    for x in xs:
+        clock.t_s += 0.1
+        rec.on_bottleneck({rec.robot_id: snr})
+        rec.on_pose((x, 0.0))
+        rec.on_base_link(age_s)
+    if settle_s:
+        clock.t_s += settle_s
+        rec.on_bottleneck({rec.robot_id: snr})
+        rec.on_base_link(age_s)
+
+
+def _cp_xs(irm):
+    return sorted(n.position[0] for n in irm.nodes(IrmNodeType.COMMS_CHECKPOINT))
+
+
+def test_a_predicted_strong_route_the_bridge_cannot_use_records_no_checkpoint():
+    # Past a corner the model still predicts 25 dB (radio to radio, from distance alone),
+    # but the bridge hears nothing from the base: no checkpoint there, no route in the crumbs.
+    rec, irm, clock = _recorder(fresh_for_s=10.0)
+    rec.on_base_link(0.2)
+    _drive_heard(rec, clock, _metres(0, 20), age_s=0.2, settle_s=1.5)
+    assert _cp_xs(irm) == [0.0, 15.0]  # each written once the base was heard after it
+    _drive_heard(rec, clock, _metres(20.5, 60), age_s=math.inf)
+    assert _cp_xs(irm) == [0.0, 15.0]
+    assert irm.node('spot1/bc/10').snr_db == NO_ROUTE_SNR_DB
+    assert rec.counters['base_link_down_reports'] >= 1
+    # The link is back: a checkpoint where the robot is, once heard again a second later.
+    rec.on_base_link(0.2)
+    assert _cp_xs(irm) == [0.0, 15.0]
+    clock.t_s += 1.5
+    rec.on_base_link(0.2)
+    assert _cp_xs(irm) == [0.0, 15.0, 60.0]
+    # A bridge that stopped reporting: unknown, not strong.
+    clock.t_s += 11.0
+    rec.on_bottleneck({'spot1': 25.0})
+    assert math.isnan(rec.current_snr_db())
+
+
+def test_a_strong_checkpoint_just_before_the_link_dies_is_never_written():
+    # The link dies 0.5 s after a strong place: the bridge notices only later, and the
+    # candidate is dropped instead of becoming the target of the next return to comms.
+    rec, irm, clock = _recorder(fresh_for_s=10.0)
+    rec.on_base_link(0.05)
+    _drive_heard(rec, clock, _metres(0, 2), age_s=0.05, settle_s=1.5)
+    assert _cp_xs(irm) == [0.0]
+    _drive_heard(rec, clock, _metres(2.5, 15), age_s=0.05)  # the candidate at 15 m
+    clock.t_s += 0.9
+    rec.on_base_link(0.4)  # last heard 0.5 s after the candidate: not confirmed yet
+    assert _cp_xs(irm) == [0.0]
+    clock.t_s += 1.0
+    rec.on_base_link(1.9)  # no longer heard
+    assert _cp_xs(irm) == [0.0]
+    assert rec.counters['checkpoints_unconfirmed'] == 1
+
+
 def test_junction_first_reached_gets_a_checkpoint_and_labels():
     rec, irm, clock = _recorder()
     _drive(rec, clock, _metres(0, 9), snr=8.0)
