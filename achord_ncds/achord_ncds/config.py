@@ -29,8 +29,11 @@ SPECS: tuple[ParamSpec, ...] = (
               "Chance that a DROP jams, for serial_port 'sim'", minimum=0.0, maximum=1.0),
     ParamSpec('sim.seed', 0, "Seed of the simulated dispenser's jam RNG",
               minimum=0, maximum=2**31 - 1),
-    ParamSpec('drop_below_snr_db', 20.0,
-              'Drop when the bottleneck SNR falls below this, in dB',
+    ParamSpec('drop_below_snr_db', 23.0,
+              'Drop when the bottleneck SNR falls below this, in dB; must be above '
+              'comms.strong_snr_db (T_C): the radio joins the mesh over a hop of about this '
+              'SNR, less what the robot loses while the intent is held, and a hop below T_C '
+              'leaves everything beyond it without strong comms (no checkpoint there)',
               minimum=-50.0, maximum=100.0),
     ParamSpec('comms_floor_snr_db', 0.0,
               'Below this bottleneck SNR there are no comms: the robot only drops at a '
@@ -133,6 +136,12 @@ def build_config(values: Mapping[str, Any]) -> NodeConfig:
             f"parameter 'comms_floor_snr_db' = {v['comms_floor_snr_db']} must be less than "
             f"parameter 'drop_below_snr_db' = {v['drop_below_snr_db']}: the robot drops "
             'between them')
+    if v['drop_below_snr_db'] <= v['comms.strong_snr_db']:
+        raise ParameterError(
+            f"parameter 'drop_below_snr_db' = {v['drop_below_snr_db']} must be above "
+            f"parameter 'comms.strong_snr_db' = {v['comms.strong_snr_db']}: a radio dropped "
+            'below T_C joins the mesh over a weak hop, and nothing beyond it has strong comms '
+            '(no comms checkpoint is recorded there, so returns to comms go all the way back)')
     if v['site_min_snr_db'] < v['comms_floor_snr_db']:
         raise ParameterError(
             f"parameter 'site_min_snr_db' = {v['site_min_snr_db']} must be at least "

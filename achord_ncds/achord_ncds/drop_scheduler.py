@@ -49,8 +49,9 @@ def radio_id(robot_id: str, slot: int) -> str:
 class DropSchedulerConfig:
     """Thresholds of the drop decision and its timers."""
 
-    # Drop when the bottleneck SNR falls below this, in dB (T_C: each radio joins strongly).
-    drop_below_snr_db: float = 20.0
+    # Drop when the bottleneck SNR falls below this, in dB: above T_C (20 dB), so that the
+    # hop each radio joins over, a little weaker by the time it is dropped, is still strong.
+    drop_below_snr_db: float = 23.0
     # Below this there are no comms: the robot may only drop at a recorded site, in dB.
     comms_floor_snr_db: float = 0.0
     # A site qualifies when its (recorded) bottleneck SNR is at least this, in dB.

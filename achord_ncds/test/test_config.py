@@ -7,7 +7,7 @@ import pytest
 
 def test_defaults_are_the_design_values():
     config = build_config({})
-    assert config.scheduler.slots == 6 and config.scheduler.drop_below_snr_db == 20.0
+    assert config.scheduler.slots == 6 and config.scheduler.drop_below_snr_db == 23.0
     assert config.serial_port == 'sim' and config.baud == 115200
     assert config.base_xy == (0.0, 0.0)
     scheduler = config.scheduler
@@ -30,9 +30,12 @@ def test_every_numeric_parameter_has_a_range():
 
 
 @pytest.mark.parametrize('values, message', [
-    ({'comms_floor_snr_db': 20.0},
-     "parameter 'comms_floor_snr_db' = 20.0 must be less than parameter 'drop_below_snr_db' = "
-     '20.0'),
+    ({'comms_floor_snr_db': 23.0},
+     "parameter 'comms_floor_snr_db' = 23.0 must be less than parameter 'drop_below_snr_db' = "
+     '23.0'),
+    ({'drop_below_snr_db': 20.0},
+     "parameter 'drop_below_snr_db' = 20.0 must be above parameter 'comms.strong_snr_db' = "
+     '20.0: a radio dropped below T_C joins the mesh over a weak hop'),
     ({'baud': 10000}, "parameter 'baud' = 10000 is not one of: 9600, 19200"),
     ({'robot_id': ' '}, "parameter 'robot_id' is empty"),
     ({'slots': 0}, "parameter 'slots' = 0 is out of range 1..255"),

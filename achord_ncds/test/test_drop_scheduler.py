@@ -15,7 +15,7 @@ from achord_ncds.slots import DropResult, result_of, SlotUse
 from irm_trail import add_trail, irm_of
 import pytest
 
-WEAK, STRONG = 15.0, 25.0  # dB, either side of the 20 dB drop threshold
+WEAK, STRONG = 15.0, 25.0  # dB, either side of the 23 dB drop threshold
 INTENT, DROPPED, WITHDRAWN = ClaimKind.INTENT, ClaimKind.DROPPED, ClaimKind.WITHDRAWN
 HALF_OVERLAP_M = 23.42  # equal 28.98 m discs share half their area at this distance
 
@@ -65,7 +65,7 @@ def test_strong_link_does_not_drop():
     assert scheduler.phase is Phase.IDLE and scheduler.goal is None
 
 
-@pytest.mark.parametrize('snr, drops', [(20.0, False), (19.99, True), (3.0, True),
+@pytest.mark.parametrize('snr, drops', [(23.0, False), (22.99, True), (3.0, True),
                                         (2.99, False), (-math.inf, False)])
 def test_drops_here_only_below_the_bound_and_at_least_at_the_site_minimum(snr, drops):
     scheduler, _ = make()
@@ -386,8 +386,8 @@ def test_non_finite_position_is_refused():
 
 
 @pytest.mark.parametrize('kwargs, message', [
-    ({'comms_floor_snr_db': 20.0}, 'comms_floor_snr_db = 20.0 must be less than '
-                                   'drop_below_snr_db = 20.0'),
+    ({'comms_floor_snr_db': 23.0}, 'comms_floor_snr_db = 23.0 must be less than '
+                                   'drop_below_snr_db = 23.0'),
     ({'site_min_snr_db': -1.0}, 'site_min_snr_db = -1.0 must be at least comms_floor'),
     ({'backtrack_range_m': -1.0}, 'backtrack_range_m = -1.0, expected a value >= 0'),
     ({'reply_timeout_s': 0.0}, 'reply_timeout_s = 0.0, expected > 0'),

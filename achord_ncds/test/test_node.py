@@ -232,7 +232,7 @@ def test_floor_not_below_drop_threshold_names_both(context):
         NcdsDriverNode(context=context, cli_args=[
             '--ros-args', '-p', 'comms_floor_snr_db:=25.0'])
     text = str(raised.value)
-    assert "'comms_floor_snr_db' = 25.0" in text and "'drop_below_snr_db' = 20.0" in text
+    assert "'comms_floor_snr_db' = 25.0" in text and "'drop_below_snr_db' = 23.0" in text
 
 
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
