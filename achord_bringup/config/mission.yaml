@@ -45,6 +45,9 @@ robot:
     recorder.visit_radius_m: 1.0   # a frontier is explored once reached, not when near: at a
                                    # junction the branches come into view only there
     markers_period_s: 5.0
+    refresh.enabled: false     # checkpoints stay as measured: the path-loss prediction has no
+                               # walls, and a refresh after a drop made places past a corner
+                               # "strong" where no datagram passed (robots waited there)
   ncds_driver:
     serial_port: sim           # the simulated dispenser on a pty
     sim.jam_probability: 0.25  # seeded: some drops jam and are retried
@@ -69,10 +72,12 @@ robot:
 base:
   mm_bridge: {}
   data_reporter: {}
-  irm_server: {}
+  irm_server:
+    refresh.enabled: false     # as on the robots: checkpoints stay as measured
   mission_monitor:             # expects what every robot's traffic_generator sends
     topic_pattern: '{robot}/{topic}'
 
 # The simulated world (tunnels, motion, the mesh radio channel).
 world:
   update_period_s: 0.2
+  robots_relay: false          # robots' radios are mesh clients: only the base and radios relay
