@@ -61,13 +61,13 @@ def test_short_mission_runs_the_whole_team_loop(tmp_path):
     assert sum(r['radios_dropped'] for r in robots.values()) >= 2, summary
     assert max(r['max_hops'] for r in robots.values()) >= 3, summary
     assert sum(r['skipped_drops_for_teammate'] for r in robots.values()) >= 1, summary
-    # Robots went back for comms and came out of it because the backlog drained. Whether one
-    # reached its checkpoint and WAITED depends on where the link came back (CI: a run whose
-    # two returns both reconnected on the way); the behaviour's own tests cover WAITING.
+    # Robots went back for comms, reached a checkpoint and WAITED there, and came out of it
+    # because the backlog drained (checkpoints are recorded only where the bridge hears the
+    # base, and robots do not relay, so a checkpoint is a place that keeps its comms).
     returned = [e for r in robots.values() for e in r['rtc_episodes']
                 if e['ended_by'] == 'backlog_low']
-    assert returned, summary
     print(f"{sum(e['reached_waiting'] for e in returned)} of {len(returned)} returns waited")
+    assert any(e['reached_waiting'] for e in returned), summary
     _check_report_against_the_raw_logs(run_dir, report)
 
 
