@@ -41,22 +41,23 @@ SPECS: tuple[ParamSpec, ...] = (
     _robot_id_spec(),
     ParamSpec('upper_bytes', 300_000,
               'Reliable backlog at or above which the robot returns to comms, in bytes '
-              '(T_B^u)', minimum=1, maximum=_MAX_BYTES),
+              '(T_B^u)', minimum=1, maximum=_MAX_BYTES, read_only=False),
     ParamSpec('lower_bytes', 200_000,
               'Reliable backlog below which exploration resumes, in bytes (T_B^l); '
-              'must be less than upper_bytes', minimum=0, maximum=_MAX_BYTES),
+              'must be less than upper_bytes', minimum=0, maximum=_MAX_BYTES, read_only=False),
     ParamSpec('backlog_destinations', [],
               'Robot ids whose queues make up the backlog (sum of queued_bytes of the '
               'buffer_status entries towards them); empty: all (total_bytes)'),
     ParamSpec('timeout_s', 60.0,
               'Time WAITING at the target without a backlog decrease before moving to a '
-              'strong checkpoint closer to base, in seconds', minimum=1.0, maximum=3600.0),
+              'strong checkpoint closer to base, in seconds', minimum=1.0, maximum=3600.0,
+              read_only=False),
     ParamSpec('strong_snr_db', 20.0,
               'SNR at or above which a checkpoint is strong comms, in dB (T_C; 0 dB is no '
               'comms, so it must be above 0)', minimum=0.1, maximum=100.0),
     ParamSpec('arrival_radius_m', 2.0,
               'Distance to the target within which the robot has arrived and WAITS, m',
-              minimum=0.01, maximum=1000.0),
+              minimum=0.01, maximum=1000.0, read_only=False),
     ParamSpec('target_mode', 'checkpoint',
               'What a returning robot aims at: the checkpoint, or the live frontier nearest '
               'to it within frontier_radius_m', choices=[m.value for m in TargetMode]),
@@ -66,7 +67,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('reresolve_margin_m', 5.0,
               'While returning, switch to a newly found nearest strong checkpoint only if its '
               'travel distance plus this is at most the straight-line distance to the current '
-              'target, m', minimum=0.0, maximum=_MAX_M),
+              'target, m', minimum=0.0, maximum=_MAX_M, read_only=False),
     _base_spec(),
     _frame_spec('the target pose and the goal proposals'),
     ParamSpec('stale_after_s', 5.0,

@@ -12,7 +12,7 @@ from typing import Any, Sequence
 
 from achord_comms_model.errors import CommsModelError
 from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.params import declare_all
+from achord_data_reporter.params import accept_tunable, declare_all
 from achord_data_reporter.qos import GOAL_PROPOSALS, overriding_options, STATUS, TIME_SENSITIVE
 from achord_msgs.msg import BehaviorState, BufferStatus, GoalProposal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -20,7 +20,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
 from achord_behaviors import convert
-from achord_behaviors.config import build_config, SPECS
+from achord_behaviors.config import build_config, NodeConfig, SPECS
 from achord_behaviors.replica import IrmReplica
 from achord_behaviors.return_to_comms import BehaviorState as State, ReturnToComms, Transition
 
@@ -49,7 +49,19 @@ class ReturnToCommsNode(Node):
         self.create_subscription(PoseStamped, 'pose', self._on_pose, TIME_SENSITIVE,
                                  qos_overriding_options=opts)
         self.create_timer(cfg.period_s, self._on_timer)
+        accept_tunable(self, SPECS, lambda values: build_config(values, self.get_namespace()),
+                       self._retune)
         self._publish_state()
+
+    def _retune(self, config: NodeConfig) -> None:
+        """Take thresholds changed through the parameter services (no restart, no state lost)."""
+        self._config = config
+        self._machine.retune(config.machine)
+        m = config.machine
+        self.get_logger().info(
+            f'retuned: upper_bytes {m.upper_bytes}, lower_bytes {m.lower_bytes}, timeout_s '
+            f'{m.timeout_s}, arrival_radius_m {m.arrival_radius_m}, reresolve_margin_m '
+            f'{m.reresolve_margin_m}')
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

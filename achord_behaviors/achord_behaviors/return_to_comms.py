@@ -157,8 +157,18 @@ class ReturnToComms:
         self.counters: dict[str, int] = {
             'backlog_samples': 0, 'pose_samples': 0, 'returns': 0, 'resumes': 0,
             'arrivals': 0, 'timeouts': 0, 'timeouts_at_base': 0, 'closer_checkpoints': 0,
-            'targets_gone': 0, 'resolved_without_pose': 0, 'clock_jumps': 0,
+            'targets_gone': 0, 'resolved_without_pose': 0, 'clock_jumps': 0, 'retuned': 0,
         }
+
+    def retune(self, config: ReturnToCommsConfig) -> None:
+        """
+        Put new thresholds and timers in force now, keeping the state and its target.
+
+        The next backlog sample is judged against the new band; a WAITING robot's escalation
+        timer keeps running against the new timeout.
+        """
+        self._config = config
+        self.counters['retuned'] += 1
 
     # ----------------------------------------------------------------- reading
     @property

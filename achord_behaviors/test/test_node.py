@@ -13,6 +13,8 @@ from node_testing import delta_msg, namespace, pose_msg, publish_until
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 
 NAMES = {BehaviorState.STATE_EXPLORING: 'EXPLORING', BehaviorState.STATE_RETURNING: 'RETURNING',
          BehaviorState.STATE_WAITING: 'WAITING'}
@@ -153,6 +155,54 @@ def test_thresholds_come_from_parameters(context):
     try:
         assert harness.send_until_state(1000, 'RETURNING')
         assert harness.send_until_state(9, 'EXPLORING')
+    finally:
+        harness.close()
+
+
+def _set_remote(harness, **values):
+    # What `ros2 param set` does: the node's set_parameters service, from another node.
+    client = AsyncParameterClient(harness.probe, f'{harness.namespace}/return_to_comms')
+    assert spin_until(harness.executor, lambda: client.services_are_ready())
+    future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+    assert spin_until(harness.executor, future.done)
+    return future.result().results
+
+
+def _judged(harness, total_bytes):
+    # The state once the node has taken this backlog (its state message carries it).
+    assert publish_until(
+        harness.executor, lambda: harness.status_pub.publish(BufferStatus(
+            robot='spot1', total_bytes=total_bytes)),
+        lambda: harness.messages and harness.messages[-1].backlog_bytes == total_bytes)
+    return harness.states[-1]
+
+
+def test_thresholds_change_at_run_time_through_the_parameter_service(context):
+    harness = Harness(context, 'tune')
+    try:
+        assert spin_until(harness.executor, lambda: harness.states[-1:] == ['EXPLORING'])
+        # 250 kB is under the default 300 kB: the robot keeps exploring.
+        assert _judged(harness, 250_000) == 'EXPLORING'
+        [result] = _set_remote(harness, upper_bytes=240_000)
+        assert result.successful, result.reason
+        assert harness.node.get_parameter('upper_bytes').value == 240_000
+        assert harness.send_until_state(250_000, 'RETURNING')
+        # Lower the band's floor while returning: the episode goes on, then ends below it.
+        [result] = _set_remote(harness, lower_bytes=100_000)
+        assert result.successful, result.reason
+        assert _judged(harness, 150_000) == 'RETURNING'
+        assert harness.messages[-1].episode == 1
+        assert harness.send_until_state(90_000, 'EXPLORING')
+        # Checked as at start-up: a band upside down, a value out of range, identity.
+        [result] = _set_remote(harness, lower_bytes=500_000)
+        assert not result.successful
+        assert "'lower_bytes' = 500000 must be less than parameter 'upper_bytes'" in \
+            result.reason
+        [result] = _set_remote(harness, timeout_s=0.5)
+        assert not result.successful
+        [result] = _set_remote(harness, robot_id='spot9')
+        assert not result.successful
+        assert harness.node.get_parameter('lower_bytes').value == 100_000
     finally:
         harness.close()
 

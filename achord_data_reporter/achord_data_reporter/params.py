@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import difflib
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence, TypeVar
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
@@ -64,6 +66,52 @@ def declare(node: Node, spec: ParamSpec) -> Any:
 def declare_all(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     """Declare every parameter of a node; raise ParameterError on the first bad one."""
     return {spec.name: declare(node, spec) for spec in specs}
+
+
+Config = TypeVar('Config')
+
+
+def current_values(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Return the declared parameters' values now (an unset empty list as its default)."""
+    values = {}
+    for spec in specs:
+        try:
+            param = node.get_parameter(spec.name)
+        except ParameterUninitializedException:
+            values[spec.name] = spec.default
+            continue
+        values[spec.name] = spec.default if param.type_ == Parameter.Type.NOT_SET \
+            else param.value
+    return values
+
+
+def accept_tunable(node: Node, specs: Sequence[ParamSpec],
+                   rebuild: Callable[[dict[str, Any]], Config],
+                   apply: Callable[[Config], None]) -> None:
+    """
+    Let the tunable parameters (read_only=False) change at run time, checked as at start-up.
+
+    They change through the standard parameter services (`ros2 param set`). `rebuild` gets
+    every value with the requested changes, checks ranges and cross-checks (raising
+    ParameterError) and returns the new config; `apply` puts it in force. A change
+    that fails the check is refused with the same message as at start-up, and nothing
+    changes. rclpy refuses read-only parameters itself, from their descriptors.
+    """
+    names = {spec.name for spec in specs}
+
+    def on_set(params: list[Parameter]) -> SetParametersResult:
+        values = current_values(node, specs)
+        for param in params:
+            if param.name in names:
+                values[param.name] = param.value
+        try:
+            config = rebuild(values)
+        except ParameterError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        apply(config)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
 
 
 # Parameters that rclpy itself reads, and prefixes that endpoints declare on their own.

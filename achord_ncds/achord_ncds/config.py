@@ -34,16 +34,19 @@ SPECS: tuple[ParamSpec, ...] = (
               'comms.strong_snr_db (T_C): the radio joins the mesh over a hop of about this '
               'SNR, less what the robot loses while the intent is held, and a hop below T_C '
               'leaves everything beyond it without strong comms (no checkpoint there)',
-              minimum=-50.0, maximum=100.0),
+              minimum=-50.0, maximum=100.0,
+              read_only=False),
     ParamSpec('comms_floor_snr_db', 0.0,
               'Below this bottleneck SNR there are no comms: the robot only drops at a '
               'recorded site behind it, in dB; must be less than drop_below_snr_db',
-              minimum=-50.0, maximum=100.0),
+              minimum=-50.0, maximum=100.0,
+              read_only=False),
     ParamSpec('site_min_snr_db', 3.0,
               'A drop site qualifies when the bottleneck SNR recorded there (measured now for the '
               'current position) is at least this, so the radio joins the mesh, in dB; '
               'default comms_floor_snr_db + 3; must be >= comms_floor_snr_db',
-              minimum=-50.0, maximum=100.0),
+              minimum=-50.0, maximum=100.0,
+              read_only=False),
     ParamSpec('max_coverage_overlap', 0.5,
               "A site is skipped when its strong-coverage disc shares at least this fraction of "
               "its area with the disc of a radio (own, the base's, a teammate's) or of a "

@@ -202,6 +202,21 @@ class DropScheduler:
             'waits_for_teammate': 0, 'timeouts': 0, 'unexpected_replies': 0, 'exhausted': 0,
         }
 
+    def retune(self, config: DropSchedulerConfig) -> None:
+        """
+        Put new thresholds in force from the next decision on (the phase carries on).
+
+        Only thresholds may differ: the slots and the coverage disc shape what is already
+        recorded, so a config that changes them is refused.
+        """
+        old = self._config
+        if (config.slots, config.coverage_radius_m, config.max_coverage_overlap,
+                config.claim_window_s) != (old.slots, old.coverage_radius_m,
+                                           old.max_coverage_overlap, old.claim_window_s):
+            raise ValueError('retune changes only thresholds and timers, not slots, coverage '
+                             'or the claim window')
+        self._config = config
+
     # ----------------------------------------------------------------- reading
     @property
     def phase(self) -> Phase:

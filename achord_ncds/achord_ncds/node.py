@@ -17,7 +17,7 @@ from achord_comms_model.convert import delta_from_msg
 from achord_comms_model.irm import Irm, IrmConfig
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.params import declare_all
+from achord_data_reporter.params import accept_tunable, declare_all
 from achord_data_reporter.qos import (GOAL_PROPOSALS, KEY, MISSION_CRITICAL, overriding_options,
                                       STATUS, TIME_SENSITIVE)
 from achord_msgs.msg import (BottleneckSnrArray, DropIntent, GoalProposal, IrmDelta,
@@ -27,7 +27,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
 from achord_ncds import convert
-from achord_ncds.config import build_config, SIM_PORT, SPECS
+from achord_ncds.config import build_config, NodeConfig, SIM_PORT, SPECS
 from achord_ncds.deployment_coordination import ClaimKind
 from achord_ncds.dispenser_protocol import Command, data_of, Frame, Reply, request, tag_of
 from achord_ncds.drop_scheduler import (Action, Announce, BackOff, ClearGoal, DropScheduler,
@@ -56,12 +56,13 @@ class NcdsDriverNode(Node):
             config.scheduler, config.robot_id, now=self._now_s, radios=[config.base_xy],
             trail=lambda x, y: trail_sites(self._irm, config.robot_id, x, y,
                                            config.scheduler.backtrack_range_m))
+        accept_tunable(self, SPECS, build_config, self._retune)
         self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
         self._counters = {'rejected_poses': 0, 'no_pose': 0, 'stale_pose': 0,
                           'no_own_bottleneck': 0, 'irm_deltas': 0, 'irm_rejected_records': 0,
                           'goal_proposals': 0,
                           'status_requests': 0, 'status_syncs': 0, 'sync_errors': 0,
-                          'send_failures': 0, 'stale_replies': 0}
+                          'send_failures': 0, 'stale_replies': 0, 'bottleneck_samples': 0}
         self._pose: tuple[float, float, float] | None = None  # x_m, y_m, received at (s)
         self._next_tag = 0
         self._status_tag: int | None = None
@@ -90,6 +91,15 @@ class NcdsDriverNode(Node):
         self.create_timer(config.status_period_s, self._on_status_timer)
         # Learn which slots are already empty before the first drop decision.
         self._request_status()
+
+    def _retune(self, config: NodeConfig) -> None:
+        """Take drop thresholds changed through the parameter services (the phase goes on)."""
+        self._scheduler.retune(config.scheduler)
+        self._config = config
+        s = config.scheduler
+        self.get_logger().info(
+            f'retuned: drop_below_snr_db {s.drop_below_snr_db}, comms_floor_snr_db '
+            f'{s.comms_floor_snr_db}, site_min_snr_db {s.site_min_snr_db}')
 
     @property
     def simulated_dispenser(self) -> PtyDispenser | None:
@@ -167,6 +177,7 @@ class NcdsDriverNode(Node):
             self.get_logger().warning(f'bottleneck SNR rejected: {error}',
                                       throttle_duration_sec=5.0)
             return
+        self._counters['bottleneck_samples'] += 1
         self._execute(actions)
 
     def _on_irm_delta(self, msg: IrmDelta) -> None:

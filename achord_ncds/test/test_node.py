@@ -18,6 +18,8 @@ from irm_trail import add_trail, irm_of
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 
 DEADLINE_S = 10.0
 FAST = ('intent_hold_s:=0.2', 'status_period_s:=0.1')
@@ -124,6 +126,39 @@ def test_weak_link_leads_to_intent_drop_and_dropped_claim(harness_factory):
     radio = h.radios[-1]
     assert (radio.id, radio.kind, radio.position.x, radio.removed) == (
         'spot1/radio0', MeshNodeState.KIND_RADIO, 50.0, False)
+
+
+def test_drop_bound_changes_at_run_time_through_the_parameter_service(harness_factory):
+    # 25 dB is above the default bound (23 dB): no drop; raised to 28 dB, the same sample
+    # drops. A bound at the strong threshold is refused with the start-up message.
+    h = harness_factory('tune')
+    client = AsyncParameterClient(h.probe, f'{h.namespace}/ncds_driver')
+    assert h.spin_until(client.services_are_ready)
+
+    def set_remote(**values):
+        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        assert h.spin_until(future.done)
+        return future.result().results[0]
+
+    def seen(count):
+        h.sample(50.0, 25.0)
+        return h.diag_value('bottleneck_samples') is not None and \
+            int(h.diag_value('bottleneck_samples')) >= count
+    assert h.spin_until(lambda: seen(3))
+    assert not h.own_claims(DropIntent.KIND_INTENT)
+    result = set_remote(drop_below_snr_db=20.0)
+    assert not result.successful
+    assert "'drop_below_snr_db' = 20.0 must be above parameter 'comms.strong_snr_db'" in \
+        result.reason
+    result = set_remote(drop_below_snr_db=28.0)
+    assert result.successful, result.reason
+    assert h.node.get_parameter('drop_below_snr_db').value == 28.0
+
+    def announced():
+        h.sample(50.0, 25.0)
+        return bool(h.own_claims(DropIntent.KIND_INTENT))
+    assert h.spin_until(announced)
+    assert not set_remote(slots=3).successful  # read-only
 
 
 def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
