@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'achord_mm_bridge')
 
 from achord_mm_bridge.aead import AeadSealer  # noqa: E402
 from achord_mm_bridge.auth import Authenticator  # noqa: E402
-from achord_mm_bridge.engine import Engine, EngineConfig, SubmitResult  # noqa: E402
+from achord_mm_bridge.engine import Engine, SubmitResult  # noqa: E402
+from achord_mm_bridge.engine_config import EngineConfig  # noqa: E402
 from achord_mm_bridge.peers import Peer, PeerTable  # noqa: E402
 from achord_mm_bridge.token_bucket import Allocation, LinkScheduler, TokenBucket  # noqa: E402
 from achord_mm_bridge.transport import resolve_udp, Transport  # noqa: E402

@@ -49,7 +49,8 @@ HEADERS = 36 + 16  # bridge header and tag per datagram
 def _role(args) -> int:
     """Run one host: 'base' prints GOT robot seq; a robot queues and reports on stdin."""
     from achord_mm_bridge.auth import Authenticator
-    from achord_mm_bridge.engine import Engine, EngineConfig, SubmitResult
+    from achord_mm_bridge.engine import Engine, SubmitResult
+    from achord_mm_bridge.engine_config import EngineConfig
     from achord_mm_bridge.peers import Peer, PeerTable
     from achord_mm_bridge.transport import resolve_udp, Transport
 

@@ -20,7 +20,7 @@ from achord_data_reporter.team_key import KEY_SPECS
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.aead import CIPHERS, OVERHEAD_BYTES as AEAD_OVERHEAD_BYTES
-from achord_mm_bridge.engine import EngineConfig
+from achord_mm_bridge.engine_config import EngineConfig
 from achord_mm_bridge.peer_link import MAX_WINDOW
 from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
 from achord_mm_bridge.path_rate import PathRateConfig

@@ -11,10 +11,9 @@ it directly, exactly and fast.
 from __future__ import annotations
 
 from collections import Counter, deque
-from dataclasses import dataclass, field
 import enum
 import math
-from typing import Callable, Mapping, NamedTuple
+from typing import Callable, NamedTuple
 
 from achord_mm_bridge.arq import WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
@@ -22,11 +21,10 @@ from achord_mm_bridge.framing import (
     Channel, decode, decode_ack_body, encode_ack_body, FLAG_CHANNEL,
     FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC,
     make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY, VERSION)
-from achord_mm_bridge.path_rate import PathRateConfig
+from achord_mm_bridge.engine_config import EngineConfig
 from achord_mm_bridge.peer_link import LinkStats, MAX_WINDOW, OutMessage, PeerLink
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
 from achord_mm_bridge.reassembly import chunk_count, Outcome
-from achord_mm_bridge.token_bucket import Allocation
 
 # Fastest repeat of a probe the peer asked for (it has no session for our stream yet).
 PROBE_RETRY_S = 0.01
@@ -37,41 +35,6 @@ LINK_ERRORS = frozenset({'ENETUNREACH', 'EHOSTUNREACH', 'ENETDOWN', 'EHOSTDOWN',
 _DATA = int(FrameType.DATA)
 _ACK = int(FrameType.ACK)
 _PROBE = int(FrameType.PROBE)
-
-
-@dataclass(frozen=True)
-class EngineConfig:
-    """Everything the protocol needs; built and validated by config.py from parameters."""
-
-    robot_id: str
-    epoch: int
-    datagram_bytes: int = 1200
-    window: int = 2048
-    ack_every: int = 32
-    ack_delay_s: float = 0.005
-    rto_initial_s: float = 1.0
-    rto_min_s: float = 0.2
-    rto_max_s: float = 10.0
-    dead_after_s: float = 2.0
-    keepalive_s: float = 0.5
-    unreachable_probe_s: float = 0.1
-    reassembly_timeout_s: float = 30.0
-    max_partial_bytes: int = 64 * 1024 * 1024
-    max_message_bytes: int = 32 * 1024 * 1024
-    max_queued_bytes: int = 64 * 1024 * 1024
-    link_burst_s: float = 0.05
-    min_burst_bytes: int = 16384
-    work_conserving: bool = True
-    allocations: Mapping[str, Allocation] = field(default_factory=dict)
-    priorities: Mapping[str, int] = field(default_factory=dict)
-    max_batch: int = 256
-    path_rate_control: bool = True
-    path_rate: PathRateConfig = PathRateConfig()
-
-    @property
-    def chunk_bytes(self) -> int:
-        """Return the message bytes one DATA datagram carries (tag assumed present)."""
-        return self.datagram_bytes - HEADER_BYTES - 16
 
 
 class SubmitResult(enum.Enum):

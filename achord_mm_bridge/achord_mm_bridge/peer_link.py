@@ -11,18 +11,15 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 import math
-from typing import TYPE_CHECKING
 import zlib
 
 from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
 from achord_mm_bridge.auth import SlidingWindow
+from achord_mm_bridge.engine_config import EngineConfig
 from achord_mm_bridge.path_rate import PathRate
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.reassembly import Reassembler
 from achord_mm_bridge.token_bucket import LinkScheduler, TokenBucket
-
-if TYPE_CHECKING:
-    from achord_mm_bridge.engine import EngineConfig
 
 # The receiver accepts sequence numbers this far ahead of its cumulative point; a sender's
 # window must not exceed it.

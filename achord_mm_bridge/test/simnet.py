@@ -8,7 +8,8 @@ import random
 
 from achord_mm_bridge.aead import AeadSealer
 from achord_mm_bridge.auth import Authenticator
-from achord_mm_bridge.engine import Engine, EngineConfig
+from achord_mm_bridge.engine import Engine
+from achord_mm_bridge.engine_config import EngineConfig
 from achord_mm_bridge.peers import Peer, PeerTable
 
 KEY = bytes(range(32))

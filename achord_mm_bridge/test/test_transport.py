@@ -5,7 +5,8 @@ import socket
 import time
 
 from achord_mm_bridge.auth import Authenticator
-from achord_mm_bridge.engine import Engine, EngineConfig, SubmitResult
+from achord_mm_bridge.engine import Engine, SubmitResult
+from achord_mm_bridge.engine_config import EngineConfig
 from achord_mm_bridge.framing import Channel
 from achord_mm_bridge.peers import Peer, PeerTable
 from achord_mm_bridge.transport import resolve_udp, Transport
