@@ -146,8 +146,9 @@ def peer_specs(robot_id: str) -> tuple[ParamSpec, ...]:
         ParamSpec(p + 'host', '', 'Host name or IP address of the peer\'s bridge'),
         ParamSpec(p + 'port', 47400, 'UDP port of the peer\'s bridge', minimum=1,
                   maximum=65535),
-        ParamSpec(p + 'rate_bytes_per_s', 2.5e6, 'Link budget towards the peer, in bytes/s',
-                  minimum=1.0),
+        ParamSpec(p + 'rate_bytes_per_s', 2.5e6,
+                  'Link budget towards the peer, in bytes/s (live: a change applies at once, '
+                  'checked against the topic allocations)', minimum=1.0, read_only=False),
         ParamSpec(p + 'via', '',
                   "Reach this robot through another peer that relays ('' = directly; then "
                   'host is not needed)'),

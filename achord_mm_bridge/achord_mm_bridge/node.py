@@ -10,6 +10,7 @@ robot on achord/inbox and achord/ack_in, still serialized. Publishes link_status
 from __future__ import annotations
 
 from collections import Counter
+import dataclasses
 import time
 
 from achord_data_reporter import qos
@@ -17,7 +18,7 @@ from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.health import CounterWatch, Level, ProgressWatch, Rule
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.params import declare_all
+from achord_data_reporter.params import accept_tunable, declare_all
 from achord_data_reporter.team_key import require_key
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
 from diagnostic_msgs.msg import DiagnosticArray
@@ -56,10 +57,13 @@ class BridgeNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('mm_bridge', **kwargs)
         values = declare_all(self, BASE_SPECS)
+        specs = list(BASE_SPECS)
         for peer_id in values['peer_ids']:
             values.update(declare_all(self, peer_specs(peer_id)))
+            specs += peer_specs(peer_id)
         for name in values['topic_names']:
             values.update(declare_all(self, topic_specs(name)))
+            specs += topic_specs(name)
         self.config: BridgeConfig = build_config(values, epoch=time.time_ns())
         cfg = self.config
         #: Largest message this bridge carries (entrypoint.check_message_limits).
@@ -122,6 +126,8 @@ class BridgeNode(Node):
         self.create_timer(cfg.status_period_s, self._publish_status)
         if cfg.announce_period_s > 0 and cfg.announce_host:
             self.create_timer(cfg.announce_period_s, self._announce)
+        accept_tunable(self, specs,
+                       lambda v: build_config(v, epoch=self.config.engine.epoch), self._retune)
         self.transport.start()
         host, port = self.transport.address
         self.get_logger().info(
@@ -221,6 +227,19 @@ class BridgeNode(Node):
                        f'{result.value}')
 
     # -- peers and status -------------------------------------------------------------------
+
+    def _retune(self, config: BridgeConfig) -> None:
+        """Apply link budgets changed through the parameter services (queues are kept)."""
+        for peer in config.peers:
+            known = self.peers.get(peer.robot_id)
+            if known is None or known.rate_bytes_per_s == peer.rate_bytes_per_s:
+                continue
+            updated = dataclasses.replace(known, rate_bytes_per_s=peer.rate_bytes_per_s)
+            self.peers.by_id[peer.robot_id] = updated
+            self.transport.update_peer(updated)
+            self.get_logger().info(f"retuned: the budget towards '{peer.robot_id}' is "
+                                   f'{peer.rate_bytes_per_s:.0f} B/s')
+        self.config = config
 
     def _announce(self) -> None:
         self.announcements.publish(PeerAnnouncement(

@@ -280,3 +280,44 @@ def test_a_flood_of_rejected_datagrams_raises_the_level_and_it_clears_when_quiet
         for node in (a, b, probe) + ((mallory,) if mallory else ()):
             executor.remove_node(node)
             node.destroy_node()
+
+
+def test_a_link_budget_changes_at_run_time_through_the_parameter_service(ctx, key_file):
+    # What `ros2 param set /mmt_tune/mm_bridge peers.bravo.rate_bytes_per_s 100000` does.
+    from rclpy.parameter_client import AsyncParameterClient
+    node = BridgeNode(context=ctx, namespace='/mmt_tune', parameter_overrides=_params(
+        'alpha', _port(), 'bravo', _port(), key_file,
+        **{'topics.artifacts.rate_bytes_per_s': 50000.0}))
+    probe = rclpy.create_node('mmt_tune_probe', context=ctx)
+    budgets = []
+    probe.create_subscription(
+        LinkStatus, '/mmt_tune/link_status',
+        lambda m: budgets.extend(p.budget_bytes_per_s for p in m.peers if p.peer == 'bravo'),
+        qos.STATUS)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    executor.add_node(probe)
+    client = AsyncParameterClient(probe, '/mmt_tune/mm_bridge')
+    try:
+        assert spin_until(executor, lambda: client.services_are_ready() and budgets)
+        assert budgets[-1] == 2.5e6
+
+        def set_budget(value):
+            future = client.set_parameters([Parameter('peers.bravo.rate_bytes_per_s',
+                                                      value=value)])
+            assert spin_until(executor, future.done)
+            return future.result().results[0]
+        result = set_budget(100000.0)
+        assert result.successful, result.reason
+        assert spin_until(executor, lambda: budgets[-1] == 100000.0)
+        assert node.transport.engine.links['bravo'].budget == 100000.0
+        # Below the topics' allocations: refused with the start-up message, nothing changes.
+        result = set_budget(10000.0)
+        assert not result.successful
+        assert "'peers.bravo.rate_bytes_per_s'" in result.reason
+        assert node.get_parameter('peers.bravo.rate_bytes_per_s').value == 100000.0
+        assert node.transport.engine.links['bravo'].budget == 100000.0
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
