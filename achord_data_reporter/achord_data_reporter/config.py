@@ -13,6 +13,7 @@ import re
 from typing import Any, Mapping
 
 from achord_data_reporter.data_classes import DataClass, qos_spec
+from achord_data_reporter.health import HEALTH_SPECS
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
 from achord_data_reporter.team_key import KEY_SPECS
@@ -30,12 +31,7 @@ BASE_SPECS = (
               'Most payload bytes held in memory while store commits fail (a full disk); '
               'local data beyond it is refused and counted, Envelopes are left unacknowledged',
               minimum=65536, maximum=1 << 40),
-    ParamSpec('diagnostics.quiet_s', 30.0,
-              'A rejection counter raises WARN/ERROR while it grows and this long after, in s',
-              minimum=0.1, maximum=86400.0),
-    ParamSpec('diagnostics.stranded_after_s', 60.0,
-              'Queued data with no progress this long while the link is connected is ERROR, s',
-              minimum=0.1, maximum=86400.0),
+    *HEALTH_SPECS,
     ParamSpec('status_period_s', 1.0, 'Period of buffer_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
     ParamSpec('commit_period_s', 0.01,

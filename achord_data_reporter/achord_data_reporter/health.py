@@ -18,6 +18,18 @@ import enum
 import fnmatch
 from typing import Iterable, Mapping
 
+from achord_data_reporter.param_spec import ParamSpec
+
+# The two health timers every node with CounterWatch / ProgressWatch declares.
+HEALTH_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('diagnostics.quiet_s', 30.0,
+              'A rejection counter raises WARN/ERROR while it grows and this long after, in s',
+              minimum=0.1, maximum=86400.0),
+    ParamSpec('diagnostics.stranded_after_s', 60.0,
+              'Queued data with no acknowledged progress this long while its link is '
+              'connected is ERROR, in s', minimum=0.1, maximum=86400.0),
+)
+
 
 class Level(enum.IntEnum):
     """The levels of diagnostic_msgs/DiagnosticStatus (OK 0, WARN 1, ERROR 2)."""

@@ -14,6 +14,7 @@ import re
 from typing import Any, Mapping
 
 from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.health import HEALTH_SPECS
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 from achord_data_reporter.team_key import KEY_SPECS
@@ -112,12 +113,7 @@ BASE_SPECS = (
               'Forward data for another robot when it is a direct peer of this one'),
     ParamSpec('status_period_s', 1.0, 'Period of link_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
-    ParamSpec('diagnostics.quiet_s', 30.0,
-              'A rejection counter raises WARN/ERROR while it grows and this long after, in s',
-              minimum=0.1, maximum=86400.0),
-    ParamSpec('diagnostics.stranded_after_s', 60.0,
-              'Queued data with no acknowledged progress this long while its peer is '
-              'connected is ERROR, in s', minimum=0.1, maximum=86400.0),
+    *HEALTH_SPECS,
     ParamSpec('path_rate_control', False,
               'Send at what the path to each peer carries (delivery rate and queueing '
               'delay, not loss), within its budget; false sends at the budget'),
