@@ -74,13 +74,14 @@ def test_no_module_imports_itself_back():
 
 def test_packages_depend_on_each_other_without_cycles_and_as_declared():
     graph = _graph()
+    declared = {package: _declared(package) for package in PACKAGES}
     by_package = nx.DiGraph()
     undeclared = []
     for source, target in graph.edges:
         a, b = source.split('.')[0], target.split('.')[0]
         if a != b:
             by_package.add_edge(a, b)
-            if b not in _declared(a):
+            if b not in declared[a]:
                 undeclared.append(f'{source} imports {target}: {b} is not in {a}/package.xml')
     assert not list(nx.simple_cycles(by_package)), sorted(by_package.edges)
     assert not undeclared, sorted(set(undeclared))

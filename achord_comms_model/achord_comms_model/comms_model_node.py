@@ -151,16 +151,13 @@ class CommsModelNode(Node):
             return
         # Samples carry the source's clock: keep their age, stamp them on ours.
         now = self._now_s()
-        me = self.config.link_source.node_id
-        heard: set[str] = set()
         for sample in report.samples:
             age = max(0.0, report.stamp_s - sample.stamp_s)
             self._report_link(sample.node_id, sample.neighbour_id, sample.snr_db, now - age)
-            if me in (sample.node_id, sample.neighbour_id):
-                heard.add(sample.neighbour_id if sample.node_id == me else sample.node_id)
         # The table is complete: whom our radio does not list, it does not hear.
+        me = self.config.link_source.node_id
         try:
-            self.mesh.report_no_link(me, heard, now)
+            self.mesh.report_no_link(me, report.neighbours_of(me), now)
         except CommsModelError as error:
             self._reject('no_link_rejected', type(error).__name__, str(error))
 

@@ -71,6 +71,11 @@ class LinkReport:
     stamp_s: float
     message: str = ''
 
+    def neighbours_of(self, node_id: str) -> set[str]:
+        """Return the members the report says `node_id` hears (either end of a sample)."""
+        return {s.neighbour_id if s.node_id == node_id else s.node_id for s in self.samples
+                if node_id in (s.node_id, s.neighbour_id)}
+
 
 class LinkSource(Protocol):
     """Anything that can be polled for link samples."""

@@ -180,3 +180,12 @@ def test_poller_thread_delivers_reports_from_the_radio(radio):
     finally:
         poller.stop()
     assert not math.isnan(report.samples[0].snr_db)
+
+
+def test_a_report_names_the_neighbours_of_a_member_at_either_end_of_a_sample():
+    from achord_comms_model.link_sources import LinkReport, LinkSample, SourceState
+    samples = tuple(LinkSample(a, b, 20.0, math.nan, 0.0, 1.0) for a, b in
+                    [('spot1', 'r1'), ('base', 'spot1'), ('r1', 'r2')])
+    report = LinkReport('radio', SourceState.OK, samples, 1.0)
+    assert report.neighbours_of('spot1') == {'r1', 'base'}
+    assert report.neighbours_of('spot9') == set()

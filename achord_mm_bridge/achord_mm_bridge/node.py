@@ -10,7 +10,6 @@ robot on achord/inbox and achord/ack_in, still serialized. Publishes link_status
 from __future__ import annotations
 
 from collections import Counter
-import dataclasses
 import time
 
 from achord_data_reporter import qos
@@ -231,11 +230,9 @@ class BridgeNode(Node):
     def _retune(self, config: BridgeConfig) -> None:
         """Apply link budgets changed through the parameter services (queues are kept)."""
         for peer in config.peers:
-            known = self.peers.get(peer.robot_id)
-            if known is None or known.rate_bytes_per_s == peer.rate_bytes_per_s:
+            updated = self.peers.set_rate(peer.robot_id, peer.rate_bytes_per_s)
+            if updated is None:
                 continue
-            updated = dataclasses.replace(known, rate_bytes_per_s=peer.rate_bytes_per_s)
-            self.peers.by_id[peer.robot_id] = updated
             self.transport.update_peer(updated)
             self.get_logger().info(f"retuned: the budget towards '{peer.robot_id}' is "
                                    f'{peer.rate_bytes_per_s:.0f} B/s')

@@ -81,6 +81,15 @@ class PeerTable:
         """Return a peer by robot id."""
         return self.by_id.get(robot_id)
 
+    def set_rate(self, robot_id: str, rate_bytes_per_s: float) -> Peer | None:
+        """Give a known peer a new link budget; return it changed, or None (unknown, same)."""
+        known = self.by_id.get(robot_id)
+        if known is None or known.rate_bytes_per_s == rate_bytes_per_s:
+            return None
+        updated = replace(known, rate_bytes_per_s=rate_bytes_per_s)
+        self.by_id[robot_id] = updated
+        return updated
+
     def robot_of(self, sender_id: int) -> str | None:
         """Return the robot id behind a wire id, or None if unknown (own id excluded)."""
         robot = self.by_wire.get(sender_id)

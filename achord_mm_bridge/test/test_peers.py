@@ -41,3 +41,13 @@ def test_bad_entries_are_refused_with_the_reason():
         table.add(Peer('spot1', 'h', 1, 1.0))
     with pytest.raises(PeerError, match='empty host'):
         table.add(Peer('y', '', 1, 1.0))
+
+
+def test_a_new_budget_replaces_the_peer_and_an_unknown_or_equal_one_changes_nothing():
+    table = PeerTable('alpha', [Peer('bravo', '10.0.0.2', 47400, 1000.0)],
+                      default_rate_bytes_per_s=500.0, accept_announced=True)
+    updated = table.set_rate('bravo', 2000.0)
+    assert updated == Peer('bravo', '10.0.0.2', 47400, 2000.0)
+    assert table.get('bravo') == updated
+    assert table.set_rate('bravo', 2000.0) is None
+    assert table.set_rate('charlie', 2000.0) is None
