@@ -14,6 +14,7 @@ import os
 import pathlib
 import subprocess
 
+from achord_sim.mission_recorder import bag_counts
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -77,7 +78,6 @@ def _lines(path):
 
 def _check_report_against_the_raw_logs(run_dir, report):
     """Recompute delay, rates and range from the raw logs, here, and compare with table_i."""
-    from achord_sim.mission_recorder import bag_counts
     import numpy as np
     table = report['table_i']
     arrivals = _lines(run_dir / 'deliveries.jsonl')
@@ -109,15 +109,45 @@ def _check_report_against_the_raw_logs(run_dir, report):
     assert table['effective_range_through_hops_m'] > 0
     assert table['radios_deployed'] == len(report['radios']) >= 2
     assert table['exploring_robots'] == 4
+    # Up time: the share of world samples in which a robot had a route, averaged over robots.
+    up = [sum(1 for r in track if r['routes'][robot]['hops'] > 0) / len(track)
+          for robot in report['robots']]
+    assert abs(table['up_time_fraction'] - sum(up) / len(up)) < 0.002, (table, up)
     assert 0 < table['up_time_fraction'] <= 1
+    rx = [(b['base_rx_bytes'] - a['base_rx_bytes']) * 8 / (b['t'] - a['t']) / 1e6
+          for a, b in zip(track, track[1:])]
+    assert abs(table['mean_rate_robots_to_base_mbit_s'] - sum(rx) / len(rx)) < 0.001
     for plot in ('backlog', 'network', 'connectivity', 'rates'):
         assert (run_dir / f'{plot}.png').stat().st_size > 1000, plot
         assert f'({plot}.png)' in (run_dir / 'report.md').read_text()
     counts = bag_counts(run_dir / 'mission.mcap')
+    robots_log = _lines(run_dir / 'robots.jsonl')
     for robot in report['robots']:
         for topic in ('artifacts', 'telemetry'):
             logged = sum(1 for a in arrivals if (a['robot'], a['topic']) == (robot, topic))
             assert counts.get(f'/base/{robot}/{topic}') == logged, (robot, topic, counts)
-        assert counts.get(f'/{robot}/buffer_status', 0) > 10
-        assert counts.get(f'/{robot}/behavior/state', 0) > 0
+        for topic, kind in (('buffer_status', 'buffer'), ('behavior/state', 'behavior'),
+                            ('ncds/status', 'ncds')):
+            logged = sum(1 for r in robots_log if (r['robot'], r['kind']) == (robot, kind))
+            assert counts.get(f'/{robot}/{topic}') == logged > 0, (robot, topic, counts)
         assert counts.get(f'/{robot}/pose', 0) > 10
+    _check_the_bag_decodes_as_ros2(run_dir / 'mission.mcap', arrivals)
+
+
+def _check_the_bag_decodes_as_ros2(path, arrivals):
+    """Read the bag back with mcap-ros2-support's decoder, as Foxglove and ros2 bag would."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    seen: dict[str, int] = {}
+    telemetry = set()
+    with open(path, 'rb') as stream:
+        for _schema, channel, _message, msg in make_reader(
+                stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            if channel.topic.endswith('/telemetry'):
+                telemetry.add(msg.data)
+            elif channel.topic.endswith('/buffer_status'):
+                assert msg.total_bytes >= 0
+    assert seen == bag_counts(path)
+    sent = sum(1 for a in arrivals if a['topic'] == 'telemetry' and not a['dup'])
+    assert len(telemetry) == sent  # every report's payload, decoded from the bag

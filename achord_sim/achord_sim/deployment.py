@@ -17,6 +17,7 @@ import pathlib
 from typing import Any, Mapping, Sequence
 
 from achord_data_reporter.team_key import write_new_key
+from achord_sim import run_log
 import yaml
 
 MAX_ROBOTS = 8
@@ -141,8 +142,14 @@ def fresh_key(run_dir: pathlib.Path) -> pathlib.Path:
 
 def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path,
            key_file: pathlib.Path, world_file: pathlib.Path,
-           base_position: Sequence[float]) -> dict[str, dict[str, Any]]:
-    """Return the whole deployment: `/<ns>/<node>` -> {'ros__parameters': {...}}."""
+           base_position: Sequence[float], replay_events: pathlib.Path | None = None
+           ) -> dict[str, dict[str, Any]]:
+    """
+    Return the whole deployment: `/<ns>/<node>` -> {'ros__parameters': {...}}.
+
+    replay_events: an earlier run's world_events.jsonl for the world to replay (the same
+    tracks and radio drops), or None for a team that drives itself.
+    """
     mission = template['mission']
     topics = shared_topics(mission)
     budgets = {'base': float(mission.get('budget_to_base_bytes_per_s', 250_000.0)),
@@ -188,6 +195,8 @@ def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path
         'received_topics': [t.name for t in topics if t.to == 'base']})
     doc['/world'] = {'ros__parameters': _world(template['world'], layout, mission,
                                                run_dir=run_dir, world_file=world_file)}
+    if replay_events is not None:
+        doc['/world']['ros__parameters']['replay_events'] = str(replay_events)
     return doc
 
 
@@ -284,7 +293,8 @@ def _world(block: Mapping[str, Any], layout: Layout, mission: Mapping[str, Any],
         'world_file': str(world_file), 'robots': list(layout.robots), 'base_id': layout.base,
         'seed': int(mission.get('seed', 1)), 'radio_api_port': layout.radio_api_port,
         'stats_path': str(run_dir / 'world_stats.json'),
-        'track_path': str(run_dir / 'world_track.jsonl')})
+        'track_path': str(run_dir / 'world_track.jsonl'),
+        'events_path': str(run_dir / run_log.WORLD_EVENTS)})
     stagger = float(mission.get('start_stagger_s', 2.0))
     speed = float(mission.get('speed_m_s', 2.0))
     for index, robot in enumerate(layout.robots):

@@ -14,9 +14,12 @@ message arrived exactly once (key data in order).
 The run directory also gets the raw logs (`run_log`), the paper's Table I computed from them
 (`report.json` key `table_i`, and `report.md`), the plots and `mission.mcap`. While it runs a
 terminal shows one refreshing status block; a log that is not a terminal gets a status line
-every 10 s; `--quiet` shows only the result. `--compare ordered` runs the same seeded mission
-twice, mission-critical data ordered and unordered, into `ordered/` and `unordered/` of the run
-directory, and writes one report comparing the backlog after reconnection.
+every 10 s; `--quiet` shows only the result. `--replay RUN_DIR` drives the team along an
+earlier run's recorded goals and radio drops (`world_events`). `--compare ordered` runs the
+same seeded mission twice on one radio channel: first with mission-critical data unordered
+(the team drives itself), then ordered with the first run replayed, into `unordered/` and
+`ordered/` of the run directory, and writes one report comparing the backlog after
+reconnection.
 """
 
 from __future__ import annotations
@@ -34,11 +37,15 @@ from typing import Any
 
 import yaml
 
-from achord_sim import deployment, mission_metrics, mission_report, progress, report_md
+from achord_sim import (deployment, mission_metrics, mission_report, progress, report_md,
+                        run_log)
 from achord_sim.mission_plan import monitor_name, plan
 from achord_sim.process_group import ProcessGroup
 
 STOP_GRACE_S = 8.0
+# Artifact reports of a comparison: the template's 400 B are at most 5 kB of a robot's queue,
+# too little for ordering to move the backlog; an image crop is tens of kB.
+COMPARE_ARTIFACT_BYTES = 24_000
 
 
 def _install_dir() -> pathlib.Path:
@@ -74,7 +81,11 @@ def _parser() -> argparse.ArgumentParser:
                              'unordered, and report both side by side')
     parser.add_argument('--artifact-bytes', type=int, default=None,
                         help="size of each mission-critical artifact report (default: the "
-                             "template's; an artifact with an image crop is tens of kB)")
+                             f"template's; with --compare, {COMPARE_ARTIFACT_BYTES} B, an "
+                             'artifact with an image crop)')
+    parser.add_argument('--replay', type=pathlib.Path, default=None, metavar='RUN_DIR',
+                        help="drive the team along an earlier run's goals and radio drops "
+                             f'(RUN_DIR/{run_log.WORLD_EVENTS}, or that file)')
     parser.add_argument('--quiet', action='store_true',
                         help='no progress and no process output (the run directory has '
                              'mission.log); only the result')
@@ -107,8 +118,16 @@ def _base_position(world_file: pathlib.Path) -> tuple[float, float]:
 Prepared = tuple[deployment.Layout, pathlib.Path, float, str]
 
 
+def replay_file(path: pathlib.Path) -> pathlib.Path:
+    """Return the world_events.jsonl a --replay value names (a run directory or the file)."""
+    events = path / run_log.WORLD_EVENTS if path.is_dir() else path
+    if not events.is_file():
+        raise deployment.DeploymentError(f'--replay {path}: {events} does not exist')
+    return events.resolve()
+
+
 def prepare(args: argparse.Namespace, run_dir: pathlib.Path, *,
-            mc_ordered: bool | None = None) -> Prepared:
+            mc_ordered: bool | None = None, replay: pathlib.Path | None = None) -> Prepared:
     """Write the run's key and deployment; return the layout, deployment path and timeout."""
     template = deployment.load_template(args.template)
     mission = template['mission']
@@ -129,8 +148,10 @@ def prepare(args: argparse.Namespace, run_dir: pathlib.Path, *,
         else int(mission.get('port_base', 7400)))
     world_file = _world_file(args.template.resolve(), mission, args.world)
     key_file = deployment.fresh_key(run_dir)
+    replay = replay or args.replay
     doc = deployment.expand(template, layout, run_dir=run_dir, key_file=key_file,
-                            world_file=world_file, base_position=_base_position(world_file))
+                            world_file=world_file, base_position=_base_position(world_file),
+                            replay_events=replay_file(replay) if replay else None)
     params = run_dir / 'deployment.yaml'
     params.write_text(deployment.dump(doc))
     # One radio channel carries the whole team's data: a larger team needs longer to deliver.
@@ -250,14 +271,15 @@ def write_report(run_dir: pathlib.Path, report: dict[str, Any], robots: tuple[st
 
 
 def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: Display, *,
-             mc_ordered: bool | None = None, title: str = 'Simulated mission'
-             ) -> dict[str, Any] | int:
+             mc_ordered: bool | None = None, replay: pathlib.Path | None = None,
+             title: str = 'Simulated mission') -> dict[str, Any] | int:
     """Run one mission into run_dir; return its report (or an exit code when it cannot)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                            'LOCALHOST')}
     try:
-        layout, params, timeout, executor = prepare(args, run_dir, mc_ordered=mc_ordered)
+        layout, params, timeout, executor = prepare(args, run_dir, mc_ordered=mc_ordered,
+                                                    replay=replay)
         specs = plan(install=_install_dir(), params_file=params, base=layout.base,
                      robots=list(layout.robots), env=env, executor=executor)
         classes = topic_classes(args.template)
@@ -303,13 +325,22 @@ def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: Display, 
 
 
 def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Display) -> int:
-    """Run the mission with mission-critical data ordered, then unordered; report both."""
+    """
+    Run the mission with mission-critical data unordered, then ordered; report both.
+
+    The second run replays the first one's goals and radio drops (`world_events`): the same
+    tracks over the same mesh, so the two runs differ only in what ordering does to the data.
+    """
     from achord_sim import mission_plots
+    if args.artifact_bytes is None:
+        args.artifact_bytes = COMPARE_ARTIFACT_BYTES
     runs: dict[str, dict[str, Any]] = {}
     events: dict[str, list[dict[str, Any]]] = {}
-    for name, ordered in (('ordered', True), ('unordered', False)):
-        result = run_once(args, run_dir / name, display, mc_ordered=ordered,
-                          title=f'Simulated mission, mission-critical data {name}')
+    for name, ordered in (('unordered', False), ('ordered', True)):
+        replay = run_dir / 'unordered' if ordered else args.replay
+        result = run_once(args, run_dir / name, display, mc_ordered=ordered, replay=replay,
+                          title=f'Simulated mission, mission-critical data {name}'
+                          + (', the unordered run replayed' if ordered else ''))
         if isinstance(result, int):
             return result
         runs[name] = result

@@ -15,6 +15,8 @@ mission share the machine's clock).
   "routes": {r: {"hops", "snr_db"}}, "radios": {id: [x, y]}, "links": [[a, b, snr_db]],
   "behaviors": {r: name}, "base_rx_bytes", "base_tx_bytes"}` (the last two: datagram bytes
   the mesh delivered to / from the base since the start).
+- `world_events.jsonl` (the world, as they happen): every goal taken and radio placed or
+  removed with its world time (`world_events`), what a replay of the run reads.
 - `robots.jsonl` (the base's recorder): `{"t", "robot", "kind": "buffer", "total_bytes",
   "by_class": {"1": bytes, "2": bytes}}`, `{"t", "robot", "kind": "behavior", "state",
   "reason"}` and `{"t", "robot", "kind": "ncds", "remaining"}`.
@@ -29,6 +31,7 @@ from typing import Any, Iterator, Mapping, TextIO
 
 DELIVERIES = 'deliveries.jsonl'
 WORLD_TRACK = 'world_track.jsonl'
+WORLD_EVENTS = 'world_events.jsonl'
 ROBOTS = 'robots.jsonl'
 
 

@@ -8,6 +8,7 @@ import pathlib
 from typing import Any, Callable, Mapping
 
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_sim import world_events
 from achord_sim.perception import DEFAULT_SENSING_RANGE_M
 from achord_sim.radio_channel import ChannelModel
 from achord_sim.tunnel_world import (DEFAULT_FRONTIER_STEP_M, DEFAULT_NLOS_PENALTY_DB,
@@ -65,6 +66,14 @@ STATIC_PARAMS = [
     ParamSpec('track_path', '',
               "JSON-lines file a row of positions, routes, links and base traffic is appended "
               "to every second ('': none)"),
+    ParamSpec('events_path', '',
+              "JSON-lines file every goal taken and radio placed or removed is appended to, "
+              "with its world time, so a later run can replay them ('': none)"),
+    ParamSpec('replay_events', '',
+              "An earlier run's events_path file to replay: robots drive its goals at its "
+              "times and radios fall where and when they fell, whatever the robots now "
+              "decide; their own goals and radio announcements are counted, not followed "
+              "('': the robots drive their own goals)"),
 ]
 
 
@@ -122,6 +131,9 @@ class WorldConfig:
     stats_path: str
     track_path: str = ''
     robots_relay: bool = True
+    events_path: str = ''
+    # What the world replays instead of following the robots (empty: it follows them).
+    replay: tuple[world_events.WorldEvent, ...] = ()
 
 
 def installed_config_roots() -> list[pathlib.Path]:
@@ -204,4 +216,19 @@ def make_config(values: Mapping[str, Any],
     return WorldConfig(world, base_id, robot_cfg, ports, channel, values['update_period_s'],
                        values['seed'], values['sensing_range_m'], values['saturation_snr_db'],
                        values['radio_api_port'], values['stats_path'], values['track_path'],
-                       values['robots_relay'])
+                       values['robots_relay'], values['events_path'],
+                       _replay(values['replay_events'], robots))
+
+
+def _replay(path: str, robots: list[str]) -> tuple[world_events.WorldEvent, ...]:
+    if not path:
+        return ()
+    try:
+        events = world_events.load(path)
+    except world_events.WorldEventsError as error:
+        raise ParameterError(f"parameter 'replay_events': {error}") from None
+    strangers = sorted(world_events.Replay(events).robots() - set(robots))
+    if strangers:
+        raise ParameterError(f"parameter 'replay_events' = {path!r}: it drives {strangers}, "
+                             f"not in 'robots' {robots}")
+    return tuple(events)

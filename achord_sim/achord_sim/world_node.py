@@ -6,8 +6,12 @@ Each update the world moves every robot towards the newest goal its goal arbiter
 and rebuilds the mesh snapshot from the base, robot and dropped-radio positions; the mesh relay
 forwards every bridge datagram hop by hop over it and the radio API serves its links. A radio
 becomes a relay where its robot truly is when the robot's NCDS announces it on `<r>/mesh/nodes`.
-Behaviour states, dispenser status and the checkpoints reaching the base's IRM feed the
-mission's account, written as JSON to `stats_path` every second and at shutdown:
+Every goal taken and radio placed or removed is written with its world time to `events_path`;
+with `replay_events` the world replays such a file instead (robots drive the recorded goals,
+radios fall where they fell) and only counts what the robots now ask for, so two runs can
+share one radio channel (`world_events`). Behaviour states, dispenser status and the
+checkpoints reaching the base's IRM feed the mission's account, written as JSON to
+`stats_path` every second and at shutdown:
 
     {"t_s": float,
      "robots": {r: {"radios_dropped": int, "radios": [id], "jams": int,
@@ -35,7 +39,7 @@ from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.params import declare_all
 from achord_msgs.msg import BehaviorState, IrmDelta, LocalTopology, MeshNodeState, NcdsStatus
 from achord_msgs.names import behavior_state_name
-from achord_sim import convert
+from achord_sim import convert, world_events
 from achord_sim.mesh_channel import build_snapshot, MeshSnapshot
 from achord_sim.mesh_relay import Endpoint, MeshRelay
 from achord_sim.mission_stats import announcer_places, max_hops_to_base, MissionStats
@@ -70,7 +74,12 @@ class WorldNode(Node):
         self._stats = MissionStats(self._robots, base=self._world.base)
         self._counters = {'goals': 0, 'radios_placed': 0, 'radios_removed': 0,
                           'radio_announcements_ignored': 0, 'unknown_behavior_states': 0,
-                          'irm_deltas_at_base': 0, 'stats_writes': 0, 'stats_write_errors': 0}
+                          'irm_deltas_at_base': 0, 'stats_writes': 0, 'stats_write_errors': 0,
+                          'goals_not_followed': 0, 'radio_announcements_not_followed': 0,
+                          'events_replayed': 0}
+        # Replaying an earlier run: its goals and radios, not the robots', shape the world.
+        self._replay = world_events.Replay(config.replay) if config.replay else None
+        self._events = JsonLines(config.events_path or None)
         self._snapshot: MeshSnapshot = self._build_snapshot()
         self._relay: MeshRelay | None = None
         self._radio_api: RadioApiServer | None = None
@@ -144,7 +153,10 @@ class WorldNode(Node):
         if not all(math.isfinite(v) for v in goal):
             return
         self._counters['goals'] += 1
-        self._motions[robot].set_goal(goal, self._elapsed_s())
+        if self._replay is not None:
+            self._counters['goals_not_followed'] += 1
+            return
+        self._apply(world_events.goal(self._elapsed_s(), robot, goal))
 
     def _on_mesh_node(self, robot: str, msg: MeshNodeState) -> None:
         if msg.kind != MeshNodeState.KIND_RADIO or not msg.id:
@@ -152,19 +164,40 @@ class WorldNode(Node):
         if not announcer_places(msg.id, robot, self._motions):
             self._counters['radio_announcements_ignored'] += 1
             return
+        if self._replay is not None:
+            self._counters['radio_announcements_not_followed'] += 1
+            return
         t_s = self._elapsed_s()
         if msg.removed:
-            if self._stats.on_radio_removed(msg.id, t_s):
-                self._counters['radios_removed'] += 1
-                self.get_logger().info(f'radio {msg.id} left the mesh')
+            self._apply(world_events.radio_removed(t_s, msg.id))
             return
         position = self._motions[robot].step(t_s)  # it falls where the robot truly is
-        if self._stats.on_radio_placed(msg.id, robot, position, t_s):
+        self._apply(world_events.radio(t_s, msg.id, robot, position))
+
+    def _apply(self, event: world_events.WorldEvent) -> None:
+        """Make an event (live or replayed) happen, and record it for a later replay."""
+        if event.kind == 'goal':
+            assert event.position is not None
+            self._motions[event.subject].set_goal(event.position, event.t_s)
+        elif event.kind == 'radio_removed':
+            if not self._stats.on_radio_removed(event.subject, event.t_s):
+                return
+            self._counters['radios_removed'] += 1
+            self._rebuild()
+            self.get_logger().info(f'radio {event.subject} left the mesh')
+        else:
+            assert event.position is not None
+            if not self._stats.on_radio_placed(event.subject, event.by, event.position,
+                                               event.t_s):
+                return
             self._counters['radios_placed'] += 1
             self._rebuild()
+            x, y = event.position
             self.get_logger().info(
-                f'{robot} dropped radio {msg.id} at ({position[0]:.1f}, {position[1]:.1f}), '
-                f'{math.dist(position, self._world.base):.0f} m from the base')
+                f'{event.by} dropped radio {event.subject} at ({x:.1f}, {y:.1f}), '
+                f'{math.dist(event.position, self._world.base):.0f} m from the base')
+        self._events.write(event.row())
+        self._events.flush()
 
     def _on_behavior(self, robot: str, msg: BehaviorState) -> None:
         name = behavior_state_name(msg.state)
@@ -208,6 +241,11 @@ class WorldNode(Node):
             return  # shutting down: publishers are gone, destroy_node writes the account
         now = self.get_clock().now()
         t_s = (now.nanoseconds - self._start_ns) / 1e9
+        if self._replay is not None:
+            # Each at its own time: a goal re-plans from where the robot was then.
+            for event in self._replay.due(t_s):
+                self._counters['events_replayed'] += 1
+                self._apply(event)
         for motion in self._motions.values():
             motion.step(t_s)
         self._rebuild()
@@ -277,6 +315,8 @@ class WorldNode(Node):
             self._stop_channel()
         if hasattr(self, '_track'):
             self._track.close()
+        if hasattr(self, '_events'):
+            self._events.close()
         super().destroy_node()
 
 

@@ -49,3 +49,20 @@ def test_bad_values_name_the_parameter(values, message):
     with pytest.raises(ParameterError) as caught:
         _config(**values)
     assert message in str(caught.value)
+
+
+def test_a_replay_is_read_at_start_up_and_must_drive_this_team(tmp_path):
+    events = tmp_path / 'world_events.jsonl'
+    events.write_text('{"t_s": 1.0, "kind": "goal", "robot": "spot1", "x": 5.0, "y": 0.0}\n')
+    config = _config(robots=['spot1', 'spot2'], replay_events=str(events))
+    assert [(e.kind, e.subject, e.position) for e in config.replay] == [
+        ('goal', 'spot1', (5.0, 0.0))]
+    assert _config(robots=['spot1']).replay == ()
+    with pytest.raises(ParameterError, match=r"'replay_events' = .* it drives \['spot1'\], "
+                                             r"not in 'robots' \['spot9'\]"):
+        _config(robots=['spot9'], replay_events=str(events))
+    with pytest.raises(ParameterError, match="'replay_events': .*missing.jsonl"):
+        _config(robots=['spot1'], replay_events=str(tmp_path / 'missing.jsonl'))
+    events.write_text('[1, 2]\n{}\n')
+    with pytest.raises(ParameterError, match="'replay_events': .*jsonl:1: not a JSON object"):
+        _config(robots=['spot1'], replay_events=str(events))

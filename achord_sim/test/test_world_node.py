@@ -10,6 +10,7 @@ from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import BehaviorState, IrmDelta, IrmNode, LocalTopology, MeshNodeState
+from achord_sim import world_events
 from achord_sim.world_node import WorldNode
 from geometry_msgs.msg import PoseStamped
 import pytest
@@ -64,10 +65,12 @@ def test_robot_drives_to_its_goal_drops_a_radio_and_the_account_says_so(tmp_path
     base_mesh, base_bridge, mesh, bridge = _free_ports(4)
     (api_port,) = _free_ports(1, socket.SOCK_STREAM)
     stats_path = tmp_path / 'stats.json'
+    events_path = tmp_path / 'events.jsonl'
     args = _args(tmp_path, f"""    robots: [{ROBOT}]
     update_period_s: 0.05
     radio_api_port: {api_port}
     stats_path: {stats_path}
+    events_path: {events_path}
     robots_cfg.{ROBOT}.speed_m_s: 20.0
     mesh.base.mesh_port: {base_mesh}
     mesh.base.bridge_port: {base_bridge}
@@ -157,6 +160,64 @@ def test_robot_drives_to_its_goal_drops_a_radio_and_the_account_says_so(tmp_path
         final = _read(stats_path)
         assert final is not None and final['robots'][ROBOT]['radios_dropped'] == 1
         assert not (tmp_path / 'stats.json.tmp').exists()
+        events = world_events.load(events_path)  # what a replay of this run would drive
+        assert [(e.kind, e.subject) for e in events] == [
+            ('goal', ROBOT), ('radio', f'{ROBOT}/radio0'), ('radio_removed', f'{ROBOT}/radio0')]
+        assert events[0].position == (41.0, 30.0)
+        assert events[1].position == pytest.approx((40.0, 30.0)) and events[1].by == ROBOT
+
+
+def test_a_replayed_run_drives_the_recorded_goals_and_drops_not_the_robots(tmp_path):
+    base_mesh, base_bridge, mesh, bridge = _free_ports(4)
+    recorded = tmp_path / 'recorded.jsonl'
+    recorded.write_text('\n'.join(json.dumps(e.row()) for e in (
+        world_events.goal(0.3, ROBOT, (41.0, 30.0)),
+        world_events.radio(1.0, f'{ROBOT}/radio0', ROBOT, (40.0, 2.0)))) + '\n')
+    stats_path, events_path = tmp_path / 'stats.json', tmp_path / 'events.jsonl'
+    args = _args(tmp_path, f"""    robots: [{ROBOT}]
+    update_period_s: 0.05
+    radio_api_port: 0
+    stats_path: {stats_path}
+    events_path: {events_path}
+    replay_events: {recorded}
+    robots_cfg.{ROBOT}.speed_m_s: 20.0
+    mesh.base.mesh_port: {base_mesh}
+    mesh.base.bridge_port: {base_bridge}
+    mesh.{ROBOT}.mesh_port: {mesh}
+    mesh.{ROBOT}.bridge_port: {bridge}
+""")
+    with fresh_context(args) as context:
+        node = WorldNode(context=context)
+        probe = rclpy.create_node('probe', namespace=NS, context=context)
+        poses = []
+        probe.create_subscription(PoseStamped, f'{ROBOT}/pose', poses.append,
+                                  qos.TIME_SENSITIVE)
+        goal = probe.create_publisher(PoseStamped, f'{ROBOT}/goal', qos.STATUS)
+        mesh_nodes = probe.create_publisher(MeshNodeState, f'{ROBOT}/mesh/nodes', qos.KEY)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(probe)
+        try:
+            assert spin_until(executor, lambda: poses), 'no pose'
+            east = PoseStamped()
+            east.pose.position.x = 150.0  # the robot's own goal: not followed in a replay
+            goal.publish(east)
+            mesh_nodes.publish(MeshNodeState(id=f'{ROBOT}/radio5', kind=MeshNodeState.KIND_RADIO))
+            assert spin_until(executor, lambda: poses[-1].pose.position.y == pytest.approx(30.0)
+                              and node.stats_document()['radios']), 'the replay did not drive'
+            assert poses[-1].pose.position.x == pytest.approx(40.0)
+            doc = node.stats_document()
+            assert [(r['id'], r['by'], r['x'], r['y']) for r in doc['radios']] == [
+                (f'{ROBOT}/radio0', ROBOT, 40.0, 2.0)]
+            assert spin_until(executor, lambda: node._counters['goals_not_followed'] >= 1
+                              and node._counters['radio_announcements_not_followed'] >= 1)
+            assert node._counters['events_replayed'] == 2
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            probe.destroy_node()
+    assert [(e.kind, e.subject) for e in world_events.load(events_path)] == [
+        ('goal', ROBOT), ('radio', f'{ROBOT}/radio0')]  # a replay records what it replayed
 
 
 def test_a_missing_world_file_is_refused_naming_the_parameter(tmp_path):
