@@ -10,6 +10,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>achord_common</exec_depend>
   <exec_depend>achord_data_reporter</exec_depend>
   <exec_depend>achord_mm_bridge</exec_depend>
   <exec_depend>achord_comms_model</exec_depend>

@@ -13,7 +13,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>achord_msgs</exec_depend>
-  <exec_depend>achord_data_reporter</exec_depend>
+  <exec_depend>achord_common</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -12,13 +12,14 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>achord_msgs</exec_depend>
-  <exec_depend>achord_data_reporter</exec_depend>
+  <exec_depend>achord_common</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-cryptography</exec_depend>
 
+  <test_depend>achord_data_reporter</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>

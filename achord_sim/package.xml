@@ -17,7 +17,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>achord_msgs</exec_depend>
-  <exec_depend>achord_data_reporter</exec_depend>
+  <exec_depend>achord_common</exec_depend>
   <exec_depend>achord_mm_bridge</exec_depend>
   <exec_depend>achord_comms_model</exec_depend>
   <exec_depend>achord_bringup</exec_depend>

@@ -24,8 +24,8 @@ import sys
 import tempfile
 import time
 
-from achord_data_reporter import qos
-from achord_data_reporter.testing import team_key
+from achord_common import qos
+from achord_common.testing import team_key
 from achord_msgs.msg import BufferStatus, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
 from ament_index_python.packages import get_package_prefix

@@ -53,7 +53,7 @@ def _forged_envelope(real, **fields):
 def envelopes(spec: dict) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from achord_data_reporter import qos
+    from achord_common import qos
     from achord_msgs.msg import Ack, Envelope
 
     context = rclpy.Context()

@@ -7,8 +7,8 @@ Envelope it gets on `ping`, so the test sees a message cross two processes in bo
 
 import sys
 
-from achord_data_reporter import qos
-from achord_data_reporter.entrypoint import run_node
+from achord_common import qos
+from achord_common.entrypoint import run_node
 from achord_msgs.msg import Envelope
 from rclpy.node import Node
 

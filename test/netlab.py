@@ -589,7 +589,7 @@ PROBE_KEY_READER_DEPTH = 1000
 
 def _probe_qos(name: str, *, subscriber: bool = False, depth: int | None = None):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from achord_data_reporter import qos
+    from achord_common import qos
     if name == 'reliable-keep-all':
         return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -706,7 +706,7 @@ def probe_main(argv: Sequence[str]) -> int:
                                  _probe_qos(sub['qos'], subscriber=True), raw=True)
     if spec.get('diagnostics'):
         from diagnostic_msgs.msg import DiagnosticArray
-        from achord_data_reporter import qos as achord_qos
+        from achord_common import qos as achord_qos
 
         def on_diagnostics(msg) -> None:
             for status in msg.status:
@@ -719,8 +719,8 @@ def probe_main(argv: Sequence[str]) -> int:
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics,
                                  achord_qos.STATUS)
     if spec.get('link_status'):
+        from achord_common import qos as achord_qos
         from achord_msgs.msg import LinkStatus
-        from achord_data_reporter import qos as achord_qos
 
         def on_link(msg) -> None:
             for p in msg.peers:

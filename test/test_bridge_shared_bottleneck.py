@@ -125,7 +125,7 @@ def _role_main(argv: list[str]) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from achord_data_reporter import qos
+    from achord_common import qos
     from achord_mm_bridge.node import BridgeNode
     from achord_msgs.msg import Envelope, LinkStatus
 

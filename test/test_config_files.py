@@ -11,8 +11,8 @@ import pathlib
 import subprocess
 import time
 
-from achord_data_reporter import qos
-from achord_data_reporter.testing import interrupt_all, team_key
+from achord_common import qos
+from achord_common.testing import interrupt_all, team_key
 from achord_msgs.msg import LinkStatus
 import rclpy
 from rclpy.executors import SingleThreadedExecutor

@@ -15,7 +15,7 @@ nothing of DDS is meant to reach the radio, so no profile is shipped.
 
 from __future__ import annotations
 
-from achord_data_reporter.testing import team_key
+from achord_common.testing import team_key
 import netlab
 
 COUNT = 40

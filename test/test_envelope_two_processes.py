@@ -6,7 +6,7 @@ import subprocess
 import sys
 import time
 
-from achord_data_reporter import qos
+from achord_common import qos
 from achord_msgs.msg import Envelope
 import rclpy
 

@@ -85,3 +85,11 @@ def test_packages_depend_on_each_other_without_cycles_and_as_declared():
                 undeclared.append(f'{source} imports {target}: {b} is not in {a}/package.xml')
     assert not list(nx.simple_cycles(by_package)), sorted(by_package.edges)
     assert not undeclared, sorted(set(undeclared))
+
+
+def test_what_every_node_shares_is_in_the_base_package_alone():
+    """achord_common imports no project package; only the bring-up imports the reporter."""
+    edges = {(s.split('.')[0], t.split('.')[0]) for s, t in _graph().edges}
+    assert not {b for a, b in edges if a == 'achord_common' and b != a}, sorted(edges)
+    users = {a for a, b in edges if b == 'achord_data_reporter' and a != b}
+    assert users <= {'achord_bringup'}, users

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import subprocess
 
-from achord_data_reporter.testing import team_key
+from achord_common.testing import team_key
 import netlab
 
 PUBLISHED = 1500

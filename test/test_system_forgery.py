@@ -21,7 +21,7 @@ import subprocess
 import sys
 import time
 
-from achord_data_reporter.testing import team_key
+from achord_common.testing import team_key
 import netlab
 
 RATE_BIT_S = 4e6

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
+from achord_common.param_spec import check_all, ParameterError, ParamSpec
 from achord_comms_model.comms_class import CommsThresholds
 from achord_comms_model.irm import IrmConfig
-from achord_data_reporter.param_spec import check_all, ParameterError, ParamSpec
 
 from achord_behaviors.checkpoints import TargetMode
 from achord_behaviors.exploration import ExplorationConfig

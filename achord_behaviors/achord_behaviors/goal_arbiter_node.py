@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.params import declare_all
-from achord_data_reporter.qos import GOAL_PROPOSALS, overriding_options, STATUS
+from achord_common.entrypoint import run_node
+from achord_common.params import declare_all
+from achord_common.qos import GOAL_PROPOSALS, overriding_options, STATUS
 from achord_msgs.msg import GoalProposal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+from achord_common.entrypoint import run_node
+from achord_common.params import accept_tunable, declare_all
+from achord_common.qos import GOAL_PROPOSALS, overriding_options, STATUS, TIME_SENSITIVE
 from achord_comms_model.errors import CommsModelError
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.params import accept_tunable, declare_all
-from achord_data_reporter.qos import GOAL_PROPOSALS, overriding_options, STATUS, TIME_SENSITIVE
 from achord_msgs.msg import BehaviorState, BufferStatus, GoalProposal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 from typing import Callable
 
+from achord_common import qos
+from achord_common.counters import Counters
 from achord_comms_model import convert as irm_convert
 from achord_comms_model.irm import Irm, IrmConfig
-from achord_data_reporter import qos
-from achord_data_reporter.counters import Counters
 from achord_msgs.msg import IrmDelta as IrmDeltaMsg
 from achord_msgs.srv import IrmGetGraph
 from rclpy.node import Node

@@ -3,9 +3,9 @@
 import os
 import time
 
+from achord_common.testing import spin_until
 from achord_comms_model import convert as irm_convert
 from achord_comms_model.comms_class import CommsThresholds
-from achord_data_reporter.testing import spin_until
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 

@@ -4,7 +4,7 @@ from achord_behaviors.checkpoints import TargetMode
 from achord_behaviors.config import (ARBITER_SPECS, build_arbiter_config, build_config,
                                      build_explorer_config, EXPLORER_SPECS, SPECS)
 from achord_behaviors.goal_arbitration import DEFAULT_PRIORITY, GoalSource
-from achord_data_reporter.param_spec import ParameterError
+from achord_common.param_spec import ParameterError
 import pytest
 
 

@@ -3,10 +3,10 @@
 import math
 
 from achord_behaviors.explorer_node import ExplorerNode
+from achord_common.qos import GOAL_PROPOSALS as PROPOSALS, STATUS, TIME_SENSITIVE
+from achord_common.testing import fresh_context, spin_until
 from achord_comms_model.irm import IrmNodeType
 from achord_comms_model.irm_server_node import IrmServerNode
-from achord_data_reporter.qos import GOAL_PROPOSALS as PROPOSALS, STATUS, TIME_SENSITIVE
-from achord_data_reporter.testing import fresh_context, spin_until
 from achord_msgs.msg import GoalProposal, IrmEdge, IrmNode
 from achord_msgs.srv import IrmUpdate
 from diagnostic_msgs.msg import DiagnosticArray

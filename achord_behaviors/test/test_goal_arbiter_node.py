@@ -1,8 +1,8 @@
 """The goal_arbiter node, real rclpy: proposals in, one goal out, diagnostics say why."""
 
 from achord_behaviors.goal_arbiter_node import GoalArbiterNode, main
-from achord_data_reporter.qos import GOAL_PROPOSALS as PROPOSALS, STATUS
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_common.qos import GOAL_PROPOSALS as PROPOSALS, STATUS
+from achord_common.testing import fresh_context, spin_until
 from achord_msgs.msg import GoalProposal
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped

@@ -1,9 +1,9 @@
 """The return_to_comms node, real rclpy: backlog, pose and IRM in; state, proposals out."""
 
 from achord_behaviors.node import main, ReturnToCommsNode
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.qos import GOAL_PROPOSALS as PROPOSALS, KEY, STATUS, TIME_SENSITIVE
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_common.param_spec import ParameterError
+from achord_common.qos import GOAL_PROPOSALS as PROPOSALS, KEY, STATUS, TIME_SENSITIVE
+from achord_common.testing import fresh_context, spin_until
 from achord_msgs.msg import BehaviorState, BufferStatus, GoalProposal, IrmDelta, TopicBuffer
 from achord_msgs.names import behavior_state_name
 from behaviors_testing import corridor

@@ -21,7 +21,7 @@ from __future__ import annotations
 import os
 
 from achord_bringup.node_registry import deployment_nodes
-from achord_data_reporter.entrypoint import EXECUTORS
+from achord_common.entrypoint import EXECUTORS
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction

@@ -15,7 +15,7 @@ import sys
 from typing import Sequence
 
 from achord_bringup.node_registry import KNOWN_NODES, parse_list, resolve, UnknownNodeError
-from achord_data_reporter.entrypoint import EXECUTORS, run_nodes
+from achord_common.entrypoint import EXECUTORS, run_nodes
 from rclpy.utilities import remove_ros_args
 
 DEFAULT_NODES = 'mm_bridge,data_reporter'

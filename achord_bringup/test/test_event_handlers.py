@@ -1,7 +1,7 @@
 """A bring-up drops rclpy's default QoS-event handlers; its endpoints keep working."""
 
-from achord_data_reporter.entrypoint import drop_default_event_handlers
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_common.entrypoint import drop_default_event_handlers
+from achord_common.testing import fresh_context, spin_until
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node

@@ -14,7 +14,7 @@ import sys
 import time
 
 from achord_bringup.node_registry import deployment_nodes
-from achord_data_reporter.testing import interrupt_all
+from achord_common.testing import interrupt_all
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 import pytest
 import yaml

@@ -16,11 +16,11 @@ from __future__ import annotations
 import math
 import time
 
-from achord_data_reporter import qos
-from achord_data_reporter.counters import Counters, LogOnce
-from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.params import declare_all
+from achord_common import qos
+from achord_common.counters import Counters, LogOnce
+from achord_common.data_classes import DataClass
+from achord_common.entrypoint import run_node
+from achord_common.params import declare_all
 from achord_msgs.msg import BottleneckSnrArray, LinkStatus, MeshNodeState
 from achord_msgs.srv import PredictSnr
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import math
 from typing import Any, Mapping
 
-from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_common.param_spec import ParameterError, ParamSpec
 
 from achord_comms_model.comms_class import CommsThresholds
 from achord_comms_model.connectivity_map import MapScaling

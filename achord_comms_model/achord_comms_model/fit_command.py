@@ -22,7 +22,7 @@ import pathlib
 import sys
 from typing import Sequence
 
-from achord_data_reporter.param_spec import ParameterError
+from achord_common.param_spec import ParameterError
 
 from achord_comms_model.config import COMMS_MODEL_SPECS
 from achord_comms_model.errors import CommsModelError

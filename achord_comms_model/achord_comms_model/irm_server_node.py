@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import math
 
-from achord_data_reporter import qos
-from achord_data_reporter.counters import Counters, LogOnce
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.params import declare_all
+from achord_common import qos
+from achord_common.counters import Counters, LogOnce
+from achord_common.entrypoint import run_node
+from achord_common.params import declare_all
 from achord_msgs.msg import (BottleneckSnrArray, DropIntent, IrmDelta as IrmDeltaMsg,
                              LinkStatus, LocalTopology, MeshNodeState)
 from achord_msgs.srv import IrmGetGraph, IrmNearestCheckpoint, IrmUpdate, PredictSnr

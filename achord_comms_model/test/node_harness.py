@@ -2,7 +2,7 @@
 
 import os
 
-from achord_data_reporter.testing import spin_until
+from achord_common.testing import spin_until
 
 DEADLINE_S = 15.0
 

@@ -5,11 +5,11 @@ import json
 import math
 import threading
 
+from achord_common import qos
+from achord_common.param_spec import ParameterError
+from achord_common.testing import fresh_context
 from achord_comms_model.comms_model_node import CommsModelNode
 from achord_comms_model.png import decode_png_size
-from achord_data_reporter import qos
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context
 from achord_msgs.msg import BottleneckSnr, BottleneckSnrArray, LinkStatus, MeshNodeState, PeerLink
 from achord_msgs.srv import PredictSnr
 from diagnostic_msgs.msg import DiagnosticArray

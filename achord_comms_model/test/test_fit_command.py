@@ -1,9 +1,9 @@
 """`fit`: a recording in, the model.* parameter file (that the nodes accept) and a PNG out."""
 
+from achord_common.testing import fresh_context
 from achord_comms_model.comms_model_node import CommsModelNode
 from achord_comms_model.fit_command import main
 from achord_comms_model.propagation import PathLossModel
-from achord_data_reporter.testing import fresh_context
 import numpy as np
 import pytest
 import yaml

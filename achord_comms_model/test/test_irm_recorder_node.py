@@ -7,11 +7,11 @@ topology with an opening at a junction, the NCDS's drop claims, and deltas from 
 
 import math
 
+from achord_common import qos
+from achord_common.param_spec import ParameterError
+from achord_common.testing import fresh_context
 from achord_comms_model.convert import ns_to_time
 from achord_comms_model.irm_server_node import IrmServerNode
-from achord_data_reporter import qos
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context
 from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, IrmDelta, IrmNode,
                              LocalTopology, MeshNodeState)
 from achord_msgs.srv import IrmGetGraph, IrmUpdate

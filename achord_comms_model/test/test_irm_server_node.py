@@ -2,13 +2,13 @@
 
 import math
 
+from achord_common import qos
+from achord_common.param_spec import ParameterError
+from achord_common.testing import fresh_context
 from achord_comms_model.comms_model_node import CommsModelNode
 from achord_comms_model.convert import marker_namespace, ns_to_time
 from achord_comms_model.irm import IrmNodeType
 from achord_comms_model.irm_server_node import IrmServerNode
-from achord_data_reporter import qos
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context
 from achord_msgs.msg import IrmDelta, IrmEdge, IrmNode, MeshNodeState
 from achord_msgs.srv import IrmGetGraph, IrmNearestCheckpoint, IrmUpdate
 from geometry_msgs.msg import Point

@@ -16,7 +16,7 @@ import socket
 import subprocess
 import time
 
-from achord_data_reporter.testing import fresh_context, interrupt_all, spin_until
+from achord_common.testing import fresh_context, interrupt_all, spin_until
 from achord_msgs.msg import IrmEdge, IrmNode
 from achord_msgs.srv import IrmGetGraph, IrmUpdate
 from geometry_msgs.msg import Point

@@ -1,1 +1,1 @@
-"""ACHORD Data Reporter: reliable per-topic queues between robots, and the data classes."""
+"""ACHORD Data Reporter: reliable per-topic queues between robots, with end-to-end ACKs."""

@@ -12,11 +12,11 @@ import os
 import re
 from typing import Any, Mapping
 
-from achord_data_reporter.data_classes import DataClass, qos_spec
-from achord_data_reporter.health import HEALTH_SPECS
-from achord_data_reporter.param_spec import ParameterError, ParamSpec
-from achord_data_reporter.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
-from achord_data_reporter.team_key import KEY_SPECS
+from achord_common.data_classes import DataClass, qos_spec
+from achord_common.health import HEALTH_SPECS
+from achord_common.param_spec import ParameterError, ParamSpec
+from achord_common.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
+from achord_common.team_key import KEY_SPECS
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')

@@ -19,8 +19,8 @@ import hashlib
 import hmac
 import struct
 
+from achord_common.team_key import derive, TeamKeys
 from achord_data_reporter.records import AckData, EnvelopeData
-from achord_data_reporter.team_key import derive, TeamKeys
 
 TAG_BYTES = 16
 _ENVELOPE_LABEL = b'achord envelope v1\x00'

@@ -19,30 +19,31 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-from achord_data_reporter import convert, qos
+from achord_common import qos
+from achord_common.counters import LogOnce
+from achord_common.data_classes import DataClass
+from achord_common.entrypoint import run_node
+from achord_common.health import (CounterWatch, Level, Problem, ProgressWatch, Rule,
+                                  summary, worst)
+from achord_common.param_spec import ParameterError
+from achord_common.params import declare_all
+from achord_common.team_key import require_key
+from achord_common.type_loader import load_message_type, UnknownTypeError
+from achord_data_reporter import convert
 from achord_data_reporter.config import BASE_SPECS, build_config, ReporterConfig, topic_specs
-from achord_data_reporter.counters import LogOnce
-from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.envelope_auth import EndToEndAuth
-from achord_data_reporter.health import (CounterWatch, Level, Problem, ProgressWatch, Rule,
-                                         summary, worst)
-from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.local_release import LocalRelease
-from achord_data_reporter.params import declare_all
 from achord_data_reporter.records import Delivery
 from achord_data_reporter.reporter import Reporter
 from achord_data_reporter.store import Store, StoreError
-from achord_data_reporter.team_key import require_key
 from achord_data_reporter.transport_match import missing_transport
-from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 
 # Most messages one subscription callback takes from its queue before yielding to timers.
 DRAIN_LIMIT = 200
 # A transport topic without its bridge counterpart this long after start is a problem.
 TRANSPORT_GRACE_S = 10.0
 _NO_WAIT = Duration(seconds=0)
-# Counters whose growth raises the level (achord_data_reporter.health); the first match wins.
+# Counters whose growth raises the level (achord_common.health); the first match wins.
 # store_errors is not among them: a failing store is ERROR from its state, until a commit
 # succeeds again.
 HEALTH_RULES = (

@@ -20,16 +20,17 @@ from dataclasses import dataclass, replace
 import math
 from typing import Callable, Iterable
 
+from achord_common.counters import Counters, LogOnce
+from achord_common.data_classes import DataClass
+from achord_common.payload_codec import CodecError, compress, decompress
+from achord_common.team_key import TeamKeys
 from achord_data_reporter.ack_batcher import AckBatcher
 from achord_data_reporter.ack_ranges import encode_ranges, SeqRangeSet
 from achord_data_reporter.buffer_metrics import DrainRateMeter, eta_s
 from achord_data_reporter.config import ReporterConfig, TopicConfig
-from achord_data_reporter.counters import Counters, LogOnce
-from achord_data_reporter.data_classes import DataClass
 from achord_data_reporter.envelope_auth import Check, EndToEndAuth
 from achord_data_reporter.local_replay_filter import Identity, LocalReplayFilter
 from achord_data_reporter.pacing import LinkPacer
-from achord_data_reporter.payload_codec import CodecError, compress, decompress
 from achord_data_reporter.records import (AckData, BufferStatusData, Delivery, EnvelopeData,
                                           PeerLinkData, TickOutput, TopicBufferData)
 from achord_data_reporter.reorder import ReceiveStream, Verdict
@@ -37,7 +38,6 @@ from achord_data_reporter.rtt_estimator import RttEstimator
 from achord_data_reporter.send_queue import Outgoing, QueueBounds, SendQueue, SkipMarker
 from achord_data_reporter.sequencing import SequenceCounter
 from achord_data_reporter.store import new_epoch, Store, StoreState
-from achord_data_reporter.team_key import TeamKeys
 
 # Bytes an Envelope adds around its payload on the way (names, numbers, CDR framing).
 ENVELOPE_OVERHEAD_BYTES = 96

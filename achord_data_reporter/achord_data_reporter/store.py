@@ -33,8 +33,8 @@ import time
 from typing import Any, Callable, IO, Iterable, Sequence
 import zlib
 
+from achord_common.payload_codec import CodecError, decompress
 from achord_data_reporter.ack_ranges import decode_ranges
-from achord_data_reporter.payload_codec import CodecError, decompress
 from achord_data_reporter.store_salvage import Column, salvage, Table
 
 SCHEMA_VERSION = '3'

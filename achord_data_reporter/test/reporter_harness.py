@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import random
 
+from achord_common.team_key import TeamKeys
 from achord_data_reporter.config import build_config
 from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.reporter import Reporter
 from achord_data_reporter.store import Store
-from achord_data_reporter.team_key import TeamKeys
 
 
 class FakeClock:

@@ -1,9 +1,9 @@
 """Parameter validation of the Data Reporter: every wrong value is named in the error."""
 
+from achord_common.data_classes import DataClass, History, qos_spec
+from achord_common.param_spec import ParameterError
+from achord_common.payload_codec import Codec
 from achord_data_reporter.config import build_config, store_path
-from achord_data_reporter.data_classes import DataClass, History, qos_spec
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.payload_codec import Codec
 import pytest
 
 

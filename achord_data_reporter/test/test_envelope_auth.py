@@ -4,11 +4,11 @@ from dataclasses import fields, replace
 import os
 import stat
 
+from achord_common.param_spec import ParameterError
+from achord_common.team_key import (derive, KeyFileError, load_key, require_key,
+                                    TeamKeys, write_new_key)
 from achord_data_reporter.envelope_auth import Check, EndToEndAuth, TAG_BYTES
-from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.records import AckData, EnvelopeData
-from achord_data_reporter.team_key import (derive, KeyFileError, load_key, require_key,
-                                           TeamKeys, write_new_key)
 from hypothesis import given, HealthCheck, settings, strategies as st
 import pytest
 

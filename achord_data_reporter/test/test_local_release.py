@@ -1,7 +1,7 @@
 """Local delivery paced by the subscribers' acknowledgements, and the republishers' QoS."""
 
-from achord_data_reporter.data_classes import (DataClass, History, qos_spec,
-                                               republisher_spec)
+from achord_common.data_classes import (DataClass, History, qos_spec,
+                                        republisher_spec)
 from achord_data_reporter.local_release import LocalRelease
 from achord_data_reporter.records import Delivery
 import pytest

@@ -4,14 +4,15 @@ from dataclasses import replace
 import os
 import time
 
-from achord_data_reporter import convert, qos
-from achord_data_reporter.data_classes import DataClass
+from achord_common import qos
+from achord_common.data_classes import DataClass
+from achord_common.param_spec import ParameterError
+from achord_common.team_key import require_key
+from achord_common.testing import fresh_context, spin_until, team_key
+from achord_data_reporter import convert
 from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.node import DataReporterNode
-from achord_data_reporter.param_spec import ParameterError
 from achord_data_reporter.records import EnvelopeData
-from achord_data_reporter.team_key import require_key
-from achord_data_reporter.testing import fresh_context, spin_until, team_key
 from achord_msgs.msg import BufferStatus, Envelope
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
@@ -272,8 +273,8 @@ def _slow_subscriber_run(context, tmp_path, n):
     """Hold seq 2..n at the base, then send seq 1: n deliveries at once to a slow subscriber."""
     import threading
 
-    from achord_data_reporter.data_classes import History, qos_spec
-    from achord_data_reporter.testing import fresh_context as other_context
+    from achord_common.data_classes import History, qos_spec
+    from achord_common.testing import fresh_context as other_context
     from rclpy.serialization import serialize_message
 
     root = f'/dr_slow_{os.getpid()}_{time.monotonic_ns() % 10**6}'

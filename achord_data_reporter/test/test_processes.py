@@ -12,12 +12,13 @@ import signal
 import subprocess
 import time
 
-from achord_data_reporter import convert, qos
-from achord_data_reporter.data_classes import DataClass
+from achord_common import qos
+from achord_common.data_classes import DataClass
+from achord_common.team_key import require_key
+from achord_common.testing import fresh_context, spin_until, team_key
+from achord_data_reporter import convert
 from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.records import EnvelopeData
-from achord_data_reporter.team_key import require_key
-from achord_data_reporter.testing import fresh_context, spin_until, team_key
 from achord_msgs.msg import Ack, BufferStatus, Envelope, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
 from ament_index_python.packages import get_package_prefix, PackageNotFoundError

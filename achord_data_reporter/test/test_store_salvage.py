@@ -5,7 +5,7 @@ import random
 import shutil
 import sqlite3
 
-from achord_data_reporter.payload_codec import compress, Codec
+from achord_common.payload_codec import compress, Codec
 from achord_data_reporter.store import Store
 from achord_data_reporter.store_salvage import wal_pages
 import pytest

@@ -8,9 +8,9 @@ authentic messages it recorded (replays), and the acceptance rules for epochs an
 
 from dataclasses import replace
 
+from achord_common.team_key import TeamKeys
 from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.records import AckData, EnvelopeData
-from achord_data_reporter.team_key import TeamKeys
 from hypothesis import given, HealthCheck, settings, strategies as st
 from reporter_harness import FakeClock, Pair
 

@@ -25,7 +25,7 @@ import os
 import struct
 from typing import Callable
 
-from achord_data_reporter.team_key import derive
+from achord_common.team_key import derive
 from cryptography.exceptions import InvalidTag
 from cryptography.hazmat.primitives.ciphers.aead import AESGCM, ChaCha20Poly1305
 

@@ -15,7 +15,7 @@ import enum
 import hashlib
 import hmac
 
-from achord_data_reporter.team_key import KeyFileError, load_key  # noqa: F401 - re-exported
+from achord_common.team_key import KeyFileError, load_key  # noqa: F401 - re-exported
 
 from achord_mm_bridge.framing import TAG_BYTES
 

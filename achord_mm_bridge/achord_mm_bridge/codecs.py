@@ -6,8 +6,8 @@ import bz2
 import lzma
 import zlib
 
-from achord_data_reporter.payload_codec import Codec, CodecError as PayloadCodecError
-from achord_data_reporter.payload_codec import inflate_bounded
+from achord_common.payload_codec import Codec, CodecError as PayloadCodecError
+from achord_common.payload_codec import inflate_bounded
 
 CODEC_NONE = 0
 CODEC_BZIP2 = 1
@@ -51,7 +51,7 @@ def decompress(codec: int, data: bytes, *, max_bytes: int) -> bytes:
     """
     Decompress, refusing output larger than max_bytes (a peer's bug must not eat memory).
 
-    Decoded in steps (achord_data_reporter.payload_codec.inflate_bounded): refused as soon as
+    Decoded in steps (achord_common.payload_codec.inflate_bounded): refused as soon as
     the output passes max_bytes, so nothing beyond the bound is ever allocated.
     """
     try:

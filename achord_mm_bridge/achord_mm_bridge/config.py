@@ -13,18 +13,18 @@ import ipaddress
 import re
 from typing import Any, Mapping
 
-from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.health import HEALTH_SPECS
-from achord_data_reporter.param_spec import ParameterError, ParamSpec
-from achord_data_reporter.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
-from achord_data_reporter.team_key import KEY_SPECS
+from achord_common.data_classes import DataClass
+from achord_common.health import HEALTH_SPECS
+from achord_common.param_spec import ParameterError, ParamSpec
+from achord_common.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
+from achord_common.team_key import KEY_SPECS
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.aead import CIPHERS, OVERHEAD_BYTES as AEAD_OVERHEAD_BYTES
 from achord_mm_bridge.engine_config import EngineConfig
-from achord_mm_bridge.peer_link import MAX_WINDOW
 from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
 from achord_mm_bridge.path_rate import PathRateConfig
+from achord_mm_bridge.peer_link import MAX_WINDOW
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.token_bucket import Allocation
 

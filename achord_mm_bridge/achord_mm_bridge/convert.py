@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Iterable, Mapping, Sequence
 
-from achord_data_reporter.health import Level, Problem, summary, worst
+from achord_common.health import Level, Problem, summary, worst
 
 from achord_msgs.msg import LinkStatus, PeerLink
 from builtin_interfaces.msg import Time
@@ -58,7 +58,7 @@ def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
     """
     Build the bridge's /diagnostics entry: health, per-peer state and every counter.
 
-    `problems` (growing rejection counters, stranded data: achord_data_reporter.health)
+    `problems` (growing rejection counters, stranded data: achord_common.health)
     come first in the message; running without authentication, unreachable peers and peers
     with high loss or many retransmissions WARN.
     """

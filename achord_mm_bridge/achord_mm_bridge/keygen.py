@@ -10,7 +10,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from achord_data_reporter.team_key import KeyFileError, write_new_key
+from achord_common.team_key import KeyFileError, write_new_key
 
 
 def main(argv: Sequence[str] | None = None) -> int:

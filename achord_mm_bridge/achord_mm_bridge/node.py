@@ -12,13 +12,13 @@ from __future__ import annotations
 from collections import Counter
 import time
 
-from achord_data_reporter import qos
-from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.health import CounterWatch, Level, ProgressWatch, Rule
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.params import accept_tunable, declare_all
-from achord_data_reporter.team_key import require_key
+from achord_common import qos
+from achord_common.data_classes import DataClass
+from achord_common.entrypoint import run_node
+from achord_common.health import CounterWatch, Level, ProgressWatch, Rule
+from achord_common.param_spec import ParameterError
+from achord_common.params import accept_tunable, declare_all
+from achord_common.team_key import require_key
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -36,7 +36,7 @@ from achord_mm_bridge.peers import Change, PeerError, PeerTable
 from achord_mm_bridge.transport import resolve_udp, Transport
 
 LOG_THROTTLE_S = 10.0
-# Counters whose growth raises the level (achord_data_reporter.health); the first match wins.
+# Counters whose growth raises the level (achord_common.health); the first match wins.
 HEALTH_RULES = (
     Rule('drop_bad_tag', Level.ERROR, 'datagrams with a bad tag (a wrong key, or forged)'),
     Rule('socket_thread_died', Level.ERROR, 'socket thread died'),

@@ -1,7 +1,7 @@
 """The bridge's config: the message limit and the peer addresses are checked together."""
 
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
+from achord_common.param_spec import ParameterError
+from achord_common.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 from achord_mm_bridge.config import build_config
 import pytest
 

@@ -3,7 +3,7 @@
 import os
 import stat
 
-from achord_data_reporter.team_key import load_key
+from achord_common.team_key import load_key
 from achord_mm_bridge.keygen import main
 
 

@@ -3,9 +3,9 @@
 import bz2
 import socket
 
-from achord_data_reporter import qos
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_common import qos
+from achord_common.param_spec import ParameterError
+from achord_common.testing import fresh_context, spin_until
 from achord_mm_bridge.node import BridgeNode, main
 from achord_msgs.msg import Ack, Envelope, LinkStatus, SeqRange
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus

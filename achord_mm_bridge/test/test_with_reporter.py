@@ -3,9 +3,9 @@
 import socket
 import time
 
-from achord_data_reporter import qos
+from achord_common import qos
+from achord_common.testing import fresh_context
 from achord_data_reporter.node import DataReporterNode
-from achord_data_reporter.testing import fresh_context
 from achord_mm_bridge.node import BridgeNode
 from achord_msgs.msg import BufferStatus
 import pytest

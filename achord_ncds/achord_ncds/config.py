@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from achord_common.param_spec import check_all, ParameterError, ParamSpec
 from achord_comms_model.errors import CommsModelError
 from achord_comms_model.propagation import PathLossModel
-from achord_data_reporter.param_spec import check_all, ParameterError, ParamSpec
 
 from achord_ncds.coverage import strong_radius_m
 from achord_ncds.drop_scheduler import DropSchedulerConfig

@@ -13,13 +13,13 @@ import queue
 import random
 from typing import Any, Sequence
 
+from achord_common.entrypoint import run_node
+from achord_common.param_spec import ParameterError
+from achord_common.params import accept_tunable, declare_all
+from achord_common.qos import (GOAL_PROPOSALS, KEY, MISSION_CRITICAL, overriding_options,
+                               STATUS, TIME_SENSITIVE)
 from achord_comms_model.convert import delta_from_msg
 from achord_comms_model.irm import Irm, IrmConfig
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.params import accept_tunable, declare_all
-from achord_data_reporter.qos import (GOAL_PROPOSALS, KEY, MISSION_CRITICAL, overriding_options,
-                                      STATUS, TIME_SENSITIVE)
 from achord_msgs.msg import (BottleneckSnrArray, DropIntent, GoalProposal, IrmDelta,
                              MeshNodeState, NcdsStatus)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus

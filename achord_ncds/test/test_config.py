@@ -1,6 +1,6 @@
 """The ncds_driver parameters become one validated config."""
 
-from achord_data_reporter.param_spec import ParameterError
+from achord_common.param_spec import ParameterError
 from achord_ncds.config import build_config, SPECS
 import pytest
 

@@ -2,13 +2,13 @@
 
 import os
 
+from achord_common.param_spec import ParameterError
+from achord_common.qos import KEY, MISSION_CRITICAL, STATUS, TIME_SENSITIVE
 from achord_comms_model.comms_class import CommsThresholds
 from achord_comms_model.convert import delta_to_msg
 from achord_comms_model.irm import IrmNodeType
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.qos import KEY, MISSION_CRITICAL, STATUS, TIME_SENSITIVE
 from builtin_interfaces.msg import Time
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_common.testing import fresh_context, spin_until
 from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, GoalProposal,
                              IrmDelta, IrmNode, MeshNodeState, NcdsStatus)
 from achord_ncds.node import main, NcdsDriverNode

@@ -16,7 +16,7 @@ import math
 import pathlib
 from typing import Any, Mapping, Sequence
 
-from achord_data_reporter.team_key import write_new_key
+from achord_common.team_key import write_new_key
 from achord_sim import run_log
 import yaml
 

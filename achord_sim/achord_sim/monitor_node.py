@@ -7,11 +7,11 @@ import os
 import pathlib
 import sys
 
-from achord_data_reporter import qos
-from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.param_spec import ParamSpec
-from achord_data_reporter.params import declare_all
+from achord_common import qos
+from achord_common.data_classes import DataClass
+from achord_common.entrypoint import run_node
+from achord_common.param_spec import ParamSpec
+from achord_common.params import declare_all
 from achord_sim.run_log import JsonLines
 from achord_sim.tally import MissionTally, StreamTally
 from achord_sim.traffic import decode

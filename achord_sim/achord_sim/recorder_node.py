@@ -13,11 +13,11 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from achord_data_reporter import qos
-from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.param_spec import ParamSpec
-from achord_data_reporter.params import declare_all
+from achord_common import qos
+from achord_common.data_classes import DataClass
+from achord_common.entrypoint import run_node
+from achord_common.param_spec import ParamSpec
+from achord_common.params import declare_all
 from achord_msgs.msg import BehaviorState, BufferStatus, IrmDelta, NcdsStatus
 from achord_msgs.names import behavior_state_name
 from achord_sim.mission_recorder import behavior_row, buffer_row, McapBag, ncds_row

@@ -7,10 +7,10 @@ import random
 import sys
 import zlib
 
-from achord_data_reporter import qos
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.param_spec import ParamSpec
-from achord_data_reporter.params import declare_all
+from achord_common import qos
+from achord_common.entrypoint import run_node
+from achord_common.param_spec import ParamSpec
+from achord_common.params import declare_all
 from achord_sim.run_log import write_json
 from achord_sim.traffic import encode, Report, Stream
 from rclpy.node import Node

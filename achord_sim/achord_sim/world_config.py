@@ -7,7 +7,7 @@ import os
 import pathlib
 from typing import Any, Callable, Mapping
 
-from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_common.param_spec import ParameterError, ParamSpec
 from achord_sim import world_events
 from achord_sim.perception import DEFAULT_SENSING_RANGE_M
 from achord_sim.radio_channel import ChannelModel

@@ -33,10 +33,10 @@ import os
 import sys
 from typing import Any
 
-from achord_data_reporter import qos
-from achord_data_reporter.entrypoint import run_node
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.params import declare_all
+from achord_common import qos
+from achord_common.entrypoint import run_node
+from achord_common.param_spec import ParameterError
+from achord_common.params import declare_all
 from achord_msgs.msg import BehaviorState, IrmDelta, LocalTopology, MeshNodeState, NcdsStatus
 from achord_msgs.names import behavior_state_name
 from achord_sim import convert, world_events

@@ -2,7 +2,7 @@
 
 import pathlib
 
-from achord_data_reporter.param_spec import check_all, ParameterError
+from achord_common.param_spec import check_all, ParameterError
 from achord_sim.world_config import make_config, resolve_world_file, STATIC_PARAMS
 import pytest
 

@@ -6,9 +6,9 @@ import pathlib
 import socket
 import urllib.request
 
-from achord_data_reporter import qos
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_common import qos
+from achord_common.param_spec import ParameterError
+from achord_common.testing import fresh_context, spin_until
 from achord_msgs.msg import BehaviorState, IrmDelta, IrmNode, LocalTopology, MeshNodeState
 from achord_sim import world_events
 from achord_sim.world_node import WorldNode

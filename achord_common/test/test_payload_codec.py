@@ -2,8 +2,8 @@
 
 import bz2
 
-from achord_data_reporter.payload_codec import (Codec, CodecError, compress, decompress,
-                                                inflate_bounded)
+from achord_common.payload_codec import (Codec, CodecError, compress, decompress,
+                                         inflate_bounded)
 from hypothesis import given, settings, strategies as st
 import pytest
 
@@ -52,7 +52,7 @@ def test_codec_names_parse():
 
 _BOMB_PROBE = r'''
 import resource, sys, zlib
-from achord_data_reporter.payload_codec import Codec, CodecError, decompress
+from achord_common.payload_codec import Codec, CodecError, decompress
 limit = 64 * 1024 * 1024
 # 1 GiB of zeros in 1 MiB segments, each fully flushed so all compress alike; the trailer
 # is the Adler-32 of 1 GiB of zeros (a = 1, b = n mod 65521), so the stream is valid.

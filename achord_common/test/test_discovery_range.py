@@ -1,6 +1,6 @@
 """Every ACHORD process keeps DDS discovery on its host unless the deployment says otherwise."""
 
-from achord_data_reporter.entrypoint import confine_discovery
+from achord_common.entrypoint import confine_discovery
 
 
 def test_an_unset_range_becomes_localhost():

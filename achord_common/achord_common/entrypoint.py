@@ -12,8 +12,8 @@ from rclpy.executors import (Executor, ExternalShutdownException, MultiThreadedE
                              SingleThreadedExecutor)
 from rclpy.node import Node
 
-from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.params import files_have_wildcards, reject_unknown
+from achord_common.param_spec import ParameterError
+from achord_common.params import files_have_wildcards, reject_unknown
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
@@ -71,7 +71,7 @@ def drop_default_event_handlers(node: Node) -> int:
     every executor wake-up. A robot's bring-up holds about a hundred endpoints: profiled in
     the simulated mission, those handlers took about a third of each robot process's CPU
     (`py-spy record`, EventHandler.add_to_wait_set and its context managers). The suite's
-    endpoints share one set of profiles (achord_data_reporter.qos), and the Data Reporter
+    endpoints share one set of profiles (achord_common.qos), and the Data Reporter
     reports bridge matches in /diagnostics, so the warnings are not worth that CPU. Handlers
     a node registered itself keep working.
     """

@@ -2,7 +2,7 @@
 The three data classes of shared topics and the local QoS each one needs.
 
 This is the one place that says what a data class means. It is pure Python so cores can use
-it without rclpy; `achord_data_reporter.qos` turns a `QosSpec` into an rclpy profile.
+it without rclpy; `achord_common.qos` turns a `QosSpec` into an rclpy profile.
 """
 
 from __future__ import annotations

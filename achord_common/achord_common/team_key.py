@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 import secrets
 
-from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_common.param_spec import ParameterError, ParamSpec
 
 MIN_KEY_BYTES = 16
 NEW_KEY_BYTES = 32

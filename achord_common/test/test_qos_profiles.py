@@ -1,7 +1,7 @@
 """The rclpy profiles match the data classes, and endpoints built with them talk."""
 
-from achord_data_reporter import qos
-from achord_data_reporter.data_classes import DataClass
+from achord_common import qos
+from achord_common.data_classes import DataClass
 import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 

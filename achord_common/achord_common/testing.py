@@ -22,7 +22,7 @@ DEADLINE_S = 10.0
 
 def team_key(directory: str | os.PathLike) -> str:
     """Return a team key file in `directory`, made by keygen's code the first time."""
-    from achord_data_reporter.team_key import write_new_key
+    from achord_common.team_key import write_new_key
     os.makedirs(directory, exist_ok=True)
     path = os.path.join(os.fspath(directory), 'team.key')
     if not os.path.exists(path):

@@ -1,7 +1,7 @@
 """Diagnostics levels: growing counters raise them, quiet clears them; stranded data is ERROR."""
 
-from achord_data_reporter.health import (CounterWatch, Level, ProgressWatch, Rule, summary,
-                                         worst)
+from achord_common.health import (CounterWatch, Level, ProgressWatch, Rule, summary,
+                                  worst)
 import pytest
 
 RULES = (Rule('drop_bad_tag', Level.ERROR, 'datagrams with a bad tag'),

@@ -14,9 +14,9 @@ from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-from achord_data_reporter.data_classes import (DataClass, Durability, History, QosSpec,
-                                               qos_spec, Reliability, republisher_spec,
-                                               TRANSPORT_QOS)
+from achord_common.data_classes import (DataClass, Durability, History, QosSpec,
+                                        qos_spec, Reliability, republisher_spec,
+                                        TRANSPORT_QOS)
 
 _RELIABILITY = {Reliability.RELIABLE: ReliabilityPolicy.RELIABLE,
                 Reliability.BEST_EFFORT: ReliabilityPolicy.BEST_EFFORT}

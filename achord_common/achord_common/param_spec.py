@@ -1,7 +1,7 @@
 """
 Typed parameter declarations that cores can validate without rclpy.
 
-Each node lists its parameters as `ParamSpec`s; `achord_data_reporter.params` declares them
+Each node lists its parameters as `ParamSpec`s; `achord_common.params` declares them
 on the node with a full descriptor, and `check` gives the error a user sees when a value is
 wrong: it names the parameter, what was found and what is allowed.
 """

@@ -18,7 +18,7 @@ import enum
 import fnmatch
 from typing import Iterable, Mapping
 
-from achord_data_reporter.param_spec import ParamSpec
+from achord_common.param_spec import ParamSpec
 
 # The two health timers every node with CounterWatch / ProgressWatch declares.
 HEALTH_SPECS: tuple[ParamSpec, ...] = (

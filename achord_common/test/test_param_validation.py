@@ -2,8 +2,8 @@
 
 import pathlib
 
-from achord_data_reporter.param_spec import ParameterError, ParamSpec
-from achord_data_reporter.params import declare_all
+from achord_common.param_spec import ParameterError, ParamSpec
+from achord_common.params import declare_all
 import pytest
 import rclpy
 from rclpy.node import Node
@@ -49,7 +49,7 @@ def test_bad_parameter_file_is_rejected_naming_the_parameter(tmp_path, line, mes
 
 
 def test_descriptor_is_read_only_with_range():
-    from achord_data_reporter.params import descriptor
+    from achord_common.params import descriptor
     desc = descriptor(SPECS[1])
     assert desc.read_only
     assert (desc.integer_range[0].from_value, desc.integer_range[0].to_value) == (1, 65535)

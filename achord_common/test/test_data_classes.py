@@ -2,8 +2,8 @@
 
 import math
 
-from achord_data_reporter.data_classes import (DataClass, Durability, History, qos_spec,
-                                               Reliability)
+from achord_common.data_classes import (DataClass, Durability, History, qos_spec,
+                                        Reliability)
 import pytest
 
 

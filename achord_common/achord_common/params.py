@@ -13,7 +13,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 import yaml
 
-from achord_data_reporter.param_spec import ParameterError, ParamSpec
+from achord_common.param_spec import ParameterError, ParamSpec
 
 _INT64_MIN, _INT64_MAX = -2**63, 2**63 - 1
 
