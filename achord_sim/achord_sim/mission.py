@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import pathlib
 import signal
@@ -167,62 +166,7 @@ def _read_json(path: pathlib.Path) -> dict[str, Any]:
         return {}
 
 
-class Display:
-    """Where a run's output goes: the status block on a terminal, log lines, or nothing."""
-
-    def __init__(self, *, quiet: bool, tty: bool, log_file: pathlib.Path) -> None:
-        self.quiet, self.tty = quiet, tty
-        self._log = open(log_file, 'a', encoding='utf-8')
-        self._board: progress.Board | None = None
-        self._drawn = 0
-        self._last_line = -math.inf
-
-    def follow(self, board: progress.Board | None) -> None:
-        """Show this board (None: stop showing one)."""
-        self._board, self._drawn = board, 0
-
-    def process_output(self, name: str, line: str) -> None:
-        """Take one line of a child's output: to mission.log, and on screen unless hidden."""
-        self._log.write(f'[{name}] {line}\n')
-        if not self.quiet and not self.tty:
-            sys.stdout.write(f'[{name}] {line}\n')
-            sys.stdout.flush()
-
-    def say(self, text: str, *, always: bool = False) -> None:
-        """Print a line of the mission's own (the result is printed even when quiet)."""
-        self._log.write(text + '\n')
-        self._log.flush()
-        if always or not self.quiet:
-            try:
-                if self.tty and self._drawn:
-                    sys.stdout.write('\n')
-                    self._drawn = 0
-                print(text, flush=True)
-            except OSError:  # the terminal went away: mission.log has it
-                pass
-
-    def tick(self, elapsed_s: float) -> None:
-        """Refresh the status block (terminal) or print a status line every 10 s (log)."""
-        if self._board is None:
-            return
-        self._board.update()
-        if self.quiet:
-            return
-        if self.tty:
-            lines = self._board.lines(elapsed_s)
-            sys.stdout.write(progress.redraw(lines, self._drawn))
-            sys.stdout.flush()
-            self._drawn = len(lines)
-        elif elapsed_s - self._last_line >= 10.0:
-            self._last_line = elapsed_s
-            print(self._board.one_line(elapsed_s), flush=True)
-
-    def close(self) -> None:
-        """Close mission.log."""
-        self._log.close()
-
-
-def _wait(group: ProcessGroup, monitor: str, timeout_s: float, display: Display
+def _wait(group: ProcessGroup, monitor: str, timeout_s: float, display: progress.Display
           ) -> int | None:
     """Wait for the monitor's exit code; None on timeout or when another process died."""
     started = time.monotonic()
@@ -270,7 +214,7 @@ def write_report(run_dir: pathlib.Path, report: dict[str, Any], robots: tuple[st
     return report
 
 
-def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: Display, *,
+def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: progress.Display, *,
              mc_ordered: bool | None = None, replay: pathlib.Path | None = None,
              title: str = 'Simulated mission') -> dict[str, Any] | int:
     """Run one mission into run_dir; return its report (or an exit code when it cannot)."""
@@ -324,7 +268,8 @@ def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: Display, 
     return report
 
 
-def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Display) -> int:
+def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path,
+                    display: progress.Display) -> int:
     """
     Run the mission with mission-critical data unordered, then ordered; report both.
 
@@ -368,9 +313,12 @@ def compare_ordered(args: argparse.Namespace, run_dir: pathlib.Path, display: Di
             'max_delay_mission_critical_s':
                 report['metrics']['max_delay_by_class_s'].get('mission-critical', 0.0),
             **report['mc'],
-            'ok': report['ok'], 'table_i': report['table_i'], 'run_dir': name}
+            'ok': report['ok'], 'table_i': report['table_i'], 'run_dir': name,
+            'replays': 'unordered' if name == 'ordered' else None}
     plot = mission_plots.backlog_after_reconnect(events, run_dir / 'backlog_after_reconnect.png')
+    # Table I of the shipped setting (unordered, the team driving itself); both are in compare.
     doc = {'ok': all(r['ok'] for r in runs.values()), 'compare': compare,
+           'table_i': runs['unordered']['table_i'],
            'plots': {'backlog_after_reconnect': plot.name},
            'machine': machine()}
     (run_dir / 'report.json').write_text(json.dumps(doc, indent=1))
@@ -419,8 +367,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, _interrupt)
     run_dir = (args.run_dir or pathlib.Path(tempfile.mkdtemp(prefix='achord-mission-'))).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
-    display = Display(quiet=args.quiet, tty=sys.stdout.isatty(),
-                      log_file=run_dir / 'mission.log')
+    display = progress.Display(quiet=args.quiet, tty=sys.stdout.isatty(),
+                               log_file=run_dir / 'mission.log')
     try:
         if args.compare == 'ordered':
             return compare_ordered(args, run_dir, display)

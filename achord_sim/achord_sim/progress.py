@@ -5,13 +5,17 @@ The mission's progress while it runs: one status block, refreshed in place on a 
 each robot's behaviour state and backlog (the base's recorder log), radios left in its
 dispenser, and its bottleneck SNR to the base (the world's track). `lines` renders the block;
 `redraw` is what a terminal gets (cursor back up over the previous block). Pure apart from
-reading the files.
+reading the files. `Display` decides where a run's output goes: the block on a terminal,
+scrolling lines with a status line every 10 s elsewhere (CI), only the result when quiet, and
+everything to mission.log.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import pathlib
+import sys
 from typing import Any, Sequence
 
 from achord_sim import run_log
@@ -115,3 +119,58 @@ def redraw(lines: Sequence[str], previous: int) -> str:
     """Return the text that replaces a block of `previous` lines on a terminal with lines."""
     up = f'\x1b[{previous}F' if previous else ''
     return up + ''.join(f'\x1b[2K{line}\n' for line in lines)
+
+
+class Display:
+    """Where a run's output goes: the status block on a terminal, log lines, or nothing."""
+
+    def __init__(self, *, quiet: bool, tty: bool, log_file: pathlib.Path) -> None:
+        self.quiet, self.tty = quiet, tty
+        self._log = open(log_file, 'a', encoding='utf-8')
+        self._board: Board | None = None
+        self._drawn = 0
+        self._last_line = -math.inf
+
+    def follow(self, board: Board | None) -> None:
+        """Show this board (None: stop showing one)."""
+        self._board, self._drawn = board, 0
+
+    def process_output(self, name: str, line: str) -> None:
+        """Take one line of a child's output: to mission.log, and on screen unless hidden."""
+        self._log.write(f'[{name}] {line}\n')
+        if not self.quiet and not self.tty:
+            sys.stdout.write(f'[{name}] {line}\n')
+            sys.stdout.flush()
+
+    def say(self, text: str, *, always: bool = False) -> None:
+        """Print a line of the mission's own (the result is printed even when quiet)."""
+        self._log.write(text + '\n')
+        self._log.flush()
+        if always or not self.quiet:
+            try:
+                if self.tty and self._drawn:
+                    sys.stdout.write('\n')
+                    self._drawn = 0
+                print(text, flush=True)
+            except OSError:  # the terminal went away: mission.log has it
+                pass
+
+    def tick(self, elapsed_s: float) -> None:
+        """Refresh the status block (terminal) or print a status line every 10 s (log)."""
+        if self._board is None:
+            return
+        self._board.update()
+        if self.quiet:
+            return
+        if self.tty:
+            lines = self._board.lines(elapsed_s)
+            sys.stdout.write(redraw(lines, self._drawn))
+            sys.stdout.flush()
+            self._drawn = len(lines)
+        elif elapsed_s - self._last_line >= 10.0:
+            self._last_line = elapsed_s
+            print(self._board.one_line(elapsed_s), flush=True)
+
+    def close(self) -> None:
+        """Close mission.log."""
+        self._log.close()

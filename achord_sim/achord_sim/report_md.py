@@ -115,10 +115,12 @@ def compare_section(compare: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """Return the ordered-vs-unordered section of a compare run."""
     names = [n for n in ('ordered', 'unordered') if n in compare]
     out = ['## Ordered vs unordered mission-critical data', '',
-           'The same seeded mission twice; only the base\'s Data Reporter differs: with '
-           '`ordered`, mission-critical data is delivered in order and acknowledged only once '
-           'delivered, so what arrives after a loss stays queued at the robot until the gap '
-           'fills. Backlog is the robots\' measured buffer_status.', '',
+           'The same seeded mission twice on one radio channel: the ordered run replays the '
+           'unordered run\'s goals and radio drops (the same tracks over the same mesh), so '
+           'only the base\'s Data Reporter differs: with `ordered`, mission-critical data is '
+           'delivered in order and acknowledged only once delivered, so what arrives after a '
+           'loss stays queued at the robot until the gap fills. Backlog is the robots\' '
+           'measured buffer_status.', '',
            '| | ' + ' | '.join(names) + ' |', '|---|' + '---|' * len(names)]
     rows = (('peak_backlog_after_reconnect_bytes', 'peak backlog after reconnect',
              lambda v: f'{v / 1000:.0f} kB'),

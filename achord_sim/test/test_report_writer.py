@@ -5,7 +5,8 @@ import json
 from achord_sim import mission, report_md, run_log
 from achord_sim.mission_recorder import bag_counts, McapBag
 from achord_sim.msgdef import dependencies, full_text
-from achord_sim.progress import Board, redraw
+from achord_sim.progress import Board, Display, redraw
+import pytest
 
 ROBOTS = ('spot1', 'spot2')
 CLASSES = {'artifacts': 'mission-critical', 'telemetry': 'key'}
@@ -113,3 +114,31 @@ def test_the_status_block_follows_the_logs_and_redraws_in_place(tmp_path):
     assert 'spot1' in lines[2] and 'EXPLORING' in lines[2] and '30.0 dB' in lines[2]
     assert redraw(lines, 4).startswith('\x1b[4F')
     assert board.state['spot2']['delivered'] == 17
+
+
+@pytest.mark.parametrize('quiet, tty', [(True, False), (False, False), (False, True)])
+def test_the_display_shows_what_its_mode_promises_and_logs_everything(
+        tmp_path, capsys, quiet, tty):
+    _synthetic_run(tmp_path)
+    display = Display(quiet=quiet, tty=tty, log_file=tmp_path / 'mission.log')
+    display.follow(Board(tmp_path, ROBOTS))
+    display.process_output('spot1', 'a node line')
+    for elapsed in (0.5, 5.0, 10.6, 12.0):
+        display.tick(elapsed)
+    display.say('[mission] progress')
+    display.say('[mission] OK after 12.0 s', always=True)
+    display.close()
+    out = capsys.readouterr().out
+    log = (tmp_path / 'mission.log').read_text()
+    assert '[spot1] a node line' in log and '[mission] progress' in log  # always the whole run
+    assert '[mission] OK after 12.0 s' in out  # the result, in every mode
+    if quiet:
+        assert out == '[mission] OK after 12.0 s\n'
+    elif tty:  # the block redrawn in place, no scrolling process lines
+        assert '[spot1] a node line' not in out and out.count('\x1b[2K') > len(ROBOTS)
+        assert '\x1b[' in out.split('[mission] progress')[0]
+    else:  # CI: process lines scroll, one status line per 10 s (at 0.5 s and 10.6 s)
+        assert '[spot1] a node line' in out and '\x1b[' not in out
+        status = [line for line in out.splitlines() if line.startswith('[mission] ')
+                  and ' s: ' in line]
+        assert len(status) == 2, out
