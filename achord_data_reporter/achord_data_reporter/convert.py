@@ -57,7 +57,8 @@ def to_ack(ack: AckData) -> Ack:
     return Ack(source=ack.source, destination=ack.destination, topic=ack.topic,
                cumulative=ack.cumulative,
                ranges=[SeqRange(first=a, last=b) for a, b in ack.ranges],
-               stamp=to_time(ack.stamp_s), epoch=ack.epoch, auth=ack.auth)
+               stamp=to_time(ack.stamp_s), epoch=ack.epoch,
+               max_message_bytes=ack.max_message_bytes, auth=ack.auth)
 
 
 def from_ack(msg: Ack) -> AckData:
@@ -65,7 +66,8 @@ def from_ack(msg: Ack) -> AckData:
     return AckData(source=msg.source, destination=msg.destination, topic=msg.topic,
                    cumulative=msg.cumulative,
                    ranges=tuple((r.first, r.last) for r in msg.ranges),
-                   stamp_s=from_time(msg.stamp), epoch=msg.epoch, auth=bytes(msg.auth))
+                   stamp_s=from_time(msg.stamp), epoch=msg.epoch, auth=bytes(msg.auth),
+                   max_message_bytes=msg.max_message_bytes)
 
 
 def from_link_status(msg) -> list[PeerLinkData]:

@@ -8,8 +8,9 @@ informational and does not survive a float round trip exactly).
 
 Envelope tag over: source, destination, topic, type_name, data_class, seq, codec, raw_size,
 epoch, floor, the skip flag and the payload. Ack tag over: source, destination, topic,
-cumulative, every range, epoch. Strings and byte strings are length-prefixed, numbers fixed
-width, and each kind has its own subkey and label, so no two messages share an encoding.
+cumulative, every range, epoch, max_message_bytes (v2: a forged limit would make a source
+drop data as refused). Strings and byte strings are length-prefixed, numbers fixed width, and
+each kind has its own subkey and label, so no two messages share an encoding.
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ from achord_data_reporter.team_key import derive, TeamKeys
 
 TAG_BYTES = 16
 _ENVELOPE_LABEL = b'achord envelope v1\x00'
-_ACK_LABEL = b'achord ack v1\x00'
+_ACK_LABEL = b'achord ack v2\x00'
 _ENVELOPE_FIXED = struct.Struct('!BQBIQQB')
-_ACK_FIXED = struct.Struct('!QQI')
+_ACK_FIXED = struct.Struct('!QQQI')
 _RANGE = struct.Struct('!QQ')
 _LENGTH = struct.Struct('!I')
 
@@ -62,7 +63,8 @@ def _ack_tag(key: bytes, ack: AckData) -> bytes:
     mac = hmac.new(key, _ACK_LABEL, hashlib.sha256)
     for text in (ack.source, ack.destination, ack.topic):
         _text(mac, text)
-    mac.update(_ACK_FIXED.pack(ack.cumulative, ack.epoch, len(ack.ranges)))
+    mac.update(_ACK_FIXED.pack(ack.cumulative, ack.epoch, ack.max_message_bytes,
+                               len(ack.ranges)))
     for first, last in ack.ranges:
         mac.update(_RANGE.pack(first, last))
     return mac.digest()[:TAG_BYTES]

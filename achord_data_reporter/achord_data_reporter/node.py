@@ -55,9 +55,13 @@ HEALTH_RULES = (
     Rule('acks_beyond_sent', Level.ERROR, 'Acks beyond anything sent (state of an older '
                                           'store of this robot, or forged)'),
     Rule('undeliverable', Level.ERROR, 'received data that cannot be republished'),
+    # Messages lost by the size-limit policy (each also logged at ERROR once per stream).
     Rule('local_too_large', Level.ERROR, 'local messages above max_message_bytes refused'),
+    Rule('refused_too_large', Level.ERROR, 'sent messages refused by the path as too large'),
+    Rule('payload_too_large', Level.ERROR, 'Envelopes above max_message_bytes refused'),
+    Rule('withheld_too_large', Level.ERROR, 'Envelopes withheld by their source as too '
+                                            'large'),
     Rule('type_mismatch', Level.WARN, 'Envelopes of another type than the topic\'s refused'),
-    Rule('payload_too_large', Level.WARN, 'Envelopes above max_message_bytes refused'),
     Rule('refused_unsaved_*', Level.WARN, 'data refused over max_unsaved_bytes'),
     Rule('store_moved_aside', Level.WARN, 'unreadable store moved aside'),
     Rule('stale_epoch', Level.WARN, 'Envelopes from a retired store epoch'),
@@ -240,7 +244,8 @@ class DataReporterNode(Node):
         self._wake()
 
     def _on_link_status(self, msg: LinkStatus) -> None:
-        self.core.on_link_status(convert.from_link_status(msg), self._now())
+        self.core.on_link_status(convert.from_link_status(msg), self._now(),
+                                 carries_up_to_bytes=msg.max_message_bytes)
         self._wake()
 
     def _wake(self) -> None:

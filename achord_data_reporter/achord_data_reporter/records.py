@@ -36,6 +36,11 @@ class EnvelopeData:
         # payload with raw_size 0 cannot be data.
         return self.raw_size == 0 and not self.payload
 
+    @property
+    def is_withheld(self) -> bool:
+        """Return whether this says 'seq is above a size limit on the path: skip it'."""
+        return self.raw_size > 0 and not self.payload
+
 
 @dataclass(frozen=True)
 class AckData:
@@ -49,6 +54,7 @@ class AckData:
     stamp_s: float
     epoch: int = 0
     auth: bytes = b''  # end-to-end tag (envelope_auth.py); empty from a receiver without a key
+    max_message_bytes: int = 0  # the receiver's limit; 0: not said
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,19 @@ class ReceiveStream:
             out.extend(self._release_held())
         return Verdict.DELIVERED, out
 
+    def refuse(self, seq: int) -> list[tuple[int, bytes]]:
+        """
+        Count a message refused for good (above a size limit) as received, delivering nothing.
+
+        Key data behind it is then delivered in order past it; returns what is now
+        deliverable. The caller checked `classify` first.
+        """
+        before = self.received.cumulative
+        self.received.add(seq)
+        if self.ordered and self.received.cumulative != before:
+            return self._release_held()
+        return []
+
     def skip_through(self, seq: int) -> list[tuple[int, bytes]]:
         """Skip what the source shed (everything <= seq not yet here) and deliver what is held."""
         self.received.advance_to(seq)

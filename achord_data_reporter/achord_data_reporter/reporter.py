@@ -61,6 +61,11 @@ class _Stream:
     retired: tuple[int, ...] = ()
 
 
+def _lowest(*limits: int) -> float:
+    """Return the lowest of the limits said (0: not said; none said: no limit, inf)."""
+    return min((float(limit) for limit in limits if limit), default=math.inf)
+
+
 class Reporter:
     """Per-topic reliable queues between this robot and its peers."""
 
@@ -92,6 +97,10 @@ class Reporter:
         self._meters: dict[tuple[str, str], DrainRateMeter] = {}
         self._pacers: dict[str, LinkPacer] = {}
         self._rtt: dict[str, RttEstimator] = {}
+        # Message-size limits on the path, as learnt: each destination's own (its Acks) and
+        # the transport's (link_status); 0 until said.
+        self._dest_limits: dict[str, int] = {}
+        self._transport_limit = 0
         for topic in config.topics:
             for dest in topic.destinations:
                 self._queue(dest, topic)
@@ -191,22 +200,25 @@ class Reporter:
         """
         Take one serialized message from a local publisher of a shared topic.
 
-        A message above `max_message_bytes` is refused here, before it takes a sequence
-        number (ERROR once per topic, counted as `local_too_large`): nothing is queued that
-        the path could not carry, so the stream behind it is never blocked. Returns whether
-        the message was taken.
+        A message above `max_message_bytes` (or above the transport's, once link_status said
+        it) is refused here, before it takes a sequence number (ERROR once per topic,
+        counted as `local_too_large`): nothing is queued that the path could not carry, so
+        the stream behind it is never blocked. Returns whether the message was taken.
         """
         if self._over_unsaved(len(raw) * len(self._topics[topic_name].destinations),
                               'refused_unsaved_local'):
             return False
         topic = self._topics[topic_name]
-        if len(raw) > self.config.max_message_bytes:
+        limit = _lowest(self.config.max_message_bytes, self._transport_limit)
+        if len(raw) > limit:
             self.counters.inc('local_too_large')
+            whose = ('' if limit == self.config.max_message_bytes
+                     else " of the transport (mm_bridge)")
             self._error_once(f'toolarge:{topic_name}',
                              f'a message of {len(raw)} bytes on {topic.local_topic!r} (topic '
-                             f'{topic_name!r}) exceeds max_message_bytes = '
-                             f'{self.config.max_message_bytes}; it is refused, not sent '
-                             '(later ones are counted as local_too_large)')
+                             f'{topic_name!r}) exceeds max_message_bytes{whose} = {limit:.0f}; it '
+                             'is refused, not sent (later ones are counted as '
+                             'local_too_large)')
             return False
         if ident is not None:
             if self._replays.seen(topic.name, ident):
@@ -328,6 +340,9 @@ class Reporter:
                            f'{stream.state.received.cumulative}, window '
                            f'{self.config.reorder_window})')
             return
+        if env.raw_size > self.config.max_message_bytes or env.is_withheld:
+            self._refuse_too_large(stream, env)
+            return
         try:
             raw = decompress(env.codec, env.payload, env.raw_size,
                              max_bytes=self.config.max_message_bytes)
@@ -344,6 +359,28 @@ class Reporter:
         else:
             self._deliver(stream, ready, arrived=env.seq)
         self._mark(key)
+
+    def _refuse_too_large(self, stream: _Stream, env: EnvelopeData) -> None:
+        """
+        Skip a message above the size limit for good: counted, acknowledged, never blocking.
+
+        Above this receiver's max_message_bytes (refused before decoding) or withheld by its
+        source (above a limit further up the path). Its seq counts as received without a
+        delivery, so key data behind it is delivered in order past it; the Ack carries this
+        receiver's limit, by which the source counts it as refused, not delivered.
+        """
+        reason = 'withheld_too_large' if env.is_withheld else 'payload_too_large'
+        self.counters.inc(reason)
+        self._error_once(f'{reason}:{env.source}:{env.topic}',
+                         f'Envelope seq {env.seq} from {env.source!r} on {env.topic!r} of '
+                         f'{env.raw_size} bytes is above '
+                         + ('a limit on the path: its source withheld it'
+                            if env.is_withheld else
+                            f'max_message_bytes = {self.config.max_message_bytes}')
+                         + '; skipped and acknowledged as refused, the stream goes on (later '
+                         f'ones are counted as {reason})')
+        self._deliver(stream, stream.state.refuse(env.seq))
+        self._mark((env.source, env.topic))
 
     def _ordered(self, topic: str, data_class: int) -> bool:
         """
@@ -470,6 +507,8 @@ class Reporter:
                            f'{self.epoch}; ignored')
             return
         key = (ack.source, ack.topic)
+        if ack.max_message_bytes:
+            self._dest_limits[ack.source] = ack.max_message_bytes
         queue = self._queues.get(key)
         if queue is None:
             self.counters.inc('acks_unknown_queue')
@@ -490,14 +529,25 @@ class Reporter:
                 self._move_epoch_past(ack.epoch, 'an authentic Ack covers sequence numbers '
                                       'this store has not sent')
                 return
-        out = queue.ack(ack.cumulative, ack.ranges, now, self._rtt[ack.source].rto_s)
+        out = queue.ack(ack.cumulative, ack.ranges, now, self._rtt[ack.source].rto_s,
+                        refused_above=ack.max_message_bytes)
         for seq in out.acked:
             self.store.stage_dequeue(ack.source, ack.topic, seq)
         if out.skip_acked:
             self.store.stage_skip(ack.source, ack.topic, queue.skip_through, True)
-        if out.acked:
-            self.counters.inc('acked_messages', len(out.acked))
-            self.counters.inc(f'acked_messages.{ack.source}', len(out.acked))
+        if out.refused:
+            self.counters.inc('refused_too_large', len(out.refused))
+            self._error_once(f'refused:{key}',
+                             f'{ack.source!r} refused seq {out.refused[0]} of {ack.topic!r} '
+                             'as above a message-size limit on the path (its '
+                             f'max_message_bytes = {ack.max_message_bytes}, this robot\'s '
+                             f'{self.config.max_message_bytes}, the transport\'s '
+                             f'{self._transport_limit or "not said"}): lost by policy, the '
+                             'stream goes on (later ones are counted as refused_too_large)')
+        delivered = len(out.acked) - len(out.refused)
+        if delivered:
+            self.counters.inc('acked_messages', delivered)
+            self.counters.inc(f'acked_messages.{ack.source}', delivered)
             self._meters[key].acked(out.acked_bytes, now)
         if out.rtt_s is not None:
             self._rtt[ack.source].sample(out.rtt_s)
@@ -510,8 +560,18 @@ class Reporter:
         self._log_once(f'epochmove:{self.epoch}', f'{why}: this store moves from epoch {old} '
                        f'to {self.epoch}; receivers restart its streams from the floor')
 
-    def on_link_status(self, peers: list[PeerLinkData], now: float) -> None:
-        """Take the transport's view of each peer link."""
+    def on_link_status(self, peers: list[PeerLinkData], now: float, *,
+                       carries_up_to_bytes: int = 0) -> None:
+        """Take the transport's view of each peer link (and its message limit, 0: not said)."""
+        if carries_up_to_bytes and carries_up_to_bytes != self._transport_limit:
+            self._transport_limit = carries_up_to_bytes
+            if carries_up_to_bytes < self.config.max_message_bytes:
+                self._error_once(f'transportlimit:{carries_up_to_bytes}',
+                                 f'the transport (mm_bridge) carries messages up to '
+                                 f'{carries_up_to_bytes} bytes, below this reporter\'s '
+                                 f'max_message_bytes = {self.config.max_message_bytes}: larger '
+                                 'ones are refused (local_too_large) or, queued already, '
+                                 'withheld (refused_too_large); give both the same value')
         for peer in peers:
             pacer = self._pacers.get(peer.peer)
             if pacer is None:
@@ -615,7 +675,8 @@ class Reporter:
             else ()
         ack = AckData(source=self.robot_id, destination=key[0], topic=key[1],
                       cumulative=received.cumulative, ranges=tuple(ranges),
-                      stamp_s=now, epoch=stream.epoch)
+                      stamp_s=now, epoch=stream.epoch,
+                      max_message_bytes=self.config.max_message_bytes)
         return replace(ack, auth=self.auth.sign_ack(ack)) if self.auth.enabled else ack
 
     def _release(self, now: float) -> list[EnvelopeData]:
@@ -675,9 +736,15 @@ class Reporter:
         else:
             if item.sends > 1:
                 self.counters.inc('resends')
+            # Above a limit on the path (the destination's or the transport's): sent withheld,
+            # without its payload, so the receiver skips it at once and the link carries
+            # nothing it would refuse. The Ack that covers it counts it as refused.
+            item.withheld = item.withheld or item.raw_size > _lowest(
+                self._dest_limits.get(queue.destination, 0), self._transport_limit)
             env = EnvelopeData(self.robot_id, queue.destination, topic.name, topic.type_name,
                                int(topic.data_class), item.seq, item.codec, item.raw_size,
-                               item.payload, item.stamp, self.epoch, floor)
+                               b'' if item.withheld else item.payload, item.stamp,
+                               self.epoch, floor)
         return replace(env, auth=self.auth.sign_envelope(env)) if self.auth.enabled else env
 
     # -- metrics ----------------------------------------------------------------------------

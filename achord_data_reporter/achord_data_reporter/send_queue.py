@@ -51,6 +51,9 @@ class Outgoing:
     # Whether the ACK of this copy measures a round trip: sent once (Karn's rule) and not
     # held through an outage.
     sample: bool = False
+    # Sent without its payload, as above a message-size limit on the path: its ACK means
+    # refused, not delivered.
+    withheld: bool = False
 
 
 @dataclass(frozen=True)
@@ -74,7 +77,9 @@ class AckOutcome:
     """What one ACK removed from the queue."""
 
     acked: list[int] = field(default_factory=list)
-    acked_bytes: int = 0
+    # Of `acked`, those the receiver refused as above a size limit (or sent withheld).
+    refused: list[int] = field(default_factory=list)
+    acked_bytes: int = 0  # of the delivered ones
     rtt_s: float | None = None
     skip_acked: bool = False
 
@@ -233,7 +238,7 @@ class SendQueue:
         return now < self._due_at(probe.timer_from, probe.sends, rto_s, max_rto_s)
 
     def ack(self, cumulative: int, ranges: Iterable[tuple[int, int]], now: float,
-            rto_s: float = math.inf) -> AckOutcome:
+            rto_s: float = math.inf, *, refused_above: int = 0) -> AckOutcome:
         """
         Remove what an ACK covers; measure the round trip of messages sent only once.
 
@@ -243,6 +248,10 @@ class SendQueue:
         within `rto_s` after that copy was expected to leave the transport; before, or much
         later, it is the first copy's (which waited in the transport queue or an outage)
         and proves nothing about what was sent since.
+
+        A removed message sent withheld, or whose raw_size is above `refused_above` (the
+        receiver's limit, 0: not said), was refused by the receiver, not delivered: it is
+        listed in `refused` too.
         """
         out = AckOutcome()
         removed: list[Outgoing] = []
@@ -251,7 +260,7 @@ class SendQueue:
             seq = next(iter(items))
             if seq > cumulative:
                 break
-            removed.append(self._remove(seq, out, now, rto_s))
+            removed.append(self._remove(seq, out, now, rto_s, refused_above))
         for first, last in ranges:
             if last < first or last <= cumulative:
                 continue
@@ -262,7 +271,7 @@ class SendQueue:
                 candidates = [s for s in items if first <= s <= last]
             for seq in candidates:
                 if seq in items:
-                    removed.append(self._remove(seq, out, now, rto_s))
+                    removed.append(self._remove(seq, out, now, rto_s, refused_above))
         if not self.skip_acked and cumulative >= self.skip_through:
             self.skip_acked = True
             out.skip_acked = True
@@ -285,12 +294,16 @@ class SendQueue:
         """Return whether an ACK now can be for the last copy (not for an earlier one)."""
         return item.sent_at == item.first_sent_at or 0.0 <= now - item.departs_at <= rto_s
 
-    def _remove(self, seq: int, out: AckOutcome, now: float, rto_s: float) -> Outgoing:
+    def _remove(self, seq: int, out: AckOutcome, now: float, rto_s: float,
+                refused_above: int) -> Outgoing:
         item = self._items.pop(seq)
         self._inflight.pop(seq, None)
         self.queued_bytes -= len(item.payload)
         out.acked.append(seq)
-        out.acked_bytes += len(item.payload)
+        if item.withheld or 0 < refused_above < item.raw_size:
+            out.refused.append(seq)
+        else:
+            out.acked_bytes += len(item.payload)
         if item.sent_at is not None:
             left = item.sent_at if self._fresh(item, now, rto_s) else item.first_sent_at
             if left is not None and left > self._acked_sent_at:

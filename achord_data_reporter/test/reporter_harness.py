@@ -47,12 +47,14 @@ class Pair:
     """spot1 sends to base; the wire loses/duplicates/reorders with a seeded RNG."""
 
     def __init__(self, clock, *, loss=0.0, dup=0.0, reorder=0.0, seed=0, paths=('', ''),
-                 topics=TOPICS, keys=(TeamKeys(None), TeamKeys(None)), **extra):
+                 topics=TOPICS, keys=(TeamKeys(None), TeamKeys(None)), receiver_extra=None,
+                 **extra):
         self.clock = clock
         self.rng = random.Random(seed)
         self.loss, self.dup, self.reorder = loss, dup, reorder
         self.topics = topics
         self.extra = extra
+        self.receiver_extra = dict(extra, **(receiver_extra or {}))  # the base's own values
         self.paths = paths
         self.keys = list(keys)  # (sender, receiver); change one, then restart() that side
         self.delivered = []
@@ -62,7 +64,8 @@ class Pair:
         self.receiver = self._make('base', 1)
 
     def _make(self, robot, index):
-        cfg = make_config(robot, self.topics if robot == 'spot1' else [], **self.extra)
+        cfg = make_config(robot, self.topics if robot == 'spot1' else [],
+                          **(self.extra if robot == 'spot1' else self.receiver_extra))
         store = Store(self.paths[index])
         return Reporter(cfg, store, now=self.clock(), auth=EndToEndAuth(self.keys[index]))
 

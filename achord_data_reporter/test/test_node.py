@@ -54,7 +54,7 @@ SPOT_TOPICS = [
 class Wired:
     """spot1 -> base over DDS: spot1's outbox is base's inbox, base's ack_out spot1's ack_in."""
 
-    def __init__(self, ctx, tmp_path, *, connect_acks=True, extra=()):
+    def __init__(self, ctx, tmp_path, *, connect_acks=True, extra=(), base_extra=()):
         root = f'/dr_node_{os.getpid()}_{time.monotonic_ns() % 10**6}'
         self.spot_ns, self.base_ns = f'{root}/spot1', f'{root}/base'
         ack_target = f'{self.spot_ns}/achord/ack_in' if connect_acks else f'{root}/nowhere'
@@ -65,7 +65,7 @@ class Wired:
                            *SPOT_TOPICS, *extra],
             [f'achord/outbox:={self.base_ns}/achord/inbox']))
         self.base = DataReporterNode(context=ctx, cli_args=_args(
-            self.base_ns, ['robot_id:=base', store, key, 'status_period_s:=0.2'],
+            self.base_ns, ['robot_id:=base', store, key, 'status_period_s:=0.2', *base_extra],
             [f'achord/ack_out:={ack_target}']))
         self.probe = Node('probe', namespace=root, context=ctx)
         self.chatter = self.probe.create_publisher(String, 'spot1/chatter', qos.KEY)
@@ -358,6 +358,33 @@ def test_a_message_above_the_limit_is_refused_and_the_stream_behind_it_continues
             return any(s.name.startswith(w.spot_ns) and 'local_too_large' in s.message
                        for d in w.diagnostics for s in d.status)
         assert _spin_until(w.executor, flagged)
+    finally:
+        w.close()
+
+
+def test_a_message_above_the_receivers_limit_is_refused_counted_and_never_blocks(
+        context, tmp_path):
+    w = Wired(context, tmp_path, base_extra=['max_message_bytes:=4096'])
+    try:
+        w.chatter.publish(String(data='before'))
+        w.chatter.publish(String(data='x' * 5000))  # taken by spot1, refused by the base
+        for i in range(3):
+            w.chatter.publish(String(data=f'after {i}'))
+        assert _spin_until(w.executor, lambda: w.spot.core.counters['acked_messages'] == 4)
+        w.chatter.publish(String(data='y' * 5000))  # now known: sent withheld
+        w.chatter.publish(String(data='last'))
+        assert _spin_until(w.executor, lambda: len(w.got['chatter']) >= 5
+                           and w.spot.core.counters['refused_too_large'] == 2)
+        assert w.got['chatter'] == ['before'] + [f'after {i}' for i in range(3)] + ['last']
+        assert w.base.core.counters['payload_too_large'] == 1
+        assert w.base.core.counters['withheld_too_large'] == 1
+        assert _spin_until(w.executor, lambda: w.status and w.status[-1].total_messages == 0)
+
+        def flagged(ns, counter):
+            return any(s.name.startswith(ns + '/') and s.level == s.ERROR and counter in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, lambda: flagged(w.spot_ns, 'refused_too_large')
+                           and flagged(w.base_ns, 'payload_too_large'))
     finally:
         w.close()
 

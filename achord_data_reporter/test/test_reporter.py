@@ -397,14 +397,72 @@ def test_a_local_message_above_the_limit_is_refused_and_the_stream_behind_it_con
     assert pair.sender.buffer_status(clock()).total_messages == 0
 
 
-def test_a_received_envelope_above_the_limit_is_refused_before_decoding(clock):
+def test_a_received_envelope_above_the_limit_is_refused_before_decoding_and_acknowledged(
+        clock):
     pair = Pair(clock, max_message_bytes=4096)
     r = pair.receiver
     r.on_envelope(EnvelopeData('spot1', 'base', 'map', 'std_msgs/msg/String', 1, 1, 2,
                                4 << 30, b'\x78\x9c' + b'\x00' * 100, 0.0), clock())
     out = r.tick(clock.advance(1.0))
-    assert out.deliveries == [] and out.acks == []
+    assert out.deliveries == []
+    out.acks += r.tick(clock.advance(1.0)).acks
+    # Final, not resent for ever: acknowledged, with the limit that refused it.
+    assert [(a.cumulative, a.max_message_bytes) for a in out.acks] == [(1, 4096)]
     assert r.counters['payload_too_large'] == 1
+
+
+def _sent_sizes(pair, seconds, dt=0.01):
+    """Run the pair; return (seq, payload bytes) of every Envelope the sender sent."""
+    sent = []
+    for _ in range(int(seconds / dt)):
+        out, _ = pair.step(dt)
+        sent += [(e.topic, e.seq, len(e.payload)) for e in out.envelopes]
+    return sent
+
+
+@pytest.mark.parametrize('topic', ['map', 'artifacts'])
+def test_a_message_above_the_receivers_limit_is_skipped_by_both_sides_counted(clock, topic):
+    pair = Pair(clock, max_message_bytes=1 << 20, receiver_extra={'max_message_bytes': 4096})
+    _publish(pair, topic, 2)
+    pair.sender.on_local(topic, b'big' * 3000, None, clock())  # seq 3: 9000 bytes
+    _publish(pair, topic, 3, start=3)
+    sent = _sent_sizes(pair, 1.0)
+    # Sent once (the sender did not know the limit yet), refused and acknowledged: the
+    # stream goes on past it, key data in order, and nothing is resent.
+    copies = [size for _, seq, size in sent if seq == 3]
+    assert len(copies) == 1 and copies[0] > 0
+    assert sorted(pair.seqs(topic)) == [1, 2, 4, 5, 6]
+    assert pair.receiver.counters['payload_too_large'] == 1
+    assert pair.sender.counters['refused_too_large'] == 1
+    assert pair.sender.counters['acked_messages'] == 5
+    assert pair.sender.buffer_status(clock()).total_messages == 0
+    # Now the sender knows the receiver's limit: the next big one goes withheld, no payload.
+    pair.sender.on_local(topic, b'big' * 3000, None, clock())
+    _publish(pair, topic, 1, start=6)
+    sent = _sent_sizes(pair, 1.0)
+    assert (topic, 7, 0) in sent
+    assert sorted(pair.seqs(topic)) == [1, 2, 4, 5, 6, 8]
+    assert pair.receiver.counters['withheld_too_large'] == 1
+    assert pair.sender.counters['refused_too_large'] == 2
+    assert pair.sender.counters['resends'] == 0
+
+
+def test_a_message_above_the_transports_limit_is_refused_or_withheld(clock):
+    pair = Pair(clock, max_message_bytes=1 << 20)
+    pair.sender.on_local('map', b'big' * 3000, None, clock())  # queued before it knew
+    _publish(pair, 'map', 1, start=1)
+    pair.sender.on_link_status([PeerLinkData('base', True, 1e6, 0)], clock(),
+                               carries_up_to_bytes=4096)
+    # Known now: refused at intake, before a sequence number.
+    assert pair.sender.on_local('map', b'big' * 3000, None, clock()) is False
+    _publish(pair, 'map', 1, start=2)
+    sent = _sent_sizes(pair, 1.0)
+    assert ('map', 1, 0) in sent, 'withheld: the bridge would refuse it'
+    assert pair.seqs('map') == [2, 3]
+    assert pair.sender.counters['local_too_large'] == 1
+    assert pair.sender.counters['refused_too_large'] == 1
+    assert pair.receiver.counters['withheld_too_large'] == 1
+    assert pair.sender.buffer_status(clock()).total_messages == 0
 
 
 def test_an_envelope_of_another_type_than_the_topics_is_refused_and_counted(clock):

@@ -15,11 +15,13 @@ from std_msgs.msg import Header
 from achord_mm_bridge.peer_link import LinkStats
 
 
-def to_link_status(robot: str, links: Iterable[LinkStats], stamp: Time) -> LinkStatus:
-    """Build link_status from per-peer figures."""
+def to_link_status(robot: str, links: Iterable[LinkStats], stamp: Time, *,
+                   max_message_bytes: int = 0) -> LinkStatus:
+    """Build link_status from per-peer figures (and the largest message carried)."""
     msg = LinkStatus()
     msg.header.stamp = stamp
     msg.robot = robot
+    msg.max_message_bytes = max_message_bytes
     for link in links:
         msg.peers.append(PeerLink(
             peer=link.peer, connected=link.connected, rtt_s=float(link.rtt_s),

@@ -168,8 +168,10 @@ class BridgeNode(Node):
                        'messages (add it to peer_ids or let it announce itself)',
                        once_key='dest:' + destination)
         elif result is SubmitResult.FULL:
-            self._drop('queue_full', f"queue towards '{destination}' is full; the reporter "
-                       'will resend (link_status.queued_bytes says how much waits)')
+            # Per topic, so that /diagnostics names what is dropped, not only where to.
+            self._drop(f'queue_full.{topic}', f"queue towards '{destination}' is full: a "
+                       f"message on '{topic}' dropped; the reporter will resend "
+                       '(link_status.queued_bytes says how much waits)')
         else:
             self.counters['drop_too_large'] += 1
             self.get_logger().error(
@@ -265,7 +267,8 @@ class BridgeNode(Node):
         if self.auth.verified_with_previous:
             counters['verified_with_previous_key'] = self.auth.verified_with_previous
         stamp = self.get_clock().now().to_msg()
-        self.link_status.publish(to_link_status(self.config.robot_id, links, stamp))
+        self.link_status.publish(to_link_status(self.config.robot_id, links, stamp,
+                                                max_message_bytes=self.carries_up_to_bytes))
         now = time.monotonic()
         problems = self._counter_watch.update(counters, now)
         # Hop-level progress is counted per bridge, not per peer: any acknowledged message.

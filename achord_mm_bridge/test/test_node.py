@@ -89,6 +89,8 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
         assert acks[0].cumulative == 20 and acks[0].ranges[0].last == 25
         assert spin_until(executor, lambda: any(
             p.connected and p.peer == 'bravo' for s in status for p in s.peers))
+        # The reporter learns from it what the bridge carries (larger ones are withheld).
+        assert status[-1].max_message_bytes == a.carries_up_to_bytes > 0
         assert a.counters['drop_unknown_destination'] == 1
         _, counters = a.transport.stats()
         assert spin_until(executor, lambda: any(

@@ -17,6 +17,11 @@ builtin_interfaces/Time stamp
 # The epoch of the acknowledged data (its Envelopes' epoch): a source ignores Acks of
 # another epoch, which describe a store it no longer has.
 uint64 epoch
+# The receiver's max_message_bytes (0: not said): a message above it is refused by the
+# receiver and acknowledged all the same, so the stream goes on past it. The source counts a
+# message this Ack covers whose raw_size is above it as refused (lost by policy), not
+# delivered, and sends later ones above it withheld (see Envelope.msg).
+uint64 max_message_bytes
 # End-to-end authentication tag: truncated HMAC-SHA256 with the team key's Ack subkey over
 # every field above except `stamp` (achord_data_reporter/envelope_auth.py). Empty when the
 # receiver runs without a key (allow_unauthenticated).

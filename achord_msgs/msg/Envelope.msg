@@ -28,7 +28,11 @@ uint64 seq
 uint8 codec
 # Size of the serialized message before compression, in bytes.
 uint32 raw_size
-# Serialized message, compressed with `codec`.
+# Serialized message, compressed with `codec`. Empty in two markers (a serialized ROS
+# message is never empty): with raw_size 0 a skip marker ("every seq <= seq you do not have
+# was shed"); with raw_size > 0 a withheld message ("this seq is above a message-size limit
+# on the path, the source does not send it": the receiver skips it, counted, and
+# acknowledges it, so in-order delivery moves past it).
 uint8[] payload
 # Time at which the source received the message from its local publisher.
 builtin_interfaces/Time stamp
