@@ -74,6 +74,12 @@ BASE_SPECS = (
               'History depth of every republisher (mission-critical ones too) and the most '
               'deliveries each has out unacknowledged by its local subscribers',
               minimum=1, maximum=100_000),
+    ParamSpec('max_local_waiting_bytes', 256 * 1024 * 1024,
+              'Most received bytes held in RAM for the local subscribers (held for order, '
+              'waiting to be published, out unacknowledged): beyond it new Envelopes are '
+              'refused unacknowledged, so their sources keep them (backpressure, counted as '
+              'refused_local_waiting); one message is always taken when none waits',
+              minimum=65536, maximum=2**40),
     ParamSpec('accept_unconfigured', True,
               'Republish data of topics not listed here, under remote_topic_default'),
     ParamSpec('remote_topic_default', '{source}/{topic}',
@@ -171,6 +177,7 @@ class ReporterConfig:
     previous_key_file: str = ''
     allow_unauthenticated: bool = False
     max_unsaved_bytes: int = 16 * 1024 * 1024
+    max_local_waiting_bytes: int = 256 * 1024 * 1024
     diagnostics_quiet_s: float = 30.0
     diagnostics_stranded_after_s: float = 60.0
 
@@ -275,6 +282,7 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         previous_key_file=base['previous_key_file'],
         allow_unauthenticated=base['allow_unauthenticated'],
         max_unsaved_bytes=base['max_unsaved_bytes'],
+        max_local_waiting_bytes=base['max_local_waiting_bytes'],
         diagnostics_quiet_s=base['diagnostics.quiet_s'],
         diagnostics_stranded_after_s=base['diagnostics.stranded_after_s'],
     )

@@ -26,11 +26,12 @@ K = TypeVar('K', bound=Hashable)
 
 
 class _Outlet:
-    __slots__ = ('waiting', 'unacked')
+    __slots__ = ('waiting', 'unacked', 'unacked_bytes')
 
     def __init__(self) -> None:
         self.waiting: deque[Delivery] = deque()
         self.unacked: list[Delivery] = []
+        self.unacked_bytes = 0
 
 
 class LocalRelease(Generic[K]):
@@ -46,6 +47,9 @@ class LocalRelease(Generic[K]):
         self.unacked = 0
         self.peak_waiting = 0
         self.peak_unacked = 0
+        # Payload bytes waiting or out unacknowledged: what this holds in RAM.
+        self.bytes = 0
+        self.peak_bytes = 0
 
     def add(self, key: K, delivery: Delivery) -> None:
         """Queue a delivery for the republisher `key` (published by the next `pump`)."""
@@ -56,6 +60,8 @@ class LocalRelease(Generic[K]):
         self._active[key] = None
         self.waiting += 1
         self.peak_waiting = max(self.peak_waiting, self.waiting)
+        self.bytes += len(delivery.payload)
+        self.peak_bytes = max(self.peak_bytes, self.bytes)
 
     def pump(self, publish: Callable[[K, Delivery], bool],
              all_acked: Callable[[K], bool]) -> list[Delivery]:
@@ -70,15 +76,20 @@ class LocalRelease(Generic[K]):
             outlet = self._outlets[key]
             if outlet.unacked and all_acked(key):
                 self.unacked -= len(outlet.unacked)
+                self.bytes -= outlet.unacked_bytes
                 outlet.unacked = []
+                outlet.unacked_bytes = 0
             while outlet.waiting and len(outlet.unacked) < self.max_unacked:
                 delivery = outlet.waiting.popleft()
                 self.waiting -= 1
                 confirmed.append(delivery)
                 if publish(key, delivery):
                     outlet.unacked.append(delivery)
+                    outlet.unacked_bytes += len(delivery.payload)
                     self.unacked += 1
                     self.peak_unacked = max(self.peak_unacked, self.unacked)
+                else:
+                    self.bytes -= len(delivery.payload)
             if not outlet.waiting and not outlet.unacked:
                 del self._active[key]
         return confirmed

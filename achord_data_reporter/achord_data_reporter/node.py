@@ -63,6 +63,8 @@ HEALTH_RULES = (
                                             'large'),
     Rule('type_mismatch', Level.WARN, 'Envelopes of another type than the topic\'s refused'),
     Rule('refused_unsaved_*', Level.WARN, 'data refused over max_unsaved_bytes'),
+    Rule('refused_local_waiting', Level.WARN, 'Envelopes held back (unacknowledged) while '
+                                              'local subscribers are slow'),
     Rule('store_moved_aside', Level.WARN, 'unreadable store moved aside'),
     Rule('stale_epoch', Level.WARN, 'Envelopes from a retired store epoch'),
     Rule('floor_advances', Level.WARN, 'floor advances (data the source no longer has)'),
@@ -268,6 +270,7 @@ class DataReporterNode(Node):
         for delivery in out.deliveries:
             self._local.add((delivery.source, delivery.topic), delivery)
         confirmed = self._local.pump(self._deliver, self._all_acked) if self._local else []
+        self.core.local_backlog_bytes = self._local.bytes
         try:
             self.core.mark_published(confirmed)
         except StoreError as error:  # the next tick commits it
@@ -344,7 +347,9 @@ class DataReporterNode(Node):
                   'unsaved_bytes': self.store.staged_bytes,
                   'eta_s': status.total_eta_s, 'local_waiting': self._local.waiting,
                   'local_unacked': self._local.unacked,
-                  'local_peak_waiting': self._local.peak_waiting, **health,
+                  'local_peak_waiting': self._local.peak_waiting,
+                  'local_waiting_bytes': self.core.local_waiting_bytes(),
+                  'local_peak_bytes': self._local.peak_bytes, **health,
                   **{f'matched.{name}': count for name, count in transport.items()}}
         if self.disabled_topics:
             values['disabled_topics'] = ','.join(self.disabled_topics)  # type: ignore[assignment]

@@ -122,6 +122,14 @@ class Reporter:
         self._deliveries: list[Delivery] = [
             Delivery(source, topic, type_name, data_class, seq, payload, epoch)
             for source, topic, epoch, seq, data_class, type_name, payload in loaded.pending]
+        # Received bytes in RAM on their way to the local subscribers: held for order here,
+        # delivered and not yet handed out here, and (set by the node after each release)
+        # waiting or out unacknowledged there. Bounded by max_local_waiting_bytes.
+        self._held_bytes = sum(len(p) for s in self._streams.values()
+                               for p in s.state.held.values())
+        self._undelivered_bytes = sum(len(d.payload) for d in self._deliveries)
+        #: Bytes the node holds for its local subscribers (waiting or unacknowledged).
+        self.local_backlog_bytes = 0
         self.counters.inc('redelivered_after_restart', len(self._deliveries))
         # Deliveries handed out and not yet confirmed published (`mark_published`).
         self._handed_out: dict[tuple[str, str, int, int], None] = {}
@@ -343,6 +351,10 @@ class Reporter:
         if env.raw_size > self.config.max_message_bytes or env.is_withheld:
             self._refuse_too_large(stream, env)
             return
+        state = stream.state
+        to_hold = state.ordered and env.seq > state.received.cumulative + 1
+        if self._over_local_waiting(env.raw_size, to_hold=to_hold):
+            return  # not acknowledged: the source keeps it and resends
         try:
             raw = decompress(env.codec, env.payload, env.raw_size,
                              max_bytes=self.config.max_message_bytes)
@@ -355,6 +367,7 @@ class Reporter:
         verdict, ready = stream.state.accept(env.seq, raw)
         if verdict is Verdict.HELD:
             self.store.stage_hold(env.source, env.topic, env.seq, raw)
+            self._held_bytes += len(raw)
             self.counters.inc('held')
         else:
             self._deliver(stream, ready, arrived=env.seq)
@@ -420,6 +433,30 @@ class Reporter:
         self.counters.inc(counter)
         return True
 
+    def local_waiting_bytes(self) -> int:
+        """Return the received bytes in RAM on their way to the local subscribers."""
+        return self._held_bytes + self._undelivered_bytes + self.local_backlog_bytes
+
+    def _over_local_waiting(self, size: int, *, to_hold: bool) -> bool:
+        """
+        Refuse new data while the bytes for slow local subscribers are at their bound.
+
+        Backpressure, not loss: the Envelope is not acknowledged, so its source keeps it
+        (counted there as queued) and resends it once the subscribers caught up. Only new
+        data counts: what was acknowledged already stays acknowledged. A message that would
+        be delivered at once is always taken when nothing waits for the subscribers (only
+        held key data, which may be waiting for it, or nothing at all), however large: so
+        held data never blocks its own gap, and the bytes stay within the bound plus one
+        message. Data to be held (key data above a gap) is taken only within the bound.
+        """
+        deliverable = self._undelivered_bytes + self.local_backlog_bytes
+        total = deliverable + self._held_bytes
+        if total + size <= self.config.max_local_waiting_bytes or not total or (
+                not to_hold and not deliverable):
+            return False
+        self.counters.inc('refused_local_waiting')
+        return True
+
     def _fresh_state(self, env: EnvelopeData) -> ReceiveStream:
         state = ReceiveStream(ordered=self._ordered(env.topic, env.data_class),
                               window=self.config.reorder_window)
@@ -467,6 +504,8 @@ class Reporter:
         for seq, payload in ready:
             if seq != arrived:  # it was held, so it is in the store's held table
                 self.store.stage_release(stream.source, stream.topic, seq)
+                self._held_bytes -= len(payload)
+            self._undelivered_bytes += len(payload)
             self._deliveries.append(Delivery(stream.source, stream.topic, stream.type_name,
                                              stream.data_class, seq, payload, stream.epoch))
             self.store.stage_pending((stream.source, stream.topic, stream.epoch, seq,
@@ -606,6 +645,9 @@ class Reporter:
         self._staged_items.clear()
         out = TickOutput(deliveries=self._deliveries)
         self._deliveries = []
+        # Handed to the node, which says what it still holds through local_backlog_bytes
+        # (set before the next input is taken).
+        self._undelivered_bytes = 0
         for d in out.deliveries:
             self._handed_out[(d.source, d.topic, d.epoch, d.seq)] = None
         self.counters.inc('delivered', len(out.deliveries))

@@ -340,6 +340,54 @@ def test_a_slow_local_subscriber_gets_every_acknowledged_message(context, tmp_pa
     assert waiting == n and unacked <= 100
 
 
+def test_a_slow_local_subscriber_holds_back_its_sources_within_the_waiting_bound(
+        context, tmp_path):
+    import threading
+
+    from achord_data_reporter.data_classes import History, qos_spec
+    from achord_data_reporter.testing import fresh_context as other_context
+
+    bound, n = 65536, 120
+    fast_resend = ['initial_rto_s:=0.2', 'min_rto_s:=0.1', 'max_rto_s:=1.0']
+    w = Wired(context, tmp_path, extra=fast_resend,
+              base_extra=[f'max_local_waiting_bytes:={bound}'])
+    got = []
+    with other_context() as sub_ctx:
+        listener = Node('slow', namespace=w.base_ns, context=sub_ctx)
+        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
+
+        def slow(msg):
+            time.sleep(0.002)
+            got.append(msg.data)
+        listener.create_subscription(String, 'spot1/chatter', slow, profile)
+        sub_exec = SingleThreadedExecutor(context=sub_ctx)
+        sub_exec.add_node(listener)
+        stop = threading.Event()
+        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
+                                                  for _ in iter(stop.is_set, True)])
+        thread.start()
+        try:
+            w.chatter.publish(String(data='first'))
+            assert _spin_until(w.executor, lambda: got == ['first'])
+            sent = ['first'] + [f'm{i:05d}'.ljust(4000, '.') for i in range(n)]
+            for i, data in enumerate(sent[1:]):
+                w.chatter.publish(String(data=data))
+                if i % 20 == 19:  # within the local subscription's keep-last depth
+                    assert _spin_until(w.executor, lambda: w.spot.core.counters[
+                        'local_messages'] == i + 2)
+            _spin_until(w.executor, lambda: len(got) >= len(sent) and w.spot.core.counters[
+                'acked_messages'] == len(sent), deadline_s=60.0)
+        finally:
+            stop.set()
+            thread.join()
+            listener.destroy_node()
+            w.close()
+    assert got == sent  # every one, in order
+    assert w.spot.core.counters['acked_messages'] == len(sent)
+    assert w.base.core.counters['refused_local_waiting'] > 0, 'the sources were held back'
+    assert w.base._local.peak_bytes <= bound + 4100  # plus one message at most
+
+
 def test_a_message_above_the_limit_is_refused_and_the_stream_behind_it_continues(
         context, tmp_path):
     w = Wired(context, tmp_path, extra=['max_message_bytes:=4096'])

@@ -599,3 +599,26 @@ def test_the_ordered_option_is_for_mission_critical_and_key_is_always_ordered():
          'ordered': True},
         {'name': 'k', 'type': 'std_msgs/msg/String', 'data_class': 'key'}])
     assert [t.ordered for t in cfg.topics] == [False, True, True]
+
+
+def test_a_slow_local_consumer_gets_every_message_within_the_waiting_bound(clock):
+    bound = 65536
+    pair = Pair(clock, receiver_extra={'max_local_waiting_bytes': bound}, min_rto_s=0.05,
+                initial_rto_s=0.1, max_rto_s=0.5)
+    _publish(pair, 'map', 120, size=4000)
+    _publish(pair, 'artifacts', 40, size=4000)
+    # The node's side: what was handed out waits for a consumer that takes 2 per step.
+    waiting, consumed, peak = [], [], 0
+    for _ in range(2000):
+        pair.step()
+        waiting += pair.delivered
+        pair.delivered = []
+        consumed += waiting[:2]
+        del waiting[:2]
+        pair.receiver.local_backlog_bytes = sum(len(d.payload) for d in waiting)
+        peak = max(peak, pair.receiver.local_waiting_bytes())
+    assert [d.seq for d in consumed if d.topic == 'map'] == list(range(1, 121))
+    assert sorted(d.seq for d in consumed if d.topic == 'artifacts') == list(range(1, 41))
+    assert pair.receiver.counters['refused_local_waiting'] > 0, 'it did hold back'
+    assert peak <= bound + 4000  # at most one message over it (the one that frees held data)
+    assert pair.sender.buffer_status(clock()).total_messages == 0
