@@ -755,7 +755,8 @@ class Reporter:
                 if not pacer.may_send(now):
                     return
                 queued_s = pacer.level(now) / pacer.rate_bytes_per_s
-                item = queue.take_due(now, rtt.rto_s, rtt.ceiling_s, queued_s)
+                item = queue.take_due(now, rtt.rto_s, rtt.ceiling_s, queued_s,
+                                      pacer.rate_bytes_per_s)
                 if item is None:
                     continue
                 if isinstance(item, Outgoing) and item.sends > 1:
@@ -848,6 +849,9 @@ class Reporter:
         out['store_commits'] = self.store.commits
         out['resend_probes'] = sum(q.probes for q in self._queues.values())
         out['spurious_resends'] = sum(q.spurious_resends for q in self._queues.values())
+        for (dest, topic), queue in self._queues.items():
+            if queue.shed_messages:  # by the queue bounds (overload policy), per queue
+                out[f'shed_messages.{topic}.{dest}'] = queue.shed_messages
         for dest, rtt in sorted(self._rtt.items()):
             out[f'rto_s.{dest}'] = rtt.rto_s
             out[f'rto_ceiling_s.{dest}'] = rtt.ceiling_s

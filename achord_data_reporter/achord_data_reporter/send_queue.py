@@ -176,12 +176,16 @@ class SendQueue:
         return sent_at + min(max_rto_s, rto_s * min(self.max_backoff, 2 ** (sends - 1)))
 
     def take_due(self, now: float, rto_s: float, max_rto_s: float = 30.0,
-                 queued_s: float = 0.0) -> Outgoing | SkipMarker | None:
+                 queued_s: float = 0.0, rate_bytes_per_s: float = math.inf
+                 ) -> Outgoing | SkipMarker | None:
         """
         Return the next thing to send now and mark it sent, or None if nothing is due.
 
         `queued_s` is how long the transport needs for what it already holds: the timer of
-        what is handed over now starts when the transport is expected to have sent it.
+        what is handed over now starts when the transport is expected to have sent it, its
+        own bytes too at `rate_bytes_per_s` (a 50 MB message on a 2 MB/s link takes 25 s to
+        leave: timed from its handover, it would be resent whole long before it could
+        have arrived).
         """
         if not self.skip_acked and (self._skip_sent_at is None or now >= self._due_at(
                 self._skip_sent_at, self._skip_sends, rto_s, max_rto_s)):
@@ -199,7 +203,8 @@ class SendQueue:
                     self._probe = seq
                     self.probes += 1
                 self._inflight.move_to_end(seq)
-                self._mark_sent(item, now, queued_s, sample=False)
+                self._mark_sent(item, now, queued_s + len(item.payload) / rate_bytes_per_s,
+                                sample=False)
                 self.resends += 1
                 return item
         if len(self._inflight) >= self.max_in_flight:
@@ -213,7 +218,8 @@ class SendQueue:
             if not item.durable:
                 return None
             self._unsent.popleft()
-            self._mark_sent(item, now, queued_s, sample=True)
+            self._mark_sent(item, now, queued_s + len(item.payload) / rate_bytes_per_s,
+                            sample=True)
             self._inflight[seq] = None
             return item
         return None

@@ -182,3 +182,14 @@ def test_a_late_ack_of_a_resent_message_is_evidence_only_for_its_first_copy():
     assert q3.spurious_resends == 1
     assert q3.take_due(2.19, 1.0) is None, 'the transport is slow, not lossy: wait again'
     assert q3.take_due(2.2, 1.0).seq == 2 and q3.probes == 2
+
+
+def test_a_large_message_is_timed_from_when_its_own_bytes_can_have_left():
+    q = SendQueue('base', 'map')
+    q.push(Outgoing(seq=1, payload=b'x' * 5_000_000, raw_size=5_000_000, codec=0, stamp=0.0,
+                    durable=True))
+    item = q.take_due(100.0, 1.0, 30.0, queued_s=2.0, rate_bytes_per_s=1_000_000)
+    assert item is not None and item.timer_from == 100.0 + 2.0 + 5.0
+    # Not resent one timeout after the handover, while it is still on its way.
+    assert q.take_due(104.0, 1.0, 30.0) is None
+    assert q.take_due(108.1, 1.0, 30.0) is item
