@@ -35,6 +35,15 @@ Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CR
            link returns; drain time = heal until the last message is delivered, against the
            link-limited ideal backlog / ((1 - loss) x rate).
   bulk     20 Mbit/s, 5 % loss; 320 key messages of 64 KB offered at 1.5 x the link rate.
+  large    (issue 15; achord only) one key message of 1, 5, 20 and 50 MB, each in a run of
+           its own, over 20 Mbit/s with 1 % loss: delivered intact (CRC), transfer time
+           against size / ((1 - loss) x rate), and the peak RSS (VmHWM) of each of the four
+           processes, also as k = (peak - RSS before the message) / S.
+  overload (issue 15; achord only) 60 s at 2 x capacity over 2 Mbit/s with 5 % loss: key
+           4 KB at 112 Hz with max_messages 100 (shed by policy) + mission-critical 8 KB at
+           2 Hz (never shed): deliveries per second through the run, what was shed per
+           queue (shed_messages.<topic>.<dest>) and dropped by the bridge
+           (drop_queue_full.<topic>), and the WARN texts naming the topic.
   latency  2 Mbit/s, 10 % loss; the reliable system saturates its share (ACHORD: the
            bridge's link budget is 75 % of the link; ROS 2: reliable keep-all; zenoh:
            reliable, BLOCK; neither has a limit) with
@@ -52,6 +61,7 @@ Targets: outage: ACHORD delivers every message and drains within 1.25 x the idea
 time-sensitive p99 < 50 ms while the bridge saturates its allocation.
 
 Usage: python bench/bench_vs_dds.py [--quick] [--scenarios steady,outage,bulk,latency]
+       [--scenarios large,overload --systems achord]  (issue 15; or large-1MB, ...)
        [--systems achord,ros2,zenoh] [--codec none|bzip2|zlib|lzma] [--json PATH]
        (or ./achord bench vs_dds)
 JSON goes to bench/results/vs_dds.json by default.
@@ -106,6 +116,11 @@ class Scenario:
     time_sensitive: bool = False
     base_depth: int = 1000
     notes: list[str] = field(default_factory=list)
+    group: str = ''  # selects several scenarios at once (--scenarios large)
+    reporter_params: dict = field(default_factory=dict)  # both reporters, this scenario only
+
+
+LARGE_MB = (1, 5, 20, 50)
 
 
 def scenarios(quick: bool) -> list[Scenario]:
@@ -138,6 +153,21 @@ def scenarios(quick: bool) -> list[Scenario]:
         f'time-sensitive 200 B at 50 Hz over DDS best effort while the reliable system '
         f'saturates (ACHORD bridge budget 0.75 x link), 2 Mbit/s, 10 % loss, {lat_s:.0f} s',
         run_s=lat_s, wait_s=1.0, bridge_share=0.75, time_sensitive=True))
+    for mb in LARGE_MB:
+        out.append(Scenario(
+            f'large-{mb}MB', 20e6, 0.01, [Stream('map', 'key', mb * 1_000_000, 1.0, 1)],
+            f'one key message of {mb} MB, 20 Mbit/s, 1 % loss', wait_s=60.0 + 2.0 * mb,
+            group='large'))
+    over_s = 15.0 if quick else 60.0
+    capacity = 0.95 * 2e6 / 8
+    key_hz = (2 * capacity - 8192 * 2.0) / 4096
+    out.append(Scenario(
+        'overload', 2e6, 0.05,
+        [Stream('telemetry', 'key', 4096, key_hz, int(key_hz * over_s)),
+         Stream('artifacts', 'mission-critical', 8192, 2.0, int(2.0 * over_s))],
+        f'{over_s:.0f} s offered at 2 x capacity (key {key_hz:.0f} Hz x 4 KB, shed by '
+        'max_messages 100; mission-critical 2 Hz x 8 KB), 2 Mbit/s, 5 % loss',
+        run_s=over_s, wait_s=30.0, reporter_params={'topics.telemetry.max_messages': 100}))
     return out
 
 
@@ -179,7 +209,7 @@ def start_achord(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, 
     link_bytes = sc.rate_bit_s / 8 * sc.bridge_share
     common = dict(workdir=workdir, topics=topics, key_file=str(key), port=PORT,
                   link_bytes_per_s=link_bytes,
-                  reporter_extra=dict(REPORTER_EXTRA),
+                  reporter_extra={**sc.reporter_params, **REPORTER_EXTRA},
                   bridge_extra={'default_codec': 'none',
                                 **{f'topics.{t}.codec': 'none' for t in topics},
                                 **BRIDGE_EXTRA})
@@ -267,6 +297,7 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                 lambda: _transport_matched(source) and _transport_matched(sink), 60.0):
             raise RuntimeError('achord: a data_reporter never matched its mm_bridge: '
                                f'{source.diagnostics} {sink.diagnostics}')
+        rss_before = {_label(n): n.rss() or 0 for n in nodes}
         stream_start = time.monotonic()
         stream_start_ns = time.time_ns()
         heal_ns = None
@@ -309,8 +340,17 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                  'link_status': source.links}))
         result['counters'] = {name: _counters(values) for probe in (source, sink)
                               for name, values in probe.diagnostics.items()}
-        result['rss_mib'] = {os.path.basename(n.argv[0]): round((n.rss() or 0) / 2**20, 1)
-                             for n in nodes}
+        result['rss_mib'] = {_label(n): round((n.rss() or 0) / 2**20, 1) for n in nodes}
+        result['rss_before_mib'] = {k: round(v / 2**20, 1) for k, v in rss_before.items()}
+        result['peak_rss_mib'] = {_label(n): round((n.rss('VmHWM') or 0) / 2**20, 1)
+                                  for n in nodes}
+        if sc.group == 'large':
+            size = sc.streams[0].size
+            result['k_peak_over_size'] = {
+                name: round((result['peak_rss_mib'][name] * 2**20 - rss_before[name]) / size, 2)
+                for name in rss_before}
+        if sc.name == 'overload':
+            result.update(overload_figures(sc, sink, source, stream_start_ns))
         return result
     finally:
         for probe in (source, sink, ts_source, ts_sink):
@@ -318,6 +358,36 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                 probe.close()
         for node in nodes:
             node.stop()
+
+
+def _label(node) -> str:
+    """'spot1/data_reporter': the robot (its namespace) and the executable."""
+    ns = next((a.split('=/', 1)[1] for a in node.argv if a.startswith('__ns:=/')), '?')
+    return f'{ns}/{os.path.basename(node.argv[0])}'
+
+
+def overload_figures(sc: Scenario, sink, source, start_ns: int) -> dict:
+    """Deliveries per second through the run, and what was dropped by which policy."""
+    seconds = int(sc.run_s + sc.wait_s)
+    per_s = {s.topic: [0] * seconds for s in sc.streams}
+    for s in sc.streams:
+        for seq, sent, recv, ok, size in sink.rows(_sink_topic('achord', s.topic)):
+            i = int((recv - start_ns) / 1e9)
+            if 0 <= i < seconds:
+                per_s[s.topic][i] += 1
+    run = int(sc.run_s)
+    total = [sum(col) for col in zip(*per_s.values())][:run]
+    dropped = {name: {k: v for k, v in values.items()
+                      if k.startswith(('shed_messages.', 'drop_queue_full'))}
+               for probe in (source, sink) for name, values in probe.diagnostics.items()}
+    warnings = sorted({msg for probe in (source, sink) for name, level, text in probe.problems
+                       for msg in text.split('; ') if 'shed' in msg or 'queue full' in msg})
+    return {'delivered_per_s': per_s,
+            'run_per_s_min_median_max': [min(total), sorted(total)[len(total) // 2],
+                                         max(total)] if total else None,
+            'seconds_without_delivery': sum(1 for n in total if n == 0),
+            'dropped_by_policy': {k: v for k, v in dropped.items() if v},
+            'warnings': [w[:160] for w in warnings][:12]}
 
 
 def _transport_matched(probe) -> bool:
@@ -469,6 +539,18 @@ def targets(sc: Scenario, results: dict) -> list[dict]:
                     'measured': f"{a['delivered']}/{a['published']}, drain {a['drain_s']} s = "
                                 f"{a['drain_ratio']} x ideal {a['ideal_drain_s']} s",
                     'pass': ok})
+    if sc.group == 'large':
+        out.append({'target': 'the message arrives intact (CRC)',
+                    'measured': f"{a['delivered']}/1, corrupt {a['corrupt']}",
+                    'pass': a['delivered'] == 1 and a['corrupt'] == 0})
+    if sc.name == 'overload':
+        mc = next(s for s in sc.streams if s.data_class == 'mission-critical')
+        got_mc = sum(a['delivered_per_s'][mc.topic])
+        out.append({'target': 'delivery never stops at 2 x capacity and no mission-critical '
+                              'message is lost',
+                    'measured': f"{a['seconds_without_delivery']} s without a delivery, "
+                                f'mission-critical {got_mc}/{mc.count}',
+                    'pass': a['seconds_without_delivery'] == 0 and got_mc >= mc.count})
     if sc.name == 'latency' and 'time_sensitive' in a:
         p99 = a['time_sensitive']['latency_ms_p99']
         out.append({'target': 'time-sensitive p99 < 50 ms while the bridge saturates',
@@ -490,6 +572,29 @@ def print_scenario(sc: Scenario, results: dict) -> None:
     for n in names:
         if 'error' in results[n]:
             print(f'  {n}: {results[n]["error"]}')
+    for n, r in results.items():
+        if 'peak_rss_mib' not in r:
+            continue
+        print(f"  {n} peak RSS MiB (VmHWM): {r['peak_rss_mib']}; before the stream: "
+              f"{r['rss_before_mib']}")
+        if 'k_peak_over_size' in r:
+            size = sc.streams[0].size
+            ideal = size / ((1 - sc.loss) * sc.rate_bit_s / 8)
+            lat = r['latency_ms_max']
+            print(f"  {n} transfer {_fmt(lat and lat / 1000)} s for {size / 1e6:g} MB "
+                  f"(ideal {ideal:.2f} s at (1-loss) x rate: "
+                  f"{_fmt(lat and round(lat / 1000 / ideal, 2))} x); intact: "
+                  f"{r['corrupt'] == 0 and r['delivered'] == 1}; "
+                  f"k = (peak - before) / S: {r['k_peak_over_size']}")
+        if 'delivered_per_s' in r:
+            print(f"  {n} deliveries per second over the run (min/median/max): "
+                  f"{r['run_per_s_min_median_max']}, seconds with none: "
+                  f"{r['seconds_without_delivery']}")
+            for topic, row in r['delivered_per_s'].items():
+                print(f'    {topic:<10} ' + ' '.join(str(x) for x in row))
+            print(f"  {n} dropped by policy: {r['dropped_by_policy']}")
+            for w in r['warnings']:
+                print(f'    WARN: {w}')
     for t in targets(sc, results):
         print(f"  target: {t['target']}: {t['measured']}: {'PASS' if t['pass'] else 'FAIL'}")
 
@@ -573,7 +678,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     all_pass = True
     for sc in scenarios(args.quick):
-        if sc.name not in wanted:
+        if sc.name not in wanted and sc.group not in wanted:
             continue
         results = {}
         with netlab.NetLab() as lab:

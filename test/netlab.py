@@ -426,12 +426,16 @@ def dev_bytes(host: Host, dev: str) -> tuple[int, int]:
     raise RuntimeError(f'no device {dev} in {host.netns}')
 
 
-def rss_bytes(pid: int) -> int | None:
-    """Resident set size of a process from /proc (None once it has gone)."""
+def rss_bytes(pid: int, field: str = 'VmRSS') -> int | None:
+    """
+    Resident set size of a process from /proc (None once it has gone).
+
+    `field` 'VmHWM' gives the peak resident set size since the process started.
+    """
     try:
         with open(f'/proc/{pid}/status') as status:
             for line in status:
-                if line.startswith('VmRSS:'):
+                if line.startswith(field + ':'):
                     return int(line.split()[1]) * 1024
     except OSError:
         return None
@@ -478,9 +482,9 @@ class NodeProcess:
         assert self.proc is not None
         return self.proc.pid
 
-    def rss(self) -> int | None:
-        """Resident set size now, in bytes."""
-        return rss_bytes(self.pid) if self.alive() else None
+    def rss(self, field: str = 'VmRSS') -> int | None:
+        """Resident set size now ('VmHWM': its peak so far), in bytes."""
+        return rss_bytes(self.pid, field) if self.alive() else None
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -788,6 +792,8 @@ class Probe:
         #: (level, message) of each /diagnostics status, the newest.
         self.levels: dict[str, tuple[int, str]] = {}
         self.level_history: dict[str, list[int]] = {}  # every level each status was at
+        #: (name, level, message) of every /diagnostics status above OK, in arrival order.
+        self.problems: list[tuple[str, int, str]] = []
         self.links: list[dict] = []
         self.ready = threading.Event()
         self._lock = threading.Lock()
@@ -820,6 +826,9 @@ class Probe:
                     self.diagnostics[status['name']] = status['values']
                     self.levels[status['name']] = (status['level'], status['message'])
                     self.level_history.setdefault(status['name'], []).append(status['level'])
+                    if status['level']:
+                        self.problems.append((status['name'], status['level'],
+                                              status['message']))
                 elif words[0] == 'LINK':
                     self.links.append(json.loads(line[5:]))
                 elif words[0] == 'READY':
