@@ -1,5 +1,6 @@
 """Two data_reporter nodes wired directly over DDS (no bridge), real rclpy, one process."""
 
+import contextlib
 from dataclasses import replace
 import os
 import time
@@ -268,12 +269,39 @@ def test_diagnostics_count_the_transport_endpoints_and_flag_a_missing_one(
         w.close()
 
 
-def _slow_subscriber_run(context, tmp_path, n):
-    """Hold seq 2..n at the base, then send seq 1: n deliveries at once to a slow subscriber."""
+@contextlib.contextmanager
+def _slow_listener(namespace, topic, got):
+    """A subscriber in another participant, reliable keep-all, 2 ms per message."""
     import threading
 
     from achord_data_reporter.data_classes import History, qos_spec
     from achord_data_reporter.testing import fresh_context as other_context
+
+    with other_context() as sub_ctx:
+        # Another participant (not intra-process), reliable keep-all: it wants every message.
+        listener = Node('slow', namespace=namespace, context=sub_ctx)
+        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
+
+        def slow(msg):
+            time.sleep(0.002)
+            got.append(msg.data)
+        listener.create_subscription(String, topic, slow, profile)
+        sub_exec = SingleThreadedExecutor(context=sub_ctx)
+        sub_exec.add_node(listener)
+        stop = threading.Event()
+        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
+                                                  for _ in iter(stop.is_set, True)])
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()
+            listener.destroy_node()
+
+
+def _slow_subscriber_run(context, tmp_path, n):
+    """Hold seq 2..n at the base, then send seq 1: n deliveries at once to a slow subscriber."""
     from rclpy.serialization import serialize_message
 
     root = f'/dr_slow_{os.getpid()}_{time.monotonic_ns() % 10**6}'
@@ -286,42 +314,23 @@ def _slow_subscriber_run(context, tmp_path, n):
     for node in (base, probe):
         executor.add_node(node)
     got = []
-    with other_context() as sub_ctx:
-        # Another participant (not intra-process), reliable keep-all: it wants every message.
-        listener = Node('slow', namespace=root, context=sub_ctx)
-        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
-
-        def slow(msg):
-            time.sleep(0.002)
-            got.append(msg.data)
-        listener.create_subscription(String, 'base/spot1/chatter', slow, profile)
-        sub_exec = SingleThreadedExecutor(context=sub_ctx)
-        sub_exec.add_node(listener)
-        stop = threading.Event()
-        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
-                                                  for _ in iter(stop.is_set, True)])
-        thread.start()
-        try:
-            def envelope(seq):
-                raw = serialize_message(String(data=f'm{seq:05d}'.ljust(4000, '.')))
-                return Envelope(source='spot1', destination='base', topic='chatter',
-                                type_name='std_msgs/msg/String', data_class=1, seq=seq,
-                                codec=0, raw_size=len(raw), payload=raw, epoch=5)
-            assert _spin_until(executor, lambda: inbox.get_subscription_count() > 0)
-            for seq in range(2, n + 1):
-                inbox.publish(envelope(seq))
-            assert _spin_until(executor, lambda: base.core.counters['held'] == n - 1)
-            # The republisher exists once the first Envelope arrived: wait for the match.
-            pub = base._republishers[('spot1', 'chatter')]
-            assert _spin_until(executor, lambda: pub.get_subscription_count() == 1)
-            inbox.publish(envelope(1))
-            _spin_until(executor, lambda: len(got) >= n and len(base._local) == 0,
-                        deadline_s=40.0)
-            _spin_until(executor, lambda: False, deadline_s=0.5)
-        finally:
-            stop.set()
-            thread.join()
-            listener.destroy_node()
+    with _slow_listener(root, 'base/spot1/chatter', got):
+        def envelope(seq):
+            raw = serialize_message(String(data=f'm{seq:05d}'.ljust(4000, '.')))
+            return Envelope(source='spot1', destination='base', topic='chatter',
+                            type_name='std_msgs/msg/String', data_class=1, seq=seq,
+                            codec=0, raw_size=len(raw), payload=raw, epoch=5)
+        assert _spin_until(executor, lambda: inbox.get_subscription_count() > 0)
+        for seq in range(2, n + 1):
+            inbox.publish(envelope(seq))
+        assert _spin_until(executor, lambda: base.core.counters['held'] == n - 1)
+        # The republisher exists once the first Envelope arrived: wait for the match.
+        pub = base._republishers[('spot1', 'chatter')]
+        assert _spin_until(executor, lambda: pub.get_subscription_count() == 1)
+        inbox.publish(envelope(1))
+        _spin_until(executor, lambda: len(got) >= n and len(base._local) == 0,
+                    deadline_s=40.0)
+        _spin_until(executor, lambda: False, deadline_s=0.5)
     counters = dict(base.core.counters)
     peak = (base._local.peak_waiting, base._local.peak_unacked)
     executor.remove_node(base)
@@ -342,30 +351,12 @@ def test_a_slow_local_subscriber_gets_every_acknowledged_message(context, tmp_pa
 
 def test_a_slow_local_subscriber_holds_back_its_sources_within_the_waiting_bound(
         context, tmp_path):
-    import threading
-
-    from achord_data_reporter.data_classes import History, qos_spec
-    from achord_data_reporter.testing import fresh_context as other_context
-
     bound, n = 65536, 120
     fast_resend = ['initial_rto_s:=0.2', 'min_rto_s:=0.1', 'max_rto_s:=1.0']
     w = Wired(context, tmp_path, extra=fast_resend,
               base_extra=[f'max_local_waiting_bytes:={bound}'])
     got = []
-    with other_context() as sub_ctx:
-        listener = Node('slow', namespace=w.base_ns, context=sub_ctx)
-        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
-
-        def slow(msg):
-            time.sleep(0.002)
-            got.append(msg.data)
-        listener.create_subscription(String, 'spot1/chatter', slow, profile)
-        sub_exec = SingleThreadedExecutor(context=sub_ctx)
-        sub_exec.add_node(listener)
-        stop = threading.Event()
-        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
-                                                  for _ in iter(stop.is_set, True)])
-        thread.start()
+    with _slow_listener(w.base_ns, 'spot1/chatter', got):
         try:
             w.chatter.publish(String(data='first'))
             assert _spin_until(w.executor, lambda: got == ['first'])
@@ -378,9 +369,6 @@ def test_a_slow_local_subscriber_holds_back_its_sources_within_the_waiting_bound
             _spin_until(w.executor, lambda: len(got) >= len(sent) and w.spot.core.counters[
                 'acked_messages'] == len(sent), deadline_s=60.0)
         finally:
-            stop.set()
-            thread.join()
-            listener.destroy_node()
             w.close()
     assert got == sent  # every one, in order
     assert w.spot.core.counters['acked_messages'] == len(sent)
