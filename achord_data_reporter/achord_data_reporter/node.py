@@ -56,10 +56,16 @@ HEALTH_RULES = (
     Rule('acks_beyond_sent', Level.ERROR, 'Acks beyond anything sent (state of an older '
                                           'store of this robot, or forged)'),
     Rule('undeliverable', Level.ERROR, 'received data that cannot be republished'),
+    # Messages lost by the size-limit policy (each also logged at ERROR once per stream).
     Rule('local_too_large', Level.ERROR, 'local messages above max_message_bytes refused'),
+    Rule('refused_too_large', Level.ERROR, 'sent messages refused by the path as too large'),
+    Rule('payload_too_large', Level.ERROR, 'Envelopes above max_message_bytes refused'),
+    Rule('withheld_too_large', Level.ERROR, 'Envelopes withheld by their source as too '
+                                            'large'),
     Rule('type_mismatch', Level.WARN, 'Envelopes of another type than the topic\'s refused'),
-    Rule('payload_too_large', Level.WARN, 'Envelopes above max_message_bytes refused'),
     Rule('refused_unsaved_*', Level.WARN, 'data refused over max_unsaved_bytes'),
+    Rule('refused_local_waiting', Level.WARN, 'Envelopes held back (unacknowledged) while '
+                                              'local subscribers are slow'),
     Rule('store_moved_aside', Level.WARN, 'unreadable store moved aside'),
     Rule('stale_epoch', Level.WARN, 'Envelopes from a retired store epoch'),
     Rule('floor_advances', Level.WARN, 'floor advances (data the source no longer has)'),
@@ -241,7 +247,8 @@ class DataReporterNode(Node):
         self._wake()
 
     def _on_link_status(self, msg: LinkStatus) -> None:
-        self.core.on_link_status(convert.from_link_status(msg), self._now())
+        self.core.on_link_status(convert.from_link_status(msg), self._now(),
+                                 carries_up_to_bytes=msg.max_message_bytes)
         self._wake()
 
     def _wake(self) -> None:
@@ -264,6 +271,7 @@ class DataReporterNode(Node):
         for delivery in out.deliveries:
             self._local.add((delivery.source, delivery.topic), delivery)
         confirmed = self._local.pump(self._deliver, self._all_acked) if self._local else []
+        self.core.local_backlog_bytes = self._local.bytes
         try:
             self.core.mark_published(confirmed)
         except StoreError as error:  # the next tick commits it
@@ -340,7 +348,9 @@ class DataReporterNode(Node):
                   'unsaved_bytes': self.store.staged_bytes,
                   'eta_s': status.total_eta_s, 'local_waiting': self._local.waiting,
                   'local_unacked': self._local.unacked,
-                  'local_peak_waiting': self._local.peak_waiting, **health,
+                  'local_peak_waiting': self._local.peak_waiting,
+                  'local_waiting_bytes': self.core.local_waiting_bytes(),
+                  'local_peak_bytes': self._local.peak_bytes, **health,
                   **{f'matched.{name}': count for name, count in transport.items()}}
         if self.disabled_topics:
             values['disabled_topics'] = ','.join(self.disabled_topics)  # type: ignore[assignment]

@@ -51,6 +51,9 @@ class Outgoing:
     # Whether the ACK of this copy measures a round trip: sent once (Karn's rule) and not
     # held through an outage.
     sample: bool = False
+    # Sent without its payload, as above a message-size limit on the path: its ACK means
+    # refused, not delivered.
+    withheld: bool = False
 
 
 @dataclass(frozen=True)
@@ -74,7 +77,9 @@ class AckOutcome:
     """What one ACK removed from the queue."""
 
     acked: list[int] = field(default_factory=list)
-    acked_bytes: int = 0
+    # Of `acked`, those the receiver refused as above a size limit (or sent withheld).
+    refused: list[int] = field(default_factory=list)
+    acked_bytes: int = 0  # of the delivered ones
     rtt_s: float | None = None
     skip_acked: bool = False
 
@@ -171,12 +176,16 @@ class SendQueue:
         return sent_at + min(max_rto_s, rto_s * min(self.max_backoff, 2 ** (sends - 1)))
 
     def take_due(self, now: float, rto_s: float, max_rto_s: float = 30.0,
-                 queued_s: float = 0.0) -> Outgoing | SkipMarker | None:
+                 queued_s: float = 0.0, rate_bytes_per_s: float = math.inf
+                 ) -> Outgoing | SkipMarker | None:
         """
         Return the next thing to send now and mark it sent, or None if nothing is due.
 
         `queued_s` is how long the transport needs for what it already holds: the timer of
-        what is handed over now starts when the transport is expected to have sent it.
+        what is handed over now starts when the transport is expected to have sent it, its
+        own bytes too at `rate_bytes_per_s` (a 50 MB message on a 2 MB/s link takes 25 s to
+        leave: timed from its handover, it would be resent whole long before it could
+        have arrived).
         """
         if not self.skip_acked and (self._skip_sent_at is None or now >= self._due_at(
                 self._skip_sent_at, self._skip_sends, rto_s, max_rto_s)):
@@ -194,7 +203,8 @@ class SendQueue:
                     self._probe = seq
                     self.probes += 1
                 self._inflight.move_to_end(seq)
-                self._mark_sent(item, now, queued_s, sample=False)
+                self._mark_sent(item, now, queued_s + len(item.payload) / rate_bytes_per_s,
+                                sample=False)
                 self.resends += 1
                 return item
         if len(self._inflight) >= self.max_in_flight:
@@ -208,7 +218,8 @@ class SendQueue:
             if not item.durable:
                 return None
             self._unsent.popleft()
-            self._mark_sent(item, now, queued_s, sample=True)
+            self._mark_sent(item, now, queued_s + len(item.payload) / rate_bytes_per_s,
+                            sample=True)
             self._inflight[seq] = None
             return item
         return None
@@ -233,7 +244,7 @@ class SendQueue:
         return now < self._due_at(probe.timer_from, probe.sends, rto_s, max_rto_s)
 
     def ack(self, cumulative: int, ranges: Iterable[tuple[int, int]], now: float,
-            rto_s: float = math.inf) -> AckOutcome:
+            rto_s: float = math.inf, *, refused_above: int = 0) -> AckOutcome:
         """
         Remove what an ACK covers; measure the round trip of messages sent only once.
 
@@ -243,6 +254,10 @@ class SendQueue:
         within `rto_s` after that copy was expected to leave the transport; before, or much
         later, it is the first copy's (which waited in the transport queue or an outage)
         and proves nothing about what was sent since.
+
+        A removed message sent withheld, or whose raw_size is above `refused_above` (the
+        receiver's limit, 0: not said), was refused by the receiver, not delivered: it is
+        listed in `refused` too.
         """
         out = AckOutcome()
         removed: list[Outgoing] = []
@@ -251,7 +266,7 @@ class SendQueue:
             seq = next(iter(items))
             if seq > cumulative:
                 break
-            removed.append(self._remove(seq, out, now, rto_s))
+            removed.append(self._remove(seq, out, now, rto_s, refused_above))
         for first, last in ranges:
             if last < first or last <= cumulative:
                 continue
@@ -262,7 +277,7 @@ class SendQueue:
                 candidates = [s for s in items if first <= s <= last]
             for seq in candidates:
                 if seq in items:
-                    removed.append(self._remove(seq, out, now, rto_s))
+                    removed.append(self._remove(seq, out, now, rto_s, refused_above))
         if not self.skip_acked and cumulative >= self.skip_through:
             self.skip_acked = True
             out.skip_acked = True
@@ -285,12 +300,16 @@ class SendQueue:
         """Return whether an ACK now can be for the last copy (not for an earlier one)."""
         return item.sent_at == item.first_sent_at or 0.0 <= now - item.departs_at <= rto_s
 
-    def _remove(self, seq: int, out: AckOutcome, now: float, rto_s: float) -> Outgoing:
+    def _remove(self, seq: int, out: AckOutcome, now: float, rto_s: float,
+                refused_above: int) -> Outgoing:
         item = self._items.pop(seq)
         self._inflight.pop(seq, None)
         self.queued_bytes -= len(item.payload)
         out.acked.append(seq)
-        out.acked_bytes += len(item.payload)
+        if item.withheld or 0 < refused_above < item.raw_size:
+            out.refused.append(seq)
+        else:
+            out.acked_bytes += len(item.payload)
         if item.sent_at is not None:
             left = item.sent_at if self._fresh(item, now, rto_s) else item.first_sent_at
             if left is not None and left > self._acked_sent_at:

@@ -1,5 +1,6 @@
 """Two data_reporter nodes wired directly over DDS (no bridge), real rclpy, one process."""
 
+import contextlib
 from dataclasses import replace
 import os
 import time
@@ -55,7 +56,7 @@ SPOT_TOPICS = [
 class Wired:
     """spot1 -> base over DDS: spot1's outbox is base's inbox, base's ack_out spot1's ack_in."""
 
-    def __init__(self, ctx, tmp_path, *, connect_acks=True, extra=()):
+    def __init__(self, ctx, tmp_path, *, connect_acks=True, extra=(), base_extra=()):
         root = f'/dr_node_{os.getpid()}_{time.monotonic_ns() % 10**6}'
         self.spot_ns, self.base_ns = f'{root}/spot1', f'{root}/base'
         ack_target = f'{self.spot_ns}/achord/ack_in' if connect_acks else f'{root}/nowhere'
@@ -66,7 +67,7 @@ class Wired:
                            *SPOT_TOPICS, *extra],
             [f'achord/outbox:={self.base_ns}/achord/inbox']))
         self.base = DataReporterNode(context=ctx, cli_args=_args(
-            self.base_ns, ['robot_id:=base', store, key, 'status_period_s:=0.2'],
+            self.base_ns, ['robot_id:=base', store, key, 'status_period_s:=0.2', *base_extra],
             [f'achord/ack_out:={ack_target}']))
         self.probe = Node('probe', namespace=root, context=ctx)
         self.chatter = self.probe.create_publisher(String, 'spot1/chatter', qos.KEY)
@@ -269,12 +270,39 @@ def test_diagnostics_count_the_transport_endpoints_and_flag_a_missing_one(
         w.close()
 
 
-def _slow_subscriber_run(context, tmp_path, n):
-    """Hold seq 2..n at the base, then send seq 1: n deliveries at once to a slow subscriber."""
+@contextlib.contextmanager
+def _slow_listener(namespace, topic, got):
+    """A subscriber in another participant, reliable keep-all, 2 ms per message."""
     import threading
 
     from achord_common.data_classes import History, qos_spec
     from achord_common.testing import fresh_context as other_context
+
+    with other_context() as sub_ctx:
+        # Another participant (not intra-process), reliable keep-all: it wants every message.
+        listener = Node('slow', namespace=namespace, context=sub_ctx)
+        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
+
+        def slow(msg):
+            time.sleep(0.002)
+            got.append(msg.data)
+        listener.create_subscription(String, topic, slow, profile)
+        sub_exec = SingleThreadedExecutor(context=sub_ctx)
+        sub_exec.add_node(listener)
+        stop = threading.Event()
+        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
+                                                  for _ in iter(stop.is_set, True)])
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()
+            listener.destroy_node()
+
+
+def _slow_subscriber_run(context, tmp_path, n):
+    """Hold seq 2..n at the base, then send seq 1: n deliveries at once to a slow subscriber."""
     from rclpy.serialization import serialize_message
 
     root = f'/dr_slow_{os.getpid()}_{time.monotonic_ns() % 10**6}'
@@ -287,42 +315,23 @@ def _slow_subscriber_run(context, tmp_path, n):
     for node in (base, probe):
         executor.add_node(node)
     got = []
-    with other_context() as sub_ctx:
-        # Another participant (not intra-process), reliable keep-all: it wants every message.
-        listener = Node('slow', namespace=root, context=sub_ctx)
-        profile = qos.to_profile(qos_spec(DataClass.KEY, {'history': History.KEEP_ALL.value}))
-
-        def slow(msg):
-            time.sleep(0.002)
-            got.append(msg.data)
-        listener.create_subscription(String, 'base/spot1/chatter', slow, profile)
-        sub_exec = SingleThreadedExecutor(context=sub_ctx)
-        sub_exec.add_node(listener)
-        stop = threading.Event()
-        thread = threading.Thread(target=lambda: [sub_exec.spin_once(timeout_sec=0.05)
-                                                  for _ in iter(stop.is_set, True)])
-        thread.start()
-        try:
-            def envelope(seq):
-                raw = serialize_message(String(data=f'm{seq:05d}'.ljust(4000, '.')))
-                return Envelope(source='spot1', destination='base', topic='chatter',
-                                type_name='std_msgs/msg/String', data_class=1, seq=seq,
-                                codec=0, raw_size=len(raw), payload=raw, epoch=5)
-            assert _spin_until(executor, lambda: inbox.get_subscription_count() > 0)
-            for seq in range(2, n + 1):
-                inbox.publish(envelope(seq))
-            assert _spin_until(executor, lambda: base.core.counters['held'] == n - 1)
-            # The republisher exists once the first Envelope arrived: wait for the match.
-            pub = base._republishers[('spot1', 'chatter')]
-            assert _spin_until(executor, lambda: pub.get_subscription_count() == 1)
-            inbox.publish(envelope(1))
-            _spin_until(executor, lambda: len(got) >= n and len(base._local) == 0,
-                        deadline_s=40.0)
-            _spin_until(executor, lambda: False, deadline_s=0.5)
-        finally:
-            stop.set()
-            thread.join()
-            listener.destroy_node()
+    with _slow_listener(root, 'base/spot1/chatter', got):
+        def envelope(seq):
+            raw = serialize_message(String(data=f'm{seq:05d}'.ljust(4000, '.')))
+            return Envelope(source='spot1', destination='base', topic='chatter',
+                            type_name='std_msgs/msg/String', data_class=1, seq=seq,
+                            codec=0, raw_size=len(raw), payload=raw, epoch=5)
+        assert _spin_until(executor, lambda: inbox.get_subscription_count() > 0)
+        for seq in range(2, n + 1):
+            inbox.publish(envelope(seq))
+        assert _spin_until(executor, lambda: base.core.counters['held'] == n - 1)
+        # The republisher exists once the first Envelope arrived: wait for the match.
+        pub = base._republishers[('spot1', 'chatter')]
+        assert _spin_until(executor, lambda: pub.get_subscription_count() == 1)
+        inbox.publish(envelope(1))
+        _spin_until(executor, lambda: len(got) >= n and len(base._local) == 0,
+                    deadline_s=40.0)
+        _spin_until(executor, lambda: False, deadline_s=0.5)
     counters = dict(base.core.counters)
     peak = (base._local.peak_waiting, base._local.peak_unacked)
     executor.remove_node(base)
@@ -339,6 +348,33 @@ def test_a_slow_local_subscriber_gets_every_acknowledged_message(context, tmp_pa
     # The burst waited for the subscriber's acknowledgements instead of overrunning the
     # republisher's keep-last-100 history.
     assert waiting == n and unacked <= 100
+
+
+def test_a_slow_local_subscriber_holds_back_its_sources_within_the_waiting_bound(
+        context, tmp_path):
+    bound, n = 65536, 120
+    fast_resend = ['initial_rto_s:=0.2', 'min_rto_s:=0.1', 'max_rto_s:=1.0']
+    w = Wired(context, tmp_path, extra=fast_resend,
+              base_extra=[f'max_local_waiting_bytes:={bound}'])
+    got = []
+    with _slow_listener(w.base_ns, 'spot1/chatter', got):
+        try:
+            w.chatter.publish(String(data='first'))
+            assert _spin_until(w.executor, lambda: got == ['first'])
+            sent = ['first'] + [f'm{i:05d}'.ljust(4000, '.') for i in range(n)]
+            for i, data in enumerate(sent[1:]):
+                w.chatter.publish(String(data=data))
+                if i % 20 == 19:  # within the local subscription's keep-last depth
+                    assert _spin_until(w.executor, lambda: w.spot.core.counters[
+                        'local_messages'] == i + 2)
+            _spin_until(w.executor, lambda: len(got) >= len(sent) and w.spot.core.counters[
+                'acked_messages'] == len(sent), deadline_s=60.0)
+        finally:
+            w.close()
+    assert got == sent  # every one, in order
+    assert w.spot.core.counters['acked_messages'] == len(sent)
+    assert w.base.core.counters['refused_local_waiting'] > 0, 'the sources were held back'
+    assert w.base._local.peak_bytes <= bound + 4100  # plus one message at most
 
 
 def test_a_message_above_the_limit_is_refused_and_the_stream_behind_it_continues(
@@ -359,6 +395,33 @@ def test_a_message_above_the_limit_is_refused_and_the_stream_behind_it_continues
             return any(s.name.startswith(w.spot_ns) and 'local_too_large' in s.message
                        for d in w.diagnostics for s in d.status)
         assert _spin_until(w.executor, flagged)
+    finally:
+        w.close()
+
+
+def test_a_message_above_the_receivers_limit_is_refused_counted_and_never_blocks(
+        context, tmp_path):
+    w = Wired(context, tmp_path, base_extra=['max_message_bytes:=4096'])
+    try:
+        w.chatter.publish(String(data='before'))
+        w.chatter.publish(String(data='x' * 5000))  # taken by spot1, refused by the base
+        for i in range(3):
+            w.chatter.publish(String(data=f'after {i}'))
+        assert _spin_until(w.executor, lambda: w.spot.core.counters['acked_messages'] == 4)
+        w.chatter.publish(String(data='y' * 5000))  # now known: sent withheld
+        w.chatter.publish(String(data='last'))
+        assert _spin_until(w.executor, lambda: len(w.got['chatter']) >= 5
+                           and w.spot.core.counters['refused_too_large'] == 2)
+        assert w.got['chatter'] == ['before'] + [f'after {i}' for i in range(3)] + ['last']
+        assert w.base.core.counters['payload_too_large'] == 1
+        assert w.base.core.counters['withheld_too_large'] == 1
+        assert _spin_until(w.executor, lambda: w.status and w.status[-1].total_messages == 0)
+
+        def flagged(ns, counter):
+            return any(s.name.startswith(ns + '/') and s.level == s.ERROR and counter in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, lambda: flagged(w.spot_ns, 'refused_too_large')
+                           and flagged(w.base_ns, 'payload_too_large'))
     finally:
         w.close()
 

@@ -397,14 +397,72 @@ def test_a_local_message_above_the_limit_is_refused_and_the_stream_behind_it_con
     assert pair.sender.buffer_status(clock()).total_messages == 0
 
 
-def test_a_received_envelope_above_the_limit_is_refused_before_decoding(clock):
+def test_a_received_envelope_above_the_limit_is_refused_before_decoding_and_acknowledged(
+        clock):
     pair = Pair(clock, max_message_bytes=4096)
     r = pair.receiver
     r.on_envelope(EnvelopeData('spot1', 'base', 'map', 'std_msgs/msg/String', 1, 1, 2,
                                4 << 30, b'\x78\x9c' + b'\x00' * 100, 0.0), clock())
     out = r.tick(clock.advance(1.0))
-    assert out.deliveries == [] and out.acks == []
+    assert out.deliveries == []
+    out.acks += r.tick(clock.advance(1.0)).acks
+    # Final, not resent for ever: acknowledged, with the limit that refused it.
+    assert [(a.cumulative, a.max_message_bytes) for a in out.acks] == [(1, 4096)]
     assert r.counters['payload_too_large'] == 1
+
+
+def _sent_sizes(pair, seconds, dt=0.01):
+    """Run the pair; return (seq, payload bytes) of every Envelope the sender sent."""
+    sent = []
+    for _ in range(int(seconds / dt)):
+        out, _ = pair.step(dt)
+        sent += [(e.topic, e.seq, len(e.payload)) for e in out.envelopes]
+    return sent
+
+
+@pytest.mark.parametrize('topic', ['map', 'artifacts'])
+def test_a_message_above_the_receivers_limit_is_skipped_by_both_sides_counted(clock, topic):
+    pair = Pair(clock, max_message_bytes=1 << 20, receiver_extra={'max_message_bytes': 4096})
+    _publish(pair, topic, 2)
+    pair.sender.on_local(topic, b'big' * 3000, None, clock())  # seq 3: 9000 bytes
+    _publish(pair, topic, 3, start=3)
+    sent = _sent_sizes(pair, 1.0)
+    # Sent once (the sender did not know the limit yet), refused and acknowledged: the
+    # stream goes on past it, key data in order, and nothing is resent.
+    copies = [size for _, seq, size in sent if seq == 3]
+    assert len(copies) == 1 and copies[0] > 0
+    assert sorted(pair.seqs(topic)) == [1, 2, 4, 5, 6]
+    assert pair.receiver.counters['payload_too_large'] == 1
+    assert pair.sender.counters['refused_too_large'] == 1
+    assert pair.sender.counters['acked_messages'] == 5
+    assert pair.sender.buffer_status(clock()).total_messages == 0
+    # Now the sender knows the receiver's limit: the next big one goes withheld, no payload.
+    pair.sender.on_local(topic, b'big' * 3000, None, clock())
+    _publish(pair, topic, 1, start=6)
+    sent = _sent_sizes(pair, 1.0)
+    assert (topic, 7, 0) in sent
+    assert sorted(pair.seqs(topic)) == [1, 2, 4, 5, 6, 8]
+    assert pair.receiver.counters['withheld_too_large'] == 1
+    assert pair.sender.counters['refused_too_large'] == 2
+    assert pair.sender.counters['resends'] == 0
+
+
+def test_a_message_above_the_transports_limit_is_refused_or_withheld(clock):
+    pair = Pair(clock, max_message_bytes=1 << 20)
+    pair.sender.on_local('map', b'big' * 3000, None, clock())  # queued before it knew
+    _publish(pair, 'map', 1, start=1)
+    pair.sender.on_link_status([PeerLinkData('base', True, 1e6, 0)], clock(),
+                               carries_up_to_bytes=4096)
+    # Known now: refused at intake, before a sequence number.
+    assert pair.sender.on_local('map', b'big' * 3000, None, clock()) is False
+    _publish(pair, 'map', 1, start=2)
+    sent = _sent_sizes(pair, 1.0)
+    assert ('map', 1, 0) in sent, 'withheld: the bridge would refuse it'
+    assert pair.seqs('map') == [2, 3]
+    assert pair.sender.counters['local_too_large'] == 1
+    assert pair.sender.counters['refused_too_large'] == 1
+    assert pair.receiver.counters['withheld_too_large'] == 1
+    assert pair.sender.buffer_status(clock()).total_messages == 0
 
 
 def test_an_envelope_of_another_type_than_the_topics_is_refused_and_counted(clock):
@@ -541,3 +599,26 @@ def test_the_ordered_option_is_for_mission_critical_and_key_is_always_ordered():
          'ordered': True},
         {'name': 'k', 'type': 'std_msgs/msg/String', 'data_class': 'key'}])
     assert [t.ordered for t in cfg.topics] == [False, True, True]
+
+
+def test_a_slow_local_consumer_gets_every_message_within_the_waiting_bound(clock):
+    bound = 65536
+    pair = Pair(clock, receiver_extra={'max_local_waiting_bytes': bound}, min_rto_s=0.05,
+                initial_rto_s=0.1, max_rto_s=0.5)
+    _publish(pair, 'map', 120, size=4000)
+    _publish(pair, 'artifacts', 40, size=4000)
+    # The node's side: what was handed out waits for a consumer that takes 2 per step.
+    waiting, consumed, peak = [], [], 0
+    for _ in range(2000):
+        pair.step()
+        waiting += pair.delivered
+        pair.delivered = []
+        consumed += waiting[:2]
+        del waiting[:2]
+        pair.receiver.local_backlog_bytes = sum(len(d.payload) for d in waiting)
+        peak = max(peak, pair.receiver.local_waiting_bytes())
+    assert [d.seq for d in consumed if d.topic == 'map'] == list(range(1, 121))
+    assert sorted(d.seq for d in consumed if d.topic == 'artifacts') == list(range(1, 41))
+    assert pair.receiver.counters['refused_local_waiting'] > 0, 'it did hold back'
+    assert peak <= bound + 4000  # at most one message over it (the one that frees held data)
+    assert pair.sender.buffer_status(clock()).total_messages == 0
