@@ -272,7 +272,7 @@ def test_diagnostics_count_the_transport_endpoints_and_flag_a_missing_one(
 
 @contextlib.contextmanager
 def _slow_listener(namespace, topic, got):
-    """A subscriber in another participant, reliable keep-all, 2 ms per message."""
+    """Run a subscriber in another participant, reliable keep-all, 2 ms per message."""
     import threading
 
     from achord_common.data_classes import History, qos_spec
