@@ -4,8 +4,9 @@ The bridge protocol without sockets: datagrams in, datagrams and messages out.
 `Engine` owns one `PeerLink` per peer (peer_link.py: ARQ sender and receiver, liveness,
 link scheduler, per-topic queues, reassembly) and is driven by three calls with an injected `now`:
 `submit` (a message to send), `receive` (a datagram that arrived) and `poll` (what to send
-now). transport.py only moves bytes between this and a socket; the fuzz and loss tests drive
-it directly, exactly and fast.
+now); time-sensitive samples take `submit_latest` and `take_latest` instead (latest
+value wins, lifespan, never retransmitted: no ARQ at all). transport.py only moves bytes
+between this and a socket; the fuzz and loss tests drive it directly, exactly and fast.
 """
 
 from __future__ import annotations
@@ -18,10 +19,13 @@ from typing import Callable, NamedTuple
 from achord_mm_bridge.arq import WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
-    Channel, decode, decode_ack_body, encode_ack_body, FLAG_CHANNEL,
-    FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC,
-    make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY, VERSION)
+    Channel, decode, decode_ack_body, decode_ts_body, encode_ack_body, encode_ts_body,
+    FLAG_CHANNEL, FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER,
+    HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY,
+    ts_overhead_bytes, VERSION)
 from achord_mm_bridge.engine_config import EngineConfig
+from achord_mm_bridge.freshness import FreshnessFilter
+from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
 from achord_mm_bridge.peer_link import LinkStats, MAX_WINDOW, OutMessage, PeerLink
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
 from achord_mm_bridge.reassembly import chunk_count, Outcome
@@ -35,6 +39,10 @@ LINK_ERRORS = frozenset({'ENETUNREACH', 'EHOSTUNREACH', 'ENETDOWN', 'EHOSTDOWN',
 _DATA = int(FrameType.DATA)
 _ACK = int(FrameType.ACK)
 _PROBE = int(FrameType.PROBE)
+_TS = int(FrameType.TIME_SENSITIVE)
+_TS_FLAGS_OPEN = make_flags(FrameType.TIME_SENSITIVE, authenticated=False)
+_TS_FLAGS_AUTH = make_flags(FrameType.TIME_SENSITIVE, authenticated=True)
+_TS_VERDICT_COUNTERS = {Verdict.DUPLICATE: 'drop_ts_replayed', Verdict.TOO_OLD: 'drop_ts_too_old'}
 
 
 class SubmitResult(enum.Enum):
@@ -44,6 +52,7 @@ class SubmitResult(enum.Enum):
     UNKNOWN_PEER = 'unknown_peer'
     FULL = 'full'
     TOO_LARGE = 'too_large'
+    UNCONFIGURED = 'unconfigured'  # a time-sensitive sample of a topic without a share
 
 
 class Delivery(NamedTuple):
@@ -77,6 +86,11 @@ class Engine:
         self.delivered: deque[Delivery] = deque()
         self.links: dict[str, PeerLink] = {}
         self._turn = 0
+        # Time-sensitive samples that arrived, newest per key, until the node takes them.
+        self.ts_arrived = LatestSlots()
+        self.ts_fresh = FreshnessFilter()
+        #: Grows with every time-sensitive sample that arrived (the transport wakes the node).
+        self.ts_arrivals = 0
         for peer in peers.by_id.values():
             self._add_link(peer, now)
 
@@ -130,6 +144,45 @@ class Engine:
         self.counters['messages_submitted'] += 1
         return SubmitResult.QUEUED
 
+    def ts_room_bytes(self, sample: Sample) -> int:
+        """Return the largest sample of this source, destination and topic one frame carries."""
+        try:
+            names = ts_overhead_bytes(sample.source, sample.destination, sample.topic)
+        except ValueError:
+            return -1
+        return self.config.datagram_bytes - HEADER_BYTES - self.auth.overhead_bytes - names
+
+    def submit_latest(self, peer_id: str, sample: Sample) -> SubmitResult:
+        """
+        Put a time-sensitive sample in its slot towards a peer: it replaces an unsent older one.
+
+        It is sent once, when the topic's bucket and the link allow, or dropped at the end of
+        its lifespan; never queued behind anything and never retransmitted.
+        """
+        link = self.links.get(peer_id)
+        if link is None:
+            self.counters['ts_unknown_peer'] += 1
+            return SubmitResult.UNKNOWN_PEER
+        if sample.topic not in link.ts_buckets:
+            return SubmitResult.UNCONFIGURED
+        if len(sample.data) > self.ts_room_bytes(sample):
+            return SubmitResult.TOO_LARGE
+        put = link.ts_slots.put(sample)
+        if put is Put.FULL:
+            self.counters['ts_slots_full'] += 1
+            return SubmitResult.FULL
+        self.counters['ts_submitted'] += 1
+        if put is not Put.STORED:
+            self.counters['ts_' + put.value] += 1
+        return SubmitResult.QUEUED
+
+    def take_latest(self, now: float) -> list[Sample]:
+        """Return the time-sensitive samples that arrived, newest per key, within lifespan."""
+        samples, expired = self.ts_arrived.take_all(now)
+        if expired:
+            self.counters['ts_expired_unpublished'] += expired
+        return samples
+
     def _control(self, link: PeerLink, frame: FrameType, body: bytes) -> bytes:
         link.ctrl_seq += 1
         flags = make_flags(frame, authenticated=self.auth.enabled)
@@ -166,10 +219,49 @@ class Engine:
                 out.append((self._control(link, FrameType.PROBE, body), link.addr))
                 link.liveness.probed(now)
                 self.counters['probes_sent'] += 1
+            if link.ts_slots:
+                budget -= self._send_latest(link, now, out, budget)
             if not (liveness.connected and link.session_ok) or link.paused:
                 continue
             if budget > 0:
                 budget -= self._send_data(link, now, out, budget)
+
+    def _send_latest(self, link: PeerLink, now: float, out: list, budget: int) -> int:
+        """Send the waiting time-sensitive samples their buckets and the link allow, once."""
+        slots = link.ts_slots
+        expired = slots.expire(now)
+        if expired:
+            self.counters['ts_expired'] += expired
+        # Only to a peer heard from (its epoch is echoed in every frame) and not paused.
+        if not slots or not link.liveness.connected or link.paused or link.peer_epoch is None:
+            return 0
+        bucket = link.link_bucket
+        flags = _TS_FLAGS_AUTH if self.auth.enabled else _TS_FLAGS_OPEN
+        types = self.config.time_sensitive
+        sent = 0
+        for key in slots.keys():
+            if sent >= budget or not bucket.can_send(now):
+                break
+            topic_bucket = link.ts_buckets[key[2]]
+            if not topic_bucket.can_send(now):
+                continue
+            sample = slots.pop(key)
+            age_ms = math.ceil(sample.age_s(now) * 1000)
+            body = encode_ts_body(link.peer_epoch, sample.source_epoch, age_ms,
+                                  math.ceil(sample.lifespan_s * 1000), sample.source,
+                                  sample.destination, sample.topic, sample.data)
+            link.ts_seq += 1
+            datagram = self.auth.seal(HEADER.pack(
+                MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ts_seq,
+                sample.number & 0xFFFFFFFF, 0, 1, types[sample.topic].type_id, len(body)) + body)
+            out.append((datagram, link.addr))
+            cost = len(datagram) + WIRE_OVERHEAD_BYTES
+            topic_bucket.charge(cost)
+            bucket.charge(cost)
+            self.counters['ts_sent'] += 1
+            self.counters['ts_sent_bytes'] += cost
+            sent += 1
+        return sent
 
     def _send_data(self, link: PeerLink, now: float, out: list, budget: int) -> int:
         sender = link.sender
@@ -284,6 +376,10 @@ class Engine:
             counters['drop_stale_epoch'] += 1
             return
         frame = header.flags & FLAG_TYPE_MASK
+        if frame == _TS:
+            self._receive_latest(link, header.seq, header.msg_id, header.topic_id, payload,
+                                 now)
+            return
         if frame == _DATA:
             if not link.receiver.window.started:
                 # No session yet: only a probe echoing our epoch may start one. Ask for it.
@@ -334,6 +430,49 @@ class Engine:
             link.receiver.ack_now()
             self._heard(link, now)
             counters['probes_received'] += 1
+
+    def _receive_latest(self, link: PeerLink, seq: int, number: int, type_id: int,
+                        payload: memoryview, now: float) -> None:
+        counters = self.counters
+        try:
+            body = decode_ts_body(payload)
+        except FramingError:
+            counters['drop_ts_malformed'] += 1
+            return
+        if body.hop_epoch != self.epoch:
+            # Sent to an earlier start of this bridge (or recorded then and replayed).
+            counters['drop_ts_wrong_epoch'] += 1
+            return
+        verdict = link.ts_window.accept(seq)
+        if verdict is not Verdict.ACCEPT:
+            counters[_TS_VERDICT_COUNTERS.get(verdict, 'drop_ts_too_old')] += 1
+            return
+        self._heard(link, now)
+        topic = self.config.time_sensitive.get(body.topic)
+        if topic is None:
+            counters['drop_ts_unknown_topic'] += 1
+            return
+        if type_id != topic.type_id:
+            counters['drop_ts_type_mismatch'] += 1
+            return
+        if body.age_ms > body.lifespan_ms:
+            counters['ts_expired_on_arrival'] += 1
+            return
+        sample = Sample(source=body.source, destination=body.destination, topic=body.topic,
+                        source_epoch=body.source_epoch, number=number, data=bytes(body.data),
+                        taken_at=now - body.age_ms / 1000,
+                        lifespan_s=body.lifespan_ms / 1000, via=link.peer.robot_id)
+        if not self.ts_fresh.accept(sample.key, sample.order):
+            counters['ts_stale'] += 1
+            return
+        put = self.ts_arrived.put(sample)
+        if put is Put.FULL:
+            counters['drop_ts_arrivals_full'] += 1
+            return
+        if put is Put.SUPERSEDED:
+            counters['ts_superseded_unpublished'] += 1
+        counters['ts_received'] += 1
+        self.ts_arrivals += 1
 
     def _heard(self, link: PeerLink, now: float) -> None:
         came_up = link.liveness.heard(now)
@@ -432,6 +571,8 @@ class Engine:
         deadline = math.inf
         for link in self.links.values():
             deadline = min(deadline, link.receiver.ack_due, link.liveness.next_event())
+            if link.ts_slots:
+                deadline = min(deadline, self._latest_deadline(link, now))
             if not (link.liveness.connected and link.session_ok) or link.paused:
                 continue
             sender = link.sender
@@ -442,6 +583,16 @@ class Engine:
                 deadline = min(deadline, now + wait)
             if sender.inflight:
                 deadline = min(deadline, sender.next_timeout())
+        return deadline
+
+    def _latest_deadline(self, link: PeerLink, now: float) -> float:
+        slots = link.ts_slots
+        deadline = slots.next_expiry()
+        if link.liveness.connected and not link.paused and link.peer_epoch is not None:
+            topic_wait = min(link.ts_buckets[key[2]].time_until_positive(now)
+                             for key in slots.keys())
+            deadline = min(deadline, now + max(topic_wait,
+                                               link.link_bucket.time_until_positive(now)))
         return deadline
 
     def stats(self, now: float) -> list[LinkStats]:

@@ -16,6 +16,16 @@ from achord_mm_bridge.token_bucket import Allocation
 
 
 @dataclass(frozen=True)
+class TimeSensitiveTopic:
+    """A time-sensitive topic's share of every link and the type both ends must agree on."""
+
+    rate_bytes_per_s: float
+    burst_bytes: float
+    #: 16-bit CRC of the type name, carried in each frame's topic_id and checked on arrival.
+    type_id: int
+
+
+@dataclass(frozen=True)
 class EngineConfig:
     """Everything the protocol needs; built and validated by config.py from parameters."""
 
@@ -40,6 +50,8 @@ class EngineConfig:
     work_conserving: bool = True
     allocations: Mapping[str, Allocation] = field(default_factory=dict)
     priorities: Mapping[str, int] = field(default_factory=dict)
+    #: Time-sensitive topics by name: sent latest-wins under their own bucket, never queued.
+    time_sensitive: Mapping[str, TimeSensitiveTopic] = field(default_factory=dict)
     max_batch: int = 256
     path_rate_control: bool = True
     path_rate: PathRateConfig = PathRateConfig()

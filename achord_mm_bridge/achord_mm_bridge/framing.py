@@ -9,6 +9,14 @@ subclass whose `counter` names the drop counter it feeds.
 Header (36 bytes): magic 2s, version B, flags B, sender_id I, epoch Q, seq Q, msg_id I,
 chunk_index H, chunk_count H, topic_id H, payload_len H.
 flags: bits 0-1 frame type, bit 2 authenticated, bits 3-4 codec, bit 5 channel, 6-7 zero.
+
+A TIME_SENSITIVE frame is one whole sample, never retransmitted: seq is the sender's own
+counter for such frames (a sliding replay window at the receiver), msg_id the sample's number
+per (source, topic), topic_id the 16-bit CRC of the topic's type name (checked by receivers),
+chunk 0 of 1, codec and channel zero. Its payload (`encode_ts_body`): the receiving bridge's
+epoch echoed (a datagram recorded before that bridge restarted is refused), the source
+bridge's epoch, the sample's age and lifespan in ms, then source, destination and topic
+(each a length byte and UTF-8) and the sample's serialized bytes.
 """
 
 from __future__ import annotations
@@ -34,6 +42,9 @@ FLAG_RESERVED = 0xC0
 
 ACK_FIXED = struct.Struct('!QQ')
 PROBE_BODY = struct.Struct('!QQ')
+# hop epoch, source epoch, age ms, lifespan ms, then the lengths of source, destination, topic
+TS_FIXED = struct.Struct('!QQHHBBB')
+MAX_TS_MS = 0xFFFF
 
 
 class FrameType(enum.IntEnum):
@@ -42,6 +53,7 @@ class FrameType(enum.IntEnum):
     DATA = 0
     ACK = 1
     PROBE = 2
+    TIME_SENSITIVE = 3
 
 
 class Channel(enum.IntEnum):
@@ -180,8 +192,11 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
         fixed = ACK_FIXED.size if frame_type == FrameType.ACK else PROBE_BODY.size
         if payload_len < fixed or (frame_type == FrameType.PROBE and payload_len != fixed):
             raise ContradictoryError(f'control frame body of {payload_len} bytes')
-    else:
-        raise ContradictoryError(f'unknown frame type {frame_type}')
+    else:  # TIME_SENSITIVE: the two type bits allow no other value
+        if chunk_index or chunk_count != 1 or flags & (FLAG_CODEC_MASK | FLAG_CHANNEL):
+            raise ContradictoryError('time-sensitive frame with chunk, codec or channel set')
+        if payload_len < TS_FIXED.size:
+            raise ContradictoryError(f'time-sensitive frame body of {payload_len} bytes')
     view = memoryview(datagram)
     end = HEADER_BYTES + payload_len
     header = Header(flags, sender_id, epoch, seq, msg_id, chunk_index, chunk_count, topic_id,
@@ -206,3 +221,59 @@ def decode_ack_body(body: memoryview | bytes) -> tuple[int, int, int]:
     acked_epoch, cum = ACK_FIXED.unpack_from(body)
     mask = int.from_bytes(body[ACK_FIXED.size:], 'little')
     return acked_epoch, cum, mask
+
+
+class TsBody(NamedTuple):
+    """The payload of a TIME_SENSITIVE frame."""
+
+    hop_epoch: int
+    source_epoch: int
+    age_ms: int
+    lifespan_ms: int
+    source: str
+    destination: str
+    topic: str
+    data: memoryview
+
+
+def _ts_names(source: str, destination: str, topic: str) -> list[bytes]:
+    names = [n.encode('utf-8') for n in (source, destination, topic)]
+    for name in names:
+        if not 0 < len(name) <= 255:
+            raise ValueError(f'name {name!r} must be 1..255 bytes of UTF-8')
+    return names
+
+
+def ts_overhead_bytes(source: str, destination: str, topic: str) -> int:
+    """Return the bytes a TIME_SENSITIVE body spends before the sample (ValueError if unfit)."""
+    return TS_FIXED.size + sum(map(len, _ts_names(source, destination, topic)))
+
+
+def encode_ts_body(hop_epoch: int, source_epoch: int, age_ms: int, lifespan_ms: int,
+                   source: str, destination: str, topic: str,
+                   data: bytes | memoryview) -> bytes:
+    """Encode a TIME_SENSITIVE payload; ages and lifespans saturate at 65535 ms."""
+    names = _ts_names(source, destination, topic)
+    fixed = TS_FIXED.pack(hop_epoch, source_epoch, min(MAX_TS_MS, max(0, age_ms)),
+                          min(MAX_TS_MS, max(0, lifespan_ms)), *(len(n) for n in names))
+    return b''.join((fixed, *names, data))
+
+
+def decode_ts_body(body: memoryview | bytes) -> TsBody:
+    """Split a TIME_SENSITIVE payload, or raise ContradictoryError (names overrun, not UTF-8)."""
+    if len(body) < TS_FIXED.size:
+        raise ContradictoryError(f'time-sensitive frame body of {len(body)} bytes')
+    hop_epoch, source_epoch, age_ms, lifespan_ms, *lengths = TS_FIXED.unpack_from(body)
+    view = memoryview(body)
+    at = TS_FIXED.size
+    names = []
+    for length in lengths:
+        if length == 0 or at + length > len(view):
+            raise ContradictoryError('time-sensitive frame names overrun its body')
+        try:
+            names.append(str(view[at:at + length], 'utf-8'))
+        except UnicodeDecodeError:
+            raise ContradictoryError('time-sensitive frame name is not UTF-8') from None
+        at += length
+    return TsBody(hop_epoch, source_epoch, age_ms, lifespan_ms, names[0], names[1], names[2],
+                  view[at:])

@@ -3,7 +3,8 @@ All protocol state towards one peer, and the figures link_status reports about i
 
 The engine decides what happens; a `PeerLink` is where it is kept: ARQ sender and receiver,
 liveness, the link's token bucket and scheduler, per-topic queues of `OutMessage`s, the
-reassembler, session flags and the smoothed goodput and loss.
+reassembler, session flags and the smoothed goodput and loss; for time-sensitive topics a
+latest-wins slot per key, a bucket per topic and the replay window of their frames.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import zlib
 from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
 from achord_mm_bridge.auth import SlidingWindow
 from achord_mm_bridge.engine_config import EngineConfig
+from achord_mm_bridge.latest_slot import LatestSlots
 from achord_mm_bridge.path_rate import PathRate
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.reassembly import Reassembler
@@ -25,6 +27,8 @@ from achord_mm_bridge.token_bucket import LinkScheduler, TokenBucket
 # window must not exceed it.
 MAX_WINDOW = 65536
 CONTROL_SPAN = 1024
+# Time-sensitive frames are never resent, so a hole never blocks; 4096 covers any reordering.
+TIME_SENSITIVE_SPAN = 4096
 
 
 def topic_id_of(topic: str) -> int:
@@ -97,6 +101,12 @@ class PeerLink:
         self.path: PathRate | None = PathRate(
             budget_bytes_per_s=rate, now=now, config=config.path_rate) \
             if config.path_rate_control else None
+        # Time-sensitive: one slot per key, a bucket per topic that never borrows (its share
+        # is bounded) and is charged to the link too; frames have their own seq counter.
+        self.ts_slots = LatestSlots()
+        self.ts_buckets = {name: TokenBucket(t.rate_bytes_per_s, t.burst_bytes, now)
+                           for name, t in config.time_sensitive.items()}
+        self.ts_seq = 0
         self.apply_rate()
         self.sender = ArqSender(window=config.window, rto=RtoEstimator(
             initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
@@ -139,6 +149,7 @@ class PeerLink:
         self.receiver = ArqReceiver(span=MAX_WINDOW, ack_every=cfg.ack_every,
                                     ack_delay_s=cfg.ack_delay_s)
         self.control_window = SlidingWindow(CONTROL_SPAN)
+        self.ts_window = SlidingWindow(TIME_SENSITIVE_SPAN)
         self.reassembler = Reassembler(timeout_s=cfg.reassembly_timeout_s,
                                        max_partial_bytes=cfg.max_partial_bytes,
                                        max_message_bytes=cfg.max_message_bytes)
@@ -161,6 +172,14 @@ class PeerLink:
         burst = max(self.config.min_burst_bytes, rate * self.config.link_burst_s)
         self.link_bucket.set_rate(rate, burst)
         self.scheduler.scale(rate / budget)
+        # Time-sensitive buckets keep their configured rate: the path estimate learns from
+        # acknowledged (reliable) data only, and each frame needs link tokens too, so a slow
+        # path still limits them.
+
+    @property
+    def ts_reserved_bytes_per_s(self) -> float:
+        """Return the link rate reserved for time-sensitive topics (their buckets' rates)."""
+        return sum(bucket.rate for bucket in self.ts_buckets.values())
 
     def on_ack_measured(self, now: float) -> None:
         """Feed what the last ACK measured to the path estimate (engine, after on_ack)."""
@@ -202,7 +221,9 @@ class PeerLink:
                 self.loss = before[-1]
         self._was_connected = connected
         sending = connected and not self.paused
-        rate = self.link_bucket.rate * efficiency * (1.0 - self.loss) if sending else 0.0
+        # What the Data Reporter may pace to: the link less the time-sensitive reservation.
+        reliable = max(0.0, self.link_bucket.rate - self.ts_reserved_bytes_per_s)
+        rate = reliable * efficiency * (1.0 - self.loss) if sending else 0.0
         srtt = sender.rto.srtt
         path = self.path
         min_rtt = sender.rto.min_rtt if path is None else path.min_rtt.value

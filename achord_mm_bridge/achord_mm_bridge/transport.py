@@ -19,6 +19,7 @@ from typing import Callable
 
 from achord_mm_bridge.engine import Delivery, Engine, LinkStats, SubmitResult
 from achord_mm_bridge.framing import Channel, MAX_DATAGRAM_BYTES
+from achord_mm_bridge.latest_slot import Sample
 from achord_mm_bridge.peers import Peer
 
 RECV_BATCH = 512
@@ -90,6 +91,19 @@ class Transport:
             self._wake()
         return result
 
+    def send_latest(self, peer_id: str, sample: Sample) -> SubmitResult:
+        """Put a time-sensitive sample in its slot towards a peer (thread-safe)."""
+        with self._lock:
+            result = self.engine.submit_latest(peer_id, sample)
+        if result is SubmitResult.QUEUED:
+            self._wake()
+        return result
+
+    def take_latest(self) -> list[Sample]:
+        """Return the time-sensitive samples that arrived, newest per key (thread-safe)."""
+        with self._lock:
+            return self.engine.take_latest(self.clock())
+
     def take_deliveries(self, limit: int = 1 << 30) -> list[Delivery]:
         """Return complete messages that arrived (thread-safe)."""
         with self._lock:
@@ -154,6 +168,7 @@ class Transport:
                 delivered = engine.delivered
                 room = self.max_deliveries - len(delivered)
                 before = len(delivered)
+                arrivals = engine.ts_arrivals
                 while received < RECV_BATCH and room > len(delivered) - before:
                     try:
                         data = recv(MAX_DATAGRAM_BYTES, dontwait)
@@ -170,7 +185,7 @@ class Transport:
                     except Exception as error:  # noqa: B902 - one datagram must not kill the link
                         counters['drop_internal_error'] += 1
                         self.last_internal_error = repr(error)
-                got_new = len(delivered) > before
+                got_new = len(delivered) > before or engine.ts_arrivals != arrivals
                 if now >= next_expire:
                     engine.expire(now)
                     next_expire = now + EXPIRE_EVERY_S

@@ -62,6 +62,8 @@ class SimNet:
         self.tap: list[tuple[str, bytes]] = []
         self.sent = 0
         self._n = 0
+        #: Longest simulated step when nothing is due (shorter: a test acts more often).
+        self.max_step_s = 0.5
 
     def step(self) -> None:
         """Let every engine send, deliver what is due, advance time to the next event."""
@@ -84,7 +86,7 @@ class SimNet:
             self.engines[addr].receive(datagram, self.now)
         nxt = min([e.next_deadline(self.now) for e in self.engines.values()]
                   + [self.queue[0][0] if self.queue else math.inf])
-        self.now = max(self.now + 1e-6, min(nxt, self.now + 0.5))
+        self.now = max(self.now + 1e-6, min(nxt, self.now + self.max_step_s))
 
     def run_until(self, done, *, limit_s: float) -> bool:
         """Step until done() or simulated time passes limit_s; return done()."""
@@ -143,4 +145,4 @@ class BottleneckNet(SimNet):
             self.engines[addr].receive(datagram, self.now)
         nxt = min([e.next_deadline(self.now) for e in self.engines.values()]
                   + [self.queue[0][0] if self.queue else math.inf])
-        self.now = max(self.now + 1e-6, min(nxt, self.now + 0.5))
+        self.now = max(self.now + 1e-6, min(nxt, self.now + self.max_step_s))

@@ -2,9 +2,9 @@
 
 from achord_mm_bridge import framing
 from achord_mm_bridge.framing import (
-    BadMagicError, Channel, ContradictoryError, decode, decode_ack_body, encode_ack_body,
-    FrameType, HEADER_BYTES, make_flags, OversizedError, pack_header, TAG_BYTES,
-    TruncatedError, WrongVersionError)
+    BadMagicError, Channel, ContradictoryError, decode, decode_ack_body, decode_ts_body,
+    encode_ack_body, encode_ts_body, FrameType, HEADER_BYTES, make_flags, OversizedError,
+    pack_header, TAG_BYTES, TruncatedError, WrongVersionError)
 from hypothesis import given, strategies as st
 import pytest
 
@@ -97,3 +97,52 @@ def test_ack_body_round_trips(epoch, cum, mask):
     got_epoch, got_cum, got_mask = decode_ack_body(body)
     assert (got_epoch, got_cum) == (epoch, cum)
     assert got_mask == mask & ((1 << 8000) - 1)
+
+
+def _ts_frame(*, index: int = 0, count: int = 1, flags_extra: int = 0,
+              body: bytes | None = None):
+    if body is None:
+        body = encode_ts_body(7, 9, 12, 500, 'spot1', 'base', 'pose', b'x')
+    flags = make_flags(FrameType.TIME_SENSITIVE, authenticated=False) | flags_extra
+    return pack_header(flags, 1, 1, 1, 4, index, count, 0, len(body)) + body
+
+
+def test_time_sensitive_frame_round_trips():
+    header, payload, _ = decode(_ts_frame(), tag_bytes=0)
+    assert header.frame_type is FrameType.TIME_SENSITIVE and header.msg_id == 4
+    body = decode_ts_body(payload)
+    assert (body.hop_epoch, body.source_epoch, body.age_ms, body.lifespan_ms) == (7, 9, 12, 500)
+    assert (body.source, body.destination, body.topic, bytes(body.data)) == (
+        'spot1', 'base', 'pose', b'x')
+
+
+def test_time_sensitive_frames_are_one_whole_sample_without_codec_or_channel():
+    for raw in (_ts_frame(index=1, count=2), _ts_frame(count=2),
+                _ts_frame(flags_extra=framing.FLAG_CHANNEL),
+                _ts_frame(flags_extra=1 << framing.FLAG_CODEC_SHIFT),
+                _ts_frame(body=bytes(framing.TS_FIXED.size - 1))):
+        with pytest.raises(ContradictoryError):
+            decode(raw, tag_bytes=0)
+
+
+def test_time_sensitive_body_with_names_overrunning_it_is_contradictory():
+    good = encode_ts_body(1, 1, 0, 500, 'spot1', 'base', 'pose', b'')
+    for body in (good[:-1], good[:framing.TS_FIXED.size] + b'\xff' * 12,
+                 framing.TS_FIXED.pack(1, 1, 0, 500, 0, 4, 4) + b'basepose'):
+        with pytest.raises(ContradictoryError):
+            decode_ts_body(body)
+
+
+def test_time_sensitive_ages_saturate_and_names_must_fit():
+    body = decode_ts_body(encode_ts_body(1, 1, 10**6, 10**6, 'a', 'b', 'c', b''))
+    assert body.age_ms == body.lifespan_ms == framing.MAX_TS_MS
+    with pytest.raises(ValueError):
+        encode_ts_body(1, 1, 0, 0, '', 'b', 'c', b'')
+
+
+@given(st.binary(max_size=80))
+def test_random_time_sensitive_bodies_never_raise_anything_but_framing_errors(raw):
+    try:
+        decode_ts_body(framing.TS_FIXED.pack(1, 2, 3, 4, 5, 6, 7) + raw)
+    except framing.FramingError:
+        pass
