@@ -20,7 +20,8 @@ from achord_data_reporter.team_key import KEY_SPECS
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
-_TYPE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Z][A-Za-z0-9]*$')
+#: A full ROS type name (the MM bridge checks its time-sensitive topics' types with it too).
+TYPE_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Z][A-Za-z0-9]*$')
 RELIABLE_CLASSES = ('key', 'mission-critical')
 
 BASE_SPECS = (
@@ -193,7 +194,8 @@ def _fail(name: str, value: Any, why: str) -> ParameterError:
     return ParameterError(f"parameter '{name}' = {value!r} {why}")
 
 
-def _check_template(name: str, value: str) -> None:
+def check_name_template(name: str, value: str) -> None:
+    """Refuse a republish name template that does not render to a valid topic name."""
     try:
         rendered = value.format(source='spot1', topic='artifacts')
     except (KeyError, IndexError, ValueError) as error:
@@ -227,7 +229,7 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         raise _fail('max_in_flight', base['max_in_flight'],
                     f"must not exceed reorder_window = {base['reorder_window']} (the peer "
                     'would reject what is in flight)')
-    _check_template('remote_topic_default', base['remote_topic_default'])
+    check_name_template('remote_topic_default', base['remote_topic_default'])
     topics = []
     seen_local: dict[str, str] = {}
     names = base['topic_names']
@@ -287,7 +289,7 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
     p = f'topics.{name}.'
     v = {spec.name[len(p):]: spec.check(values.get(spec.name, spec.default))
          for spec in topic_specs(name)}
-    if not _TYPE.match(v['type']):
+    if not TYPE_NAME.match(v['type']):
         raise _fail(p + 'type', v['type'], 'must be a full type name such as '
                                            'std_msgs/msg/String')
     data_class = DataClass.parse(v['data_class'])
@@ -308,7 +310,7 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
     if not _TOPIC.match(local_topic):
         raise _fail(p + 'local_topic', local_topic, 'is not a valid topic name')
     remote_topic = v['remote_topic'] or base['remote_topic_default']
-    _check_template(p + 'remote_topic', remote_topic)
+    check_name_template(p + 'remote_topic', remote_topic)
     overrides = tuple((f, v[f'qos.{f}']) for f in ('reliability', 'durability', 'history', 'depth')
                       if v[f'qos.{f}'])
     try:

@@ -13,7 +13,8 @@ import ipaddress
 import re
 from typing import Any, Mapping
 
-from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.config import check_name_template, TYPE_NAME
+from achord_data_reporter.data_classes import DataClass, TIME_SENSITIVE_LIFESPAN_S
 from achord_data_reporter.health import HEALTH_SPECS
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
 from achord_data_reporter.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
@@ -21,19 +22,21 @@ from achord_data_reporter.team_key import KEY_SPECS
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.aead import CIPHERS, OVERHEAD_BYTES as AEAD_OVERHEAD_BYTES
-from achord_mm_bridge.engine_config import EngineConfig
-from achord_mm_bridge.peer_link import MAX_WINDOW
+from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
+from achord_mm_bridge.peer_link import MAX_WINDOW, topic_id_of
 from achord_mm_bridge.framing import HEADER_BYTES, MAX_DATAGRAM_BYTES, TAG_BYTES
 from achord_mm_bridge.path_rate import PathRateConfig
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.token_bucket import Allocation
 
-_ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
 _HOST = re.compile(r'^[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?$')
 CODEC_CHOICES = tuple(codecs.NAMES)
 SECURITY_CHOICES = ('hmac', 'aead')
 RELIABLE_CLASSES = ('key', 'mission-critical')
+BRIDGE_CLASSES = RELIABLE_CLASSES + ('time-sensitive',)
+DEFAULT_REMOTE_TOPIC = '{source}/{topic}'
 # Scheduling name of end-to-end Acks: small, and they unblock the peer's queues.
 ACK_TOPIC = 'achord/acks'
 ACK_PRIORITY = 0
@@ -152,19 +155,51 @@ def peer_specs(robot_id: str) -> tuple[ParamSpec, ...]:
 
 
 def topic_specs(name: str) -> tuple[ParamSpec, ...]:
-    """Return the parameters of one shared topic's allocation."""
+    """Return the parameters of one shared topic's allocation (and, time-sensitive, route)."""
     p = f'topics.{name}.'
     return (
         ParamSpec(p + 'rate_bytes_per_s', 0.0,
-                  'Allocation on every link, in bytes/s (0: only the link limits it)',
-                  minimum=0.0),
+                  'Allocation on every link, in bytes/s (0: only the link limits it; '
+                  'time-sensitive: its bounded share, > 0)', minimum=0.0),
         ParamSpec(p + 'burst_bytes', 65536.0, 'Allocation bucket depth, in bytes',
                   minimum=1.0),
-        ParamSpec(p + 'data_class', 'key', 'Data class: sets its priority',
-                  choices=RELIABLE_CLASSES),
+        ParamSpec(p + 'data_class', 'key',
+                  'Data class: key and mission-critical set the priority of what the Data '
+                  'Reporter sends; time-sensitive topics the bridge carries itself (latest '
+                  'value wins, lifespan, never retransmitted)', choices=BRIDGE_CLASSES),
         ParamSpec(p + 'codec', 'bzip2', 'Codec for Envelopes that arrive uncompressed',
                   choices=CODEC_CHOICES),
+        ParamSpec(p + 'type', '',
+                  'Time-sensitive only: full ROS type name, e.g. geometry_msgs/msg/PoseStamped '
+                  '(both ends the same)'),
+        ParamSpec(p + 'destinations', [],
+                  'Time-sensitive only: robot ids the local topic is sent to (empty: receive '
+                  'only)'),
+        ParamSpec(p + 'local_topic', '',
+                  'Time-sensitive only: local topic read for sending (default: the name)'),
+        ParamSpec(p + 'remote_topic', DEFAULT_REMOTE_TOPIC,
+                  'Time-sensitive only: local topic received samples are republished on '
+                  '({source}, {topic} substituted)'),
+        ParamSpec(p + 'lifespan_s', TIME_SENSITIVE_LIFESPAN_S,
+                  'Time-sensitive only: a sample older than this is dropped on the way and '
+                  'by the republisher (DDS lifespan), in s', minimum=0.01, maximum=60.0),
     )
+
+
+@dataclass(frozen=True)
+class TimeSensitiveConfig:
+    """One time-sensitive topic: what the bridge reads, where it sends it, how it republishes."""
+
+    name: str
+    type_name: str
+    destinations: tuple[str, ...]
+    local_topic: str
+    remote_topic: str
+    lifespan_s: float
+
+    def republish_name(self, source: str) -> str:
+        """Return the local topic samples of this topic from `source` are republished on."""
+        return self.remote_topic.format(source=source, topic=self.name)
 
 
 @dataclass(frozen=True)
@@ -195,6 +230,7 @@ class BridgeConfig:
     routes: Mapping[str, str]
     topic_codecs: Mapping[str, int]
     engine: EngineConfig
+    time_sensitive: tuple[TimeSensitiveConfig, ...] = ()
     diagnostics_quiet_s: float = 30.0
     diagnostics_stranded_after_s: float = 60.0
 
@@ -264,11 +300,53 @@ def _check_addresses(peers: list[Peer], base: Mapping[str, Any]) -> None:
         seen[key] = peer.robot_id
 
 
+def _time_sensitive(name: str, tv: Mapping[str, Any], robot_id: str) -> TimeSensitiveConfig:
+    """Validate one time-sensitive topic's entries."""
+    p = f'topics.{name}.'
+    if not TYPE_NAME.match(tv[p + 'type']):
+        raise _fail(p + 'type', tv[p + 'type'], 'must be a full type name such as '
+                                                'geometry_msgs/msg/PoseStamped')
+    if not tv[p + 'rate_bytes_per_s'] > 0:
+        raise _fail(p + 'rate_bytes_per_s', tv[p + 'rate_bytes_per_s'],
+                    'must be > 0: a time-sensitive topic has a bounded share of every link')
+    destinations = tv[p + 'destinations']
+    for dest in destinations:
+        if not ROBOT_ID.match(dest) or dest == robot_id:
+            raise _fail(p + 'destinations', destinations,
+                        f"has {dest!r}, which is not another robot's id")
+    if len(set(destinations)) != len(destinations):
+        raise _fail(p + 'destinations', destinations, 'lists a robot twice')
+    local_topic = tv[p + 'local_topic'] or name
+    if not _TOPIC.match(local_topic):
+        raise _fail(p + 'local_topic', local_topic, 'is not a valid topic name')
+    check_name_template(p + 'remote_topic', tv[p + 'remote_topic'])
+    return TimeSensitiveConfig(name=name, type_name=tv[p + 'type'],
+                               destinations=tuple(destinations), local_topic=local_topic,
+                               remote_topic=tv[p + 'remote_topic'],
+                               lifespan_s=tv[p + 'lifespan_s'])
+
+
+def _check_time_sensitive_names(topics: list[TimeSensitiveConfig]) -> None:
+    """Refuse two topics reading one local topic, and a republish name that loops."""
+    read: dict[str, str] = {}
+    for topic in topics:
+        if topic.destinations:
+            if topic.local_topic in read:
+                raise _fail(f'topics.{topic.name}.local_topic', topic.local_topic,
+                            f'is also read by topic {read[topic.local_topic]!r}')
+            read[topic.local_topic] = topic.name
+    for topic in topics:
+        if '{source}' not in topic.remote_topic and topic.republish_name('') in read:
+            raise _fail(f'topics.{topic.name}.remote_topic', topic.remote_topic,
+                        'republishes on a topic this bridge reads, which would loop; include '
+                        '{source} or pick another name')
+
+
 def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     """Validate every declared value and build the config; raise ParameterError naming one."""
     base = {spec.name: spec.check(values.get(spec.name, spec.default)) for spec in BASE_SPECS}
     robot_id = base['robot_id']
-    if not _ROBOT_ID.match(robot_id):
+    if not ROBOT_ID.match(robot_id):
         raise _fail('robot_id', robot_id, 'must be set to a robot id such as "spot1" '
                                           '(a letter, then letters, digits or _)')
     _check_host('bind_host', base['bind_host'])
@@ -302,7 +380,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     if len(set(ids)) != len(ids):
         raise _fail('peer_ids', ids, 'lists a peer twice')
     for peer_id in ids:
-        if not _ROBOT_ID.match(peer_id):
+        if not ROBOT_ID.match(peer_id):
             raise _fail('peer_ids', ids, f"has '{peer_id}', which is not a robot id")
         if peer_id == robot_id:
             raise _fail('peer_ids', ids, f"lists this robot's own id '{robot_id}'")
@@ -329,6 +407,8 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     allocations: dict[str, Allocation] = {}
     priorities: dict[str, int] = {ACK_TOPIC: ACK_PRIORITY}
     topic_codecs: dict[str, int] = {}
+    ts_topics: list[TimeSensitiveConfig] = []
+    ts_shares: dict[str, TimeSensitiveTopic] = {}
     names = base['topic_names']
     if len(set(names)) != len(names):
         raise _fail('topic_names', names, 'lists a topic twice')
@@ -338,13 +418,27 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         p = f'topics.{name}.'
         tv = {s.name: s.check(values.get(s.name, s.default)) for s in topic_specs(name)}
         data_class = DataClass.parse(tv[p + 'data_class'])
+        if data_class is DataClass.TIME_SENSITIVE:
+            ts_topics.append(_time_sensitive(name, tv, robot_id))
+            ts_shares[name] = TimeSensitiveTopic(tv[p + 'rate_bytes_per_s'],
+                                                 tv[p + 'burst_bytes'],
+                                                 topic_id_of(tv[p + 'type']))
+            continue
+        for only in ('type', 'destinations', 'local_topic', 'remote_topic', 'lifespan_s'):
+            spec = next(s for s in topic_specs(name) if s.name == p + only)
+            if tv[p + only] != spec.default:
+                raise _fail(p + only, tv[p + only],
+                            f'is only for time-sensitive topics ({data_class.label} data is '
+                            'routed by the Data Reporter); remove it')
         topic_codecs[name] = codecs.parse(tv[p + 'codec'])
         priorities[name] = data_class.release_priority
         if tv[p + 'rate_bytes_per_s'] > 0:
             allocations[name] = Allocation(tv[p + 'rate_bytes_per_s'], tv[p + 'burst_bytes'],
                                            data_class.release_priority)
+    _check_time_sensitive_names(ts_topics)
     for peer in peers:
-        total = sum(a.rate_bytes_per_s for a in allocations.values())
+        total = sum(a.rate_bytes_per_s for a in allocations.values()) + sum(
+            t.rate_bytes_per_s for t in ts_shares.values())
         if total > peer.rate_bytes_per_s * 1.000001:
             raise _fail(f'peers.{peer.robot_id}.rate_bytes_per_s', peer.rate_bytes_per_s,
                         f'is below the sum of topic allocations ({total:g} bytes/s)')
@@ -359,7 +453,8 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         max_message_bytes=wire_limit,
         max_queued_bytes=base['max_queued_bytes'], link_burst_s=base['link_burst_s'],
         work_conserving=base['work_conserving'], allocations=allocations,
-        priorities=priorities, path_rate_control=base['path_rate_control'],
+        priorities=priorities, time_sensitive=ts_shares,
+        path_rate_control=base['path_rate_control'],
         path_rate=PathRateConfig(target_delay_s=base['path_target_delay_s'],
                                  ramp_s=base['path_ramp_s']))
     return BridgeConfig(
@@ -380,5 +475,6 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         peers=tuple(peers),
         routes=routes,
         topic_codecs=topic_codecs, engine=engine,
+        time_sensitive=tuple(ts_topics),
         diagnostics_quiet_s=base['diagnostics.quiet_s'],
         diagnostics_stranded_after_s=base['diagnostics.stranded_after_s'])

@@ -3,17 +3,24 @@ rclpy shell of the MM bridge: parameters -> config, topics <-> the transport thr
 
 Subscribes achord/outbox (Envelope) and achord/ack_out (Ack) as serialized bytes and hands
 them to the transport for the robot named in `destination`; publishes what arrives for this
-robot on achord/inbox and achord/ack_in, still serialized. Publishes link_status and
-/diagnostics every status_period_s, and announces itself on /achord/peers.
+robot on achord/inbox and achord/ack_in, still serialized. Time-sensitive topics it carries
+itself: it reads each one (best effort, keep last 1) and hands every sample to the
+transport's latest-wins slot towards each destination; samples that arrive for this robot
+are republished on `remote_topic` ({source}/{topic}), those for another robot relayed.
+Publishes link_status and /diagnostics every status_period_s, and announces itself on
+/achord/peers.
 """
 
 from __future__ import annotations
 
 from collections import Counter
+import functools
+import itertools
 import time
 
 from achord_data_reporter import qos
 from achord_data_reporter.data_classes import DataClass
+from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.health import CounterWatch, Level, ProgressWatch, Rule
 from achord_data_reporter.param_spec import ParameterError
@@ -28,10 +35,11 @@ from achord_mm_bridge.aead import AeadSealer
 from achord_mm_bridge.auth import Authenticator
 from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope, Route
 from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
-                                     peer_specs, topic_specs)
+                                     peer_specs, ROBOT_ID, TimeSensitiveConfig, topic_specs)
 from achord_mm_bridge.convert import to_diagnostics, to_link_status
 from achord_mm_bridge.engine import Delivery, Engine, SubmitResult
 from achord_mm_bridge.framing import Channel
+from achord_mm_bridge.latest_slot import Sample
 from achord_mm_bridge.peers import Change, PeerError, PeerTable
 from achord_mm_bridge.transport import resolve_udp, Transport
 
@@ -120,6 +128,7 @@ class BridgeNode(Node):
                                  raw=True, qos_overriding_options=opts)
         self.create_subscription(PeerAnnouncement, '/achord/peers', self._on_announcement,
                                  qos.TRANSPORT)
+        self._time_sensitive_endpoints(opts)
         self._counter_watch = CounterWatch(HEALTH_RULES, quiet_s=cfg.diagnostics_quiet_s)
         self._progress_watch = ProgressWatch(stranded_after_s=cfg.diagnostics_stranded_after_s)
         self.create_timer(cfg.status_period_s, self._publish_status)
@@ -179,6 +188,74 @@ class BridgeNode(Node):
                 throttle_duration_sec=LOG_THROTTLE_S)
         return result
 
+    def _time_sensitive_endpoints(self, opts) -> None:
+        """Load every time-sensitive type; read those this robot sends (best effort, raw)."""
+        self._ts_topics = {t.name: t for t in self.config.time_sensitive}
+        self._ts_types = {}
+        self._ts_profiles = {}
+        self._ts_numbers = {name: itertools.count(1) for name in self._ts_topics}
+        self._ts_publishers: dict[tuple[str, str], object] = {}
+        self._ts_opts = opts
+        for topic in self.config.time_sensitive:
+            try:
+                self._ts_types[topic.name] = load_message_type(topic.type_name)
+            except UnknownTypeError as error:
+                raise ParameterError(f"parameter 'topics.{topic.name}.type' = "
+                                     f'{topic.type_name!r}: {error}') from None
+            self._ts_profiles[topic.name] = qos.profile_for(
+                DataClass.TIME_SENSITIVE, {'lifespan_s': topic.lifespan_s})
+            if topic.destinations:
+                self.create_subscription(
+                    self._ts_types[topic.name], topic.local_topic,
+                    functools.partial(self._on_time_sensitive, topic),
+                    self._ts_profiles[topic.name], raw=True, qos_overriding_options=opts)
+
+    def _on_time_sensitive(self, topic: TimeSensitiveConfig, data: bytes) -> None:
+        now = self.transport.clock()
+        number = next(self._ts_numbers[topic.name])
+        for destination in topic.destinations:
+            sample = Sample(source=self.config.robot_id, destination=destination,
+                            topic=topic.name, source_epoch=self.config.engine.epoch,
+                            number=number, data=data, taken_at=now,
+                            lifespan_s=topic.lifespan_s)
+            self._submit_latest(self.config.next_hop(destination), sample)
+
+    def _submit_latest(self, peer: str, sample: Sample) -> SubmitResult:
+        result = self.transport.send_latest(peer, sample)
+        if result is SubmitResult.UNKNOWN_PEER:
+            self._drop('ts_unknown_destination', f"no peer '{sample.destination}': dropping "
+                       f"its '{sample.topic}' samples", once_key='dest:' + sample.destination)
+        elif result is SubmitResult.TOO_LARGE:
+            self._drop('ts_too_large', f"a '{sample.topic}' sample of {len(sample.data)} "
+                       'bytes does not fit one datagram (time-sensitive samples are never '
+                       f'chunked): at most {self.transport.engine.ts_room_bytes(sample)} bytes '
+                       'with datagram_bytes = '
+                       f'{self.config.engine.datagram_bytes}', once_key='ts:' + sample.topic)
+        elif result is not SubmitResult.QUEUED:
+            self._drop('ts_' + result.value, f"time-sensitive '{sample.topic}' towards "
+                       f"'{peer}': {result.value}")
+        return result
+
+    def _on_latest(self, sample: Sample) -> None:
+        if sample.destination != self.config.robot_id:
+            if self._relays_to(sample.destination, sample.via, 'ts_not_for_me'):
+                if self._submit_latest(sample.destination, sample) is SubmitResult.QUEUED:
+                    self.counters['ts_relayed'] += 1
+            return
+        if not ROBOT_ID.match(sample.source):
+            self._drop('ts_bad_source', f"'{sample.via}' sent a sample from "
+                       f'{sample.source!r}, which is not a robot id')
+            return
+        key = (sample.source, sample.topic)
+        publisher = self._ts_publishers.get(key)
+        if publisher is None:
+            topic = self._ts_topics[sample.topic]
+            publisher = self._ts_publishers[key] = self.create_publisher(
+                self._ts_types[topic.name], topic.republish_name(sample.source),
+                self._ts_profiles[topic.name], qos_overriding_options=self._ts_opts)
+        publisher.publish(sample.data)
+        self.counters['ts_published'] += 1
+
     # -- incoming ---------------------------------------------------------------------------
 
     def _on_deliveries(self) -> None:
@@ -204,15 +281,22 @@ class BridgeNode(Node):
             else:
                 self.inbox.publish(data)
                 self.counters['received_envelope'] += 1
+        for sample in self.transport.take_latest():
+            self._on_latest(sample)
+
+    def _relays_to(self, destination: str, came_from: str, counter: str) -> bool:
+        """Say whether this bridge relays to `destination` (counted drop if not)."""
+        # One hop only: to a direct peer, never back where it came from (no loops).
+        direct = destination not in self.config.routes and self.peers.get(destination)
+        if self.config.relay and direct and destination != came_from:
+            return True
+        self._drop(counter, f"'{came_from}' sent data for '{destination}', which this "
+                   'bridge does not relay to', once_key='relay:' + destination)
+        return False
 
     def _relay(self, delivery: Delivery, route: Route) -> None:
-        # One hop only: to a direct peer, never back where it came from (no loops).
         destination = route.destination
-        direct = destination not in self.config.routes and self.peers.get(destination)
-        if not self.config.relay or not direct or destination == delivery.peer:
-            self._drop('inbound_not_for_me', f"'{delivery.peer}' sent data for "
-                       f"'{destination}', which this bridge does not relay to",
-                       once_key='relay:' + destination)
+        if not self._relays_to(destination, delivery.peer, 'inbound_not_for_me'):
             return
         is_ack = delivery.channel is Channel.ACK
         result = self.transport.send(destination, ACK_TOPIC if is_ack else route.topic,

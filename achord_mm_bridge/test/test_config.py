@@ -44,3 +44,38 @@ def test_a_limit_above_the_queue_bound_is_refused():
     with pytest.raises(ParameterError, match="'max_message_bytes' = 134217728 needs "
                                              'max_queued_bytes >='):
         build_config(_values(max_message_bytes=128 * 1024 * 1024), epoch=1)
+
+
+def _ts(**extra):
+    return _values(topic_names=['pose', 'map'], **{
+        'topics.pose.data_class': 'time-sensitive',
+        'topics.pose.type': 'geometry_msgs/msg/PoseStamped',
+        'topics.pose.rate_bytes_per_s': 20000.0, 'topics.pose.destinations': ['spot1'],
+        'topics.map.rate_bytes_per_s': 100000.0, **extra})
+
+
+def test_a_time_sensitive_topic_gets_a_share_a_route_and_a_republish_name():
+    cfg = build_config(_ts(), epoch=1)
+    (topic,) = cfg.time_sensitive
+    assert (topic.name, topic.destinations, topic.local_topic, topic.lifespan_s) == (
+        'pose', ('spot1',), 'pose', 0.5)
+    assert topic.republish_name('spot2') == 'spot2/pose'
+    assert cfg.engine.time_sensitive['pose'].rate_bytes_per_s == 20000.0
+    assert 'pose' not in cfg.engine.allocations  # never queued with the reliable topics
+
+
+@pytest.mark.parametrize('extra, message', [
+    ({'topics.pose.rate_bytes_per_s': 0.0}, "'topics.pose.rate_bytes_per_s' = 0.0 must be > 0"),
+    ({'topics.pose.type': 'PoseStamped'}, "'topics.pose.type' = 'PoseStamped' must be a full"),
+    ({'topics.pose.destinations': ['base']}, "'topics.pose.destinations' = \\['base'\\] has"),
+    ({'topics.pose.lifespan_s': 0.0}, "'topics.pose.lifespan_s' = 0.0 is out of range 0.01..60"),
+    ({'topics.pose.remote_topic': '{topic}'}, "'topics.pose.remote_topic' = '{topic}' "
+                                              'republishes on a topic this bridge reads'),
+    ({'topics.map.type': 'std_msgs/msg/String'}, "'topics.map.type' = 'std_msgs/msg/String' "
+                                                 'is only for time-sensitive topics'),
+    ({'peers.spot1.rate_bytes_per_s': 110000.0}, "'peers.spot1.rate_bytes_per_s' = 110000.0 "
+                                                 'is below the sum of topic allocations'),
+])
+def test_time_sensitive_entries_are_checked_naming_the_parameter(extra, message):
+    with pytest.raises(ParameterError, match=message):
+        build_config(_ts(**extra), epoch=1)
