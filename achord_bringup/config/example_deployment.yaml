@@ -29,13 +29,17 @@
     peers.spot2.host: 127.0.0.1
     peers.spot2.port: 47402
     peers.spot2.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
-    topic_names: [artifacts, telemetry, irm_delta]
+    topic_names: [artifacts, telemetry, irm_delta, pose]
     topics.artifacts.data_class: mission-critical
     topics.artifacts.rate_bytes_per_s: 500000.0
     topics.telemetry.data_class: key
     topics.telemetry.rate_bytes_per_s: 1500000.0
     topics.irm_delta.data_class: key
     topics.irm_delta.rate_bytes_per_s: 250000.0
+    topics.pose.data_class: time-sensitive   # the bridge alone: latest wins, never resent
+    topics.pose.type: geometry_msgs/msg/PoseStamped
+    topics.pose.rate_bytes_per_s: 5000.0     # its bounded share of each link
+    # received only: robots' poses arrive as /base/spot1/pose (remote_topic {source}/{topic})
 /base/data_reporter:
   ros__parameters:
     robot_id: base
@@ -54,7 +58,7 @@
     base.id: base
     base.position_m: [0.0, 0.0, 0.0]
     pose_robots: [spot1, spot2]
-    pose_topic: '/{id}/pose'
+    pose_topic: '{id}/pose'           # /base/spot1/pose: what the bridge republishes
     model.reference_loss_db: 34.0     # fitted from field data (DESIGN.md section 2)
     model.exponent: 3.83
 /base/irm_server:
@@ -75,13 +79,18 @@
     peers.spot2.host: 127.0.0.1
     peers.spot2.port: 47402
     peers.spot2.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
-    topic_names: [artifacts, telemetry, irm_delta]
+    topic_names: [artifacts, telemetry, irm_delta, pose]
     topics.artifacts.data_class: mission-critical
     topics.artifacts.rate_bytes_per_s: 500000.0
     topics.telemetry.data_class: key
     topics.telemetry.rate_bytes_per_s: 1500000.0
     topics.irm_delta.data_class: key
     topics.irm_delta.rate_bytes_per_s: 250000.0
+    topics.pose.data_class: time-sensitive   # the bridge alone: latest wins, never resent
+    topics.pose.type: geometry_msgs/msg/PoseStamped
+    topics.pose.rate_bytes_per_s: 5000.0     # its bounded share of each link
+    topics.pose.destinations: [base]         # this robot's pose, to the base
+    topics.pose.lifespan_s: 0.5
 /spot1/data_reporter:
   ros__parameters:
     robot_id: spot1
@@ -146,13 +155,18 @@
     peers.spot1.host: 127.0.0.1
     peers.spot1.port: 47401
     peers.spot1.rate_bytes_per_s: 2500000.0   # 20 Mbit/s link budget
-    topic_names: [artifacts, telemetry, irm_delta]
+    topic_names: [artifacts, telemetry, irm_delta, pose]
     topics.artifacts.data_class: mission-critical
     topics.artifacts.rate_bytes_per_s: 500000.0
     topics.telemetry.data_class: key
     topics.telemetry.rate_bytes_per_s: 1500000.0
     topics.irm_delta.data_class: key
     topics.irm_delta.rate_bytes_per_s: 250000.0
+    topics.pose.data_class: time-sensitive   # the bridge alone: latest wins, never resent
+    topics.pose.type: geometry_msgs/msg/PoseStamped
+    topics.pose.rate_bytes_per_s: 5000.0     # its bounded share of each link
+    topics.pose.destinations: [base]         # this robot's pose, to the base
+    topics.pose.lifespan_s: 0.5
 /spot2/data_reporter:
   ros__parameters:
     robot_id: spot2

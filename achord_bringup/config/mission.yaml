@@ -19,14 +19,19 @@ mission:
   republish_depth: 1000      # history of the base's republished key topics (bursts after gaps)
   budget_to_base_bytes_per_s: 60000.0       # each bridge's link budget towards the base
   budget_to_teammate_bytes_per_s: 60000.0   # ... and each teammate (>= the topics' sum)
-  # Topics that cross the radio (Data Reporter + MM bridge). to: base | team. A mission-
+  # Topics that cross the radio (Data Reporter + MM bridge; time-sensitive: the MM bridge
+  # alone, latest value wins, dropped after lifespan_s). to: base | team. A mission-
   # critical topic's `ordered: true` makes the receiver deliver it in order and acknowledge
   # only what it delivered (the paper's first design; `--compare ordered` runs both).
+  # The allocations on a link add up to at most its budget (60000).
   shared_topics:
     artifacts: {type: std_msgs/msg/String, data_class: mission-critical,
                 rate_bytes_per_s: 15000.0, to: base, ordered: false}
-    telemetry: {type: std_msgs/msg/String, data_class: key, rate_bytes_per_s: 35000.0,
+    telemetry: {type: std_msgs/msg/String, data_class: key, rate_bytes_per_s: 33000.0,
                 to: base}
+    # Each robot's pose (5 Hz from the world) reaches the base as /base/spotN/pose.
+    pose: {type: geometry_msgs/msg/PoseStamped, data_class: time-sensitive,
+           rate_bytes_per_s: 2000.0, to: base, lifespan_s: 0.5}
     irm_delta: {type: achord_msgs/msg/IrmDelta, data_class: key, rate_bytes_per_s: 10000.0,
                 to: team, local_topic: irm/delta, remote_topic: irm/delta_in}
 

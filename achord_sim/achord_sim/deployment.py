@@ -23,6 +23,8 @@ MAX_ROBOTS = 8
 HOST = '127.0.0.1'
 TEAM = 'team'
 """A shared topic whose `to` is `team` goes to the base and every other robot."""
+TIME_SENSITIVE = 'time-sensitive'
+"""The data class the MM bridge carries itself (latest value wins); the reporter never sees it."""
 
 
 class DeploymentError(ValueError):
@@ -31,7 +33,7 @@ class DeploymentError(ValueError):
 
 @dataclass(frozen=True)
 class SharedTopic:
-    """One topic that crosses the radio through the Data Reporter and the MM bridge."""
+    """One topic that crosses the radio: reporter and bridge, or (time-sensitive) the bridge."""
 
     name: str
     type_name: str
@@ -43,6 +45,13 @@ class SharedTopic:
     remote_topic: str = ''
     # Mission-critical only: delivered in order (the receiver's Data Reporter is told).
     ordered: bool = False
+    # Time-sensitive only: a sample older than this is dropped, in s.
+    lifespan_s: float = 0.5
+
+    @property
+    def time_sensitive(self) -> bool:
+        """Return whether the MM bridge carries it alone (the Data Reporter never sees it)."""
+        return self.data_class == TIME_SENSITIVE
 
 
 @dataclass(frozen=True)
@@ -111,7 +120,8 @@ def shared_topics(mission: Mapping[str, Any]) -> tuple[SharedTopic, ...]:
                                 to=str(entry.get('to', 'base')),
                                 local_topic=str(entry.get('local_topic', '')),
                                 remote_topic=str(entry.get('remote_topic', '')),
-                                ordered=bool(entry.get('ordered', False)))
+                                ordered=bool(entry.get('ordered', False)),
+                                lifespan_s=float(entry.get('lifespan_s', 0.5)))
         except KeyError as missing:
             raise DeploymentError(f'{where} needs {missing}') from None
         except (TypeError, ValueError) as error:
@@ -119,6 +129,8 @@ def shared_topics(mission: Mapping[str, Any]) -> tuple[SharedTopic, ...]:
         if topic.ordered and topic.data_class != 'mission-critical':
             raise DeploymentError(f'{where}.ordered is for mission-critical topics (key data '
                                   'is always ordered)')
+        if 'lifespan_s' in entry and not topic.time_sensitive:
+            raise DeploymentError(f'{where}.lifespan_s is for time-sensitive topics')
         if topic.to not in ('base', TEAM):
             raise DeploymentError(f"{where}.to = {topic.to!r} must be 'base' or '{TEAM}'")
         if not (math.isfinite(topic.rate_bytes_per_s) and topic.rate_bytes_per_s >= 0):
@@ -185,7 +197,8 @@ def expand(template: Mapping[str, Any], layout: Layout, *, run_dir: pathlib.Path
     _add(doc, layout.base, 'mission_recorder', {
         'robots': list(layout.robots), 'mcap_path': str(run_dir / 'mission.mcap'),
         'log_path': str(run_dir / 'robots.jsonl'),
-        'received_topics': [t.name for t in topics if t.to == 'base']})
+        'received_topics': [t.name for t in topics
+                            if t.to == 'base' and not t.time_sensitive]})
     doc['/world'] = {'ros__parameters': _world(template['world'], layout, mission,
                                                run_dir=run_dir, world_file=world_file)}
     return doc
@@ -232,9 +245,25 @@ def _bridge(layout: Layout, member: str, topics: Sequence[SharedTopic],
         params[f'peers.{peer}.port'] = layout.mesh_port(peer)
         params[f'peers.{peer}.rate_bytes_per_s'] = budget
     for topic in topics:
-        params[f'topics.{topic.name}.data_class'] = topic.data_class
-        params[f'topics.{topic.name}.rate_bytes_per_s'] = topic.rate_bytes_per_s
+        p = f'topics.{topic.name}.'
+        params[p + 'data_class'] = topic.data_class
+        params[p + 'rate_bytes_per_s'] = topic.rate_bytes_per_s
+        if topic.time_sensitive:
+            # The bridge reads it and sends it; the receiver republishes {source}/{topic}.
+            params.update({p + 'type': topic.type_name, p + 'lifespan_s': topic.lifespan_s,
+                           p + 'destinations': _destinations(layout, member, topic)})
+            if topic.local_topic:
+                params[p + 'local_topic'] = topic.local_topic
+            if topic.remote_topic:
+                params[p + 'remote_topic'] = topic.remote_topic
     return params
+
+
+def _destinations(layout: Layout, member: str, topic: SharedTopic) -> list[str]:
+    """Return where a member sends a shared topic: the base's topics only come from robots."""
+    if topic.to == 'base':
+        return [] if member == layout.base else [layout.base]
+    return [m for m in layout.members() if m != member]
 
 
 def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
@@ -245,6 +274,8 @@ def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
                               'key_file': str(key_file)}
     names = []
     for topic in topics:
+        if topic.time_sensitive:
+            continue  # the MM bridge's alone
         if topic.to == 'base' and is_base:
             # Received only. Key data held behind a gap is released in one burst: the
             # republisher's history must hold it all, or a local reader loses data that
@@ -257,14 +288,10 @@ def _reporter(layout: Layout, member: str, topics: Sequence[SharedTopic],
             if topic.ordered:
                 params[p + 'ordered'] = True
             continue
-        if topic.to == 'base':
-            destinations = [layout.base]
-        else:
-            destinations = [m for m in layout.members() if m != member]
         names.append(topic.name)
         p = f'topics.{topic.name}.'
         params.update({p + 'type': topic.type_name, p + 'data_class': topic.data_class,
-                       p + 'destinations': destinations})
+                       p + 'destinations': _destinations(layout, member, topic)})
         if topic.ordered:
             params[p + 'ordered'] = True
         if topic.local_topic:

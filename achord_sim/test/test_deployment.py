@@ -132,3 +132,18 @@ def test_the_run_writes_its_raw_logs_into_the_run_directory(tmp_path):
     assert params(doc, '/world')['track_path'] == str(tmp_path / 'world_track.jsonl')
     assert params(doc, '/spot2/traffic_generator')['log_path'] == \
         str(tmp_path / 'traffic_spot2.json')
+
+
+def test_the_robots_pose_crosses_to_the_base_through_the_bridges_alone(tmp_path):
+    doc = _expand(2, tmp_path)
+    spot1 = params(doc, '/spot1/mm_bridge')
+    assert spot1['topics.pose.data_class'] == 'time-sensitive'
+    assert spot1['topics.pose.destinations'] == ['base']
+    assert spot1['topics.pose.type'] == 'geometry_msgs/msg/PoseStamped'
+    base = params(doc, '/base/mm_bridge')
+    assert base['topics.pose.destinations'] == [] and 'pose' in base['topic_names']
+    assert 'pose' not in params(doc, '/spot1/data_reporter')['topic_names']
+    assert 'pose' not in params(doc, '/base/mission_recorder')['received_topics']
+    mission = deployment.load_template(TEMPLATE)['mission']
+    shares = sum(float(t['rate_bytes_per_s']) for t in mission['shared_topics'].values())
+    assert shares <= mission['budget_to_base_bytes_per_s']  # the bridge checks it at start
