@@ -39,7 +39,10 @@ Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CR
            bridge's link budget is 75 % of the link; ROS 2: reliable keep-all; zenoh:
            reliable, BLOCK; neither has a limit) with
            8 KB key messages offered at 1.5 x the link rate, while a time-sensitive topic
-           (200 B at 50 Hz, DDS best effort, its own participants) crosses the same link.
+           (200 B at 50 Hz, DDS best effort, its own participants) crosses the same link;
+           in the ACHORD run a second one (200 B at 50 Hz) crosses through the bridges as
+           their time-sensitive class (its own share of 20 kB/s within the budget,
+           latest value wins, lifespan 0.5 s, never retransmitted).
 
 Figures per system: messages delivered (unique / published, duplicates, key order), latency
 p50/p99/max (publish to delivery), backlog drain time after the link returns, goodput as a
@@ -78,6 +81,10 @@ import netlab  # noqa: E402
 PORT = 47560
 DUMP_DIR: Path | None = None  # --dump: every message's (seq, sent, received) per run
 DOMAIN_SPOT, DOMAIN_BASE, DOMAIN_DDS = 61, 62, 63
+TS_TOPIC, TS_HZ, TS_SIZE = 'relative_pose', 50.0, 200
+TS_BRIDGE_TOPIC = 'relative_pose_bridge'  # the same, through the bridges (ACHORD runs)
+TS_SHARE_BYTES_PER_S = 20_000.0
+TS_LIFESPAN_S = 0.5
 
 
 @dataclass
@@ -135,8 +142,9 @@ def scenarios(quick: bool) -> list[Scenario]:
     out.append(Scenario(
         'latency', 2e6, 0.10,
         [Stream('map', 'key', 8192, 1.5 * 2e6 / 8 / 8192, int(1.5 * 2e6 / 8 / 8192 * lat_s))],
-        f'time-sensitive 200 B at 50 Hz over DDS best effort while the reliable system '
-        f'saturates (ACHORD bridge budget 0.75 x link), 2 Mbit/s, 10 % loss, {lat_s:.0f} s',
+        f'time-sensitive 200 B at 50 Hz over DDS best effort (and, ACHORD, through the '
+        f'bridges) while the reliable system saturates (ACHORD bridge budget 0.75 x link), '
+        f'2 Mbit/s, 10 % loss, {lat_s:.0f} s',
         run_s=lat_s, wait_s=1.0, bridge_share=0.75, time_sensitive=True))
     return out
 
@@ -177,19 +185,29 @@ def start_achord(sc: Scenario, link, workdir: str, codec: str) -> tuple[object, 
     key.write_text('7d' * 32)
     topics = {s.topic: s.data_class for s in sc.streams}
     link_bytes = sc.rate_bit_s / 8 * sc.bridge_share
+    bridge_extra = {'default_codec': 'none', **{f'topics.{t}.codec': 'none' for t in topics}}
+    ts_sends: dict = {}
+    if sc.time_sensitive:
+        p = f'topics.{TS_BRIDGE_TOPIC}.'
+        bridge_extra.update({'topic_names': [*topics, TS_BRIDGE_TOPIC],
+                             p + 'data_class': 'time-sensitive',
+                             p + 'type': 'std_msgs/msg/UInt8MultiArray',
+                             p + 'rate_bytes_per_s': TS_SHARE_BYTES_PER_S,
+                             p + 'lifespan_s': TS_LIFESPAN_S})
+        ts_sends = {p + 'destinations': ['base']}
     common = dict(workdir=workdir, topics=topics, key_file=str(key), port=PORT,
                   link_bytes_per_s=link_bytes,
-                  reporter_extra=dict(REPORTER_EXTRA),
-                  bridge_extra={'default_codec': 'none',
-                                **{f'topics.{t}.codec': 'none' for t in topics},
-                                **BRIDGE_EXTRA})
+                  reporter_extra=dict(REPORTER_EXTRA))
     base = netlab.start_robot(link.b, robot_id='base', peer_id='spot1', bind_addr=link.addr_b,
                               peer_addr=link.addr_a, domain_id=DOMAIN_BASE, sends=False,
                               topic_extra={'qos.history': 'keep_last',
-                                           'qos.depth': sc.base_depth}, **common)
+                                           'qos.depth': sc.base_depth},
+                              bridge_extra={**bridge_extra, **BRIDGE_EXTRA}, **common)
     spot = netlab.start_robot(link.a, robot_id='spot1', peer_id='base', bind_addr=link.addr_a,
                               peer_addr=link.addr_b, domain_id=DOMAIN_SPOT, sends=True,
-                              topic_extra={'codec': codec}, **common)
+                              topic_extra={'codec': codec},
+                              bridge_extra={**bridge_extra, **ts_sends, **BRIDGE_EXTRA},
+                              **common)
     sink = netlab.Probe(link.b, {'namespace': '/base', 'diagnostics': True, 'subscribe': [
         {'topic': f'spot1/{s.topic}', 'qos': s.data_class} for s in sc.streams]},
         netlab.ros_env(DOMAIN_BASE))
@@ -240,23 +258,37 @@ if _zenoh_importable():
     SYSTEMS['zenoh'] = start_zenoh
 
 
+def _ts_probes(link, sc: Scenario, *, topic: str, sink_topic: str, domains: tuple[int, int],
+               across_hosts: bool) -> tuple[object, object]:
+    """Start a time-sensitive publisher in spot1 and its subscriber in base; wait for a match."""
+    sink = netlab.Probe(link.b, {'name': 'ts_sink', 'namespace': '/base', 'subscribe': [
+        {'topic': sink_topic, 'qos': 'time-sensitive'}]},
+        netlab.ros_env(domains[1], across_hosts=across_hosts))
+    source = netlab.Probe(link.a, {'name': 'ts_source', 'namespace': '/spot1', 'publish': [
+        {'topic': topic, 'qos': 'time-sensitive', 'count': int(TS_HZ * (sc.run_s + 120)),
+         'rate_hz': TS_HZ, 'size': TS_SIZE}]},
+        netlab.ros_env(domains[0], across_hosts=across_hosts))
+    netlab.wait_until(lambda: topic in source.matched, 60.0)
+    return source, sink
+
+
 def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
     workdir = tempfile.mkdtemp(prefix=f'vsdds_{system}_')
     wire0 = _wire(link)
-    ts_source = ts_sink = None
+    # name -> (source probe, sink probe, topic the sink reads)
+    ts_probes: dict[str, tuple[object, object, str]] = {}
     if sc.time_sensitive:
         # Matched before the reliable traffic starts: a saturated link would starve DDS
         # discovery, and this measures the latency of a running time-sensitive topic.
-        env = netlab.ros_env(DOMAIN_DDS + 1, across_hosts=True)
-        ts_sink = netlab.Probe(link.b, {'name': 'ts_sink', 'namespace': '/base', 'subscribe': [
-            {'topic': '/spot1/relative_pose', 'qos': 'time-sensitive'}]}, env)
-        ts_source = netlab.Probe(link.a, {'name': 'ts_source', 'namespace': '/spot1',
-                                          'publish': [{'topic': 'relative_pose',
-                                                       'qos': 'time-sensitive',
-                                                       'count': int(50 * (sc.run_s + 120)),
-                                                       'rate_hz': 50.0, 'size': 200}]}, env)
-        netlab.wait_until(lambda: 'relative_pose' in ts_source.matched, 60.0)
+        ts_probes['time_sensitive'] = (*_ts_probes(
+            link, sc, topic=TS_TOPIC, sink_topic=f'/spot1/{TS_TOPIC}',
+            domains=(DOMAIN_DDS + 1, DOMAIN_DDS + 1), across_hosts=True), f'/spot1/{TS_TOPIC}')
     source, sink, nodes = SYSTEMS[system](sc, link, workdir, codec)
+    if sc.time_sensitive and system == 'achord':
+        # Through the bridges: DDS stays in each namespace, the bridges carry the samples.
+        ts_probes['time_sensitive_bridge'] = (*_ts_probes(
+            link, sc, topic=TS_BRIDGE_TOPIC, sink_topic=f'spot1/{TS_BRIDGE_TOPIC}',
+            domains=(DOMAIN_SPOT, DOMAIN_BASE), across_hosts=False), f'spot1/{TS_BRIDGE_TOPIC}')
     started = time.monotonic()
     try:
         # The stream starts once the publisher matched (printed by the probe).
@@ -291,16 +323,17 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
         wire1 = _wire(link)
         result = measure(system, sc, source, sink, published, heal_ns, wire0, wire1,
                          stream_start)
-        if ts_sink is not None and ts_source is not None:
-            # Only what was sent while the reliable stream ran.
-            stop_ns = max((t for rows in source.published.values() for _, t in rows),
-                          default=stream_start_ns)
+        # Time-sensitive: only what was sent while the reliable stream ran.
+        stop_ns = max((t for rows in source.published.values() for _, t in rows),
+                      default=stream_start_ns)
 
-            def during(sent_ns: int) -> bool:
-                return stream_start_ns <= sent_ns <= stop_ns
-            result['time_sensitive'] = latency_figures(
-                [r for r in ts_sink.rows('/spot1/relative_pose') if during(r[1])],
-                sum(1 for _, t in ts_source.published.get('relative_pose', []) if during(t)))
+        def during(sent_ns: int) -> bool:
+            return stream_start_ns <= sent_ns <= stop_ns
+        for name, (ts_source, ts_sink, sink_topic) in ts_probes.items():
+            result[name] = latency_figures(
+                [r for r in ts_sink.rows(sink_topic) if during(r[1])],
+                sum(1 for rows in ts_source.published.values() for _, t in rows if during(t)),
+                fresh_s=TS_LIFESPAN_S)
         result['elapsed_s'] = round(time.monotonic() - started, 1)
         if DUMP_DIR is not None:
             rows = {t: sink.rows(_sink_topic(system, t)) for t in published}
@@ -313,9 +346,8 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                              for n in nodes}
         return result
     finally:
-        for probe in (source, sink, ts_source, ts_sink):
-            if probe is not None:
-                probe.close()
+        for probe in (source, sink, *(p for ts in ts_probes.values() for p in ts[:2])):
+            probe.close()
         for node in nodes:
             node.stop()
 
@@ -345,14 +377,19 @@ def _pct(values: list[float], q: float) -> float | None:
     return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
 
 
-def latency_figures(rows, published: int) -> dict:
+def latency_figures(rows, published: int, *, fresh_s: float | None = None) -> dict:
     first: dict[int, float] = {}
     for seq, sent, recv, ok, _ in rows:
         first.setdefault(seq, (recv - sent) / 1e6)
     lat = list(first.values())
-    return {'published': published, 'delivered': len(first),
-            'latency_ms_p50': _round(_pct(lat, 0.50)), 'latency_ms_p99': _round(_pct(lat, 0.99)),
-            'latency_ms_max': _round(max(lat) if lat else None)}
+    out = {'published': published, 'delivered': len(first),
+           'latency_ms_p50': _round(_pct(lat, 0.50)), 'latency_ms_p99': _round(_pct(lat, 0.99)),
+           'latency_ms_max': _round(max(lat) if lat else None)}
+    if fresh_s is not None:
+        # Delivered within the lifespan, of everything published: what the reader could use.
+        fresh = sum(1 for ms in lat if ms <= fresh_s * 1000)
+        out['fresh_share'] = round(fresh / published, 3) if published else None
+    return out
 
 
 def _round(value, digits: int = 1):
@@ -431,6 +468,19 @@ def measure(system: str, sc: Scenario, source, sink, published: dict, heal_ns, w
 
 # -- report ---------------------------------------------------------------------------------
 
+def _ts_rows(name: str, label: str) -> list:
+    """Table rows of one time-sensitive topic: delivered, latency, fresh share."""
+    return [
+        (f'{label} delivered', lambda r: (f"{r[name]['delivered']}/{r[name]['published']}"
+                                          if name in r else '-')),
+        (f'{label} p50/p99/max ms', lambda r: (
+            '/'.join(_fmt(r[name][k]) for k in
+                     ('latency_ms_p50', 'latency_ms_p99', 'latency_ms_max'))
+            if name in r else '-')),
+        (f'{label} fresh share', lambda r: _fmt(r[name].get('fresh_share'))
+         if name in r else '-')]
+
+
 ROWS = [('delivered', lambda r: f"{r['delivered']}/{r['published']}"),
         ('duplicates', lambda r: str(r['duplicates'])),
         ('key in order', lambda r: 'yes' if r['key_in_order'] else 'NO'),
@@ -441,13 +491,9 @@ ROWS = [('delivered', lambda r: f"{r['delivered']}/{r['published']}"),
                                        if 'ideal_drain_s' in r else '-')),
         ('goodput / (1-loss)rate', lambda r: _fmt(r.get('goodput_fraction'))),
         ('wire B / delivered B', lambda r: _fmt(r.get('wire_per_delivered_byte'))),
-        ('TS delivered', lambda r: (f"{r['time_sensitive']['delivered']}/"
-                                    f"{r['time_sensitive']['published']}"
-                                    if 'time_sensitive' in r else '-')),
-        ('TS latency p50/p99/max', lambda r: (
-            '/'.join(_fmt(r['time_sensitive'][k]) for k in
-                     ('latency_ms_p50', 'latency_ms_p99', 'latency_ms_max'))
-            if 'time_sensitive' in r else '-'))]
+        *(row for name, label in (('time_sensitive', 'TS DDS'),
+                                  ('time_sensitive_bridge', 'TS bridge'))
+          for row in _ts_rows(name, label))]
 
 
 def _fmt(value) -> str:
@@ -469,10 +515,14 @@ def targets(sc: Scenario, results: dict) -> list[dict]:
                     'measured': f"{a['delivered']}/{a['published']}, drain {a['drain_s']} s = "
                                 f"{a['drain_ratio']} x ideal {a['ideal_drain_s']} s",
                     'pass': ok})
-    if sc.name == 'latency' and 'time_sensitive' in a:
-        p99 = a['time_sensitive']['latency_ms_p99']
-        out.append({'target': 'time-sensitive p99 < 50 ms while the bridge saturates',
-                    'measured': f'p99 {p99} ms', 'pass': p99 is not None and p99 < 50.0})
+    for name, how in (('time_sensitive', 'over DDS best effort'),
+                      ('time_sensitive_bridge', 'through the bridges')):
+        if sc.name == 'latency' and name in a:
+            p99 = a[name]['latency_ms_p99']
+            out.append({'target': f'time-sensitive {how}: p99 < 50 ms while the bridge '
+                                  'saturates',
+                        'measured': f"p99 {p99} ms, fresh share {a[name].get('fresh_share')}",
+                        'pass': p99 is not None and p99 < 50.0})
     return out
 
 
