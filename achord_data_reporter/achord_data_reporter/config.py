@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import os
 import re
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping, Protocol
 
 from achord_data_reporter.data_classes import DataClass, qos_spec
 from achord_data_reporter.health import HEALTH_SPECS
@@ -205,6 +205,34 @@ def check_name_template(name: str, value: str) -> None:
         raise _fail(name, value, 'does not give a valid ROS topic name')
 
 
+class RoutedTopic(Protocol):
+    """What `check_read_and_republished` reads of a topic's config."""
+
+    name: str
+    destinations: tuple[str, ...]
+    local_topic: str
+    remote_topic: str
+
+
+def check_read_and_republished(topics: Iterable[RoutedTopic], *, who: str) -> None:
+    """Refuse two topics reading one local topic, and a republish name that would loop."""
+    topics = list(topics)
+    read: dict[str, str] = {}
+    for topic in topics:
+        if topic.destinations:
+            if topic.local_topic in read:
+                raise _fail(f'topics.{topic.name}.local_topic', topic.local_topic,
+                            f'is also read by topic {read[topic.local_topic]!r}')
+            read[topic.local_topic] = topic.name
+    for topic in topics:
+        if '{source}' not in topic.remote_topic:
+            rendered = topic.remote_topic.format(source='', topic=topic.name)
+            if rendered in read:
+                raise _fail(f'topics.{topic.name}.remote_topic', topic.remote_topic,
+                            f'republishes on a topic this {who} reads, which would loop; '
+                            'include {source} or pick another name')
+
+
 def store_path(store_dir: str, robot_id: str, node_name: str) -> str:
     """Return the store file of one node ('' when the store is in memory)."""
     if not store_dir:
@@ -231,25 +259,12 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
                     'would reject what is in flight)')
     check_name_template('remote_topic_default', base['remote_topic_default'])
     topics = []
-    seen_local: dict[str, str] = {}
     names = base['topic_names']
     if len(set(names)) != len(names):
         raise _fail('topic_names', names, 'lists a topic twice')
     for name in names:
         topics.append(_topic_config(name, values, base))
-    for topic in topics:
-        if topic.destinations:
-            if topic.local_topic in seen_local:
-                raise _fail(f'topics.{topic.name}.local_topic', topic.local_topic,
-                            f'is also read by topic {seen_local[topic.local_topic]!r}')
-            seen_local[topic.local_topic] = topic.name
-    for topic in topics:
-        if '{source}' not in topic.remote_topic:
-            rendered = topic.remote_topic.format(source='', topic=topic.name)
-            if rendered in seen_local:
-                raise _fail(f'topics.{topic.name}.remote_topic', topic.remote_topic,
-                            'republishes on a topic this reporter reads, which would loop; '
-                            'include {source} or pick another name')
+    check_read_and_republished(topics, who='reporter')
     return ReporterConfig(
         robot_id=robot_id,
         store_path=store_path(base['store_dir'], robot_id, node_name),

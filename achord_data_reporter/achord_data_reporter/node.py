@@ -35,7 +35,7 @@ from achord_data_reporter.reporter import Reporter
 from achord_data_reporter.store import Store, StoreError
 from achord_data_reporter.team_key import require_key
 from achord_data_reporter.transport_match import missing_transport
-from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
+from achord_data_reporter.type_loader import load_message_type, load_topic_type, UnknownTypeError
 
 # Most messages one subscription callback takes from its queue before yielding to timers.
 DRAIN_LIMIT = 200
@@ -80,11 +80,7 @@ class DataReporterNode(Node):
         # Every configured type must exist, or nothing starts (before the store is locked).
         self._msg_types: dict[str, Any] = {}
         for topic in self.config.topics:
-            try:
-                self._msg_types[topic.name] = load_message_type(topic.type_name)
-            except UnknownTypeError as error:
-                raise ParameterError(f"parameter 'topics.{topic.name}.type' = "
-                                     f'{topic.type_name!r}: {error}') from None
+            self._msg_types[topic.name] = load_topic_type(topic.name, topic.type_name)
         keys = require_key({'key_file': self.config.key_file,
                             'previous_key_file': self.config.previous_key_file,
                             'allow_unauthenticated': self.config.allow_unauthenticated},

@@ -11,6 +11,8 @@ import importlib
 import re
 from typing import Any
 
+from achord_data_reporter.param_spec import ParameterError
+
 _NAME = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/(msg)/([A-Z][A-Za-z0-9]*)$')
 
 
@@ -34,3 +36,12 @@ def load_message_type(type_name: str) -> Any:
             cls, '__import_type_support__'):
         raise UnknownTypeError(f'type {type_name!r}: {package}.{kind} has no message {name!r}')
     return cls
+
+
+def load_topic_type(topic: str, type_name: str) -> Any:
+    """Return the class of `topics.<topic>.type`, or raise ParameterError naming it."""
+    try:
+        return load_message_type(type_name)
+    except UnknownTypeError as error:
+        raise ParameterError(f"parameter 'topics.{topic}.type' = {type_name!r}: "
+                             f'{error}') from None

@@ -13,7 +13,8 @@ import ipaddress
 import re
 from typing import Any, Mapping
 
-from achord_data_reporter.config import check_name_template, TYPE_NAME
+from achord_data_reporter.config import (check_name_template, check_read_and_republished,
+                                         TYPE_NAME)
 from achord_data_reporter.data_classes import DataClass, TIME_SENSITIVE_LIFESPAN_S
 from achord_data_reporter.health import HEALTH_SPECS
 from achord_data_reporter.param_spec import ParameterError, ParamSpec
@@ -326,22 +327,6 @@ def _time_sensitive(name: str, tv: Mapping[str, Any], robot_id: str) -> TimeSens
                                lifespan_s=tv[p + 'lifespan_s'])
 
 
-def _check_time_sensitive_names(topics: list[TimeSensitiveConfig]) -> None:
-    """Refuse two topics reading one local topic, and a republish name that loops."""
-    read: dict[str, str] = {}
-    for topic in topics:
-        if topic.destinations:
-            if topic.local_topic in read:
-                raise _fail(f'topics.{topic.name}.local_topic', topic.local_topic,
-                            f'is also read by topic {read[topic.local_topic]!r}')
-            read[topic.local_topic] = topic.name
-    for topic in topics:
-        if '{source}' not in topic.remote_topic and topic.republish_name('') in read:
-            raise _fail(f'topics.{topic.name}.remote_topic', topic.remote_topic,
-                        'republishes on a topic this bridge reads, which would loop; include '
-                        '{source} or pick another name')
-
-
 def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     """Validate every declared value and build the config; raise ParameterError naming one."""
     base = {spec.name: spec.check(values.get(spec.name, spec.default)) for spec in BASE_SPECS}
@@ -435,7 +420,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         if tv[p + 'rate_bytes_per_s'] > 0:
             allocations[name] = Allocation(tv[p + 'rate_bytes_per_s'], tv[p + 'burst_bytes'],
                                            data_class.release_priority)
-    _check_time_sensitive_names(ts_topics)
+    check_read_and_republished(ts_topics, who='bridge')
     for peer in peers:
         total = sum(a.rate_bytes_per_s for a in allocations.values()) + sum(
             t.rate_bytes_per_s for t in ts_shares.values())

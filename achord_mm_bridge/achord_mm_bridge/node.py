@@ -20,7 +20,7 @@ import time
 
 from achord_data_reporter import qos
 from achord_data_reporter.data_classes import DataClass
-from achord_data_reporter.type_loader import load_message_type, UnknownTypeError
+from achord_data_reporter.type_loader import load_topic_type
 from achord_data_reporter.entrypoint import run_node
 from achord_data_reporter.health import CounterWatch, Level, ProgressWatch, Rule
 from achord_data_reporter.param_spec import ParameterError
@@ -197,11 +197,7 @@ class BridgeNode(Node):
         self._ts_publishers: dict[tuple[str, str], object] = {}
         self._ts_opts = opts
         for topic in self.config.time_sensitive:
-            try:
-                self._ts_types[topic.name] = load_message_type(topic.type_name)
-            except UnknownTypeError as error:
-                raise ParameterError(f"parameter 'topics.{topic.name}.type' = "
-                                     f'{topic.type_name!r}: {error}') from None
+            self._ts_types[topic.name] = load_topic_type(topic.name, topic.type_name)
             self._ts_profiles[topic.name] = qos.profile_for(
                 DataClass.TIME_SENSITIVE, {'lifespan_s': topic.lifespan_s})
             if topic.destinations:

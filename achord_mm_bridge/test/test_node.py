@@ -5,7 +5,7 @@ import socket
 
 from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_data_reporter.testing import spin_until
 from achord_mm_bridge.node import BridgeNode, main
 from achord_msgs.msg import Ack, Envelope, LinkStatus, SeqRange
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -32,19 +32,6 @@ def _params(robot, port, peer, peer_port, key_file, **extra):
               'topics.artifacts.codec': 'bzip2'}
     values.update(extra)
     return [Parameter(k, value=v) for k, v in values.items()]
-
-
-@pytest.fixture
-def ctx():
-    with fresh_context() as context:
-        yield context
-
-
-@pytest.fixture
-def key_file(tmp_path):
-    path = tmp_path / 'key'
-    path.write_text('ab' * 32)
-    return path
 
 
 @pytest.mark.parametrize('security', ['hmac', 'aead'])

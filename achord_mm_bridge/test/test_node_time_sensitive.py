@@ -2,7 +2,7 @@
 
 from achord_data_reporter import qos
 from achord_data_reporter.param_spec import ParameterError
-from achord_data_reporter.testing import fresh_context, spin_until
+from achord_data_reporter.testing import spin_until
 from achord_mm_bridge.node import BridgeNode
 from geometry_msgs.msg import PoseStamped
 import pytest
@@ -34,19 +34,6 @@ def _bridge(ctx, ns, robot, port, peers, key_file, *, topics=(), via=None):
             values[f'topics.{name}.destinations'] = destinations
     return BridgeNode(context=ctx, namespace=ns, parameter_overrides=[
         Parameter(k, value=v) for k, v in values.items()])
-
-
-@pytest.fixture
-def ctx():
-    with fresh_context() as context:
-        yield context
-
-
-@pytest.fixture
-def key_file(tmp_path):
-    path = tmp_path / 'key'
-    path.write_text('cd' * 32)
-    return path
 
 
 def _publish_until(executor, publisher, make, done, *, deadline_s=30.0) -> int:

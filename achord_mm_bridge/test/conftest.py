@@ -1,0 +1,17 @@
+"""Fixtures of the node tests: a fresh rclpy context each, and a team key file."""
+
+from achord_data_reporter.testing import fresh_context
+import pytest
+
+
+@pytest.fixture
+def ctx():
+    with fresh_context() as context:
+        yield context
+
+
+@pytest.fixture
+def key_file(tmp_path):
+    path = tmp_path / 'key'
+    path.write_text('ab' * 32)
+    return path
