@@ -17,10 +17,11 @@ from achord_common.health import HEALTH_SPECS
 from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
 from achord_common.team_key import KEY_SPECS
+from achord_common.topic_names import (check_name_template, check_read_and_republished,
+                                       TYPE_NAME)
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
-_TYPE = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Z][A-Za-z0-9]*$')
 RELIABLE_CLASSES = ('key', 'mission-critical')
 
 BASE_SPECS = (
@@ -200,16 +201,6 @@ def _fail(name: str, value: Any, why: str) -> ParameterError:
     return ParameterError(f"parameter '{name}' = {value!r} {why}")
 
 
-def _check_template(name: str, value: str) -> None:
-    try:
-        rendered = value.format(source='spot1', topic='artifacts')
-    except (KeyError, IndexError, ValueError) as error:
-        raise _fail(name, value, f'is not a valid name template ({error}); use {{source}} '
-                                 'and {topic}') from None
-    if not _TOPIC.match(rendered) or '//' in rendered or rendered.endswith('/'):
-        raise _fail(name, value, 'does not give a valid ROS topic name')
-
-
 def store_path(store_dir: str, robot_id: str, node_name: str) -> str:
     """Return the store file of one node ('' when the store is in memory)."""
     if not store_dir:
@@ -234,27 +225,14 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
         raise _fail('max_in_flight', base['max_in_flight'],
                     f"must not exceed reorder_window = {base['reorder_window']} (the peer "
                     'would reject what is in flight)')
-    _check_template('remote_topic_default', base['remote_topic_default'])
+    check_name_template('remote_topic_default', base['remote_topic_default'])
     topics = []
-    seen_local: dict[str, str] = {}
     names = base['topic_names']
     if len(set(names)) != len(names):
         raise _fail('topic_names', names, 'lists a topic twice')
     for name in names:
         topics.append(_topic_config(name, values, base))
-    for topic in topics:
-        if topic.destinations:
-            if topic.local_topic in seen_local:
-                raise _fail(f'topics.{topic.name}.local_topic', topic.local_topic,
-                            f'is also read by topic {seen_local[topic.local_topic]!r}')
-            seen_local[topic.local_topic] = topic.name
-    for topic in topics:
-        if '{source}' not in topic.remote_topic:
-            rendered = topic.remote_topic.format(source='', topic=topic.name)
-            if rendered in seen_local:
-                raise _fail(f'topics.{topic.name}.remote_topic', topic.remote_topic,
-                            'republishes on a topic this reporter reads, which would loop; '
-                            'include {source} or pick another name')
+    check_read_and_republished(topics, who='reporter')
     return ReporterConfig(
         robot_id=robot_id,
         store_path=store_path(base['store_dir'], robot_id, node_name),
@@ -295,7 +273,7 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
     p = f'topics.{name}.'
     v = {spec.name[len(p):]: spec.check(values.get(spec.name, spec.default))
          for spec in topic_specs(name)}
-    if not _TYPE.match(v['type']):
+    if not TYPE_NAME.match(v['type']):
         raise _fail(p + 'type', v['type'], 'must be a full type name such as '
                                            'std_msgs/msg/String')
     data_class = DataClass.parse(v['data_class'])
@@ -316,7 +294,7 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
     if not _TOPIC.match(local_topic):
         raise _fail(p + 'local_topic', local_topic, 'is not a valid topic name')
     remote_topic = v['remote_topic'] or base['remote_topic_default']
-    _check_template(p + 'remote_topic', remote_topic)
+    check_name_template(p + 'remote_topic', remote_topic)
     overrides = tuple((f, v[f'qos.{f}']) for f in ('reliability', 'durability', 'history', 'depth')
                       if v[f'qos.{f}'])
     try:

@@ -28,7 +28,7 @@ from achord_common.health import (CounterWatch, Level, Problem, ProgressWatch, R
 from achord_common.param_spec import ParameterError
 from achord_common.params import declare_all
 from achord_common.team_key import require_key
-from achord_common.type_loader import load_message_type, UnknownTypeError
+from achord_common.type_loader import load_message_type, load_topic_type, UnknownTypeError
 from achord_data_reporter import convert
 from achord_data_reporter.config import BASE_SPECS, build_config, ReporterConfig, topic_specs
 from achord_data_reporter.envelope_auth import EndToEndAuth
@@ -87,11 +87,7 @@ class DataReporterNode(Node):
         # Every configured type must exist, or nothing starts (before the store is locked).
         self._msg_types: dict[str, Any] = {}
         for topic in self.config.topics:
-            try:
-                self._msg_types[topic.name] = load_message_type(topic.type_name)
-            except UnknownTypeError as error:
-                raise ParameterError(f"parameter 'topics.{topic.name}.type' = "
-                                     f'{topic.type_name!r}: {error}') from None
+            self._msg_types[topic.name] = load_topic_type(topic.name, topic.type_name)
         keys = require_key({'key_file': self.config.key_file,
                             'previous_key_file': self.config.previous_key_file,
                             'allow_unauthenticated': self.config.allow_unauthenticated},
