@@ -161,9 +161,10 @@ def topic_specs(name: str) -> tuple[ParamSpec, ...]:
     return (
         ParamSpec(p + 'rate_bytes_per_s', 0.0,
                   'Allocation on every link, in bytes/s (0: only the link limits it; '
-                  'time-sensitive: its bounded share, > 0)', minimum=0.0),
-        ParamSpec(p + 'burst_bytes', 65536.0, 'Allocation bucket depth, in bytes',
-                  minimum=1.0),
+                  'time-sensitive: its bounded share, > 0; live: a change applies at once, '
+                  'checked against every link budget)', minimum=0.0, read_only=False),
+        ParamSpec(p + 'burst_bytes', 65536.0, 'Allocation bucket depth, in bytes (live)',
+                  minimum=1.0, read_only=False),
         ParamSpec(p + 'data_class', 'key',
                   'Data class: key and mission-critical set the priority of what the Data '
                   'Reporter sends; time-sensitive topics the bridge carries itself (latest '

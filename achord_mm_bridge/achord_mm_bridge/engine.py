@@ -12,9 +12,10 @@ between this and a socket; the fuzz and loss tests drive it directly, exactly an
 from __future__ import annotations
 
 from collections import Counter, deque
+from dataclasses import replace
 import enum
 import math
-from typing import Callable, NamedTuple
+from typing import Callable, Mapping, NamedTuple
 
 from achord_mm_bridge.arq import WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
@@ -23,12 +24,13 @@ from achord_mm_bridge.framing import (
     FLAG_CHANNEL, FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER,
     HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY,
     ts_overhead_bytes, VERSION)
-from achord_mm_bridge.engine_config import EngineConfig
+from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
 from achord_mm_bridge.peer_link import LinkStats, MAX_WINDOW, OutMessage, PeerLink
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
 from achord_mm_bridge.reassembly import chunk_count, Outcome
+from achord_mm_bridge.token_bucket import Allocation
 
 # Fastest repeat of a probe the peer asked for (it has no session for our stream yet).
 PROBE_RETRY_S = 0.01
@@ -97,6 +99,14 @@ class Engine:
     def _add_link(self, peer: Peer, now: float) -> None:
         self.links[peer.robot_id] = PeerLink(peer, self.resolve(peer.host, peer.port),
                                              self.config, now)
+
+    def set_topic_rates(self, allocations: Mapping[str, Allocation],
+                        time_sensitive: Mapping[str, TimeSensitiveTopic], now: float) -> None:
+        """Apply changed topic shares to every link (queues and ARQ state are kept)."""
+        self.config = replace(self.config, allocations=dict(allocations),
+                              time_sensitive=dict(time_sensitive))
+        for link in self.links.values():
+            link.set_topic_rates(self.config, now)
 
     def update_peer(self, peer: Peer, now: float) -> None:
         """Apply a peer added or moved in the peer table."""

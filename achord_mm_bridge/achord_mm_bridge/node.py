@@ -310,7 +310,7 @@ class BridgeNode(Node):
     # -- peers and status -------------------------------------------------------------------
 
     def _retune(self, config: BridgeConfig) -> None:
-        """Apply link budgets changed through the parameter services (queues are kept)."""
+        """Apply link budgets and topic shares changed through the parameter services."""
         for peer in config.peers:
             updated = self.peers.set_rate(peer.robot_id, peer.rate_bytes_per_s)
             if updated is None:
@@ -318,6 +318,13 @@ class BridgeNode(Node):
             self.transport.update_peer(updated)
             self.get_logger().info(f"retuned: the budget towards '{peer.robot_id}' is "
                                    f'{peer.rate_bytes_per_s:.0f} B/s')
+        old, new = self.config.engine, config.engine
+        if (old.allocations, old.time_sensitive) != (new.allocations, new.time_sensitive):
+            self.transport.set_topic_rates(new.allocations, new.time_sensitive)
+            shares = {**{t: a.rate_bytes_per_s for t, a in new.allocations.items()},
+                      **{t: s.rate_bytes_per_s for t, s in new.time_sensitive.items()}}
+            self.get_logger().info('retuned: topic shares ' + ', '.join(
+                f'{t} {rate:.0f} B/s' for t, rate in sorted(shares.items())))
         self.config = config
 
     def _announce(self) -> None:

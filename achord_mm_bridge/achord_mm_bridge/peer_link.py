@@ -165,6 +165,20 @@ class PeerLink:
             self.path.set_budget(rate)
         self.apply_rate()
 
+    def set_topic_rates(self, config: 'EngineConfig', now: float) -> None:
+        """Take a config whose topic allocations or time-sensitive shares changed."""
+        self.config = config
+        self.scheduler.set_allocations(config.allocations, now)
+        for name, topic in config.time_sensitive.items():
+            bucket = self.ts_buckets.get(name)
+            if bucket is None:
+                self.ts_buckets[name] = TokenBucket(topic.rate_bytes_per_s, topic.burst_bytes,
+                                                    now)
+            else:
+                bucket.refill(now)
+                bucket.set_rate(topic.rate_bytes_per_s, topic.burst_bytes)
+        self.apply_rate()
+
     def apply_rate(self) -> None:
         """Send at what the path allows within the budget; topic shares scale with it."""
         budget = self.budget

@@ -97,10 +97,32 @@ class LinkScheduler:
         self.buckets = {name: TokenBucket(a.rate_bytes_per_s, a.burst_bytes, link.last)
                         for name, a in allocations.items()}
         self._turn = 0
+        self._factor = 1.0
+
+    def set_allocations(self, allocations: Mapping[str, Allocation], now: float) -> None:
+        """
+        Take new topic allocations on a running link (a parameter changed in the field).
+
+        What each bucket earned at its old rate up to now is kept (capped by the new burst);
+        a topic whose allocation went to 0 becomes unallocated (only the link limits it), a
+        new one starts with a full bucket. The path's scale still applies.
+        """
+        self.allocations = dict(allocations)
+        for name in [n for n in self.buckets if n not in self.allocations]:
+            del self.buckets[name]
+        for name, alloc in self.allocations.items():
+            rate = alloc.rate_bytes_per_s * self._factor
+            bucket = self.buckets.get(name)
+            if bucket is None:
+                self.buckets[name] = TokenBucket(rate, alloc.burst_bytes, now)
+            else:
+                bucket.refill(now)
+                bucket.set_rate(rate, alloc.burst_bytes)
 
     def scale(self, factor: float) -> None:
         """Run every topic allocation at `factor` of its configured rate (the path's share)."""
         factor = min(1.0, max(factor, 1e-6))
+        self._factor = factor
         for name, alloc in self.allocations.items():
             bucket = self.buckets[name]
             if bucket.rate != alloc.rate_bytes_per_s * factor:

@@ -15,12 +15,14 @@ import select
 import socket
 import threading
 import time
-from typing import Callable
+from typing import Callable, Mapping
 
 from achord_mm_bridge.engine import Delivery, Engine, LinkStats, SubmitResult
+from achord_mm_bridge.engine_config import TimeSensitiveTopic
 from achord_mm_bridge.framing import Channel, MAX_DATAGRAM_BYTES
 from achord_mm_bridge.latest_slot import Sample
 from achord_mm_bridge.peers import Peer
+from achord_mm_bridge.token_bucket import Allocation
 
 RECV_BATCH = 512
 EXPIRE_EVERY_S = 1.0
@@ -131,6 +133,13 @@ class Transport:
         """Apply an added or moved peer (thread-safe)."""
         with self._lock:
             self.engine.update_peer(peer, self.clock())
+        self._wake()
+
+    def set_topic_rates(self, allocations: Mapping[str, Allocation],
+                        time_sensitive: Mapping[str, TimeSensitiveTopic]) -> None:
+        """Apply changed topic shares to every link (thread-safe; queues are kept)."""
+        with self._lock:
+            self.engine.set_topic_rates(allocations, time_sensitive, self.clock())
         self._wake()
 
     def _wake(self) -> None:

@@ -310,3 +310,44 @@ def test_a_link_budget_changes_at_run_time_through_the_parameter_service(ctx, ke
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_a_topic_share_changes_at_run_time_through_the_parameter_service(ctx, key_file):
+    # What `ros2 param set /mmt_share/mm_bridge topics.artifacts.rate_bytes_per_s 80000` does.
+    from rclpy.parameter_client import AsyncParameterClient
+    node = BridgeNode(context=ctx, namespace='/mmt_share', parameter_overrides=_params(
+        'alpha', _port(), 'bravo', _port(), key_file,
+        **{'topics.artifacts.rate_bytes_per_s': 50000.0,
+           'peers.bravo.rate_bytes_per_s': 100000.0}))
+    probe = rclpy.create_node('mmt_share_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    executor.add_node(probe)
+    client = AsyncParameterClient(probe, '/mmt_share/mm_bridge')
+
+    def share():
+        return node.transport.engine.links['bravo'].scheduler.buckets['artifacts'].rate
+
+    def set_share(value):
+        future = client.set_parameters([Parameter('topics.artifacts.rate_bytes_per_s',
+                                                  value=value)])
+        assert spin_until(executor, future.done)
+        return future.result().results[0]
+    try:
+        assert spin_until(executor, client.services_are_ready)
+        assert share() == 50000.0
+        result = set_share(80000.0)
+        assert result.successful, result.reason
+        assert share() == 80000.0
+        # Above the link budget: refused with the start-up message, nothing changes.
+        result = set_share(150000.0)
+        assert not result.successful and "'peers.bravo.rate_bytes_per_s'" in result.reason
+        assert share() == 80000.0
+        assert node.get_parameter('topics.artifacts.rate_bytes_per_s').value == 80000.0
+        # 0: unallocated, only the link limits it.
+        assert set_share(0.0).successful
+        assert 'artifacts' not in node.transport.engine.links['bravo'].scheduler.buckets
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()

@@ -70,3 +70,28 @@ def test_equal_priorities_take_turns():
     scheduler = LinkScheduler(link, {}, work_conserving=True, quantum_bytes=1000)
     picks = [scheduler.grant({'x': 5000, 'y': 5000}, 0.0).topic for _ in range(6)]
     assert picks.count('x') == picks.count('y') == 3
+
+
+def test_new_allocations_on_a_running_link_apply_from_then_on():
+    link = TokenBucket(100000.0, 5000.0, 0.0)
+    scheduler = LinkScheduler(link, {'map': Allocation(60000.0, 3000.0, 1),
+                                     'telemetry': Allocation(20000.0, 3000.0, 1)},
+                              work_conserving=False)
+    scheduler.scale(0.5)  # the path carries half the budget: shares run at half
+    sent, now = Counter(), 0.0
+    while now < 60.0:
+        later = now >= 30.0
+        if later and 'artifacts' not in scheduler.allocations:
+            scheduler.set_allocations({'map': Allocation(20000.0, 3000.0, 1),
+                                       'artifacts': Allocation(60000.0, 3000.0, 0)}, now)
+        waiting = {'map': 10**9, 'telemetry': 10**9, **({'artifacts': 10**9} if later else {})}
+        while (grant := scheduler.grant(waiting, now)) is not None:
+            scheduler.charge(grant, 1200)
+            sent[(grant.topic, later)] += 1200
+        now += 0.001
+    assert sent[('map', False)] / 30 == pytest.approx(30000.0, rel=0.05)
+    assert sent[('telemetry', False)] / 30 == pytest.approx(10000.0, rel=0.05)
+    assert sent[('map', True)] / 30 == pytest.approx(10000.0, rel=0.05)
+    assert sent[('artifacts', True)] / 30 == pytest.approx(30000.0, rel=0.05)
+    # telemetry lost its allocation: only the link (100 kB/s) limits it, it takes the rest
+    assert sent[('telemetry', True)] / 30 == pytest.approx(60000.0, rel=0.05)
