@@ -54,19 +54,10 @@ def _domain(monkeypatch):
     monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN_ID)
 
 
-def _read(path):
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def test_robot_drives_to_its_goal_drops_a_radio_and_the_account_says_so(tmp_path):
+def _one_robot(api_port, stats_path, events_path):
+    """Return the parameters of a fast robot on free ports, with its account and events."""
     base_mesh, base_bridge, mesh, bridge = _free_ports(4)
-    (api_port,) = _free_ports(1, socket.SOCK_STREAM)
-    stats_path = tmp_path / 'stats.json'
-    events_path = tmp_path / 'events.jsonl'
-    args = _args(tmp_path, f"""    robots: [{ROBOT}]
+    return f"""    robots: [{ROBOT}]
     update_period_s: 0.05
     radio_api_port: {api_port}
     stats_path: {stats_path}
@@ -76,7 +67,21 @@ def test_robot_drives_to_its_goal_drops_a_radio_and_the_account_says_so(tmp_path
     mesh.base.bridge_port: {base_bridge}
     mesh.{ROBOT}.mesh_port: {mesh}
     mesh.{ROBOT}.bridge_port: {bridge}
-""")
+"""
+
+
+def _read(path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def test_robot_drives_to_its_goal_drops_a_radio_and_the_account_says_so(tmp_path):
+    (api_port,) = _free_ports(1, socket.SOCK_STREAM)
+    stats_path = tmp_path / 'stats.json'
+    events_path = tmp_path / 'events.jsonl'
+    args = _args(tmp_path, _one_robot(api_port, stats_path, events_path))
     with fresh_context(args) as context:
         node = WorldNode(context=context)
         probe = rclpy.create_node('probe', namespace=NS, context=context)
@@ -168,24 +173,13 @@ def test_robot_drives_to_its_goal_drops_a_radio_and_the_account_says_so(tmp_path
 
 
 def test_a_replayed_run_drives_the_recorded_goals_and_drops_not_the_robots(tmp_path):
-    base_mesh, base_bridge, mesh, bridge = _free_ports(4)
     recorded = tmp_path / 'recorded.jsonl'
     recorded.write_text('\n'.join(json.dumps(e.row()) for e in (
         world_events.goal(0.3, ROBOT, (41.0, 30.0)),
         world_events.radio(1.0, f'{ROBOT}/radio0', ROBOT, (40.0, 2.0)))) + '\n')
     stats_path, events_path = tmp_path / 'stats.json', tmp_path / 'events.jsonl'
-    args = _args(tmp_path, f"""    robots: [{ROBOT}]
-    update_period_s: 0.05
-    radio_api_port: 0
-    stats_path: {stats_path}
-    events_path: {events_path}
-    replay_events: {recorded}
-    robots_cfg.{ROBOT}.speed_m_s: 20.0
-    mesh.base.mesh_port: {base_mesh}
-    mesh.base.bridge_port: {base_bridge}
-    mesh.{ROBOT}.mesh_port: {mesh}
-    mesh.{ROBOT}.bridge_port: {bridge}
-""")
+    args = _args(tmp_path, _one_robot(0, stats_path, events_path)
+                 + f'    replay_events: {recorded}\n')
     with fresh_context(args) as context:
         node = WorldNode(context=context)
         probe = rclpy.create_node('probe', namespace=NS, context=context)
