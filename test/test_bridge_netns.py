@@ -3,14 +3,13 @@ Real bridge nodes in network namespaces: a cut mid-transfer loses nothing, twice
 
 Links are shaped as DESIGN.md section 6 says (tbf rate on egress, nft random drop on
 arrival). Each namespace runs one process holding a real `mm_bridge` node and a small driver
-node (this same file, run with --robot ...); DDS stays on each namespace's loopback, so the
+node (`bridge_role.py`); DDS stays on each namespace's loopback, so the
 only way across is the bridges' UDP over the emulated links. Two hosts, then a chain of three
 where the middle bridge relays.
 """
 
 from __future__ import annotations
 
-import argparse
 from collections import Counter
 import os
 from pathlib import Path
@@ -28,10 +27,6 @@ LOSS = 0.05
 CUT_S = 3.0
 DEADLINE_S = 55.0
 PORT = 47410
-
-
-def _payload(seq: int) -> bytes:
-    return seq.to_bytes(4, 'big') * (SIZE // 4)
 
 
 # -- the test (root namespace) -------------------------------------------------------------
@@ -68,7 +63,7 @@ class _Watch:
         if line is None:
             return False
         if line.startswith('GOT '):
-            self.got[int(line.split()[1])] += 1
+            self.got[int(line.split()[2])] += 1
         elif line.startswith('BAD '):
             self.bad.append(line)
         else:
@@ -94,8 +89,11 @@ def _env() -> dict:
 
 
 def _start(host, robot: str, bind: str, key, *extra: str) -> subprocess.Popen:
-    return host.popen([sys.executable, __file__, '--robot', robot, '--bind', bind, '--key',
-                       str(key), '--rate', str(RATE_BIT_S / 8 * 0.9), *extra],
+    return host.popen([sys.executable, str(HERE / 'bridge_role.py'), '--robot', robot,
+                       '--bind', bind, '--port', str(PORT), '--key', str(key),
+                       '--rate', str(RATE_BIT_S / 8 * 0.9), '--count', str(COUNT),
+                       '--size', str(SIZE), '--param', 'dead_after_s=1.0',
+                       '--param', 'keepalive_s=0.25', *extra],
                       env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -222,81 +220,3 @@ def test_netlab_switch_chain_cut_and_cleanup():
 
 
 # -- the roles (inside a namespace) --------------------------------------------------------
-
-def _role_main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser()
-    parser.add_argument('--robot', required=True)
-    parser.add_argument('--bind', required=True)
-    parser.add_argument('--peer', action='append', default=[], help='NAME=HOST (direct)')
-    parser.add_argument('--via', action='append', default=[], help='NAME=RELAY')
-    parser.add_argument('--send-to', default='', help='publish COUNT Envelopes for NAME')
-    parser.add_argument('--receive', action='store_true', help='print GOT seq per Envelope')
-    parser.add_argument('--key', required=True)
-    parser.add_argument('--rate', type=float, required=True)
-    args = parser.parse_args(argv)
-    sys.path.insert(0, str(HERE.parent / 'achord_mm_bridge'))
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
-    from achord_common import qos
-    from achord_mm_bridge.node import BridgeNode
-    from achord_msgs.msg import Envelope, LinkStatus
-
-    me = args.robot
-    params = {'robot_id': me, 'bind_host': args.bind, 'bind_port': PORT, 'key_file': args.key,
-              'announce_period_s': 0.0, 'default_codec': 'none', 'dead_after_s': 1.0,
-              'keepalive_s': 0.25, 'peer_ids': []}
-    for item in args.peer:
-        name, host = item.split('=')
-        params['peer_ids'].append(name)
-        params.update({f'peers.{name}.host': host, f'peers.{name}.port': PORT,
-                       f'peers.{name}.rate_bytes_per_s': args.rate})
-    for item in args.via:
-        name, relay = item.split('=')
-        params['peer_ids'].append(name)
-        params[f'peers.{name}.via'] = relay
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    bridge = BridgeNode(context=context, namespace='/' + me,
-                        parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-    driver = rclpy.create_node('driver', namespace='/' + me, context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(bridge)
-    executor.add_node(driver)
-
-    def on_status(msg: LinkStatus) -> None:
-        for p in msg.peers:
-            print(f'STATUS peer={p.peer} connected={p.connected} queued={p.queued_bytes} '
-                  f'rtt={p.rtt_s:.3f} loss={p.loss:.3f}', flush=True)
-
-    driver.create_subscription(LinkStatus, 'link_status', on_status, qos.STATUS)
-    if args.receive:
-        def on_envelope(env: Envelope) -> None:
-            ok = bytes(env.payload) == _payload(env.seq)
-            print(f'GOT {env.seq}' if ok else f'BAD {env.seq}', flush=True)
-        driver.create_subscription(Envelope, 'achord/inbox', on_envelope, qos.TRANSPORT)
-    if args.send_to:
-        outbox = driver.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
-        end = time.monotonic() + 20
-        while outbox.get_subscription_count() == 0 and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        for seq in range(1, COUNT + 1):
-            outbox.publish(Envelope(source=me, destination=args.send_to, topic='artifacts',
-                                    type_name='std_msgs/msg/String', data_class=2, seq=seq,
-                                    codec=0, raw_size=SIZE, payload=_payload(seq)))
-        print('SENT all', flush=True)
-    try:
-        while context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        bridge.destroy_node()
-        driver.destroy_node()
-        context.try_shutdown()
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(_role_main(sys.argv[1:]))
