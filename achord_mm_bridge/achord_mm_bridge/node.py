@@ -358,9 +358,9 @@ class BridgeNode(Node):
                                                 max_message_bytes=self.carries_up_to_bytes))
         now = time.monotonic()
         problems = self._counter_watch.update(counters, now)
-        # Hop-level progress is counted per bridge, not per peer: any acknowledged message.
+        # Progress per peer: a link stuck while another one moves is still stranded.
         problems += self._progress_watch.update(
-            {link.peer: (link.queued_bytes, link.connected, counters.get('messages_acked', 0))
+            {link.peer: (link.queued_bytes, link.connected, link.acked_bytes)
              for link in links}, now)
         self.diagnostics.publish(to_diagnostics(
             f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,

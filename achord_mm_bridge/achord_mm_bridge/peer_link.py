@@ -63,6 +63,8 @@ class LinkStats:
     spurious_retransmissions: int = 0
     rto_backoffs: int = 0
     rate_decreases: int = 0
+    # Bytes this peer acknowledged hop by hop since the start (progress, per peer).
+    acked_bytes: int = 0
 
 
 class OutMessage:
@@ -250,6 +252,7 @@ class PeerLink:
             inflight_datagrams=len(sender.inflight), sent_datagrams=sender.sent_datagrams,
             retransmitted=sender.retransmitted, timeouts=sender.timeouts,
             paused=bool(self.paused), budget_bytes_per_s=self.budget,
+            acked_bytes=self.acked_bytes,
             path_rate_bytes_per_s=self.link_bucket.rate,
             delivery_rate_bytes_per_s=path.delivery_rate if path is not None else math.nan,
             min_rtt_s=min_rtt if math.isfinite(min_rtt) else math.nan,
