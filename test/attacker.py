@@ -70,6 +70,13 @@ def envelopes(spec: dict) -> int:
     executor.add_node(node)
     counts = {'new_epoch': 0, 'max_epoch': 0, 'floor': 0, 'ack': 0}
     try:
+        # Ready once the bridge takes what this publishes and the reporter its Acks (both
+        # matched), and this reads the reporter's outbox: only then may the stream start.
+        while context.ok() and not (outbox.get_subscription_count() >= 1
+                                    and ack_in.get_subscription_count() >= 1
+                                    and node.count_publishers('achord/outbox') >= 2):
+            executor.spin_once(timeout_sec=0.05)
+        print('READY', flush=True)
         while context.ok() and len(seen) < int(spec['after']):
             executor.spin_once(timeout_sec=0.1)
         real = seen[-1]
@@ -107,6 +114,7 @@ def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
     raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 * 1024 * 1024)
     raw.bind((dev, 0))
     raw.settimeout(30.0)
+    print('READY', flush=True)
     seen, epoch, highest, msg_id = 0, 0, 0, 0
     draining = False
     while True:

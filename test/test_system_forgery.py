@@ -19,6 +19,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 
 from achord_common.testing import team_key
@@ -37,7 +38,8 @@ SPOT_REPORTER = '/spot1/data_reporter: data reporter'
 ERROR = 2
 
 
-def _start(lab, tmp_path, **extra):
+def _start(lab, tmp_path, *, before_source=None, **extra):
+    """Start both robots, the sink, then (after before_source(link), if given) the source."""
     a, b = lab.add_host('spot1'), lab.add_host('base')
     link = lab.connect(a, b, rate_bit_s=RATE_BIT_S, loss=LOSS)
     common = dict(workdir=str(tmp_path), topics=TOPICS, key_file=team_key(tmp_path),
@@ -53,6 +55,8 @@ def _start(lab, tmp_path, **extra):
         'subscribe': [{'topic': 'spot1/telemetry', 'qos': 'key'},
                       {'topic': 'spot1/artifacts', 'qos': 'mission-critical'}]},
         netlab.ros_env(DOMAINS[1]))
+    if before_source is not None:
+        before_source(link)
     source = netlab.Probe(a, {
         'namespace': '/spot1', 'diagnostics': True,
         'publish': [{'topic': 'telemetry', 'qos': 'key', 'count': KEY_COUNT,
@@ -63,10 +67,39 @@ def _start(lab, tmp_path, **extra):
     return link, spot, base, source, sink
 
 
-def _attacker(host, mode: str, spec: dict, domain: int) -> subprocess.Popen:
-    return host.popen([sys.executable, ATTACKER, mode, json.dumps(spec)],
-                      env=netlab.ros_env(domain), stdout=subprocess.PIPE,
-                      stderr=subprocess.STDOUT, text=True)
+class _Attacker:
+    """One attacker process (attacker.py) and the lines it printed, read as they come."""
+
+    def __init__(self, host, mode: str, spec: dict, domain: int) -> None:
+        self.proc = host.popen([sys.executable, ATTACKER, mode, json.dumps(spec)],
+                               env=netlab.ros_env(domain), stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def ready(self, timeout_s: float) -> bool:
+        """Wait until it says READY (listening, matched), or it died, or the timeout."""
+        def said() -> bool:
+            return any(line.startswith('READY') for line in self.lines)
+        netlab.wait_until(lambda: said() or self.proc.poll() is not None, timeout_s)
+        return said()
+
+    def stop(self) -> str:
+        """Stop it (SIGINT, then SIGKILL) and return all it printed."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(2)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._reader.join(timeout=5)
+        return ''.join(self.lines)
 
 
 def _counter(probe, name: str, key: str) -> int:
@@ -97,17 +130,6 @@ def _judge(spot, base, source, sink, attack_log: str) -> None:
         assert _counter(sink, BASE_REPORTER, name) == 0, (name, detail)
 
 
-def _stop(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(2)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.stdout.read() if proc.stdout else ''
-
-
 def test_forged_envelopes_acks_and_spoofed_datagrams_change_nothing(tmp_path):
     """
     One run, both attackers at once, so the counts add up exactly.
@@ -121,22 +143,36 @@ def test_forged_envelopes_acks_and_spoofed_datagrams_change_nothing(tmp_path):
     netlab.require_executables(('achord_data_reporter', 'data_reporter'),
                                ('achord_mm_bridge', 'mm_bridge'))
     copies, count = 3, 6
-    with netlab.NetLab() as lab:
-        keyless = {'key_file': '', 'allow_unauthenticated': True}
-        link, spot, base, source, sink = _start(lab, tmp_path, bridge_extra=keyless)
-        intruder = _attacker(link.a, 'envelopes', {
+    attackers: dict[str, _Attacker] = {}
+
+    def start_attackers(link) -> None:
+        # Before the stream starts: a short stream is over before a late attacker (rclpy
+        # takes seconds to start on a loaded machine) has seen the Envelopes it waits for.
+        attackers['intruder'] = _Attacker(link.a, 'envelopes', {
             'namespace': '/spot1', 'topic': 'telemetry', 'after': 20, 'copies': copies},
             DOMAINS[0])
-        spoofer = _attacker(link.a, 'datagrams', {
+        attackers['spoofer'] = _Attacker(link.a, 'datagrams', {
             'dev': link.dev_a, 'robot': 'spot1', 'destination': 'base',
             'target': link.addr_b, 'port': 47500, 'topic': 'telemetry', 'after': 120,
             'count': count}, DOMAINS[0])
-        logs = ''
+        for name, attacker in attackers.items():
+            assert attacker.ready(30.0), f'the {name} never got ready:\n{attacker.stop()}'
+
+    with netlab.NetLab() as lab:
+        keyless = {'key_file': '', 'allow_unauthenticated': True}
+        try:
+            link, spot, base, source, sink = _start(lab, tmp_path, bridge_extra=keyless,
+                                                    before_source=start_attackers)
+        except BaseException:
+            for attacker in attackers.values():
+                attacker.stop()
+            raise
+        intruder, spoofer = attackers['intruder'], attackers['spoofer']
         try:
             assert netlab.wait_until(lambda: _complete(sink), DEADLINE_S), (
                 'the stream did not complete\n' + spot[0].log() + base[0].log())
-            assert netlab.wait_until(lambda: spoofer.poll() is not None, 10.0)
-            spoofed = _stop(spoofer)
+            assert netlab.wait_until(lambda: spoofer.proc.poll() is not None, 10.0)
+            spoofed = spoofer.stop()
             assert f'SPOOFED {count}' in spoofed, spoofed
 
             def rejected(name):
@@ -149,9 +185,11 @@ def test_forged_envelopes_acks_and_spoofed_datagrams_change_nothing(tmp_path):
                 and _counter(source, SPOT_REPORTER, 'acks_bad_auth') == copies), 20.0), (
                 json.dumps({'base reporter': sink.diagnostics.get(BASE_REPORTER),
                             'spot1 reporter': source.diagnostics.get(SPOT_REPORTER),
-                            'spoofer': spoofed,
+                            'spoofer': spoofed, 'intruder': intruder.stop(),
+                            'spot1 bridge': source.diagnostics.get('/spot1/mm_bridge'),
                             'base bridge': sink.diagnostics.get('/base/mm_bridge')}, indent=1))
             got_in = rejected('envelopes_bad_auth') - copies
+            assert netlab.wait_until(lambda: '/base/mm_bridge' in sink.diagnostics, 10.0)
             print({k: v for k, v in sink.diagnostics['/base/mm_bridge'].items()
                    if k.startswith(('drop_', 'received', 'messages'))})
             print(f'{got_in} of {count} spoofed Envelopes crossed the keyless bridge; the '
@@ -162,11 +200,11 @@ def test_forged_envelopes_acks_and_spoofed_datagrams_change_nothing(tmp_path):
             assert ERROR in source.level_history[SPOT_REPORTER], 'forged Acks left spot1 OK'
             assert _counter(source, SPOT_REPORTER, 'acks_beyond_sent') == 0
             assert sink.diagnostics['/base/mm_bridge']['authenticated'] == 'false'
-            logs = _stop(intruder) + spoofed
+            logs = intruder.stop() + spoofed
             assert 'FORGED' in logs, logs
             _judge(spot, base, source, sink, logs)
         finally:
-            _stop(intruder)
-            _stop(spoofer)
+            intruder.stop()
+            spoofer.stop()
             source.close()
             sink.close()
