@@ -37,7 +37,7 @@ from achord_data_reporter.reorder import ReceiveStream, Verdict
 from achord_data_reporter.rtt_estimator import RttEstimator
 from achord_data_reporter.send_queue import Outgoing, QueueBounds, SendQueue, SkipMarker
 from achord_data_reporter.sequencing import SequenceCounter
-from achord_data_reporter.store import new_epoch, Store, StoreState
+from achord_data_reporter.store import new_epoch, Store, StoreError, StoreState
 
 # Bytes an Envelope adds around its payload on the way (names, numbers, CDR framing).
 ENVELOPE_OVERHEAD_BYTES = 96
@@ -425,11 +425,27 @@ class Reporter:
         Refuse data that would take the uncommitted bytes over max_unsaved_bytes.
 
         Commits succeed every tick unless the disk fails (full): then staged data would
-        grow without bound. Local data refused here is counted (the node says so at ERROR);
-        a refused Envelope is not acknowledged, so its source keeps it and resends it.
+        grow without bound. The bound is for that case only: while commits succeed, data
+        that would pass it is committed first, and a message alone is always taken (a
+        single message above the bound, up to max_message_bytes, was once refused on every
+        try, so it could never be sent or received). Local data refused here is counted (the
+        node says so at ERROR); a refused Envelope is not acknowledged, so its source keeps
+        it and resends it. Uncommitted payload: at most the bound, or one message.
         """
         if self.store.staged_bytes + size <= self.config.max_unsaved_bytes:
             return False
+        if self.store.staged_bytes and not self.store.failing:
+            # A healthy store: commit what waits now instead of refusing (a burst of large
+            # messages within one tick). A failing commit marks the store failing; the
+            # tick retries it and says so at ERROR.
+            try:
+                self._commit()
+            except StoreError:
+                pass
+            else:
+                self.counters.inc('early_commits')
+        if not self.store.staged_bytes:
+            return False  # one message alone is taken however large (max_message_bytes)
         self.counters.inc(counter)
         return True
 
@@ -637,12 +653,7 @@ class Reporter:
         `mark_published` with those published: until then each stays pending in the store
         and is published after a restart.
         """
-        self._stage_confirmed()
-        self._stage_recv_states()
-        self.store.flush()
-        for item in self._staged_items:
-            item.durable = True
-        self._staged_items.clear()
+        self._commit()
         out = TickOutput(deliveries=self._deliveries)
         self._deliveries = []
         # Handed to the node, which says what it still holds through local_backlog_bytes
@@ -659,6 +670,15 @@ class Reporter:
         self.counters.inc('acks_sent', len(out.acks))
         out.envelopes = self._release(now)
         return out
+
+    def _commit(self) -> None:
+        """Commit everything staged (raises StoreError, and keeps it staged, if that fails)."""
+        self._stage_confirmed()
+        self._stage_recv_states()
+        self.store.flush()
+        for item in self._staged_items:
+            item.durable = True
+        self._staged_items.clear()
 
     def _stage_recv_states(self) -> None:
         for key in self._dirty_streams:

@@ -71,3 +71,32 @@ def test_envelopes_over_the_bound_are_left_unacknowledged_and_resent(tmp_path):
             receiver.on_envelope(env, clock())
         delivered += receiver.tick(clock.advance(0.1)).deliveries
     assert sorted(int(d.payload[:5]) for d in delivered) == list(range(1, 151))  # once each
+
+
+def test_messages_above_the_bound_cross_while_the_store_commits(tmp_path):
+    """
+    Messages above the bound cross while the store commits (the bound is for a full disk).
+
+    A message larger than max_unsaved_bytes (a 20 MB map under the 16 MiB default, issue 15)
+    is taken, and a burst that passes the bound within one tick is committed early, not
+    refused. Such a message was refused at intake on every try (counted, never sent), or, at
+    a receiver, never acknowledged and resent forever.
+    """
+    clock = FakeClock()
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')),
+                topics=TOPICS, max_unsaved_bytes=BOUND)
+    sender, receiver = pair.sender, pair.receiver
+    big = [bytes([i]) * (3 * BOUND + i) for i in range(4)]
+    assert sender.on_local('artifacts', big[0], None, clock())  # alone, three times the bound
+    pair.run(2.0)
+    for payload in big[1:]:  # three within one tick: 9 x the bound staged at once
+        assert sender.on_local('artifacts', payload, None, clock())
+    pair.run(5.0)
+    for reporter in (sender, receiver):
+        assert reporter.counters['refused_unsaved_local'] == 0
+        assert reporter.counters['refused_unsaved_envelopes'] == 0
+        assert not reporter.store.failing
+    assert sender.counters['early_commits'] == 2  # the 2nd and 3rd of the burst
+    assert receiver.counters['early_commits'] >= 1  # the burst reached it within a tick
+    assert sorted(d.payload for d in pair.delivered) == big  # intact, once each
+    assert sender.buffer_status(clock()).total_messages == 0  # all acknowledged
