@@ -26,6 +26,8 @@ class LinkPacer:
         self.min_window_bytes = min_window_bytes
         self.connected = True
         self.reported = False
+        #: Every byte ever handed to the transport for this peer.
+        self.handed_bytes = 0.0
         self._level = 0.0
         self._at = now
 
@@ -60,3 +62,14 @@ class LinkPacer:
         """Account for bytes handed to the transport."""
         self._level = self.level(now) + nbytes
         self._at = max(self._at, now)
+        self.handed_bytes += nbytes
+
+    def drained_bytes(self, now: float) -> float:
+        """
+        Return how many of the bytes handed over the transport no longer holds (estimated).
+
+        A message handed over when `handed_bytes` reached M has left the transport (its
+        peer bridge acknowledged it) once this passes M: what the transport still holds,
+        as it reports it, was handed over before or with it.
+        """
+        return self.handed_bytes - self.level(now)

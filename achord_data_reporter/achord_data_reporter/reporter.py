@@ -776,13 +776,15 @@ class Reporter:
                     return
                 queued_s = pacer.level(now) / pacer.rate_bytes_per_s
                 item = queue.take_due(now, rtt.rto_s, rtt.ceiling_s, queued_s,
-                                      pacer.rate_bytes_per_s)
+                                      pacer.rate_bytes_per_s, pacer.drained_bytes(now))
                 if item is None:
                     continue
                 if isinstance(item, Outgoing) and item.sends > 1:
                     rtt.back_off(now)
                 env = self._envelope(queue, item)
                 pacer.sent(len(env.payload) + ENVELOPE_OVERHEAD_BYTES, now)
+                if isinstance(item, Outgoing):
+                    item.handed_mark = pacer.handed_bytes
                 out.append(env)
                 still.append(queue)
             active = still
@@ -869,6 +871,7 @@ class Reporter:
         out['store_commits'] = self.store.commits
         out['resend_probes'] = sum(q.probes for q in self._queues.values())
         out['spurious_resends'] = sum(q.spurious_resends for q in self._queues.values())
+        out['held_resends'] = sum(q.held_resends for q in self._queues.values())
         for (dest, topic), queue in self._queues.items():
             if queue.shed_messages:  # by the queue bounds (overload policy), per queue
                 out[f'shed_messages.{topic}.{dest}'] = queue.shed_messages

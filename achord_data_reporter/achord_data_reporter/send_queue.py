@@ -48,6 +48,13 @@ class Outgoing:
     timer_from: float = 0.0
     # When the last copy was expected to leave; unlike timer_from, a reconnect keeps it.
     departs_at: float = 0.0
+    # `LinkPacer.handed_bytes` once the last copy was handed over: that copy is still in the
+    # transport while the pacer's `drained_bytes` is below it.
+    handed_mark: float = 0.0
+    # When the transport was last seen holding the last copy (0.0: never), and whether its
+    # resend was held back for that (counted once per copy).
+    held_at: float = 0.0
+    held_counted: bool = False
     # Whether the ACK of this copy measures a round trip: sent once (Karn's rule) and not
     # held through an outage.
     sample: bool = False
@@ -111,6 +118,8 @@ class SendQueue:
         self.shed_bound = 0
         self.shed_superseded = 0
         self.resends = 0
+        # Copies whose resend was held back because the transport still held them.
+        self.held_resends = 0
 
     def __len__(self) -> int:
         return len(self._items)
@@ -176,8 +185,8 @@ class SendQueue:
         return sent_at + min(max_rto_s, rto_s * min(self.max_backoff, 2 ** (sends - 1)))
 
     def take_due(self, now: float, rto_s: float, max_rto_s: float = 30.0,
-                 queued_s: float = 0.0, rate_bytes_per_s: float = math.inf
-                 ) -> Outgoing | SkipMarker | None:
+                 queued_s: float = 0.0, rate_bytes_per_s: float = math.inf,
+                 drained_bytes: float = math.inf) -> Outgoing | SkipMarker | None:
         """
         Return the next thing to send now and mark it sent, or None if nothing is due.
 
@@ -185,7 +194,11 @@ class SendQueue:
         what is handed over now starts when the transport is expected to have sent it, its
         own bytes too at `rate_bytes_per_s` (a 50 MB message on a 2 MB/s link takes 25 s to
         leave: timed from its handover, it would be resent whole long before it could
-        have arrived).
+        have arrived). `drained_bytes` is how much of what was handed over the transport no
+        longer holds (`LinkPacer.drained_bytes`): a copy the transport still holds is not
+        resent (however slower than its rate the link turns out to be); its timeout runs
+        from when it was last seen there, plus its own bytes at the rate (the receiving
+        side's time for them).
         """
         if not self.skip_acked and (self._skip_sent_at is None or now >= self._due_at(
                 self._skip_sent_at, self._skip_sends, rto_s, max_rto_s)):
@@ -196,9 +209,20 @@ class SendQueue:
             seq = next(iter(self._inflight))
             item = self._items[seq]
             assert item.sent_at is not None
-            if now >= self._due_at(item.timer_from, item.sends, rto_s, max_rto_s) and (
-                    item.sent_at < self._acked_sent_at
-                    or not self._probe_outstanding(now, rto_s, max_rto_s)):
+            if drained_bytes < item.handed_mark:
+                item.held_at = now  # still in the transport: not lost, only slow
+            due = now >= self._due_at(item.timer_from, item.sends, rto_s, max_rto_s)
+            # Once it left, the receiving side needs about as long as the link for its bytes
+            # (its bridge, local DDS and store): only then does the timeout run.
+            if due and item.held_at and now < self._due_at(
+                    item.held_at + len(item.payload) / rate_bytes_per_s, item.sends, rto_s,
+                    max_rto_s):
+                due = False
+                if not item.held_counted:
+                    item.held_counted = True
+                    self.held_resends += 1
+            if due and (item.sent_at < self._acked_sent_at
+                        or not self._probe_outstanding(now, rto_s, max_rto_s)):
                 if item.sent_at >= self._acked_sent_at:
                     self._probe = seq
                     self.probes += 1
@@ -232,6 +256,7 @@ class SendQueue:
         item.timer_from = item.departs_at = now + max(0.0, queued_s)
         item.sends += 1
         item.sample = sample
+        item.held_at, item.held_counted = 0.0, False
 
     def _probe_outstanding(self, now: float, rto_s: float, max_rto_s: float) -> bool:
         """Return whether the last probe may still be answered (sent, unacked, not expired)."""

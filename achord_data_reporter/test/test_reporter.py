@@ -622,3 +622,36 @@ def test_a_slow_local_consumer_gets_every_message_within_the_waiting_bound(clock
     assert pair.receiver.counters['refused_local_waiting'] > 0, 'it did hold back'
     assert peak <= bound + 4000  # at most one message over it (the one that frees held data)
     assert pair.sender.buffer_status(clock()).total_messages == 0
+
+
+def test_a_copy_the_transport_still_holds_is_not_resent_however_slow_the_link():
+    """
+    A copy the transport still holds is not resent, however slow the link.
+
+    The transport's own word decides: while link_status says it still holds a message's copy,
+    the message is not resent, however slower than the reported rate it drains (issue 15: a
+    20 MB message on a 2.4 MB/s link was resent whole while the first copy was crossing).
+    """
+    clock = FakeClock()
+    size = 2_000_000
+    topics = [{'name': 'map', 'type': 'std_msgs/msg/String', 'data_class': 'key',
+               'destinations': ['base'], 'codec': 'none'}]
+    pair = Pair(clock, topics=topics)
+    sender = pair.sender
+    rate = 1_000_000.0  # what the transport reports; it drains at a quarter of it
+    sender.on_link_status([PeerLinkData('base', True, rate, 0)], clock())
+    sender.on_local('map', b'm' * size, None, clock())
+    pair.connected = False  # the wire holds the copy: nothing arrives, nothing is acked
+    sent = 0
+    for second in range(1, 9):  # the transport reports it still holds the copy, shrinking
+        held = size - second * int(rate / 4)
+        for _ in range(100):
+            sent += len(pair.step()[0].envelopes)
+        sender.on_link_status([PeerLinkData('base', True, rate, max(0, held))], clock())
+    assert sent == 1 and sender.counters['resends'] == 0  # 8 s: twice the estimated drain
+    assert sender.health()['held_resends'] >= 1
+    pair.run(3.0)  # gone from the transport, no Ack: now it is resent
+    assert sender.counters['resends'] == 1
+    pair.connected = True
+    pair.run(10.0)  # lost too: resent again after a longer timeout, and delivered once
+    assert [d.payload for d in pair.delivered] == [b'm' * size]
