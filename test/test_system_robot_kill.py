@@ -91,10 +91,12 @@ def test_bringup_robot_killed_9_ten_times_loses_and_repeats_nothing(tmp_path):
             assert not problems['key'] and not problems['mission-critical'], (
                 f'{problems}\n{detail}')
             assert robot.starts == KILLS + 1 and robot.alive()
-            # The issue: all delivered within 10 s of the last restart. Not met yet (open,
-            # open): 27, 36 and 48 s on a loaded 2-core machine (2026-12-20), with the publisher
-            # done 4 s after the last restart; delivery ran at 50-85 msg/s after it, against
-            # 150 offered. Reported as XFAIL with the figure, after every other check held.
+            # The issue: all delivered within 10 s of the last restart: 8.6, 7.0 and 5.7 s on
+            # this 2-core machine (2026-12-20) once the base released local deliveries in
+            # windows of republish_depth 1000 (with 100 it took 27-48 s: the base republished
+            # at ~70 messages/s, one window per DDS acknowledgement round, even without a
+            # kill). A time is no assertion on a shared machine: over 10 s it is reported as
+            # XFAIL with the figure, after every other check held.
             if took > RESTART_TO_COMPLETE_S:
                 pytest.xfail(f'complete {took:.1f} s after the last restart (limit '
                              f'{RESTART_TO_COMPLETE_S:.0f} s)')

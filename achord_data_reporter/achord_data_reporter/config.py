@@ -71,9 +71,10 @@ BASE_SPECS = (
               'Largest serialized message, in bytes: a local message above it is refused at '
               "intake (ERROR, counted), a received one above it is refused; the bridge's "
               'max_message_bytes must be at least this', minimum=1024, maximum=2**31),
-    ParamSpec('republish_depth', 100,
+    ParamSpec('republish_depth', 1000,
               'History depth of every republisher (mission-critical ones too) and the most '
-              'deliveries each has out unacknowledged by its local subscribers',
+              'deliveries each has out unacknowledged by its local subscribers (local '
+              'delivery runs at about this many per DDS acknowledgement round)',
               minimum=1, maximum=100_000),
     ParamSpec('max_local_waiting_bytes', 256 * 1024 * 1024,
               'Most received bytes held in RAM for the local subscribers (held for order, '

@@ -308,7 +308,7 @@ def _slow_subscriber_run(context, tmp_path, n):
     root = f'/dr_slow_{os.getpid()}_{time.monotonic_ns() % 10**6}'
     base = DataReporterNode(context=context, cli_args=_args(
         f'{root}/base', ['robot_id:=base', f'store_dir:={tmp_path}', 'status_period_s:=0.2',
-                         'allow_unauthenticated:=true']))
+                         'allow_unauthenticated:=true', 'republish_depth:=100']))
     probe = Node('probe', namespace=root, context=context)
     inbox = probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
     executor = SingleThreadedExecutor(context=context)
