@@ -254,39 +254,10 @@ def _role(args) -> int:
     return 0
 
 
-class _Proc:
-    def __init__(self, popen) -> None:
-        import queue
-        import threading
-        self.popen = popen
-        self.lines: 'queue.Queue[str]' = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.popen.stdout:
-            self.lines.put(line.strip())
-
-    def send(self, text: str) -> None:
-        self.popen.stdin.write(text + '\n')
-        self.popen.stdin.flush()
-
-    def wait_for(self, prefix: str, timeout: float) -> str:
-        import queue
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            try:
-                line = self.lines.get(timeout=0.05)
-            except queue.Empty:
-                continue
-            if line.startswith(prefix):
-                return line
-        raise TimeoutError(f'no {prefix!r} line within {timeout} s')
-
-
 class _Progress:
     """Receiver progress lines: (time, messages, bytes)."""
 
-    def __init__(self, proc: _Proc) -> None:
+    def __init__(self, proc) -> None:  # a netlab.LineProcess
         self.proc = proc
         self.points: list[tuple[float, int, int]] = []
 
@@ -314,6 +285,8 @@ class _Progress:
 
 def _netns_pair(lab, rate_bit_s: float, loss: float, args):
     import subprocess
+
+    import netlab
     a, b = lab.add_host('tx'), lab.add_host('rx')
     link = lab.connect(a, b, rate_bit_s=rate_bit_s, loss=loss)
     # Our buckets count IP+UDP bytes; tbf also counts the 14-byte Ethernet header.
@@ -323,10 +296,10 @@ def _netns_pair(lab, rate_bit_s: float, loss: float, args):
             str(link_bytes)]
     popen = dict(stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                  text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
-    rx = _Proc(b.popen(base + ['--role', 'rx', '--bind', link.addr_b, '--peer-host',
-                               link.addr_a], **popen))
-    tx = _Proc(a.popen(base + ['--role', 'tx', '--bind', link.addr_a, '--peer-host',
-                               link.addr_b], **popen))
+    rx = netlab.LineProcess(b.popen(base + ['--role', 'rx', '--bind', link.addr_b,
+                                            '--peer-host', link.addr_a], **popen))
+    tx = netlab.LineProcess(a.popen(base + ['--role', 'tx', '--bind', link.addr_a,
+                                            '--peer-host', link.addr_b], **popen))
     return link, tx, rx
 
 

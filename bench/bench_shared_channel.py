@@ -32,7 +32,6 @@ from pathlib import Path
 import queue
 import subprocess
 import sys
-import threading
 import time
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,32 +102,6 @@ def _role(args) -> int:
     return 0
 
 
-class _Proc:
-    def __init__(self, popen: subprocess.Popen) -> None:
-        self.popen = popen
-        self.lines: queue.Queue = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.popen.stdout:
-            self.lines.put(line.strip())
-
-    def send(self, text: str) -> None:
-        self.popen.stdin.write(text + '\n')
-        self.popen.stdin.flush()
-
-    def wait_for(self, prefix: str, timeout: float) -> str:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            try:
-                line = self.lines.get(timeout=0.05)
-            except queue.Empty:
-                continue
-            if line.startswith(prefix):
-                return line
-        raise TimeoutError(f'no {prefix!r} line within {timeout} s')
-
-
 def run_case(args, *, budget: float, path_rate: bool) -> dict:
     """One star run: cut, queue, heal all, drain; return the figures."""
     import netlab
@@ -152,12 +125,13 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
             common.append('--no-path-rate')
         popen = dict(stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                      text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
-        base_proc = _Proc(base.popen(
+        base_proc = netlab.LineProcess(base.popen(
             common + ['--role', '--name', 'base', '--bind', base_port.addr]
             + [arg for i, p in enumerate(ports) for arg in ('--peer', f'r{i}={p.addr}')],
             **popen))
-        procs = [_Proc(h.popen(common + ['--role', '--name', f'r{i}', '--bind', ports[i].addr,
-                                         '--peer', f'base={base_port.addr}'], **popen))
+        procs = [netlab.LineProcess(h.popen(
+                     common + ['--role', '--name', f'r{i}', '--bind', ports[i].addr,
+                               '--peer', f'base={base_port.addr}'], **popen))
                  for i, h in enumerate(robots)]
         time.sleep(1.5)
         for port in ports:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import atexit
 import json
 import os
+import queue
 import shutil
 import signal
 import subprocess
@@ -867,6 +868,36 @@ class Probe:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=5)
+
+
+class LineProcess:
+    """A child process spoken to over stdin and read line by line as it prints (benches)."""
+
+    def __init__(self, popen: subprocess.Popen) -> None:
+        self.popen = popen
+        self.lines: queue.Queue = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.popen.stdout:
+            self.lines.put(line.strip())
+
+    def send(self, text: str) -> None:
+        """Write one line to the child's stdin."""
+        self.popen.stdin.write(text + '\n')
+        self.popen.stdin.flush()
+
+    def wait_for(self, prefix: str, timeout: float) -> str:
+        """Return the first line starting with prefix; raise TimeoutError after timeout s."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            try:
+                line = self.lines.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if line.startswith(prefix):
+                return line
+        raise TimeoutError(f'no {prefix!r} line within {timeout} s')
 
 
 def wait_until(predicate, timeout_s: float, poll_s: float = 0.1) -> bool:
