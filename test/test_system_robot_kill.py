@@ -34,7 +34,9 @@ def test_bringup_robot_killed_9_ten_times_loses_and_repeats_nothing(tmp_path):
                       link_bytes_per_s=RATE_BIT_S / 8 * 0.975)
         base = netlab.start_robot(b, robot_id='base', peer_id='spot1', bind_addr=link.addr_b,
                                   peer_addr=link.addr_a, domain_id=68, sends=False,
-                                  topic_extra={'qos.depth': 5000}, **common)
+                                  topic_extra={'qos.depth': 5000},
+                                  # as the mission's base: local delivery keeps up with 150/s
+                                  reporter_extra={'republish_depth': 1000}, **common)
         robot, _ = netlab.start_robot(a, robot_id='spot1', peer_id='base',
                                       bind_addr=link.addr_a, peer_addr=link.addr_b,
                                       domain_id=67, sends=True, bringup=True,
@@ -93,10 +95,10 @@ def test_bringup_robot_killed_9_ten_times_loses_and_repeats_nothing(tmp_path):
             assert robot.starts == KILLS + 1 and robot.alive()
             # The issue: all delivered within 10 s of the last restart: 8.6, 7.0 and 5.7 s on
             # this 2-core machine (2026-12-20) once the base released local deliveries in
-            # windows of republish_depth 1000 (with 100 it took 27-48 s: the base republished
-            # at ~70 messages/s, one window per DDS acknowledgement round, even without a
-            # kill). A time is no assertion on a shared machine: over 10 s it is reported as
-            # XFAIL with the figure, after every other check held.
+            # windows of republish_depth 1000 (with the default 100 it took 27-48 s: the base
+            # republished ~70 messages/s, one window per DDS acknowledgement round, even
+            # without a kill). A time is no assertion on a shared machine: over 10 s it is
+            # reported as XFAIL with the figure, after every other check held.
             if took > RESTART_TO_COMPLETE_S:
                 pytest.xfail(f'complete {took:.1f} s after the last restart (limit '
                              f'{RESTART_TO_COMPLETE_S:.0f} s)')

@@ -71,10 +71,11 @@ BASE_SPECS = (
               'Largest serialized message, in bytes: a local message above it is refused at '
               "intake (ERROR, counted), a received one above it is refused; the bridge's "
               'max_message_bytes must be at least this', minimum=1024, maximum=2**31),
-    ParamSpec('republish_depth', 1000,
+    ParamSpec('republish_depth', 100,
               'History depth of every republisher (mission-critical ones too) and the most '
               'deliveries each has out unacknowledged by its local subscribers (local '
-              'delivery runs at about this many per DDS acknowledgement round)',
+              'delivery runs at about this many per DDS acknowledgement round; a base '
+              'receiving many messages/s wants more, e.g. 1000)',
               minimum=1, maximum=100_000),
     ParamSpec('max_local_waiting_bytes', 256 * 1024 * 1024,
               'Most received bytes held in RAM for the local subscribers (held for order, '

@@ -26,12 +26,13 @@ K = TypeVar('K', bound=Hashable)
 
 
 class _Outlet:
-    __slots__ = ('waiting', 'unacked', 'unacked_bytes')
+    __slots__ = ('waiting', 'unacked', 'unacked_bytes', 'window')
 
-    def __init__(self) -> None:
+    def __init__(self, window: int) -> None:
         self.waiting: deque[Delivery] = deque()
         self.unacked: list[Delivery] = []
         self.unacked_bytes = 0
+        self.window = window
 
 
 class LocalRelease(Generic[K]):
@@ -51,11 +52,24 @@ class LocalRelease(Generic[K]):
         self.bytes = 0
         self.peak_bytes = 0
 
-    def add(self, key: K, delivery: Delivery) -> None:
-        """Queue a delivery for the republisher `key` (published by the next `pump`)."""
+    def _outlet(self, key: K) -> _Outlet:
         outlet = self._outlets.get(key)
         if outlet is None:
-            outlet = self._outlets[key] = _Outlet()
+            outlet = self._outlets[key] = _Outlet(self.max_unacked)
+        return outlet
+
+    def set_window(self, key: K, history_depth: int) -> None:
+        """
+        Bound one republisher's unacknowledged deliveries by its own keep-last history.
+
+        A topic may keep fewer samples than `max_unacked` (an explicit qos.depth): more out
+        unacknowledged would let its writer drop one a subscriber has not read.
+        """
+        self._outlet(key).window = max(1, min(self.max_unacked, history_depth))
+
+    def add(self, key: K, delivery: Delivery) -> None:
+        """Queue a delivery for the republisher `key` (published by the next `pump`)."""
+        outlet = self._outlet(key)
         outlet.waiting.append(delivery)
         self._active[key] = None
         self.waiting += 1
@@ -79,7 +93,7 @@ class LocalRelease(Generic[K]):
                 self.bytes -= outlet.unacked_bytes
                 outlet.unacked = []
                 outlet.unacked_bytes = 0
-            while outlet.waiting and len(outlet.unacked) < self.max_unacked:
+            while outlet.waiting and len(outlet.unacked) < outlet.window:
                 delivery = outlet.waiting.popleft()
                 self.waiting -= 1
                 confirmed.append(delivery)

@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy
 from rclpy.subscription import Subscription
 
 from achord_common import qos
@@ -219,6 +220,8 @@ class DataReporterNode(Node):
         pub = self.create_publisher(msg_type, name, profile,
                                     qos_overriding_options=qos.overriding_options())
         self._republishers[key] = pub
+        if profile.history == HistoryPolicy.KEEP_LAST:
+            self._local.set_window(key, profile.depth)
         return pub
 
     # -- callbacks ------------------------------------------------------------------------

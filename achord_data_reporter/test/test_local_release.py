@@ -47,6 +47,18 @@ def test_republishers_are_paced_separately():
     assert [s for k, s in out if k == 'slow'] == [1, 2]
 
 
+def test_a_republisher_with_a_shorter_history_gets_a_smaller_window():
+    release = LocalRelease(1000)
+    for seq in range(1, 11):
+        release.add('map', _d(seq))
+        release.add('log', _d(seq, 'log'))
+    release.set_window('map', 4)  # its topic keeps only 4 samples (an explicit qos.depth)
+    release.set_window('log', 5000)  # never more than republish_depth
+    out = []
+    release.pump(lambda key, d: out.append(key) or True, lambda key: False)
+    assert out.count('map') == 4 and out.count('log') == 10
+
+
 def test_an_undeliverable_delivery_is_confirmed_not_retried():
     release = LocalRelease(2)
     release.add('bad', _d(1))
