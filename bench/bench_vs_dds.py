@@ -52,6 +52,11 @@ Scenarios (payload: UInt8MultiArray of random bytes led by seq, send time and CR
            in the ACHORD run a second one (200 B at 50 Hz) crosses through the bridges as
            their time-sensitive class (its own share of 20 kB/s within the budget,
            latest value wins, lifespan 0.5 s, never retransmitted).
+  sustained (issue 15; achord only) --sustained-s seconds (default 600; --quick 120) at
+           70 % of capacity ((1 - loss) x rate) over 2 Mbit/s with 5 % loss: key 2 KB +
+           mission-critical 8 KB at 4 Hz; VmRSS of the four processes sampled every 10 s;
+           per process the least-squares RSS slope in MiB/min after a 60 s warm-up, the
+           start and end RSS, and delivery (exactly once, key in order).
 
 Figures per system: messages delivered (unique / published, duplicates, key order), latency
 p50/p99/max (publish to delivery), backlog drain time after the link returns, goodput as a
@@ -61,10 +66,12 @@ outage: from heal to the last delivery), bytes on the wire (both veth ends' tx b
 /proc/net/dev, whole run) per delivered payload byte.
 
 Targets: outage: ACHORD delivers every message and drains within 1.25 x the ideal; latency:
-time-sensitive p99 < 50 ms while the bridge saturates its allocation.
+time-sensitive p99 < 50 ms while the bridge saturates its allocation; sustained: every
+process's RSS slope below 1 MiB/min and every message delivered exactly once, key in order.
 
 Usage: python bench/bench_vs_dds.py [--quick] [--scenarios steady,outage,bulk,latency]
        [--scenarios large,overload --systems achord]  (issue 15; or large-1MB, ...)
+       [--scenarios sustained --systems achord --sustained-s 600]  (issue 15)
        [--systems achord,ros2,zenoh] [--codec none|bzip2|zlib|lzma] [--json PATH]
        (or ./achord bench vs_dds)
 JSON goes to bench/results/vs_dds.json by default.
@@ -125,12 +132,18 @@ class Scenario:
     notes: list[str] = field(default_factory=list)
     group: str = ''  # selects several scenarios at once (--scenarios large)
     reporter_params: dict = field(default_factory=dict)  # both reporters, this scenario only
+    rss_every_s: float = 0.0  # sample every process's VmRSS this often through the run
 
 
 LARGE_MB = (1, 5, 20, 50)
+SUSTAINED_S = 600.0  # --sustained-s
+SUSTAINED_SHARE = 0.70  # of (1 - loss) x rate
+RSS_EVERY_S = 10.0
+RSS_WARMUP_S = 60.0  # samples before this are left out of the slope
+RSS_SLOPE_LIMIT_MIB_MIN = 1.0
 
 
-def scenarios(quick: bool) -> list[Scenario]:
+def scenarios(quick: bool, sustained_s: float | None = None) -> list[Scenario]:
     q = 0.4 if quick else 1.0
     steady_s = 8.0 if quick else 30.0
     out = []
@@ -176,6 +189,18 @@ def scenarios(quick: bool) -> list[Scenario]:
         f'{over_s:.0f} s offered at 2 x capacity (key {key_hz:.0f} Hz x 4 KB, shed by '
         'max_messages 100; mission-critical 2 Hz x 8 KB), 2 Mbit/s, 5 % loss',
         run_s=over_s, wait_s=30.0, reporter_params={'topics.telemetry.max_messages': 100}))
+    sus_s = sustained_s or (120.0 if quick else SUSTAINED_S)
+    offered = SUSTAINED_SHARE * (1 - 0.05) * 2e6 / 8
+    mc_hz = 4.0
+    sus_key_hz = (offered - 8192 * mc_hz) / 2048
+    out.append(Scenario(
+        'sustained', 2e6, 0.05,
+        [Stream('telemetry', 'key', 2048, sus_key_hz, int(sus_key_hz * sus_s)),
+         Stream('artifacts', 'mission-critical', 8192, mc_hz, int(mc_hz * sus_s))],
+        f'{sus_s:.0f} s at {SUSTAINED_SHARE:.0%} of (1 - loss) x rate (key '
+        f'{sus_key_hz:.1f} Hz x 2 KB + mission-critical {mc_hz:g} Hz x 8 KB = '
+        f'{offered / 1000:.1f} kB/s), 2 Mbit/s, 5 % loss; VmRSS every {RSS_EVERY_S:g} s',
+        run_s=sus_s, wait_s=60.0, rss_every_s=RSS_EVERY_S))
     return out
 
 
@@ -333,6 +358,7 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
         stream_start = time.monotonic()
         stream_start_ns = time.time_ns()
         heal_ns = None
+        rss_samples: list = []
         if sc.cut_after_s is not None:
             time.sleep(sc.cut_after_s)
             link.cut()
@@ -341,7 +367,7 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
             link.heal()
             heal_ns = time.time_ns()
         elif sc.run_s:
-            time.sleep(sc.run_s)
+            rss_samples = _sample_rss(nodes, sc.run_s, sc.rss_every_s)
             source.stop_publishing()
         netlab.wait_until(lambda: len(source.done) == len(sc.streams), 120.0)
         published = {t: n for t, n in source.done.items()}
@@ -384,6 +410,8 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                 for name in rss_before}
         if sc.name == 'overload':
             result.update(overload_figures(sc, sink, source, stream_start_ns))
+        if sc.rss_every_s:
+            result.update(rss_trend(rss_samples, RSS_WARMUP_S))
         return result
     finally:
         for probe in (source, sink, *(p for ts in ts_probes.values() for p in ts[:2])):
@@ -396,6 +424,49 @@ def _label(node) -> str:
     """'spot1/data_reporter': the robot (its namespace) and the executable."""
     ns = next((a.split('=/', 1)[1] for a in node.argv if a.startswith('__ns:=/')), '?')
     return f'{ns}/{os.path.basename(node.argv[0])}'
+
+
+def _sample_rss(nodes: list, run_s: float, every_s: float) -> list:
+    """Sleep run_s; every every_s (0: never) record (s since start, {process: VmRSS})."""
+    start = time.monotonic()
+    samples = []
+    while every_s:
+        t = time.monotonic() - start
+        samples.append((round(t, 1), {_label(n): n.rss() or 0 for n in nodes}))
+        if t + every_s > run_s:
+            break
+        time.sleep(max(0.0, start + len(samples) * every_s - time.monotonic()))
+    time.sleep(max(0.0, start + run_s - time.monotonic()))
+    return samples
+
+
+def _slope(points: list[tuple[float, float]]) -> float | None:
+    """Least-squares slope of y over x (None below two distinct x)."""
+    n = len(points)
+    if n < 2:
+        return None
+    mx = sum(x for x, _ in points) / n
+    my = sum(y for _, y in points) / n
+    sxx = sum((x - mx) ** 2 for x, _ in points)
+    return sum((x - mx) * (y - my) for x, y in points) / sxx if sxx else None
+
+
+def rss_trend(samples: list, warmup_s: float) -> dict:
+    """Per process: RSS slope in MiB/min after the warm-up, start and end RSS, all samples."""
+    names = list(samples[0][1]) if samples else []
+    out: dict = {'rss_warmup_s': warmup_s, 'rss_samples_mib': [
+        [t, {k: round(v / 2**20, 2) for k, v in rss.items()}] for t, rss in samples]}
+    trend = {}
+    for name in names:
+        pts = [(t / 60, rss[name] / 2**20) for t, rss in samples if t >= warmup_s]
+        slope = _slope(pts)
+        trend[name] = {'slope_mib_per_min': None if slope is None else round(slope, 3),
+                       'start_mib': round(samples[0][1][name] / 2**20, 1),
+                       'after_warmup_mib': round(pts[0][1], 1) if pts else None,
+                       'end_mib': round(samples[-1][1][name] / 2**20, 1),
+                       'samples_in_slope': len(pts)}
+    out['rss_trend'] = trend
+    return out
 
 
 def overload_figures(sc: Scenario, sink, source, start_ns: int) -> dict:
@@ -589,6 +660,19 @@ def targets(sc: Scenario, results: dict) -> list[dict]:
         out.append({'target': 'the message arrives intact (CRC)',
                     'measured': f"{a['delivered']}/1, corrupt {a['corrupt']}",
                     'pass': a['delivered'] == 1 and a['corrupt'] == 0})
+    if sc.name == 'sustained':
+        slopes = {n: v['slope_mib_per_min'] for n, v in a['rss_trend'].items()}
+        out.append({'target': f'every RSS slope below {RSS_SLOPE_LIMIT_MIB_MIN:g} MiB/min '
+                              f'(least squares after {RSS_WARMUP_S:g} s)',
+                    'measured': ', '.join(f'{n} {s}' for n, s in slopes.items()),
+                    'pass': len(slopes) == 4 and all(
+                        s is not None and s < RSS_SLOPE_LIMIT_MIB_MIN
+                        for s in slopes.values())})
+        out.append({'target': 'every message delivered exactly once, key in order',
+                    'measured': f"{a['delivered']}/{a['published']}, duplicates "
+                                f"{a['duplicates']}, key in order {a['key_in_order']}",
+                    'pass': a['delivered'] == a['published'] and a['duplicates'] == 0
+                    and a['key_in_order']})
     if sc.name == 'overload':
         mc = next(s for s in sc.streams if s.data_class == 'mission-critical')
         got_mc = sum(a['delivered_per_s'][mc.topic])
@@ -645,6 +729,13 @@ def print_scenario(sc: Scenario, results: dict) -> None:
             print(f"  {n} dropped by policy: {r['dropped_by_policy']}")
             for w in r['warnings']:
                 print(f'    WARN: {w}')
+        if 'rss_trend' in r:
+            print(f"  {n} VmRSS every {sc.rss_every_s:g} s, slope by least squares after "
+                  f"{r['rss_warmup_s']:g} s:")
+            for name, v in r['rss_trend'].items():
+                print(f"    {name:<22} slope {_fmt(v['slope_mib_per_min'])} MiB/min; start "
+                      f"{v['start_mib']} MiB, after warm-up {v['after_warmup_mib']} MiB, end "
+                      f"{v['end_mib']} MiB ({v['samples_in_slope']} samples)")
     for t in targets(sc, results):
         print(f"  target: {t['target']}: {t['measured']}: {'PASS' if t['pass'] else 'FAIL'}")
 
@@ -677,6 +768,9 @@ def main(argv: list[str] | None = None) -> int:
                              'after reassembly (DESIGN.md section 6)')
     parser.add_argument('--dump', action='store_true',
                         help='also write every message of every run to bench/results/')
+    parser.add_argument('--sustained-s', type=float, default=None,
+                        help=f'length of the sustained run (default {SUSTAINED_S:g}; '
+                             '--quick 120)')
     parser.add_argument('--reporter-param', action='append', default=[], metavar='NAME=VALUE',
                         help='set a data_reporter parameter on both robots (repeatable)')
     parser.add_argument('--bridge-param', action='append', default=[], metavar='NAME=VALUE',
@@ -727,7 +821,7 @@ def main(argv: list[str] | None = None) -> int:
               'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()), 'scenarios': []}
     t0 = time.monotonic()
     all_pass = True
-    for sc in scenarios(args.quick):
+    for sc in scenarios(args.quick, args.sustained_s):
         if sc.name not in wanted and sc.group not in wanted:
             continue
         results = {}
