@@ -20,12 +20,12 @@ import time
 
 from achord_common import qos
 from achord_common.data_classes import DataClass
-from achord_common.type_loader import load_topic_type
 from achord_common.entrypoint import run_node
 from achord_common.health import CounterWatch, Level, ProgressWatch, Rule
 from achord_common.param_spec import ParameterError
 from achord_common.params import accept_tunable, declare_all
 from achord_common.team_key import require_key
+from achord_common.type_loader import load_topic_type
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -177,8 +177,11 @@ class BridgeNode(Node):
                        'messages (add it to peer_ids or let it announce itself)',
                        once_key='dest:' + destination)
         elif result is SubmitResult.FULL:
-            # Per topic, so that /diagnostics names what is dropped, not only where to.
-            self._drop(f'queue_full.{topic}', f"queue towards '{destination}' is full: a "
+            # Per topic, so that /diagnostics names what is dropped, not only where to; topic
+            # names off DDS are not trusted to name counters (one key for the unconfigured).
+            named = topic if topic in self.config.topic_codecs or topic == ACK_TOPIC \
+                else 'unconfigured'
+            self._drop(f'queue_full.{named}', f"queue towards '{destination}' is full: a "
                        f"message on '{topic}' dropped; the reporter will resend "
                        '(link_status.queued_bytes says how much waits)')
         else:
