@@ -147,6 +147,7 @@ def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
 
 def datagrams(spec: dict) -> int:
     from rclpy.serialization import serialize_message
+    from achord_mm_bridge.compact_messages import compact
     from achord_mm_bridge.framing import Channel, FrameType, make_flags, pack_header
     from achord_mm_bridge.peer_link import topic_id_of
     from achord_mm_bridge.peers import sender_id_of
@@ -163,7 +164,7 @@ def datagrams(spec: dict) -> int:
     sent = 0
     for i in range(int(spec['count'])):
         forged = _forged_envelope(real, **variants[i % len(variants)], auth=os.urandom(16))
-        body = serialize_message(forged)
+        _, body = compact(serialize_message(forged), is_ack=False)
         # Sequence numbers and message ids ahead of the real ones, inside the receiver's
         # windows (2048 datagrams), so the keyless bridge takes them for real ones: far
         # enough ahead that a sniffer running late on a loaded machine is still ahead.

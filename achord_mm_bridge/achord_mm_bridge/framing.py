@@ -26,7 +26,8 @@ import struct
 from typing import NamedTuple
 
 MAGIC = b'\xacH'
-VERSION = 1
+# 2: DATA frames carry Envelopes and Acks in their compact form (compact_messages.py).
+VERSION = 2
 HEADER = struct.Struct('!2sBBIQQIHHHH')
 HEADER_BYTES = HEADER.size
 TAG_BYTES = 16

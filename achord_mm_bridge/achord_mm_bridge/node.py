@@ -33,7 +33,8 @@ from rclpy.node import Node
 from achord_mm_bridge import codecs
 from achord_mm_bridge.aead import AeadSealer
 from achord_mm_bridge.auth import Authenticator
-from achord_mm_bridge.cdr_peek import CdrError, peek_ack, peek_envelope, Route
+from achord_mm_bridge import compact_messages
+from achord_mm_bridge.compact_messages import CdrError, Route
 from achord_mm_bridge.config import (ACK_TOPIC, BASE_SPECS, BridgeConfig, build_config,
                                      peer_specs, ROBOT_ID, TimeSensitiveConfig, topic_specs)
 from achord_mm_bridge.convert import to_diagnostics, to_link_status
@@ -148,7 +149,7 @@ class BridgeNode(Node):
 
     def _on_outbox(self, data: bytes) -> None:
         try:
-            route = peek_envelope(data)
+            route, data = compact_messages.compact(data, is_ack=False)
         except CdrError as error:
             self._drop('outbox_malformed', f'malformed Envelope on achord/outbox: {error}')
             return
@@ -160,7 +161,7 @@ class BridgeNode(Node):
 
     def _on_ack_out(self, data: bytes) -> None:
         try:
-            route = peek_ack(data)
+            route, data = compact_messages.compact(data, is_ack=True)
         except CdrError as error:
             self._drop('ack_out_malformed', f'malformed Ack on achord/ack_out: {error}')
             return
@@ -267,16 +268,18 @@ class BridgeNode(Node):
             except codecs.CodecError as error:
                 self._drop('inbound_codec_error', f"from '{delivery.peer}': {error}")
                 continue
+            is_ack = delivery.channel is Channel.ACK
             try:
-                route = (peek_ack(data) if delivery.channel is Channel.ACK
-                         else peek_envelope(data))
+                values = compact_messages.fields(data, is_ack=is_ack)
+                route = compact_messages.route(values)
+                if route.destination != self.config.robot_id:
+                    self._relay(delivery, route)
+                    continue
+                data = compact_messages.expand(values, is_ack=is_ack)
             except CdrError as error:
                 self._drop('inbound_malformed', f"from '{delivery.peer}': {error}")
                 continue
-            if route.destination != self.config.robot_id:
-                self._relay(delivery, route)
-                continue
-            if delivery.channel is Channel.ACK:
+            if is_ack:
                 self.ack_in.publish(data)
                 self.counters['received_ack'] += 1
             else:

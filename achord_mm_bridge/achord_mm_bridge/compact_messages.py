@@ -1,0 +1,208 @@
+"""
+The compact form in which Envelopes and Acks cross the radio (protocol version 2).
+
+A serialized Envelope spends about 130 bytes of CDR on a 2 KB message: four length-prefixed,
+NUL-terminated strings, 64-bit counters that are small, and alignment padding. On a link that
+charges airtime per byte that is 6 %, so the bridge sends the same fields compactly and the
+receiving bridge rebuilds the CDR before it publishes: every field survives exactly (the Data
+Reporter's end-to-end tag covers them, so a change would be caught there too); only CDR's
+padding, which carries nothing, is not kept.
+
+Layout: the fields in schema order (cdr.ENVELOPE_FIELDS, cdr.ACK_FIELDS); counters and lengths
+as unsigned LEB128 varints; 'string' and 'bytes' as a varint length and the bytes (UTF-8);
+'u8' one byte; epochs (random 64-bit) 8 bytes little-endian; 'time' 8 bytes (int32 sec,
+uint32 nanosec); 'ranges' a varint count, then each range as two zigzag varints: first minus
+the previous range's last, and last minus first (small when sorted, exact when not).
+Stateless: each message decodes alone, so loss, reordering and a relay in the middle cost
+nothing. The Envelope's payload is the last field written (the rest of the message), so
+decoding it copies nothing.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any, NamedTuple
+
+from achord_mm_bridge import cdr
+from achord_mm_bridge.cdr import CdrError
+
+_TIME = struct.Struct('<iI')
+_FIXED64 = struct.Struct('<Q')
+MAX_VARINT_BYTES = 10
+# Fields sent as 8 fixed bytes (random, a varint would take 10).
+_FIXED = frozenset({'epoch'})
+
+
+def _compact_schema(fields: tuple[tuple[str, str], ...]) -> tuple[tuple[str, str], ...]:
+    # The Envelope's payload moves to the end: it is the rest of the message, no length.
+    names = [name for name, _ in fields]
+    if 'payload' not in names:
+        return fields
+    at = names.index('payload')
+    return fields[:at] + fields[at + 1:] + (fields[at],)
+
+
+_ENVELOPE = _compact_schema(cdr.ENVELOPE_FIELDS)
+_ACK = _compact_schema(cdr.ACK_FIELDS)
+
+
+def _varint(value: int, out: bytearray) -> None:
+    if value < 0:
+        raise ValueError(f'varint of negative {value}')
+    while value > 0x7F:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+
+
+def _zigzag(value: int) -> int:
+    return value * 2 if value >= 0 else -value * 2 - 1
+
+
+def _unzigzag(value: int) -> int:
+    return value >> 1 if not value & 1 else -((value + 1) >> 1)
+
+
+class _Cursor:
+    def __init__(self, data: bytes | memoryview) -> None:
+        self.data = memoryview(data)
+        self.pos = 0
+
+    def varint(self) -> int:
+        value = shift = 0
+        data = self.data
+        for i in range(MAX_VARINT_BYTES):
+            if self.pos >= len(data):
+                raise CdrError('truncated varint')
+            byte = data[self.pos]
+            self.pos += 1
+            value |= (byte & 0x7F) << shift
+            if not byte & 0x80:
+                if value >> 65:
+                    raise CdrError('varint over 65 bits')
+                return value
+            shift += 7
+        raise CdrError('varint longer than 10 bytes')
+
+    def take(self, size: int) -> memoryview:
+        end = self.pos + size
+        if end > len(self.data):
+            raise CdrError('truncated')
+        view = self.data[self.pos:end]
+        self.pos = end
+        return view
+
+
+def _encode(schema: tuple[tuple[str, str], ...], values: dict[str, Any]) -> bytes:
+    out = bytearray()
+    tail: bytes | memoryview = b''
+    for name, kind in schema:
+        value = values[name]
+        if name == 'payload':
+            tail = value
+        elif kind == 'string':
+            raw = value.encode('utf-8')
+            _varint(len(raw), out)
+            out += raw
+        elif kind == 'bytes':
+            _varint(len(value), out)
+            out += value
+        elif kind == 'u8':
+            out.append(value)
+        elif kind == 'time':
+            out += _TIME.pack(*value)
+        elif name in _FIXED:
+            out += _FIXED64.pack(value)
+        elif kind == 'ranges':
+            _varint(len(value), out)
+            previous = 0
+            for first, last in value:
+                _varint(_zigzag(first - previous), out)
+                _varint(_zigzag(last - first), out)
+                previous = last
+        else:  # 'u32', 'u64'
+            _varint(value, out)
+    return bytes(out) + tail if tail else bytes(out)
+
+
+def _decode(schema: tuple[tuple[str, str], ...], data: bytes | memoryview) -> dict[str, Any]:
+    cur = _Cursor(data)
+    values: dict[str, Any] = {}
+    for name, kind in schema:
+        if name == 'payload':
+            values[name] = cur.take(len(cur.data) - cur.pos)
+        elif kind == 'string':
+            try:
+                values[name] = str(cur.take(cur.varint()), 'utf-8')
+            except UnicodeDecodeError:
+                raise CdrError(f'{name} is not UTF-8') from None
+        elif kind == 'bytes':
+            values[name] = cur.take(cur.varint())
+        elif kind == 'u8':
+            values[name] = cur.take(1)[0]
+        elif kind == 'time':
+            values[name] = _TIME.unpack(cur.take(_TIME.size))
+        elif name in _FIXED:
+            values[name] = _FIXED64.unpack(cur.take(8))[0]
+        elif kind == 'ranges':
+            count = cur.varint()
+            if count * 2 > len(cur.data) - cur.pos:
+                raise CdrError('truncated ranges')
+            ranges = []
+            previous = 0
+            for _ in range(count):
+                first = previous + _unzigzag(cur.varint())
+                last = first + _unzigzag(cur.varint())
+                if first < 0 or last < 0 or first >> 64 or last >> 64:
+                    raise CdrError('range over 64 bits')
+                ranges.append((first, last))
+                previous = last
+            values[name] = ranges
+        else:
+            value = cur.varint()
+            if value >> (32 if kind == 'u32' else 64):
+                raise CdrError(f'{name} does not fit {kind}')
+            values[name] = value
+    if cur.pos != len(cur.data):
+        raise CdrError(f'{len(cur.data) - cur.pos} bytes after the last field')
+    return values
+
+
+def _schemas(is_ack: bool) -> tuple[tuple[tuple[str, str], ...], tuple[tuple[str, str], ...]]:
+    return (cdr.ACK_FIELDS, _ACK) if is_ack else (cdr.ENVELOPE_FIELDS, _ENVELOPE)
+
+
+class Route(NamedTuple):
+    """What the bridge routes by (data_class and codec are 0 for an Ack)."""
+
+    source: str
+    destination: str
+    topic: str
+    data_class: int = 0
+    codec: int = 0
+
+
+def route(values: dict[str, Any]) -> Route:
+    """Return the routing fields of decoded fields."""
+    return Route(values['source'], values['destination'], values['topic'],
+                 values.get('data_class', 0), values.get('codec', 0))
+
+
+def compact(data: bytes | memoryview, *, is_ack: bool) -> tuple[Route, bytes]:
+    """Return the route and compact form of a serialized Envelope (or Ack); CdrError if bad."""
+    fields, schema = _schemas(is_ack)
+    values = cdr.read(fields, data)
+    return route(values), _encode(schema, values)
+
+
+def fields(data: bytes | memoryview, *, is_ack: bool) -> dict[str, Any]:
+    """Return the fields of a compact message (byte fields as views); CdrError if malformed."""
+    return _decode(_schemas(is_ack)[1], data)
+
+
+def expand(values: dict[str, Any], *, is_ack: bool) -> bytes:
+    """Return the serialized (CDR) message of fields decoded by `fields`."""
+    try:
+        return cdr.write(_schemas(is_ack)[0], values)
+    except struct.error as error:  # a value the CDR field cannot hold
+        raise CdrError(str(error)) from None
