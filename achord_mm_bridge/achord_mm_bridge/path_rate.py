@@ -121,6 +121,7 @@ class PathRate:
             raise ValueError(f'budget {budget_bytes_per_s} must be > 0')
         self.config = config
         self.budget = budget_bytes_per_s
+        self.reserved = 0.0
         # Start-up: from a fraction of the budget, doubling per interval until the first sign
         # of a queue (several robots healed at once must not all open at their budget).
         self.startup = True
@@ -152,9 +153,16 @@ class PathRate:
 
     @property
     def min_rate(self) -> float:
-        """Return the floor of the rate (a probe's worth keeps samples coming)."""
-        return min(self.budget, max(self.config.min_rate_bytes_per_s,
-                                    self.budget * self.config.min_rate_fraction))
+        """Return the floor: the reservation plus a probe's worth (keeps samples coming)."""
+        return min(self.budget, self.reserved + max(self.config.min_rate_bytes_per_s,
+                                                    self.budget * self.config.min_rate_fraction))
+
+    def set_reserved(self, reserved_bytes_per_s: float) -> None:
+        """Set the rate taken by unacknowledged traffic (time-sensitive frames) first."""
+        if not reserved_bytes_per_s >= 0:
+            raise ValueError(f'reserved rate {reserved_bytes_per_s} must be >= 0')
+        self.reserved = reserved_bytes_per_s
+        self.rate = max(self.rate, self.min_rate)
 
     @property
     def send_rate(self) -> float:

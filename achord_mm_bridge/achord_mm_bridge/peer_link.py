@@ -184,6 +184,8 @@ class PeerLink:
     def apply_rate(self) -> None:
         """Send at what the path allows within the budget; topic shares scale with it."""
         budget = self.budget
+        if self.path is not None:
+            self.path.set_reserved(self.ts_reserved_bytes_per_s)
         rate = budget if self.path is None else self.path.send_rate
         burst = max(self.config.min_burst_bytes, rate * self.config.link_burst_s)
         self.link_bucket.set_rate(rate, burst)

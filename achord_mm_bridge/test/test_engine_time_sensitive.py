@@ -166,3 +166,23 @@ def test_a_frame_that_fits_exactly_decodes_at_the_receiver_as_one_datagram():
     header, _, _ = decode(frame, tag_bytes=16)
     assert header.topic_id == TYPE_ID
     assert len(b.take_latest(net.now)[0].data) == size
+
+
+def test_time_sensitive_frames_never_starve_reliable_data_at_the_path_rate_floor():
+    # A path estimate at its floor, a time-sensitive topic that fills its share, and reliable
+    # data waiting. The frames go first and take link tokens; the estimate moves only on ACKs
+    # of reliable data. The floor leaves room for that data above the reservation.
+    share = {'pose': TimeSensitiveTopic(2000.0, 1000.0, TYPE_ID)}
+    a, b = make_pair(rate=60_000.0, time_sensitive=share)
+    net = SimNet({'a': a, 'b': b}, loss=0.02, seed=5)
+    assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
+    link = a.links['b']
+    link.path.rate = link.path.config.min_rate_bytes_per_s  # the old floor: the share
+    link.apply_rate()
+    assert link.path.send_rate >= 2000.0 + link.path.config.min_rate_bytes_per_s
+    for _ in range(40):
+        a.submit('b', 'map', bytes(4000))
+    got = _run(net, a, b, seconds=15.0, hz=20.0, size=400)  # 8 kB/s offered into 2 kB/s
+    assert got and a.counters['ts_superseded'] > 0  # the share was full all along
+    assert b.counters['messages_delivered'] == 40  # and the reliable data all went
+    assert link.path.send_rate > 4 * 2000.0  # the estimate, fed by its ACKs, grew again

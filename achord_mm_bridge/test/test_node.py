@@ -326,7 +326,10 @@ def test_a_topic_share_changes_at_run_time_through_the_parameter_service(ctx, ke
     client = AsyncParameterClient(probe, '/mmt_share/mm_bridge')
 
     def share():
-        return node.transport.engine.links['bravo'].scheduler.buckets['artifacts'].rate
+        # Configured share: what the bucket gets at the full budget (the path rate scales it).
+        link = node.transport.engine.links['bravo']
+        scale = link.link_bucket.rate / link.budget
+        return round(link.scheduler.buckets['artifacts'].rate / scale, 6)
 
     def set_share(value):
         future = client.set_parameters([Parameter('topics.artifacts.rate_bytes_per_s',
