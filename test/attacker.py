@@ -107,7 +107,7 @@ def envelopes(spec: dict) -> int:
 
 def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
     """Return (epoch, highest seq, highest msg id) of `robot`'s DATA datagrams to target."""
-    from achord_mm_bridge.framing import decode, FramingError, FrameType
+    from achord_mm_bridge.framing import decode, decode_segments, FramingError, FrameType
     from achord_mm_bridge.peers import sender_id_of
     wire_id = sender_id_of(robot)
     raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.ntohs(0x0003))
@@ -134,13 +134,15 @@ def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
         if (dst, dport) != target:
             continue
         try:
-            header, _, _ = decode(frame[udp + 8:], tag_bytes=0)
+            header, payload, _ = decode(frame[udp + 8:], tag_bytes=0)
+            segments = decode_segments(payload) if header.frame_type is FrameType.DATA else []
         except FramingError:
             continue
-        if header.sender_id == wire_id and header.frame_type is FrameType.DATA:
+        if header.sender_id == wire_id and segments:
             seen += 1
             epoch, highest = header.epoch, max(highest, header.seq)
-            msg_id = max(msg_id, header.msg_id)
+            # A packed datagram carries several messages: the highest id counts.
+            msg_id = max(msg_id, *(segment.msg_id for segment in segments))
     raw.close()
     return epoch, highest, msg_id
 
@@ -148,7 +150,8 @@ def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
 def datagrams(spec: dict) -> int:
     from rclpy.serialization import serialize_message
     from achord_mm_bridge.compact_messages import compact
-    from achord_mm_bridge.framing import Channel, FrameType, make_flags, pack_header
+    from achord_mm_bridge.framing import (
+        Channel, encode_segment_header, FrameType, make_flags, pack_data_header, segment_flags)
     from achord_mm_bridge.peer_link import topic_id_of
     from achord_mm_bridge.peers import sender_id_of
 
@@ -159,7 +162,8 @@ def datagrams(spec: dict) -> int:
             'data_class': 1}
     variants = [dict(epoch=2**64 - 1, seq=1, floor=1), dict(epoch=1, seq=5, floor=10**9),
                 dict(epoch=1, seq=3, floor=1)]
-    flags = make_flags(FrameType.DATA, authenticated=False, codec=0, channel=Channel.ENVELOPE)
+    flags = make_flags(FrameType.DATA, authenticated=False)
+    seg_flags = segment_flags(0, Channel.ENVELOPE)
     out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = 0
     for i in range(int(spec['count'])):
@@ -168,9 +172,11 @@ def datagrams(spec: dict) -> int:
         # Sequence numbers and message ids ahead of the real ones, inside the receiver's
         # windows (2048 datagrams), so the keyless bridge takes them for real ones: far
         # enough ahead that a sniffer running late on a loaded machine is still ahead.
-        datagram = pack_header(flags, sender_id_of(spec['robot']), epoch, highest + 1000 + i,
-                               msg_id + 1000 + i, 0, 1, topic_id_of(spec['topic']),
-                               len(body)) + body
+        # One whole message in one segment (framing version 3).
+        segment = encode_segment_header(seg_flags, msg_id + 1000 + i, topic_id_of(spec['topic']),
+                                        len(body), 0, len(body)) + body
+        datagram = pack_data_header(flags, sender_id_of(spec['robot']), epoch,
+                                    highest + 1000 + i, len(segment)) + segment
         # Three times each, spread out: the link drops some (loss, a full tbf queue behind
         # the real stream) and the bridge counts the copies that cross twice as replays.
         for _ in range(REPEATS):

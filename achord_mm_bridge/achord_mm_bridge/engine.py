@@ -20,10 +20,11 @@ from typing import Callable, Mapping, NamedTuple
 from achord_mm_bridge.arq import WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
-    Channel, decode, decode_ack_body, decode_ts_body, encode_ack_body, encode_ts_body,
-    FLAG_CHANNEL, FLAG_CODEC_SHIFT, FLAG_TYPE_MASK, FrameType, FramingError, HEADER,
-    HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, PROBE_BODY,
-    ts_overhead_bytes, VERSION)
+    Channel, DATA_HEADER, DATA_HEADER_BYTES, decode, decode_ack_body, decode_segments,
+    decode_ts_body, encode_ack_body, encode_segment_header, encode_ts_body, FLAG_TYPE_MASK,
+    FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS,
+    MAX_DATAGRAM_BYTES, MAX_SEGMENT_HEADER_BYTES, PROBE_BODY, SEG_CHANNEL, SEG_CODEC_MASK,
+    segment_flags, segment_header_bytes, ts_overhead_bytes, VERSION)
 from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
@@ -44,6 +45,9 @@ _PROBE = int(FrameType.PROBE)
 _TS = int(FrameType.TIME_SENSITIVE)
 _TS_FLAGS_OPEN = make_flags(FrameType.TIME_SENSITIVE, authenticated=False)
 _TS_FLAGS_AUTH = make_flags(FrameType.TIME_SENSITIVE, authenticated=True)
+# A piece shorter than this (unless it ends its message) does not start in a nearly full
+# datagram: its segment header would cost more than the room it fills.
+MIN_PIECE_BYTES = 64
 _TS_VERDICT_COUNTERS = {Verdict.DUPLICATE: 'drop_ts_replayed', Verdict.TOO_OLD: 'drop_ts_too_old'}
 
 
@@ -75,7 +79,8 @@ class Engine:
                  ) -> None:
         if not 1 <= config.window <= MAX_WINDOW:
             raise ValueError(f'window {config.window} is out of range 1..{MAX_WINDOW}')
-        if not HEADER_BYTES + 16 + 1 <= config.datagram_bytes <= MAX_DATAGRAM_BYTES:
+        if not HEADER_BYTES + 16 + MAX_SEGMENT_HEADER_BYTES <= config.datagram_bytes \
+                <= MAX_DATAGRAM_BYTES:
             raise ValueError(f'datagram_bytes {config.datagram_bytes} is out of range')
         self.config = config
         self.peers = peers
@@ -83,7 +88,9 @@ class Engine:
         self.resolve = resolve
         self.wire_id = sender_id_of(config.robot_id)
         self.epoch = config.epoch
-        self.chunk_bytes = config.datagram_bytes - HEADER_BYTES - auth.overhead_bytes
+        # The segment bytes one DATA datagram carries (segment headers and pieces).
+        self.chunk_bytes = config.datagram_bytes - DATA_HEADER_BYTES - auth.overhead_bytes
+        self._data_flags = make_flags(FrameType.DATA, authenticated=auth.enabled)
         self.counters: Counter[str] = Counter()
         self.delivered: deque[Delivery] = deque()
         self.links: dict[str, PeerLink] = {}
@@ -137,9 +144,7 @@ class Engine:
         if link.queued_bytes + size > self.config.max_queued_bytes and link.queued_bytes:
             self.counters['submit_full'] += 1
             return SubmitResult.FULL
-        flags = make_flags(FrameType.DATA, authenticated=self.auth.enabled, codec=codec,
-                           channel=channel)
-        msg = OutMessage(topic, flags, data, count)
+        msg = OutMessage(topic, segment_flags(codec, channel), data)
         msg.msg_id = link.next_msg_id
         link.next_msg_id += 1
         queue = link.queues.get(topic)
@@ -295,40 +300,75 @@ class Engine:
             return sent
         scheduler = link.scheduler
         backlog = link.backlog
-        chunk_bytes = self.chunk_bytes
+        queues = link.queues
+        room_bytes = self.chunk_bytes
         seal = self.auth.seal
-        pack = HEADER.pack
+        pack = DATA_HEADER.pack
+        data_flags = self._data_flags
         wire_id = self.wire_id
         epoch = self.epoch
-        while sent < budget and sender.room > 0:
-            grant = scheduler.grant(backlog, now)
-            if grant is None:
-                break
-            queue = link.queues[grant.topic]
-            allowance = grant.max_bytes
-            spent = 0
-            while allowance > 0 and sent < budget and sender.room > 0 and queue:
+        # The grant (topic and allowance) outlives a datagram: a topic keeps its turn for up
+        # to a quantum, as without packing; a datagram the link allowed is filled with what
+        # is queued now (never waiting for more), each piece granted by the topics' buckets.
+        grant = None
+        queue: deque[OutMessage] | None = None
+        allowance = 0.0
+        while sent < budget and sender.room > 0 and bucket.can_send(now):
+            parts: list = []
+            charged: list = []  # (grant, segment bytes) of each piece
+            msgs: list[OutMessage] = []
+            room = room_bytes
+            carried = 0
+            while room > MAX_SEGMENT_HEADER_BYTES:
+                if grant is None or allowance <= 0 or not queue:
+                    grant = scheduler.grant(backlog, now, filling=bool(parts))
+                    if grant is None:
+                        break
+                    queue = queues[grant.topic]
+                    allowance = grant.max_bytes
                 msg = queue[0]
-                index = msg.next_chunk
-                start = index * chunk_bytes
-                chunk = msg.view[start:start + chunk_bytes]
-                seq = sender.allocate()
-                head = pack(MAGIC, VERSION, msg.flags, wire_id, epoch, seq, msg.msg_id, index,
-                            msg.count, msg.topic_id, len(chunk)) + chunk
-                datagram = seal(head)
-                sender.sent(seq, datagram, len(chunk), msg, now)
-                out.append((datagram, addr))
-                cost = len(datagram) + WIRE_OVERHEAD_BYTES
+                offset = msg.next_offset
+                left = msg.size - offset
+                take = min(left, room - segment_header_bytes(msg.size, offset, min(left, room)))
+                if parts and take < min(left, MIN_PIECE_BYTES):
+                    break
+                head = encode_segment_header(msg.flags, msg.msg_id, msg.topic_id, msg.size,
+                                             offset, take)
+                parts.append(head)
+                parts.append(msg.view[offset:offset + take])
+                cost = len(head) + take
+                room -= cost
                 allowance -= cost
-                spent += cost
-                sent += 1
-                msg.next_chunk = index + 1
-                backlog[grant.topic] -= len(chunk) if msg.size else 1
-                if msg.next_chunk >= msg.count:
-                    queue.popleft()
-            scheduler.charge(grant, spent)
-            if not queue:
-                backlog[grant.topic] = 0
+                scheduler.charge(grant, cost)
+                charged.append((grant, cost))
+                carried += take
+                msg.next_offset = offset + take
+                msg.unacked += 1
+                msgs.append(msg)
+                backlog[grant.topic] -= take if msg.size else 1
+                if msg.next_offset < msg.size:
+                    break  # the datagram is full
+                msg.sent_all = True
+                queue.popleft()
+                if not queue:
+                    backlog[grant.topic] = 0
+            if not parts:
+                break
+            body = b''.join(parts)
+            seq = sender.allocate()
+            datagram = seal(pack(MAGIC, VERSION, data_flags, wire_id, epoch, seq, len(body))
+                            + body)
+            sender.sent(seq, datagram, carried, tuple(msgs), now)
+            out.append((datagram, addr))
+            sent += 1
+            # Each topic pays for its segments and its share (by segment bytes) of what the
+            # datagram costs besides them: header, tag, IP and UDP.
+            fixed = (len(datagram) + WIRE_OVERHEAD_BYTES - len(body)) / len(body)
+            for piece_grant, cost in charged:
+                share = fixed * cost
+                scheduler.charge(piece_grant, share)
+                if piece_grant is grant:
+                    allowance -= share
         return sent
 
     def _pause(self, link: PeerLink, reason: str, now: float) -> None:
@@ -375,6 +415,13 @@ class Engine:
         if not self.auth.verify(datagram):
             counters['drop_bad_tag'] += 1
             return
+        frame = header.flags & FLAG_TYPE_MASK
+        if frame == _DATA:
+            try:
+                segments = decode_segments(payload)
+            except FramingError as error:
+                counters['drop_' + error.counter] += 1
+                return
         link = self.links.get(robot)
         if link is None:
             # Announced a moment ago: the table knows it, the engine not yet.
@@ -385,7 +432,6 @@ class Engine:
         elif header.epoch < link.peer_epoch:
             counters['drop_stale_epoch'] += 1
             return
-        frame = header.flags & FLAG_TYPE_MASK
         if frame == _TS:
             self._receive_latest(link, header.seq, header.msg_id, header.topic_id, payload,
                                  now)
@@ -403,19 +449,20 @@ class Engine:
                          'drop_too_old' if verdict is Verdict.TOO_OLD else 'drop_ahead'] += 1
                 return
             self._heard(link, now)
-            outcome, message = link.reassembler.add(
-                header.msg_id, header.chunk_index, header.chunk_count, header.topic_id,
-                header.flags, payload, now)
-            if outcome is Outcome.COMPLETE:
-                assert message is not None
-                flags = message.flags
-                self.delivered.append(Delivery(
-                    robot, message.topic_id,
-                    Channel.ACK if flags & FLAG_CHANNEL else Channel.ENVELOPE,
-                    (flags >> FLAG_CODEC_SHIFT) & 3, message.data))
-                counters['messages_delivered'] += 1
-            elif outcome is not Outcome.PENDING:
-                counters['drop_chunk_' + outcome.name.lower()] += 1
+            add = link.reassembler.add
+            for seg in segments:
+                outcome, message = add(seg.msg_id, seg.offset, seg.total, seg.topic_id,
+                                       seg.flags, seg.data, now)
+                if outcome is Outcome.COMPLETE:
+                    assert message is not None
+                    flags = message.flags
+                    self.delivered.append(Delivery(
+                        robot, message.topic_id,
+                        Channel.ACK if flags & SEG_CHANNEL else Channel.ENVELOPE,
+                        flags & SEG_CODEC_MASK, message.data))
+                    counters['messages_delivered'] += 1
+                elif outcome is not Outcome.PENDING:
+                    counters['drop_chunk_' + outcome.name.lower()] += 1
             return
         if link.control_window.accept(header.seq) is not Verdict.ACCEPT:
             counters['drop_replayed_control'] += 1
@@ -512,10 +559,10 @@ class Engine:
         acked = 0
         for f in newly:
             acked += f.size
-            msg = f.msg
-            msg.unacked -= 1
-            if msg.unacked == 0:
-                self.counters['messages_acked'] += 1
+            for msg in f.msg:
+                msg.unacked -= 1
+                if msg.unacked == 0 and msg.sent_all:
+                    self.counters['messages_acked'] += 1
         link.queued_bytes -= acked
         link.acked_bytes += acked
         if link.resync:
@@ -536,8 +583,9 @@ class Engine:
         dropped = link.sender.abandon()
         requeue: dict[int, OutMessage] = {}
         for f in dropped:
-            if f.msg.unacked > 0:
-                requeue[id(f.msg)] = f.msg
+            for msg in f.msg:
+                if msg.unacked > 0:
+                    requeue[id(msg)] = msg
         # The peer lost every partial message: send them again whole, with fresh ids.
         for queue in link.queues.values():
             for msg in queue:
@@ -550,8 +598,7 @@ class Engine:
         for topic, queue in link.queues.items():
             total = 0
             for msg in queue:
-                msg.next_chunk = 0
-                msg.unacked = msg.count
+                msg.restart()
                 msg.msg_id = link.next_msg_id
                 link.next_msg_id += 1
                 total += msg.size if msg.size else 1
@@ -607,5 +654,8 @@ class Engine:
 
     def stats(self, now: float) -> list[LinkStats]:
         """Return per-peer link figures, updating the smoothed goodput and loss."""
-        efficiency = self.chunk_bytes / (self.config.datagram_bytes + WIRE_OVERHEAD_BYTES)
+        # A full datagram's message bytes (one typical segment header) per wire byte.
+        room = self.chunk_bytes
+        payload = room - segment_header_bytes(1 << 16, 1 << 16, room)
+        efficiency = payload / (self.config.datagram_bytes + WIRE_OVERHEAD_BYTES)
         return [link.stats(now, efficiency) for link in self.links.values()]

@@ -2,13 +2,33 @@
 Datagram layout of the bridge protocol, and a strict decoder for anything off the wire.
 
 Every datagram is one fixed big-endian header, a payload and (when a key is configured) a
-truncated HMAC tag. The header carries an explicit payload length so truncation and padding
-are caught here, before any state is touched; every inconsistency raises a `FramingError`
-subclass whose `counter` names the drop counter it feeds.
+truncated HMAC tag over everything before it (with AEAD the whole datagram is sealed
+instead). The header carries an explicit payload length so truncation and padding are caught
+here, before any state is touched; every inconsistency raises a `FramingError` subclass whose
+`counter` names the drop counter it feeds.
 
-Header (36 bytes): magic 2s, version B, flags B, sender_id I, epoch Q, seq Q, msg_id I,
-chunk_index H, chunk_count H, topic_id H, payload_len H.
-flags: bits 0-1 frame type, bit 2 authenticated, bits 3-4 codec, bit 5 channel, 6-7 zero.
+Version 3 (packing). DATA frames have a short header of their own; ACK, PROBE and
+TIME_SENSITIVE frames keep the version 2 header unchanged.
+
+Common header (36 bytes; ACK, PROBE, TIME_SENSITIVE): magic 2s, version B, flags B,
+sender_id I, epoch Q, seq Q, msg_id I, chunk_index H, chunk_count H, topic_id H, payload_len H.
+DATA header (26 bytes): magic 2s, version B, flags B, sender_id I, epoch Q, seq Q,
+payload_len H.
+flags: bits 0-1 frame type, bit 2 authenticated, bits 3-4 codec, bit 5 channel, 6-7 zero;
+codec and channel are zero in every frame type (a DATA frame's messages carry their own).
+
+A DATA payload is one or more *segments*, back to back, filling it exactly: each is a piece
+(or the whole) of one message, so a datagram may carry the tail of one message and the start
+of the next, or several small messages whole. A segment (`encode_segment_header`):
+seg_flags B (bits 0-1 codec, bit 2 channel Envelope/Ack, 3-7 zero), msg_id I, topic_id H,
+then three unsigned LEB128 varints (minimal, at most 5 bytes, < 2^32): total (the message's
+size), offset (of this piece in the message) and length (of this piece), then `length`
+bytes. A message's pieces never overlap; the message is complete when its pieces cover
+[0, total). Strictness (`decode_segments`, `SegmentError`): no segment, a segment header or
+piece overrunning the payload, reserved bits, overlong or oversized varints, an empty piece
+of a non-empty message, a piece past its message's end, and one msg_id twice in a datagram.
+The ARQ is per datagram: a retransmission repeats the datagram byte for byte, all its
+segments included.
 
 A TIME_SENSITIVE frame is one whole sample, never retransmitted: seq is the sender's own
 counter for such frames (a sliding replay window at the receiver), msg_id the sample's number
@@ -27,9 +47,13 @@ from typing import NamedTuple
 
 MAGIC = b'\xacH'
 # 2: DATA frames carry Envelopes and Acks in their compact form (compact_messages.py).
-VERSION = 2
+# 3: DATA frames have their own short header and carry segments of several messages.
+VERSION = 3
 HEADER = struct.Struct('!2sBBIQQIHHHH')
 HEADER_BYTES = HEADER.size
+DATA_HEADER = struct.Struct('!2sBBIQQH')
+DATA_HEADER_BYTES = DATA_HEADER.size
+_PREFIX = struct.Struct('!2sBB')
 TAG_BYTES = 16
 MAX_DATAGRAM_BYTES = 65507
 MAX_CHUNKS = 0xFFFF
@@ -46,6 +70,16 @@ PROBE_BODY = struct.Struct('!QQ')
 # hop epoch, source epoch, age ms, lifespan ms, then the lengths of source, destination, topic
 TS_FIXED = struct.Struct('!QQHHBBB')
 MAX_TS_MS = 0xFFFF
+
+# A DATA segment: seg_flags, msg_id, topic_id, then varints total, offset, length.
+SEGMENT_FIXED = struct.Struct('!BIH')
+SEG_CODEC_MASK = 0x03
+SEG_CHANNEL = 0x04
+SEG_RESERVED = 0xF8
+MAX_SEGMENT_VARINT_BYTES = 5
+MAX_SEGMENT_VALUE = 0xFFFFFFFF
+#: The largest segment header (three 5-byte varints).
+MAX_SEGMENT_HEADER_BYTES = SEGMENT_FIXED.size + 3 * MAX_SEGMENT_VARINT_BYTES
 
 
 class FrameType(enum.IntEnum):
@@ -100,6 +134,12 @@ class ContradictoryError(FramingError):
     counter = 'contradictory'
 
 
+class SegmentError(FramingError):
+    """A DATA payload whose segments are not well formed (see the module docstring)."""
+
+    counter = 'bad_segment'
+
+
 class Header(NamedTuple):
     """Decoded header fields."""
 
@@ -149,6 +189,12 @@ def pack_header(flags: int, sender_id: int, epoch: int, seq: int, msg_id: int,
                        chunk_count, topic_id, payload_len)
 
 
+def pack_data_header(flags: int, sender_id: int, epoch: int, seq: int,
+                     payload_len: int) -> bytes:
+    """Encode a DATA header; the caller appends the segments and the tag."""
+    return DATA_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch, seq, payload_len)
+
+
 def decode(datagram: bytes | memoryview, *, tag_bytes: int,
            max_datagram_bytes: int = MAX_DATAGRAM_BYTES,
            authenticated: bool | None = None) -> tuple[Header, memoryview, memoryview]:
@@ -165,10 +211,9 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
     size = len(datagram)
     if size > max_datagram_bytes:
         raise OversizedError(f'datagram of {size} bytes exceeds {max_datagram_bytes}')
-    if size < HEADER_BYTES:
+    if size < DATA_HEADER_BYTES:  # the shortest header
         raise TruncatedError(f'datagram of {size} bytes is shorter than the header')
-    (magic, version, flags, sender_id, epoch, seq, msg_id, chunk_index, chunk_count,
-     topic_id, payload_len) = HEADER.unpack_from(datagram)
+    magic, version, flags = _PREFIX.unpack_from(datagram)
     if magic != MAGIC:
         raise BadMagicError(f'magic {magic!r} is not {MAGIC!r}')
     if version != VERSION:
@@ -177,32 +222,158 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
         raise ContradictoryError(f'reserved flag bits set in 0x{flags:02x}')
     if bool(flags & FLAG_AUTH) != authenticated:
         raise ContradictoryError('authentication flag does not match this node\'s key setup')
-    expected = HEADER_BYTES + payload_len + tag_bytes
+    frame_type = flags & FLAG_TYPE_MASK
+    if flags & (FLAG_CODEC_MASK | FLAG_CHANNEL):
+        raise ContradictoryError('codec or channel set in a frame header')
+    if frame_type == FrameType.DATA:
+        head_bytes = DATA_HEADER_BYTES
+        _m, _v, _f, sender_id, epoch, seq, payload_len = DATA_HEADER.unpack_from(datagram)
+        msg_id = chunk_index = chunk_count = topic_id = 0
+    else:
+        head_bytes = HEADER_BYTES
+        if size < head_bytes:
+            raise TruncatedError(f'datagram of {size} bytes is shorter than the header')
+        (_m, _v, _f, sender_id, epoch, seq, msg_id, chunk_index, chunk_count, topic_id,
+         payload_len) = HEADER.unpack_from(datagram)
+    expected = head_bytes + payload_len + tag_bytes
     if size < expected:
         raise TruncatedError(f'datagram of {size} bytes, header says {expected}')
     if size > expected:
         raise OversizedError(f'datagram of {size} bytes, header says {expected}')
-    frame_type = flags & FLAG_TYPE_MASK
     if frame_type == FrameType.DATA:
-        if chunk_count == 0 or chunk_index >= chunk_count:
-            raise ContradictoryError(f'chunk index {chunk_index} of count {chunk_count}')
+        if payload_len == 0:
+            raise SegmentError('DATA frame without a segment')
     elif frame_type == FrameType.ACK or frame_type == FrameType.PROBE:
-        message_bits = flags & (FLAG_CODEC_MASK | FLAG_CHANNEL)
-        if msg_id or chunk_index or chunk_count or topic_id or message_bits:
+        if msg_id or chunk_index or chunk_count or topic_id:
             raise ContradictoryError('control frame with message fields set')
         fixed = ACK_FIXED.size if frame_type == FrameType.ACK else PROBE_BODY.size
         if payload_len < fixed or (frame_type == FrameType.PROBE and payload_len != fixed):
             raise ContradictoryError(f'control frame body of {payload_len} bytes')
     else:  # TIME_SENSITIVE: the two type bits allow no other value
-        if chunk_index or chunk_count != 1 or flags & (FLAG_CODEC_MASK | FLAG_CHANNEL):
-            raise ContradictoryError('time-sensitive frame with chunk, codec or channel set')
+        if chunk_index or chunk_count != 1:
+            raise ContradictoryError('time-sensitive frame with chunk fields set')
         if payload_len < TS_FIXED.size:
             raise ContradictoryError(f'time-sensitive frame body of {payload_len} bytes')
     view = memoryview(datagram)
-    end = HEADER_BYTES + payload_len
+    end = head_bytes + payload_len
     header = Header(flags, sender_id, epoch, seq, msg_id, chunk_index, chunk_count, topic_id,
                     payload_len)
-    return header, view[HEADER_BYTES:end], view[end:]
+    return header, view[head_bytes:end], view[end:]
+
+
+def segment_flags(codec: int, channel: Channel) -> int:
+    """Combine a message's codec and channel into a segment's flag byte."""
+    if not 0 <= codec <= SEG_CODEC_MASK:
+        raise ValueError(f'codec id {codec} does not fit a segment (0..3)')
+    return codec | (SEG_CHANNEL if channel is Channel.ACK else 0)
+
+
+def varint_bytes(value: int) -> int:
+    """Return how many bytes the LEB128 varint of a non-negative value takes."""
+    return max(1, (value.bit_length() + 6) // 7)
+
+
+def segment_header_bytes(total: int, offset: int, length: int) -> int:
+    """Return the size of a segment header for these values."""
+    return (SEGMENT_FIXED.size + varint_bytes(total) + varint_bytes(offset)
+            + varint_bytes(length))
+
+
+def _put_varint(value: int, out: bytearray) -> None:
+    while value > 0x7F:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+
+
+def encode_segment_header(seg_flags: int, msg_id: int, topic_id: int, total: int, offset: int,
+                          length: int) -> bytes:
+    """Encode a segment header; the piece (`length` bytes) follows it."""
+    if seg_flags & SEG_RESERVED:
+        raise ValueError(f'reserved segment flag bits in 0x{seg_flags:02x}')
+    if not (offset >= 0 and length >= 0 and offset + length <= total <= MAX_SEGMENT_VALUE):
+        raise ValueError(f'segment {offset}+{length} of {total} is impossible')
+    if length == 0 and total != 0:
+        raise ValueError('an empty piece of a non-empty message')
+    out = bytearray(SEGMENT_FIXED.pack(seg_flags, msg_id, topic_id))
+    _put_varint(total, out)
+    _put_varint(offset, out)
+    _put_varint(length, out)
+    return bytes(out)
+
+
+class Segment(NamedTuple):
+    """One piece of one message in a DATA payload."""
+
+    flags: int
+    msg_id: int
+    topic_id: int
+    total: int
+    offset: int
+    data: memoryview
+
+    @property
+    def codec(self) -> int:
+        """Return the message's codec id (codecs.CODEC_*)."""
+        return self.flags & SEG_CODEC_MASK
+
+    @property
+    def channel(self) -> Channel:
+        """Return the message's channel."""
+        return Channel.ACK if self.flags & SEG_CHANNEL else Channel.ENVELOPE
+
+
+def _get_varint(view: memoryview, at: int, end: int) -> tuple[int, int]:
+    value = shift = 0
+    for i in range(MAX_SEGMENT_VARINT_BYTES):
+        if at >= end:
+            raise SegmentError('segment header overruns the payload')
+        byte = view[at]
+        at += 1
+        value |= (byte & 0x7F) << shift
+        if not byte & 0x80:
+            if byte == 0 and i:
+                raise SegmentError('overlong varint in a segment header')
+            if value > MAX_SEGMENT_VALUE:
+                raise SegmentError(f'segment value {value} out of range')
+            return value, at
+        shift += 7
+    raise SegmentError('varint of more than 5 bytes in a segment header')
+
+
+def decode_segments(payload: memoryview | bytes) -> list[Segment]:
+    """Split a DATA payload into its segments, or raise SegmentError (strict: see module)."""
+    view = memoryview(payload)
+    end = len(view)
+    if end == 0:
+        raise SegmentError('DATA frame without a segment')
+    at = 0
+    fixed = SEGMENT_FIXED.size
+    unpack = SEGMENT_FIXED.unpack_from
+    segments: list[Segment] = []
+    ids: set[int] = set()
+    while at < end:
+        if at + fixed > end:
+            raise SegmentError('segment header overruns the payload')
+        seg_flags, msg_id, topic_id = unpack(view, at)
+        if seg_flags & SEG_RESERVED:
+            raise SegmentError(f'reserved segment flag bits in 0x{seg_flags:02x}')
+        total, at = _get_varint(view, at + fixed, end)
+        offset, at = _get_varint(view, at, end)
+        length, at = _get_varint(view, at, end)
+        if length == 0 and total != 0:
+            raise SegmentError('an empty piece of a non-empty message')
+        if offset + length > total:
+            raise SegmentError(f'piece {offset}+{length} past its message of {total} bytes')
+        if at + length > end:
+            raise SegmentError('segment piece overruns the payload')
+        if msg_id in ids:
+            raise SegmentError(f'message {msg_id} twice in one datagram')
+        ids.add(msg_id)
+        segments.append(Segment(seg_flags, msg_id, topic_id, total, offset,
+                                view[at:at + length]))
+        at += length
+    return segments
 
 
 def encode_ack_body(acked_epoch: int, cum: int, mask: int, max_bytes: int) -> bytes:

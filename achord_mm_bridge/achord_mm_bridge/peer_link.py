@@ -68,22 +68,32 @@ class LinkStats:
 
 
 class OutMessage:
-    """A message being sent: its bytes, where its chunking stands, what is unacknowledged."""
+    """
+    A message being sent: its bytes, how much of it is sent, what is unacknowledged.
 
-    __slots__ = ('topic', 'topic_id', 'flags', 'data', 'view', 'size', 'count', 'msg_id',
-                 'next_chunk', 'unacked')
+    `flags` are its segment flags (framing.segment_flags: codec, channel); `next_offset` the
+    first byte not yet put in a datagram; `unacked` how many datagrams in flight carry a
+    piece of it; `sent_all` whether its last piece went (it is acknowledged when both say so).
+    """
 
-    def __init__(self, topic: str, flags: int, data: bytes, count: int) -> None:
+    __slots__ = ('topic', 'topic_id', 'flags', 'data', 'view', 'size', 'msg_id',
+                 'next_offset', 'unacked', 'sent_all')
+
+    def __init__(self, topic: str, flags: int, data: bytes) -> None:
         self.topic = topic
         self.topic_id = topic_id_of(topic)
         self.flags = flags
         self.data = data
         self.view = memoryview(data)
         self.size = len(data)
-        self.count = count
         self.msg_id = -1
-        self.next_chunk = 0
-        self.unacked = count
+        self.restart()
+
+    def restart(self) -> None:
+        """Send it again from its first byte (its receiver lost everything)."""
+        self.next_offset = 0
+        self.unacked = 0
+        self.sent_all = False
 
 
 class PeerLink:

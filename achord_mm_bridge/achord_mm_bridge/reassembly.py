@@ -1,14 +1,19 @@
 """
-Chunking of messages into datagram payloads, and their reassembly at the receiver.
+Reassembly of messages from the pieces DATA segments carry, at the receiver.
 
-Reassembly keeps a partial message only while chunks keep coming (`timeout_s` without one
-frees it) and within a byte budget, so a sender that dies mid-message (or a forged chunk in
-open mode) cannot hold memory forever.
+A message travels as pieces (byte ranges) in DATA segments: several messages may share a
+datagram and a message may span many (framing.py). Reassembly keeps a partial message only
+while pieces keep coming (`timeout_s` without one frees it) and within a byte budget, so a
+sender that dies mid-message (or a forged piece in open mode) cannot hold memory forever.
+Pieces of one message never overlap (a retransmission repeats a whole datagram, which the
+ARQ window already rejects when it is a copy); an overlap or a disagreement about the
+message's size, topic or flags is contradictory and changes nothing.
 Completed message ids are remembered in a sliding window so a message is delivered once.
 """
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from dataclasses import dataclass
 import enum
 from typing import Iterator
@@ -33,7 +38,7 @@ def chunk_count(size: int, chunk_bytes: int) -> int:
 
 
 class Outcome(enum.IntEnum):
-    """What happened to one chunk."""
+    """What happened to one piece."""
 
     PENDING = 0
     COMPLETE = 1
@@ -46,7 +51,7 @@ class Outcome(enum.IntEnum):
 
 @dataclass
 class Message:
-    """A reassembled message with the metadata its chunks carried."""
+    """A reassembled message with the metadata its segments carried."""
 
     msg_id: int
     topic_id: int
@@ -55,14 +60,15 @@ class Message:
 
 
 class _Partial:
-    __slots__ = ('count', 'topic_id', 'flags', 'chunks', 'missing', 'size', 'progress')
+    __slots__ = ('total', 'topic_id', 'flags', 'starts', 'pieces', 'size', 'progress')
 
-    def __init__(self, count: int, topic_id: int, flags: int, progress: float) -> None:
-        self.count = count
+    def __init__(self, total: int, topic_id: int, flags: int, progress: float) -> None:
+        self.total = total
         self.topic_id = topic_id
         self.flags = flags
-        self.chunks: list[memoryview | bytes | None] = [None] * count
-        self.missing = count
+        # Piece starts, sorted, and the piece at each start.
+        self.starts: list[int] = []
+        self.pieces: dict[int, memoryview | bytes] = {}
         self.size = 0
         self.progress = progress
 
@@ -81,45 +87,60 @@ class Reassembler:
         self.expired = 0
         self.evicted = 0
 
-    def add(self, msg_id: int, index: int, count: int, topic_id: int, flags: int,
-            chunk: memoryview | bytes, now: float) -> tuple[Outcome, Message | None]:
-        """Add one chunk; return the outcome and the message once it is complete."""
+    def add(self, msg_id: int, offset: int, total: int, topic_id: int, flags: int,
+            piece: memoryview | bytes, now: float) -> tuple[Outcome, Message | None]:
+        """Add the piece at `offset` of a `total`-byte message; return outcome and message."""
         seen = self.done.seen(msg_id)
         if seen:
             return Outcome.DUPLICATE_MESSAGE, None
         if seen is None:
             return Outcome.TOO_OLD, None
-        if count == 1:
-            if len(chunk) > self.max_message_bytes:
-                return Outcome.TOO_LARGE, None
-            self.done.add(msg_id)
-            return Outcome.COMPLETE, Message(msg_id, topic_id, flags, bytes(chunk))
-        part = self.partial.get(msg_id)
-        if part is None:
-            part = _Partial(count, topic_id, flags, now)
-            self.partial[msg_id] = part
-        elif part.count != count or part.topic_id != topic_id or part.flags != flags:
+        length = len(piece)
+        if offset < 0 or offset + length > total or (length == 0 and total != 0):
             return Outcome.CONTRADICTORY, None
-        if part.chunks[index] is not None:
-            return Outcome.DUPLICATE_CHUNK, None
-        if part.size + len(chunk) > self.max_message_bytes:
-            del self.partial[msg_id]
-            self.partial_bytes -= part.size
+        part = self.partial.get(msg_id)
+        if total > self.max_message_bytes:
+            if part is not None:
+                self._drop(msg_id)
             return Outcome.TOO_LARGE, None
-        part.chunks[index] = chunk
+        if part is None:
+            if length == total:
+                self.done.add(msg_id)
+                return Outcome.COMPLETE, Message(msg_id, topic_id, flags, bytes(piece))
+            part = _Partial(total, topic_id, flags, now)
+            self.partial[msg_id] = part
+        elif part.total != total or part.topic_id != topic_id or part.flags != flags:
+            return Outcome.CONTRADICTORY, None
+        starts = part.starts
+        i = bisect_left(starts, offset)
+        if i < len(starts) and starts[i] == offset:
+            if len(part.pieces[offset]) == length:
+                return Outcome.DUPLICATE_CHUNK, None
+            return Outcome.CONTRADICTORY, None
+        if i < len(starts) and starts[i] < offset + length:
+            return Outcome.CONTRADICTORY, None
+        if i > 0:
+            before = starts[i - 1]
+            if before + len(part.pieces[before]) > offset:
+                return Outcome.CONTRADICTORY, None
+        starts.insert(i, offset)
+        part.pieces[offset] = piece
         part.progress = now
-        part.missing -= 1
-        part.size += len(chunk)
-        self.partial_bytes += len(chunk)
-        if part.missing:
+        part.size += length
+        self.partial_bytes += length
+        if part.size < total:
             if self.partial_bytes > self.max_partial_bytes:
                 self._evict_oldest(keep=msg_id)
             return Outcome.PENDING, None
         del self.partial[msg_id]
         self.partial_bytes -= part.size
         self.done.add(msg_id)
-        data = b''.join(part.chunks)  # type: ignore[arg-type]
+        pieces = part.pieces
+        data = b''.join([pieces[start] for start in starts])
         return Outcome.COMPLETE, Message(msg_id, topic_id, flags, data)
+
+    def _drop(self, msg_id: int) -> None:
+        self.partial_bytes -= self.partial.pop(msg_id).size
 
     def restart_clocks(self, now: float) -> None:
         """Count every partial message's timeout from now (its sender is reachable again)."""
@@ -127,15 +148,15 @@ class Reassembler:
             part.progress = now
 
     def expire(self, now: float) -> int:
-        """Free partial messages without a new chunk for the timeout; return how many."""
+        """Free partial messages without a new piece for the timeout; return how many."""
         stale = [mid for mid, p in self.partial.items() if now - p.progress >= self.timeout_s]
         for mid in stale:
-            self.partial_bytes -= self.partial.pop(mid).size
+            self._drop(mid)
         self.expired += len(stale)
         return len(stale)
 
     def _evict_oldest(self, *, keep: int) -> None:
         while self.partial_bytes > self.max_partial_bytes and len(self.partial) > 1:
             oldest = next(mid for mid in self.partial if mid != keep)
-            self.partial_bytes -= self.partial.pop(oldest).size
+            self._drop(oldest)
             self.evicted += 1

@@ -135,11 +135,21 @@ class LinkScheduler:
             return alloc.priority
         return self.priorities.get(topic, self.default_priority)
 
-    def grant(self, backlog: Mapping[str, int], now: float) -> Grant | None:
-        """Pick the topic to serve next among those with bytes waiting, or None."""
-        if not self.link.can_send(now):
+    def grant(self, backlog: Mapping[str, int], now: float, *,
+              filling: bool = False) -> Grant | None:
+        """
+        Pick the topic to serve next among those with bytes waiting, or None.
+
+        `filling`: the link already allowed the datagram being built (packing fills it with
+        more messages), so only the topics' own buckets decide; the caller bounds the size.
+        """
+        if filling:
+            self.link.refill(now)
+            link_tokens = math.inf
+        elif not self.link.can_send(now):
             return None
-        link_tokens = self.link.tokens
+        else:
+            link_tokens = self.link.tokens
         waiting = [t for t, size in backlog.items() if size > 0]
         if not waiting:
             return None
@@ -169,7 +179,7 @@ class LinkScheduler:
     def _size(self, tokens: float, waiting: int) -> int:
         return max(1, int(min(tokens, waiting, self.quantum_bytes)))
 
-    def charge(self, grant: Grant, size: int) -> None:
+    def charge(self, grant: Grant, size: float) -> None:
         """Pay for what a grant actually sent."""
         self.link.charge(size)
         bucket = self.buckets.get(grant.topic)

@@ -4,7 +4,7 @@ import random
 
 from achord_mm_bridge.aead import AeadSealer, CIPHERS, OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator
-from achord_mm_bridge.framing import HEADER_BYTES
+from achord_mm_bridge.framing import DATA_HEADER_BYTES
 import pytest
 from simnet import KEY, make_pair, SimNet
 
@@ -61,7 +61,7 @@ def test_engines_carry_messages_exactly_once_encrypted_under_loss(cipher):
     assert net.run_until(lambda: len(b.delivered) >= len(msgs), limit_s=60)
     net.run_until(lambda: False, limit_s=1)
     assert sorted(d.data for d in b.delivered) == sorted(msgs)
-    assert a.chunk_bytes == a.config.datagram_bytes - HEADER_BYTES - OVERHEAD_BYTES
+    assert a.chunk_bytes == a.config.datagram_bytes - DATA_HEADER_BYTES - OVERHEAD_BYTES
 
 
 def test_an_encrypted_and_a_plain_bridge_do_not_talk_and_count_why():

@@ -50,7 +50,8 @@ def test_retransmission_repeats_exactly_the_missing_datagram():
     a, b = make_pair(path_rate_control=False)  # the whole message in one burst
     net = SimNet({'a': a, 'b': b})
     assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
-    a.submit('b', 't', bytes(20 * a.chunk_bytes))
+    # 20 datagrams: 19 x their segment room, plus a segment header in each
+    a.submit('b', 't', bytes(19 * a.chunk_bytes))
     out: list = []
     a.poll(net.now, out)
     data = [d for d, _ in out if d[3] & 3 == 0]

@@ -2,36 +2,40 @@
 
 from achord_mm_bridge import framing
 from achord_mm_bridge.framing import (
-    BadMagicError, Channel, ContradictoryError, decode, decode_ack_body, decode_ts_body,
-    encode_ack_body, encode_ts_body, FrameType, HEADER_BYTES, make_flags, OversizedError,
-    pack_header, TAG_BYTES, TruncatedError, WrongVersionError)
+    BadMagicError, Channel, ContradictoryError, DATA_HEADER_BYTES, decode, decode_ack_body,
+    decode_segments, decode_ts_body, encode_ack_body, encode_segment_header, encode_ts_body,
+    FrameType, HEADER_BYTES, make_flags, OversizedError, pack_data_header, pack_header,
+    TAG_BYTES, TruncatedError, WrongVersionError)
 from hypothesis import given, strategies as st
 import pytest
 
 
-def _data(payload=b'hello', *, index=0, count=1, tag=b'T' * TAG_BYTES, flags=None):
+def _data(payload=None, *, tag=b'T' * TAG_BYTES, flags=None):
+    if payload is None:
+        payload = encode_segment_header(1 | 4, 3, 11, 5, 0, 5) + b'hello'
     if flags is None:
-        flags = make_flags(FrameType.DATA, authenticated=bool(tag), codec=1,
-                           channel=Channel.ACK)
-    return pack_header(flags, 7, 99, 5, 3, index, count, 11, len(payload)) + payload + tag
+        flags = make_flags(FrameType.DATA, authenticated=bool(tag))
+    return pack_data_header(flags, 7, 99, 5, len(payload)) + payload + tag
 
 
 def test_data_frame_round_trips():
     header, payload, tag = decode(_data(), tag_bytes=TAG_BYTES)
-    assert (header.sender_id, header.epoch, header.seq, header.msg_id) == (7, 99, 5, 3)
-    assert header.frame_type is FrameType.DATA
-    assert header.codec == 1 and header.channel is Channel.ACK
-    assert bytes(payload) == b'hello' and bytes(tag) == b'T' * TAG_BYTES
+    assert (header.sender_id, header.epoch, header.seq) == (7, 99, 5)
+    assert header.frame_type is FrameType.DATA and len(_data()) == DATA_HEADER_BYTES + 10 + 5 + 16
+    assert bytes(tag) == b'T' * TAG_BYTES
+    [segment] = decode_segments(payload)
+    assert (segment.msg_id, segment.topic_id, segment.total, segment.offset) == (3, 11, 5, 0)
+    assert segment.codec == 1 and segment.channel is Channel.ACK
+    assert bytes(segment.data) == b'hello'
 
 
-@given(st.binary(max_size=2000), st.integers(0, 2**64 - 1), st.integers(0, 2**32 - 1),
-       st.integers(1, 0xFFFF), st.data())
-def test_any_valid_header_round_trips(payload, epoch, sender, count, data):
-    index = data.draw(st.integers(0, count - 1))
+@given(st.binary(min_size=1, max_size=2000), st.integers(0, 2**64 - 1),
+       st.integers(0, 2**32 - 1), st.integers(0, 2**64 - 1))
+def test_any_valid_header_round_trips(payload, epoch, sender, seq):
     flags = make_flags(FrameType.DATA, authenticated=False)
-    raw = pack_header(flags, sender, epoch, 1, 2, index, count, 3, len(payload)) + payload
+    raw = pack_data_header(flags, sender, epoch, seq, len(payload)) + payload
     header, body, tag = decode(raw, tag_bytes=0)
-    assert (header.epoch, header.sender_id, header.chunk_index) == (epoch, sender, index)
+    assert (header.epoch, header.sender_id, header.seq) == (epoch, sender, seq)
     assert bytes(body) == payload and len(tag) == 0
 
 
@@ -40,14 +44,18 @@ def test_truncated_datagram_is_refused():
     with pytest.raises(TruncatedError):
         decode(raw[:-1], tag_bytes=TAG_BYTES)
     with pytest.raises(TruncatedError):
-        decode(raw[:HEADER_BYTES - 1], tag_bytes=TAG_BYTES)
+        decode(raw[:DATA_HEADER_BYTES - 1], tag_bytes=TAG_BYTES)
+    ack = make_flags(FrameType.ACK, authenticated=False)
+    with pytest.raises(TruncatedError):  # longer than a DATA header, shorter than its own
+        decode(pack_header(ack, 1, 1, 1, 0, 0, 0, 0, 16)[:HEADER_BYTES - 1], tag_bytes=0)
 
 
 def test_padded_and_oversized_datagrams_are_refused():
     with pytest.raises(OversizedError):
         decode(_data() + b'x', tag_bytes=TAG_BYTES)
+    big = encode_segment_header(0, 1, 1, 3000, 0, 3000) + b'x' * 3000
     with pytest.raises(OversizedError):
-        decode(_data(b'x' * 3000), tag_bytes=TAG_BYTES, max_datagram_bytes=1500)
+        decode(_data(big), tag_bytes=TAG_BYTES, max_datagram_bytes=1500)
 
 
 def test_wrong_magic_and_version_are_refused():
@@ -56,7 +64,7 @@ def test_wrong_magic_and_version_are_refused():
     with pytest.raises(BadMagicError):
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     raw = bytearray(_data())
-    raw[2] = framing.VERSION + 1
+    raw[2] = framing.VERSION - 1  # version 2: one chunk per DATA datagram, 36-byte header
     with pytest.raises(WrongVersionError) as info:
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     assert info.value.counter == 'wrong_version'
@@ -64,13 +72,14 @@ def test_wrong_magic_and_version_are_refused():
 
 def test_contradictory_fields_are_refused():
     with pytest.raises(ContradictoryError):
-        decode(_data(index=3, count=3), tag_bytes=TAG_BYTES)
-    with pytest.raises(ContradictoryError):
-        decode(_data(index=0, count=0), tag_bytes=TAG_BYTES)
-    with pytest.raises(ContradictoryError):
         decode(_data(flags=0xC4), tag_bytes=TAG_BYTES)
     with pytest.raises(ContradictoryError):
         decode(_data(tag=b''), tag_bytes=TAG_BYTES)  # unauthenticated frame, keyed node
+    data_codec = make_flags(FrameType.DATA, authenticated=True, codec=1)
+    with pytest.raises(ContradictoryError):  # codec travels per message, in its segments
+        decode(_data(flags=data_codec), tag_bytes=TAG_BYTES)
+    with pytest.raises(framing.SegmentError):
+        decode(_data(b''), tag_bytes=TAG_BYTES)  # DATA without a segment
     ack = make_flags(FrameType.ACK, authenticated=False)
     bad_ack = pack_header(ack, 1, 1, 1, 9, 0, 0, 0, 16) + bytes(16)
     with pytest.raises(ContradictoryError):

@@ -5,7 +5,8 @@ import socket
 import struct
 import time
 
-from achord_mm_bridge.framing import HEADER, MAGIC, VERSION
+from achord_mm_bridge.framing import (
+    DATA_HEADER, encode_segment_header, HEADER, MAGIC, VERSION)
 from achord_mm_bridge.transport import Transport
 from simnet import make_pair, SimNet
 from test_transport import _collect, _engine, _free_port
@@ -26,7 +27,7 @@ def _established(seed):
 
 
 def _mutate(rng, datagram):
-    kind = rng.randrange(8)
+    kind = rng.randrange(9)
     raw = bytearray(datagram)
     if kind == 0:  # flip bits
         for _ in range(rng.randint(1, 4)):
@@ -36,8 +37,8 @@ def _mutate(rng, datagram):
         del raw[rng.randrange(len(raw)):]
     elif kind == 2:  # extend
         raw += rng.randbytes(rng.randint(1, 64))
-    elif kind == 3:  # rewrite one header field, keep the tag
-        offset = rng.randrange(HEADER.size)
+    elif kind == 3:  # rewrite one header field (or a segment header's), keep the tag
+        offset = rng.randrange(min(len(raw), HEADER.size))
         raw[offset] = rng.randrange(256)
     elif kind == 4:  # splice two datagrams
         return bytes(raw[:rng.randrange(len(raw))]) + rng.choice([datagram, bytes(raw)])
@@ -47,6 +48,19 @@ def _mutate(rng, datagram):
                            rng.getrandbits(64), rng.getrandbits(64), rng.getrandbits(32),
                            rng.randrange(4), rng.randrange(1, 4), rng.getrandbits(16),
                            len(body))
+        return head + body + rng.randbytes(16)
+    elif kind == 8:  # DATA header with plausible segments (a packed datagram), random tag
+        body = b''
+        for _ in range(rng.randint(1, 4)):
+            total = offset = length = rng.randint(0, 5000)
+            if total:
+                offset = rng.randrange(total)
+                length = rng.randint(1, min(total - offset, 400))
+            body += encode_segment_header(rng.randrange(8), rng.getrandbits(32),
+                                          rng.getrandbits(16), total, offset, length)
+            body += rng.randbytes(length)
+        head = DATA_HEADER.pack(MAGIC, VERSION, rng.choice([0, 4]), rng.getrandbits(32),
+                                rng.getrandbits(64), rng.getrandbits(64), len(body))
         return head + body + rng.randbytes(16)
     elif kind == 6:  # replay as is
         return bytes(datagram)
@@ -83,7 +97,7 @@ def test_tampered_payload_with_valid_header_is_rejected():
     _, b, net, _, valid = _established(5)
     data = next(d for d in valid if d[3] & 3 == 0 and len(d) > 100)
     tampered = bytearray(data)
-    tampered[HEADER.size + 3] ^= 0x40
+    tampered[DATA_HEADER.size + 20] ^= 0x40
     b.receive(bytes(tampered), net.now)
     b.receive(data, net.now)
     assert b.counters['drop_bad_tag'] == 1
