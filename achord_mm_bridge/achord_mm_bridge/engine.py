@@ -227,8 +227,14 @@ class Engine:
                 receiver.ack_sent()
                 self.counters['acks_sent'] += 1
             liveness = link.liveness
-            if liveness.probe_due(now) or (link.want_probe and now - liveness.last_probe >=
-                                           PROBE_RETRY_S):
+            since_probe = now - liveness.last_probe
+            # Data waits for a session; a peer we hear all the time never makes a keepalive
+            # due, so a lost session probe is retried at the fast probe period until an ACK
+            # confirms the session (else it waits until the peer falls silent).
+            opening = link.peer_epoch is not None and not link.session_ok and \
+                link.queued_bytes > 0 and since_probe >= liveness.unreachable_probe_s
+            retry = link.want_probe and since_probe >= PROBE_RETRY_S
+            if liveness.probe_due(now) or opening or retry:
                 link.want_probe = False
                 body = PROBE_BODY.pack(link.sender.base, link.peer_epoch or 0)
                 out.append((self._control(link, FrameType.PROBE, body), link.addr))
@@ -630,6 +636,9 @@ class Engine:
             deadline = min(deadline, link.receiver.ack_due, link.liveness.next_event())
             if link.ts_slots:
                 deadline = min(deadline, self._latest_deadline(link, now))
+            if link.peer_epoch is not None and not link.session_ok and link.queued_bytes > 0:
+                deadline = min(deadline, link.liveness.last_probe +
+                               link.liveness.unreachable_probe_s)
             if not (link.liveness.connected and link.session_ok) or link.paused:
                 continue
             sender = link.sender

@@ -309,3 +309,51 @@ def test_robots_sharing_an_unknown_bottleneck_share_it_and_random_loss_costs_no_
     # transient of so short a transfer (sending at the budget: several per new datagram).
     assert retx / new < 0.6, (retx, new, net.tail_drops)
     assert min(link.path.decreases for link in links) > 0
+
+
+class _ProbeLossNet(SimNet):
+    """Drops every PROBE from `robot` before `until`: the one that would open its session."""
+
+    def __init__(self, engines, *, robot: str, until: float) -> None:
+        super().__init__(engines)
+        self._robot, self._until = robot, until
+        self._drop_ids = set()
+
+    def step(self) -> None:
+        engines = self.engines
+        real_poll = engines[self._robot].poll
+
+        def poll(now, out):
+            mark = len(out)
+            real_poll(now, out)
+            if now < self._until:
+                out[mark:] = [(d, a) for d, a in out[mark:] if d[3] & 3 != 2]  # PROBE
+        engines[self._robot].poll = poll
+        try:
+            super().step()
+        finally:
+            del engines[self._robot].poll
+
+
+def test_a_lost_session_probe_is_retried_while_the_peer_keeps_talking():
+    # b hears a all the time (a streams to it), so b's keepalive never falls due: when b's
+    # one session probe towards a is lost, b must still retry it, or whatever b has for a
+    # (the reporter's end-to-end Acks) waits until a's stream stops.
+    a, b = make_pair(rate=500_000.0)
+    net = _ProbeLossNet({'a': a, 'b': b}, robot='b', until=0.3)
+    net.max_step_s = 0.005
+    delivered_at = None
+    end = 6.0
+    next_at = 0.0
+    while net.now < end:
+        if net.now >= next_at:
+            a.submit('b', 'telemetry', bytes(2000))
+            next_at += 0.02
+        if net.now >= 0.5 and b.counters['messages_submitted'] == 0:
+            assert b.submit('a', 'acks', bytes(100)) is SubmitResult.QUEUED
+        net.step()
+        if delivered_at is None and a.delivered:
+            delivered_at = net.now
+    assert a.links['b'].liveness.connected and b.links['a'].liveness.connected
+    assert delivered_at is not None and delivered_at < 1.5, delivered_at
+    assert b.counters['probes_sent'] >= 2
