@@ -776,7 +776,8 @@ class Reporter:
                     return
                 queued_s = pacer.level(now) / pacer.rate_bytes_per_s
                 item = queue.take_due(now, rtt.rto_s, rtt.ceiling_s, queued_s,
-                                      pacer.rate_bytes_per_s, pacer.drained_bytes(now))
+                                      pacer.rate_bytes_per_s, pacer.drained_bytes(now),
+                                      silent_max_s=rtt.max_rto_s)
                 if item is None:
                     continue
                 if isinstance(item, Outgoing) and item.sends > 1:
@@ -872,6 +873,7 @@ class Reporter:
         out['resend_probes'] = sum(q.probes for q in self._queues.values())
         out['spurious_resends'] = sum(q.spurious_resends for q in self._queues.values())
         out['held_resends'] = sum(q.held_resends for q in self._queues.values())
+        out['silent_holds'] = sum(q.silent_holds for q in self._queues.values())
         for (dest, topic), queue in self._queues.items():
             if queue.shed_messages:  # by the queue bounds (overload policy), per queue
                 out[f'shed_messages.{topic}.{dest}'] = queue.shed_messages

@@ -17,6 +17,15 @@ ACK of a resent message is evidence for the copy it most likely answers (the las
 if it came soon after that copy could leave), and an ACK that shows a resend was spurious
 restarts the other timers (Eifel, RFC 3522): the transport is slow, not lossy.
 
+While fresh messages still go out, they are the probe (as in RACK-TLP, RFC 8985: new data
+first): the receiver's ACK of any of them says what it misses. So when no ACK at all came
+back since the last probe and fresh data went out since, the next probe waits twice as long
+each time (up to `silent_max_s`): a silent return path (the far bridge not sending, a far
+reporter that is down) costs a few resends, not one per timeout, and a receiver that comes
+back is found by the ACKs of the fresh data. Once no fresh data goes, or any ACK arrives,
+probes go at the usual pace again (a restarted receiver with nothing new to come gets the
+rest within a timeout).
+
 Bounds (key topics only) shed the oldest messages; the receiver learns of it through a skip
 marker ("nothing at or below `skip_through` will come") so in-order delivery continues.
 """
@@ -114,6 +123,15 @@ class SendQueue:
         self._acked_sent_at = -math.inf
         self._probe: int | None = None
         self.probes = 0
+        # The silent-return-path back-off (module doc): when a fresh message last went, when
+        # the last probe was handed over and expected to leave, and how many probes went
+        # since the last ACK of this queue.
+        self._fresh_at = -math.inf
+        self._probe_at = -math.inf
+        self._probe_from = -math.inf
+        self._silent_probes = 0
+        # Probes held back because fresh data still crossed and nothing came back.
+        self.silent_holds = 0
         self.spurious_resends = 0
         self.shed_bound = 0
         self.shed_superseded = 0
@@ -186,7 +204,8 @@ class SendQueue:
 
     def take_due(self, now: float, rto_s: float, max_rto_s: float = 30.0,
                  queued_s: float = 0.0, rate_bytes_per_s: float = math.inf,
-                 drained_bytes: float = math.inf) -> Outgoing | SkipMarker | None:
+                 drained_bytes: float = math.inf,
+                 silent_max_s: float | None = None) -> Outgoing | SkipMarker | None:
         """
         Return the next thing to send now and mark it sent, or None if nothing is due.
 
@@ -198,7 +217,9 @@ class SendQueue:
         longer holds (`LinkPacer.drained_bytes`): a copy the transport still holds is not
         resent (however slower than its rate the link turns out to be); its timeout runs
         from when it was last seen there, plus its own bytes at the rate (the receiving
-        side's time for them).
+        side's time for them). `silent_max_s` (default: `max_rto_s`) is the longest the next
+        probe waits while fresh data crosses and no ACK comes back (the reporter passes the
+        configured max_rto_s; its `max_rto_s` here is the ceiling, which bounds it otherwise).
         """
         if not self.skip_acked and (self._skip_sent_at is None or now >= self._due_at(
                 self._skip_sent_at, self._skip_sends, rto_s, max_rto_s)):
@@ -221,14 +242,21 @@ class SendQueue:
                 if not item.held_counted:
                     item.held_counted = True
                     self.held_resends += 1
-            if due and (item.sent_at < self._acked_sent_at
-                        or not self._probe_outstanding(now, rto_s, max_rto_s)):
-                if item.sent_at >= self._acked_sent_at:
+            evidence = item.sent_at < self._acked_sent_at
+            if due and not evidence and not self._probe_outstanding(now, rto_s, max_rto_s) \
+                    and self._silent_hold(now, rto_s, max_rto_s if silent_max_s is None
+                                          else max(max_rto_s, silent_max_s)):
+                due = False
+            if due and (evidence or not self._probe_outstanding(now, rto_s, max_rto_s)):
+                if not evidence:
                     self._probe = seq
                     self.probes += 1
+                    self._silent_probes += 1
                 self._inflight.move_to_end(seq)
                 self._mark_sent(item, now, queued_s + len(item.payload) / rate_bytes_per_s,
                                 sample=False)
+                if not evidence:
+                    self._probe_at, self._probe_from = now, item.timer_from
                 self.resends += 1
                 return item
         if len(self._inflight) >= self.max_in_flight:
@@ -245,6 +273,7 @@ class SendQueue:
             self._mark_sent(item, now, queued_s + len(item.payload) / rate_bytes_per_s,
                             sample=True)
             self._inflight[seq] = None
+            self._fresh_at = now
             return item
         return None
 
@@ -257,6 +286,23 @@ class SendQueue:
         item.sends += 1
         item.sample = sample
         item.held_at, item.held_counted = 0.0, False
+
+    def _silent_hold(self, now: float, rto_s: float, silent_max_s: float) -> bool:
+        """
+        Return whether the next probe waits: no ACK since the last probe, fresh data since.
+
+        The wait from the last probe doubles with every probe since the last ACK (2, 4, 8 ...
+        timeouts, at most `silent_max_s`). Counted once per probe held.
+        """
+        if not self._silent_probes or self._fresh_at <= self._probe_at:
+            return False
+        wait = min(silent_max_s, rto_s * 2 ** min(self._silent_probes, self.max_backoff))
+        if now >= self._probe_from + wait:
+            return False
+        if self._probe is not None:
+            self._probe = None  # expired: what is left is the hold, counted once
+            self.silent_holds += 1
+        return True
 
     def _probe_outstanding(self, now: float, rto_s: float, max_rto_s: float) -> bool:
         """Return whether the last probe may still be answered (sent, unacked, not expired)."""
@@ -287,6 +333,9 @@ class SendQueue:
         out = AckOutcome()
         removed: list[Outgoing] = []
         items = self._items
+        # Any ACK, even of nothing new, shows the return path works and the receiver
+        # answers: probes go at the usual pace again.
+        self._silent_probes = 0
         while items:
             seq = next(iter(items))
             if seq > cumulative:
@@ -357,3 +406,4 @@ class SendQueue:
             item.sample = False
         self._skip_sends = min(self._skip_sends, 1)
         self._probe = None
+        self._silent_probes = 0

@@ -538,6 +538,65 @@ def test_a_restarted_receiver_gets_the_rest_within_what_the_link_explains(tmp_pa
     assert slow > 2 * fast, (fast, slow)
 
 
+def _stream_without_acks(pair, link, seconds, *, start=0):
+    """Publish a key message every 25 ms; Envelopes cross, no Ack comes back."""
+    for i in range(start + 1, start + int(seconds / 0.025) + 1):
+        _local(pair, 'map', i)
+        if i % 40 == 0:
+            pair.sender.on_link_status(link, pair.clock())
+        now = pair.clock.advance(0.025)
+        for env in pair.sender.tick(now).envelopes:
+            pair.receiver.on_envelope(env, now)
+        pair.delivered.extend(pair.receiver.tick(now).deliveries)
+        pair.receiver.mark_published()
+
+
+def test_a_silent_return_path_costs_a_few_probes_not_one_per_timeout(clock):
+    # The far bridge never sends (its session towards us did not start): every Envelope
+    # crosses, no Ack comes back, the bridge still hears the peer (10 ms).
+    pair = Pair(clock)
+    link = [PeerLinkData('base', True, 1e6, 0, rtt_s=0.010)]
+    _stream_without_acks(pair, link, 30.0)
+    health = pair.sender.health()
+    print(f"resends {health.get('resends', 0)}, silent holds {health['silent_holds']}")
+    assert pair.seqs('map') == list(range(1, 1201))
+    assert 1 <= health.get('resends', 0) <= 5 and health['silent_holds'] >= 3
+    pair.run(3.0)  # the Acks come back: one probe fetches an Ack, that acknowledges all
+    assert pair.sender.buffer_status(clock()).total_messages == 0
+    assert pair.sender.health().get('resends', 0) <= health.get('resends', 0) + 1
+    assert pair.seqs('map') == list(range(1, 1201))
+
+
+def test_a_receiver_restarted_mid_stream_gets_the_rest_from_the_acks_of_fresh_data(tmp_path,
+                                                                                   clock):
+    pair = Pair(clock, paths=(str(tmp_path / 's.sqlite3'), str(tmp_path / 'r.sqlite3')))
+    link = [PeerLinkData('base', True, 1e6, 0, rtt_s=0.010)]
+    for i in range(1, 121):
+        _local(pair, 'map', i)
+        pair.sender.on_link_status(link, clock())
+        pair.step(0.025)
+    pair.connected = False  # the base reporter is killed for 8 s while the stream goes on
+    for i in range(121, 441):
+        _local(pair, 'map', i)
+        pair.sender.on_link_status(link, clock())
+        pair.step(0.025)
+    pair.restart('receiver')
+    pair.connected = True
+    restarted, caught_up = clock(), None
+    for i in range(441, 2000):
+        if i <= 600:  # 4 s more of the stream
+            _local(pair, 'map', i)
+        pair.sender.on_link_status(link, clock())
+        pair.step(0.025)
+        if caught_up is None and set(range(1, 441)) <= set(pair.seqs('map')):
+            caught_up = clock() - restarted
+        if len(pair.seqs('map')) == 600:
+            break
+    assert pair.seqs('map') == list(range(1, 601))
+    print(f'what the restart missed was delivered {caught_up:.2f} s after it')
+    assert caught_up < 2.5
+
+
 def test_an_outage_sized_round_trip_does_not_inflate_the_timeout():
     from achord_data_reporter.rtt_estimator import RttEstimator
     est = RttEstimator(initial_rto_s=1.0, min_rto_s=1.0, max_rto_s=30.0)

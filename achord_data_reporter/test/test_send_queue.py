@@ -193,3 +193,51 @@ def test_a_large_message_is_timed_from_when_its_own_bytes_can_have_left():
     # Not resent one timeout after the handover, while it is still on its way.
     assert q.take_due(104.0, 1.0, 30.0) is None
     assert q.take_due(108.1, 1.0, 30.0) is item
+
+
+def _stream(q, start, stop, *, seq=0, dt=0.025, fresh=True, **kwargs):
+    """Offer a fresh message every dt (if fresh) and take what is due; return probe times."""
+    probes = []
+    steps = int(round((stop - start) / dt))
+    for step in range(1, steps + 1):
+        now = start + step * dt
+        if fresh:
+            seq += 1
+            q.push(_item(seq, 2048))
+        while (item := q.take_due(now, 1.0, 1.02, **kwargs)) is not None:
+            if item.sends > 1:
+                probes.append(now)
+    return probes, seq
+
+
+def test_probes_back_off_while_fresh_data_crosses_and_no_ack_comes_back():
+    # 30 s at 40 Hz, every copy crosses but no ACK comes back (the far bridge sends nothing).
+    q = SendQueue('base', 't')
+    probes, seq = _stream(q, 0.0, 30.0, silent_max_s=30.0)
+    # The fresh data is the probe: an old one goes 1, 3, 7, 15 s after the start, not every s.
+    assert len(probes) == 4 and q.probes == 4 and q.silent_holds == 4, probes
+    assert all(b - a > 1.9 * (a - p) for p, a, b in zip([0.0] + probes, probes, probes[1:]))
+    # Without a bound above the ceiling (the earlier behaviour): a probe every timeout.
+    old = SendQueue('base', 't')
+    assert len(_stream(old, 0.0, 30.0)[0]) >= 28 and old.silent_holds == 0
+    # Once no fresh data goes, the probes are what can find the receiver: the usual pace.
+    after, _ = _stream(q, 30.0, 40.0, seq=seq, fresh=False, silent_max_s=30.0)
+    assert len(after) >= 9, after
+
+
+def test_any_ack_brings_the_probes_back_to_the_usual_pace():
+    q = SendQueue('base', 't')
+    probes, seq = _stream(q, 0.0, 10.0, silent_max_s=30.0)
+    assert len(probes) == 3  # 1, 3, 7 s
+    q.ack(0, [], 10.0)  # acknowledges nothing new, but the receiver answers
+    more, _ = _stream(q, 10.0, 12.0, seq=seq, silent_max_s=30.0)
+    assert len(more) == 1 and more[0] < 11.1, more
+
+
+def test_the_silent_back_off_starts_afresh_after_a_reconnect():
+    q = SendQueue('base', 't')
+    probes, seq = _stream(q, 0.0, 10.0, silent_max_s=30.0)
+    assert len(probes) == 3
+    q.restart_timers(10.0)
+    more, _ = _stream(q, 10.0, 12.5, seq=seq, silent_max_s=30.0)
+    assert len(more) == 1 and more[0] < 11.1, more
