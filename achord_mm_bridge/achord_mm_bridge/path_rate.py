@@ -225,8 +225,8 @@ class PathRate:
             self._end_slowdown(now)
 
     def on_ack(self, now: float, *, rtt_s: float | None, delivery_rate: float | None,
-               srtt_s: float | None, backlogged: bool, sent_bytes: float | None = None
-               ) -> bool:
+               srtt_s: float | None, backlogged: bool, sent_bytes: float | None = None,
+               loss: float = 0.0) -> bool:
         """
         Take what one ACK measured; return True when the rate changed.
 
@@ -236,7 +236,9 @@ class PathRate:
         link has sent since it started (any counter that only grows): the rate may grow while
         data waits or while the link uses at least `validated_fraction` of it (a feeder that
         paces to the rate, as the Data Reporter does, never lets data wait, as TCP's
-        congestion-window validation counts a window half used as used).
+        congestion-window validation counts a window half used as used). `loss` is the
+        link's measured loss (0..1): a path is overloaded when it delivers under
+        `overload_ratio` of what survives it (at 4 dB a radio does lose half of what is sent).
         """
         cfg = self.config
         if rtt_s is not None and rtt_s >= 0:
@@ -273,8 +275,9 @@ class PathRate:
             return changed
         # The path delivered far less than we sent at: no random radio loss takes that much
         # (a queue that was full before the first sample hides from the delay signal).
+        survives = 1.0 - min(max(loss, 0.0), 0.9)
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
-            self.send_rate * cfg.overload_ratio
+            self.send_rate * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
         # retransmission): a path that delivers what we send may take more.
         if (math.isfinite(self._interval_rtt) or self._interval_delivery > 0) and \

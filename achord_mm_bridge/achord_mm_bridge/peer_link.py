@@ -218,7 +218,7 @@ class PeerLink:
         backlogged = bool(sender.retx) or any(size > 0 for size in self.backlog.values())
         if path.on_ack(now, rtt_s=sender.rtt_sample, delivery_rate=sender.rate_sample,
                        srtt_s=sender.rto.srtt, backlogged=backlogged,
-                       sent_bytes=self.link_bucket.charged):
+                       sent_bytes=self.link_bucket.charged, loss=self.loss):
             self.apply_rate()
 
     def stats(self, now: float, efficiency: float) -> LinkStats:

@@ -243,3 +243,19 @@ def test_a_slowdown_is_not_what_a_feeder_should_pace_to():
     assert path.slowdowns > 0 and seen
     assert all(sustained > rate for rate, sustained in seen)
     assert all(sustained <= BUDGET for _, sustained in seen)
+
+
+def test_heavy_random_loss_is_not_an_overload():
+    # At 4 dB a hop loses 40-50 %: the path delivers under half of what is sent with no
+    # queue at all. Against what survives the measured loss, it delivers all of it.
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.45 * r)
+    assert path.overloads > 0  # told nothing of the loss, it reads as an overload
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    now = 0.0
+    while now < 10.0:
+        now = round(now + 0.002, 9)
+        path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=0.45 * path.send_rate, srtt_s=BASE_RTT,
+                    backlogged=True, loss=0.55)
+    assert path.overloads == 0
+    assert path.send_rate == BUDGET
