@@ -94,9 +94,12 @@ def test_full_store_directory_bounds_memory_says_error_and_recovers(tmp_path):
             assert netlab.wait_until(recovered, 20), (probe.levels[NAME], reporter.log())
             after = _probe(host, env, AFTER, 'after_probe')
 
-            def after_counted() -> bool:
-                return _count(after, 'local_messages') == accepted + AFTER
-            assert netlab.wait_until(after_counted, 20), (_values(after), reporter.log())
+            def after_committed() -> bool:
+                # Counted and committed: a report taken between a message's arrival and the
+                # next commit shows it unsaved (seen on a loaded machine).
+                return (_count(after, 'local_messages') == accepted + AFTER
+                        and int(_values(after).get('unsaved_bytes', 1)) == 0)
+            assert netlab.wait_until(after_committed, 20), (_values(after), reporter.log())
             values = _values(after)
             assert _count(after, 'refused_unsaved_local') == refused  # nothing refused now
             assert int(values['queued_messages']) == accepted + AFTER  # all queued, none lost
