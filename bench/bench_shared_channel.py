@@ -41,8 +41,15 @@ sys.path.insert(0, str(ROOT / 'test'))
 PORT = 47430
 KEY = bytes(range(32))
 ETH = 14  # tbf counts the Ethernet header, our buckets IP + UDP
-CHUNK = 1200 - 36 - 16  # message bytes per datagram (default datagram_bytes, HMAC on)
-HEADERS = 36 + 16  # bridge header and tag per datagram
+DATAGRAM = 1200  # default datagram_bytes
+
+
+def _wire_per_message(size: int) -> float:
+    """Return the wire bytes one message costs at best: its segment, packed datagrams."""
+    from achord_mm_bridge.framing import DATA_HEADER_BYTES, segment_header_bytes, TAG_BYTES
+    room = DATAGRAM - DATA_HEADER_BYTES - TAG_BYTES  # segment bytes per full datagram
+    segment = size + segment_header_bytes(size, 0, size)
+    return segment * DATAGRAM / room + segment / room * (28 + ETH)
 
 
 def _role(args) -> int:
@@ -148,8 +155,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
         last: dict[str, float] = {}
         end = healed + args.timeout
         want = n * count
-        per_message = args.size + -(-args.size // CHUNK) * (HEADERS + 28 + ETH)
-        ideal = want * per_message / ((1 - args.loss) * bottleneck)
+        ideal = want * _wire_per_message(args.size) / ((1 - args.loss) * bottleneck)
         middle: list[dict] = []
         while time.monotonic() < end and len(got) < want:
             if not middle and time.monotonic() >= healed + ideal / 2:
