@@ -26,6 +26,7 @@ from achord_common.data_classes import DataClass
 from achord_common.entrypoint import run_node
 from achord_common.health import (CounterWatch, Level, Problem, ProgressWatch, Rule,
                                   summary, worst)
+from achord_common.link_status_auth import LinkStatusVerifier
 from achord_common.param_spec import ParameterError
 from achord_common.params import declare_all
 from achord_common.team_key import require_key
@@ -63,6 +64,10 @@ HEALTH_RULES = (
     Rule('payload_too_large', Level.ERROR, 'Envelopes above max_message_bytes refused'),
     Rule('withheld_too_large', Level.ERROR, 'Envelopes withheld by their source as too '
                                             'large'),
+    # A LinkStatus without a valid team-key tag, or replayed: ignored (a forger on local
+    # DDS, or a bridge running without this reporter's key).
+    Rule('link_status_rejected.*', Level.WARN, 'link_status ignored: unauthenticated or '
+                                               'replayed'),
     Rule('type_mismatch', Level.WARN, 'Envelopes of another type than the topic\'s refused'),
     Rule('refused_unsaved_*', Level.WARN, 'data refused over max_unsaved_bytes'),
     Rule('refused_local_waiting', Level.WARN, 'Envelopes held back (unacknowledged) while '
@@ -98,6 +103,8 @@ class DataReporterNode(Node):
                 'allow_unauthenticated is true and there is no key_file: Envelopes and Acks '
                 'are NOT authenticated; any DDS participant or bridge can forge, alter or '
                 'reset a stream')
+        # link_status decides pacing and the message limit: taken only tagged and fresh.
+        self._link_status_auth = LinkStatusVerifier(keys)
         self._now = time.time
         self._log_once = LogOnce(lambda text: self.get_logger().warning(text))
         try:
@@ -246,6 +253,17 @@ class DataReporterNode(Node):
         self._wake()
 
     def _on_link_status(self, msg: LinkStatus) -> None:
+        verdict = self._link_status_auth.check(msg)
+        if not verdict.accepted:
+            self.core.counters.inc(f'link_status_rejected.{verdict.value}')
+            self._log_once(f'linkstatus:{verdict.value}', (
+                f'link_status from {msg.robot!r} ignored ({verdict.value}: '
+                + ('no tag; does the mm_bridge run with the same key_file?'
+                   if verdict.value == 'missing' else
+                   'not newer than the last one taken' if verdict.value == 'replayed' else
+                   'bad tag: forged, altered, or another key')
+                + '); later ones are counted as link_status_rejected.' + verdict.value))
+            return
         self.core.on_link_status(convert.from_link_status(msg), self._now(),
                                  carries_up_to_bytes=msg.max_message_bytes)
         self._wake()

@@ -7,6 +7,7 @@ import time
 
 from achord_common import qos
 from achord_common.data_classes import DataClass
+from achord_common.link_status_auth import LinkStatusSigner
 from achord_common.param_spec import ParameterError
 from achord_common.team_key import require_key
 from achord_common.testing import fresh_context, spin_until, team_key
@@ -14,7 +15,7 @@ from achord_data_reporter import convert
 from achord_data_reporter.envelope_auth import EndToEndAuth
 from achord_data_reporter.node import DataReporterNode
 from achord_data_reporter.records import EnvelopeData
-from achord_msgs.msg import BufferStatus, Envelope
+from achord_msgs.msg import BufferStatus, Envelope, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -438,5 +439,74 @@ def test_queue_bounds_shed_with_a_count_and_a_warning_naming_the_topic(context, 
                        for d in w.diagnostics for s in d.status)
         assert _spin_until(w.executor, warned)
         assert w.spot.core._queues[('base', 'chatter')].shed_messages == 15
+    finally:
+        w.close()
+
+
+def _link_status(*, limit, connected, rate=1e6):
+    return LinkStatus(robot='spot1', max_message_bytes=limit, peers=[PeerLink(
+        peer='base', connected=connected, send_rate_bytes_per_s=rate, queued_bytes=0)])
+
+
+def test_a_forged_link_status_changes_nothing_and_a_genuine_one_is_taken(context, tmp_path):
+    w = Wired(context, tmp_path)
+    link = w.probe.create_publisher(LinkStatus, f'{w.spot_ns}/link_status', qos.STATUS)
+    counters = w.spot.core.counters
+    signer = LinkStatusSigner(require_key({'key_file': team_key(tmp_path)}, what=''),
+                              epoch=time.time_ns())
+    try:
+        assert _spin_until(w.executor, lambda: link.get_subscription_count() > 0)
+
+        # Forged by a local DDS participant without the key: no tag, a bad tag (another
+        # key's, or made up), all saying the link is down and carries 1000 bytes at most.
+        other = LinkStatusSigner(require_key({'key_file': team_key(tmp_path / 'other')},
+                                             what=''), epoch=time.time_ns() + 10**12)
+
+        forgeries = []
+
+        def forge():  # one at a time: a status subscription keeps the latest only
+            msg = _link_status(limit=1000, connected=False, rate=0.0)
+            if len(forgeries) % 2:
+                other.sign(msg)
+            else:
+                msg.epoch, msg.seq = 2**63, 1
+            forgeries.append(msg)
+            link.publish(msg)
+            return (counters['link_status_rejected.missing'] > 0
+                    and counters['link_status_rejected.bad'] > 0)
+        assert _spin_until(w.executor, forge)
+        assert w.spot.core._transport_limit == 0
+        assert w.spot.core.health()['connected.base'] == 1.0
+        big = 'x' * 5000  # over 1000 bytes serialized: still sent
+        w.chatter.publish(String(data=big))
+        assert _spin_until(w.executor, lambda: w.got['chatter'] == [big])
+        assert counters['local_too_large'] == 0
+
+        def flagged():
+            return any(s.name.startswith(w.spot_ns + '/') and s.level == s.WARN
+                       and 'link_status_rejected.' in s.message
+                       for d in w.diagnostics for s in d.status)
+        assert _spin_until(w.executor, flagged)
+
+        # The bridge's genuine status (tagged with the team key, numbered) is taken.
+        taken = []
+
+        def genuine():
+            msg = _link_status(limit=4096, connected=True)
+            signer.sign(msg)
+            link.publish(msg)
+            taken.append(msg)
+            return w.spot.core._transport_limit == 4096
+        assert _spin_until(w.executor, genuine)
+        w.chatter.publish(String(data=big))  # now above what the transport carries
+        w.chatter.publish(String(data='small'))
+        assert _spin_until(w.executor, lambda: w.got['chatter'] == [big, 'small'])
+        assert counters['local_too_large'] == 1
+
+        # Replayed, the last genuine one (or an older one) is ignored too.
+        replayed = counters['link_status_rejected.replayed']
+        link.publish(taken[0])
+        assert _spin_until(w.executor,
+                           lambda: counters['link_status_rejected.replayed'] > replayed)
     finally:
         w.close()

@@ -14,6 +14,7 @@ import time
 
 from achord_common import qos
 from achord_common.data_classes import DataClass
+from achord_common.link_status_auth import LinkStatusSigner
 from achord_common.team_key import require_key
 from achord_common.testing import fresh_context, spin_until, team_key
 from achord_data_reporter import convert
@@ -274,10 +275,14 @@ def test_buffer_bytes_are_exact_and_reconnect_is_paced(context, tmp_path):
                                    len(e.payload))),
         qos.TRANSPORT)
     rate = 40_000.0
+    # The reporter takes link_status tagged with the team key only, as its bridge sends it.
+    signer = LinkStatusSigner(require_key({'key_file': team_key(tmp_path)}, what=''),
+                              epoch=time.time_ns())
 
     def report(connected):
         msg = LinkStatus(robot='spot1', peers=[PeerLink(
             peer='base', connected=connected, send_rate_bytes_per_s=rate, queued_bytes=0)])
+        signer.sign(msg)
         link.publish(msg)
 
     try:

@@ -22,6 +22,7 @@ from achord_common import qos
 from achord_common.data_classes import DataClass
 from achord_common.entrypoint import run_node
 from achord_common.health import CounterWatch, Level, ProgressWatch, Rule
+from achord_common.link_status_auth import LinkStatusSigner
 from achord_common.param_spec import ParameterError
 from achord_common.params import accept_tunable, declare_all
 from achord_common.team_key import require_key
@@ -84,6 +85,8 @@ class BridgeNode(Node):
             self.get_logger().warning(
                 'allow_unauthenticated is true and there is no key_file: datagrams are NOT '
                 f'authenticated; anyone who can reach port {cfg.bind_port} can inject data')
+        # Every link_status is numbered and (with a key) tagged: the reporter acts on it.
+        self._status_signer = LinkStatusSigner(keys, epoch=cfg.engine.epoch)
         if cfg.datagram_security == 'aead':
             assert keys.current is not None  # build_config refuses aead without key_file
             self.auth: Authenticator | AeadSealer = AeadSealer(
@@ -360,8 +363,10 @@ class BridgeNode(Node):
         if self.auth.verified_with_previous:
             counters['verified_with_previous_key'] = self.auth.verified_with_previous
         stamp = self.get_clock().now().to_msg()
-        self.link_status.publish(to_link_status(self.config.robot_id, links, stamp,
-                                                max_message_bytes=self.carries_up_to_bytes))
+        status = to_link_status(self.config.robot_id, links, stamp,
+                                max_message_bytes=self.carries_up_to_bytes)
+        self._status_signer.sign(status)
+        self.link_status.publish(status)
         now = time.monotonic()
         problems = self._counter_watch.update(counters, now)
         # Progress per peer: a link stuck while another one moves is still stranded.

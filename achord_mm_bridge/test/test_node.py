@@ -4,7 +4,9 @@ import bz2
 import socket
 
 from achord_common import qos
+from achord_common.link_status_auth import LinkStatusVerifier, Verdict
 from achord_common.param_spec import ParameterError
+from achord_common.team_key import require_key
 from achord_common.testing import spin_until
 from achord_mm_bridge.node import BridgeNode, main
 from achord_msgs.msg import Ack, Envelope, LinkStatus, SeqRange
@@ -78,6 +80,15 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
             p.connected and p.peer == 'bravo' for s in status for p in s.peers))
         # The reporter learns from it what the bridge carries (larger ones are withheld).
         assert status[-1].max_message_bytes == a.carries_up_to_bytes > 0
+        # Every status is numbered and tagged with the team key: what a reporter takes.
+        verifier = LinkStatusVerifier(require_key({'key_file': str(key_file)}, what=''))
+        assert [verifier.check(s) for s in status] == [Verdict.VALID] * len(status)
+        assert [s.seq for s in status] == list(range(1, len(status) + 1))
+        assert {s.epoch for s in status} == {a.config.engine.epoch}
+        forged = status[-1]
+        forged.max_message_bytes = 1000
+        forged.seq += 1
+        assert verifier.check(forged) is Verdict.BAD
         assert a.counters['drop_unknown_destination'] == 1
         _, counters = a.transport.stats()
         assert spin_until(executor, lambda: any(

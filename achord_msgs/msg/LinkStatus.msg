@@ -9,3 +9,11 @@ string robot
 uint64 max_message_bytes
 # One entry per known peer.
 PeerLink[] peers
+# The bridge's session: the wall clock in ns when it started (a restart makes a newer one).
+uint64 epoch
+# Number of this publication within the epoch, from 1: a reporter takes a status only if
+# its (epoch, seq) is newer than the last it took (a replayed one is refused).
+uint64 seq
+# Team-key tag (truncated HMAC-SHA256, 'link_status' subkey) over every other field
+# (achord_common/link_status_auth.py); empty when the bridge runs without a key.
+uint8[] auth
