@@ -25,6 +25,8 @@ import tempfile
 import time
 
 from achord_common import qos
+from achord_common.link_status_auth import LinkStatusSigner
+from achord_common.team_key import require_key
 from achord_common.testing import team_key
 from achord_msgs.msg import BufferStatus, LinkStatus, PeerLink
 from diagnostic_msgs.msg import DiagnosticArray
@@ -216,9 +218,15 @@ def run_eta(ctx, exe: str, *, tmp: str, messages: int = 3000, size: int = 1024,
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
 
+    # A keyed reporter takes only tagged, numbered link_status, as the bridge sends it.
+    signer = LinkStatusSigner(require_key({'key_file': team_key(store)}, what=''),
+                              epoch=time.time_ns())
+
     def report(connected: bool) -> None:
-        link.publish(LinkStatus(robot='spot1', peers=[PeerLink(
-            peer='base', connected=connected, send_rate_bytes_per_s=rate, queued_bytes=0)]))
+        msg = LinkStatus(robot='spot1', peers=[PeerLink(
+            peer='base', connected=connected, send_rate_bytes_per_s=rate, queued_bytes=0)])
+        signer.sign(msg)
+        link.publish(msg)
 
     next_report = [0.0]
 
