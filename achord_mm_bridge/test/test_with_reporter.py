@@ -86,6 +86,11 @@ def test_reporter_to_reporter_through_two_bridges(ctx, tmp_path):
         assert nodes[0].counters['sent_envelope'] >= COUNT
         assert nodes[1].counters['sent_ack'] >= 1
         assert nodes[0].counters['received_ack'] >= 1
+        # Its bridge's link_status is authentic: taken (its message limit known), none refused.
+        reporter = nodes[2].core
+        assert spin_until(lambda: reporter._transport_limit == nodes[0].carries_up_to_bytes)
+        assert not [name for name in reporter.counters
+                    if name.startswith('link_status_rejected')]
     finally:
         for node in nodes:
             executor.remove_node(node)
