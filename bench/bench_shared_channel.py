@@ -10,6 +10,14 @@ cut, each robot queues `--per-robot-bytes` for the base, then all ports heal at 
 run ends when the base has every message. Bridge transports (engine + UDP socket, no rclpy),
 HMAC on, one process per host.
 
+Case `ros2` carries the same load as plain ROS 2 reliable QoS instead, in the same lab: in
+each robot a probe publisher (test/netlab.py's probe, as bench_vs_dds.py's `ros2` system:
+UInt8MultiArray, reliable + transient local + keep all, Fast DDS forced onto UDPv4, no shared
+memory, discovery by multicast across the switch, domain 61) publishes its messages while its
+port is cut; the base's probe subscriber counts them per robot. DDS has no retransmission
+counter the bench can read: `wire_per_payload` (bytes every robot sent after the heal over
+the payload delivered) stands in; the cases of the bridge print it too.
+
 Printed per case (budgets at each robot's own rate and at the fair share; with
 `path_rate_control` on, and off as the previous behaviour):
   exactly_once   every message delivered, none twice
@@ -21,6 +29,7 @@ Printed per case (budgets at each robot's own rate and at the fair share; with
                  over its fair share of the bottleneck (wire bytes)
 
 Usage: sudo python3 bench/bench_shared_channel.py [--robots 4] [--loss 0.1] [--json]
+       [--cases own,fair,ros2]
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ sys.path.insert(0, str(ROOT / 'achord_mm_bridge'))
 sys.path.insert(0, str(ROOT / 'test'))
 
 PORT = 47430
+DOMAIN_ROS2 = 61
 KEY = bytes(range(32))
 ETH = 14  # tbf counts the Ethernet header, our buckets IP + UDP
 DATAGRAM = 1200  # default datagram_bytes
@@ -109,6 +119,32 @@ def _role(args) -> int:
     return 0
 
 
+def _star(lab, args) -> tuple:
+    """Build the star: base and robots on one switch; return base, its port, robots, ports."""
+    switch = lab.add_switch('sw')
+    base = lab.add_host('base')
+    base_port = lab.attach(base, switch, loss=args.loss)
+    # The bottleneck: the switch's port towards the base.
+    base_port.set_rate(args.bottleneck_mbit * 1e6, towards_host=True, from_host=False)
+    robots, ports = [], []
+    for i in range(args.robots):
+        host = lab.add_host(f'r{i}')
+        ports.append(lab.attach(host, switch, rate_bit_s=args.robot_mbit * 1e6,
+                                loss=args.loss))
+        robots.append(host)
+    return base, base_port, robots, ports
+
+
+def _sent_bytes(ports) -> int:
+    """Bytes the robots have sent into the switch (tx of each robot's own end)."""
+    import netlab
+    return sum(netlab.dev_bytes(p.host, p.dev_host)[1] for p in ports)
+
+
+def _jain(goodputs: list[float]) -> float:
+    return sum(goodputs) ** 2 / (len(goodputs) * sum(g * g for g in goodputs) or 1.0)
+
+
 def run_case(args, *, budget: float, path_rate: bool) -> dict:
     """One star run: cut, queue, heal all, drain; return the figures."""
     import netlab
@@ -116,17 +152,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
     bottleneck = args.bottleneck_mbit * 1e6 / 8
     count = args.per_robot_bytes // args.size
     with netlab.NetLab() as lab:
-        switch = lab.add_switch('sw')
-        base = lab.add_host('base')
-        base_port = lab.attach(base, switch, loss=args.loss)
-        # The bottleneck: the switch's port towards the base.
-        base_port.set_rate(args.bottleneck_mbit * 1e6, towards_host=True, from_host=False)
-        robots, ports = [], []
-        for i in range(n):
-            host = lab.add_host(f'r{i}')
-            ports.append(lab.attach(host, switch, rate_bit_s=args.robot_mbit * 1e6,
-                                    loss=args.loss))
-            robots.append(host)
+        base, base_port, robots, ports = _star(lab, args)
         common = [sys.executable, str(Path(__file__).resolve()), '--budget', str(budget)]
         if not path_rate:
             common.append('--no-path-rate')
@@ -148,6 +174,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
         for proc in procs:
             proc.wait_for('LOADED', 30)
         time.sleep(1.0)
+        sent0 = _sent_bytes(ports)
         for port in ports:
             port.heal()
         healed = time.monotonic()
@@ -172,6 +199,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
                 got[key] = got.get(key, 0) + 1
                 last[robot] = time.monotonic()
         drained = time.monotonic() - healed
+        sent1 = _sent_bytes(ports)
         time.sleep(1.0)
         while not base_proc.lines.empty():
             line = base_proc.lines.get()
@@ -186,7 +214,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
     retx = sum(s['retransmitted'] for s in stats)
     goodputs = [args.per_robot_bytes / max(1e-9, last.get(f'r{i}', healed + drained) - healed)
                 for i in range(n)]
-    jain = sum(goodputs) ** 2 / (n * sum(g * g for g in goodputs))
+    jain = _jain(goodputs)
     fair = bottleneck / n
     return {
         'budget': 'own rate' if budget > 1.5 * fair else 'fair share',
@@ -199,12 +227,102 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
         'retx_per_new': round(retx / max(1, new), 3),
         'loss_over_1_minus_loss': round(args.loss / (1 - args.loss), 3),
         'jain': round(jain, 3),
+        'wire_per_payload': round((sent1 - sent0) / max(1, len(got) * args.size), 3),
         'mid_drain_path_rate_over_fair_share': [round(s['path_rate'] / fair, 2)
                                                 for s in middle],
         'spurious': sum(s['spurious'] for s in stats),
         'rto_backoffs': sum(s['backoffs'] for s in stats),
         'rate_decreases': sum(s['decreases'] for s in stats),
         'send_errors': sum(s['send_errors'] for s in stats),
+    }
+
+
+def run_ros2(args) -> dict:
+    """
+    The same star and load as plain ROS 2 reliable QoS: probes of test/netlab.py as in
+    bench_vs_dds.py's `ros2` system; partial figures (and drain None) on timeout.
+    """
+    import netlab
+    n = args.robots
+    bottleneck = args.bottleneck_mbit * 1e6 / 8
+    count = args.per_robot_bytes // args.size
+    want = n * count
+    ideal = want * _wire_per_message(args.size) / ((1 - args.loss) * bottleneck)
+    env = netlab.ros_env(DOMAIN_ROS2, across_hosts=True)
+    # The probe's QoS profiles come from achord_common: from source, as the bridge above.
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(ROOT / 'achord_common'), *filter(None, [env.get('PYTHONPATH')])])
+    topics = [f'/r{i}/bulk' for i in range(n)]
+    with netlab.NetLab() as lab:
+        base, base_port, robots, ports = _star(lab, args)
+        for host, port in [(base, base_port), *zip(robots, ports)]:
+            netlab.add_multicast_route(host, port.dev_host)
+        sink = netlab.Probe(base, {'name': 'sink', 'namespace': '/base', 'subscribe': [
+            {'topic': t, 'qos': 'reliable-keep-all'} for t in topics]}, env)
+        # hold_at 0: matched, then wait for 'go' (sent once the ports are cut).
+        sources = [netlab.Probe(host, {'name': 'source', 'namespace': f'/r{i}', 'publish': [
+            {'topic': 'bulk', 'qos': 'reliable-keep-all', 'count': count, 'rate_hz': 1000.0,
+             'size': args.size, 'match_timeout_s': 60.0, 'hold_at': 0}]}, env)
+            for i, host in enumerate(robots)]
+        try:
+            if not netlab.wait_until(lambda: all(p.matched.get('bulk') and 'bulk' in p.held
+                                                 for p in sources), 90.0):
+                raise RuntimeError('ros2: publishers never matched: '
+                                   + ' '.join(str(p.other[-3:]) for p in sources))
+            time.sleep(1.5)
+            for port in ports:
+                port.cut()
+            for probe in sources:
+                probe.resume_publishing()
+            if not netlab.wait_until(lambda: all('bulk' in p.done for p in sources), 30.0):
+                raise RuntimeError('ros2: publishers did not finish while cut')
+            published = sum(p.done['bulk'] for p in sources)
+            time.sleep(1.0)
+            sent0 = _sent_bytes(ports)
+            for host, port in zip(robots, ports):
+                port.heal()
+                netlab.add_multicast_route(host, port.dev_host)
+            healed_ns = time.time_ns()
+
+            def unique() -> int:
+                return sum(len(set(sink.seqs(t))) for t in topics)
+            netlab.wait_until(lambda: unique() >= want, args.timeout, poll_s=0.05)
+            sent1 = _sent_bytes(ports)
+            time.sleep(1.0)  # late duplicates
+            rows = {t: sink.rows(t) for t in topics}
+        finally:
+            sink.close()
+            for probe in sources:
+                probe.close()
+    delivered = dupes = corrupt = 0
+    goodputs, lasts = [], []
+    for t in topics:
+        first: dict[int, int] = {}
+        for seq, _sent, recv, ok, _size in rows[t]:
+            if seq in first:
+                dupes += 1
+            elif 1 <= seq <= count:
+                first[seq] = recv
+                corrupt += not ok
+        delivered += len(first)
+        last = max(first.values(), default=healed_ns)
+        lasts.append(last)
+        goodputs.append(len(first) * args.size / max(1e-9, (last - healed_ns) / 1e9))
+    done = delivered == want
+    drained = (max(lasts) - healed_ns) / 1e9 if done else None
+    return {
+        'budget': 'plain ROS 2 reliable (no budget)', 'path_rate_control': None,
+        'delivered': delivered, 'expected': want, 'published': published,
+        'exactly_once': done and dupes == 0, 'duplicates': dupes, 'corrupt': corrupt,
+        'drain_s': None if drained is None else round(drained, 2), 'ideal_s': round(ideal, 2),
+        'drain_ratio': None if drained is None else round(drained / ideal, 3),
+        'timeout_s': None if done else args.timeout,
+        'retx_per_new': None,  # DDS does not say; see wire_per_payload
+        'loss_over_1_minus_loss': round(args.loss / (1 - args.loss), 3),
+        'jain': round(_jain(goodputs), 3), 'jain_of_partial': not done,
+        'delivered_per_robot': [len(set(s for s, *_ in rows[t])) for t in topics],
+        'wire_per_payload': round((sent1 - sent0) / max(1, delivered * args.size), 3),
+        'domain_id': DOMAIN_ROS2,
     }
 
 
@@ -218,7 +336,8 @@ def main() -> int:
     parser.add_argument('--size', type=int, default=4000)
     parser.add_argument('--timeout', type=float, default=120.0)
     parser.add_argument('--cases', default='own,fair,own-off,fair-off',
-                        help='comma list of own|fair[-off] (-off: path_rate_control false)')
+                        help='comma list of own|fair[-off] (-off: path_rate_control false) '
+                             'and ros2 (plain ROS 2 reliable, the same load)')
     parser.add_argument('--json', action='store_true')
     parser.add_argument('--role', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--name', help=argparse.SUPPRESS)
@@ -238,7 +357,14 @@ def main() -> int:
           f'{args.per_robot_bytes} B per robot in {args.size} B messages')
     for case in args.cases.split(','):
         name, _, off = case.partition('-')
-        result = run_case(args, budget=own if name == 'own' else fair, path_rate=not off)
+        if name == 'ros2':
+            try:
+                result = run_ros2(args)
+            except Exception as error:  # noqa: B902 - report it beside the other cases
+                result = {'case': 'ros2', 'error': repr(error)}
+        else:
+            result = run_case(args, budget=own if name == 'own' else fair,
+                              path_rate=not off)
         if args.json:
             print(json.dumps(result), flush=True)
         else:
