@@ -45,6 +45,7 @@ import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'achord_mm_bridge'))
+sys.path.insert(0, str(ROOT / 'achord_common'))  # the bridge imports it
 sys.path.insert(0, str(ROOT / 'test'))
 
 PORT = 47430
