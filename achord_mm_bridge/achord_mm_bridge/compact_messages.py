@@ -1,5 +1,5 @@
 """
-The compact form in which Envelopes and Acks cross the radio (protocol version 2).
+The compact form in which Envelopes and Acks cross the radio (since protocol version 2).
 
 A serialized Envelope spends about 130 bytes of CDR on a 2 KB message: four length-prefixed,
 NUL-terminated strings, 64-bit counters that are small, and alignment padding. On a link that
