@@ -23,7 +23,7 @@ from __future__ import annotations
 import struct
 from typing import Any, NamedTuple
 
-from achord_mm_bridge import cdr
+from achord_mm_bridge import cdr, varint
 from achord_mm_bridge.cdr import CdrError
 
 _TIME = struct.Struct('<iI')
@@ -46,15 +46,6 @@ _ENVELOPE = _compact_schema(cdr.ENVELOPE_FIELDS)
 _ACK = _compact_schema(cdr.ACK_FIELDS)
 
 
-def _varint(value: int, out: bytearray) -> None:
-    if value < 0:
-        raise ValueError(f'varint of negative {value}')
-    while value > 0x7F:
-        out.append((value & 0x7F) | 0x80)
-        value >>= 7
-    out.append(value)
-
-
 def _zigzag(value: int) -> int:
     return value * 2 if value >= 0 else -value * 2 - 1
 
@@ -68,21 +59,15 @@ class _Cursor:
         self.data = memoryview(data)
         self.pos = 0
 
-    def varint(self) -> int:
-        value = shift = 0
-        data = self.data
-        for i in range(MAX_VARINT_BYTES):
-            if self.pos >= len(data):
-                raise CdrError('truncated varint')
-            byte = data[self.pos]
-            self.pos += 1
-            value |= (byte & 0x7F) << shift
-            if not byte & 0x80:
-                if value >> 65:
-                    raise CdrError('varint over 65 bits')
-                return value
-            shift += 7
-        raise CdrError('varint longer than 10 bytes')
+    def uint(self) -> int:
+        try:
+            value, self.pos = varint.get(self.data, self.pos, len(self.data),
+                                         max_bytes=MAX_VARINT_BYTES)
+        except varint.VarintError as error:
+            raise CdrError(str(error)) from None
+        if value >> 65:
+            raise CdrError('varint over 65 bits')
+        return value
 
     def take(self, size: int) -> memoryview:
         end = self.pos + size
@@ -102,10 +87,10 @@ def _encode(schema: tuple[tuple[str, str], ...], values: dict[str, Any]) -> byte
             tail = value
         elif kind == 'string':
             raw = value.encode('utf-8')
-            _varint(len(raw), out)
+            varint.put(len(raw), out)
             out += raw
         elif kind == 'bytes':
-            _varint(len(value), out)
+            varint.put(len(value), out)
             out += value
         elif kind == 'u8':
             out.append(value)
@@ -114,14 +99,14 @@ def _encode(schema: tuple[tuple[str, str], ...], values: dict[str, Any]) -> byte
         elif name in _FIXED:
             out += _FIXED64.pack(value)
         elif kind == 'ranges':
-            _varint(len(value), out)
+            varint.put(len(value), out)
             previous = 0
             for first, last in value:
-                _varint(_zigzag(first - previous), out)
-                _varint(_zigzag(last - first), out)
+                varint.put(_zigzag(first - previous), out)
+                varint.put(_zigzag(last - first), out)
                 previous = last
         else:  # 'u32', 'u64'
-            _varint(value, out)
+            varint.put(value, out)
     return bytes(out) + tail if tail else bytes(out)
 
 
@@ -133,11 +118,11 @@ def _decode(schema: tuple[tuple[str, str], ...], data: bytes | memoryview) -> di
             values[name] = cur.take(len(cur.data) - cur.pos)
         elif kind == 'string':
             try:
-                values[name] = str(cur.take(cur.varint()), 'utf-8')
+                values[name] = str(cur.take(cur.uint()), 'utf-8')
             except UnicodeDecodeError:
                 raise CdrError(f'{name} is not UTF-8') from None
         elif kind == 'bytes':
-            values[name] = cur.take(cur.varint())
+            values[name] = cur.take(cur.uint())
         elif kind == 'u8':
             values[name] = cur.take(1)[0]
         elif kind == 'time':
@@ -145,21 +130,21 @@ def _decode(schema: tuple[tuple[str, str], ...], data: bytes | memoryview) -> di
         elif name in _FIXED:
             values[name] = _FIXED64.unpack(cur.take(8))[0]
         elif kind == 'ranges':
-            count = cur.varint()
+            count = cur.uint()
             if count * 2 > len(cur.data) - cur.pos:
                 raise CdrError('truncated ranges')
             ranges = []
             previous = 0
             for _ in range(count):
-                first = previous + _unzigzag(cur.varint())
-                last = first + _unzigzag(cur.varint())
+                first = previous + _unzigzag(cur.uint())
+                last = first + _unzigzag(cur.uint())
                 if first < 0 or last < 0 or first >> 64 or last >> 64:
                     raise CdrError('range over 64 bits')
                 ranges.append((first, last))
                 previous = last
             values[name] = ranges
         else:
-            value = cur.varint()
+            value = cur.uint()
             if value >> (32 if kind == 'u32' else 64):
                 raise CdrError(f'{name} does not fit {kind}')
             values[name] = value

@@ -45,6 +45,8 @@ import enum
 import struct
 from typing import NamedTuple
 
+from achord_mm_bridge import varint
+
 MAGIC = b'\xacH'
 # 2: DATA frames carry Envelopes and Acks in their compact form (compact_messages.py).
 # 3: DATA frames have their own short header and carry segments of several messages.
@@ -268,22 +270,9 @@ def segment_flags(codec: int, channel: Channel) -> int:
     return codec | (SEG_CHANNEL if channel is Channel.ACK else 0)
 
 
-def varint_bytes(value: int) -> int:
-    """Return how many bytes the LEB128 varint of a non-negative value takes."""
-    return max(1, (value.bit_length() + 6) // 7)
-
-
 def segment_header_bytes(total: int, offset: int, length: int) -> int:
     """Return the size of a segment header for these values."""
-    return (SEGMENT_FIXED.size + varint_bytes(total) + varint_bytes(offset)
-            + varint_bytes(length))
-
-
-def _put_varint(value: int, out: bytearray) -> None:
-    while value > 0x7F:
-        out.append((value & 0x7F) | 0x80)
-        value >>= 7
-    out.append(value)
+    return SEGMENT_FIXED.size + varint.size(total) + varint.size(offset) + varint.size(length)
 
 
 def encode_segment_header(seg_flags: int, msg_id: int, topic_id: int, total: int, offset: int,
@@ -296,9 +285,9 @@ def encode_segment_header(seg_flags: int, msg_id: int, topic_id: int, total: int
     if length == 0 and total != 0:
         raise ValueError('an empty piece of a non-empty message')
     out = bytearray(SEGMENT_FIXED.pack(seg_flags, msg_id, topic_id))
-    _put_varint(total, out)
-    _put_varint(offset, out)
-    _put_varint(length, out)
+    varint.put(total, out)
+    varint.put(offset, out)
+    varint.put(length, out)
     return bytes(out)
 
 
@@ -324,21 +313,13 @@ class Segment(NamedTuple):
 
 
 def _get_varint(view: memoryview, at: int, end: int) -> tuple[int, int]:
-    value = shift = 0
-    for i in range(MAX_SEGMENT_VARINT_BYTES):
-        if at >= end:
-            raise SegmentError('segment header overruns the payload')
-        byte = view[at]
-        at += 1
-        value |= (byte & 0x7F) << shift
-        if not byte & 0x80:
-            if byte == 0 and i:
-                raise SegmentError('overlong varint in a segment header')
-            if value > MAX_SEGMENT_VALUE:
-                raise SegmentError(f'segment value {value} out of range')
-            return value, at
-        shift += 7
-    raise SegmentError('varint of more than 5 bytes in a segment header')
+    try:
+        value, at = varint.get(view, at, end, max_bytes=MAX_SEGMENT_VARINT_BYTES, minimal=True)
+    except varint.VarintError as error:
+        raise SegmentError(f'segment header: {error}') from None
+    if value > MAX_SEGMENT_VALUE:
+        raise SegmentError(f'segment value {value} out of range')
+    return value, at
 
 
 def decode_segments(payload: memoryview | bytes) -> list[Segment]:
