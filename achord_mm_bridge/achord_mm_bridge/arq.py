@@ -13,6 +13,14 @@ transmission's ACK clears it), and an ACK that comes back for a retransmission s
 fastest round trip ever measured answered the original: it counts as a spurious
 retransmission and gives the original's round trip as a sample (Eifel's response, without
 timestamps on the wire). Every ACK also yields a delivery-rate sample for path_rate.py.
+
+Loss is detected by time, as RACK does (RFC 8985), not by counting later arrivals: a
+datagram is lost once one sent after it has been acknowledged and a reordering window has
+passed. Counting (three later arrivals, the TCP rule) misses a lost retransmission (nothing
+counts twice) and waits for two more messages when a stream sends one small message at a
+time; both left the RTO, at least 200 ms, to find the loss on a link of a few ms. The
+window is zero until the path is seen to reorder (a retransmission found spurious), then
+a quarter of the minimum round trip, growing with each spurious one, at most one srtt.
 """
 
 from __future__ import annotations
@@ -81,10 +89,11 @@ class InFlight:
     # sent_at is the timer (reset when queued for retransmission); tx_at the last actual
     # transmission, prev_tx_at the one before; delivered / delivered_at / first_sent_at the
     # sender's delivery state at tx_at (BBR's delivery-rate sample).
-    __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
+    __slots__ = ('seq', 'datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
                  'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at')
 
-    def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any) -> None:
+    def __init__(self, seq: int, datagram: bytes, sent_at: float, size: int, msg: Any) -> None:
+        self.seq = seq
         self.datagram = datagram
         self.sent_at = sent_at
         self.tx_count = 1
@@ -109,18 +118,26 @@ def _bits(value: int):
 class ArqSender:
     """Sender half of selective repeat towards one peer."""
 
-    def __init__(self, *, window: int, rto: RtoEstimator, dupthresh: int = 3) -> None:
+    # The reordering window grows by a quarter of min RTT per spurious retransmission, up to.
+    MAX_REO_MULT = 4
+
+    def __init__(self, *, window: int, rto: RtoEstimator) -> None:
         if window < 1:
             raise ValueError(f'send window {window} must be >= 1')
         self.window = window
         self.rto = rto
-        self.dupthresh = dupthresh
         self.next_seq = 1
         self.base = 1
         self.inflight: dict[int, InFlight] = {}
         self.sacked = 0
         self.retx: deque[int] = deque()
-        self._scan = 1
+        # RACK: every transmission in the order sent, (tx_at, seq, tx_count); the newest
+        # acknowledged transmission and its round trip; the reordering window's multiple.
+        self._tx_order: deque[tuple[float, int, int]] = deque()
+        self._rack_xmit = (-math.inf, 0)
+        self._rack_rtt = 0.0
+        self._reo_mult = 0
+        self._reorder_at = math.inf
         self.retransmitted = 0
         self.timeouts = 0
         self.spurious = 0
@@ -149,9 +166,10 @@ class ArqSender:
 
     def sent(self, seq: int, datagram: bytes, size: int, msg: Any, now: float) -> None:
         """Record a first transmission."""
-        f = InFlight(datagram, now, size, msg)
+        f = InFlight(seq, datagram, now, size, msg)
         self._stamp(f, now)
         self.inflight[seq] = f
+        self._tx_order.append((now, seq, 1))
         self.sent_datagrams += 1
 
     def _stamp(self, f: InFlight, now: float) -> None:
@@ -195,8 +213,7 @@ class ArqSender:
             self.base = self.next_seq
             self.sacked = 0
         self._measure(newly, now)
-        if self.sacked:
-            self._fast_retransmit(self.base + self.sacked.bit_length() - 1, now)
+        self._detect_losses(now)
         return newly
 
     def _measure(self, newly: list[InFlight], now: float) -> None:
@@ -209,19 +226,33 @@ class ArqSender:
         latest = -math.inf
         newest: InFlight | None = None
         min_rtt = self.rto.min_rtt
+        rack = self._rack_xmit
         for f in newly:
             self.delivered_bytes += len(f.datagram) + WIRE_OVERHEAD_BYTES
+            sent: float | None = f.tx_at
             if f.tx_count == 1:
                 if f.tx_at > latest:
                     latest = f.tx_at
             elif min_rtt < math.inf and now - f.tx_at < min_rtt:
                 # Back sooner than any round trip ever took: this ACK answered an earlier
-                # transmission, the retransmission was spurious.
+                # transmission, the retransmission was spurious (the path reorders or
+                # delays more than the window allowed: widen it).
                 self.spurious += 1
+                self._reo_mult = min(self._reo_mult + 1, self.MAX_REO_MULT)
                 if f.prev_tx_at > latest:
                     latest = f.prev_tx_at
+                sent = f.prev_tx_at
+            else:
+                # Which copy arrived is unknown (no timestamps on the wire): a retransmission
+                # taken as delivered would call everything sent before it lost, the RTO lock
+                # again when the round trip outgrew the timeout. Only certain times count.
+                sent = None
+            if sent is not None and (sent, f.seq) > rack:
+                rack = (sent, f.seq)
+                self._rack_rtt = max(0.0, now - sent)
             if newest is None or f.tx_at > newest.tx_at:
                 newest = f
+        self._rack_xmit = rack
         if latest > -math.inf:
             self.rtt_sample = max(0.0, now - latest)
             self.rto.sample(self.rtt_sample)
@@ -233,16 +264,37 @@ class ArqSender:
         self.delivered_at = now
         self.first_sent_at = newest.tx_at
 
-    def _fast_retransmit(self, highest_sacked: int, now: float) -> None:
-        # A hole with `dupthresh` later arrivals reported is lost: queue it once; if the copy
-        # is lost too, the RTO finds it.
-        limit = highest_sacked - self.dupthresh
+    @property
+    def reo_wnd(self) -> float:
+        """Return how long a datagram may trail one sent after it before it counts as lost."""
+        if not self._reo_mult or self.rto.min_rtt == math.inf:
+            return 0.0
+        window = self._reo_mult * self.rto.min_rtt / 4
+        return min(window, self.rto.srtt) if self.rto.srtt is not None else window
+
+    def _detect_losses(self, now: float) -> None:
+        # RACK: in the order sent, every datagram sent before the newest one acknowledged is
+        # lost once it trails it by the reordering window; the first that does not yet sets
+        # the reorder timer. Entries for datagrams acknowledged or sent again are stale.
+        self._reorder_at = math.inf
+        order = self._tx_order
         inflight = self.inflight
-        for seq in range(max(self._scan, self.base), limit + 1):
+        rack = self._rack_xmit
+        wait = self._rack_rtt + self.reo_wnd
+        while order:
+            tx_at, seq, count = order[0]
             f = inflight.get(seq)
-            if f is not None and f.tx_count == 1 and not f.queued:
+            if f is None or f.tx_count != count or f.queued:
+                order.popleft()
+                continue
+            if (tx_at, seq) >= rack:
+                break
+            if now - tx_at >= wait:
+                order.popleft()
                 self._queue(seq, f, now)
-        self._scan = max(self._scan, limit + 1)
+                continue
+            self._reorder_at = tx_at + wait
+            break
 
     def _queue(self, seq: int, f: InFlight, now: float) -> None:
         f.queued = True
@@ -253,13 +305,15 @@ class ArqSender:
 
     def check_timeouts(self, now: float) -> int:
         """
-        Queue every datagram whose RTO expired.
+        Queue every datagram whose RTO expired (and those the reorder timer finds lost).
 
         Back off (once per RTO) when no valid round trip was measured since the previous
         expiry, once even if the peer keeps answering: ACKs for retransmissions only say
         nothing about the round trip (Karn), and a timeout below the real round trip would
         otherwise never learn it. A first transmission's ACK clears the backoff.
         """
+        if now >= self._reorder_at:
+            self._detect_losses(now)
         deadline = now - self.rto.rto
         expired = []
         for seq, f in self.inflight.items():
@@ -293,9 +347,9 @@ class ArqSender:
         return len(expired)
 
     def next_timeout(self) -> float:
-        """Return when the oldest datagram's RTO expires (inf with nothing in flight)."""
+        """Return when the reorder timer or the oldest RTO expires (inf with none in flight)."""
         for f in self.inflight.values():
-            return f.sent_at + self.rto.rto
+            return min(f.sent_at + self.rto.rto, self._reorder_at)
         return math.inf
 
     def pop_retransmission(self, now: float) -> InFlight | None:
@@ -313,6 +367,7 @@ class ArqSender:
             del self.inflight[seq]
             self._stamp(f, now)
             self.inflight[seq] = f
+            self._tx_order.append((now, seq, f.tx_count))
             self.retransmitted += 1
             return f
         return None
@@ -350,9 +405,10 @@ class ArqSender:
         dropped = list(self.inflight.values())
         self.inflight.clear()
         self.retx.clear()
+        self._tx_order.clear()
+        self._reorder_at = math.inf
         self.base = self.next_seq
         self.sacked = 0
-        self._scan = self.next_seq
         return dropped
 
     @property

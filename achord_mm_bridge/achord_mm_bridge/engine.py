@@ -239,6 +239,7 @@ class Engine:
                 body = PROBE_BODY.pack(link.sender.base, link.peer_epoch or 0)
                 out.append((self._control(link, FrameType.PROBE, body), link.addr))
                 link.liveness.probed(now)
+                link.probe_sent(now)
                 self.counters['probes_sent'] += 1
             if link.ts_slots:
                 budget -= self._send_latest(link, now, out, budget)
@@ -476,6 +477,8 @@ class Engine:
         if frame == _ACK:
             acked_epoch, cum, mask = decode_ack_body(payload)
             self._heard(link, now)
+            if link.probe_answered(now) is not None:
+                counters['rtt_from_probe'] += 1
             if acked_epoch != self.epoch or cum == 0:
                 # The peer has no session for our stream (it restarted or missed our probe).
                 counters['acks_without_session'] += 1

@@ -132,6 +132,10 @@ class PeerLink:
         self.ctrl_seq = 0
         self.resync = False
         self.want_probe = False
+        # Probes sent since the peer's last ACK, and when the first of them went: with one
+        # outstanding, its ACK gives the round trip before any data does (seed_rtt).
+        self.probes_unanswered = 0
+        self.probe_sent_at = -math.inf
         # Why sending is paused ('' = it is not): 'send_error' or 'silence' (engine._pause).
         self.paused = ''
         # True once the peer acknowledged a session for our stream (a probe echoing its
@@ -154,6 +158,29 @@ class PeerLink:
         self.outage_retx = 0
         self._loss_log: deque[tuple[float, float]] = deque(maxlen=64)
         self._was_connected = False
+
+    def probe_sent(self, now: float) -> None:
+        """Record a probe (keepalive or session probe) sent to the peer."""
+        if not self.probes_unanswered:
+            self.probe_sent_at = now
+        self.probes_unanswered += 1
+
+    def probe_answered(self, now: float) -> float | None:
+        """
+        Take the peer's ACK as the answer to our probes; return the RTT it gave, if any.
+
+        Only a sole outstanding probe times the round trip exactly (which of several an ACK
+        answers is unknown), and only while no data has: the handshake's sample spares the
+        first data datagram the initial RTO (1 s, RFC 6298) when it is lost, as TCP's SYN
+        and QUIC's handshake samples do.
+        """
+        sole = self.probes_unanswered == 1
+        self.probes_unanswered = 0
+        if not sole or self.sender.rto.srtt is not None:
+            return None
+        rtt = max(0.0, now - self.probe_sent_at)
+        self.sender.rto.sample(rtt)
+        return rtt
 
     def reset_receive(self) -> None:
         """Forget everything received (the peer started a new epoch)."""

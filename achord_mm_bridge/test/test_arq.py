@@ -66,15 +66,49 @@ def _drain(sender, now):
     return got
 
 
-def test_holes_three_below_the_highest_arrival_are_retransmitted_once():
+def test_a_hole_below_an_acknowledged_datagram_is_retransmitted_once():
+    # Sent together, in seq order: 5 arriving says 1-4 were lost (the path never reordered).
     sender = _sender()
     _send(sender, 10)
-    sender.on_ack(1, 0b1000, 0.05)  # only seq 5 arrived: 1 and 2 are lost, 3 and 4 may be late
-    assert _drain(sender, 0.05) == [b'd1', b'd2']
-    sender.on_ack(1, 0b101000, 0.06)  # seq 7 arrived too: now 3 and 4 count as lost
-    assert _drain(sender, 0.06) == [b'd3', b'd4']
-    sender.on_ack(1, 0b101000, 0.07)
-    assert _drain(sender, 0.07) == []
+    sender.on_ack(1, 0b1000, 0.05)
+    assert _drain(sender, 0.05) == [b'd1', b'd2', b'd3', b'd4']
+    sender.on_ack(1, 0b1000, 0.06)
+    assert _drain(sender, 0.06) == []
+    # Sent after 5, not yet acknowledged: in flight, not lost.
+    assert sorted(sender.inflight) == [1, 2, 3, 4, 6, 7, 8, 9, 10]
+
+
+def test_a_lost_retransmission_is_found_by_the_next_acknowledged_send():
+    # Counting later arrivals cannot see a retransmission lost again; time can: anything
+    # sent after the copy and acknowledged says the copy is lost, long before the RTO.
+    sender = _sender()
+    _send(sender, 2, now=0.0)
+    sender.on_ack(1, 0b1, 0.01)  # 2 arrived, 1 lost
+    assert _drain(sender, 0.01) == [b'd1']
+    _send(sender, 1, now=0.02)  # seq 3, after the copy of 1
+    sender.on_ack(1, 0b11, 0.03)  # 3 arrived, the copy of 1 did not
+    assert _drain(sender, 0.03) == [b'd1']
+    assert sender.timeouts == 0 and sender.retransmitted == 2
+
+
+def test_once_the_path_reorders_a_trailing_datagram_gets_a_window():
+    sender = _sender()
+    _send(sender, 2, now=0.0)
+    sender.on_ack(3, 0, 0.02)  # min RTT 20 ms
+    _send(sender, 2, now=1.0)  # 3, 4
+    sender.on_ack(3, 0b1, 1.02)  # 4 arrived first: 3 taken as lost, sent again at once
+    assert _drain(sender, 1.02) == [b'd3']
+    sender.on_ack(5, 0, 1.021)  # 3's original arrives 1 ms after its copy: spurious
+    assert sender.spurious == 1 and sender.reo_wnd == pytest.approx(0.005)
+    _send(sender, 2, now=2.0)  # 5, 6
+    sender.on_ack(5, 0b1, 2.02)  # 6 arrived: 5 may be late by up to the window
+    assert _drain(sender, 2.02) == []
+    assert sender.next_timeout() == pytest.approx(2.0 + 0.02 + 0.005)
+    sender.check_timeouts(2.024)
+    assert _drain(sender, 2.024) == []
+    sender.check_timeouts(2.026)  # the reorder timer: now it is lost
+    assert _drain(sender, 2.026) == [b'd5']
+    assert sender.timeouts == 0
 
 
 def test_timeout_backs_off_until_a_first_transmission_is_acknowledged():

@@ -357,3 +357,21 @@ def test_a_lost_session_probe_is_retried_while_the_peer_keeps_talking():
     assert a.links['b'].liveness.connected and b.links['a'].liveness.connected
     assert delivered_at is not None and delivered_at < 1.5, delivered_at
     assert b.counters['probes_sent'] >= 2
+
+
+def test_the_session_handshake_times_the_round_trip_before_any_data():
+    # Without a sample the RTO is the initial 1 s (RFC 6298): a first data datagram lost on a
+    # link of a few ms would wait a whole second. The probe the session starts with is timed.
+    a, b = make_pair(path_rate_control=False)
+    net = SimNet({'a': a, 'b': b}, delay_s=0.002)
+    assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
+    rto = a.links['b'].sender.rto
+    assert a.counters['rtt_from_probe'] == 1
+    assert rto.srtt == pytest.approx(0.004, abs=0.002) and rto.rto == pytest.approx(0.2)
+    a.submit('b', 't', bytes(500))
+    out: list = []
+    a.poll(net.now, out)
+    assert [d for d, _ in out if d[3] & 3 == 0]  # the data datagram: lost (never delivered)
+    lost_at = net.now
+    assert net.run_until(lambda: len(b.delivered) == 1, limit_s=5)
+    assert net.now - lost_at < 0.3
