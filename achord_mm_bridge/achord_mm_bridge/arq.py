@@ -400,6 +400,21 @@ class ArqSender:
             f.delivered_at = now
             f.first_sent_at = now
 
+    def rebuild(self, seq: int, datagram: bytes, size: int, msg: Any, now: float) -> None:
+        """
+        Replace an unacknowledged datagram by a smaller one under the same seq, and resend it.
+
+        Only for a datagram the path no longer carries (path MTU fell, pmtu.py): it could
+        never arrive as it was. Had the original arrived, the receiver's window drops the
+        new one as a copy.
+        """
+        f = self.inflight[seq]
+        f.datagram = datagram
+        f.size = size
+        f.msg = msg
+        if not f.queued:
+            self._queue(seq, f, now)
+
     def abandon(self) -> list[InFlight]:
         """Forget everything in flight (the peer restarted); return what was dropped."""
         dropped = list(self.inflight.values())

@@ -63,7 +63,13 @@ BASE_SPECS = (
               'Cipher of datagram_security aead (every bridge of a team the same)',
               choices=tuple(CIPHERS)),
     ParamSpec('datagram_bytes', 1200,
-              'Largest UDP payload sent, in bytes (keep under the path MTU minus 28)',
+              'Largest UDP payload sent until a larger one is found to cross, in bytes: the '
+              'base every path must carry (keep under the smallest path MTU minus 28)',
+              minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
+    ParamSpec('max_datagram_bytes', 1472,
+              'Largest UDP payload path MTU discovery may raise a link to, in bytes (probes '
+              'with DF set, per peer; Linux); >= datagram_bytes, equal: no discovery '
+              '(1472: a 1500-byte Ethernet MTU)',
               minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
     ParamSpec('window', 2048, 'Selective-repeat send window per peer, in datagrams',
               minimum=1, maximum=MAX_WINDOW),
@@ -355,6 +361,10 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     if aead and not base['key_file']:
         raise _fail('datagram_security', 'aead', "needs key_file (the team key it encrypts "
                                                  'with)')
+    if base['max_datagram_bytes'] < base['datagram_bytes']:
+        raise _fail('max_datagram_bytes', base['max_datagram_bytes'],
+                    f"must be >= datagram_bytes = {base['datagram_bytes']} (the size every "
+                    'link starts at and falls back to)')
     chunk = base['datagram_bytes'] - HEADER_BYTES - (AEAD_OVERHEAD_BYTES if aead else TAG_BYTES)
     if wire_limit > chunk * 0xFFFF:
         raise _fail('max_message_bytes', base['max_message_bytes'],
@@ -430,6 +440,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
                         f'is below the sum of topic allocations ({total:g} bytes/s)')
     engine = EngineConfig(
         robot_id=robot_id, epoch=epoch, datagram_bytes=base['datagram_bytes'],
+        max_datagram_bytes=base['max_datagram_bytes'],
         window=base['window'], ack_every=base['ack_every'], ack_delay_s=base['ack_delay_s'],
         rto_initial_s=base['rto_initial_s'], rto_min_s=base['rto_min_s'],
         rto_max_s=base['rto_max_s'], dead_after_s=base['dead_after_s'],

@@ -105,7 +105,9 @@ def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
                    KeyValue(key=p + 'spurious_retransmissions',
                             value=str(link.spurious_retransmissions)),
                    KeyValue(key=p + 'rto_backoffs', value=str(link.rto_backoffs)),
-                   KeyValue(key=p + 'rate_decreases', value=str(link.rate_decreases))]
+                   KeyValue(key=p + 'rate_decreases', value=str(link.rate_decreases)),
+                   KeyValue(key=p + 'datagram_bytes', value=str(link.datagram_bytes)),
+                   KeyValue(key=p + 'pmtu_state', value=link.pmtu_state)]
     values += [KeyValue(key=key, value=str(counters[key])) for key in sorted(counters)]
     status.values = values
     return DiagnosticArray(header=Header(stamp=stamp), status=[status])

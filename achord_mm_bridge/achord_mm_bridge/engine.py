@@ -20,11 +20,12 @@ from typing import Callable, Mapping, NamedTuple
 from achord_mm_bridge.arq import WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
-    Channel, DATA_HEADER, DATA_HEADER_BYTES, decode, decode_ack_body, decode_segments,
-    decode_ts_body, encode_ack_body, encode_segment_header, encode_ts_body, FLAG_TYPE_MASK,
-    FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS,
-    MAX_DATAGRAM_BYTES, MAX_SEGMENT_HEADER_BYTES, PROBE_BODY, SEG_CHANNEL, SEG_CODEC_MASK,
-    segment_flags, segment_header_bytes, ts_overhead_bytes, VERSION)
+    Channel, DATA_HEADER, DATA_HEADER_BYTES, decode, decode_ack_body, decode_probe_body,
+    decode_segments, decode_ts_body, encode_ack_body, encode_probe_body, encode_segment_header,
+    encode_ts_body, FLAG_TYPE_MASK, FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC,
+    make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, MAX_SEGMENT_HEADER_BYTES, PMTU_FIXED,
+    PROBE_BODY, ProbeBody, SEG_CHANNEL, SEG_CODEC_MASK, segment_flags, segment_header_bytes,
+    ts_overhead_bytes, VERSION)
 from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
@@ -88,8 +89,12 @@ class Engine:
         self.resolve = resolve
         self.wire_id = sender_id_of(config.robot_id)
         self.epoch = config.epoch
-        # The segment bytes one DATA datagram carries (segment headers and pieces).
-        self.chunk_bytes = config.datagram_bytes - DATA_HEADER_BYTES - auth.overhead_bytes
+        # The segment bytes one DATA datagram carries (segment headers and pieces) at the
+        # base size; a link whose path MTU discovery found more carries its own (_room).
+        self._data_overhead = DATA_HEADER_BYTES + auth.overhead_bytes
+        self.chunk_bytes = config.datagram_bytes - self._data_overhead
+        #: Whether links discover their path MTU (enable_path_mtu_discovery: the socket's DF).
+        self.pmtu_enabled = False
         self._data_flags = make_flags(FrameType.DATA, authenticated=auth.enabled)
         self.counters: Counter[str] = Counter()
         self.delivered: deque[Delivery] = deque()
@@ -104,8 +109,24 @@ class Engine:
             self._add_link(peer, now)
 
     def _add_link(self, peer: Peer, now: float) -> None:
-        self.links[peer.robot_id] = PeerLink(peer, self.resolve(peer.host, peer.port),
-                                             self.config, now)
+        link = self.links[peer.robot_id] = PeerLink(peer, self.resolve(peer.host, peer.port),
+                                                    self.config, now)
+        if self.pmtu_enabled:
+            link.pmtu.enable(now)
+
+    def enable_path_mtu_discovery(self, now: float) -> bool:
+        """
+        Let every link discover its path MTU up to `max_datagram_bytes` (pmtu.py).
+
+        Only for a socket that sets DF and does not fragment (transport.py, Linux
+        IP_PMTUDISC_PROBE): otherwise a probe crosses as IP fragments and says nothing.
+        Return whether there is anything to discover (max_datagram_bytes > datagram_bytes).
+        """
+        self.pmtu_enabled = self.config.max_datagram_bytes > self.config.datagram_bytes
+        if self.pmtu_enabled:
+            for link in self.links.values():
+                link.pmtu.enable(now)
+        return self.pmtu_enabled
 
     def set_topic_rates(self, allocations: Mapping[str, Allocation],
                         time_sensitive: Mapping[str, TimeSensitiveTopic], now: float) -> None:
@@ -241,12 +262,169 @@ class Engine:
                 link.liveness.probed(now)
                 link.probe_sent(now)
                 self.counters['probes_sent'] += 1
+            if link.pmtu_reply is not None or link.pmtu.active:
+                self._path_mtu(link, now, out)
             if link.ts_slots:
                 budget -= self._send_latest(link, now, out, budget)
             if not (liveness.connected and link.session_ok) or link.paused:
                 continue
             if budget > 0:
                 budget -= self._send_data(link, now, out, budget)
+
+    def _path_mtu(self, link: PeerLink, now: float, out: list) -> None:
+        """Acknowledge the peer's path MTU probe; send our own when one is due."""
+        if link.pmtu_reply is not None:
+            ack_id, ack_size = link.pmtu_reply
+            link.pmtu_reply = None
+            body = encode_probe_body(link.sender.base, link.peer_epoch or 0, ack_id=ack_id,
+                                     ack_size=ack_size)
+            out.append((self._control(link, FrameType.PROBE, body), link.addr))
+            self.counters['pmtu_acks_sent'] += 1
+        pmtu = link.pmtu
+        liveness = link.liveness
+        if not (pmtu.active and liveness.connected and link.session_ok):
+            return  # (paused for silence, it still probes: a black hole looks like that)
+        before = pmtu.size
+        size = pmtu.poll(now, liveness.last_heard)
+        if size:
+            padding = size - HEADER_BYTES - PROBE_BODY.size - PMTU_FIXED.size - \
+                self.auth.overhead_bytes
+            probe_id = pmtu.sent(size, now, self._probe_timeout(link))
+            body = encode_probe_body(link.sender.base, link.peer_epoch or 0,
+                                     probe_id=probe_id, padding=padding)
+            datagram = self._control(link, FrameType.PROBE, body)
+            out.append((datagram, link.addr))
+            link.link_bucket.charge(len(datagram) + WIRE_OVERHEAD_BYTES)
+            self.counters['pmtu_probes_sent'] += 1
+        self._size_changed(link, before, now)
+
+    @staticmethod
+    def _probe_timeout(link: PeerLink) -> float:
+        """Return how long a path MTU probe's acknowledgement may take: the RTO, unbacked."""
+        rto = link.sender.rto
+        if rto.srtt is None:
+            return rto.initial_s
+        return min(max(rto.srtt + max(rto.granularity_s, rto.K * rto.rttvar), rto.min_s),
+                   rto.max_s)
+
+    def _size_changed(self, link: PeerLink, before: int, now: float) -> None:
+        """Follow up a change of the link's datagram size; rebuild what no longer fits."""
+        size = link.pmtu.size
+        if size == before:
+            return
+        if size > before:
+            self.counters['pmtu_raised'] += 1
+            return
+        self.counters['pmtu_lowered'] += 1
+        self._rebuild_inflight(link, size, now)
+
+    def _rebuild_inflight(self, link: PeerLink, size: int, now: float) -> None:
+        """
+        Cut every unacknowledged datagram longer than `size` to fit, under its own seq.
+
+        It could never arrive as it was (the path shrank). Its first pieces stay in it (a
+        piece cut at the room left); the rest go to `link.leftover`, sent in new datagrams
+        before any new data. Each message's `unacked` counts leftover pieces as in flight.
+        If the original did arrive after all, the rebuilt copy is dropped as a duplicate seq
+        and the leftover pieces as duplicate pieces (reassembly.py): nothing twice.
+        """
+        sender = link.sender
+        rebuilt = [(seq, f) for seq, f in sender.inflight.items() if len(f.datagram) > size]
+        for seq, f in rebuilt:
+            pieces = self._pieces_of(f)
+            room = size - self._data_overhead
+            parts: list = []
+            msgs: list[OutMessage] = []
+            rest: list[tuple[OutMessage, int, int]] = []
+            carried = 0
+            for msg, offset, length in pieces:
+                take = -1
+                if not rest and room > MAX_SEGMENT_HEADER_BYTES:
+                    take = min(length, room - segment_header_bytes(msg.size, offset,
+                                                                   min(length, room)))
+                    if parts and take < min(length, MIN_PIECE_BYTES):
+                        take = -1
+                if take < 0 or (take == 0 and length):
+                    rest.append((msg, offset, length))
+                    continue
+                head = encode_segment_header(msg.flags, msg.msg_id, msg.topic_id, msg.size,
+                                             offset, take)
+                parts.append(head)
+                parts.append(msg.view[offset:offset + take])
+                msgs.append(msg)
+                room -= len(head) + take
+                carried += take
+                if take < length:
+                    rest.append((msg, offset + take, length - take))
+            body = b''.join(parts)
+            datagram = self.auth.seal(DATA_HEADER.pack(
+                MAGIC, VERSION, self._data_flags, self.wire_id, self.epoch, seq, len(body))
+                + body)
+            for msg in f.msg:
+                msg.unacked -= 1
+            for msg in msgs:
+                msg.unacked += 1
+            for msg, _offset, _length in rest:
+                msg.unacked += 1
+            link.leftover.extend(rest)
+            sender.rebuild(seq, datagram, carried, tuple(msgs), now)
+            self.counters['pmtu_rebuilt_datagrams'] += 1
+
+    def _pieces_of(self, f) -> list[tuple[OutMessage, int, int]]:
+        """Return (message, offset, length) of each piece an in-flight datagram carries."""
+        plain = f.datagram
+        if self.auth.encrypts:
+            plain, _why = self.auth.open(plain)
+        _header, payload, _tag = decode(plain, tag_bytes=self.auth.tag_bytes,
+                                        authenticated=self.auth.enabled)
+        segments = decode_segments(payload)
+        return [(msg, seg.offset, len(seg.data)) for msg, seg in zip(f.msg, segments)]
+
+    def _send_leftover(self, link: PeerLink, now: float, out: list, budget: int) -> int:
+        """Send pieces cut off rebuilt datagrams in new datagrams (no message twice in one)."""
+        sender = link.sender
+        bucket = link.link_bucket
+        leftover = link.leftover
+        room_bytes = link.pmtu.size - self._data_overhead
+        sent = 0
+        while leftover and sent < budget and sender.room > 0 and bucket.can_send(now):
+            parts: list = []
+            msgs: list[OutMessage] = []
+            ids: set[int] = set()
+            room = room_bytes
+            carried = 0
+            while leftover and room > MAX_SEGMENT_HEADER_BYTES:
+                msg, offset, length = leftover[0]
+                if msg.msg_id in ids:
+                    break
+                take = min(length, room - segment_header_bytes(msg.size, offset,
+                                                               min(length, room)))
+                if parts and take < min(length, MIN_PIECE_BYTES):
+                    break
+                head = encode_segment_header(msg.flags, msg.msg_id, msg.topic_id, msg.size,
+                                             offset, take)
+                parts.append(head)
+                parts.append(msg.view[offset:offset + take])
+                msgs.append(msg)
+                ids.add(msg.msg_id)
+                room -= len(head) + take
+                carried += take
+                if take < length:
+                    leftover[0] = (msg, offset + take, length - take)
+                    msg.unacked += 1  # the piece is in this datagram and still waits too
+                    break
+                leftover.popleft()
+            body = b''.join(parts)
+            seq = sender.allocate()
+            datagram = self.auth.seal(DATA_HEADER.pack(
+                MAGIC, VERSION, self._data_flags, self.wire_id, self.epoch, seq, len(body))
+                + body)
+            sender.sent(seq, datagram, carried, tuple(msgs), now)
+            out.append((datagram, link.addr))
+            bucket.charge(len(datagram) + WIRE_OVERHEAD_BYTES)
+            sent += 1
+            self.counters['pmtu_leftover_datagrams'] += 1
+        return sent
 
     def _send_latest(self, link: PeerLink, now: float, out: list, budget: int) -> int:
         """Send the waiting time-sensitive samples their buckets and the link allow, once."""
@@ -296,6 +474,7 @@ class Engine:
             # or gone quiet. Retransmitting into it only takes airtime; probes find it again.
             self._pause(link, 'silence', now)
             return 0
+        pmtu = link.pmtu if link.pmtu.active else None
         while sender.retx and sent < budget and bucket.can_send(now):
             f = sender.pop_retransmission(now)
             if f is None:
@@ -303,12 +482,18 @@ class Engine:
             out.append((f.datagram, addr))
             bucket.charge(len(f.datagram) + WIRE_OVERHEAD_BYTES)
             sent += 1
+            if pmtu is not None:
+                pmtu.data_lost(len(f.datagram))
         if sender.retx:
             return sent
+        if link.leftover:
+            sent += self._send_leftover(link, now, out, budget - sent)
+            if link.leftover:
+                return sent
         scheduler = link.scheduler
         backlog = link.backlog
         queues = link.queues
-        room_bytes = self.chunk_bytes
+        room_bytes = link.pmtu.size - self._data_overhead
         seal = self.auth.seal
         pack = DATA_HEADER.pack
         data_flags = self._data_flags
@@ -386,6 +571,21 @@ class Engine:
         link.liveness.last_probe = -math.inf  # probe at once
         self.counters['send_paused_' + reason] += 1
 
+    def send_too_big(self, addr: tuple, size: int, now: float) -> None:
+        """
+        Take a local EMSGSIZE towards `addr`: a datagram of `size` bytes cannot leave.
+
+        With DF set (path MTU discovery) the local interface's MTU is below it: a probe of
+        that size failed, or the link's size is too big now (it falls back and rebuilds).
+        """
+        for link in self.links.values():
+            if link.addr == addr:
+                pmtu = link.pmtu
+                self.counters['pmtu_too_big'] += 1
+                before = pmtu.size
+                pmtu.too_big(size, now)
+                self._size_changed(link, before, now)
+
     def send_failed(self, addr: tuple, error_name: str, now: float) -> None:
         """
         Take a local send error towards `addr` (ENETUNREACH and the like: no route, link down).
@@ -403,6 +603,7 @@ class Engine:
     def receive(self, datagram: bytes, now: float) -> None:
         """Take one datagram off the wire; every rejection increments a named counter."""
         counters = self.counters
+        wire_bytes = len(datagram)
         if self.auth.encrypts:
             plain, why = self.auth.open(datagram)
             if plain is None:
@@ -426,6 +627,12 @@ class Engine:
         if frame == _DATA:
             try:
                 segments = decode_segments(payload)
+            except FramingError as error:
+                counters['drop_' + error.counter] += 1
+                return
+        elif frame == _PROBE:
+            try:
+                probe = decode_probe_body(payload)
             except FramingError as error:
                 counters['drop_' + error.counter] += 1
                 return
@@ -487,15 +694,34 @@ class Engine:
                 return
             link.session_ok = True
             self._on_ack(link, cum, mask, now)
+        elif probe.probe_id or probe.ack_id:
+            self._receive_path_mtu(link, probe, wire_bytes, now)
         else:
-            base, echo = PROBE_BODY.unpack(payload)
-            if echo == self.epoch:
-                link.receiver.window.advance_to(base)
+            if probe.echo == self.epoch:
+                link.receiver.window.advance_to(probe.base)
             else:
                 counters['probes_without_echo'] += 1
             link.receiver.ack_now()
             self._heard(link, now)
             counters['probes_received'] += 1
+
+    def _receive_path_mtu(self, link: PeerLink, probe: ProbeBody, wire_bytes: int,
+                          now: float) -> None:
+        """Take a path MTU probe (acknowledged at the next poll) or an acknowledgement."""
+        if probe.echo == self.epoch:
+            link.receiver.window.advance_to(probe.base)  # as any probe says
+        self._heard(link, now)
+        if probe.probe_id:
+            link.pmtu_reply = (probe.probe_id, wire_bytes)
+            self.counters['pmtu_probes_received'] += 1
+        if probe.ack_id:
+            pmtu = link.pmtu
+            before = pmtu.size
+            if pmtu.acked(probe.ack_id, probe.ack_size, now):
+                self.counters['pmtu_probes_acked'] += 1
+            else:
+                self.counters['pmtu_acks_ignored'] += 1
+            self._size_changed(link, before, now)
 
     def _receive_latest(self, link: PeerLink, seq: int, number: int, type_id: int,
                         payload: memoryview, now: float) -> None:
@@ -566,8 +792,11 @@ class Engine:
         newly = link.sender.on_ack(cum, mask, now)
         link.on_ack_measured(now)
         acked = 0
+        pmtu = link.pmtu if link.pmtu.active else None
         for f in newly:
             acked += f.size
+            if pmtu is not None:
+                pmtu.data_delivered(len(f.datagram))
             for msg in f.msg:
                 msg.unacked -= 1
                 if msg.unacked == 0 and msg.sent_all:
@@ -595,6 +824,10 @@ class Engine:
             for msg in f.msg:
                 if msg.unacked > 0:
                     requeue[id(msg)] = msg
+        for msg, _offset, _length in link.leftover:
+            if msg.unacked > 0:
+                requeue[id(msg)] = msg
+        link.leftover.clear()
         # The peer lost every partial message: send them again whole, with fresh ids.
         for queue in link.queues.values():
             for msg in queue:
@@ -642,12 +875,18 @@ class Engine:
             if link.peer_epoch is not None and not link.session_ok and link.queued_bytes > 0:
                 deadline = min(deadline, link.liveness.last_probe +
                                link.liveness.unreachable_probe_s)
-            if not (link.liveness.connected and link.session_ok) or link.paused:
+            if link.pmtu_reply is not None:
+                deadline = now
+            if not (link.liveness.connected and link.session_ok):
+                continue
+            if link.pmtu.active:
+                deadline = min(deadline, link.pmtu.next_event(now, link.liveness.last_heard))
+            if link.paused:
                 continue
             sender = link.sender
-            if sender.retx or (sender.room > 0 and any(link.backlog.values())):
+            if sender.retx or (sender.room > 0 and (link.leftover or any(link.backlog.values()))):
                 wait = link.link_bucket.time_until_positive(now)
-                if not sender.retx:
+                if not sender.retx and not link.leftover:
                     wait = max(wait, link.scheduler.next_ready(link.backlog, now))
                 deadline = min(deadline, now + wait)
             if sender.inflight:
@@ -666,8 +905,13 @@ class Engine:
 
     def stats(self, now: float) -> list[LinkStats]:
         """Return per-peer link figures, updating the smoothed goodput and loss."""
-        # A full datagram's message bytes (one typical segment header) per wire byte.
-        room = self.chunk_bytes
-        payload = room - segment_header_bytes(1 << 16, 1 << 16, room)
-        efficiency = payload / (self.config.datagram_bytes + WIRE_OVERHEAD_BYTES)
-        return [link.stats(now, efficiency) for link in self.links.values()]
+        out = []
+        for link in self.links.values():
+            # A full datagram's message bytes (one typical segment header) per wire byte, at
+            # the size the link sends now.
+            size = link.pmtu.size
+            room = size - self._data_overhead
+            payload = room - segment_header_bytes(1 << 16, 1 << 16, room)
+            out.append(replace(link.stats(now, payload / (size + WIRE_OVERHEAD_BYTES)),
+                               datagram_bytes=size, pmtu_state=link.pmtu.state.value))
+        return out

@@ -32,6 +32,9 @@ class EngineConfig:
     robot_id: str
     epoch: int
     datagram_bytes: int = 1200
+    #: Largest datagram path MTU discovery may raise a link to (pmtu.py); at most
+    #: datagram_bytes (the default 0 too) means no discovery.
+    max_datagram_bytes: int = 0
     window: int = 2048
     ack_every: int = 32
     ack_delay_s: float = 0.005

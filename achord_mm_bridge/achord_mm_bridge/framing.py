@@ -30,6 +30,12 @@ of a non-empty message, a piece past its message's end, and one msg_id twice in 
 The ARQ is per datagram: a retransmission repeats the datagram byte for byte, all its
 segments included.
 
+A PROBE payload (`encode_probe_body`) is the sender's ARQ base and the receiver's epoch
+echoed (16 bytes: a session or keepalive probe), optionally followed by a path MTU part
+(pmtu.py): probe id I, acknowledged probe id I, acknowledged size H, then, in a path MTU
+probe only, zero padding to the size it tests. An empty or inconsistent path MTU part, or
+padding that is not zeros, is contradictory.
+
 A TIME_SENSITIVE frame is one whole sample, never retransmitted: seq is the sender's own
 counter for such frames (a sliding replay window at the receiver), msg_id the sample's number
 per (source, topic), topic_id the 16-bit CRC of the topic's type name (checked by receivers),
@@ -69,6 +75,9 @@ FLAG_RESERVED = 0xC0
 
 ACK_FIXED = struct.Struct('!QQ')
 PROBE_BODY = struct.Struct('!QQ')
+# The path MTU part of a PROBE body (after PROBE_BODY): probe id, acknowledged probe id and
+# the size it arrived with; a probe's padding (zeros) follows (decode_probe_body).
+PMTU_FIXED = struct.Struct('!IIH')
 # hop epoch, source epoch, age ms, lifespan ms, then the lengths of source, destination, topic
 TS_FIXED = struct.Struct('!QQHHBBB')
 MAX_TS_MS = 0xFFFF
@@ -249,7 +258,8 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
         if msg_id or chunk_index or chunk_count or topic_id:
             raise ContradictoryError('control frame with message fields set')
         fixed = ACK_FIXED.size if frame_type == FrameType.ACK else PROBE_BODY.size
-        if payload_len < fixed or (frame_type == FrameType.PROBE and payload_len != fixed):
+        if payload_len < fixed or (frame_type == FrameType.PROBE and payload_len != fixed
+                                   and payload_len < fixed + PMTU_FIXED.size):
             raise ContradictoryError(f'control frame body of {payload_len} bytes')
     else:  # TIME_SENSITIVE: the two type bits allow no other value
         if chunk_index or chunk_count != 1:
@@ -430,3 +440,48 @@ def decode_ts_body(body: memoryview | bytes) -> TsBody:
         at += length
     return TsBody(hop_epoch, source_epoch, age_ms, lifespan_ms, names[0], names[1], names[2],
                   view[at:])
+
+
+class ProbeBody(NamedTuple):
+    """The payload of a PROBE frame: session part, and the path MTU part (0: none)."""
+
+    base: int
+    echo: int
+    probe_id: int = 0
+    ack_id: int = 0
+    ack_size: int = 0
+
+
+def encode_probe_body(base: int, echo: int, *, probe_id: int = 0, ack_id: int = 0,
+                      ack_size: int = 0, padding: int = 0) -> bytes:
+    """
+    Encode a PROBE payload: `base`, `echo`, then (path MTU) ids and `padding` zero bytes.
+
+    A plain probe is PROBE_BODY alone. A path MTU probe carries its nonzero `probe_id` and
+    is padded to the size it tests; an acknowledgement carries `ack_id` and `ack_size` (the
+    probe's size as it arrived) and no padding.
+    """
+    head = PROBE_BODY.pack(base, echo)
+    if not (probe_id or ack_id):
+        if padding:
+            raise ValueError('padding needs a path MTU probe id')
+        return head
+    if padding and not probe_id:
+        raise ValueError('only a path MTU probe is padded')
+    return head + PMTU_FIXED.pack(probe_id, ack_id, ack_size) + bytes(padding)
+
+
+def decode_probe_body(body: memoryview | bytes) -> ProbeBody:
+    """Split a PROBE payload, or raise ContradictoryError (a path MTU part that is not)."""
+    base, echo = PROBE_BODY.unpack_from(body)
+    if len(body) == PROBE_BODY.size:
+        return ProbeBody(base, echo)
+    if len(body) < PROBE_BODY.size + PMTU_FIXED.size:
+        raise ContradictoryError(f'probe body of {len(body)} bytes')
+    probe_id, ack_id, ack_size = PMTU_FIXED.unpack_from(body, PROBE_BODY.size)
+    padding = memoryview(body)[PROBE_BODY.size + PMTU_FIXED.size:]
+    if not (probe_id or ack_id) or (ack_id == 0) != (ack_size == 0):
+        raise ContradictoryError('probe with an empty or inconsistent path MTU part')
+    if padding and (not probe_id or bytes(padding).count(0) != len(padding)):
+        raise ContradictoryError('probe padding that is not zeros of a path MTU probe')
+    return ProbeBody(base, echo, probe_id, ack_id, ack_size)

@@ -141,6 +141,14 @@ class BridgeNode(Node):
         accept_tunable(self, specs,
                        lambda v: build_config(v, epoch=self.config.engine.epoch), self._retune)
         self.transport.start()
+        if self.transport.path_mtu_discovery:
+            self.get_logger().info(
+                f'path MTU discovery on: datagrams of {cfg.engine.datagram_bytes} bytes, '
+                f'raised per peer up to {cfg.engine.max_datagram_bytes} by probes (DF set)')
+        elif self.transport.pmtu_note:
+            self.get_logger().info(
+                f'path MTU discovery off ({self.transport.pmtu_note}): datagrams stay at '
+                f'datagram_bytes = {cfg.engine.datagram_bytes}')
         host, port = self.transport.address
         self.get_logger().info(
             f"bridge '{cfg.robot_id}' on {host}:{port}, peers: "

@@ -19,6 +19,7 @@ from achord_mm_bridge.auth import SlidingWindow
 from achord_mm_bridge.engine_config import EngineConfig
 from achord_mm_bridge.latest_slot import LatestSlots
 from achord_mm_bridge.path_rate import PathRate
+from achord_mm_bridge.pmtu import PathMtu
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.reassembly import Reassembler
 from achord_mm_bridge.token_bucket import LinkScheduler, TokenBucket
@@ -65,6 +66,9 @@ class LinkStats:
     rate_decreases: int = 0
     # Bytes this peer acknowledged hop by hop since the start (progress, per peer).
     acked_bytes: int = 0
+    # The largest datagram sent to this peer now (path MTU discovery, pmtu.py) and its state.
+    datagram_bytes: int = 0
+    pmtu_state: str = ''
 
 
 class OutMessage:
@@ -142,6 +146,14 @@ class PeerLink:
         # epoch reached it); DATA waits for that so it is never sent into the void.
         self.session_ok = False
         self.peer_epoch: int | None = None
+        # Path MTU discovery (the engine enables it when the socket sets DF); pieces of
+        # in-flight datagrams that a smaller size cut off wait in `leftover` as
+        # (message, offset, length) for new datagrams; `pmtu_reply` the (id, size) of the
+        # peer's last probe, to acknowledge.
+        self.pmtu = PathMtu(config.datagram_bytes,
+                            max(config.datagram_bytes, config.max_datagram_bytes))
+        self.leftover: deque[tuple[OutMessage, int, int]] = deque()
+        self.pmtu_reply: tuple[int, int] | None = None
         self.reset_receive()
         self.acked_bytes = 0
         self._stats_at = now

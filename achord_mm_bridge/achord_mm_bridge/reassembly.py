@@ -6,8 +6,11 @@ datagram and a message may span many (framing.py). Reassembly keeps a partial me
 while pieces keep coming (`timeout_s` without one frees it) and within a byte budget, so a
 sender that dies mid-message (or a forged piece in open mode) cannot hold memory forever.
 Pieces of one message never overlap (a retransmission repeats a whole datagram, which the
-ARQ window already rejects when it is a copy); an overlap or a disagreement about the
-message's size, topic or flags is contradictory and changes nothing.
+ARQ window already rejects when it is a copy), except that a piece may lie inside one that
+arrived: a datagram the path no longer carried was rebuilt smaller (path MTU, engine.py)
+after the original had arrived after all. Such a piece is a duplicate; any other overlap or
+a disagreement about the message's size, topic or flags is contradictory and changes
+nothing.
 Completed message ids are remembered in a sliding window so a message is delivered once.
 """
 
@@ -114,15 +117,17 @@ class Reassembler:
         starts = part.starts
         i = bisect_left(starts, offset)
         if i < len(starts) and starts[i] == offset:
-            if len(part.pieces[offset]) == length:
-                return Outcome.DUPLICATE_CHUNK, None
+            if len(part.pieces[offset]) >= length:
+                return Outcome.DUPLICATE_CHUNK, None  # the same piece, or inside it
             return Outcome.CONTRADICTORY, None
         if i < len(starts) and starts[i] < offset + length:
             return Outcome.CONTRADICTORY, None
         if i > 0:
             before = starts[i - 1]
-            if before + len(part.pieces[before]) > offset:
-                return Outcome.CONTRADICTORY, None
+            end = before + len(part.pieces[before])
+            if end > offset:
+                return (Outcome.DUPLICATE_CHUNK if end >= offset + length
+                        else Outcome.CONTRADICTORY), None
         starts.insert(i, offset)
         part.pieces[offset] = piece
         part.progress = now

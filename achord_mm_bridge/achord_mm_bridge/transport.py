@@ -13,6 +13,7 @@ from collections import Counter
 import errno
 import select
 import socket
+import sys
 import threading
 import time
 from typing import Callable, Mapping
@@ -27,6 +28,21 @@ from achord_mm_bridge.token_bucket import Allocation
 RECV_BATCH = 512
 EXPIRE_EVERY_S = 1.0
 MAX_WAIT_S = 0.1
+# Linux <netinet/in.h> (Python's socket module does not name them): DF on every datagram,
+# never fragment, and ignore the kernel's path MTU cache (the bridge discovers its own).
+IP_MTU_DISCOVER = getattr(socket, 'IP_MTU_DISCOVER', 10)
+IP_PMTUDISC_PROBE = getattr(socket, 'IP_PMTUDISC_PROBE', 3)
+
+
+def set_dont_fragment(sock: socket.socket) -> str:
+    """Set DF without the kernel's PMTU cap (IP_PMTUDISC_PROBE); return '' or why not."""
+    if not sys.platform.startswith('linux'):
+        return f'IP_PMTUDISC_PROBE is Linux only (this is {sys.platform})'
+    try:
+        sock.setsockopt(socket.IPPROTO_IP, IP_MTU_DISCOVER, IP_PMTUDISC_PROBE)
+    except OSError as error:
+        return f'IP_MTU_DISCOVER refused: {error.strerror}'
+    return ''
 
 
 def resolve_udp(host: str, port: int) -> tuple[str, int]:
@@ -55,6 +71,13 @@ class Transport:
                 self.counters['socket_buffer_refused'] += 1
         self.sock.bind((bind_host, bind_port))
         self.address: tuple[str, int] = self.sock.getsockname()[:2]
+        #: Whether links discover their path MTU; `pmtu_note` says why not (for the log).
+        self.path_mtu_discovery = False
+        self.pmtu_note = ''
+        if engine.config.max_datagram_bytes > engine.config.datagram_bytes:
+            self.pmtu_note = set_dont_fragment(self.sock)
+            if not self.pmtu_note:
+                self.path_mtu_discovery = engine.enable_path_mtu_discovery(self.clock())
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
         self._wake_w.setblocking(False)
@@ -204,20 +227,28 @@ class Transport:
             if got_new and self.on_delivery is not None:
                 self.on_delivery()
             failed: dict[tuple, str] = {}
+            too_big: set[tuple[tuple, int]] = set()
             for datagram, addr in out:
                 try:
                     sendto(datagram, addr)
                 except (BlockingIOError, InterruptedError):
                     counters['send_would_block'] += 1
                 except OSError as error:
+                    if error.errno == errno.EMSGSIZE and self.path_mtu_discovery:
+                        # DF set: larger than the local MTU. A probe that failed, or the
+                        # path shrank: the engine takes it (counted there), not an error.
+                        too_big.add((addr, len(datagram)))
+                        continue
                     name = errno.errorcode.get(error.errno, 'other')
                     counters['send_error_' + name] += 1
                     failed[addr] = name
-            if failed:
+            if failed or too_big:
                 with lock:
                     now = self.clock()
                     for addr, name in failed.items():
                         engine.send_failed(addr, name, now)
+                    for addr, size in sorted(too_big, key=lambda item: item[1]):
+                        engine.send_too_big(addr, size, now)
             counters['datagrams_received'] += received
             counters['datagrams_sent'] += len(out)
             if out or (received >= RECV_BATCH and not full):

@@ -64,6 +64,11 @@ class SimNet:
         self._n = 0
         #: Longest simulated step when nothing is due (shorter: a test acts more often).
         self.max_step_s = 0.5
+        #: Path MTU (largest UDP payload): longer datagrams vanish on the way (None: any).
+        self.mtu: int | None = None
+        #: Local MTU: longer datagrams are refused at the sender (EMSGSIZE, None: any).
+        self.local_mtu: int | None = None
+        self.too_big = 0
 
     def step(self) -> None:
         """Let every engine send, deliver what is due, advance time to the next event."""
@@ -72,9 +77,15 @@ class SimNet:
             out: list = []
             engine.poll(self.now, out)
             for datagram, addr in out:
+                if self.local_mtu is not None and len(datagram) > self.local_mtu:
+                    self.too_big += 1
+                    engine.send_too_big(addr, len(datagram), self.now)
+                    continue
                 self.sent += 1
                 self.tap.append((addr, datagram))
                 if self.cut or self.rng.random() < self.loss:
+                    continue
+                if self.mtu is not None and len(datagram) > self.mtu:
                     continue
                 copies = 2 if self.rng.random() < self.duplicate else 1
                 for _ in range(copies):

@@ -79,3 +79,15 @@ def test_a_time_sensitive_topic_gets_a_share_a_route_and_a_republish_name():
 def test_time_sensitive_entries_are_checked_naming_the_parameter(extra, message):
     with pytest.raises(ParameterError, match=message):
         build_config(_ts(**extra), epoch=1)
+
+
+def test_max_datagram_bytes_defaults_to_an_ethernet_path_and_not_below_the_base():
+    cfg = build_config(_values(), epoch=1)
+    assert (cfg.engine.datagram_bytes, cfg.engine.max_datagram_bytes) == (1200, 1472)
+    assert build_config(_values(datagram_bytes=1400, max_datagram_bytes=1400),
+                        epoch=1).engine.max_datagram_bytes == 1400
+    with pytest.raises(ParameterError, match="'max_datagram_bytes' = 1300 must be >= "
+                                             'datagram_bytes = 1400'):
+        build_config(_values(datagram_bytes=1400, max_datagram_bytes=1300), epoch=1)
+    with pytest.raises(ParameterError, match='max_datagram_bytes'):
+        build_config(_values(max_datagram_bytes=65508), epoch=1)

@@ -155,3 +155,35 @@ def test_random_time_sensitive_bodies_never_raise_anything_but_framing_errors(ra
         decode_ts_body(framing.TS_FIXED.pack(1, 2, 3, 4, 5, 6, 7) + raw)
     except framing.FramingError:
         pass
+
+
+def _probe(body):
+    flags = make_flags(FrameType.PROBE, authenticated=True)
+    return pack_header(flags, 7, 99, 5, 0, 0, 0, 0, len(body)) + body + b'T' * TAG_BYTES
+
+
+def test_probe_bodies_round_trip_plain_padded_and_acknowledging():
+    from achord_mm_bridge.framing import decode_probe_body, encode_probe_body, ProbeBody
+    plain = encode_probe_body(3, 4)
+    assert len(plain) == framing.PROBE_BODY.size
+    padded = encode_probe_body(3, 4, probe_id=9, padding=1000)
+    ack = encode_probe_body(3, 4, ack_id=9, ack_size=1472)
+    for body, expected in ((plain, ProbeBody(3, 4)), (padded, ProbeBody(3, 4, 9, 0, 0)),
+                           (ack, ProbeBody(3, 4, 0, 9, 1472))):
+        _header, payload, _tag = decode(_probe(body), tag_bytes=TAG_BYTES)
+        assert decode_probe_body(payload) == expected
+    assert len(_probe(padded)) == HEADER_BYTES + 16 + framing.PMTU_FIXED.size + 1000 + TAG_BYTES
+
+
+@pytest.mark.parametrize('body', [
+    bytes(framing.PROBE_BODY.size + 3),                                      # between the forms
+    framing.PROBE_BODY.pack(3, 4) + framing.PMTU_FIXED.pack(0, 0, 0),       # empty MTU part
+    framing.PROBE_BODY.pack(3, 4) + framing.PMTU_FIXED.pack(0, 9, 0),       # ack without size
+    framing.PROBE_BODY.pack(3, 4) + framing.PMTU_FIXED.pack(0, 9, 99) + b'\0',  # padded ack
+    framing.PROBE_BODY.pack(3, 4) + framing.PMTU_FIXED.pack(9, 0, 0) + b'\0x',  # not zeros
+])
+def test_malformed_probe_bodies_are_contradictory(body):
+    from achord_mm_bridge.framing import decode_probe_body
+    with pytest.raises(ContradictoryError):
+        _header, payload, _tag = decode(_probe(body), tag_bytes=TAG_BYTES)
+        decode_probe_body(payload)

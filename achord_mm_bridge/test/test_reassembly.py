@@ -73,6 +73,19 @@ def test_contradictory_pieces_are_refused():
     assert outcome is Outcome.COMPLETE and message.data == b'xxyyzz'
 
 
+def test_a_piece_inside_one_that_arrived_is_a_duplicate():
+    # A rebuilt datagram's pieces (path MTU fell) after the original had arrived.
+    r = _reassembler()
+    _add(r, 4, 0, 10, b'abcdef')
+    assert _add(r, 4, 0, 10, b'abc')[0] is Outcome.DUPLICATE_CHUNK   # same start, shorter
+    assert _add(r, 4, 3, 10, b'def')[0] is Outcome.DUPLICATE_CHUNK   # the tail of it
+    assert _add(r, 4, 2, 10, b'cd')[0] is Outcome.DUPLICATE_CHUNK    # the middle
+    assert _add(r, 4, 5, 10, b'fg')[0] is Outcome.CONTRADICTORY      # reaches past it
+    assert r.partial_bytes == 6
+    outcome, message = _add(r, 4, 6, 10, b'ghij')
+    assert outcome is Outcome.COMPLETE and message.data == b'abcdefghij'
+
+
 def test_partial_messages_time_out_and_free_their_bytes():
     r = _reassembler(timeout_s=2.0)
     _add(r, 1, 0, 6, b'abc', 0.0)
