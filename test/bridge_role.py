@@ -11,6 +11,8 @@ made (`payload`). It prints one line per event for the test to read:
     SENT all                  every Envelope was handed to the bridge
     STATUS peer=... connected=... queued=... rtt=... loss=... path_rate=... budget=...
            min_rtt=...        each link_status
+    DIAG peer=... datagram_bytes=... pmtu_state=... pmtu_lowered=... pmtu_too_big=...
+                              each /diagnostics of the bridge (with --diagnostics)
 
     python bridge_role.py --robot spot1 --bind 10.0.0.1 --peer base=10.0.0.2 --key KEY \
         --rate 250000 --send-to base --param dead_after_s=1.0
@@ -47,6 +49,10 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     parser.add_argument('--receive', action='store_true', help='check what reaches the inbox')
     parser.add_argument('--key', required=True)
     parser.add_argument('--rate', type=float, required=True, help='budget of every link')
+    parser.add_argument('--hold-s', type=float, default=0.0,
+                        help='wait this long after the bridge matched before publishing')
+    parser.add_argument('--diagnostics', action='store_true',
+                        help='print each peer\'s datagram size from /diagnostics')
     parser.add_argument('--param', action='append', default=[],
                         help='NAME=VALUE, another bridge parameter (VALUE read as YAML)')
     return parser.parse_args(argv)
@@ -96,6 +102,23 @@ def main(argv: list[str]) -> int:
                   f'budget={p.budget_bytes_per_s:.0f} min_rtt={p.min_rtt_s:.4f}', flush=True)
 
     driver.create_subscription(LinkStatus, 'link_status', on_status, qos.STATUS)
+    if args.diagnostics:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for status in msg.status:
+                if status.hardware_id != me:
+                    continue
+                values = {kv.key: kv.value for kv in status.values}
+                for key in values:
+                    if key.startswith('peer.') and key.endswith('.datagram_bytes'):
+                        p = key[:-len('datagram_bytes')]
+                        print(f"DIAG peer={p[5:-1]} datagram_bytes={values[key]} "
+                              f"pmtu_state={values.get(p + 'pmtu_state', '')} "
+                              f"pmtu_lowered={values.get('pmtu_lowered', 0)} "
+                              f"pmtu_too_big={values.get('pmtu_too_big', 0)}", flush=True)
+
+        driver.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, qos.STATUS)
     if args.receive:
         def on_envelope(env: Envelope) -> None:
             ok = bytes(env.payload) == payload(env.source, env.seq, len(env.payload))
@@ -105,6 +128,9 @@ def main(argv: list[str]) -> int:
         outbox = driver.create_publisher(Envelope, 'achord/outbox', qos.TRANSPORT)
         end = time.monotonic() + 20
         while outbox.get_subscription_count() == 0 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + args.hold_s
+        while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         for seq in range(1, args.count + 1):
             outbox.publish(Envelope(source=me, destination=args.send_to, topic='artifacts',
