@@ -22,6 +22,8 @@
     bind_host: 127.0.0.1
     bind_port: 47400
     key_file: ~/.ros/achord/team.key   # the team key (README "Security": keygen, rotation)
+    datagram_bytes: 1200       # every link starts here and falls back here (all paths carry it)
+    max_datagram_bytes: 1472   # path MTU discovery per peer up to this (1500-byte MTU)
     peer_ids: [spot1, spot2]
     peers.spot1.host: 127.0.0.1
     peers.spot1.port: 47401
