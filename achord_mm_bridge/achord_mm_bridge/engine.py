@@ -90,7 +90,7 @@ class Engine:
         self.wire_id = sender_id_of(config.robot_id)
         self.epoch = config.epoch
         # The segment bytes one DATA datagram carries (segment headers and pieces) at the
-        # base size; a link whose path MTU discovery found more carries its own (_room).
+        # base size; a link whose path MTU discovery found more fills its own (pmtu.size).
         self._data_overhead = DATA_HEADER_BYTES + auth.overhead_bytes
         self.chunk_bytes = config.datagram_bytes - self._data_overhead
         #: Whether links discover their path MTU (enable_path_mtu_discovery: the socket's DF).
@@ -792,17 +792,19 @@ class Engine:
         newly = link.sender.on_ack(cum, mask, now)
         link.on_ack_measured(now)
         acked = 0
-        pmtu = link.pmtu if link.pmtu.active else None
+        largest = 0  # the largest datagram acknowledged: that size crosses (pmtu.py)
         for f in newly:
             acked += f.size
-            if pmtu is not None:
-                pmtu.data_delivered(len(f.datagram))
+            if len(f.datagram) > largest:
+                largest = len(f.datagram)
             for msg in f.msg:
                 msg.unacked -= 1
                 if msg.unacked == 0 and msg.sent_all:
                     self.counters['messages_acked'] += 1
         link.queued_bytes -= acked
         link.acked_bytes += acked
+        if largest and link.pmtu.active:
+            link.pmtu.data_delivered(largest)
         if link.resync:
             link.resync = False
             requeued = link.sender.requeue_unacked(now)

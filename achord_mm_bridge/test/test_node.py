@@ -95,6 +95,11 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
             kv.key == 'drop_unknown_destination' and kv.value == '1'
             for d in diags for s in d.status for kv in s.values))
         assert counters['messages_submitted'] == len(sent)
+        # Loopback carries the largest size: path MTU discovery raised the link to it.
+        assert a.transport.path_mtu_discovery
+        assert spin_until(executor, lambda: any(
+            kv.key == 'peer.bravo.datagram_bytes' and kv.value == '1472'
+            for d in diags for s in d.status if s.hardware_id == 'alpha' for kv in s.values))
     finally:
         for node in (a, b, probe):
             executor.remove_node(node)
