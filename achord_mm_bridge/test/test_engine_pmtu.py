@@ -246,3 +246,16 @@ def test_a_socket_without_discovery_is_left_as_it_was():
         assert t.engine.links['b'].pmtu.state is State.DISABLED
     finally:
         t.stop()
+
+
+def test_off_linux_there_is_no_discovery_and_the_socket_is_left_alone(monkeypatch):
+    from achord_mm_bridge import transport
+    monkeypatch.setattr(transport.sys, 'platform', 'darwin')
+    t = Transport(_engine('a', 'b', _free_port(), max_datagram_bytes=1472),
+                  bind_host='127.0.0.1', bind_port=_free_port())
+    try:
+        assert not t.path_mtu_discovery and 'Linux only' in t.pmtu_note
+        assert t.sock.getsockopt(socket.IPPROTO_IP, IP_MTU_DISCOVER) != IP_PMTUDISC_PROBE
+        assert t.engine.links['b'].pmtu.state is State.DISABLED
+    finally:
+        t.stop()
