@@ -105,7 +105,12 @@ def test_a_black_hole_mid_transfer_falls_back_reconverges_and_loses_nothing(loss
                          link.pmtu.state is State.SEARCH_COMPLETE, limit_s=60)
     _delivered_once(b, msgs)
     assert link.pmtu.counters['black_holes'] == 1
-    assert link.pmtu.size == 1252
+    if loss:
+        # Random loss may take 3 probes of a size that fits (about 0.7 % per size at 10 %
+        # each way): the search then ends a few bytes low, never above the path.
+        assert 1252 - 16 <= link.pmtu.size <= 1252
+    else:
+        assert link.pmtu.size == 1252
     assert a.counters['pmtu_rebuilt_datagrams'] > 0
     assert a.counters['messages_acked'] == len(msgs) and link.queued_bytes == 0
     assert not link.leftover and not link.sender.inflight
