@@ -117,3 +117,32 @@ def test_link_settles_at_the_path_mtu_survives_a_black_hole_and_loses_nothing(tm
         assert any(size == 1372 and state == 'search_complete' and too_big > 0
                    for size, state, _lowered, too_big in rx), rx[-5:]
         assert not [line for line in watch.tx_log + watch.rx_log if 'Traceback' in line]
+
+
+def test_a_local_mtu_below_datagram_bytes_fragments_instead_of_refusing_everything(tmp_path):
+    # DF on a socket whose interface cannot carry even datagram_bytes would refuse every
+    # datagram (EMSGSIZE): the link would carry nothing. The bridge clears DF, stops
+    # discovering and the kernel fragments, as before discovery existed.
+    import netlab
+    netlab.require_root()
+    key = tmp_path / 'key'
+    key.write_text('7d' * 32)
+    with netlab.NetLab() as lab:
+        a, b = lab.add_host('a'), lab.add_host('b')
+        link = lab.connect(a, b, rate_bit_s=RATE_BIT_S)
+        _set_mtu(link, 1000)  # below 1200 + 28
+        receiver = _start(b, 'bravo', link.addr_b, key, '--peer', f'alpha={link.addr_a}',
+                          '--receive')
+        sender = _start(a, 'alpha', link.addr_a, key, '--peer', f'bravo={link.addr_b}',
+                        '--send-to', 'bravo', '--count', '40')
+        watch = roles._Watch(receiver, sender)
+        end = time.monotonic() + DEADLINE_S
+        while time.monotonic() < end and len(watch.got) < 40 and watch.pump():
+            pass
+        assert len(watch.got) == 40, f'{len(watch.got)}/40 delivered' + watch.context()
+        settle = time.monotonic() + 1.5
+        while time.monotonic() < settle and watch.pump():
+            pass
+        tx = _sizes(watch.tx_log, 'bravo')
+        assert tx and tx[-1][:2] == (1200, 'disabled'), tx[-5:]
+        assert not [line for line in watch.tx_log + watch.rx_log if 'Traceback' in line]

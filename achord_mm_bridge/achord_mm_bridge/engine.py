@@ -128,6 +128,12 @@ class Engine:
                 link.pmtu.enable(now)
         return self.pmtu_enabled
 
+    def disable_path_mtu_discovery(self) -> None:
+        """Send every link at `datagram_bytes` again, undiscovered (the socket fragments)."""
+        self.pmtu_enabled = False
+        for link in self.links.values():
+            link.pmtu.disable()
+
     def set_topic_rates(self, allocations: Mapping[str, Allocation],
                         time_sensitive: Mapping[str, TimeSensitiveTopic], now: float) -> None:
         """Apply changed topic shares to every link (queues and ARQ state are kept)."""

@@ -57,6 +57,10 @@ HEALTH_RULES = (
     Rule('drop_*', Level.WARN),
     Rule('socket_error_*', Level.WARN),
     Rule('send_error_*', Level.WARN),
+    Rule('pmtu_base_too_big', Level.WARN,
+         'the local MTU is below datagram_bytes: datagrams are fragmented (lower it)'),
+    Rule('pmtu_dont_fragment_stuck', Level.ERROR,
+         'the local MTU is below datagram_bytes and DF could not be cleared'),
 )
 
 

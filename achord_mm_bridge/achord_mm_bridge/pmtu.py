@@ -117,6 +117,13 @@ class PathMtu:
         if self.state is State.DISABLED and self.maximum > self.base:
             self._enter_base(self.maximum + 1)
 
+    def disable(self) -> None:
+        """Stop discovery and send at the base size (the socket fragments again)."""
+        self.state = State.DISABLED
+        self.size = self.base
+        self._probe = None
+        self._confirming = False
+
     def _enter_base(self, high: int) -> None:
         self.state = State.BASE
         self.size = self.base

@@ -32,6 +32,7 @@ MAX_WAIT_S = 0.1
 # never fragment, and ignore the kernel's path MTU cache (the bridge discovers its own).
 IP_MTU_DISCOVER = getattr(socket, 'IP_MTU_DISCOVER', 10)
 IP_PMTUDISC_PROBE = getattr(socket, 'IP_PMTUDISC_PROBE', 3)
+IP_PMTUDISC_DONT = getattr(socket, 'IP_PMTUDISC_DONT', 0)
 
 
 def set_dont_fragment(sock: socket.socket) -> str:
@@ -86,6 +87,28 @@ class Transport:
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
         self.last_internal_error = ''
+
+    def _fragment_again(self) -> None:
+        """
+        Clear DF: the local interface refuses even `datagram_bytes` (its MTU is smaller).
+
+        With DF every datagram would be refused and the link would carry nothing; without,
+        the kernel fragments as it did before discovery existed. Counted and said once in
+        `pmtu_note` (the node WARNs on `pmtu_base_too_big`): lower datagram_bytes to fit.
+        """
+        try:
+            self.sock.setsockopt(socket.IPPROTO_IP, IP_MTU_DISCOVER, IP_PMTUDISC_DONT)
+        except OSError as error:
+            self.counters['pmtu_dont_fragment_stuck'] += 1
+            self.pmtu_note = f'IP_MTU_DISCOVER refused: {error.strerror}'
+            return
+        self.path_mtu_discovery = False
+        self.engine.disable_path_mtu_discovery()
+        self.counters['pmtu_base_too_big'] += 1
+        self.pmtu_note = (f'the local interface refuses datagrams of datagram_bytes = '
+                          f'{self.engine.config.datagram_bytes} with DF set (its MTU is '
+                          'smaller): discovery off, the kernel fragments them; lower '
+                          'datagram_bytes to fit the MTU')
 
     # -- called from other threads ----------------------------------------------------------
 
@@ -249,6 +272,8 @@ class Transport:
                         engine.send_failed(addr, name, now)
                     for addr, size in sorted(too_big, key=lambda item: item[1]):
                         engine.send_too_big(addr, size, now)
+                    if any(size <= engine.config.datagram_bytes for _, size in too_big):
+                        self._fragment_again()
             counters['datagrams_received'] += received
             counters['datagrams_sent'] += len(out)
             if out or (received >= RECV_BATCH and not full):
