@@ -107,7 +107,7 @@ def envelopes(spec: dict) -> int:
 
 def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
     """Return (epoch, highest seq, highest msg id) of `robot`'s DATA datagrams to target."""
-    from achord_mm_bridge.framing import decode, decode_segments, FramingError, FrameType
+    from achord_mm_bridge.framing import decode, decode_data_payload, FramingError, FrameType
     from achord_mm_bridge.peers import sender_id_of
     wire_id = sender_id_of(robot)
     raw = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.ntohs(0x0003))
@@ -135,7 +135,8 @@ def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
             continue
         try:
             header, payload, _ = decode(frame[udp + 8:], tag_bytes=0)
-            segments = decode_segments(payload) if header.frame_type is FrameType.DATA else []
+            segments = decode_data_payload(header, payload)[1] \
+                if header.frame_type is FrameType.DATA else []
         except FramingError:
             continue
         if header.sender_id == wire_id and segments:
@@ -172,7 +173,7 @@ def datagrams(spec: dict) -> int:
         # Sequence numbers and message ids ahead of the real ones, inside the receiver's
         # windows (2048 datagrams), so the keyless bridge takes them for real ones: far
         # enough ahead that a sniffer running late on a loaded machine is still ahead.
-        # One whole message in one segment (framing version 3).
+        # One whole message in one segment, no piggybacked ACK (framing version 4).
         segment = encode_segment_header(seg_flags, msg_id + 1000 + i, topic_id_of(spec['topic']),
                                         len(body), 0, len(body)) + body
         datagram = pack_data_header(flags, sender_id_of(spec['robot']), epoch,

@@ -13,6 +13,12 @@ transmission's ACK clears it), and an ACK that comes back for a retransmission s
 fastest round trip ever measured answered the original: it counts as a spurious
 retransmission and gives the original's round trip as a sample (Eifel's response, without
 timestamps on the wire). Every ACK also yields a delivery-rate sample for path_rate.py.
+
+ACKs (protocol v4) report how long the receiver held them (`ack_delay_s`: since the latest
+datagram they report arrived, measured inside the receiver's engine): the sender takes that
+off its round-trip sample, so SRTT and RTTVAR describe the path, and adds the largest delay
+the peer has lately reported back into the timeout, as QUIC does with max_ack_delay. ACKs
+also ride in DATA frames going the other way (engine.py).
 """
 
 from __future__ import annotations
@@ -33,6 +39,8 @@ class RtoEstimator:
     ALPHA = 1 / 8
     BETA = 1 / 4
     K = 4
+    # The peer's reported ACK delay is held at its peak and decays by this per sample.
+    ACK_DELAY_DECAY = 7 / 8
 
     def __init__(self, *, initial_s: float = 1.0, min_s: float = 0.2, max_s: float = 60.0,
                  granularity_s: float = 0.001) -> None:
@@ -45,9 +53,19 @@ class RtoEstimator:
         self.rto = initial_s
         self.backoffs = 0
         self.min_rtt = math.inf
+        #: The largest ACK delay the peer reported lately (peak, decaying), in the timeout.
+        self.ack_delay = 0.0
 
-    def sample(self, rtt: float) -> None:
-        """Take one RTT measurement (never from a retransmitted datagram: Karn)."""
+    def sample(self, rtt: float, ack_delay: float = 0.0) -> float:
+        """
+        Take one RTT measurement (never from a retransmitted datagram: Karn).
+
+        `ack_delay` is how long the peer held the ACK; it is taken off the sample (the peer
+        measures it inside its engine, so what is left is never below the path's round
+        trip) and its peak is added to the timeout. Return the sample taken.
+        """
+        rtt = max(0.0, rtt - ack_delay)
+        self.ack_delay = max(ack_delay, self.ack_delay * self.ACK_DELAY_DECAY)
         if rtt < self.min_rtt:
             self.min_rtt = rtt
         if self.srtt is None:
@@ -58,6 +76,7 @@ class RtoEstimator:
             self.srtt = (1 - self.ALPHA) * self.srtt + self.ALPHA * rtt
         self.backoffs = 0
         self.rto = self._computed()
+        return rtt
 
     def backoff(self) -> None:
         """Double the timeout after it expired (RFC 6298 section 5.5)."""
@@ -71,7 +90,7 @@ class RtoEstimator:
 
     def _computed(self) -> float:
         assert self.srtt is not None
-        rto = self.srtt + max(self.granularity_s, self.K * self.rttvar)
+        rto = self.srtt + max(self.granularity_s, self.K * self.rttvar) + self.ack_delay
         return min(max(rto, self.min_s), self.max_s)
 
 
@@ -80,12 +99,17 @@ class InFlight:
 
     # sent_at is the timer (reset when queued for retransmission); tx_at the last actual
     # transmission, prev_tx_at the one before; delivered / delivered_at / first_sent_at the
-    # sender's delivery state at tx_at (BBR's delivery-rate sample).
+    # sender's delivery state at tx_at (BBR's delivery-rate sample). `body` is what a
+    # retransmission repeats when the datagram is rebuilt (engine: the segments, without the
+    # ACK that rode along); `seq` its sequence number.
     __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
-                 'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at')
+                 'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at', 'seq', 'body')
 
-    def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any) -> None:
+    def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any, *, seq: int = 0,
+                 body: Any = None) -> None:
         self.datagram = datagram
+        self.seq = seq
+        self.body = body
         self.sent_at = sent_at
         self.tx_count = 1
         self.size = size
@@ -147,9 +171,10 @@ class ArqSender:
         self.next_seq += 1
         return seq
 
-    def sent(self, seq: int, datagram: bytes, size: int, msg: Any, now: float) -> None:
-        """Record a first transmission."""
-        f = InFlight(datagram, now, size, msg)
+    def sent(self, seq: int, datagram: bytes, size: int, msg: Any, now: float, *,
+             body: Any = None) -> None:
+        """Record a first transmission (`body`: what a rebuilt retransmission repeats)."""
+        f = InFlight(datagram, now, size, msg, seq=seq, body=body)
         self._stamp(f, now)
         self.inflight[seq] = f
         self.sent_datagrams += 1
@@ -164,8 +189,13 @@ class ArqSender:
         f.delivered_at = self.delivered_at
         f.first_sent_at = self.first_sent_at
 
-    def on_ack(self, cum: int, mask: int, now: float) -> list[InFlight]:
-        """Apply a selective ACK; return the datagrams it newly acknowledged."""
+    def on_ack(self, cum: int, mask: int, now: float, ack_delay: float = 0.0
+               ) -> list[InFlight]:
+        """
+        Apply a selective ACK; return the datagrams it newly acknowledged.
+
+        `ack_delay` is how long the peer held it after the latest datagram it reports arrived.
+        """
         newly: list[InFlight] = []
         inflight = self.inflight
         cum = min(cum, self.next_seq)
@@ -194,13 +224,15 @@ class ArqSender:
         if not inflight:
             self.base = self.next_seq
             self.sacked = 0
-        self._measure(newly, now)
+        self._measure(newly, now, ack_delay)
         if self.sacked:
             self._fast_retransmit(self.base + self.sacked.bit_length() - 1, now)
         return newly
 
-    def _measure(self, newly: list[InFlight], now: float) -> None:
+    def _measure(self, newly: list[InFlight], now: float, ack_delay: float) -> None:
         # RTT (Karn, plus spurious retransmissions detected) and one delivery-rate sample.
+        # The peer held the ACK for ack_delay after the latest arrival it reports, so a copy
+        # it answered left at least min_rtt + ack_delay before now.
         self.rtt_sample = None
         self.rate_sample = None
         if not newly:
@@ -214,7 +246,7 @@ class ArqSender:
             if f.tx_count == 1:
                 if f.tx_at > latest:
                     latest = f.tx_at
-            elif min_rtt < math.inf and now - f.tx_at < min_rtt:
+            elif min_rtt < math.inf and now - f.tx_at - ack_delay < min_rtt:
                 # Back sooner than any round trip ever took: this ACK answered an earlier
                 # transmission, the retransmission was spurious.
                 self.spurious += 1
@@ -223,8 +255,7 @@ class ArqSender:
             if newest is None or f.tx_at > newest.tx_at:
                 newest = f
         if latest > -math.inf:
-            self.rtt_sample = max(0.0, now - latest)
-            self.rto.sample(self.rtt_sample)
+            self.rtt_sample = self.rto.sample(max(0.0, now - latest), ack_delay)
             self._sampled_since_timeout = True
         assert newest is not None
         interval = max(now - newest.delivered_at, newest.tx_at - newest.first_sent_at)
@@ -362,7 +393,13 @@ class ArqSender:
 
 
 class ArqReceiver:
-    """Receiver half towards one peer: which seqs arrived, and when to say so."""
+    """
+    Receiver half towards one peer: which seqs arrived, and when to say so.
+
+    An ACK is due `ack_delay_s` after the first datagram not yet acknowledged, at once after
+    `ack_every` of them, and soon after a duplicate (the sender missed an ACK). Any ACK the
+    engine sends, alone or riding in a DATA frame, clears the schedule.
+    """
 
     def __init__(self, *, span: int, ack_every: int, ack_delay_s: float) -> None:
         self.window = ReplayWindow(span)
@@ -370,12 +407,23 @@ class ArqReceiver:
         self.ack_delay_s = ack_delay_s
         self.unacked = 0
         self.ack_due = math.inf
+        self.last_arrival = -math.inf
+
+    @property
+    def ack_pending(self) -> bool:
+        """Return whether there is anything to acknowledge (due now or later)."""
+        return self.ack_due < math.inf
+
+    def ack_delay(self, now: float) -> float:
+        """Return how long ago the latest datagram arrived (what an ACK sent now reports)."""
+        return max(0.0, now - self.last_arrival) if self.last_arrival > -math.inf else 0.0
 
     def on_data(self, seq: int, now: float) -> Verdict:
         """Record a DATA seq; schedule an ACK. Duplicates are re-acknowledged soon."""
         verdict = self.window.accept(seq)
         if verdict is Verdict.ACCEPT:
             self.unacked += 1
+            self.last_arrival = now
             if self.unacked >= self.ack_every:
                 self.ack_due = now
             elif self.ack_due == math.inf:

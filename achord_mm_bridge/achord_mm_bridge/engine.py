@@ -17,14 +17,15 @@ import enum
 import math
 from typing import Callable, Mapping, NamedTuple
 
-from achord_mm_bridge.arq import WIRE_OVERHEAD_BYTES
+from achord_mm_bridge.arq import InFlight, WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
-    Channel, DATA_HEADER, DATA_HEADER_BYTES, decode, decode_ack_body, decode_segments,
-    decode_ts_body, encode_ack_body, encode_segment_header, encode_ts_body, FLAG_TYPE_MASK,
-    FrameType, FramingError, HEADER, HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS,
-    MAX_DATAGRAM_BYTES, MAX_SEGMENT_HEADER_BYTES, PROBE_BODY, SEG_CHANNEL, SEG_CODEC_MASK,
-    segment_flags, segment_header_bytes, ts_overhead_bytes, VERSION)
+    Ack, Channel, DATA_HEADER, DATA_HEADER_BYTES, decode, decode_ack_frame,
+    decode_data_payload, decode_probe, decode_ts_body, encode_ack, encode_probe,
+    encode_segment_header, encode_ts_body, epoch_tag, FLAG_ACK, FLAG_TYPE_MASK, FrameType,
+    FramingError, HEADER, HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES,
+    MAX_SEGMENT_HEADER_BYTES, MIN_ACK_BYTES, SEG_CHANNEL, SEG_CODEC_MASK, segment_flags,
+    segment_header_bytes, ts_overhead_bytes, VERSION)
 from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
@@ -48,6 +49,10 @@ _TS_FLAGS_AUTH = make_flags(FrameType.TIME_SENSITIVE, authenticated=True)
 # A piece shorter than this (unless it ends its message) does not start in a nearly full
 # datagram: its segment header would cost more than the room it fills.
 MIN_PIECE_BYTES = 64
+# An ACK's fixed part at its largest (epoch, cum, delay and bitmap length varints).
+ACK_FIXED_MAX_BYTES = MIN_ACK_BYTES + 9 + 4 + 1
+# A piggybacked ACK's bitmap takes at most this share of a DATA datagram's room.
+PIGGYBACK_ROOM_SHARE = 4
 _TS_VERDICT_COUNTERS = {Verdict.DUPLICATE: 'drop_ts_replayed', Verdict.TOO_OLD: 'drop_ts_too_old'}
 
 
@@ -201,16 +206,32 @@ class Engine:
     def _control(self, link: PeerLink, frame: FrameType, body: bytes) -> bytes:
         link.ctrl_seq += 1
         flags = make_flags(frame, authenticated=self.auth.enabled)
-        head = HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ctrl_seq, 0, 0,
-                           0, 0, len(body)) + body
+        head = DATA_HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ctrl_seq,
+                                len(body)) + body
         return self.auth.seal(head)
 
-    def _ack_datagram(self, link: PeerLink) -> bytes:
-        window = link.receiver.window
-        room = self.config.datagram_bytes - HEADER_BYTES - self.auth.overhead_bytes - 16
+    def _ack_body(self, link: PeerLink, now: float, max_mask_bytes: int) -> bytes:
+        receiver = link.receiver
+        window = receiver.window
         cum = window.cum if window.started else 0
-        body = encode_ack_body(link.peer_epoch or 0, cum, window.mask, room)
-        return self._control(link, FrameType.ACK, body)
+        return encode_ack(link.peer_epoch or 0, cum, window.mask if window.started else 0,
+                          receiver.ack_delay(now), max_mask_bytes=max_mask_bytes)
+
+    def _ack_datagram(self, link: PeerLink, now: float) -> bytes:
+        room = self.config.datagram_bytes - DATA_HEADER_BYTES - self.auth.overhead_bytes - \
+            ACK_FIXED_MAX_BYTES
+        return self._control(link, FrameType.ACK, self._ack_body(link, now, room))
+
+    def _piggyback(self, link: PeerLink, now: float, room: int) -> bytes:
+        """Return the ACK to carry in a DATA datagram with `room` bytes free (b'': none)."""
+        if not link.receiver.ack_pending or link.peer_epoch is None:
+            return b''
+        ack = self._ack_body(link, now, self.chunk_bytes // PIGGYBACK_ROOM_SHARE)
+        return ack if len(ack) <= room else b''
+
+    def _acked_in_data(self, link: PeerLink) -> None:
+        link.receiver.ack_sent()
+        self.counters['acks_piggybacked'] += 1
 
     def poll(self, now: float, out: list) -> None:
         """Append (datagram, addr) pairs to send now: ACKs, probes, retransmissions, data."""
@@ -221,11 +242,9 @@ class Engine:
         for link in links[self._turn:] + links[:self._turn]:
             if link.liveness.update(now):
                 self.counters['link_down'] += 1
-            receiver = link.receiver
-            if receiver.ack_due <= now and link.peer_epoch is not None:
-                out.append((self._ack_datagram(link), link.addr))
-                receiver.ack_sent()
-                self.counters['acks_sent'] += 1
+            # A due ACK goes first; it rides in this turn's first DATA datagram if there is
+            # one (inserted here otherwise).
+            ack_at = len(out)
             liveness = link.liveness
             since_probe = now - liveness.last_probe
             # Data waits for a session; a peer we hear all the time never makes a keepalive
@@ -236,16 +255,18 @@ class Engine:
             retry = link.want_probe and since_probe >= PROBE_RETRY_S
             if liveness.probe_due(now) or opening or retry:
                 link.want_probe = False
-                body = PROBE_BODY.pack(link.sender.base, link.peer_epoch or 0)
+                body = encode_probe(link.peer_epoch or 0, link.sender.base)
                 out.append((self._control(link, FrameType.PROBE, body), link.addr))
                 link.liveness.probed(now)
                 self.counters['probes_sent'] += 1
             if link.ts_slots:
                 budget -= self._send_latest(link, now, out, budget)
-            if not (liveness.connected and link.session_ok) or link.paused:
-                continue
-            if budget > 0:
+            if liveness.connected and link.session_ok and not link.paused and budget > 0:
                 budget -= self._send_data(link, now, out, budget)
+            if link.receiver.ack_due <= now and link.peer_epoch is not None:
+                out.insert(ack_at, (self._ack_datagram(link, now), link.addr))
+                link.receiver.ack_sent()
+                self.counters['acks_sent'] += 1
 
     def _send_latest(self, link: PeerLink, now: float, out: list, budget: int) -> int:
         """Send the waiting time-sensitive samples their buckets and the link allow, once."""
@@ -299,8 +320,9 @@ class Engine:
             f = sender.pop_retransmission(now)
             if f is None:
                 break
-            out.append((f.datagram, addr))
-            bucket.charge(len(f.datagram) + WIRE_OVERHEAD_BYTES)
+            datagram = self._resend(link, f, now)
+            out.append((datagram, addr))
+            bucket.charge(len(datagram) + WIRE_OVERHEAD_BYTES)
             sent += 1
         if sender.retx:
             return sent
@@ -313,6 +335,7 @@ class Engine:
         data_flags = self._data_flags
         wire_id = self.wire_id
         epoch = self.epoch
+        encrypts = self.auth.encrypts
         # The grant (topic and allowance) outlives a datagram: a topic keeps its turn for up
         # to a quantum, as without packing; a datagram the link allowed is filled with what
         # is queued now (never waiting for more), each piece granted by the topics' buckets.
@@ -323,7 +346,10 @@ class Engine:
             parts: list = []
             charged: list = []  # (grant, segment bytes) of each piece
             msgs: list[OutMessage] = []
-            room = room_bytes
+            # An ACK for the other direction rides in front of the segments.
+            ack = self._piggyback(link, now, room_bytes - MAX_SEGMENT_HEADER_BYTES -
+                                  MIN_PIECE_BYTES)
+            room = room_bytes - len(ack)
             carried = 0
             while room > MAX_SEGMENT_HEADER_BYTES:
                 if grant is None or allowance <= 0 or not queue:
@@ -362,9 +388,18 @@ class Engine:
                 break
             body = b''.join(parts)
             seq = sender.allocate()
-            datagram = seal(pack(MAGIC, VERSION, data_flags, wire_id, epoch, seq, len(body))
-                            + body)
-            sender.sent(seq, datagram, carried, tuple(msgs), now)
+            if ack:
+                self._acked_in_data(link)
+                datagram = seal(pack(MAGIC, VERSION, data_flags | FLAG_ACK, wire_id, epoch, seq,
+                                     len(ack) + len(body)) + ack + body)
+            else:
+                datagram = seal(pack(MAGIC, VERSION, data_flags, wire_id, epoch, seq, len(body))
+                                + body)
+            # What a rebuilt retransmission repeats: a view of the segments in the datagram
+            # (a copy when it is encrypted).
+            at = DATA_HEADER_BYTES + len(ack)
+            sender.sent(seq, datagram, carried, tuple(msgs), now,
+                        body=body if encrypts else memoryview(datagram)[at:at + len(body)])
             out.append((datagram, addr))
             sent += 1
             # Each topic pays for its segments and its share (by segment bytes) of what the
@@ -376,6 +411,34 @@ class Engine:
                 if piece_grant is grant:
                     allowance -= share
         return sent
+
+    def _resend(self, link: PeerLink, f: InFlight, now: float) -> bytes:
+        """
+        Return the datagram a retransmission sends: its segments byte for byte, same seq.
+
+        An ACK it carried is stale by now: it is rebuilt with the ACK pending now (if one is
+        and it fits) or with none; otherwise the datagram goes again exactly as it was.
+        """
+        body = f.body
+        if body is None:
+            return f.datagram
+        ack = self._piggyback(link, now, self.chunk_bytes - len(body))
+        # The datagram carries an ACK when it is longer than header, segments and tag.
+        carried = len(f.datagram) != DATA_HEADER_BYTES + len(body) + self.auth.overhead_bytes
+        if not ack and not carried:
+            return f.datagram
+        flags = self._data_flags
+        if ack:
+            flags |= FLAG_ACK
+            self._acked_in_data(link)
+        datagram = self.auth.seal(DATA_HEADER.pack(
+            MAGIC, VERSION, flags, self.wire_id, self.epoch, f.seq, len(ack) + len(body))
+            + ack + body)
+        f.datagram = datagram
+        if not self.auth.encrypts:
+            at = DATA_HEADER_BYTES + len(ack)
+            f.body = memoryview(datagram)[at:at + len(body)]
+        return datagram
 
     def _pause(self, link: PeerLink, reason: str, now: float) -> None:
         if link.paused:
@@ -422,12 +485,18 @@ class Engine:
             counters['drop_bad_tag'] += 1
             return
         frame = header.flags & FLAG_TYPE_MASK
-        if frame == _DATA:
-            try:
-                segments = decode_segments(payload)
-            except FramingError as error:
-                counters['drop_' + error.counter] += 1
-                return
+        # Bodies are decoded whole before any state changes.
+        ack: Ack | None = None
+        try:
+            if frame == _DATA:
+                ack, segments = decode_data_payload(header, payload)
+            elif frame == _ACK:
+                ack = decode_ack_frame(payload)
+            elif frame == _PROBE:
+                echo, base = decode_probe(payload)
+        except FramingError as error:
+            counters['drop_' + error.counter] += 1
+            return
         link = self.links.get(robot)
         if link is None:
             # Announced a moment ago: the table knows it, the engine not yet.
@@ -455,6 +524,9 @@ class Engine:
                          'drop_too_old' if verdict is Verdict.TOO_OLD else 'drop_ahead'] += 1
                 return
             self._heard(link, now)
+            if ack is not None:
+                # Taken with the datagram that carried it, so once (a replay is refused above).
+                self._take_ack(link, ack, now)
             add = link.reassembler.add
             for seg in segments:
                 outcome, message = add(seg.msg_id, seg.offset, seg.total, seg.topic_id,
@@ -474,18 +546,10 @@ class Engine:
             counters['drop_replayed_control'] += 1
             return
         if frame == _ACK:
-            acked_epoch, cum, mask = decode_ack_body(payload)
+            assert ack is not None
             self._heard(link, now)
-            if acked_epoch != self.epoch or cum == 0:
-                # The peer has no session for our stream (it restarted or missed our probe).
-                counters['acks_without_session'] += 1
-                link.want_probe = True
-                link.session_ok = False
-                return
-            link.session_ok = True
-            self._on_ack(link, cum, mask, now)
+            self._take_ack(link, ack, now)
         else:
-            base, echo = PROBE_BODY.unpack(payload)
             if echo == self.epoch:
                 link.receiver.window.advance_to(base)
             else:
@@ -559,8 +623,19 @@ class Engine:
                 link.resync = link.resync or resync
                 link.want_probe = True
 
-    def _on_ack(self, link: PeerLink, cum: int, mask: int, now: float) -> None:
-        newly = link.sender.on_ack(cum, mask, now)
+    def _take_ack(self, link: PeerLink, ack: Ack, now: float) -> None:
+        if ack.epoch_tag != epoch_tag(self.epoch) or ack.cum == 0:
+            # The peer has no session for our stream (it restarted or missed our probe).
+            self.counters['acks_without_session'] += 1
+            link.want_probe = True
+            link.session_ok = False
+            return
+        link.session_ok = True
+        self._on_ack(link, ack.cum, ack.mask, ack.delay_s, now)
+
+    def _on_ack(self, link: PeerLink, cum: int, mask: int, ack_delay: float,
+                now: float) -> None:
+        newly = link.sender.on_ack(cum, mask, now, ack_delay)
         link.on_ack_measured(now)
         acked = 0
         for f in newly:

@@ -7,28 +7,48 @@ instead). The header carries an explicit payload length so truncation and paddin
 here, before any state is touched; every inconsistency raises a `FramingError` subclass whose
 `counter` names the drop counter it feeds.
 
-Version 3 (packing). DATA frames have a short header of their own; ACK, PROBE and
-TIME_SENSITIVE frames keep the version 2 header unchanged.
+Version 3 (packing) gave DATA frames a short header of their own. Version 4 (hop ACKs): ACK
+and PROBE frames take the short header too, their bodies are compact (varints), and a DATA
+frame may carry an ACK for the other direction in front of its segments (flag bit 6), so a
+peer with data to send sends no ACK frame of its own. TIME_SENSITIVE frames keep the long
+header.
 
-Common header (36 bytes; ACK, PROBE, TIME_SENSITIVE): magic 2s, version B, flags B,
-sender_id I, epoch Q, seq Q, msg_id I, chunk_index H, chunk_count H, topic_id H, payload_len H.
-DATA header (26 bytes): magic 2s, version B, flags B, sender_id I, epoch Q, seq Q,
-payload_len H.
-flags: bits 0-1 frame type, bit 2 authenticated, bits 3-4 codec, bit 5 channel, 6-7 zero;
-codec and channel are zero in every frame type (a DATA frame's messages carry their own).
+Short header (26 bytes; DATA, ACK, PROBE): magic 2s, version B, flags B, sender_id I,
+epoch Q, seq Q, payload_len H. For DATA, seq is the ARQ sequence number; for ACK and PROBE
+the sender's control counter (a sliding replay window at the receiver).
+Long header (36 bytes; TIME_SENSITIVE): magic 2s, version B, flags B, sender_id I, epoch Q,
+seq Q, msg_id I, chunk_index H, chunk_count H, topic_id H, payload_len H.
+flags: bits 0-1 frame type, bit 2 authenticated, bits 3-4 codec, bit 5 channel, bit 6 a
+piggybacked ACK (DATA only), bit 7 zero; codec and channel are zero in every frame type (a
+DATA frame's messages carry their own).
 
-A DATA payload is one or more *segments*, back to back, filling it exactly: each is a piece
-(or the whole) of one message, so a datagram may carry the tail of one message and the start
-of the next, or several small messages whole. A segment (`encode_segment_header`):
-seg_flags B (bits 0-1 codec, bit 2 channel Envelope/Ack, 3-7 zero), msg_id I, topic_id H,
-then three unsigned LEB128 varints (minimal, at most 5 bytes, < 2^32): total (the message's
-size), offset (of this piece in the message) and length (of this piece), then `length`
-bytes. A message's pieces never overlap; the message is complete when its pieces cover
-[0, total). Strictness (`decode_segments`, `SegmentError`): no segment, a segment header or
-piece overrunning the payload, reserved bits, overlong or oversized varints, an empty piece
-of a non-empty message, a piece past its message's end, and one msg_id twice in a datagram.
-The ARQ is per datagram: a retransmission repeats the datagram byte for byte, all its
-segments included.
+An ACK body (`encode_ack`, the whole payload of an ACK frame, or the front of a DATA payload
+with bit 6): acked_epoch I (the low 32 bits of the epoch of the stream it acknowledges), then
+unsigned LEB128 varints (minimal): cum (every seq below it arrived; 0: no session; at most
+10 bytes, < 2^64), ack_delay_us (how long ago, in microseconds, the latest datagram it
+reports arrived: the sender subtracts it from its round-trip sample; at most 5 bytes,
+< 2^32) and mask_len (at most 8192), then mask_len bytes of bitmap, little endian, bit i
+meaning seq cum + 1 + i arrived; its last byte is not zero. Strictness (`AckError`,
+counter `bad_ack`): overlong, oversized or truncated varints, a bitmap overrunning the body
+or with a zero last byte, anything after an ACK frame's body, and a piggybacked ACK with no
+segment after it.
+A PROBE body (`encode_probe`): echo Q (the receiver's epoch as last heard, 0 if never), then
+base (the sender's lowest unacknowledged seq) as a varint (at most 10 bytes), nothing after
+(`ProbeError`, counter `bad_probe`).
+
+A DATA payload (after its ACK, if any) is one or more *segments*, back to back, filling it
+exactly: each is a piece (or the whole) of one message, so a datagram may carry the tail of
+one message and the start of the next, or several small messages whole. A segment
+(`encode_segment_header`): seg_flags B (bits 0-1 codec, bit 2 channel Envelope/Ack, 3-7
+zero), msg_id I, topic_id H, then three unsigned LEB128 varints (minimal, at most 5 bytes,
+< 2^32): total (the message's size), offset (of this piece in the message) and length (of
+this piece), then `length` bytes. A message's pieces never overlap; the message is complete
+when its pieces cover [0, total). Strictness (`decode_segments`, `SegmentError`): no
+segment, a segment header or piece overrunning the payload, reserved bits, overlong or
+oversized varints, an empty piece of a non-empty message, a piece past its message's end,
+and one msg_id twice in a datagram.
+The ARQ is per datagram: a retransmission repeats the datagram's segments byte for byte
+(same seq); a piggybacked ACK in it is built afresh when it leaves (or left out).
 
 A TIME_SENSITIVE frame is one whole sample, never retransmitted: seq is the sender's own
 counter for such frames (a sliding replay window at the receiver), msg_id the sample's number
@@ -50,7 +70,8 @@ from achord_mm_bridge import varint
 MAGIC = b'\xacH'
 # 2: DATA frames carry Envelopes and Acks in their compact form (compact_messages.py).
 # 3: DATA frames have their own short header and carry segments of several messages.
-VERSION = 3
+# 4: ACK and PROBE frames take the short header, compact bodies; ACKs ride in DATA frames.
+VERSION = 4
 HEADER = struct.Struct('!2sBBIQQIHHHH')
 HEADER_BYTES = HEADER.size
 DATA_HEADER = struct.Struct('!2sBBIQQH')
@@ -65,10 +86,19 @@ FLAG_AUTH = 0x04
 FLAG_CODEC_SHIFT = 3
 FLAG_CODEC_MASK = 0x18
 FLAG_CHANNEL = 0x20
-FLAG_RESERVED = 0xC0
+FLAG_ACK = 0x40
+FLAG_RESERVED = 0x80
 
-ACK_FIXED = struct.Struct('!QQ')
-PROBE_BODY = struct.Struct('!QQ')
+ACK_EPOCH = struct.Struct('!I')
+MAX_SEQ_VARINT_BYTES = 10
+MAX_SEQ = 2**64 - 1
+MAX_ACK_DELAY_VARINT_BYTES = 5
+MAX_ACK_DELAY_US = 0xFFFFFFFF
+#: A bitmap of 65536 bits: the receiver's window (peer_link.MAX_WINDOW) and no more.
+MAX_ACK_MASK_BYTES = 8192
+#: The smallest ACK body: epoch and three one-byte varints.
+MIN_ACK_BYTES = ACK_EPOCH.size + 3
+PROBE_ECHO = struct.Struct('!Q')
 # hop epoch, source epoch, age ms, lifespan ms, then the lengths of source, destination, topic
 TS_FIXED = struct.Struct('!QQHHBBB')
 MAX_TS_MS = 0xFFFF
@@ -142,6 +172,18 @@ class SegmentError(FramingError):
     counter = 'bad_segment'
 
 
+class AckError(FramingError):
+    """An ACK body (a frame's or a piggybacked one) that is not well formed."""
+
+    counter = 'bad_ack'
+
+
+class ProbeError(FramingError):
+    """A PROBE body that is not well formed."""
+
+    counter = 'bad_probe'
+
+
 class Header(NamedTuple):
     """Decoded header fields."""
 
@@ -170,17 +212,26 @@ class Header(NamedTuple):
         """Return the channel of a DATA frame's message."""
         return Channel.ACK if self.flags & FLAG_CHANNEL else Channel.ENVELOPE
 
+    @property
+    def carries_ack(self) -> bool:
+        """Return whether a DATA frame's payload starts with an ACK."""
+        return bool(self.flags & FLAG_ACK)
+
 
 def make_flags(frame_type: FrameType, *, authenticated: bool, codec: int = 0,
-               channel: Channel = Channel.ENVELOPE) -> int:
+               channel: Channel = Channel.ENVELOPE, carries_ack: bool = False) -> int:
     """Combine flag fields into the header byte."""
     if not 0 <= codec <= 3:
         raise ValueError(f'codec id {codec} does not fit the header (0..3)')
+    if carries_ack and frame_type is not FrameType.DATA:
+        raise ValueError('only a DATA frame carries a piggybacked ACK')
     flags = int(frame_type) | (codec << FLAG_CODEC_SHIFT)
     if authenticated:
         flags |= FLAG_AUTH
     if channel is Channel.ACK:
         flags |= FLAG_CHANNEL
+    if carries_ack:
+        flags |= FLAG_ACK
     return flags
 
 
@@ -193,7 +244,7 @@ def pack_header(flags: int, sender_id: int, epoch: int, seq: int, msg_id: int,
 
 def pack_data_header(flags: int, sender_id: int, epoch: int, seq: int,
                      payload_len: int) -> bytes:
-    """Encode a DATA header; the caller appends the segments and the tag."""
+    """Encode a short header (DATA, ACK, PROBE); the caller appends the payload and the tag."""
     return DATA_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch, seq, payload_len)
 
 
@@ -227,7 +278,9 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
     frame_type = flags & FLAG_TYPE_MASK
     if flags & (FLAG_CODEC_MASK | FLAG_CHANNEL):
         raise ContradictoryError('codec or channel set in a frame header')
-    if frame_type == FrameType.DATA:
+    if flags & FLAG_ACK and frame_type != FrameType.DATA:
+        raise ContradictoryError('piggybacked-ACK flag on a frame other than DATA')
+    if frame_type != FrameType.TIME_SENSITIVE:
         head_bytes = DATA_HEADER_BYTES
         _m, _v, _f, sender_id, epoch, seq, payload_len = DATA_HEADER.unpack_from(datagram)
         msg_id = chunk_index = chunk_count = topic_id = 0
@@ -245,12 +298,12 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
     if frame_type == FrameType.DATA:
         if payload_len == 0:
             raise SegmentError('DATA frame without a segment')
-    elif frame_type == FrameType.ACK or frame_type == FrameType.PROBE:
-        if msg_id or chunk_index or chunk_count or topic_id:
-            raise ContradictoryError('control frame with message fields set')
-        fixed = ACK_FIXED.size if frame_type == FrameType.ACK else PROBE_BODY.size
-        if payload_len < fixed or (frame_type == FrameType.PROBE and payload_len != fixed):
-            raise ContradictoryError(f'control frame body of {payload_len} bytes')
+    elif frame_type == FrameType.ACK:
+        if payload_len < MIN_ACK_BYTES:
+            raise AckError(f'ACK body of {payload_len} bytes')
+    elif frame_type == FrameType.PROBE:
+        if payload_len < PROBE_ECHO.size + 1:
+            raise ProbeError(f'PROBE body of {payload_len} bytes')
     else:  # TIME_SENSITIVE: the two type bits allow no other value
         if chunk_index or chunk_count != 1:
             raise ContradictoryError('time-sensitive frame with chunk fields set')
@@ -357,23 +410,123 @@ def decode_segments(payload: memoryview | bytes) -> list[Segment]:
     return segments
 
 
-def encode_ack_body(acked_epoch: int, cum: int, mask: int, max_bytes: int) -> bytes:
+class Ack(NamedTuple):
+    """A decoded ACK body (module docstring): what arrived of one stream, and how late."""
+
+    #: The low 32 bits of the acknowledged stream's epoch (`epoch_tag`).
+    epoch_tag: int
+    cum: int
+    mask: int
+    delay_us: int
+
+    @property
+    def delay_s(self) -> float:
+        """Return the reported ACK delay in seconds."""
+        return self.delay_us * 1e-6
+
+
+def epoch_tag(epoch: int) -> int:
+    """Return what an ACK carries of the epoch it acknowledges (its low 32 bits)."""
+    return epoch & 0xFFFFFFFF
+
+
+def encode_ack(acked_epoch: int, cum: int, mask: int, delay_s: float, *,
+               max_mask_bytes: int = MAX_ACK_MASK_BYTES) -> bytes:
     """
-    Encode a selective ACK: every seq < cum received, bit i of mask means cum + 1 + i.
+    Encode an ACK body: every seq < cum arrived, bit i of mask means cum + 1 + i.
 
-    The bitmap is cut to `max_bytes`; a sender reads missing bits as not yet known.
+    The bitmap is cut to `max_mask_bytes` (and to MAX_ACK_MASK_BYTES); a sender reads
+    missing bits as not yet known. The delay saturates at MAX_ACK_DELAY_US.
     """
-    length = min((mask.bit_length() + 7) // 8, max_bytes)
-    if length * 8 < mask.bit_length():
-        mask &= (1 << (length * 8)) - 1
-    return ACK_FIXED.pack(acked_epoch, cum) + mask.to_bytes(length, 'little')
+    if not 0 <= cum <= MAX_SEQ:
+        raise ValueError(f'cumulative seq {cum} out of range')
+    limit = min(max_mask_bytes, MAX_ACK_MASK_BYTES)
+    if mask.bit_length() > limit * 8:
+        mask &= (1 << (limit * 8)) - 1
+    length = (mask.bit_length() + 7) // 8
+    out = bytearray(ACK_EPOCH.pack(epoch_tag(acked_epoch)))
+    varint.put(cum, out)
+    varint.put(min(MAX_ACK_DELAY_US, max(0, round(delay_s * 1e6))), out)
+    varint.put(length, out)
+    out += mask.to_bytes(length, 'little')
+    return bytes(out)
 
 
-def decode_ack_body(body: memoryview | bytes) -> tuple[int, int, int]:
-    """Return (acked_epoch, cum, mask) from an ACK payload."""
-    acked_epoch, cum = ACK_FIXED.unpack_from(body)
-    mask = int.from_bytes(body[ACK_FIXED.size:], 'little')
-    return acked_epoch, cum, mask
+def _ack_varint(view: memoryview, at: int, end: int, max_bytes: int, limit: int,
+                what: str) -> tuple[int, int]:
+    try:
+        value, at = varint.get(view, at, end, max_bytes=max_bytes, minimal=True)
+    except varint.VarintError as error:
+        raise AckError(f'ACK {what}: {error}') from None
+    if value > limit:
+        raise AckError(f'ACK {what} {value} out of range')
+    return value, at
+
+
+def decode_ack(body: memoryview | bytes, at: int = 0) -> tuple[Ack, int]:
+    """Decode the ACK body at `at`; return it and where it ends, or raise AckError."""
+    view = memoryview(body)
+    end = len(view)
+    if at + MIN_ACK_BYTES > end:
+        raise AckError(f'ACK body of {end - at} bytes')
+    (tag,) = ACK_EPOCH.unpack_from(view, at)
+    cum, at = _ack_varint(view, at + ACK_EPOCH.size, end, MAX_SEQ_VARINT_BYTES, MAX_SEQ,
+                          'cumulative seq')
+    delay, at = _ack_varint(view, at, end, MAX_ACK_DELAY_VARINT_BYTES, MAX_ACK_DELAY_US,
+                            'delay')
+    length, at = _ack_varint(view, at, end, 2, MAX_ACK_MASK_BYTES, 'bitmap length')
+    if at + length > end:
+        raise AckError('ACK bitmap overruns the body')
+    if length and view[at + length - 1] == 0:
+        raise AckError('ACK bitmap with a zero last byte')
+    mask = int.from_bytes(view[at:at + length], 'little')
+    return Ack(tag, cum, mask, delay), at + length
+
+
+def decode_ack_frame(payload: memoryview | bytes) -> Ack:
+    """Decode an ACK frame's payload: one ACK body and nothing after it."""
+    ack, end = decode_ack(payload)
+    if end != len(payload):
+        raise AckError(f'{len(payload) - end} bytes after the ACK body')
+    return ack
+
+
+def decode_data_payload(header: Header, payload: memoryview | bytes
+                        ) -> tuple[Ack | None, list[Segment]]:
+    """Split a DATA payload into its piggybacked ACK (None without one) and its segments."""
+    if not header.flags & FLAG_ACK:
+        return None, decode_segments(payload)
+    ack, end = decode_ack(payload)
+    if end == len(payload):
+        raise AckError('piggybacked ACK without a segment after it')
+    return ack, decode_segments(memoryview(payload)[end:])
+
+
+def encode_probe(echo: int, base: int) -> bytes:
+    """Encode a PROBE body: the receiver's epoch as last heard, the sender's lowest seq."""
+    if not 0 <= base <= MAX_SEQ:
+        raise ValueError(f'base seq {base} out of range')
+    out = bytearray(PROBE_ECHO.pack(echo))
+    varint.put(base, out)
+    return bytes(out)
+
+
+def decode_probe(payload: memoryview | bytes) -> tuple[int, int]:
+    """Return (echo, base) from a PROBE payload, or raise ProbeError."""
+    view = memoryview(payload)
+    if len(view) <= PROBE_ECHO.size:
+        raise ProbeError(f'PROBE body of {len(view)} bytes')
+    (echo,) = PROBE_ECHO.unpack_from(view)
+    try:
+        base, end = varint.get(view, PROBE_ECHO.size, len(view),
+                               max_bytes=MAX_SEQ_VARINT_BYTES, minimal=True)
+    except varint.VarintError as error:
+        raise ProbeError(f'PROBE base: {error}') from None
+    if base > MAX_SEQ:
+        raise ProbeError(f'PROBE base {base} out of range')
+    if end != len(view):
+        raise ProbeError(f'{len(view) - end} bytes after the PROBE body')
+    return echo, base
 
 
 class TsBody(NamedTuple):

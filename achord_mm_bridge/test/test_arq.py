@@ -156,6 +156,38 @@ def test_an_ack_faster_than_any_round_trip_marks_the_retransmission_spurious():
     assert sender.rtt_sample == pytest.approx(0.35)
 
 
+def test_the_reported_ack_delay_is_taken_off_the_rtt_and_added_to_the_timeout():
+    sender = _sender()
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.045, ack_delay=0.025)  # the peer held it 25 ms
+    assert sender.rtt_sample == pytest.approx(0.020)
+    rto = sender.rto
+    assert rto.srtt == pytest.approx(0.020) and rto.min_rtt == pytest.approx(0.020)
+    assert rto.ack_delay == pytest.approx(0.025)
+    big = RtoEstimator(initial_s=1.0, min_s=0.001)
+    big.sample(0.045, 0.025)
+    assert big.rto == pytest.approx(0.020 + 4 * 0.010 + 0.025)
+    # The peak decays: a run of immediate ACKs brings the timeout back to the path's.
+    for _ in range(40):
+        big.sample(0.020, 0.0)
+    assert big.ack_delay < 0.001
+    # A delay longer than the whole sample (a clock step, a confused peer) leaves 0, not less.
+    assert big.sample(0.010, 0.5) == 0.0
+
+
+def test_an_acks_reported_delay_counts_when_judging_a_retransmission_spurious():
+    sender = _sender()
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.1)  # min RTT 100 ms
+    _send(sender, 1, now=1.0)  # seq 2
+    sender.check_timeouts(1.3)
+    sender.pop_retransmission(1.3)
+    # 150 ms after the copy, but the peer says it held the ACK 80 ms: only 70 ms of path.
+    sender.on_ack(3, 0, 1.45, ack_delay=0.08)
+    assert sender.spurious == 1
+    assert sender.rtt_sample == pytest.approx(0.45 - 0.08)
+
+
 def test_delivery_rate_is_bytes_acknowledged_over_the_interval():
     sender = _sender(window=1000)
     for i in range(5):  # one datagram (2 bytes + 28 of IP/UDP) every 10 ms
@@ -212,14 +244,17 @@ def test_sender_and_receiver_agree_under_random_loss(seed):
 def test_receiver_schedules_acks():
     receiver = ArqReceiver(span=100, ack_every=2, ack_delay_s=0.01)
     receiver.window.start(1)
+    assert receiver.ack_delay(0.0) == 0.0 and not receiver.ack_pending
     receiver.on_data(1, 0.0)
-    assert receiver.ack_due == pytest.approx(0.01)
+    assert receiver.ack_due == pytest.approx(0.01) and receiver.ack_pending
     receiver.on_data(2, 0.001)
     assert receiver.ack_due == 0.001
+    assert receiver.ack_delay(0.004) == pytest.approx(0.003)  # since the latest arrival
     receiver.ack_sent()
     assert receiver.ack_due == math.inf
     assert receiver.on_data(2, 0.5) is Verdict.TOO_OLD
     assert receiver.ack_due == pytest.approx(0.51)
+    assert receiver.ack_delay(0.5) == pytest.approx(0.499)  # a duplicate is no arrival
 
 
 def test_liveness_goes_down_after_silence_and_up_at_once():

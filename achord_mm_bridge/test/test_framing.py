@@ -1,13 +1,16 @@
 """The datagram header decodes strictly: every malformed input raises its own error."""
 
-from achord_mm_bridge import framing
+from achord_mm_bridge import framing, varint
 from achord_mm_bridge.framing import (
-    BadMagicError, Channel, ContradictoryError, DATA_HEADER_BYTES, decode, decode_ack_body,
-    decode_segments, decode_ts_body, encode_ack_body, encode_segment_header, encode_ts_body,
+    Ack, AckError, BadMagicError, Channel, ContradictoryError, DATA_HEADER_BYTES, decode,
+    decode_ack, decode_ack_frame, decode_data_payload, decode_probe, decode_segments,
+    decode_ts_body, encode_ack, encode_probe, encode_segment_header, encode_ts_body, epoch_tag,
     FrameType, HEADER_BYTES, make_flags, OversizedError, pack_data_header, pack_header,
-    TAG_BYTES, TruncatedError, WrongVersionError)
+    ProbeError, SegmentError, TAG_BYTES, TruncatedError, WrongVersionError)
 from hypothesis import given, strategies as st
 import pytest
+
+SEGMENT = encode_segment_header(0, 3, 11, 5, 0, 5) + b'hello'
 
 
 def _data(payload=None, *, tag=b'T' * TAG_BYTES, flags=None):
@@ -45,9 +48,9 @@ def test_truncated_datagram_is_refused():
         decode(raw[:-1], tag_bytes=TAG_BYTES)
     with pytest.raises(TruncatedError):
         decode(raw[:DATA_HEADER_BYTES - 1], tag_bytes=TAG_BYTES)
-    ack = make_flags(FrameType.ACK, authenticated=False)
-    with pytest.raises(TruncatedError):  # longer than a DATA header, shorter than its own
-        decode(pack_header(ack, 1, 1, 1, 0, 0, 0, 0, 16)[:HEADER_BYTES - 1], tag_bytes=0)
+    ts = make_flags(FrameType.TIME_SENSITIVE, authenticated=False)
+    with pytest.raises(TruncatedError):  # longer than the short header, shorter than its own
+        decode(pack_header(ts, 1, 1, 1, 0, 0, 1, 0, 16)[:HEADER_BYTES - 1], tag_bytes=0)
 
 
 def test_padded_and_oversized_datagrams_are_refused():
@@ -64,7 +67,7 @@ def test_wrong_magic_and_version_are_refused():
     with pytest.raises(BadMagicError):
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     raw = bytearray(_data())
-    raw[2] = framing.VERSION - 1  # version 2: one chunk per DATA datagram, 36-byte header
+    raw[2] = framing.VERSION - 1  # version 3: 36-byte ACK and PROBE headers, no piggyback
     with pytest.raises(WrongVersionError) as info:
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     assert info.value.counter == 'wrong_version'
@@ -81,12 +84,17 @@ def test_contradictory_fields_are_refused():
     with pytest.raises(framing.SegmentError):
         decode(_data(b''), tag_bytes=TAG_BYTES)  # DATA without a segment
     ack = make_flags(FrameType.ACK, authenticated=False)
-    bad_ack = pack_header(ack, 1, 1, 1, 9, 0, 0, 0, 16) + bytes(16)
-    with pytest.raises(ContradictoryError):
-        decode(bad_ack, tag_bytes=0)
-    short_ack = pack_header(ack, 1, 1, 1, 0, 0, 0, 0, 4) + bytes(4)
-    with pytest.raises(ContradictoryError):
+    body = encode_ack(5, 1, 0, 0.0)
+    with pytest.raises(ContradictoryError):  # only DATA carries a piggybacked ACK
+        decode(pack_data_header(ack | framing.FLAG_ACK, 1, 1, 1, len(body)) + body, tag_bytes=0)
+    short_ack = pack_data_header(ack, 1, 1, 1, 4) + bytes(4)
+    with pytest.raises(AckError) as info:
         decode(short_ack, tag_bytes=0)
+    assert info.value.counter == 'bad_ack'
+    probe = make_flags(FrameType.PROBE, authenticated=False)
+    with pytest.raises(ProbeError) as info:
+        decode(pack_data_header(probe, 1, 1, 1, 8) + bytes(8), tag_bytes=0)
+    assert info.value.counter == 'bad_probe'
     unknown = pack_header(3, 1, 1, 1, 0, 0, 0, 0, 0)
     with pytest.raises(ContradictoryError):
         decode(unknown, tag_bytes=0)
@@ -100,12 +108,125 @@ def test_random_bytes_never_raise_anything_but_framing_errors(raw):
         pass
 
 
-@given(st.integers(0, 2**64 - 1), st.integers(0, 2**63), st.integers(0, 2**4000))
-def test_ack_body_round_trips(epoch, cum, mask):
-    body = encode_ack_body(epoch, cum, mask, max_bytes=1000)
-    got_epoch, got_cum, got_mask = decode_ack_body(body)
-    assert (got_epoch, got_cum) == (epoch, cum)
-    assert got_mask == mask & ((1 << 8000) - 1)
+@given(st.integers(0, 2**64 - 1), st.integers(0, 2**64 - 1), st.integers(0, 2**4000),
+       st.floats(0, 1e4, allow_nan=False))
+def test_ack_body_round_trips(epoch, cum, mask, delay_s):
+    body = encode_ack(epoch, cum, mask, delay_s, max_mask_bytes=300)
+    ack = decode_ack_frame(body)
+    assert (ack.epoch_tag, ack.cum) == (epoch_tag(epoch), cum)
+    assert ack.mask == mask & ((1 << 2400) - 1)
+    assert ack.delay_us == min(framing.MAX_ACK_DELAY_US, round(delay_s * 1e6))
+
+
+def test_a_typical_ack_is_ten_bytes_and_its_frame_has_the_short_header():
+    body = encode_ack(2**62 + 7, 3000, 0b1011, 0.0042)
+    assert len(body) == 4 + 2 + 2 + 1 + 1
+    assert decode_ack_frame(body) == Ack(epoch_tag(2**62 + 7), 3000, 0b1011, 4200)
+    flags = make_flags(FrameType.ACK, authenticated=True)
+    raw = pack_data_header(flags, 7, 99, 12, len(body)) + body + b'T' * TAG_BYTES
+    header, payload, _ = decode(raw, tag_bytes=TAG_BYTES)
+    assert header.frame_type is FrameType.ACK and header.seq == 12
+    assert len(raw) == DATA_HEADER_BYTES + 10 + TAG_BYTES
+
+
+def _varints(*values):
+    out = bytearray()
+    for v in values:
+        varint.put(v, out)
+    return bytes(out)
+
+
+EPOCH = b'\0\0\0\5'
+
+
+@pytest.mark.parametrize('body, why', [
+    (EPOCH + b'\x80', 'truncated varint'),
+    (EPOCH + b'\x81\x00' + _varints(0, 0), 'overlong cum'),
+    (EPOCH + _varints(1) + b'\x80\x00' + _varints(0), 'overlong delay'),
+    (EPOCH + _varints(2**64) + _varints(0, 0), 'cum past 2^64 - 1'),
+    (EPOCH + _varints(1, 2**32, 0), 'delay past 2^32 - 1'),
+    (EPOCH + b'\x80' * 10 + b'\x01' + _varints(0, 0), 'cum varint of 11 bytes'),
+    (EPOCH + _varints(1, 0, 8193) + b'\x01' * 8193, 'bitmap longer than the window'),
+    (EPOCH + _varints(1, 0, 2) + b'\x01', 'bitmap overruns the body'),
+    (EPOCH + _varints(1, 0, 2) + b'\x01\x00', 'bitmap with a zero last byte'),
+    (EPOCH + _varints(1, 0, 0) + b'x', 'a byte after the body'),
+    (EPOCH + _varints(1, 0), 'no bitmap length'),
+])
+def test_malformed_ack_bodies_are_refused(body, why):
+    with pytest.raises(AckError):
+        decode_ack_frame(body)
+
+
+@given(st.binary(max_size=64))
+def test_random_ack_bodies_raise_only_ack_errors(raw):
+    try:
+        ack, end = decode_ack(raw)
+    except AckError:
+        return
+    assert end <= len(raw) and ack.mask.bit_length() <= 8 * framing.MAX_ACK_MASK_BYTES
+    assert encode_ack(ack.epoch_tag, ack.cum, ack.mask, ack.delay_s) == bytes(raw[:end])
+
+
+def _piggybacked(ack: bytes, segments: bytes):
+    flags = make_flags(FrameType.DATA, authenticated=False, carries_ack=True)
+    return pack_data_header(flags, 7, 99, 5, len(ack) + len(segments)) + ack + segments
+
+
+def test_a_data_frame_carries_an_ack_in_front_of_its_segments():
+    ack = encode_ack(99, 41, 0b101, 0.003)
+    header, payload, _ = decode(_piggybacked(ack, SEGMENT), tag_bytes=0)
+    assert header.carries_ack
+    got, segments = decode_data_payload(header, payload)
+    assert got == Ack(99, 41, 0b101, 3000)
+    assert [bytes(s.data) for s in segments] == [b'hello']
+    plain, _, _ = decode(_data(SEGMENT, tag=b''), tag_bytes=0)
+    assert decode_data_payload(plain, _data(SEGMENT, tag=b'')[DATA_HEADER_BYTES:])[0] is None
+    with pytest.raises(ValueError):
+        make_flags(FrameType.ACK, authenticated=False, carries_ack=True)
+
+
+def test_a_piggybacked_ack_needs_a_segment_and_well_formed_bytes():
+    ack = encode_ack(99, 41, 0b101, 0.003)
+    header, payload, _ = decode(_piggybacked(ack, b''), tag_bytes=0)
+    with pytest.raises(AckError):  # an ACK alone goes in an ACK frame
+        decode_data_payload(header, payload)
+    header, payload, _ = decode(_piggybacked(ack[:-1], SEGMENT), tag_bytes=0)
+    with pytest.raises(framing.FramingError):  # the bitmap eats the segment's first byte
+        decode_data_payload(header, payload)
+    header, payload, _ = decode(_piggybacked(ack, SEGMENT[:-1]), tag_bytes=0)
+    with pytest.raises(SegmentError):
+        decode_data_payload(header, payload)
+
+
+@given(st.binary(max_size=200))
+def test_random_piggybacked_payloads_raise_only_framing_errors(raw):
+    header, payload, _ = decode(_piggybacked(b'', raw or b'x'), tag_bytes=0)
+    try:
+        decode_data_payload(header, payload)
+    except framing.FramingError:
+        pass
+
+
+@given(st.integers(0, 2**64 - 1), st.integers(0, 2**64 - 1))
+def test_probe_body_round_trips(echo, base):
+    assert decode_probe(encode_probe(echo, base)) == (echo, base)
+
+
+def test_malformed_probe_bodies_are_refused():
+    good = encode_probe(5, 300)
+    assert len(good) == 8 + 2
+    for body in (good[:8], good[:-1], good + b'\0', bytes(8) + b'\x80\x00',
+                 bytes(8) + _varints(2**64)):
+        with pytest.raises(ProbeError):
+            decode_probe(body)
+
+
+@given(st.binary(max_size=40))
+def test_random_probe_bodies_raise_only_probe_errors(raw):
+    try:
+        decode_probe(raw)
+    except ProbeError:
+        pass
 
 
 def _ts_frame(*, index: int = 0, count: int = 1, flags_extra: int = 0,

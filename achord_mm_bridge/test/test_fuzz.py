@@ -6,7 +6,8 @@ import struct
 import time
 
 from achord_mm_bridge.framing import (
-    DATA_HEADER, encode_segment_header, HEADER, MAGIC, VERSION)
+    DATA_HEADER, encode_ack, encode_probe, encode_segment_header, FLAG_ACK, HEADER, MAGIC,
+    VERSION)
 from achord_mm_bridge.transport import Transport
 from simnet import make_pair, SimNet
 from test_transport import _collect, _engine, _free_port
@@ -27,7 +28,7 @@ def _established(seed):
 
 
 def _mutate(rng, datagram):
-    kind = rng.randrange(9)
+    kind = rng.randrange(11)
     raw = bytearray(datagram)
     if kind == 0:  # flip bits
         for _ in range(rng.randint(1, 4)):
@@ -62,10 +63,43 @@ def _mutate(rng, datagram):
         head = DATA_HEADER.pack(MAGIC, VERSION, rng.choice([0, 4]), rng.getrandbits(32),
                                 rng.getrandbits(64), rng.getrandbits(64), len(body))
         return head + body + rng.randbytes(16)
+    elif kind == 9:  # short-header ACK or PROBE with a plausible body, random tag
+        if rng.random() < 0.5:
+            body = encode_ack(rng.getrandbits(64), rng.getrandbits(rng.choice([8, 64])),
+                              rng.getrandbits(rng.randrange(200)), rng.random())
+            flags = 1
+        else:
+            body = encode_probe(rng.getrandbits(64), rng.getrandbits(rng.choice([8, 64])))
+            flags = 2
+        body = _damage(rng, body)
+        head = DATA_HEADER.pack(MAGIC, VERSION, flags | rng.choice([0, 4]), rng.getrandbits(32),
+                                rng.getrandbits(64), rng.getrandbits(64), len(body))
+        return head + body + rng.randbytes(16)
+    elif kind == 10:  # DATA with a plausible piggybacked ACK and segment, random tag
+        body = _damage(rng, encode_ack(rng.getrandbits(64), rng.getrandbits(16),
+                                       rng.getrandbits(64), rng.random()))
+        body += encode_segment_header(0, rng.getrandbits(32), 1, 10, 0, 10) + bytes(10)
+        head = DATA_HEADER.pack(MAGIC, VERSION, FLAG_ACK | rng.choice([0, 4]),
+                                rng.getrandbits(32), rng.getrandbits(64), rng.getrandbits(64),
+                                len(body))
+        return head + body + rng.randbytes(16)
     elif kind == 6:  # replay as is
         return bytes(datagram)
     else:  # pure noise
         return rng.randbytes(rng.randint(0, 1500))
+    return bytes(raw)
+
+
+def _damage(rng, body: bytes) -> bytes:
+    """Leave a body as it is, or flip a byte, cut it or extend it."""
+    raw = bytearray(body)
+    how = rng.randrange(4)
+    if how == 1:
+        raw[rng.randrange(len(raw))] = rng.randrange(256)
+    elif how == 2:
+        del raw[rng.randrange(len(raw)):]
+    elif how == 3:
+        raw += rng.randbytes(rng.randint(1, 8))
     return bytes(raw)
 
 
