@@ -17,8 +17,12 @@ timestamps on the wire). Every ACK also yields a delivery-rate sample for path_r
 ACKs (protocol v4) report how long the receiver held them (`ack_delay_s`: since the latest
 datagram they report arrived, measured inside the receiver's engine): the sender takes that
 off its round-trip sample, so SRTT and RTTVAR describe the path, and adds the largest delay
-the peer has lately reported back into the timeout, as QUIC does with max_ack_delay. ACKs
-also ride in DATA frames going the other way (engine.py).
+the peer has lately reported back into the timeout, as QUIC does with max_ack_delay. The
+receiver holds an ACK up to `ack_delay_s` after the first datagram it has not yet
+acknowledged, sends it at once after `ack_every` new datagrams, and also at once when an
+arrival makes a hole `DUPTHRESH` datagrams old (the moment the sender may retransmit it): a
+lazy ACK policy costs no loss-recovery time. ACKs also ride in DATA frames going the other
+way (engine.py).
 """
 
 from __future__ import annotations
@@ -31,6 +35,9 @@ from achord_mm_bridge.auth import ReplayWindow, Verdict
 
 # IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
 WIRE_OVERHEAD_BYTES = 28
+#: A hole with this many later datagrams acknowledged is lost (fast retransmit); the
+#: receiver acknowledges at once when an arrival makes a hole this old.
+DUPTHRESH = 3
 
 
 class RtoEstimator:
@@ -397,17 +404,23 @@ class ArqReceiver:
     Receiver half towards one peer: which seqs arrived, and when to say so.
 
     An ACK is due `ack_delay_s` after the first datagram not yet acknowledged, at once after
-    `ack_every` of them, and soon after a duplicate (the sender missed an ACK). Any ACK the
-    engine sends, alone or riding in a DATA frame, clears the schedule.
+    `ack_every` of them, at once when an arrival makes a hole `dupthresh` datagrams old (the
+    sender may then retransmit it), and soon after a duplicate (the sender missed an ACK).
+    Any ACK the engine sends, alone or riding in a DATA frame, clears the schedule.
     """
 
-    def __init__(self, *, span: int, ack_every: int, ack_delay_s: float) -> None:
+    def __init__(self, *, span: int, ack_every: int, ack_delay_s: float,
+                 dupthresh: int = DUPTHRESH) -> None:
         self.window = ReplayWindow(span)
         self.ack_every = ack_every
         self.ack_delay_s = ack_delay_s
+        self.dupthresh = dupthresh
         self.unacked = 0
         self.ack_due = math.inf
+        self.highest = 0
         self.last_arrival = -math.inf
+        #: ACKs made due at once by a hole `dupthresh` datagrams old.
+        self.hole_acks = 0
 
     @property
     def ack_pending(self) -> bool:
@@ -424,13 +437,36 @@ class ArqReceiver:
         if verdict is Verdict.ACCEPT:
             self.unacked += 1
             self.last_arrival = now
+            ripe = self._hole_ripe(seq)
             if self.unacked >= self.ack_every:
                 self.ack_due = now
+            elif ripe:
+                self.ack_due = now
+                self.hole_acks += 1
             elif self.ack_due == math.inf:
                 self.ack_due = now + self.ack_delay_s
         elif verdict is Verdict.DUPLICATE or verdict is Verdict.TOO_OLD:
             self.ack_due = min(self.ack_due, now + self.ack_delay_s)
         return verdict
+
+    def _hole_ripe(self, seq: int) -> bool:
+        # Whether a new highest seq makes some hole exactly old enough for the sender's
+        # fast retransmit: a missing seq in (previous highest, seq] shifted by dupthresh.
+        previous = self.highest
+        if seq <= previous:
+            return False
+        self.highest = seq
+        window = self.window
+        cum = window.cum
+        low = max(cum, previous - self.dupthresh + 1)
+        high = seq - self.dupthresh
+        if low > high:
+            return False
+        if low == cum:
+            return True  # cum itself never arrived
+        width = high - low + 1
+        full = (1 << width) - 1
+        return (window.mask >> (low - cum - 1)) & full != full
 
     def ack_now(self) -> None:
         """Ask for an ACK at the next send opportunity (a probe arrived)."""

@@ -67,9 +67,10 @@ BASE_SPECS = (
               minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
     ParamSpec('window', 2048, 'Selective-repeat send window per peer, in datagrams',
               minimum=1, maximum=MAX_WINDOW),
-    ParamSpec('ack_every', 32, 'A datagram ACK goes out after this many new datagrams',
+    ParamSpec('ack_every', 32, 'A hop ACK goes out at once after this many new datagrams',
               minimum=1, maximum=MAX_WINDOW),
-    ParamSpec('ack_delay_s', 0.005, 'Longest a datagram ACK waits, in s',
+    ParamSpec('ack_delay_s', 0.025, 'Longest a hop ACK waits (for a DATA datagram to ride in), '
+              'in s; reported in it and taken off the peer\'s RTT samples',
               minimum=0.0, maximum=1.0),
     ParamSpec('rto_initial_s', 1.0, 'Retransmission timeout before an RTT is measured, s',
               minimum=0.001, maximum=60.0),

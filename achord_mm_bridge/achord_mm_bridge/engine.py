@@ -5,8 +5,10 @@ The bridge protocol without sockets: datagrams in, datagrams and messages out.
 link scheduler, per-topic queues, reassembly) and is driven by three calls with an injected `now`:
 `submit` (a message to send), `receive` (a datagram that arrived) and `poll` (what to send
 now); time-sensitive samples take `submit_latest` and `take_latest` instead (latest
-value wins, lifespan, never retransmitted: no ARQ at all). transport.py only moves bytes
-between this and a socket; the fuzz and loss tests drive it directly, exactly and fast.
+value wins, lifespan, never retransmitted: no ARQ at all). A hop ACK towards a peer rides in
+the first DATA datagram that leaves for it (an ACK frame goes only when none does in time).
+transport.py only moves bytes between this and a socket; the fuzz and loss tests drive it
+directly, exactly and fast.
 """
 
 from __future__ import annotations

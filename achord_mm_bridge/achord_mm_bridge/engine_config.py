@@ -34,7 +34,7 @@ class EngineConfig:
     datagram_bytes: int = 1200
     window: int = 2048
     ack_every: int = 32
-    ack_delay_s: float = 0.005
+    ack_delay_s: float = 0.025
     rto_initial_s: float = 1.0
     rto_min_s: float = 0.2
     rto_max_s: float = 10.0

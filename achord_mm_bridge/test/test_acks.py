@@ -45,11 +45,12 @@ def test_a_peer_with_data_for_the_other_sends_its_acks_inside_it():
     assert acks and all(len(d) <= DATA_HEADER_BYTES + 12 + TAG_BYTES for d in acks)
 
 
-@pytest.mark.parametrize('seed, ack_delay_s', [(1, 0.005), (2, 0.03), (3, 0.005)])
-def test_exactly_once_both_ways_under_loss_reordering_and_duplication(seed, ack_delay_s):
+@pytest.mark.parametrize('seed, ack_delay_s, aead', [
+    (1, 0.005, None), (2, 0.03, None), (3, 0.025, None), (4, 0.025, 'chacha20-poly1305')])
+def test_exactly_once_both_ways_under_loss_reordering_and_duplication(seed, ack_delay_s, aead):
     print('seed', seed)
     rng = random.Random(seed)
-    a, b = make_pair(rate=1e6, ack_delay_s=ack_delay_s)
+    a, b = make_pair(rate=1e6, ack_delay_s=ack_delay_s, aead=aead)
     net = SimNet({'a': a, 'b': b}, loss=rng.uniform(0.05, 0.3), jitter_s=0.01,
                  duplicate=0.1, seed=seed)
     to_b = [b'b%05d' % i + rng.randbytes(rng.randint(0, 6000)) for i in range(120)]
@@ -64,6 +65,7 @@ def test_exactly_once_both_ways_under_loss_reordering_and_duplication(seed, ack_
     assert sorted(d.data for d in b.delivered) == sorted(to_b)
     assert sorted(d.data for d in a.delivered) == sorted(to_a)
     assert a.counters['acks_piggybacked'] > 0 and b.counters['acks_piggybacked'] > 0
+    assert a.links['b'].sender.retransmitted > 0 and b.links['a'].sender.retransmitted > 0
 
 
 def _session(rate=1e6, **overrides):
@@ -187,3 +189,42 @@ def test_malformed_acks_and_probes_are_counted_drops_that_change_nothing():
     b.receive(pack_data_header(data, a.wire_id, a.epoch, link.receiver.window.cum,
                                len(good_ack) + len(segment)) + good_ack + segment, net.now)
     assert b.counters['messages_delivered'] == state[3]['messages_delivered'] + 1
+
+
+def _half_load(ack_delay_s: float, seed: int) -> tuple[int, int, float]:
+    """Run 2 KB every 25 ms and 8 KB every 250 ms over 2 Mbit/s at 10 % loss for 6 s."""
+    a, b = make_pair(rate=250_000.0, ack_delay_s=ack_delay_s, path_rate_control=False)
+    net = SimNet({'a': a, 'b': b}, loss=0.1, seed=seed, delay_s=0.003)
+    net.max_step_s = 0.005  # messages are submitted up to 5 ms late: the same for both
+    assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
+    sent_at: dict[bytes, float] = {}
+    latency = []
+    n = 0
+    due = [net.now, net.now]
+    end = net.now + 6.0
+    while net.now < end or len(latency) < n:
+        for i, (size, period) in enumerate(((2048, 0.025), (8192, 0.25))):
+            if net.now >= due[i] and net.now < end:
+                data = b'%06d' % n + bytes(size - 6)
+                sent_at[data[:6]] = net.now
+                a.submit('b', str(i), data)
+                n += 1
+                due[i] += period
+        net.step()
+        latency += [net.now - sent_at[d.data[:6]] for d in b.delivered]
+        b.delivered.clear()
+    return b.counters['acks_sent'], a.links['b'].sender.retransmitted, sum(latency) / n
+
+
+def test_holding_acks_at_half_load_saves_frames_and_no_repair_time():
+    # The receiver holds an ACK up to ack_delay_s (longer than the 25 ms between messages)
+    # but sends it at once when a hole is three datagrams old: fewer frames, repairs as soon.
+    quick = [_half_load(0.005, seed) for seed in (1, 2, 3)]
+    lazy = [_half_load(0.025, seed) for seed in (1, 2, 3)]
+    print('ack_delay_s 5 ms: ACK frames, retransmissions, mean latency', quick)
+    print('ack_delay_s 25 ms:', lazy)
+    messages = 3 * (240 + 24)
+    assert sum(q[0] for q in quick) > messages  # about one per message and one per hole
+    assert sum(x[0] for x in lazy) < 0.8 * messages
+    assert sum(x[1] for x in lazy) <= 1.1 * sum(q[1] for q in quick)
+    assert sum(x[2] for x in lazy) <= 1.1 * sum(q[2] for q in quick)

@@ -257,6 +257,49 @@ def test_receiver_schedules_acks():
     assert receiver.ack_delay(0.5) == pytest.approx(0.499)  # a duplicate is no arrival
 
 
+def test_an_arrival_that_makes_a_hole_three_datagrams_old_is_acknowledged_at_once():
+    receiver = ArqReceiver(span=100, ack_every=32, ack_delay_s=0.05)
+    receiver.window.start(1)
+    receiver.on_data(1, 0.0)
+    receiver.on_data(3, 0.001)  # 2 is missing: the sender cannot act on one later arrival
+    receiver.on_data(4, 0.002)
+    assert receiver.ack_due == pytest.approx(0.05)
+    receiver.on_data(5, 0.003)  # three later: the sender retransmits 2 once it hears this
+    assert receiver.ack_due == 0.003 and receiver.hole_acks == 1
+    receiver.ack_sent()
+    receiver.on_data(6, 0.004)  # the same hole, older still: nothing new to say
+    assert receiver.ack_due == pytest.approx(0.054)
+    receiver.on_data(10, 0.005)  # 7, 8, 9 missing: 7 is three old at once
+    assert receiver.ack_due == 0.005 and receiver.hole_acks == 2
+    receiver.ack_sent()
+    receiver.on_data(11, 0.006)  # makes 8 three old
+    receiver.ack_sent()
+    receiver.on_data(12, 0.007)  # and 9
+    assert receiver.hole_acks == 4
+    receiver.ack_sent()
+    receiver.on_data(2, 0.008)  # a retransmission fills a hole: no hurry
+    assert receiver.ack_due == pytest.approx(0.058) and receiver.hole_acks == 4
+
+
+@settings(max_examples=200)
+@given(st.lists(st.integers(1, 60), max_size=80, unique=True))
+def test_holes_ripen_exactly_when_the_sender_may_retransmit_them(order):
+    # Model: an ACK is due at once iff an arrival raises the highest seq from h to s and some
+    # seq below s - 2 and above h - 3 (one not yet three old before) is still missing.
+    receiver = ArqReceiver(span=100, ack_every=1000, ack_delay_s=1.0)
+    receiver.window.start(1)
+    arrived: set[int] = set()
+    highest = 0
+    for now, seq in enumerate(order):
+        receiver.ack_sent()
+        receiver.on_data(seq, float(now))
+        arrived.add(seq)
+        ripe = seq > highest and any(
+            m not in arrived for m in range(max(1, highest - 2), seq - 2))
+        highest = max(highest, seq)
+        assert (receiver.ack_due == now) is ripe, (order[:now + 1], seq)
+
+
 def test_liveness_goes_down_after_silence_and_up_at_once():
     live = Liveness(dead_after_s=2.0, keepalive_s=0.5)
     assert live.probe_due(0.0)
