@@ -342,6 +342,10 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         raise ParameterError(
             "parameters 'rto_min_s' <= 'rto_initial_s' <= 'rto_max_s' must hold, found "
             f"{base['rto_min_s']}, {base['rto_initial_s']}, {base['rto_max_s']}")
+    if base['ack_delay_s'] >= base['rto_min_s']:
+        raise _fail('ack_delay_s', base['ack_delay_s'],
+                    f"must be below rto_min_s = {base['rto_min_s']} (a peer that has not yet "
+                    'learnt the delay from the ACKs would time out waiting for them)')
     if base['keepalive_s'] >= base['dead_after_s']:
         raise _fail('keepalive_s', base['keepalive_s'],
                     f"must be below dead_after_s = {base['dead_after_s']} (a quiet peer "

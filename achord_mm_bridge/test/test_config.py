@@ -46,6 +46,16 @@ def test_a_limit_above_the_queue_bound_is_refused():
         build_config(_values(max_message_bytes=128 * 1024 * 1024), epoch=1)
 
 
+def test_hop_ack_parameters_reach_the_engine_and_a_hold_past_the_rto_is_refused():
+    cfg = build_config(_values(ack_every=8, ack_delay_s=0.04), epoch=1)
+    assert (cfg.engine.ack_every, cfg.engine.ack_delay_s) == (8, 0.04)
+    assert build_config(_values(), epoch=1).engine.ack_delay_s == 0.025
+    with pytest.raises(ParameterError, match="'ack_delay_s' = 0.2 must be below rto_min_s"):
+        build_config(_values(ack_delay_s=0.2), epoch=1)
+    with pytest.raises(ParameterError, match="'ack_every' = 0"):
+        build_config(_values(ack_every=0), epoch=1)
+
+
 def _ts(**extra):
     return _values(topic_names=['pose', 'map'], **{
         'topics.pose.data_class': 'time-sensitive',
