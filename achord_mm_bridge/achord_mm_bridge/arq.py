@@ -21,6 +21,16 @@ counts twice) and waits for two more messages when a stream sends one small mess
 time; both left the RTO, at least 200 ms, to find the loss on a link of a few ms. The
 window is zero until the path is seen to reorder (a retransmission found spurious), then
 a quarter of the minimum round trip, growing with each spurious one, at most one srtt.
+
+ACKs (protocol v4) report how long the receiver held them (`ack_delay_s`: since the latest
+datagram they report arrived, measured inside the receiver's engine): the sender takes that
+off its round-trip sample, so SRTT and RTTVAR describe the path, and adds the largest delay
+the peer has lately reported back into the timeout, as QUIC does with max_ack_delay. The
+receiver holds an ACK up to `ack_delay_s` after the first datagram it has not yet
+acknowledged, sends it at once after `ack_every` new datagrams, and also at once when an
+arrival leaves a hole below it (the moment RACK may retransmit it): a
+lazy ACK policy costs no loss-recovery time. ACKs also ride in DATA frames going the other
+way (engine.py).
 """
 
 from __future__ import annotations
@@ -33,6 +43,10 @@ from achord_mm_bridge.auth import ReplayWindow, Verdict
 
 # IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
 WIRE_OVERHEAD_BYTES = 28
+#: The receiver acknowledges at once when an arrival leaves a hole this many datagrams
+#: below it: 1, since the sender's RACK calls a datagram lost as soon as one sent after it
+#: is acknowledged (RFC 5681's immediate ACK for an out-of-order arrival).
+DUPTHRESH = 1
 
 
 class RtoEstimator:
@@ -41,6 +55,8 @@ class RtoEstimator:
     ALPHA = 1 / 8
     BETA = 1 / 4
     K = 4
+    # The peer's reported ACK delay is held at its peak and decays by this per sample.
+    ACK_DELAY_DECAY = 7 / 8
 
     def __init__(self, *, initial_s: float = 1.0, min_s: float = 0.2, max_s: float = 60.0,
                  granularity_s: float = 0.001) -> None:
@@ -53,9 +69,19 @@ class RtoEstimator:
         self.rto = initial_s
         self.backoffs = 0
         self.min_rtt = math.inf
+        #: The largest ACK delay the peer reported lately (peak, decaying), in the timeout.
+        self.ack_delay = 0.0
 
-    def sample(self, rtt: float) -> None:
-        """Take one RTT measurement (never from a retransmitted datagram: Karn)."""
+    def sample(self, rtt: float, ack_delay: float = 0.0) -> float:
+        """
+        Take one RTT measurement (never from a retransmitted datagram: Karn).
+
+        `ack_delay` is how long the peer held the ACK; it is taken off the sample (the peer
+        measures it inside its engine, so what is left is never below the path's round
+        trip) and its peak is added to the timeout. Return the sample taken.
+        """
+        rtt = max(0.0, rtt - ack_delay)
+        self.ack_delay = max(ack_delay, self.ack_delay * self.ACK_DELAY_DECAY)
         if rtt < self.min_rtt:
             self.min_rtt = rtt
         if self.srtt is None:
@@ -66,6 +92,7 @@ class RtoEstimator:
             self.srtt = (1 - self.ALPHA) * self.srtt + self.ALPHA * rtt
         self.backoffs = 0
         self.rto = self._computed()
+        return rtt
 
     def backoff(self) -> None:
         """Double the timeout after it expired (RFC 6298 section 5.5)."""
@@ -79,7 +106,7 @@ class RtoEstimator:
 
     def _computed(self) -> float:
         assert self.srtt is not None
-        rto = self.srtt + max(self.granularity_s, self.K * self.rttvar)
+        rto = self.srtt + max(self.granularity_s, self.K * self.rttvar) + self.ack_delay
         return min(max(rto, self.min_s), self.max_s)
 
 
@@ -88,13 +115,17 @@ class InFlight:
 
     # sent_at is the timer (reset when queued for retransmission); tx_at the last actual
     # transmission, prev_tx_at the one before; delivered / delivered_at / first_sent_at the
-    # sender's delivery state at tx_at (BBR's delivery-rate sample).
-    __slots__ = ('seq', 'datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
-                 'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at')
+    # sender's delivery state at tx_at (BBR's delivery-rate sample). `body` is what a
+    # retransmission repeats when the datagram is rebuilt (engine: the segments, without the
+    # ACK that rode along); `seq` its sequence number.
+    __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
+                 'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at', 'seq', 'body')
 
-    def __init__(self, seq: int, datagram: bytes, sent_at: float, size: int, msg: Any) -> None:
-        self.seq = seq
+    def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any, *, seq: int = 0,
+                 body: Any = None) -> None:
         self.datagram = datagram
+        self.seq = seq
+        self.body = body
         self.sent_at = sent_at
         self.tx_count = 1
         self.size = size
@@ -164,9 +195,10 @@ class ArqSender:
         self.next_seq += 1
         return seq
 
-    def sent(self, seq: int, datagram: bytes, size: int, msg: Any, now: float) -> None:
-        """Record a first transmission."""
-        f = InFlight(seq, datagram, now, size, msg)
+    def sent(self, seq: int, datagram: bytes, size: int, msg: Any, now: float, *,
+             body: Any = None) -> None:
+        """Record a first transmission (`body`: what a rebuilt retransmission repeats)."""
+        f = InFlight(datagram, now, size, msg, seq=seq, body=body)
         self._stamp(f, now)
         self.inflight[seq] = f
         self._tx_order.append((now, seq, 1))
@@ -182,8 +214,13 @@ class ArqSender:
         f.delivered_at = self.delivered_at
         f.first_sent_at = self.first_sent_at
 
-    def on_ack(self, cum: int, mask: int, now: float) -> list[InFlight]:
-        """Apply a selective ACK; return the datagrams it newly acknowledged."""
+    def on_ack(self, cum: int, mask: int, now: float, ack_delay: float = 0.0
+               ) -> list[InFlight]:
+        """
+        Apply a selective ACK; return the datagrams it newly acknowledged.
+
+        `ack_delay` is how long the peer held it after the latest datagram it reports arrived.
+        """
         newly: list[InFlight] = []
         inflight = self.inflight
         cum = min(cum, self.next_seq)
@@ -212,12 +249,14 @@ class ArqSender:
         if not inflight:
             self.base = self.next_seq
             self.sacked = 0
-        self._measure(newly, now)
+        self._measure(newly, now, ack_delay)
         self._detect_losses(now)
         return newly
 
-    def _measure(self, newly: list[InFlight], now: float) -> None:
+    def _measure(self, newly: list[InFlight], now: float, ack_delay: float) -> None:
         # RTT (Karn, plus spurious retransmissions detected) and one delivery-rate sample.
+        # The peer held the ACK for ack_delay after the latest arrival it reports, so a copy
+        # it answered left at least min_rtt + ack_delay before now.
         self.rtt_sample = None
         self.rate_sample = None
         if not newly:
@@ -233,7 +272,7 @@ class ArqSender:
             if f.tx_count == 1:
                 if f.tx_at > latest:
                     latest = f.tx_at
-            elif min_rtt < math.inf and now - f.tx_at < min_rtt:
+            elif min_rtt < math.inf and now - f.tx_at - ack_delay < min_rtt:
                 # Back sooner than any round trip ever took: this ACK answered an earlier
                 # transmission, the retransmission was spurious (the path reorders or
                 # delays more than the window allowed: widen it).
@@ -254,8 +293,7 @@ class ArqSender:
                 newest = f
         self._rack_xmit = rack
         if latest > -math.inf:
-            self.rtt_sample = max(0.0, now - latest)
-            self.rto.sample(self.rtt_sample)
+            self.rtt_sample = self.rto.sample(max(0.0, now - latest), ack_delay)
             self._sampled_since_timeout = True
         assert newest is not None
         interval = max(now - newest.delivered_at, newest.tx_at - newest.first_sent_at)
@@ -400,7 +438,8 @@ class ArqSender:
             f.delivered_at = now
             f.first_sent_at = now
 
-    def rebuild(self, seq: int, datagram: bytes, size: int, msg: Any, now: float) -> None:
+    def rebuild(self, seq: int, datagram: bytes, size: int, msg: Any, now: float, *,
+                body: Any = None) -> None:
         """
         Replace an unacknowledged datagram by a smaller one under the same seq, and resend it.
 
@@ -410,6 +449,7 @@ class ArqSender:
         """
         f = self.inflight[seq]
         f.datagram = datagram
+        f.body = body
         f.size = size
         f.msg = msg
         if not f.queued:
@@ -433,27 +473,74 @@ class ArqSender:
 
 
 class ArqReceiver:
-    """Receiver half towards one peer: which seqs arrived, and when to say so."""
+    """
+    Receiver half towards one peer: which seqs arrived, and when to say so.
 
-    def __init__(self, *, span: int, ack_every: int, ack_delay_s: float) -> None:
+    An ACK is due `ack_delay_s` after the first datagram not yet acknowledged, at once after
+    `ack_every` of them, at once when an arrival makes a hole `dupthresh` datagrams old (the
+    sender may then retransmit it: 1 with RACK), and soon after a duplicate (the sender
+    missed an ACK).
+    Any ACK the engine sends, alone or riding in a DATA frame, clears the schedule.
+    """
+
+    def __init__(self, *, span: int, ack_every: int, ack_delay_s: float,
+                 dupthresh: int = DUPTHRESH) -> None:
         self.window = ReplayWindow(span)
         self.ack_every = ack_every
         self.ack_delay_s = ack_delay_s
+        self.dupthresh = dupthresh
         self.unacked = 0
         self.ack_due = math.inf
+        self.highest = 0
+        self.last_arrival = -math.inf
+        #: ACKs made due at once by a hole `dupthresh` datagrams old.
+        self.hole_acks = 0
+
+    @property
+    def ack_pending(self) -> bool:
+        """Return whether there is anything to acknowledge (due now or later)."""
+        return self.ack_due < math.inf
+
+    def ack_delay(self, now: float) -> float:
+        """Return how long ago the latest datagram arrived (what an ACK sent now reports)."""
+        return max(0.0, now - self.last_arrival) if self.last_arrival > -math.inf else 0.0
 
     def on_data(self, seq: int, now: float) -> Verdict:
         """Record a DATA seq; schedule an ACK. Duplicates are re-acknowledged soon."""
         verdict = self.window.accept(seq)
         if verdict is Verdict.ACCEPT:
             self.unacked += 1
+            self.last_arrival = now
+            ripe = self._hole_ripe(seq)
             if self.unacked >= self.ack_every:
                 self.ack_due = now
+            elif ripe:
+                self.ack_due = now
+                self.hole_acks += 1
             elif self.ack_due == math.inf:
                 self.ack_due = now + self.ack_delay_s
         elif verdict is Verdict.DUPLICATE or verdict is Verdict.TOO_OLD:
             self.ack_due = min(self.ack_due, now + self.ack_delay_s)
         return verdict
+
+    def _hole_ripe(self, seq: int) -> bool:
+        # Whether a new highest seq makes some hole exactly old enough for the sender to
+        # call it lost: a missing seq in (previous highest, seq] shifted by dupthresh.
+        previous = self.highest
+        if seq <= previous:
+            return False
+        self.highest = seq
+        window = self.window
+        cum = window.cum
+        low = max(cum, previous - self.dupthresh + 1)
+        high = seq - self.dupthresh
+        if low > high:
+            return False
+        if low == cum:
+            return True  # cum itself never arrived
+        width = high - low + 1
+        full = (1 << width) - 1
+        return (window.mask >> (low - cum - 1)) & full != full
 
     def ack_now(self) -> None:
         """Ask for an ACK at the next send opportunity (a probe arrived)."""

@@ -73,9 +73,10 @@ BASE_SPECS = (
               minimum=HEADER_BYTES + TAG_BYTES + 64, maximum=MAX_DATAGRAM_BYTES),
     ParamSpec('window', 2048, 'Selective-repeat send window per peer, in datagrams',
               minimum=1, maximum=MAX_WINDOW),
-    ParamSpec('ack_every', 32, 'A datagram ACK goes out after this many new datagrams',
+    ParamSpec('ack_every', 32, 'A hop ACK goes out at once after this many new datagrams',
               minimum=1, maximum=MAX_WINDOW),
-    ParamSpec('ack_delay_s', 0.005, 'Longest a datagram ACK waits, in s',
+    ParamSpec('ack_delay_s', 0.025, 'Longest a hop ACK waits (for a DATA datagram to ride in), '
+              'in s; reported in it and taken off the peer\'s RTT samples',
               minimum=0.0, maximum=1.0),
     ParamSpec('rto_initial_s', 1.0, 'Retransmission timeout before an RTT is measured, s',
               minimum=0.001, maximum=60.0),
@@ -347,6 +348,10 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         raise ParameterError(
             "parameters 'rto_min_s' <= 'rto_initial_s' <= 'rto_max_s' must hold, found "
             f"{base['rto_min_s']}, {base['rto_initial_s']}, {base['rto_max_s']}")
+    if base['ack_delay_s'] >= base['rto_min_s']:
+        raise _fail('ack_delay_s', base['ack_delay_s'],
+                    f"must be below rto_min_s = {base['rto_min_s']} (a peer that has not yet "
+                    'learnt the delay from the ACKs would time out waiting for them)')
     if base['keepalive_s'] >= base['dead_after_s']:
         raise _fail('keepalive_s', base['keepalive_s'],
                     f"must be below dead_after_s = {base['dead_after_s']} (a quiet peer "
