@@ -383,9 +383,7 @@ class Engine:
                 if take < length:
                     rest.append((msg, offset + take, length - take))
             body = b''.join(parts)
-            datagram = self.auth.seal(DATA_HEADER.pack(
-                MAGIC, VERSION, self._data_flags, self.wire_id, self.epoch, seq, len(body))
-                + body)
+            datagram = self._data_datagram(seq, body)
             for msg in f.msg:
                 msg.unacked -= 1
             for msg in msgs:
@@ -398,6 +396,12 @@ class Engine:
                            body=body if self.auth.encrypts else
                            memoryview(datagram)[at:at + len(body)])
             self.counters['pmtu_rebuilt_datagrams'] += 1
+
+    def _data_datagram(self, seq: int, body: bytes, ack: bytes = b'') -> bytes:
+        """Return the sealed DATA datagram `seq` carrying `body` (with `ack` in front)."""
+        flags = self._data_flags | FLAG_ACK if ack else self._data_flags
+        return self.auth.seal(DATA_HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch,
+                                               seq, len(ack) + len(body)) + ack + body)
 
     def _pieces_of(self, f) -> list[tuple[OutMessage, int, int]]:
         """Return (message, offset, length) of each piece an in-flight datagram carries."""
@@ -449,9 +453,7 @@ class Engine:
                 leftover.popleft()
             body = b''.join(parts)
             seq = sender.allocate()
-            datagram = self.auth.seal(DATA_HEADER.pack(
-                MAGIC, VERSION, self._data_flags, self.wire_id, self.epoch, seq, len(body))
-                + body)
+            datagram = self._data_datagram(seq, body)
             sender.sent(seq, datagram, carried, tuple(msgs), now)
             out.append((datagram, link.addr))
             bucket.charge(len(datagram) + WIRE_OVERHEAD_BYTES)
@@ -528,11 +530,6 @@ class Engine:
         backlog = link.backlog
         queues = link.queues
         room_bytes = link.pmtu.size - self._data_overhead
-        seal = self.auth.seal
-        pack = DATA_HEADER.pack
-        data_flags = self._data_flags
-        wire_id = self.wire_id
-        epoch = self.epoch
         encrypts = self.auth.encrypts
         # The grant (topic and allowance) outlives a datagram: a topic keeps its turn for up
         # to a quantum, as without packing; a datagram the link allowed is filled with what
@@ -588,11 +585,7 @@ class Engine:
             seq = sender.allocate()
             if ack:
                 self._acked_in_data(link)
-                datagram = seal(pack(MAGIC, VERSION, data_flags | FLAG_ACK, wire_id, epoch, seq,
-                                     len(ack) + len(body)) + ack + body)
-            else:
-                datagram = seal(pack(MAGIC, VERSION, data_flags, wire_id, epoch, seq, len(body))
-                                + body)
+            datagram = self._data_datagram(seq, body, ack)
             # What a rebuilt retransmission repeats: a view of the segments in the datagram
             # (a copy when it is encrypted).
             at = DATA_HEADER_BYTES + len(ack)
@@ -625,13 +618,9 @@ class Engine:
         carried = len(f.datagram) != DATA_HEADER_BYTES + len(body) + self.auth.overhead_bytes
         if not ack and not carried:
             return f.datagram
-        flags = self._data_flags
         if ack:
-            flags |= FLAG_ACK
             self._acked_in_data(link)
-        datagram = self.auth.seal(DATA_HEADER.pack(
-            MAGIC, VERSION, flags, self.wire_id, self.epoch, f.seq, len(ack) + len(body))
-            + ack + body)
+        datagram = self._data_datagram(f.seq, body, ack)
         f.datagram = datagram
         if not self.auth.encrypts:
             at = DATA_HEADER_BYTES + len(ack)
