@@ -78,6 +78,14 @@ class Delivery(NamedTuple):
     data: bytes
 
 
+def _put_piece(parts: list, msg: OutMessage, offset: int, take: int) -> int:
+    """Append one segment (header and `take` bytes of msg from `offset`); return its size."""
+    head = encode_segment_header(msg.flags, msg.msg_id, msg.topic_id, msg.size, offset, take)
+    parts.append(head)
+    parts.append(msg.view[offset:offset + take])
+    return len(head) + take
+
+
 class Engine:
     """One robot's bridge protocol state."""
 
@@ -373,12 +381,8 @@ class Engine:
                 if take < 0 or (take == 0 and length):
                     rest.append((msg, offset, length))
                     continue
-                head = encode_segment_header(msg.flags, msg.msg_id, msg.topic_id, msg.size,
-                                             offset, take)
-                parts.append(head)
-                parts.append(msg.view[offset:offset + take])
+                room -= _put_piece(parts, msg, offset, take)
                 msgs.append(msg)
-                room -= len(head) + take
                 carried += take
                 if take < length:
                     rest.append((msg, offset + take, length - take))
@@ -438,13 +442,9 @@ class Engine:
                                                                min(length, room)))
                 if parts and take < min(length, MIN_PIECE_BYTES):
                     break
-                head = encode_segment_header(msg.flags, msg.msg_id, msg.topic_id, msg.size,
-                                             offset, take)
-                parts.append(head)
-                parts.append(msg.view[offset:offset + take])
+                room -= _put_piece(parts, msg, offset, take)
                 msgs.append(msg)
                 ids.add(msg.msg_id)
-                room -= len(head) + take
                 carried += take
                 if take < length:
                     leftover[0] = (msg, offset + take, length - take)
@@ -559,11 +559,7 @@ class Engine:
                 take = min(left, room - segment_header_bytes(msg.size, offset, min(left, room)))
                 if parts and take < min(left, MIN_PIECE_BYTES):
                     break
-                head = encode_segment_header(msg.flags, msg.msg_id, msg.topic_id, msg.size,
-                                             offset, take)
-                parts.append(head)
-                parts.append(msg.view[offset:offset + take])
-                cost = len(head) + take
+                cost = _put_piece(parts, msg, offset, take)
                 room -= cost
                 allowance -= cost
                 scheduler.charge(grant, cost)
