@@ -151,6 +151,7 @@ def _sniff(dev: str, target: tuple[str, int], robot: str, after: int):
 def datagrams(spec: dict) -> int:
     from rclpy.serialization import serialize_message
     from achord_mm_bridge.compact_messages import compact
+    from achord_mm_bridge.names import full_header
     from achord_mm_bridge.framing import (
         Channel, encode_segment_header, FrameType, make_flags, pack_data_header, segment_flags)
     from achord_mm_bridge.peer_link import topic_id_of
@@ -169,11 +170,12 @@ def datagrams(spec: dict) -> int:
     sent = 0
     for i in range(int(spec['count'])):
         forged = _forged_envelope(real, **variants[i % len(variants)], auth=os.urandom(16))
-        _, body = compact(serialize_message(forged), is_ack=False)
+        _, names, body = compact(serialize_message(forged), is_ack=False)
+        body = full_header(names, None) + body  # names in full (framing version 5)
         # Sequence numbers and message ids ahead of the real ones, inside the receiver's
         # windows (2048 datagrams), so the keyless bridge takes them for real ones: far
         # enough ahead that a sniffer running late on a loaded machine is still ahead.
-        # One whole message in one segment, no piggybacked ACK (framing version 4).
+        # One whole message in one segment, no piggybacked ACK (framing version 5).
         segment = encode_segment_header(seg_flags, msg_id + 1000 + i, topic_id_of(spec['topic']),
                                         len(body), 0, len(body)) + body
         datagram = pack_data_header(flags, sender_id_of(spec['robot']), epoch,

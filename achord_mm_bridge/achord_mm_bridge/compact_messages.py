@@ -8,13 +8,21 @@ receiving bridge rebuilds the CDR before it publishes: every field survives exac
 Reporter's end-to-end tag covers them, so a change would be caught there too); only CDR's
 padding, which carries nothing, is not kept.
 
-Layout: the fields in schema order (cdr.ENVELOPE_FIELDS, cdr.ACK_FIELDS); counters and lengths
-as unsigned LEB128 varints; 'string' and 'bytes' as a varint length and the bytes (UTF-8);
+Since protocol version 5 the names (source, destination, topic and, for an Envelope,
+type_name: `NAME_FIELDS`) are not in the compact form: `compact` returns them apart and the
+engine sends them in the message's name header (names.py), in full until the next hop holds
+them and then as an index into a per-link, per-session dictionary; `fields` takes them
+back from the delivery.
+
+Layout: the other fields in schema order (cdr.ENVELOPE_FIELDS, cdr.ACK_FIELDS); counters and
+lengths as unsigned LEB128 varints; 'string' and 'bytes' as a varint length and the bytes (UTF-8);
 'u8' one byte; epochs (random 64-bit) 8 bytes little-endian; 'time' 8 bytes (int32 sec,
 uint32 nanosec); 'ranges' a varint count, then each range as two zigzag varints: first minus
 the previous range's last, and last minus first (small when sorted, exact when not).
-Stateless: each message decodes alone, so loss, reordering and a relay in the middle cost
-nothing. The Envelope's payload is the last field written (the rest of the message), so
+The compact form itself is stateless: it decodes alone, whatever was lost or reordered; the
+state is all in the name header, which each hop reads and writes with its own dictionary
+(a relay resolves the names from its inbound link and sends them on with its outbound
+one). The Envelope's payload is the last field written (the rest of the message), so
 decoding it copies nothing.
 """
 
@@ -33,17 +41,22 @@ MAX_VARINT_BYTES = 10
 _FIXED = frozenset({'epoch'})
 
 
-def _compact_schema(fields: tuple[tuple[str, str], ...]) -> tuple[tuple[str, str], ...]:
-    # The Envelope's payload moves to the end: it is the rest of the message, no length.
-    names = [name for name, _ in fields]
-    if 'payload' not in names:
-        return fields
-    at = names.index('payload')
-    return fields[:at] + fields[at + 1:] + (fields[at],)
+#: The fields that travel in the name header (names.py), in this order.
+ENVELOPE_NAME_FIELDS = ('source', 'destination', 'topic', 'type_name')
+ACK_NAME_FIELDS = ('source', 'destination', 'topic')
 
 
-_ENVELOPE = _compact_schema(cdr.ENVELOPE_FIELDS)
-_ACK = _compact_schema(cdr.ACK_FIELDS)
+def _compact_schema(fields: tuple[tuple[str, str], ...],
+                    names: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    # Without the names; the Envelope's payload moves to the end: it is the rest of the
+    # message, no length.
+    kept = tuple(field for field in fields if field[0] not in names)
+    payload = tuple(field for field in kept if field[0] == 'payload')
+    return tuple(field for field in kept if field[0] != 'payload') + payload
+
+
+_ENVELOPE = _compact_schema(cdr.ENVELOPE_FIELDS, ENVELOPE_NAME_FIELDS)
+_ACK = _compact_schema(cdr.ACK_FIELDS, ACK_NAME_FIELDS)
 
 
 def _zigzag(value: int) -> int:
@@ -173,16 +186,37 @@ def route(values: dict[str, Any]) -> Route:
                  values.get('data_class', 0), values.get('codec', 0))
 
 
-def compact(data: bytes | memoryview, *, is_ack: bool) -> tuple[Route, bytes]:
-    """Return the route and compact form of a serialized Envelope (or Ack); CdrError if bad."""
+def name_fields(*, is_ack: bool) -> tuple[str, ...]:
+    """Return the fields that travel in the name header, in order."""
+    return ACK_NAME_FIELDS if is_ack else ENVELOPE_NAME_FIELDS
+
+
+def compact(data: bytes | memoryview, *, is_ack: bool
+            ) -> tuple[Route, tuple[str, ...], bytes]:
+    """
+    Return route, names and compact form of a serialized Envelope (or Ack); CdrError if bad.
+
+    The names (`name_fields`) are not in the compact form: the engine carries them.
+    """
     fields, schema = _schemas(is_ack)
     values = cdr.read(fields, data)
-    return route(values), _encode(schema, values)
+    names = tuple(values[name] for name in name_fields(is_ack=is_ack))
+    return route(values), names, _encode(schema, values)
 
 
-def fields(data: bytes | memoryview, *, is_ack: bool) -> dict[str, Any]:
-    """Return the fields of a compact message (byte fields as views); CdrError if malformed."""
-    return _decode(_schemas(is_ack)[1], data)
+def fields(data: bytes | memoryview, *, is_ack: bool,
+           names: tuple[str, ...]) -> dict[str, Any]:
+    """
+    Return the fields of a compact message and its names (byte fields as views).
+
+    CdrError if malformed, or if `names` are not one per name field.
+    """
+    expected = name_fields(is_ack=is_ack)
+    if len(names) != len(expected):
+        raise CdrError(f'{len(names)} names, expected {len(expected)} ({", ".join(expected)})')
+    values = dict(zip(expected, names))
+    values.update(_decode(_schemas(is_ack)[1], data))
+    return values
 
 
 def expand(values: dict[str, Any], *, is_ack: bool) -> bytes:

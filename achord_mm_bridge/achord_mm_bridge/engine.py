@@ -31,6 +31,7 @@ from achord_mm_bridge.framing import (
 from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
+from achord_mm_bridge.names import Names, NamesError
 from achord_mm_bridge.peer_link import LinkStats, MAX_WINDOW, OutMessage, PeerLink
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
 from achord_mm_bridge.reassembly import chunk_count, Outcome
@@ -76,6 +77,8 @@ class Delivery(NamedTuple):
     channel: Channel
     codec: int
     data: bytes
+    #: The names its header carried (names.py: source, destination, topic[, type_name]).
+    names: tuple[str, ...] = ()
 
 
 def _put_piece(parts: list, msg: OutMessage, offset: int, take: int) -> int:
@@ -167,17 +170,23 @@ class Engine:
         link.set_rate(peer.rate_bytes_per_s)
 
     def submit(self, peer_id: str, topic: str, data: bytes, *, channel: Channel = Channel.ENVELOPE,
-               codec: int = 0, priority: int | None = None) -> SubmitResult:
+               codec: int = 0, priority: int | None = None, names: Names = ()
+               ) -> SubmitResult:
         """
         Queue a message for a peer; refuse it when the peer's queue bound is reached.
 
-        `priority` (lower first) applies to a topic without a configured allocation.
+        `priority` (lower first) applies to a topic without a configured allocation. `names`
+        travel in the message's name header (names.py), by index once the peer holds them.
         """
         link = self.links.get(peer_id)
         if link is None:
             self.counters['submit_unknown_peer'] += 1
             return SubmitResult.UNKNOWN_PEER
-        size = len(data)
+        if len(data) > self.config.max_message_bytes:
+            self.counters['submit_too_large'] += 1
+            return SubmitResult.TOO_LARGE
+        msg = OutMessage(topic, segment_flags(codec, channel), data, names, link.names_out)
+        size = msg.size
         count = chunk_count(size, self.chunk_bytes)
         if size > self.config.max_message_bytes or count > MAX_CHUNKS:
             self.counters['submit_too_large'] += 1
@@ -185,7 +194,6 @@ class Engine:
         if link.queued_bytes + size > self.config.max_queued_bytes and link.queued_bytes:
             self.counters['submit_full'] += 1
             return SubmitResult.FULL
-        msg = OutMessage(topic, segment_flags(codec, channel), data)
         msg.msg_id = link.next_msg_id
         link.next_msg_id += 1
         queue = link.queues.get(topic)
@@ -732,11 +740,17 @@ class Engine:
                                        seg.flags, seg.data, now)
                 if outcome is Outcome.COMPLETE:
                     assert message is not None
+                    try:
+                        # A definition it carries is recorded before it is delivered.
+                        names, at = link.names_in.read(message.data)
+                    except NamesError as error:
+                        counters['drop_' + error.counter] += 1
+                        continue
                     flags = message.flags
                     self.delivered.append(Delivery(
                         robot, message.topic_id,
                         Channel.ACK if flags & SEG_CHANNEL else Channel.ENVELOPE,
-                        flags & SEG_CODEC_MASK, message.data))
+                        flags & SEG_CODEC_MASK, message.data[at:], names))
                     counters['messages_delivered'] += 1
                 elif outcome is not Outcome.PENDING:
                     counters['drop_chunk_' + outcome.name.lower()] += 1
@@ -868,6 +882,9 @@ class Engine:
                 msg.unacked -= 1
                 if msg.unacked == 0 and msg.sent_all:
                     self.counters['messages_acked'] += 1
+                    if msg.defines is not None:
+                        # The peer completed it, so it holds the definition: short form now.
+                        link.names_out.confirm(msg.defines)
         link.queued_bytes -= acked
         link.acked_bytes += acked
         if largest and link.pmtu.active:
@@ -906,10 +923,13 @@ class Engine:
             link.backlog.setdefault(msg.topic, 0)
             queue.appendleft(msg)
         link.queued_bytes = 0
+        # The peer's name dictionary went with its state: every message defines afresh.
+        link.names_out.reset()
         for topic, queue in link.queues.items():
             total = 0
             for msg in queue:
                 msg.restart()
+                msg.encode(link.names_out)
                 msg.msg_id = link.next_msg_id
                 link.next_msg_id += 1
                 total += msg.size if msg.size else 1

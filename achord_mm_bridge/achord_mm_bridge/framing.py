@@ -11,7 +11,10 @@ Version 3 (packing) gave DATA frames a short header of their own. Version 4 (hop
 and PROBE frames take the short header too, their bodies are compact (varints), and a DATA
 frame may carry an ACK for the other direction in front of its segments (flag bit 6), so a
 peer with data to send sends no ACK frame of its own. TIME_SENSITIVE frames keep the long
-header.
+header. Version 5 (name dictionary): the bytes of every message that DATA segments carry
+start with a name header (names.py: the message's names in full, or an index the next hop
+was seen to hold), followed by the message's compact form (compact_messages.py) without
+those names; segments and frames are as in version 4. A version-4 datagram is refused.
 
 Short header (26 bytes; DATA, ACK, PROBE): magic 2s, version B, flags B, sender_id I,
 epoch Q, seq Q, payload_len H. For DATA, seq is the ARQ sequence number; for ACK and PROBE
@@ -74,7 +77,9 @@ MAGIC = b'\xacH'
 # 2: DATA frames carry Envelopes and Acks in their compact form (compact_messages.py).
 # 3: DATA frames have their own short header and carry segments of several messages.
 # 4: ACK and PROBE frames take the short header, compact bodies; ACKs ride in DATA frames.
-VERSION = 4
+# 5: each message starts with a name header: its names in full or, once the next hop holds
+#    them, an index into the link's per-session dictionary (names.py).
+VERSION = 5
 HEADER = struct.Struct('!2sBBIQQIHHHH')
 HEADER_BYTES = HEADER.size
 DATA_HEADER = struct.Struct('!2sBBIQQH')

@@ -164,7 +164,7 @@ class BridgeNode(Node):
 
     def _on_outbox(self, data: bytes) -> None:
         try:
-            route, data = compact_messages.compact(data, is_ack=False)
+            route, names, data = compact_messages.compact(data, is_ack=False)
         except CdrError as error:
             self._drop('outbox_malformed', f'malformed Envelope on achord/outbox: {error}')
             return
@@ -172,20 +172,22 @@ class BridgeNode(Node):
         if route.codec == codecs.CODEC_NONE:
             codec, data = codecs.compress(self.config.codec_for(route.topic), data)
         self._submit(route.destination, route.topic, data, Channel.ENVELOPE, codec,
-                     _priority(route.data_class))
+                     _priority(route.data_class), names)
 
     def _on_ack_out(self, data: bytes) -> None:
         try:
-            route, data = compact_messages.compact(data, is_ack=True)
+            route, names, data = compact_messages.compact(data, is_ack=True)
         except CdrError as error:
             self._drop('ack_out_malformed', f'malformed Ack on achord/ack_out: {error}')
             return
-        self._submit(route.destination, ACK_TOPIC, data, Channel.ACK, codecs.CODEC_NONE, None)
+        self._submit(route.destination, ACK_TOPIC, data, Channel.ACK, codecs.CODEC_NONE, None,
+                     names)
 
     def _submit(self, destination: str, topic: str, data: bytes, channel: Channel, codec: int,
-                priority: int | None) -> SubmitResult:
+                priority: int | None, names: tuple[str, ...]) -> SubmitResult:
         result = self.transport.send(self.config.next_hop(destination), topic, data,
-                                     channel=channel, codec=codec, priority=priority)
+                                     channel=channel, codec=codec, priority=priority,
+                                     names=names)
         if result is SubmitResult.QUEUED:
             self.counters['sent_' + channel.name.lower()] += 1
         elif result is SubmitResult.UNKNOWN_PEER:
@@ -285,7 +287,7 @@ class BridgeNode(Node):
                 continue
             is_ack = delivery.channel is Channel.ACK
             try:
-                values = compact_messages.fields(data, is_ack=is_ack)
+                values = compact_messages.fields(data, is_ack=is_ack, names=delivery.names)
                 route = compact_messages.route(values)
                 if route.destination != self.config.robot_id:
                     self._relay(delivery, route)
@@ -321,7 +323,8 @@ class BridgeNode(Node):
         result = self.transport.send(destination, ACK_TOPIC if is_ack else route.topic,
                                      delivery.data, channel=delivery.channel,
                                      codec=delivery.codec,
-                                     priority=None if is_ack else _priority(route.data_class))
+                                     priority=None if is_ack else _priority(route.data_class),
+                                     names=delivery.names)
         if result is SubmitResult.QUEUED:
             self.counters['relayed_' + delivery.channel.name.lower()] += 1
         else:

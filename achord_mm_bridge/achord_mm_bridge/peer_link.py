@@ -18,6 +18,7 @@ from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
 from achord_mm_bridge.auth import SlidingWindow
 from achord_mm_bridge.engine_config import EngineConfig
 from achord_mm_bridge.latest_slot import LatestSlots
+from achord_mm_bridge.names import NameDecoder, NameEncoder, Names
 from achord_mm_bridge.path_rate import PathRate
 from achord_mm_bridge.pmtu import PathMtu
 from achord_mm_bridge.peers import Peer
@@ -78,20 +79,30 @@ class OutMessage:
     `flags` are its segment flags (framing.segment_flags: codec, channel); `next_offset` the
     first byte not yet put in a datagram; `unacked` how many datagrams in flight carry a
     piece of it; `sent_all` whether its last piece went (it is acknowledged when both say so).
+    What it sends is its name header (names.py) and `body`; `defines` is the dictionary
+    index its header defines (None: it defines none).
     """
 
-    __slots__ = ('topic', 'topic_id', 'flags', 'data', 'view', 'size', 'msg_id',
-                 'next_offset', 'unacked', 'sent_all')
+    __slots__ = ('topic', 'topic_id', 'flags', 'names', 'body', 'defines', 'data', 'view',
+                 'size', 'msg_id', 'next_offset', 'unacked', 'sent_all')
 
-    def __init__(self, topic: str, flags: int, data: bytes) -> None:
+    def __init__(self, topic: str, flags: int, body: bytes, names: Names = (),
+                 encoder: NameEncoder | None = None) -> None:
         self.topic = topic
         self.topic_id = topic_id_of(topic)
         self.flags = flags
-        self.data = data
-        self.view = memoryview(data)
-        self.size = len(data)
+        self.names = names
+        self.body = body
         self.msg_id = -1
+        self.encode(encoder or NameEncoder(0))
         self.restart()
+
+    def encode(self, encoder: NameEncoder) -> None:
+        """(Re)build the bytes it sends with the link's dictionary as it is now."""
+        header, self.defines = encoder.header(self.names)
+        self.data = header + self.body
+        self.view = memoryview(self.data)
+        self.size = len(self.data)
 
     def restart(self) -> None:
         """Send it again from its first byte (its receiver lost everything)."""
@@ -133,6 +144,9 @@ class PeerLink:
         self.backlog: dict[str, int] = {}
         self.queued_bytes = 0
         self.next_msg_id = 1
+        # The name dictionary of this session towards the peer (its receiving half is in
+        # reset_receive): reset with every new peer epoch.
+        self.names_out = NameEncoder()
         self.ctrl_seq = 0
         self.resync = False
         self.want_probe = False
@@ -201,6 +215,7 @@ class PeerLink:
                                     ack_delay_s=cfg.ack_delay_s)
         self.control_window = SlidingWindow(CONTROL_SPAN)
         self.ts_window = SlidingWindow(TIME_SENSITIVE_SPAN)
+        self.names_in = NameDecoder()
         self.reassembler = Reassembler(timeout_s=cfg.reassembly_timeout_s,
                                        max_partial_bytes=cfg.max_partial_bytes,
                                        max_message_bytes=cfg.max_message_bytes)

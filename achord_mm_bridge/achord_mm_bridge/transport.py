@@ -130,11 +130,11 @@ class Transport:
 
     def send(self, peer_id: str, topic: str, data: bytes, *,
              channel: Channel = Channel.ENVELOPE, codec: int = 0,
-             priority: int | None = None) -> SubmitResult:
+             priority: int | None = None, names: tuple[str, ...] = ()) -> SubmitResult:
         """Queue a message for a peer (thread-safe); FULL means slow down."""
         with self._lock:
             result = self.engine.submit(peer_id, topic, data, channel=channel, codec=codec,
-                                        priority=priority)
+                                        priority=priority, names=names)
         if result is SubmitResult.QUEUED:
             self._wake()
         return result

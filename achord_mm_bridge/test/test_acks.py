@@ -6,6 +6,7 @@ from achord_mm_bridge import varint
 from achord_mm_bridge.framing import (
     decode, decode_data_payload, DATA_HEADER_BYTES, encode_ack, encode_probe,
     encode_segment_header, FLAG_ACK, FrameType, make_flags, pack_data_header, TAG_BYTES)
+from achord_mm_bridge.names import full_header
 import pytest
 from simnet import make_pair, SimNet
 
@@ -160,7 +161,8 @@ def test_malformed_acks_and_probes_are_counted_drops_that_change_nothing():
     a, b, net = _open_pair()
     link = b.links['a']
     state = (link.peer_epoch, link.receiver.window.cum, link.sender.base, dict(b.counters))
-    segment = encode_segment_header(0, 99, 1, 1, 0, 1) + b'x'
+    message = full_header((), None) + b'x'  # no names (names.py), one byte
+    segment = encode_segment_header(0, 99, 1, len(message), 0, len(message)) + message
     data = make_flags(FrameType.DATA, authenticated=False, carries_ack=True)
     ack = make_flags(FrameType.ACK, authenticated=False)
     probe = make_flags(FrameType.PROBE, authenticated=False)

@@ -13,6 +13,7 @@ from achord_mm_bridge.engine import MIN_PIECE_BYTES
 from achord_mm_bridge.framing import (
     decode, decode_segments, encode_segment_header, FrameType, FramingError,
     MAX_SEGMENT_HEADER_BYTES, SegmentError)
+from achord_mm_bridge.names import full_header
 from achord_mm_bridge.reassembly import Outcome, Reassembler
 from hypothesis import given, settings, strategies as st
 import pytest
@@ -230,8 +231,10 @@ def test_allocated_topics_are_charged_in_proportion_to_their_bytes():
     seg_x, seg_y = sorted(_segments(datagram), key=lambda s: s.total)
     paid_x, paid_y = bx - buckets['x'].tokens, by - buckets['y'].tokens
     assert paid_x + paid_y == pytest.approx(len(datagram) + 28)
-    cost_x = framing.segment_header_bytes(300, 0, 300) + 300
-    cost_y = framing.segment_header_bytes(600, 0, 600) + 600
+    # Each message carries its name header (names.py; two bytes without names).
+    size_x, size_y = (n + len(full_header((), None)) for n in (300, 600))
+    cost_x = framing.segment_header_bytes(size_x, 0, size_x) + size_x
+    cost_y = framing.segment_header_bytes(size_y, 0, size_y) + size_y
     assert paid_x / paid_y == pytest.approx(cost_x / cost_y)
 
 
