@@ -24,14 +24,14 @@ from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
     Ack, Channel, DATA_HEADER, DATA_HEADER_BYTES, decode, decode_ack_frame, decode_data_payload,
     decode_probe, decode_segments, decode_ts_body, encode_ack, encode_probe, encode_segment_header,
-    encode_ts_body, epoch_tag, FLAG_ACK, FLAG_TYPE_MASK, FrameType, FramingError, HEADER,
-    HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES, MAX_SEGMENT_HEADER_BYTES,
-    MIN_ACK_BYTES, ProbeBody, SEG_CHANNEL, SEG_CODEC_MASK, segment_flags, segment_header_bytes,
-    ts_overhead_bytes, VERSION)
+    encode_ts_body, epoch_tag, FLAG_ACK, FLAG_NAMES_LOST, FLAG_TYPE_MASK, FrameType,
+    FramingError, HEADER, HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES,
+    MAX_SEGMENT_HEADER_BYTES, MIN_ACK_BYTES, ProbeBody, SEG_CHANNEL, SEG_CODEC_MASK,
+    segment_flags, segment_header_bytes, ts_overhead_bytes, VERSION)
 from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
-from achord_mm_bridge.names import Names, NamesError
+from achord_mm_bridge.names import Names, NamesError, UnknownNameError
 from achord_mm_bridge.peer_link import LinkStats, MAX_WINDOW, OutMessage, PeerLink
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
 from achord_mm_bridge.reassembly import chunk_count, Outcome
@@ -54,6 +54,9 @@ _TS_FLAGS_AUTH = make_flags(FrameType.TIME_SENSITIVE, authenticated=True)
 MIN_PIECE_BYTES = 64
 # An ACK's fixed part at its largest (epoch, cum, delay and bitmap length varints).
 ACK_FIXED_MAX_BYTES = MIN_ACK_BYTES + 9 + 4 + 1
+# ACKs that carry the names-lost flag after each short-form name the receiver lacked (the
+# flag is repeated because ACKs can be lost; the sender's reaction is idempotent).
+NAMES_LOST_ACKS = 4
 # A piggybacked ACK's bitmap takes at most this share of a DATA datagram's room.
 PIGGYBACK_ROOM_SHARE = 4
 _TS_VERDICT_COUNTERS = {Verdict.DUPLICATE: 'drop_ts_replayed', Verdict.TOO_OLD: 'drop_ts_too_old'}
@@ -250,6 +253,8 @@ class Engine:
     def _control(self, link: PeerLink, frame: FrameType, body: bytes) -> bytes:
         link.ctrl_seq += 1
         flags = make_flags(frame, authenticated=self.auth.enabled)
+        if frame is FrameType.ACK:
+            flags |= self._names_lost_flag(link)
         head = DATA_HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ctrl_seq,
                                 len(body)) + body
         return self.auth.seal(head)
@@ -273,9 +278,22 @@ class Engine:
         ack = self._ack_body(link, now, self.chunk_bytes // PIGGYBACK_ROOM_SHARE)
         return ack if len(ack) <= room else b''
 
-    def _acked_in_data(self, link: PeerLink) -> None:
+    def _acked_in_data(self, link: PeerLink) -> int:
+        """Record an ACK riding in a DATA datagram; return the flags it adds to it."""
         link.receiver.ack_sent()
         self.counters['acks_piggybacked'] += 1
+        return self._names_lost_flag(link)
+
+    def _names_lost_flag(self, link: PeerLink) -> int:
+        """Return the names-lost flag for an ACK leaving now (0 when not due)."""
+        if not link.names_lost_acks:
+            return 0
+        if not link.names_in.missing:  # defined since: the sender has reacted
+            link.names_lost_acks = 0
+            return 0
+        link.names_lost_acks -= 1
+        self.counters['names_lost_sent'] += 1
+        return FLAG_NAMES_LOST
 
     def poll(self, now: float, out: list) -> None:
         """Append (datagram, addr) pairs to send now: ACKs, probes, retransmissions, data."""
@@ -409,9 +427,9 @@ class Engine:
                            memoryview(datagram)[at:at + len(body)])
             self.counters['pmtu_rebuilt_datagrams'] += 1
 
-    def _data_datagram(self, seq: int, body: bytes, ack: bytes = b'') -> bytes:
-        """Return the sealed DATA datagram `seq` carrying `body` (with `ack` in front)."""
-        flags = self._data_flags | FLAG_ACK if ack else self._data_flags
+    def _data_datagram(self, seq: int, body: bytes, ack: bytes = b'', extra: int = 0) -> bytes:
+        """Return the sealed DATA datagram `seq` carrying `body` (`ack`, `extra` flags)."""
+        flags = self._data_flags | FLAG_ACK | extra if ack else self._data_flags
         return self.auth.seal(DATA_HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch,
                                                seq, len(ack) + len(body)) + ack + body)
 
@@ -587,9 +605,8 @@ class Engine:
                 break
             body = b''.join(parts)
             seq = sender.allocate()
-            if ack:
-                self._acked_in_data(link)
-            datagram = self._data_datagram(seq, body, ack)
+            extra = self._acked_in_data(link) if ack else 0
+            datagram = self._data_datagram(seq, body, ack, extra)
             # What a rebuilt retransmission repeats: a view of the segments in the datagram
             # (a copy when it is encrypted).
             at = DATA_HEADER_BYTES + len(ack)
@@ -622,9 +639,8 @@ class Engine:
         carried = len(f.datagram) != DATA_HEADER_BYTES + len(body) + self.auth.overhead_bytes
         if not ack and not carried:
             return f.datagram
-        if ack:
-            self._acked_in_data(link)
-        datagram = self._data_datagram(f.seq, body, ack)
+        extra = self._acked_in_data(link) if ack else 0
+        datagram = self._data_datagram(f.seq, body, ack, extra)
         f.datagram = datagram
         if not self.auth.encrypts:
             at = DATA_HEADER_BYTES + len(ack)
@@ -733,7 +749,7 @@ class Engine:
             self._heard(link, now)
             if ack is not None:
                 # Taken with the datagram that carried it, so once (a replay is refused above).
-                self._take_ack(link, ack, now)
+                self._take_ack(link, ack, now, names_lost=bool(header.flags & FLAG_NAMES_LOST))
             add = link.reassembler.add
             for seg in segments:
                 outcome, message = add(seg.msg_id, seg.offset, seg.total, seg.topic_id,
@@ -745,6 +761,10 @@ class Engine:
                         names, at = link.names_in.read(message.data)
                     except NamesError as error:
                         counters['drop_' + error.counter] += 1
+                        if isinstance(error, UnknownNameError):
+                            # Tell the sender (names-lost flag) soon, in a few ACKs.
+                            link.names_lost_acks = NAMES_LOST_ACKS
+                            link.receiver.ack_now()
                         continue
                     flags = message.flags
                     self.delivered.append(Delivery(
@@ -761,7 +781,7 @@ class Engine:
         if frame == _ACK:
             assert ack is not None
             self._heard(link, now)
-            self._take_ack(link, ack, now)
+            self._take_ack(link, ack, now, names_lost=bool(header.flags & FLAG_NAMES_LOST))
         elif probe.probe_id or probe.ack_id:
             self._receive_path_mtu(link, probe, wire_bytes, now)
         else:
@@ -856,7 +876,8 @@ class Engine:
                 link.resync = link.resync or resync
                 link.want_probe = True
 
-    def _take_ack(self, link: PeerLink, ack: Ack, now: float) -> None:
+    def _take_ack(self, link: PeerLink, ack: Ack, now: float, *,
+                  names_lost: bool = False) -> None:
         if link.probe_answered(now) is not None:
             self.counters['rtt_from_probe'] += 1
         if ack.epoch_tag != epoch_tag(self.epoch) or ack.cum == 0:
@@ -867,6 +888,26 @@ class Engine:
             return
         link.session_ok = True
         self._on_ack(link, ack.cum, ack.mask, ack.delay_s, now)
+        if names_lost:
+            self._names_lost(link)
+
+    def _names_lost(self, link: PeerLink) -> None:
+        """
+        Send every name in full again: the peer lacks a definition we took as known.
+
+        The indexes stay (a definition never changes meaning within a session); queued
+        messages not yet started are rewritten in full form.
+        """
+        self.counters['names_lost_received'] += 1
+        names = link.names_out
+        names.unconfirm()
+        for topic, queue in link.queues.items():
+            for msg in queue:
+                if msg.next_offset == 0 and msg.short:
+                    before = msg.size
+                    msg.encode(names)
+                    link.queued_bytes += msg.size - before
+                    link.backlog[topic] += msg.size - before
 
     def _on_ack(self, link: PeerLink, cum: int, mask: int, ack_delay: float,
                 now: float) -> None:

@@ -14,7 +14,8 @@ peer with data to send sends no ACK frame of its own. TIME_SENSITIVE frames keep
 header. Version 5 (name dictionary): the bytes of every message that DATA segments carry
 start with a name header (names.py: the message's names in full, or an index the next hop
 was seen to hold), followed by the message's compact form (compact_messages.py) without
-those names; segments and frames are as in version 4. A version-4 datagram is refused.
+those names; segments and frames are as in version 4 but for flag bit 7 (names lost, on
+ACKs). A version-4 datagram is refused.
 
 Short header (26 bytes; DATA, ACK, PROBE): magic 2s, version B, flags B, sender_id I,
 epoch Q, seq Q, payload_len H. For DATA, seq is the ARQ sequence number; for ACK and PROBE
@@ -22,8 +23,10 @@ the sender's control counter (a sliding replay window at the receiver).
 Long header (36 bytes; TIME_SENSITIVE): magic 2s, version B, flags B, sender_id I, epoch Q,
 seq Q, msg_id I, chunk_index H, chunk_count H, topic_id H, payload_len H.
 flags: bits 0-1 frame type, bit 2 authenticated, bits 3-4 codec, bit 5 channel, bit 6 a
-piggybacked ACK (DATA only), bit 7 zero; codec and channel are zero in every frame type (a
-DATA frame's messages carry their own).
+piggybacked ACK (DATA only), bit 7 (v5) names lost: the ACK's sender received a short-form
+name it holds no definition for (ACK frames and DATA frames with bit 6 only; zero in
+others); codec and channel are zero in every frame type (a DATA frame's messages carry
+their own).
 
 An ACK body (`encode_ack`, the whole payload of an ACK frame, or the front of a DATA payload
 with bit 6): acked_epoch I (the low 32 bits of the epoch of the stream it acknowledges), then
@@ -95,7 +98,9 @@ FLAG_CODEC_SHIFT = 3
 FLAG_CODEC_MASK = 0x18
 FLAG_CHANNEL = 0x20
 FLAG_ACK = 0x40
-FLAG_RESERVED = 0x80
+#: (v5) The sender of this ACK could not resolve a short-form name (names.py): the receiver
+#: of the ACK sends full forms again. ACK frames and DATA frames with an ACK only.
+FLAG_NAMES_LOST = 0x80
 
 ACK_EPOCH = struct.Struct('!I')
 MAX_SEQ_VARINT_BYTES = 10
@@ -282,8 +287,9 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
         raise BadMagicError(f'magic {magic!r} is not {MAGIC!r}')
     if version != VERSION:
         raise WrongVersionError(f'protocol version {version}, this node speaks {VERSION}')
-    if flags & FLAG_RESERVED:
-        raise ContradictoryError(f'reserved flag bits set in 0x{flags:02x}')
+    if flags & FLAG_NAMES_LOST and not (
+            flags & FLAG_TYPE_MASK == FrameType.ACK or flags & FLAG_ACK):
+        raise ContradictoryError(f'names-lost flag on a frame without an ACK (0x{flags:02x})')
     if bool(flags & FLAG_AUTH) != authenticated:
         raise ContradictoryError('authentication flag does not match this node\'s key setup')
     frame_type = flags & FLAG_TYPE_MASK

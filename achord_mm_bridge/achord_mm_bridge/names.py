@@ -25,6 +25,13 @@ hop-acknowledged definition is known to every later message; a redefinition with
 names is a no-op. Either side forgets everything when the session changes (a new epoch on
 either end: engine `_new_peer_epoch`, a fresh engine), and the sender's queued messages are
 rewritten in full form.
+A receiver that meets a short index it does not hold (its state was lost without a new
+session: the message that defined it was acknowledged but discarded by reassembly, say)
+counts the drop and sets the names-lost flag (framing.FLAG_NAMES_LOST) in its next few ACKs
+while that index stays undefined;
+the sender then treats every index as unconfirmed (same indexes: no definition ever
+changes meaning) and rewrites its queued short forms in full, so the Data Reporter's
+end-to-end resend of what was dropped arrives with its names.
 Strictness (`NamesError`, counters): a short index the receiver does not hold is
 `unknown_name` (e.g. a receiver that lost its state before the sender noticed: the Data
 Reporter's end-to-end resend recovers the message); an index out of range, a redefinition
@@ -114,6 +121,10 @@ class NameEncoder:
         """Record that the peer holds `index` (a message defining it was fully acked)."""
         self.confirmed.add(index)
 
+    def unconfirm(self) -> None:
+        """Send every tuple in full again, with the same indexes (the peer lacks one)."""
+        self.confirmed.clear()
+
     def reset(self) -> None:
         """Forget every index (a new session): the next messages define afresh."""
         self.index.clear()
@@ -133,6 +144,8 @@ class NameDecoder:
     def __init__(self, max_entries: int = MAX_ENTRIES) -> None:
         self.max_entries = max_entries
         self.entries: dict[int, Names] = {}
+        #: Short indexes met without a definition and not defined since (names-lost flag).
+        self.missing: set[int] = set()
 
     def read(self, data: bytes | memoryview) -> tuple[Names, int]:
         """
@@ -149,6 +162,8 @@ class NameDecoder:
                 raise NamesError(f'short index {k} out of range 0..{self.max_entries - 1}')
             names = self.entries.get(k)
             if names is None:
+                if len(self.missing) < self.max_entries:
+                    self.missing.add(k)
                 raise UnknownNameError(f'short index {k} was never defined in this session')
             return names, at
         k = (ref >> 1) - 1 if ref else None
@@ -172,6 +187,7 @@ class NameDecoder:
             known = self.entries.get(k)
             if known is None:
                 self.entries[k] = result
+                self.missing.discard(k)
             elif known != result:
                 raise NamesError(f'index {k} redefined as {result!r}, was {known!r}')
         return result, at

@@ -97,6 +97,11 @@ class OutMessage:
         self.encode(encoder or NameEncoder(0))
         self.restart()
 
+    @property
+    def short(self) -> bool:
+        """Return whether it names its names by index (names.py short form)."""
+        return bool(self.names) and bool(self.data[0] & 1)
+
     def encode(self, encoder: NameEncoder) -> None:
         """(Re)build the bytes it sends with the link's dictionary as it is now."""
         header, self.defines = encoder.header(self.names)
@@ -216,6 +221,8 @@ class PeerLink:
         self.control_window = SlidingWindow(CONTROL_SPAN)
         self.ts_window = SlidingWindow(TIME_SENSITIVE_SPAN)
         self.names_in = NameDecoder()
+        # ACKs still to carry the names-lost flag (a short-form name could not be resolved).
+        self.names_lost_acks = 0
         self.reassembler = Reassembler(timeout_s=cfg.reassembly_timeout_s,
                                        max_partial_bytes=cfg.max_partial_bytes,
                                        max_message_bytes=cfg.max_message_bytes)

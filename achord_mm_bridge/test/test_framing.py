@@ -67,15 +67,30 @@ def test_wrong_magic_and_version_are_refused():
     with pytest.raises(BadMagicError):
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     raw = bytearray(_data())
-    raw[2] = framing.VERSION - 1  # version 3: 36-byte ACK and PROBE headers, no piggyback
+    raw[2] = framing.VERSION - 1  # version 4: messages without a name header
     with pytest.raises(WrongVersionError) as info:
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     assert info.value.counter == 'wrong_version'
 
 
+def test_the_names_lost_flag_rides_only_on_acks():
+    ack = encode_ack(1, 2, 0, 0.0)
+    lost = framing.FLAG_NAMES_LOST
+    frame = make_flags(FrameType.ACK, authenticated=True) | lost
+    header, _, _ = decode(pack_data_header(frame, 7, 99, 5, len(ack)) + ack + b'T' * TAG_BYTES,
+                          tag_bytes=TAG_BYTES)
+    assert header.flags & lost
+    piggyback = make_flags(FrameType.DATA, authenticated=True, carries_ack=True) | lost
+    assert decode(_data(ack + SEGMENT, flags=piggyback), tag_bytes=TAG_BYTES)[0].flags & lost
+    for flags in (make_flags(FrameType.DATA, authenticated=True) | lost,
+                  make_flags(FrameType.PROBE, authenticated=True) | lost):
+        with pytest.raises(ContradictoryError, match='names-lost'):
+            decode(_data(flags=flags), tag_bytes=TAG_BYTES)
+
+
 def test_contradictory_fields_are_refused():
     with pytest.raises(ContradictoryError):
-        decode(_data(flags=0xC4), tag_bytes=TAG_BYTES)
+        decode(_data(flags=0x84), tag_bytes=TAG_BYTES)  # bit 7 without an ACK
     with pytest.raises(ContradictoryError):
         decode(_data(tag=b''), tag_bytes=TAG_BYTES)  # unauthenticated frame, keyed node
     data_codec = make_flags(FrameType.DATA, authenticated=True, codec=1)
