@@ -209,6 +209,8 @@ class Engine:
         link.backlog[topic] += size if size else 1
         link.queued_bytes += size
         self.counters['messages_submitted'] += 1
+        if names:
+            self.counters['names_short' if msg.short else 'names_full'] += 1
         return SubmitResult.QUEUED
 
     def ts_room_bytes(self, sample: Sample) -> int:
