@@ -70,6 +70,7 @@ class SubmitResult(enum.Enum):
     FULL = 'full'
     TOO_LARGE = 'too_large'
     UNCONFIGURED = 'unconfigured'  # a time-sensitive sample of a topic without a share
+    BAD_NAMES = 'bad_names'  # names the name header cannot carry (names.py limits)
 
 
 class Delivery(NamedTuple):
@@ -188,7 +189,11 @@ class Engine:
         if len(data) > self.config.max_message_bytes:
             self.counters['submit_too_large'] += 1
             return SubmitResult.TOO_LARGE
-        msg = OutMessage(topic, segment_flags(codec, channel), data, names, link.names_out)
+        try:
+            msg = OutMessage(topic, segment_flags(codec, channel), data, names, link.names_out)
+        except ValueError:  # more than MAX_NAMES names, or one over MAX_NAME_BYTES
+            self.counters['submit_bad_names'] += 1
+            return SubmitResult.BAD_NAMES
         size = msg.size
         count = chunk_count(size, self.chunk_bytes)
         if size > self.config.max_message_bytes or count > MAX_CHUNKS:

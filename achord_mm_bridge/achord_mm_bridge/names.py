@@ -102,7 +102,12 @@ class NameEncoder:
         self.short = self.defining = self.unindexed = 0
 
     def header(self, names: Names) -> tuple[bytes, int | None]:
-        """Return the header for a message of `names` queued now, and the index it defines."""
+        """
+        Return the header for a message of `names` queued now, and the index it defines.
+
+        ValueError for names the header cannot carry (more than MAX_NAMES, or one longer
+        than MAX_NAME_BYTES in UTF-8).
+        """
         if not names:
             return _EMPTY_FULL, None
         k = self.index.get(names)
@@ -113,7 +118,10 @@ class NameEncoder:
             if len(self.index) >= self.max_entries:
                 self.unindexed += 1
                 return full_header(names, None), None
+            header = full_header(names, len(self.index))  # ValueError before any index
             k = self.index[names] = len(self.index)
+            self.defining += 1
+            return header, k
         self.defining += 1
         return full_header(names, k), k
 

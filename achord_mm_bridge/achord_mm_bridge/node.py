@@ -202,6 +202,9 @@ class BridgeNode(Node):
             self._drop(f'queue_full.{named}', f"queue towards '{destination}' is full: a "
                        f"message on '{topic}' dropped; the reporter will resend "
                        '(link_status.queued_bytes says how much waits)')
+        elif result is SubmitResult.BAD_NAMES:
+            self._drop('bad_names', f"a message for '{destination}' on '{topic[:80]}' has a "
+                       'name over 4096 bytes (UTF-8); refused')
         else:
             self.counters['drop_too_large'] += 1
             self.get_logger().error(

@@ -10,6 +10,7 @@ a dictionary per hop; what a message costs in each form.
 import random
 
 from achord_mm_bridge import varint
+from achord_mm_bridge.engine import SubmitResult
 from achord_mm_bridge.framing import (
     Channel, decode, decode_data_payload, FrameType,
     TAG_BYTES)
@@ -63,6 +64,15 @@ def test_encoder_is_bounded_and_sends_full_form_past_it():
     assert [encoder.header((str(i),))[1] for i in range(3)] == [0, 1, None]
     assert encoder.header(('2',))[0] == full_header(('2',), None)
     assert encoder.unindexed == 2
+
+
+def test_names_the_header_cannot_carry_are_refused_at_submit():
+    a, _ = make_pair()
+    too_long = ('spot1', 'base', 'x' * (MAX_NAME_BYTES + 1), 't')
+    assert a.submit('b', 'x', b'', names=too_long) is SubmitResult.BAD_NAMES
+    assert a.submit('b', 'x', b'', names=('n',) * (MAX_NAMES + 1)) is SubmitResult.BAD_NAMES
+    assert a.counters['submit_bad_names'] == 2 and not a.links['b'].names_out.index
+    assert a.submit('b', 'x', b'', names=SPOT) is SubmitResult.QUEUED
 
 
 def test_redefining_with_the_same_names_is_taken_and_with_others_refused():
