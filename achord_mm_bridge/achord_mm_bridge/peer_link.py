@@ -108,6 +108,8 @@ class OutMessage:
         self.data = header + self.body
         self.view = memoryview(self.data)
         self.size = len(self.data)
+        # The body is kept as a view of what it sends, not a second copy (a 50 MB map).
+        self.body = self.view[len(header):]
 
     def restart(self) -> None:
         """Send it again from its first byte (its receiver lost everything)."""
