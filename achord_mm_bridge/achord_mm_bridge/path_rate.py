@@ -43,6 +43,7 @@ Pure: time comes in as `now`; no sockets, no clock.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import math
 
@@ -65,6 +66,9 @@ class PathRateConfig:
     slowdown_spacing: float = 9.0
     slowdown_max_rtt_s: float = 0.5
     slowdown_fraction: float = 0.25
+    delay_filter_samples: int = 4
+    validated_fraction: float = 0.5
+    validation_window_s: float = 1.0
 
     def __post_init__(self) -> None:
         """Reject tunings that cannot work."""
@@ -83,6 +87,12 @@ class PathRateConfig:
             raise ValueError(f'slowdown_spacing {self.slowdown_spacing} must be >= 1')
         if not 0 < self.slowdown_fraction < 1:
             raise ValueError(f'slowdown_fraction {self.slowdown_fraction} must be in (0, 1)')
+        if not self.delay_filter_samples >= 1:
+            raise ValueError(f'delay_filter_samples {self.delay_filter_samples} must be >= 1')
+        if not 0 < self.validated_fraction <= 1:
+            raise ValueError(f'validated_fraction {self.validated_fraction} must be in (0, 1]')
+        if not self.validation_window_s > 0:
+            raise ValueError(f'validation_window_s {self.validation_window_s} must be > 0')
 
 
 class WindowedMin:
@@ -145,6 +155,32 @@ class PathRate:
         self._slow_started = -math.inf
         self._next_slowdown = -math.inf
         self._queue_seen = False
+        # The last few round-trip samples (the current delay is their minimum, as LEDBAT's
+        # filter: one late ACK from a busy host is not a queue), and (time, wire bytes sent)
+        # marks of the last validation window (how much of the rate the link used).
+        self._recent_rtts: deque[float] = deque(maxlen=config.delay_filter_samples)
+        self._sent_marks: deque[tuple[float, float]] = deque()
+
+    @property
+    def sustained_rate(self) -> float:
+        """Return the rate the link sends at but for a slowdown (what a feeder paces to)."""
+        if self.slowed:
+            return max(self.send_rate, min(self.budget, self._resume_rate))
+        return self.send_rate
+
+    def _used_fraction(self, now: float, sent_bytes: float | None) -> float:
+        # The share of the rate the link used over the last validation window (0 unknown).
+        if sent_bytes is None:
+            return 0.0
+        marks = self._sent_marks
+        marks.append((now, sent_bytes))
+        window = self.config.validation_window_s
+        while len(marks) > 2 and now - marks[1][0] >= window:
+            marks.popleft()
+        then, sent_then = marks[0]
+        if now - then < window / 2:
+            return 0.0  # too short to tell
+        return (sent_bytes - sent_then) / (now - then) / self.send_rate
 
     @property
     def slowed(self) -> bool:
@@ -189,19 +225,28 @@ class PathRate:
             self._end_slowdown(now)
 
     def on_ack(self, now: float, *, rtt_s: float | None, delivery_rate: float | None,
-               srtt_s: float | None, backlogged: bool) -> bool:
+               srtt_s: float | None, backlogged: bool, sent_bytes: float | None = None,
+               loss: float = 0.0) -> bool:
         """
         Take what one ACK measured; return True when the rate changed.
 
         `rtt_s` is a valid (Karn) round trip or None; `delivery_rate` a delivery-rate sample
         in wire bytes/s or None; `srtt_s` the smoothed round trip (sets the interval);
-        `backlogged` whether data was waiting for the rate (only then may it grow).
+        `backlogged` whether data was waiting for the rate; `sent_bytes` the wire bytes the
+        link has sent since it started (any counter that only grows): the rate may grow while
+        data waits or while the link uses at least `validated_fraction` of it (a feeder that
+        paces to the rate, as the Data Reporter does, never lets data wait, as TCP's
+        congestion-window validation counts a window half used as used). `loss` is the
+        link's measured loss (0..1): a path is overloaded when it delivers under
+        `overload_ratio` of what survives it (at 4 dB a radio does lose half of what is sent).
         """
         cfg = self.config
         if rtt_s is not None and rtt_s >= 0:
             self.min_rtt.add(rtt_s, now)
+            self._recent_rtts.append(rtt_s)
             if rtt_s < self._interval_rtt:
                 self._interval_rtt = rtt_s
+        used = self._used_fraction(now, sent_bytes)
         if delivery_rate is not None and delivery_rate > self._interval_delivery:
             self._interval_delivery = delivery_rate
         self._interval_backlogged = self._interval_backlogged or backlogged
@@ -217,7 +262,11 @@ class PathRate:
         if self._interval_delivery > 0:
             self.delivery_rate = self._interval_delivery
         if math.isfinite(self._interval_rtt):
-            self.queue_delay_s = max(0.0, self._interval_rtt - self.min_rtt.value)
+            # The interval's smallest round trip, or the last few samples' when the interval
+            # had fewer (a slow link's interval holds one ACK: one busy moment of either host
+            # would read as a queue).
+            current = min(self._interval_rtt, min(self._recent_rtts))
+            self.queue_delay_s = max(0.0, current - self.min_rtt.value)
         if self.slowed:
             if now >= self._slow_until:
                 self._end_slowdown(now)
@@ -226,8 +275,9 @@ class PathRate:
             return changed
         # The path delivered far less than we sent at: no random radio loss takes that much
         # (a queue that was full before the first sample hides from the delay signal).
+        survives = 1.0 - min(max(loss, 0.0), 0.9)
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
-            self.send_rate * cfg.overload_ratio
+            self.send_rate * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
         # retransmission): a path that delivers what we send may take more.
         if (math.isfinite(self._interval_rtt) or self._interval_delivery > 0) and \
@@ -259,7 +309,8 @@ class PathRate:
                 self._hold_until = now + max(interval, srtt_s or 0.0)
                 self._queue_seen = True
                 changed = True
-            elif not queued and self._interval_backlogged and self.rate < self.budget:
+            elif not queued and (self._interval_backlogged or used >= cfg.validated_fraction) \
+                    and self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
                 if self.startup:
                     # Doubling per round trip (with its queue): the samples that say the queue

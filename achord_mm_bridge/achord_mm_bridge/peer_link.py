@@ -280,7 +280,8 @@ class PeerLink:
         sender = self.sender
         backlogged = bool(sender.retx) or any(size > 0 for size in self.backlog.values())
         if path.on_ack(now, rtt_s=sender.rtt_sample, delivery_rate=sender.rate_sample,
-                       srtt_s=sender.rto.srtt, backlogged=backlogged):
+                       srtt_s=sender.rto.srtt, backlogged=backlogged,
+                       sent_bytes=self.link_bucket.charged, loss=self.loss):
             self.apply_rate()
 
     def stats(self, now: float, efficiency: float) -> LinkStats:
@@ -304,6 +305,7 @@ class PeerLink:
             self._stats_acked = self.acked_bytes
             self._stats_sent = sender.sent_datagrams
             self._stats_retx = sender.retransmitted
+        path = self.path
         connected = self.liveness.connected
         if self._was_connected and not connected:
             # Timeouts into the silence before the peer was declared unreachable.
@@ -312,11 +314,15 @@ class PeerLink:
                 self.loss = before[-1]
         self._was_connected = connected
         sending = connected and not self.paused
-        # What the Data Reporter may pace to: the link less the time-sensitive reservation.
-        reliable = max(0.0, self.link_bucket.rate - self.ts_reserved_bytes_per_s)
+        # What the Data Reporter may pace to: the link less the time-sensitive reservation;
+        # during a slowdown (two round trips that drain the path's queue) the rate it resumes
+        # at: this queue holds the difference, and a 1 Hz report taken in one would hold the
+        # reporter at a quarter of the rate for a second.
+        link_rate = self.link_bucket.rate if path is None else max(
+            self.link_bucket.rate, path.sustained_rate)
+        reliable = max(0.0, link_rate - self.ts_reserved_bytes_per_s)
         rate = reliable * efficiency * (1.0 - self.loss) if sending else 0.0
         srtt = sender.rto.srtt
-        path = self.path
         min_rtt = sender.rto.min_rtt if path is None else path.min_rtt.value
         return LinkStats(
             peer=self.peer.robot_id, connected=connected,

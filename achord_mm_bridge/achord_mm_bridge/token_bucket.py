@@ -18,7 +18,7 @@ from typing import Mapping
 class TokenBucket:
     """Bytes per second with a burst; `now` is injected so timing is exact in tests."""
 
-    __slots__ = ('rate', 'burst', 'tokens', 'last')
+    __slots__ = ('rate', 'burst', 'tokens', 'last', 'charged')
 
     def __init__(self, rate: float, burst: float, now: float) -> None:
         if not rate > 0:
@@ -29,6 +29,8 @@ class TokenBucket:
         self.burst = burst
         self.tokens = burst
         self.last = now
+        #: Every byte ever charged (what the bucket let through).
+        self.charged = 0.0
 
     def refill(self, now: float) -> float:
         """Add the tokens earned since the last call; return the balance."""
@@ -45,6 +47,7 @@ class TokenBucket:
     def charge(self, size: float) -> None:
         """Pay for a send (may leave a debt)."""
         self.tokens -= size
+        self.charged += size
 
     def time_until_positive(self, now: float) -> float:
         """Return the seconds until the bucket has tokens again (0 if it has)."""

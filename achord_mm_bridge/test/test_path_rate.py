@@ -1,5 +1,7 @@
 """The path-rate estimate on simulated traces: queueing delay cuts it, random loss does not."""
 
+import random
+
 from achord_mm_bridge.path_rate import PathRate, PathRateConfig, WindowedMin
 import pytest
 
@@ -180,3 +182,80 @@ def test_three_senders_that_start_together_share_equally():
     means = [sum(t[-2500:]) / 2500 for t in trace]
     assert _jain(means) >= 0.95, means
     assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
+
+
+def _busy_host_trace(path: PathRate, *, seed: int, until: float, busy_p: float = 0.5,
+                     feeder: float | None = None) -> list[float]:
+    # An idle path of 20 ms; one ACK per 1228-byte datagram at the rate (a slow link's
+    # interval holds one ACK). Half the ACKs come late by 20-50 ms: either host was busy
+    # (a process of many nodes on a loaded machine), which no rate of ours changes.
+    # `feeder`: data never waits, a feeder hands that share of the rate (it paces to it);
+    # None: data always waits. Returns the rate after every ACK past a third of the time.
+    rng = random.Random(seed)
+    now, sent, rates = 0.0, 0.0, []
+    while now < until:
+        gap = 1228 / path.send_rate
+        now += gap
+        sent += 1228 if feeder is None else feeder * path.send_rate * gap
+        late = rng.uniform(0.02, 0.05) if rng.random() < busy_p else 0.0
+        path.on_ack(now, rtt_s=0.02 + late, delivery_rate=path.send_rate, srtt_s=0.04,
+                    backlogged=feeder is None, sent_bytes=sent)
+        if now > until / 3:
+            rates.append(path.send_rate)
+    return rates
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3, 4, 5])
+def test_a_busy_host_is_not_a_queue(seed):
+    # The current delay is the smallest of the last few round trips (one late ACK is not a
+    # queue): before that, a slow link decided on single samples and lost 10-30 % of the
+    # budget on an idle path.
+    path = PathRate(budget_bytes_per_s=60e3, now=0.0, config=PathRateConfig(target_delay_s=0.02))
+    rates = _busy_host_trace(path, seed=seed, until=30.0)
+    assert sum(rates) / len(rates) > 0.95 * 60e3
+
+
+def test_a_feeder_that_paces_to_the_rate_lets_it_grow():
+    # The Data Reporter paces to the rate the bridge reports (less overheads): data never
+    # waits in the bridge, yet the link is what limits it. A link using half of its rate or
+    # more may grow (TCP's congestion-window validation); one used less may not.
+    cfg = PathRateConfig(target_delay_s=0.02)
+    paced = PathRate(budget_bytes_per_s=60e3, now=0.0, config=cfg)
+    rates = _busy_host_trace(paced, seed=1, until=30.0, feeder=0.75)
+    assert sum(rates) / len(rates) > 0.9 * 60e3
+    idle = PathRate(budget_bytes_per_s=60e3, now=0.0, config=cfg)
+    start = idle.send_rate
+    _busy_host_trace(idle, seed=1, until=30.0, feeder=0.2)
+    assert idle.send_rate <= start
+    assert idle.increases == 0
+
+
+def test_a_slowdown_is_not_what_a_feeder_should_pace_to():
+    # The slowdown holds the link at a quarter for two round trips; what a feeder paces to
+    # (sustained_rate) stays the rate it resumes at.
+    rtt, delivery = _bottleneck(100e3)
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    now, seen = 0.0, []
+    while now < 10.0:
+        now = _run(path, now, now + 0.002, rtt=rtt, delivery=delivery)
+        if path.slowed:
+            seen.append((path.send_rate, path.sustained_rate))
+    assert path.slowdowns > 0 and seen
+    assert all(sustained > rate for rate, sustained in seen)
+    assert all(sustained <= BUDGET for _, sustained in seen)
+
+
+def test_heavy_random_loss_is_not_an_overload():
+    # At 4 dB a hop loses 40-50 %: the path delivers under half of what is sent with no
+    # queue at all. Against what survives the measured loss, it delivers all of it.
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.45 * r)
+    assert path.overloads > 0  # told nothing of the loss, it reads as an overload
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    now = 0.0
+    while now < 10.0:
+        now = round(now + 0.002, 9)
+        path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=0.45 * path.send_rate, srtt_s=BASE_RTT,
+                    backlogged=True, loss=0.55)
+    assert path.overloads == 0
+    assert path.send_rate == BUDGET
