@@ -9,10 +9,18 @@ setting and shifting thousands of bits costs far less than a loop over them.
 The timeout never locks below the real round trip (a queue that fills after the first
 samples were taken): an expiry with no valid sample since the previous one backs the
 timeout off, whether or not the peer still answers (RFC 6298 5.5 with Karn: only a first
-transmission's ACK clears it), and an ACK that comes back for a retransmission sooner than the
-fastest round trip ever measured answered the original: it counts as a spurious
+transmission's ACK clears it), and an ACK that comes back for a first retransmission sooner
+than the fastest round trip ever measured answered the original: it counts as a spurious
 retransmission and gives the original's round trip as a sample (Eifel's response, without
 timestamps on the wire). Every ACK also yields a delivery-rate sample for path_rate.py.
+
+A retransmission of a copy RACK found lost (below) answers for itself: its ACK is a valid
+round trip (Karn's ambiguity is gone) and never a spurious one. A fastest round trip measured
+behind a queue (every sample a robot took while others filled the bottleneck) would
+otherwise read each quick ACK of a needed retransmission as the original's, with a round
+trip as long as the timeout, and the timeout would grow on its own samples. After an outage,
+what the peer's first ACK lacks is lost too (the resync), and an ACK for a copy sent before
+the outage is no round trip (it would hold the outage).
 
 Loss is detected by time, as RACK does (RFC 8985), not by counting later arrivals: a
 datagram is lost once one sent after it has been acknowledged and a reordering window has
@@ -117,9 +125,13 @@ class InFlight:
     # transmission, prev_tx_at the one before; delivered / delivered_at / first_sent_at the
     # sender's delivery state at tx_at (BBR's delivery-rate sample). `body` is what a
     # retransmission repeats when the datagram is rebuilt (engine: the segments, without the
-    # ACK that rode along); `seq` its sequence number.
+    # ACK that rode along); `seq` its sequence number. `clean`: every earlier copy is known
+    # lost, so an ACK can only answer the last one; `lost`: the last copy is known lost (the
+    # peer's first ACK after an outage lacked it); `stale`: it went before an outage (an ACK
+    # for it holds the outage, no round trip).
     __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
-                 'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at', 'seq', 'body')
+                 'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at', 'seq', 'body',
+                 'clean', 'lost', 'stale')
 
     def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any, *, seq: int = 0,
                  body: Any = None) -> None:
@@ -136,6 +148,9 @@ class InFlight:
         self.delivered = 0
         self.delivered_at = sent_at
         self.first_sent_at = sent_at
+        self.clean = True
+        self.lost = False
+        self.stale = False
 
 
 def _bits(value: int):
@@ -269,13 +284,17 @@ class ArqSender:
         for f in newly:
             self.delivered_bytes += len(f.datagram) + WIRE_OVERHEAD_BYTES
             sent: float | None = f.tx_at
-            if f.tx_count == 1:
+            if f.stale:
+                sent = None
+            elif f.clean:
                 if f.tx_at > latest:
                     latest = f.tx_at
-            elif min_rtt < math.inf and now - f.tx_at - ack_delay < min_rtt:
-                # Back sooner than any round trip ever took: this ACK answered an earlier
-                # transmission, the retransmission was spurious (the path reorders or
-                # delays more than the window allowed: widen it).
+            elif f.tx_count == 2 and min_rtt < math.inf and \
+                    now - f.tx_at - ack_delay < min_rtt:
+                # Back sooner than any round trip ever took: this ACK answered the original,
+                # the retransmission was spurious (the path reorders or delays more than the
+                # window allowed: widen it). Only a first one: with more copies, which one
+                # it answered is unknown (FreeBSD's bad-retransmit check).
                 self.spurious += 1
                 self._reo_mult = min(self._reo_mult + 1, self.MAX_REO_MULT)
                 if f.prev_tx_at > latest:
@@ -398,6 +417,9 @@ class ArqSender:
             if f is None or not f.queued:
                 continue
             f.queued = False
+            # Its ACK answers this copy only if every earlier one is known lost.
+            f.clean = f.clean and (f.lost or self._known_lost(f, now))
+            f.lost = f.stale = False
             f.tx_count += 1
             f.sent_at = now
             f.prev_tx_at = f.tx_at
@@ -410,14 +432,27 @@ class ArqSender:
             return f
         return None
 
+    def _known_lost(self, f: InFlight, now: float) -> bool:
+        # Sent before the newest acknowledged copy and out longer than its round trip and a
+        # reordering window of at least a quarter of the fastest: no late arrival is left to
+        # expect (RACK's test with a margin; RACK itself may act sooner, at zero reordering).
+        if (f.tx_at, f.seq) >= self._rack_xmit:
+            return False
+        min_rtt = self.rto.min_rtt
+        margin = max(self.reo_wnd, min_rtt / 4 if min_rtt < math.inf else 0.0)
+        return now - f.tx_at > self._rack_rtt + margin
+
     def requeue_unacked(self, now: float) -> int:
         """
         Mark every unacknowledged datagram for retransmission (after a link came back).
 
-        Return how many wait for retransmission now (also those queued before).
+        Call it on the peer's first ACK after the outage: what that ACK lacks is lost, every
+        copy of it, so the ACK of its retransmission is a valid round trip. Return how many
+        wait for retransmission now (also those queued before).
         """
         count = 0
         for seq, f in list(self.inflight.items()):
+            f.clean = f.lost = True
             if not f.queued:
                 self._queue(seq, f, now)
             count += 1
@@ -428,11 +463,13 @@ class ArqSender:
         Restart every timer (the link just came back; wait for its ACK before judging).
 
         The delivery clock restarts too: a delivery-rate sample across the outage would say
-        the path carries next to nothing.
+        the path carries next to nothing; and an ACK for a copy sent before the outage gives
+        no round trip (it would hold the outage).
         """
         self.delivered_at = now
         self.first_sent_at = now
         for f in self.inflight.values():
+            f.stale = True
             f.sent_at = now
             f.delivered = self.delivered_bytes
             f.delivered_at = now

@@ -222,6 +222,54 @@ def test_an_acks_reported_delay_counts_when_judging_a_retransmission_spurious():
     assert sender.rtt_sample == pytest.approx(0.45 - 0.08)
 
 
+def test_a_quick_ack_of_a_retransmission_known_lost_is_a_round_trip_not_a_spurious_one():
+    # Every round trip so far was measured behind a full queue (300 ms). Seq 2 was dropped
+    # by the queue and 3, 4, 5 behind it arrived: 2 is known lost. Its copy goes out late (the
+    # link was slowed) once the queue has drained, and is acknowledged 10 ms after. Taken for
+    # the original's ACK it gave a round trip of a second, longer than any queue, and the
+    # timeout grew on it (the star lab's robots had round trips of 1-10 s over a 0.33 s queue).
+    sender = _sender()
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.3)
+    _send(sender, 4, now=1.0)
+    sender.on_ack(2, 0b111, 1.3)
+    assert sender.pop_retransmission(2.0).datagram == b'd2'
+    sender.on_ack(6, 0, 2.01)
+    assert sender.spurious == 0
+    assert sender.rtt_sample == pytest.approx(0.01)
+    assert sender.rto.min_rtt == pytest.approx(0.01)
+
+
+def test_an_ack_after_two_copies_of_one_not_known_lost_is_no_round_trip():
+    # Which of the three transmissions an ACK answered is unknown: no sample, not spurious.
+    sender = _sender()
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.1)
+    _send(sender, 1, now=1.0)  # seq 2
+    sender.check_timeouts(1.4)
+    sender.pop_retransmission(1.4)
+    sender.check_timeouts(2.4)
+    sender.pop_retransmission(2.4)
+    sender.on_ack(3, 0, 2.45)
+    assert sender.spurious == 0
+    assert sender.rtt_sample is None
+
+
+def test_after_an_outage_no_round_trip_holds_it_and_the_resync_gives_round_trips():
+    sender = _sender()
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.01)  # a 10 ms path
+    _send(sender, 3, now=1.0)  # seqs 2-4: 2 arrives, its ACK dies in the cut; 3, 4 are lost
+    sender.reset_timers(6.0)  # the peer is heard again 5 s later
+    sender.on_ack(3, 0, 6.01)  # its first ACK after the outage has 2
+    assert sender.rtt_sample is None  # not 5 s
+    assert sender.requeue_unacked(6.01) == 2
+    assert sender.pop_retransmission(6.02).datagram == b'd3'
+    sender.on_ack(4, 0, 6.03)  # the resync copy answers for itself: a round trip
+    assert sender.rtt_sample == pytest.approx(0.01)
+    assert sender.rto.srtt < 0.02
+
+
 def test_delivery_rate_is_bytes_acknowledged_over_the_interval():
     sender = _sender(window=1000)
     for i in range(5):  # one datagram (2 bytes + 28 of IP/UDP) every 10 ms
