@@ -36,7 +36,18 @@ counted as at most `slowdown_max_rtt_s`: a queue of seconds is not drained by on
 every `slowdown_spacing` times as long as one slowdown lasts (about a tenth of the time),
 then resumes at the rate it had. While it is slow the queue it holds drains and its minimum
 round trip comes down to the empty path's. Not to the floor: the ARQ still has to carry the
-retransmissions of what was in flight. A sender that never saw a queue never slows down.
+retransmissions of what was in flight.
+
+A sender that keeps a tail-dropping queue full by itself, with every round trip it ever
+measured taken behind it, sees no queueing delay, and its loss, all tail drop, excuses the
+overload rule (what survives the measured loss is what it delivers). So a slowdown goes to
+`slowdown_fraction` of the smaller of the rate and what the path delivered (a sender at 8x
+its share slowed to a quarter of its rate still overfills the queue); when it finds the
+minimum round trip lower by more than half the target, the rate was set against a base that
+held a queue and the link resumes at what the path delivered before it, not above. And a
+sender that saw no queue still slows down now and then, as BBR's ProbeRTT does, but ever
+more rarely while its slowdowns find nothing: the gap doubles each time, up to
+`probe_spacing_max_s` (about 1 % of the rate of a path that never queues).
 
 Pure: time comes in as `now`; no sockets, no clock.
 """
@@ -69,6 +80,7 @@ class PathRateConfig:
     delay_filter_samples: int = 4
     validated_fraction: float = 0.5
     validation_window_s: float = 1.0
+    probe_spacing_max_s: float = 10.0
 
     def __post_init__(self) -> None:
         """Reject tunings that cannot work."""
@@ -93,6 +105,8 @@ class PathRateConfig:
             raise ValueError(f'validated_fraction {self.validated_fraction} must be in (0, 1]')
         if not self.validation_window_s > 0:
             raise ValueError(f'validation_window_s {self.validation_window_s} must be > 0')
+        if not self.probe_spacing_max_s > 0:
+            raise ValueError(f'probe_spacing_max_s {self.probe_spacing_max_s} must be > 0')
 
 
 class WindowedMin:
@@ -155,6 +169,14 @@ class PathRate:
         self._slow_started = -math.inf
         self._next_slowdown = -math.inf
         self._queue_seen = False
+        # Whether the running slowdown followed a queue, the minimum round trip before it,
+        # the delivery rate it started from, and how far apart slowdowns that found nothing
+        # are (doubling, up to probe_spacing_max_s).
+        self._slow_warranted = False
+        self._min_before_slow = math.inf
+        self._delivery_before_slow = 0.0
+        self._probe_backoff = 1.0
+        self._probe_at = math.inf
         # The last few round-trip samples (the current delay is their minimum, as LEDBAT's
         # filter: one late ACK from a busy host is not a queue), and (time, wire bytes sent)
         # marks of the last validation window (how much of the rate the link used).
@@ -286,7 +308,7 @@ class PathRate:
                     self.queue_delay_s > cfg.target_delay_s / 2:
                 self.startup = False
                 # The first slowdown once the queue the start-up built is measured.
-                self._next_slowdown = now + cfg.slowdown_rtts * interval
+                self._next_slowdown = self._probe_at = now + cfg.slowdown_rtts * interval
                 self._queue_seen = True
             queued = math.isfinite(self._interval_rtt) and \
                 self.queue_delay_s > cfg.target_delay_s
@@ -305,6 +327,8 @@ class PathRate:
                 self._above = 0
                 self.decreases += 1
                 self.overloads += overloaded
+                if self.startup:
+                    self._probe_at = now + cfg.slowdown_rtts * interval
                 self.startup = False
                 self._hold_until = now + max(interval, srtt_s or 0.0)
                 self._queue_seen = True
@@ -321,7 +345,13 @@ class PathRate:
                 self.rate = min(self.budget, self.send_rate + step)
                 self.increases += 1
                 changed = True
-            if not self.startup and self._queue_seen and now >= self._next_slowdown:
+                if self.startup and self.rate >= self.budget:
+                    # At the budget with no queue seen: the first probe comes soon (a queue
+                    # full before the first sample hides from the delay signal).
+                    self.startup = False
+                    self._probe_at = now + cfg.slowdown_rtts * interval
+            if not self.startup and now >= (self._next_slowdown if self._queue_seen
+                                            else self._probe_at):
                 self._start_slowdown(now, min(cfg.slowdown_max_rtt_s,
                                               max(interval, srtt_s or 0.0)))
                 changed = True
@@ -330,15 +360,37 @@ class PathRate:
 
     def _start_slowdown(self, now: float, rtt: float) -> None:
         self._resume_rate = self.send_rate
-        self.rate = max(self.min_rate, self.send_rate * self.config.slowdown_fraction)
+        # Below what the path delivered too: a sender far above its share (its minimum round
+        # trip measured behind the queue it keeps full) must drop below it to drain it.
+        delivered = self.delivery_rate if self.delivery_rate > 0 else self.send_rate
+        self._delivery_before_slow = delivered
+        self.rate = max(self.min_rate, min(self.send_rate, delivered)
+                        * self.config.slowdown_fraction)
         self._slow_started = now
         self._slow_until = now + self.config.slowdown_rtts * rtt
+        self._slow_warranted = self._queue_seen
+        self._min_before_slow = self.min_rtt.value
         self._queue_seen = False
         self.slowdowns += 1
 
     def _end_slowdown(self, now: float) -> None:
-        self.rate = max(self.min_rate, min(self.budget, self._resume_rate))
-        self._next_slowdown = now + self.config.slowdown_spacing * (now - self._slow_started)
+        cfg = self.config
+        resume = self._resume_rate
+        # The path's minimum came down: the rate was set against a base that held a queue
+        # (ours, most likely): resume at what the path delivered, not above it.
+        found = self.min_rtt.value < self._min_before_slow - cfg.target_delay_s / 2
+        if found:
+            resume = min(resume, self._delivery_before_slow)
+        self.rate = max(self.min_rate, min(self.budget, resume))
+        # A slowdown after a queue, or one that found a lower minimum, comes back at LEDBAT++'s
+        # spacing; one that found nothing on a path that showed no queue comes back ever
+        # later (a probe, as BBR's ProbeRTT: the minimum of a path is only ever learnt when
+        # its queue is empty).
+        self._probe_backoff = 1.0 if self._slow_warranted or found else \
+            min(self._probe_backoff * 2, 1024.0)
+        gap = cfg.slowdown_spacing * (now - self._slow_started)
+        self._next_slowdown = now + gap
+        self._probe_at = now + min(gap * self._probe_backoff, max(gap, cfg.probe_spacing_max_s))
         self._slow_until = -math.inf
         # For one round trip the delivery samples still hold the slowdown.
         self._above = 0

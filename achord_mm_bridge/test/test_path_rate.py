@@ -35,10 +35,16 @@ def _bottleneck(capacity: float, loss: float = 0.0):
 
 def test_random_loss_without_a_queue_leaves_the_rate_at_the_budget():
     path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
-    _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.8 * r)
-    assert path.send_rate == BUDGET
+    now, rates = 0.0, []
+    while now < 60.0:
+        now = _run(path, now, now + 0.1, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.8 * r)
+        rates.append(path.send_rate)
+    assert path.sustained_rate == BUDGET
     assert path.decreases == 0
-    assert path.slowdowns == 0  # a path that never queued is never slowed
+    # A path that never queued is still probed (its minimum round trip is only ever learnt
+    # while its queue is empty), ever more rarely: about 1 % of the budget.
+    assert path.slowdowns <= 10
+    assert sum(rates[100:]) / len(rates[100:]) > 0.98 * BUDGET
 
 
 def test_a_queue_that_builds_brings_the_rate_to_the_bottleneck():
@@ -259,3 +265,67 @@ def test_heavy_random_loss_is_not_an_overload():
                     backlogged=True, loss=0.55)
     assert path.overloads == 0
     assert path.send_rate == BUDGET
+
+
+def _share_a_tail_drop_queue(paths, *, starts, capacity, until, cross, seed, loss=0.1,
+                             queue_cap_s=0.33, step=0.002, status_s=0.5):
+    # A FIFO of `capacity` holding queue_cap_s of it that drops what does not fit (tbf), with
+    # `cross(now)` bytes/s of traffic that does not slow down (a robot at its budget with
+    # path_rate_control off) and random loss after it. Each path is told the loss it suffered,
+    # smoothed as link_status smooths it; its delivery-rate samples come from ACKs that
+    # arrive in bursts (an interval's largest reads up to a fifth above what it delivered).
+    rng = random.Random(seed)
+    queue, now = 0.0, 0.0
+    reported = [0.0] * len(paths)
+    sent = [0.0] * len(paths)
+    got = [0.0] * len(paths)
+    next_status = status_s
+    trace = [[] for _ in paths]
+    while now < until:
+        now = round(now + step, 9)
+        live = [i for i, s in enumerate(starts) if now >= s]
+        total = sum(paths[i].send_rate for i in live) + cross(now)
+        room = (queue_cap_s - queue) * capacity + capacity * step
+        kept = min(1.0, room / (total * step))
+        queue = max(0.0, queue + (min(total * step, room) - capacity * step) / capacity)
+        for i in live:
+            p = paths[i]
+            sent[i] += p.send_rate * step
+            got[i] += p.send_rate * kept * (1 - loss) * step
+            delivery = p.send_rate * min(1.0, capacity / total) * (1 - loss)
+            p.on_ack(now, rtt_s=BASE_RTT + queue,
+                     delivery_rate=delivery * (1 + 0.3 * (rng.random() - 0.3)),
+                     srtt_s=BASE_RTT + queue, backlogged=True, loss=reported[i])
+        if now >= next_status:
+            next_status += status_s
+            for i in live:
+                if sent[i] > 0:
+                    reported[i] = 0.7 * reported[i] + 0.3 * (1 - got[i] / sent[i])
+                sent[i] = got[i] = 0.0
+        for seen, p in zip(trace, paths):
+            seen.append(p.send_rate)
+    return trace
+
+
+@pytest.mark.parametrize('seed', [1, 2])
+def test_a_minimum_round_trip_taken_behind_a_full_queue_does_not_hide_it(seed):
+    # Traffic that never slows down keeps the tail-dropping queue full from 1 s to 4 s; the
+    # third robot starts behind it at 2 s, so every round trip it ever measured holds the
+    # whole queue. When that traffic stops the queue it keeps full itself hides from it: its
+    # queueing delay reads zero and its loss, all tail drop, discounts the overload rule. Its
+    # slowdowns are sized to what the path delivered, so the queue drains and it learns the
+    # empty path's round trip (before: the estimate stayed at the budget, 24 x its share, and
+    # once their own minimum aged out the other two joined it).
+    capacity = 250e3
+    paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0,
+                      config=PathRateConfig(target_delay_s=0.02)) for _ in range(3)]
+    trace = _share_a_tail_drop_queue(paths, starts=[0.0, 0.0, 2.0], capacity=capacity,
+                                     until=30.0, seed=seed,
+                                     cross=lambda now: 2 * capacity if 1.0 <= now < 4.0 else 0.0)
+    means = [sum(t[-5000:]) / 5000 for t in trace]  # the last 10 s
+    print(f'behind a full queue: Jain {_jain(means):.3f}, mean rates {[round(m) for m in means]}, '
+          f'min RTT {[round(p.min_rtt.value, 3) for p in paths]}, '
+          f'slowdowns {[p.slowdowns for p in paths]}')
+    assert max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005  # all found the empty path
+    assert _jain(means) >= 0.95, means
+    assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
