@@ -45,9 +45,11 @@ overload rule (what survives the measured loss is what it delivers). So a slowdo
 its share slowed to a quarter of its rate still overfills the queue); when it finds the
 minimum round trip lower by more than half the target, the rate was set against a base that
 held a queue and the link resumes at what the path delivered before it, not above. And a
-sender that saw no queue still slows down now and then, as BBR's ProbeRTT does, but ever
-more rarely while its slowdowns find nothing: the gap doubles each time, up to
-`probe_spacing_max_s` (about 1 % of the rate of a path that never queues).
+sender that saw no queue but whose path, while data waited, delivered under
+`probe_delivery_fraction` of its rate still slows down now and then, as BBR's ProbeRTT does,
+ever more rarely while its slowdowns find nothing: the gap doubles each time, up to
+`probe_spacing_max_s` (heavy random loss costs about 1 % of the rate; a path that delivers
+what it is sent, as one at its budget below its share, is never probed).
 
 Pure: time comes in as `now`; no sockets, no clock.
 """
@@ -81,6 +83,7 @@ class PathRateConfig:
     validated_fraction: float = 0.5
     validation_window_s: float = 1.0
     probe_spacing_max_s: float = 10.0
+    probe_delivery_fraction: float = 0.75
 
     def __post_init__(self) -> None:
         """Reject tunings that cannot work."""
@@ -107,6 +110,9 @@ class PathRateConfig:
             raise ValueError(f'validation_window_s {self.validation_window_s} must be > 0')
         if not self.probe_spacing_max_s > 0:
             raise ValueError(f'probe_spacing_max_s {self.probe_spacing_max_s} must be > 0')
+        if not 0 < self.probe_delivery_fraction <= 1:
+            raise ValueError(f'probe_delivery_fraction {self.probe_delivery_fraction} '
+                             'must be in (0, 1]')
 
 
 class WindowedMin:
@@ -177,6 +183,11 @@ class PathRate:
         self._delivery_before_slow = 0.0
         self._probe_backoff = 1.0
         self._probe_at = math.inf
+        # The path delivered under probe_delivery_fraction of the rate since the last slowdown
+        # (random loss that heavy, or a queue of ours that the delay signal does not show).
+        self._short_seen = False
+        self._short = 0
+        self._sent_at_rate = False
         # The last few round-trip samples (the current delay is their minimum, as LEDBAT's
         # filter: one late ACK from a busy host is not a queue), and (time, wire bytes sent)
         # marks of the last validation window (how much of the rate the link used).
@@ -190,10 +201,10 @@ class PathRate:
             return max(self.send_rate, min(self.budget, self._resume_rate))
         return self.send_rate
 
-    def _used_fraction(self, now: float, sent_bytes: float | None) -> float:
-        # The share of the rate the link used over the last validation window (0 unknown).
+    def _used_fraction(self, now: float, sent_bytes: float | None) -> float | None:
+        # The share of the rate the link used over the last validation window (None unknown).
         if sent_bytes is None:
-            return 0.0
+            return None
         marks = self._sent_marks
         marks.append((now, sent_bytes))
         window = self.config.validation_window_s
@@ -201,7 +212,7 @@ class PathRate:
             marks.popleft()
         then, sent_then = marks[0]
         if now - then < window / 2:
-            return 0.0  # too short to tell
+            return None  # too short to tell
         return (sent_bytes - sent_then) / (now - then) / self.send_rate
 
     @property
@@ -269,6 +280,11 @@ class PathRate:
             if rtt_s < self._interval_rtt:
                 self._interval_rtt = rtt_s
         used = self._used_fraction(now, sent_bytes)
+        # What the path delivered says what it carries only while the link sent at its rate
+        # (data waited and the link used it: a feeder's pace is no shortfall of the path).
+        self._sent_at_rate = self._interval_backlogged or backlogged
+        if used is not None and used < cfg.probe_delivery_fraction:
+            self._sent_at_rate = False
         if delivery_rate is not None and delivery_rate > self._interval_delivery:
             self._interval_delivery = delivery_rate
         self._interval_backlogged = self._interval_backlogged or backlogged
@@ -298,6 +314,12 @@ class PathRate:
         # The path delivered far less than we sent at: no random radio loss takes that much
         # (a queue that was full before the first sample hides from the delay signal).
         survives = 1.0 - min(max(loss, 0.0), 0.9)
+        if self._sent_at_rate and 0 < self._interval_delivery < \
+                self.send_rate * cfg.probe_delivery_fraction:
+            self._short += 1
+            self._short_seen = self._short_seen or self._short >= cfg.confirm_intervals
+        else:
+            self._short = 0
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
             self.send_rate * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
@@ -333,7 +355,8 @@ class PathRate:
                 self._hold_until = now + max(interval, srtt_s or 0.0)
                 self._queue_seen = True
                 changed = True
-            elif not queued and (self._interval_backlogged or used >= cfg.validated_fraction) \
+            elif not queued and (self._interval_backlogged or
+                                 (used or 0.0) >= cfg.validated_fraction) \
                     and self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
                 if self.startup:
@@ -350,8 +373,8 @@ class PathRate:
                     # full before the first sample hides from the delay signal).
                     self.startup = False
                     self._probe_at = now + cfg.slowdown_rtts * interval
-            if not self.startup and now >= (self._next_slowdown if self._queue_seen
-                                            else self._probe_at):
+            if not self.startup and (now >= self._next_slowdown if self._queue_seen else
+                                     self._short_seen and now >= self._probe_at):
                 self._start_slowdown(now, min(cfg.slowdown_max_rtt_s,
                                               max(interval, srtt_s or 0.0)))
                 changed = True
@@ -360,17 +383,19 @@ class PathRate:
 
     def _start_slowdown(self, now: float, rtt: float) -> None:
         self._resume_rate = self.send_rate
-        # Below what the path delivered too: a sender far above its share (its minimum round
-        # trip measured behind the queue it keeps full) must drop below it to drain it.
-        delivered = self.delivery_rate if self.delivery_rate > 0 else self.send_rate
+        # A sender whose path delivered under `overload_ratio` of its rate while data waited
+        # (its minimum round trip measured behind the queue it keeps full, at 8x its share)
+        # slows to a fraction of what was delivered: a quarter of its rate still overfills.
+        delivered = self.delivery_rate
+        if not (self._sent_at_rate and 0 < delivered < self.send_rate):
+            delivered = self.send_rate
         self._delivery_before_slow = delivered
-        self.rate = max(self.min_rate, min(self.send_rate, delivered)
-                        * self.config.slowdown_fraction)
+        self.rate = max(self.min_rate, delivered * self.config.slowdown_fraction)
         self._slow_started = now
         self._slow_until = now + self.config.slowdown_rtts * rtt
         self._slow_warranted = self._queue_seen
         self._min_before_slow = self.min_rtt.value
-        self._queue_seen = False
+        self._queue_seen = self._short_seen = False
         self.slowdowns += 1
 
     def _end_slowdown(self, now: float) -> None:

@@ -35,16 +35,10 @@ def _bottleneck(capacity: float, loss: float = 0.0):
 
 def test_random_loss_without_a_queue_leaves_the_rate_at_the_budget():
     path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
-    now, rates = 0.0, []
-    while now < 60.0:
-        now = _run(path, now, now + 0.1, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.8 * r)
-        rates.append(path.send_rate)
-    assert path.sustained_rate == BUDGET
+    _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.8 * r)
+    assert path.send_rate == BUDGET
     assert path.decreases == 0
-    # A path that never queued is still probed (its minimum round trip is only ever learnt
-    # while its queue is empty), ever more rarely: about 1 % of the budget.
-    assert path.slowdowns <= 10
-    assert sum(rates[100:]) / len(rates[100:]) > 0.98 * BUDGET
+    assert path.slowdowns == 0  # a path that delivers what it is sent is never slowed
 
 
 def test_a_queue_that_builds_brings_the_rate_to_the_bottleneck():
@@ -258,13 +252,18 @@ def test_heavy_random_loss_is_not_an_overload():
     _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.45 * r)
     assert path.overloads > 0  # told nothing of the loss, it reads as an overload
     path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
-    now = 0.0
-    while now < 10.0:
+    now, rates = 0.0, []
+    while now < 60.0:
         now = round(now + 0.002, 9)
         path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=0.45 * path.send_rate, srtt_s=BASE_RTT,
                     backlogged=True, loss=0.55)
+        rates.append(path.send_rate)
     assert path.overloads == 0
-    assert path.send_rate == BUDGET
+    assert path.sustained_rate == BUDGET
+    # So much short of the rate, it might be a queue the delay does not show (a minimum taken
+    # behind it): the path is probed, ever more rarely as the probes find nothing.
+    assert 0 < path.slowdowns <= 10
+    assert sum(rates[5000:]) / len(rates[5000:]) > 0.98 * BUDGET
 
 
 def _share_a_tail_drop_queue(paths, *, starts, capacity, until, cross, seed, loss=0.1,
