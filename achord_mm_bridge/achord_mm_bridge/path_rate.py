@@ -167,6 +167,7 @@ class PathRate:
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
+        self._interval_deliveries = 0
         self._interval_backlogged = False
         self._hold_until = -math.inf
         # A slowdown: until when, the rate to resume at, and when the next may start.
@@ -192,6 +193,7 @@ class PathRate:
         # filter: one late ACK from a busy host is not a queue), and (time, wire bytes sent)
         # marks of the last validation window (how much of the rate the link used).
         self._recent_rtts: deque[float] = deque(maxlen=config.delay_filter_samples)
+        self._recent_deliveries: deque[float] = deque(maxlen=config.delay_filter_samples)
         self._sent_marks: deque[tuple[float, float]] = deque()
 
     @property
@@ -251,9 +253,11 @@ class PathRate:
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
+        self._interval_deliveries = 0
         self._interval_backlogged = False
         self._above = 0
         self._hold_until = -math.inf
+        self._recent_deliveries.clear()
         if self.slowed:
             self._end_slowdown(now)
 
@@ -285,8 +289,11 @@ class PathRate:
         self._sent_at_rate = self._interval_backlogged or backlogged
         if used is not None and used < cfg.probe_delivery_fraction:
             self._sent_at_rate = False
-        if delivery_rate is not None and delivery_rate > self._interval_delivery:
-            self._interval_delivery = delivery_rate
+        if delivery_rate is not None:
+            self._recent_deliveries.append(delivery_rate)
+            self._interval_deliveries += 1
+            if delivery_rate > self._interval_delivery:
+                self._interval_delivery = delivery_rate
         self._interval_backlogged = self._interval_backlogged or backlogged
         # About one round trip of the empty path (with the target's queue): a sender decides
         # as often on a long queue as on a short one, and the queue drains sooner.
@@ -297,6 +304,11 @@ class PathRate:
         if elapsed < interval:
             return False
         changed = False
+        if 0 < self._interval_deliveries < cfg.delay_filter_samples:
+            # The interval's largest delivery sample, or the last few samples' when it had
+            # fewer (one ACK's sample on a slow link swings from a third to three times the
+            # rate: two low ones in a row cut a link at its budget to the floor).
+            self._interval_delivery = max(self._recent_deliveries)
         if self._interval_delivery > 0:
             self.delivery_rate = self._interval_delivery
         if math.isfinite(self._interval_rtt):
@@ -425,4 +437,5 @@ class PathRate:
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
+        self._interval_deliveries = 0
         self._interval_backlogged = False

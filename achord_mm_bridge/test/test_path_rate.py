@@ -328,3 +328,28 @@ def test_a_minimum_round_trip_taken_behind_a_full_queue_does_not_hide_it(seed):
     assert max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005  # all found the empty path
     assert _jain(means) >= 0.95, means
     assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
+
+
+def test_a_slow_links_noisy_delivery_samples_are_not_an_overload():
+    # A link at its budget of 61 kB/s, below its share: about one ACK per interval, and one
+    # ACK's delivery sample swings from a third to three times the rate (the shared-channel
+    # bench's fair-share robots). Low ones in a row read as an overload that cut the link
+    # (a robot drained 1.3 x slower than the others); the last four samples' largest do not.
+    means = []
+    for seed in range(1, 11):
+        rng = random.Random(seed)
+        path = PathRate(budget_bytes_per_s=61e3, now=0.0,
+                        config=PathRateConfig(target_delay_s=0.02))
+        now, rates = 0.0, []
+        while now < 30.0:
+            now += 1228 / path.send_rate
+            low = rng.random() < 0.25
+            sample = path.send_rate * (rng.uniform(0.3, 0.4) if low else rng.uniform(0.9, 3.6))
+            path.on_ack(now, rtt_s=0.006 + rng.uniform(0.0, 0.003), delivery_rate=sample,
+                        srtt_s=0.007, backlogged=True, loss=0.03)
+            if now > 5.0:
+                rates.append(path.send_rate)
+        means.append(sum(rates) / len(rates) / 61e3)
+    print(f'noisy delivery samples: mean rate / budget {[round(m, 3) for m in means]}')
+    # Before: 0.81-1.0, 0.925 on average.
+    assert min(means) > 0.95 and sum(means) / len(means) > 0.98, means
