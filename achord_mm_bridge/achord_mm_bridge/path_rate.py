@@ -49,7 +49,11 @@ sender that saw no queue but whose path, while data waited, delivered under
 `probe_delivery_fraction` of its rate still slows down now and then, as BBR's ProbeRTT does,
 ever more rarely while its slowdowns find nothing: the gap doubles each time, up to
 `probe_spacing_max_s` (heavy random loss costs about 1 % of the rate; a path that delivers
-what it is sent, as one at its budget below its share, is never probed).
+what it is sent, as one at its budget below its share, is never probed). A path that
+delivered under `overload_ratio` of its rate, whatever the loss, is probed sooner: after
+1, 2, 4... times the last slowdown's length, doubling while such probes find nothing (a
+latecomer whose first probe came while other traffic held the queue full otherwise sent at
+its budget for the nine slowdowns' length until the next).
 
 Pure: time comes in as `now`; no sockets, no clock.
 """
@@ -188,6 +192,13 @@ class PathRate:
         # (random loss that heavy, or a queue of ours that the delay signal does not show).
         self._short_seen = False
         self._short = 0
+        # Under `overload_ratio` of the rate (whatever the loss) in two intervals since the
+        # last slowdown: probed sooner, after `_early_mult` times the last slowdown's length
+        # (doubling while such probes find nothing, back to 1 when one finds the minimum).
+        self._severe_seen = False
+        self._severe = 0
+        self._early_mult = 1.0
+        self._early_at = -math.inf
         self._sent_at_rate = False
         # The last few round-trip samples (the current delay is their minimum, as LEDBAT's
         # filter: one late ACK from a busy host is not a queue), and (time, wire bytes sent)
@@ -332,6 +343,12 @@ class PathRate:
             self._short_seen = self._short_seen or self._short >= cfg.confirm_intervals
         else:
             self._short = 0
+        if self._sent_at_rate and 0 < self._interval_delivery < \
+                self.send_rate * cfg.overload_ratio:
+            self._severe += 1
+            self._severe_seen = self._severe_seen or self._severe >= cfg.confirm_intervals
+        else:
+            self._severe = 0
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
             self.send_rate * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
@@ -385,8 +402,9 @@ class PathRate:
                     # full before the first sample hides from the delay signal).
                     self.startup = False
                     self._probe_at = now + cfg.slowdown_rtts * interval
-            if not self.startup and (now >= self._next_slowdown if self._queue_seen else
-                                     self._short_seen and now >= self._probe_at):
+            due = now >= self._next_slowdown if self._queue_seen else \
+                self._short_seen and now >= self._probe_at
+            if not self.startup and (due or self._severe_seen and now >= self._early_at):
                 self._start_slowdown(now, min(cfg.slowdown_max_rtt_s,
                                               max(interval, srtt_s or 0.0)))
                 changed = True
@@ -407,7 +425,7 @@ class PathRate:
         self._slow_until = now + self.config.slowdown_rtts * rtt
         self._slow_warranted = self._queue_seen
         self._min_before_slow = self.min_rtt.value
-        self._queue_seen = self._short_seen = False
+        self._queue_seen = self._short_seen = self._severe_seen = False
         self.slowdowns += 1
 
     def _end_slowdown(self, now: float) -> None:
@@ -428,6 +446,12 @@ class PathRate:
         gap = cfg.slowdown_spacing * (now - self._slow_started)
         self._next_slowdown = now + gap
         self._probe_at = now + min(gap * self._probe_backoff, max(gap, cfg.probe_spacing_max_s))
+        # A path that delivered under half of what it was sent (a queue of its own that the
+        # delay signal cannot show: its minimum was taken behind it, and its tail drop reads
+        # as loss) is probed again sooner: at LEDBAT++'s spacing a robot held its budget,
+        # 10-24 x its share, for 5-6 s after traffic that kept the queue full had stopped.
+        self._early_mult = 1.0 if found else min(self._early_mult * 2, 1024.0)
+        self._early_at = now + self._early_mult * (now - self._slow_started)
         self._slow_until = -math.inf
         # For one round trip the delivery samples still hold the slowdown.
         self._above = 0

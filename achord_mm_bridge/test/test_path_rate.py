@@ -261,8 +261,9 @@ def test_heavy_random_loss_is_not_an_overload():
     assert path.overloads == 0
     assert path.sustained_rate == BUDGET
     # So much short of the rate, it might be a queue the delay does not show (a minimum taken
-    # behind it): the path is probed, ever more rarely as the probes find nothing.
-    assert 0 < path.slowdowns <= 10
+    # behind it): the path is probed, ever more rarely as the probes find nothing (delivering
+    # under half, the first few come sooner: after 1, 2, 4, 8 times a slowdown's length).
+    assert 0 < path.slowdowns <= 14
     assert sum(rates[5000:]) / len(rates[5000:]) > 0.98 * BUDGET
 
 
@@ -328,6 +329,23 @@ def test_a_minimum_round_trip_taken_behind_a_full_queue_does_not_hide_it(seed):
     assert max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005  # all found the empty path
     assert _jain(means) >= 0.95, means
     assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
+
+
+def test_a_latecomer_probed_in_vain_behind_other_traffic_is_probed_again_soon():
+    # The third robot's first probe comes while traffic that never slows down keeps the
+    # queue full (1-4 s): it finds nothing. At LEDBAT++'s spacing (nine slowdowns' length)
+    # the next came at 10 s, and in between that robot sent at its budget, 24 x its share,
+    # into the queue it kept full itself (the star lab's robot held 10 x for a whole drain).
+    # Delivering under half of its rate, it is probed after twice the slowdown's length.
+    capacity = 250e3
+    paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0,
+                      config=PathRateConfig(target_delay_s=0.02)) for _ in range(3)]
+    trace = _share_a_tail_drop_queue(paths, starts=[0.0, 0.0, 2.0], capacity=capacity,
+                                     until=8.0, seed=1,
+                                     cross=lambda now: 2 * capacity if 1.0 <= now < 4.0 else 0.0)
+    assert paths[2].min_rtt.value < BASE_RTT + 0.005  # found the empty path before 8 s
+    after = sorted(trace[2][2000:4000])  # 4-8 s, once the other traffic stopped
+    assert after[len(after) // 2] < 3 * capacity / 3, after[len(after) // 2]
 
 
 def test_a_slow_links_noisy_delivery_samples_are_not_an_overload():
