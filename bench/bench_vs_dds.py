@@ -775,6 +775,10 @@ def main(argv: list[str] | None = None) -> int:
                         help='set a data_reporter parameter on both robots (repeatable)')
     parser.add_argument('--bridge-param', action='append', default=[], metavar='NAME=VALUE',
                         help='set an mm_bridge parameter on both robots (repeatable)')
+    parser.add_argument('--bridge-share', type=float, default=None, metavar='SHARE',
+                        help='the bridges\' link budget as a share of the tbf rate in every '
+                             'scenario but latency (default 0.975; 1.0: the radio\'s rate, '
+                             'the path rate finds the rest)')
     args = parser.parse_args(argv)
     for text, target in [(t, REPORTER_EXTRA) for t in args.reporter_param] + [
             (t, BRIDGE_EXTRA) for t in args.bridge_param]:
@@ -810,6 +814,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{info['load_average_start']}; command: {command.strip()}")
     print(f'codecs: achord reporter {args.codec}, bridge none; ros2 none (DDS has none); '
           'zenoh none')
+    if args.bridge_share is not None:
+        print(f'bridge budget: {args.bridge_share} x the tbf rate (latency: 0.75)')
     if REPORTER_EXTRA or BRIDGE_EXTRA:
         print(f'non-default parameters: reporter {REPORTER_EXTRA}, bridge {BRIDGE_EXTRA}')
     print(f'loss: nft on each receiver, per {args.loss_hook}')
@@ -818,12 +824,15 @@ def main(argv: list[str] | None = None) -> int:
               'reporter_params': REPORTER_EXTRA, 'bridge_params': BRIDGE_EXTRA,
               'codecs': {'achord_reporter': args.codec, 'achord_bridge': 'none',
                          'ros2': 'none', 'zenoh': 'none'},
-              'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()), 'scenarios': []}
+              'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
+              'bridge_share': args.bridge_share, 'scenarios': []}
     t0 = time.monotonic()
     all_pass = True
     for sc in scenarios(args.quick, args.sustained_s):
         if sc.name not in wanted and sc.group not in wanted:
             continue
+        if args.bridge_share is not None and not sc.time_sensitive:
+            sc.bridge_share = args.bridge_share
         results = {}
         with netlab.NetLab() as lab:
             a, b = lab.add_host('spot1'), lab.add_host('base')
