@@ -111,6 +111,8 @@ def _role(args) -> int:
                 'min_rtt_s': link.min_rtt_s, 'rtt_s': link.rtt_s,
                 'spurious': link.spurious_retransmissions, 'backoffs': link.rto_backoffs,
                 'decreases': link.rate_decreases, 'loss': link.loss,
+                'timeouts': link.timeouts,
+                'resync': counters.get('resync_retransmissions', 0),
                 'send_errors': sum(v for k, v in counters.items()
                                    if k.startswith('send_error_')),
                 'paused': {k: v for k, v in counters.items() if k.startswith('send_paused')},
@@ -235,6 +237,11 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
         'rto_backoffs': sum(s['backoffs'] for s in stats),
         'rate_decreases': sum(s['decreases'] for s in stats),
         'send_errors': sum(s['send_errors'] for s in stats),
+        # Where the retransmissions come from: RTO expiries, and the resync after the heal
+        # (everything unacknowledged when the cut was found goes again at the first ACK).
+        'rto_expiries': sum(s['timeouts'] for s in stats),
+        'resync_retransmissions': sum(s['resync'] for s in stats),
+        'new_datagrams': new,
     }
 
 
