@@ -125,7 +125,7 @@ BASE_SPECS = (
     ParamSpec('status_period_s', 1.0, 'Period of link_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
     *HEALTH_SPECS,
-    ParamSpec('path_rate_control', False,
+    ParamSpec('path_rate_control', True,
               'Send at what the path to each peer carries (delivery rate and queueing '
               'delay, not loss), within its budget; false sends at the budget'),
     ParamSpec('path_target_delay_s', 0.02,
