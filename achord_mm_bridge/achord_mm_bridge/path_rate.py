@@ -36,13 +36,31 @@ counted as at most `slowdown_max_rtt_s`: a queue of seconds is not drained by on
 every `slowdown_spacing` times as long as one slowdown lasts (about a tenth of the time),
 then resumes at the rate it had. While it is slow the queue it holds drains and its minimum
 round trip comes down to the empty path's. Not to the floor: the ARQ still has to carry the
-retransmissions of what was in flight. A sender that never saw a queue never slows down.
+retransmissions of what was in flight.
+
+A sender that keeps a tail-dropping queue full by itself, with every round trip it ever
+measured taken behind it, sees no queueing delay, and its loss, all tail drop, excuses the
+overload rule (what survives the measured loss is what it delivers). So a slowdown goes to
+`slowdown_fraction` of the smaller of the rate and what the path delivered (a sender at 8x
+its share slowed to a quarter of its rate still overfills the queue); when it finds the
+minimum round trip lower by more than half the target, the rate was set against a base that
+held a queue and the link resumes at what the path delivered before it, not above. And a
+sender that saw no queue but whose path, while data waited, delivered under
+`probe_delivery_fraction` of its rate still slows down now and then, as BBR's ProbeRTT does,
+ever more rarely while its slowdowns find nothing: the gap doubles each time, up to
+`probe_spacing_max_s` (heavy random loss costs about 1 % of the rate; a path that delivers
+what it is sent, as one at its budget below its share, is never probed). A path that
+delivered under `overload_ratio` of its rate, whatever the loss, is probed sooner: after
+1, 2, 4... times the last slowdown's length, doubling while such probes find nothing (a
+latecomer whose first probe came while other traffic held the queue full otherwise sent at
+its budget for the nine slowdowns' length until the next).
 
 Pure: time comes in as `now`; no sockets, no clock.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import math
 
@@ -65,6 +83,11 @@ class PathRateConfig:
     slowdown_spacing: float = 9.0
     slowdown_max_rtt_s: float = 0.5
     slowdown_fraction: float = 0.25
+    delay_filter_samples: int = 4
+    validated_fraction: float = 0.5
+    validation_window_s: float = 1.0
+    probe_spacing_max_s: float = 10.0
+    probe_delivery_fraction: float = 0.75
 
     def __post_init__(self) -> None:
         """Reject tunings that cannot work."""
@@ -83,6 +106,17 @@ class PathRateConfig:
             raise ValueError(f'slowdown_spacing {self.slowdown_spacing} must be >= 1')
         if not 0 < self.slowdown_fraction < 1:
             raise ValueError(f'slowdown_fraction {self.slowdown_fraction} must be in (0, 1)')
+        if not self.delay_filter_samples >= 1:
+            raise ValueError(f'delay_filter_samples {self.delay_filter_samples} must be >= 1')
+        if not 0 < self.validated_fraction <= 1:
+            raise ValueError(f'validated_fraction {self.validated_fraction} must be in (0, 1]')
+        if not self.validation_window_s > 0:
+            raise ValueError(f'validation_window_s {self.validation_window_s} must be > 0')
+        if not self.probe_spacing_max_s > 0:
+            raise ValueError(f'probe_spacing_max_s {self.probe_spacing_max_s} must be > 0')
+        if not 0 < self.probe_delivery_fraction <= 1:
+            raise ValueError(f'probe_delivery_fraction {self.probe_delivery_fraction} '
+                             'must be in (0, 1]')
 
 
 class WindowedMin:
@@ -137,6 +171,7 @@ class PathRate:
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
+        self._interval_deliveries = 0
         self._interval_backlogged = False
         self._hold_until = -math.inf
         # A slowdown: until when, the rate to resume at, and when the next may start.
@@ -145,6 +180,53 @@ class PathRate:
         self._slow_started = -math.inf
         self._next_slowdown = -math.inf
         self._queue_seen = False
+        # Whether the running slowdown followed a queue, the minimum round trip before it,
+        # the delivery rate it started from, and how far apart slowdowns that found nothing
+        # are (doubling, up to probe_spacing_max_s).
+        self._slow_warranted = False
+        self._min_before_slow = math.inf
+        self._delivery_before_slow = 0.0
+        self._probe_backoff = 1.0
+        self._probe_at = math.inf
+        # The path delivered under probe_delivery_fraction of the rate since the last slowdown
+        # (random loss that heavy, or a queue of ours that the delay signal does not show).
+        self._short_seen = False
+        self._short = 0
+        # Under `overload_ratio` of the rate (whatever the loss) in two intervals since the
+        # last slowdown: probed sooner, after `_early_mult` times the last slowdown's length
+        # (doubling while such probes find nothing, back to 1 when one finds the minimum).
+        self._severe_seen = False
+        self._severe = 0
+        self._early_mult = 1.0
+        self._early_at = -math.inf
+        self._sent_at_rate = False
+        # The last few round-trip samples (the current delay is their minimum, as LEDBAT's
+        # filter: one late ACK from a busy host is not a queue), and (time, wire bytes sent)
+        # marks of the last validation window (how much of the rate the link used).
+        self._recent_rtts: deque[float] = deque(maxlen=config.delay_filter_samples)
+        self._recent_deliveries: deque[float] = deque(maxlen=config.delay_filter_samples)
+        self._sent_marks: deque[tuple[float, float]] = deque()
+
+    @property
+    def sustained_rate(self) -> float:
+        """Return the rate the link sends at but for a slowdown (what a feeder paces to)."""
+        if self.slowed:
+            return max(self.send_rate, min(self.budget, self._resume_rate))
+        return self.send_rate
+
+    def _used_fraction(self, now: float, sent_bytes: float | None) -> float | None:
+        # The share of the rate the link used over the last validation window (None unknown).
+        if sent_bytes is None:
+            return None
+        marks = self._sent_marks
+        marks.append((now, sent_bytes))
+        window = self.config.validation_window_s
+        while len(marks) > 2 and now - marks[1][0] >= window:
+            marks.popleft()
+        then, sent_then = marks[0]
+        if now - then < window / 2:
+            return None  # too short to tell
+        return (sent_bytes - sent_then) / (now - then) / self.send_rate
 
     @property
     def slowed(self) -> bool:
@@ -182,28 +264,47 @@ class PathRate:
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
+        self._interval_deliveries = 0
         self._interval_backlogged = False
         self._above = 0
         self._hold_until = -math.inf
+        self._recent_deliveries.clear()
         if self.slowed:
             self._end_slowdown(now)
 
     def on_ack(self, now: float, *, rtt_s: float | None, delivery_rate: float | None,
-               srtt_s: float | None, backlogged: bool) -> bool:
+               srtt_s: float | None, backlogged: bool, sent_bytes: float | None = None,
+               loss: float = 0.0) -> bool:
         """
         Take what one ACK measured; return True when the rate changed.
 
         `rtt_s` is a valid (Karn) round trip or None; `delivery_rate` a delivery-rate sample
         in wire bytes/s or None; `srtt_s` the smoothed round trip (sets the interval);
-        `backlogged` whether data was waiting for the rate (only then may it grow).
+        `backlogged` whether data was waiting for the rate; `sent_bytes` the wire bytes the
+        link has sent since it started (any counter that only grows): the rate may grow while
+        data waits or while the link uses at least `validated_fraction` of it (a feeder that
+        paces to the rate, as the Data Reporter does, never lets data wait, as TCP's
+        congestion-window validation counts a window half used as used). `loss` is the
+        link's measured loss (0..1): a path is overloaded when it delivers under
+        `overload_ratio` of what survives it (at 4 dB a radio does lose half of what is sent).
         """
         cfg = self.config
         if rtt_s is not None and rtt_s >= 0:
             self.min_rtt.add(rtt_s, now)
+            self._recent_rtts.append(rtt_s)
             if rtt_s < self._interval_rtt:
                 self._interval_rtt = rtt_s
-        if delivery_rate is not None and delivery_rate > self._interval_delivery:
-            self._interval_delivery = delivery_rate
+        used = self._used_fraction(now, sent_bytes)
+        # What the path delivered says what it carries only while the link sent at its rate
+        # (data waited and the link used it: a feeder's pace is no shortfall of the path).
+        self._sent_at_rate = self._interval_backlogged or backlogged
+        if used is not None and used < cfg.probe_delivery_fraction:
+            self._sent_at_rate = False
+        if delivery_rate is not None:
+            self._recent_deliveries.append(delivery_rate)
+            self._interval_deliveries += 1
+            if delivery_rate > self._interval_delivery:
+                self._interval_delivery = delivery_rate
         self._interval_backlogged = self._interval_backlogged or backlogged
         # About one round trip of the empty path (with the target's queue): a sender decides
         # as often on a long queue as on a short one, and the queue drains sooner.
@@ -214,10 +315,19 @@ class PathRate:
         if elapsed < interval:
             return False
         changed = False
+        if 0 < self._interval_deliveries < cfg.delay_filter_samples:
+            # The interval's largest delivery sample, or the last few samples' when it had
+            # fewer (one ACK's sample on a slow link swings from a third to three times the
+            # rate: two low ones in a row cut a link at its budget to the floor).
+            self._interval_delivery = max(self._recent_deliveries)
         if self._interval_delivery > 0:
             self.delivery_rate = self._interval_delivery
         if math.isfinite(self._interval_rtt):
-            self.queue_delay_s = max(0.0, self._interval_rtt - self.min_rtt.value)
+            # The interval's smallest round trip, or the last few samples' when the interval
+            # had fewer (a slow link's interval holds one ACK: one busy moment of either host
+            # would read as a queue).
+            current = min(self._interval_rtt, min(self._recent_rtts))
+            self.queue_delay_s = max(0.0, current - self.min_rtt.value)
         if self.slowed:
             if now >= self._slow_until:
                 self._end_slowdown(now)
@@ -226,8 +336,21 @@ class PathRate:
             return changed
         # The path delivered far less than we sent at: no random radio loss takes that much
         # (a queue that was full before the first sample hides from the delay signal).
+        survives = 1.0 - min(max(loss, 0.0), 0.9)
+        if self._sent_at_rate and 0 < self._interval_delivery < \
+                self.send_rate * cfg.probe_delivery_fraction:
+            self._short += 1
+            self._short_seen = self._short_seen or self._short >= cfg.confirm_intervals
+        else:
+            self._short = 0
+        if self._sent_at_rate and 0 < self._interval_delivery < \
+                self.send_rate * cfg.overload_ratio:
+            self._severe += 1
+            self._severe_seen = self._severe_seen or self._severe >= cfg.confirm_intervals
+        else:
+            self._severe = 0
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
-            self.send_rate * cfg.overload_ratio
+            self.send_rate * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
         # retransmission): a path that delivers what we send may take more.
         if (math.isfinite(self._interval_rtt) or self._interval_delivery > 0) and \
@@ -236,7 +359,7 @@ class PathRate:
                     self.queue_delay_s > cfg.target_delay_s / 2:
                 self.startup = False
                 # The first slowdown once the queue the start-up built is measured.
-                self._next_slowdown = now + cfg.slowdown_rtts * interval
+                self._next_slowdown = self._probe_at = now + cfg.slowdown_rtts * interval
                 self._queue_seen = True
             queued = math.isfinite(self._interval_rtt) and \
                 self.queue_delay_s > cfg.target_delay_s
@@ -255,11 +378,15 @@ class PathRate:
                 self._above = 0
                 self.decreases += 1
                 self.overloads += overloaded
+                if self.startup:
+                    self._probe_at = now + cfg.slowdown_rtts * interval
                 self.startup = False
                 self._hold_until = now + max(interval, srtt_s or 0.0)
                 self._queue_seen = True
                 changed = True
-            elif not queued and self._interval_backlogged and self.rate < self.budget:
+            elif not queued and (self._interval_backlogged or
+                                 (used or 0.0) >= cfg.validated_fraction) \
+                    and self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
                 if self.startup:
                     # Doubling per round trip (with its queue): the samples that say the queue
@@ -270,7 +397,14 @@ class PathRate:
                 self.rate = min(self.budget, self.send_rate + step)
                 self.increases += 1
                 changed = True
-            if not self.startup and self._queue_seen and now >= self._next_slowdown:
+                if self.startup and self.rate >= self.budget:
+                    # At the budget with no queue seen: the first probe comes soon (a queue
+                    # full before the first sample hides from the delay signal).
+                    self.startup = False
+                    self._probe_at = now + cfg.slowdown_rtts * interval
+            due = now >= self._next_slowdown if self._queue_seen else \
+                self._short_seen and now >= self._probe_at
+            if not self.startup and (due or self._severe_seen and now >= self._early_at):
                 self._start_slowdown(now, min(cfg.slowdown_max_rtt_s,
                                               max(interval, srtt_s or 0.0)))
                 changed = True
@@ -279,15 +413,45 @@ class PathRate:
 
     def _start_slowdown(self, now: float, rtt: float) -> None:
         self._resume_rate = self.send_rate
-        self.rate = max(self.min_rate, self.send_rate * self.config.slowdown_fraction)
+        # A sender whose path delivered under `overload_ratio` of its rate while data waited
+        # (its minimum round trip measured behind the queue it keeps full, at 8x its share)
+        # slows to a fraction of what was delivered: a quarter of its rate still overfills.
+        delivered = self.delivery_rate
+        if not (self._sent_at_rate and 0 < delivered < self.send_rate):
+            delivered = self.send_rate
+        self._delivery_before_slow = delivered
+        self.rate = max(self.min_rate, delivered * self.config.slowdown_fraction)
         self._slow_started = now
         self._slow_until = now + self.config.slowdown_rtts * rtt
-        self._queue_seen = False
+        self._slow_warranted = self._queue_seen
+        self._min_before_slow = self.min_rtt.value
+        self._queue_seen = self._short_seen = self._severe_seen = False
         self.slowdowns += 1
 
     def _end_slowdown(self, now: float) -> None:
-        self.rate = max(self.min_rate, min(self.budget, self._resume_rate))
-        self._next_slowdown = now + self.config.slowdown_spacing * (now - self._slow_started)
+        cfg = self.config
+        resume = self._resume_rate
+        # The path's minimum came down: the rate was set against a base that held a queue
+        # (ours, most likely): resume at what the path delivered, not above it.
+        found = self.min_rtt.value < self._min_before_slow - cfg.target_delay_s / 2
+        if found:
+            resume = min(resume, self._delivery_before_slow)
+        self.rate = max(self.min_rate, min(self.budget, resume))
+        # A slowdown after a queue, or one that found a lower minimum, comes back at LEDBAT++'s
+        # spacing; one that found nothing on a path that showed no queue comes back ever
+        # later (a probe, as BBR's ProbeRTT: the minimum of a path is only ever learnt when
+        # its queue is empty).
+        self._probe_backoff = 1.0 if self._slow_warranted or found else \
+            min(self._probe_backoff * 2, 1024.0)
+        gap = cfg.slowdown_spacing * (now - self._slow_started)
+        self._next_slowdown = now + gap
+        self._probe_at = now + min(gap * self._probe_backoff, max(gap, cfg.probe_spacing_max_s))
+        # A path that delivered under half of what it was sent (a queue of its own that the
+        # delay signal cannot show: its minimum was taken behind it, and its tail drop reads
+        # as loss) is probed again sooner: at LEDBAT++'s spacing a robot held its budget,
+        # 10-24 x its share, for 5-6 s after traffic that kept the queue full had stopped.
+        self._early_mult = 1.0 if found else min(self._early_mult * 2, 1024.0)
+        self._early_at = now + self._early_mult * (now - self._slow_started)
         self._slow_until = -math.inf
         # For one round trip the delivery samples still hold the slowdown.
         self._above = 0
@@ -297,4 +461,5 @@ class PathRate:
         self._interval_start = now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
+        self._interval_deliveries = 0
         self._interval_backlogged = False

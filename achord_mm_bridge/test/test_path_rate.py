@@ -1,5 +1,7 @@
 """The path-rate estimate on simulated traces: queueing delay cuts it, random loss does not."""
 
+import random
+
 from achord_mm_bridge.path_rate import PathRate, PathRateConfig, WindowedMin
 import pytest
 
@@ -36,7 +38,7 @@ def test_random_loss_without_a_queue_leaves_the_rate_at_the_budget():
     _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.8 * r)
     assert path.send_rate == BUDGET
     assert path.decreases == 0
-    assert path.slowdowns == 0  # a path that never queued is never slowed
+    assert path.slowdowns == 0  # a path that delivers what it is sent is never slowed
 
 
 def test_a_queue_that_builds_brings_the_rate_to_the_bottleneck():
@@ -180,3 +182,192 @@ def test_three_senders_that_start_together_share_equally():
     means = [sum(t[-2500:]) / 2500 for t in trace]
     assert _jain(means) >= 0.95, means
     assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
+
+
+def _busy_host_trace(path: PathRate, *, seed: int, until: float, busy_p: float = 0.5,
+                     feeder: float | None = None) -> list[float]:
+    # An idle path of 20 ms; one ACK per 1228-byte datagram at the rate (a slow link's
+    # interval holds one ACK). Half the ACKs come late by 20-50 ms: either host was busy
+    # (a process of many nodes on a loaded machine), which no rate of ours changes.
+    # `feeder`: data never waits, a feeder hands that share of the rate (it paces to it);
+    # None: data always waits. Returns the rate after every ACK past a third of the time.
+    rng = random.Random(seed)
+    now, sent, rates = 0.0, 0.0, []
+    while now < until:
+        gap = 1228 / path.send_rate
+        now += gap
+        sent += 1228 if feeder is None else feeder * path.send_rate * gap
+        late = rng.uniform(0.02, 0.05) if rng.random() < busy_p else 0.0
+        path.on_ack(now, rtt_s=0.02 + late, delivery_rate=path.send_rate, srtt_s=0.04,
+                    backlogged=feeder is None, sent_bytes=sent)
+        if now > until / 3:
+            rates.append(path.send_rate)
+    return rates
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3, 4, 5])
+def test_a_busy_host_is_not_a_queue(seed):
+    # The current delay is the smallest of the last few round trips (one late ACK is not a
+    # queue): before that, a slow link decided on single samples and lost 10-30 % of the
+    # budget on an idle path.
+    path = PathRate(budget_bytes_per_s=60e3, now=0.0, config=PathRateConfig(target_delay_s=0.02))
+    rates = _busy_host_trace(path, seed=seed, until=30.0)
+    assert sum(rates) / len(rates) > 0.95 * 60e3
+
+
+def test_a_feeder_that_paces_to_the_rate_lets_it_grow():
+    # The Data Reporter paces to the rate the bridge reports (less overheads): data never
+    # waits in the bridge, yet the link is what limits it. A link using half of its rate or
+    # more may grow (TCP's congestion-window validation); one used less may not.
+    cfg = PathRateConfig(target_delay_s=0.02)
+    paced = PathRate(budget_bytes_per_s=60e3, now=0.0, config=cfg)
+    rates = _busy_host_trace(paced, seed=1, until=30.0, feeder=0.75)
+    assert sum(rates) / len(rates) > 0.9 * 60e3
+    idle = PathRate(budget_bytes_per_s=60e3, now=0.0, config=cfg)
+    start = idle.send_rate
+    _busy_host_trace(idle, seed=1, until=30.0, feeder=0.2)
+    assert idle.send_rate <= start
+    assert idle.increases == 0
+
+
+def test_a_slowdown_is_not_what_a_feeder_should_pace_to():
+    # The slowdown holds the link at a quarter for two round trips; what a feeder paces to
+    # (sustained_rate) stays the rate it resumes at.
+    rtt, delivery = _bottleneck(100e3)
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    now, seen = 0.0, []
+    while now < 10.0:
+        now = _run(path, now, now + 0.002, rtt=rtt, delivery=delivery)
+        if path.slowed:
+            seen.append((path.send_rate, path.sustained_rate))
+    assert path.slowdowns > 0 and seen
+    assert all(sustained > rate for rate, sustained in seen)
+    assert all(sustained <= BUDGET for _, sustained in seen)
+
+
+def test_heavy_random_loss_is_not_an_overload():
+    # At 4 dB a hop loses 40-50 %: the path delivers under half of what is sent with no
+    # queue at all. Against what survives the measured loss, it delivers all of it.
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    _run(path, 0.0, 10.0, rtt=lambda r: BASE_RTT, delivery=lambda r: 0.45 * r)
+    assert path.overloads > 0  # told nothing of the loss, it reads as an overload
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    now, rates = 0.0, []
+    while now < 60.0:
+        now = round(now + 0.002, 9)
+        path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=0.45 * path.send_rate, srtt_s=BASE_RTT,
+                    backlogged=True, loss=0.55)
+        rates.append(path.send_rate)
+    assert path.overloads == 0
+    assert path.sustained_rate == BUDGET
+    # So much short of the rate, it might be a queue the delay does not show (a minimum taken
+    # behind it): the path is probed, ever more rarely as the probes find nothing (delivering
+    # under half, the first few come sooner: after 1, 2, 4, 8 times a slowdown's length).
+    assert 0 < path.slowdowns <= 14
+    assert sum(rates[5000:]) / len(rates[5000:]) > 0.98 * BUDGET
+
+
+def _share_a_tail_drop_queue(paths, *, starts, capacity, until, cross, seed, loss=0.1,
+                             queue_cap_s=0.33, step=0.002, status_s=0.5):
+    # A FIFO of `capacity` holding queue_cap_s of it that drops what does not fit (tbf), with
+    # `cross(now)` bytes/s of traffic that does not slow down (a robot at its budget with
+    # path_rate_control off) and random loss after it. Each path is told the loss it suffered,
+    # smoothed as link_status smooths it; its delivery-rate samples come from ACKs that
+    # arrive in bursts (an interval's largest reads up to a fifth above what it delivered).
+    rng = random.Random(seed)
+    queue, now = 0.0, 0.0
+    reported = [0.0] * len(paths)
+    sent = [0.0] * len(paths)
+    got = [0.0] * len(paths)
+    next_status = status_s
+    trace = [[] for _ in paths]
+    while now < until:
+        now = round(now + step, 9)
+        live = [i for i, s in enumerate(starts) if now >= s]
+        total = sum(paths[i].send_rate for i in live) + cross(now)
+        room = (queue_cap_s - queue) * capacity + capacity * step
+        kept = min(1.0, room / (total * step))
+        queue = max(0.0, queue + (min(total * step, room) - capacity * step) / capacity)
+        for i in live:
+            p = paths[i]
+            sent[i] += p.send_rate * step
+            got[i] += p.send_rate * kept * (1 - loss) * step
+            delivery = p.send_rate * min(1.0, capacity / total) * (1 - loss)
+            p.on_ack(now, rtt_s=BASE_RTT + queue,
+                     delivery_rate=delivery * (1 + 0.3 * (rng.random() - 0.3)),
+                     srtt_s=BASE_RTT + queue, backlogged=True, loss=reported[i])
+        if now >= next_status:
+            next_status += status_s
+            for i in live:
+                if sent[i] > 0:
+                    reported[i] = 0.7 * reported[i] + 0.3 * (1 - got[i] / sent[i])
+                sent[i] = got[i] = 0.0
+        for seen, p in zip(trace, paths):
+            seen.append(p.send_rate)
+    return trace
+
+
+@pytest.mark.parametrize('seed', [1, 2])
+def test_a_minimum_round_trip_taken_behind_a_full_queue_does_not_hide_it(seed):
+    # Traffic that never slows down keeps the tail-dropping queue full from 1 s to 4 s; the
+    # third robot starts behind it at 2 s, so every round trip it ever measured holds the
+    # whole queue. When that traffic stops the queue it keeps full itself hides from it: its
+    # queueing delay reads zero and its loss, all tail drop, discounts the overload rule. Its
+    # slowdowns are sized to what the path delivered, so the queue drains and it learns the
+    # empty path's round trip (before: the estimate stayed at the budget, 24 x its share, and
+    # once their own minimum aged out the other two joined it).
+    capacity = 250e3
+    paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0,
+                      config=PathRateConfig(target_delay_s=0.02)) for _ in range(3)]
+    trace = _share_a_tail_drop_queue(paths, starts=[0.0, 0.0, 2.0], capacity=capacity,
+                                     until=30.0, seed=seed,
+                                     cross=lambda now: 2 * capacity if 1.0 <= now < 4.0 else 0.0)
+    means = [sum(t[-5000:]) / 5000 for t in trace]  # the last 10 s
+    print(f'behind a full queue: Jain {_jain(means):.3f}, mean rates {[round(m) for m in means]}, '
+          f'min RTT {[round(p.min_rtt.value, 3) for p in paths]}, '
+          f'slowdowns {[p.slowdowns for p in paths]}')
+    assert max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005  # all found the empty path
+    assert _jain(means) >= 0.95, means
+    assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
+
+
+def test_a_latecomer_probed_in_vain_behind_other_traffic_is_probed_again_soon():
+    # The third robot's first probe comes while traffic that never slows down keeps the
+    # queue full (1-4 s): it finds nothing. At LEDBAT++'s spacing (nine slowdowns' length)
+    # the next came at 10 s, and in between that robot sent at its budget, 24 x its share,
+    # into the queue it kept full itself (the star lab's robot held 10 x for a whole drain).
+    # Delivering under half of its rate, it is probed after twice the slowdown's length.
+    capacity = 250e3
+    paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0,
+                      config=PathRateConfig(target_delay_s=0.02)) for _ in range(3)]
+    trace = _share_a_tail_drop_queue(paths, starts=[0.0, 0.0, 2.0], capacity=capacity,
+                                     until=8.0, seed=1,
+                                     cross=lambda now: 2 * capacity if 1.0 <= now < 4.0 else 0.0)
+    assert paths[2].min_rtt.value < BASE_RTT + 0.005  # found the empty path before 8 s
+    after = sorted(trace[2][2000:4000])  # 4-8 s, once the other traffic stopped
+    assert after[len(after) // 2] < 3 * capacity / 3, after[len(after) // 2]
+
+
+def test_a_slow_links_noisy_delivery_samples_are_not_an_overload():
+    # A link at its budget of 61 kB/s, below its share: about one ACK per interval, and one
+    # ACK's delivery sample swings from a third to three times the rate (the shared-channel
+    # bench's fair-share robots). Low ones in a row read as an overload that cut the link
+    # (a robot drained 1.3 x slower than the others); the last four samples' largest do not.
+    means = []
+    for seed in range(1, 11):
+        rng = random.Random(seed)
+        path = PathRate(budget_bytes_per_s=61e3, now=0.0,
+                        config=PathRateConfig(target_delay_s=0.02))
+        now, rates = 0.0, []
+        while now < 30.0:
+            now += 1228 / path.send_rate
+            low = rng.random() < 0.25
+            sample = path.send_rate * (rng.uniform(0.3, 0.4) if low else rng.uniform(0.9, 3.6))
+            path.on_ack(now, rtt_s=0.006 + rng.uniform(0.0, 0.003), delivery_rate=sample,
+                        srtt_s=0.007, backlogged=True, loss=0.03)
+            if now > 5.0:
+                rates.append(path.send_rate)
+        means.append(sum(rates) / len(rates) / 61e3)
+    print(f'noisy delivery samples: mean rate / budget {[round(m, 3) for m in means]}')
+    # Before: 0.81-1.0, 0.925 on average.
+    assert min(means) > 0.95 and sum(means) / len(means) > 0.98, means
