@@ -444,14 +444,18 @@ class ArqSender:
 
     def requeue_unacked(self, now: float) -> int:
         """
-        Mark every unacknowledged datagram for retransmission (after a link came back).
+        Mark what went before the outage and is unacknowledged for retransmission.
 
-        Call it on the peer's first ACK after the outage: what that ACK lacks is lost, every
-        copy of it, so the ACK of its retransmission is a valid round trip. Return how many
-        wait for retransmission now (also those queued before).
+        Call it on the peer's first ACK after the outage: what that ACK lacks of what went
+        before it is lost, every copy of it, so the ACK of its retransmission is a valid round
+        trip. A datagram sent since the link came back is only in flight: sent again it would
+        cost airtime, and its ACK, taken for the copy's, a round trip far too short. Return
+        how many wait for retransmission now (also those queued before).
         """
         count = 0
         for seq, f in list(self.inflight.items()):
+            if not f.stale:
+                continue
             f.clean = f.lost = True
             if not f.queued:
                 self._queue(seq, f, now)

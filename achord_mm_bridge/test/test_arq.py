@@ -270,6 +270,21 @@ def test_after_an_outage_no_round_trip_holds_it_and_the_resync_gives_round_trips
     assert sender.rto.srtt < 0.02
 
 
+def test_the_resync_after_an_outage_leaves_what_was_sent_since_in_flight():
+    sender = _sender()
+    _send(sender, 1, now=0.0)
+    sender.on_ack(2, 0, 0.01)
+    _send(sender, 2, now=1.0)  # seqs 2, 3 go into the cut
+    sender.reset_timers(6.0)  # the peer is heard again
+    _send(sender, 1, now=6.001)  # seq 4, sent on the healed link before its first ACK
+    sender.on_ack(2, 0, 6.005)  # the first ACK after the outage: nothing new
+    assert sender.requeue_unacked(6.005) == 2
+    assert _drain(sender, 6.006) == [b'd2', b'd3']
+    sender.on_ack(5, 0, 6.012)  # 4 was never sent twice; the copies' ACK is a round trip
+    assert sender.retransmitted == 2 and sender.spurious == 0
+    assert sender.rtt_sample == pytest.approx(0.006)
+
+
 def test_delivery_rate_is_bytes_acknowledged_over_the_interval():
     sender = _sender(window=1000)
     for i in range(5):  # one datagram (2 bytes + 28 of IP/UDP) every 10 ms
@@ -286,6 +301,7 @@ def test_requeue_and_abandon():
     sender = _sender()
     _send(sender, 5)
     sender.on_ack(3, 0, 0.1)
+    sender.reset_timers(0.15)  # the link came back (the engine resyncs only then)
     assert sender.requeue_unacked(0.2) == 3
     assert sender.inflight_bytes == 30
     dropped = sender.abandon()
