@@ -337,18 +337,13 @@ class PathRate:
         # The path delivered far less than we sent at: no random radio loss takes that much
         # (a queue that was full before the first sample hides from the delay signal).
         survives = 1.0 - min(max(loss, 0.0), 0.9)
-        if self._sent_at_rate and 0 < self._interval_delivery < \
-                self.send_rate * cfg.probe_delivery_fraction:
-            self._short += 1
-            self._short_seen = self._short_seen or self._short >= cfg.confirm_intervals
-        else:
-            self._short = 0
-        if self._sent_at_rate and 0 < self._interval_delivery < \
-                self.send_rate * cfg.overload_ratio:
-            self._severe += 1
-            self._severe_seen = self._severe_seen or self._severe >= cfg.confirm_intervals
-        else:
-            self._severe = 0
+        # The share of the rate the path delivered while the link sent at it (1: none short).
+        share = self._interval_delivery / self.send_rate \
+            if self._sent_at_rate and self._interval_delivery > 0 else 1.0
+        self._short = self._short + 1 if share < cfg.probe_delivery_fraction else 0
+        self._severe = self._severe + 1 if share < cfg.overload_ratio else 0
+        self._short_seen = self._short_seen or self._short >= cfg.confirm_intervals
+        self._severe_seen = self._severe_seen or self._severe >= cfg.confirm_intervals
         overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
             self.send_rate * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
