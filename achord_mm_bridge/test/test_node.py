@@ -70,6 +70,10 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
         for env in sent:
             outbox.publish(env)
         outbox.publish(Envelope(source='alpha', destination='charlie', topic='artifacts'))
+        # A name the v5 name header cannot carry (over 4096 bytes): a counted drop, not a crash.
+        outbox.publish(Envelope(source='alpha', destination='bravo', topic='artifacts',
+                                type_name='x' * 5000, data_class=2, seq=99, raw_size=1,
+                                payload=b'z'))
         ack_out.publish(Ack(source='bravo', destination='alpha', topic='artifacts',
                             cumulative=20, ranges=[SeqRange(first=22, last=25)]))
         assert spin_until(executor, lambda: len(inbox) >= len(sent) and acks)
@@ -90,6 +94,7 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
         forged.seq += 1
         assert verifier.check(forged) is Verdict.BAD
         assert a.counters['drop_unknown_destination'] == 1
+        assert a.counters['drop_bad_names'] == 1
         _, counters = a.transport.stats()
         assert spin_until(executor, lambda: any(
             kv.key == 'drop_unknown_destination' and kv.value == '1'
