@@ -47,7 +47,7 @@ def _start(host, name: str, bind: str, key, rate: float, *extra: str) -> subproc
     return host.popen([sys.executable, str(HERE / 'bridge_role.py'), '--robot', name,
                        '--bind', bind, '--port', str(PORT), '--key', str(key),
                        '--rate', str(rate), '--count', str(COUNT), '--size', str(SIZE),
-                       '--param', 'status_period_s=0.5', '--param', 'path_rate_control=true',
+                       '--param', 'status_period_s=0.5',  # path_rate_control: the default
                        *extra],
                       env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
