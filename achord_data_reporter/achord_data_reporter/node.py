@@ -139,6 +139,9 @@ class DataReporterNode(Node):
         self._local: LocalRelease[tuple[str, str]] = LocalRelease(self.config.republish_depth)
         self._bad_types: set[tuple[str, str]] = set()
         self.disabled_topics: list[str] = []  # always empty: a bad type stops start-up
+        # The local subscription of each topic it sends (its matched publishers are in
+        # /diagnostics: a reporter that takes nothing says whether it sees a publisher).
+        self._local_subs: dict[str, Subscription] = {}
         for topic in self.config.topics:
             if topic.destinations:
                 self._subscribe_local(topic.name, topic.local_topic, topic.type_name,
@@ -175,9 +178,9 @@ class DataReporterNode(Node):
             self.core.on_local(name, raw, ident, self._now())
             self._wake()
 
-        self._draining(msg_type, local_topic, on_message, qos.profile_for(data_class, overrides),
-                       with_info=True, raw=True,
-                       qos_overriding_options=qos.overriding_options())
+        self._local_subs[name] = self._draining(
+            msg_type, local_topic, on_message, qos.profile_for(data_class, overrides),
+            with_info=True, raw=True, qos_overriding_options=qos.overriding_options())
 
     def _draining(self, msg_type: Any, topic: str, handle: Callable[..., None], profile: Any,
                   *, with_info: bool = False, **kwargs: Any) -> Subscription:
@@ -368,7 +371,9 @@ class DataReporterNode(Node):
                   'local_peak_waiting': self._local.peak_waiting,
                   'local_waiting_bytes': self.core.local_waiting_bytes(),
                   'local_peak_bytes': self._local.peak_bytes, **health,
-                  **{f'matched.{name}': count for name, count in transport.items()}}
+                  **{f'matched.{name}': count for name, count in transport.items()},
+                  **{f'publishers.{name}': sub.get_publisher_count()
+                     for name, sub in self._local_subs.items()}}
         if self.disabled_topics:
             values['disabled_topics'] = ','.join(self.disabled_topics)  # type: ignore[assignment]
         diag.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())]

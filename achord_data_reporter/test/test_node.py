@@ -267,6 +267,10 @@ def test_diagnostics_count_the_transport_endpoints_and_flag_a_missing_one(
         assert _spin_until(w.executor, flagged), spot_status()
         assert spot_status()[0].level == b'\x01'
         assert spot_status()[1]['matched.achord/ack_in'] == '0'
+        # The local publishers it reads from (the probe's): a reporter that takes nothing
+        # shows whether it sees one at all.
+        assert _spin_until(w.executor, lambda: spot_status()[1].get('publishers.chatter') == '1'
+                           and spot_status()[1].get('publishers.artifacts') == '1')
     finally:
         w.close()
 
