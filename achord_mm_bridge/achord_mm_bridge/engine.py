@@ -189,6 +189,11 @@ class Engine:
         if len(data) > self.config.max_message_bytes:
             self.counters['submit_too_large'] += 1
             return SubmitResult.TOO_LARGE
+        if link.queued_bytes and link.queued_bytes + len(data) > self.config.max_queued_bytes:
+            # Full even without its name header: refused before it is copied and before it
+            # spends a dictionary index (the exact check, with the header, follows).
+            self.counters['submit_full'] += 1
+            return SubmitResult.FULL
         try:
             msg = OutMessage(topic, segment_flags(codec, channel), data, names, link.names_out)
         except ValueError:  # more than MAX_NAMES names, or one over MAX_NAME_BYTES
