@@ -156,6 +156,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
     count = args.per_robot_bytes // args.size
     with netlab.NetLab() as lab:
         base, base_port, robots, ports = _star(lab, args)
+        switch_host = base_port.switch.host
         common = [sys.executable, str(Path(__file__).resolve()), '--budget', str(budget)]
         if not path_rate:
             common.append('--no-path-rate')
@@ -178,6 +179,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
             proc.wait_for('LOADED', 30)
         time.sleep(1.0)
         sent0 = _sent_bytes(ports)
+        drops0 = netlab.qdisc_drops(switch_host, base_port.dev_switch)
         for port in ports:
             port.heal()
         healed = time.monotonic()
@@ -187,7 +189,11 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
         want = n * count
         ideal = want * _wire_per_message(args.size) / ((1 - args.loss) * bottleneck)
         middle: list[dict] = []
+        drops_by_s: list[int] = []
         while time.monotonic() < end and len(got) < want:
+            if time.monotonic() >= healed + len(drops_by_s) + 1:
+                drops_by_s.append(netlab.qdisc_drops(switch_host, base_port.dev_switch)
+                                  - drops0 - sum(drops_by_s))
             if not middle and time.monotonic() >= healed + ideal / 2:
                 for proc in procs:
                     proc.send('stats')
@@ -203,6 +209,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
                 last[robot] = time.monotonic()
         drained = time.monotonic() - healed
         sent1 = _sent_bytes(ports)
+        drops1 = netlab.qdisc_drops(switch_host, base_port.dev_switch)
         time.sleep(1.0)
         while not base_proc.lines.empty():
             line = base_proc.lines.get()
@@ -242,6 +249,9 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
         'rto_expiries': sum(s['timeouts'] for s in stats),
         'resync_retransmissions': sum(s['resync'] for s in stats),
         'new_datagrams': new,
+        # Tail drops at the shared port (towards the base) during the drain.
+        'bottleneck_drops': drops1 - drops0,
+        'bottleneck_drops_by_s': drops_by_s,
     }
 
 

@@ -26,6 +26,7 @@ import atexit
 import json
 import os
 import queue
+import re
 import shutil
 import signal
 import subprocess
@@ -425,6 +426,15 @@ def dev_bytes(host: Host, dev: str) -> tuple[int, int]:
             fields = rest.split()
             return int(fields[0]), int(fields[8])
     raise RuntimeError(f'no device {dev} in {host.netns}')
+
+
+def qdisc_drops(host: Host, dev: str) -> int:
+    """Return the packets the root qdisc of a device dropped (a tbf's tail drops)."""
+    text = host.run(['tc', '-s', 'qdisc', 'show', 'dev', dev]).stdout
+    match = re.search(r'dropped (\d+)', text)
+    if match is None:
+        raise RuntimeError(f'no qdisc statistics for {dev} in {host.netns}: {text!r}')
+    return int(match.group(1))
 
 
 def rss_bytes(pid: int, field: str = 'VmRSS') -> int | None:
