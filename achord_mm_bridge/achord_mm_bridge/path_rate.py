@@ -18,8 +18,11 @@ driven by two measurements and never by loss:
 Once per control interval (about one round trip): a queueing delay above `target_delay_s`
 in `confirm_intervals` intervals in a row (one noisy interval, a busy receiver, is not a
 queue) means the path carries less than we send, and the rate drops by `decrease`; an
-overloaded path (also confirmed) sets it to `(1 - decrease)` of what it delivered, at once
-to about our share. Otherwise, while data waits, the rate grows by `budget * interval /
+overloaded path sets it to `(1 - decrease)` of what it delivered, at once to about our
+share, in the first interval that shows it (robots healed together overfill a shared
+port's queue within the round trip a confirmation waits); one of the next `undo_samples`
+delivery samples showing the old rate carried undoes that cut (ACKs bunched on a slow
+link, not an overload). Otherwise, while data waits, the rate grows by `budget * interval /
 ramp_s` (a path that clears is back at the budget within `ramp_s`). The increase is additive
 and the decrease multiplicative with no floor from the past (a floor at what the path once
 delivered would keep a sender that was ahead ahead), so senders sharing one bottleneck
@@ -88,6 +91,7 @@ class PathRateConfig:
     validation_window_s: float = 1.0
     probe_spacing_max_s: float = 10.0
     probe_delivery_fraction: float = 0.75
+    undo_samples: int = 2
 
     def __post_init__(self) -> None:
         """Reject tunings that cannot work."""
@@ -114,6 +118,8 @@ class PathRateConfig:
             raise ValueError(f'validation_window_s {self.validation_window_s} must be > 0')
         if not self.probe_spacing_max_s > 0:
             raise ValueError(f'probe_spacing_max_s {self.probe_spacing_max_s} must be > 0')
+        if not self.undo_samples >= 0:
+            raise ValueError(f'undo_samples {self.undo_samples} must be >= 0')
         if not 0 < self.probe_delivery_fraction <= 1:
             raise ValueError(f'probe_delivery_fraction {self.probe_delivery_fraction} '
                              'must be in (0, 1]')
@@ -200,6 +206,11 @@ class PathRate:
         self._early_mult = 1.0
         self._early_at = -math.inf
         self._sent_at_rate = False
+        # An overload cut taken on one interval's evidence: the rate before it, and how many
+        # more delivery samples may still show it was noise and undo it.
+        self._undo_rate = 0.0
+        self._undo_left = 0
+        self.undos = 0
         # The last few round-trip samples (the current delay is their minimum, as LEDBAT's
         # filter: one late ACK from a busy host is not a queue), and (time, wire bytes sent)
         # marks of the last validation window (how much of the rate the link used).
@@ -268,6 +279,7 @@ class PathRate:
         self._interval_backlogged = False
         self._above = 0
         self._hold_until = -math.inf
+        self._undo_left = 0
         self._recent_deliveries.clear()
         if self.slowed:
             self._end_slowdown(now)
@@ -306,6 +318,19 @@ class PathRate:
             if delivery_rate > self._interval_delivery:
                 self._interval_delivery = delivery_rate
         self._interval_backlogged = self._interval_backlogged or backlogged
+        if self._undo_left and delivery_rate is not None:
+            self._undo_left -= 1
+            if delivery_rate >= self._undo_rate * (1.0 - min(max(loss, 0.0), 0.9)) * \
+                    cfg.overload_ratio:
+                # The path carried the old rate after all: one interval's low samples were
+                # ACKs bunched on a slow link, not an overload.
+                self._undo_left = 0
+                self.undos += 1
+                if self.slowed:
+                    self._resume_rate = max(self._resume_rate, min(self.budget, self._undo_rate))
+                    return False
+                self.rate = max(self.min_rate, min(self.budget, self._undo_rate))
+                return True
         # About one round trip of the empty path (with the target's queue): a sender decides
         # as often on a long queue as on a short one, and the queue drains sooner.
         base_rtt = self.min_rtt.value
@@ -359,7 +384,11 @@ class PathRate:
             queued = math.isfinite(self._interval_rtt) and \
                 self.queue_delay_s > cfg.target_delay_s
             self._above = self._above + 1 if queued or overloaded else 0
-            if self._above >= cfg.confirm_intervals:
+            confirmed = self._above >= cfg.confirm_intervals
+            # An overload acts at once: robots healed at once overfill a shared port's queue
+            # within the round trip a confirmation waits (its tail drops were most of their
+            # retransmissions); the next delivery samples undo a cut that was noise.
+            if confirmed or overloaded:
                 keep = 1.0 - cfg.decrease
                 if overloaded:
                     # Evidence, not noise: what the path delivered, whatever it did before
@@ -369,7 +398,10 @@ class PathRate:
                     # Proportional to the rate, with no floor from the past: a floor at what
                     # the path once delivered would keep a sender that was ahead ahead.
                     rate = self.send_rate * keep
+                before = self.send_rate
                 self.rate = max(self.min_rate, min(self.send_rate, rate))
+                self._undo_rate = before
+                self._undo_left = 0 if confirmed else cfg.undo_samples
                 self._above = 0
                 self.decreases += 1
                 self.overloads += overloaded

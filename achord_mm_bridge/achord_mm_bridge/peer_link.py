@@ -260,12 +260,21 @@ class PeerLink:
         if self.path is not None:
             self.path.set_reserved(self.ts_reserved_bytes_per_s)
         rate = budget if self.path is None else self.path.send_rate
-        burst = max(self.config.min_burst_bytes, rate * self.config.link_burst_s)
+        burst = max(self._burst_floor, rate * self.config.link_burst_s)
         self.link_bucket.set_rate(rate, burst)
         self.scheduler.scale(rate / budget)
         # Time-sensitive buckets keep their configured rate: the path estimate learns from
         # acknowledged (reliable) data only, and each frame needs link tokens too, so a slow
         # path still limits them.
+
+    @property
+    def _burst_floor(self) -> float:
+        # A configured budget keeps its 16 KiB of burst; a rate learnt from the path is paced
+        # (two of the largest datagrams): robots healed at once, each sending 16 KiB into a
+        # shared port at once, overflow its queue before the first ACK says anything.
+        if self.path is None:
+            return self.config.min_burst_bytes
+        return 2 * max(self.config.datagram_bytes, self.config.max_datagram_bytes)
 
     @property
     def ts_reserved_bytes_per_s(self) -> float:

@@ -305,9 +305,12 @@ def test_robots_sharing_an_unknown_bottleneck_share_it_and_random_loss_costs_no_
     assert 0.5 * 240e3 < mean < 2.0 * 240e3, mean  # near the bottleneck, not at 3 MB/s
     new = sum(link.sender.sent_datagrams for link in links)
     retx = sum(link.sender.retransmitted for link in links)
-    # Retransmissions: 0.11 per new datagram is the random loss; the rest is the start-up
-    # transient of so short a transfer (sending at the budget: several per new datagram).
-    assert retx / new < 0.6, (retx, new, net.tail_drops)
+    # Retransmissions within 1.5 x loss / (1 - loss) (0.167; the random loss alone costs
+    # 0.111): the port's tail drops are few. Before the links paced their learnt rate and
+    # cut it on one interval of overload, the three robots' 16 KiB bursts and the round trip
+    # a confirmation waited overfilled the queue at the start: 222 tail drops, 0.379.
+    assert retx / new < 1.5 * 0.1 / 0.9, (retx, new, net.tail_drops)
+    assert net.tail_drops < 0.05 * new, (net.tail_drops, new)
     assert min(link.path.decreases for link in links) > 0
 
 

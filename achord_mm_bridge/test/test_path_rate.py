@@ -83,6 +83,40 @@ def test_a_path_delivering_under_half_of_the_rate_is_overloaded_even_without_del
     assert path.send_rate < 0.25 * BUDGET
 
 
+def test_an_overload_cuts_the_rate_in_one_interval():
+    # Several robots healed at once overfill a shared queue within a round trip: waiting
+    # for a second interval to confirm let it overflow. A real overload stays cut.
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    path.rate, path.startup = BUDGET, False
+    now = _run(path, 0.0, 0.05, rtt=lambda r: BASE_RTT, delivery=lambda r: r)
+    assert path.send_rate == BUDGET
+    now = _run(path, now, now + path.config.min_interval_s + BASE_RTT + 0.041,
+               rtt=lambda r: BASE_RTT, delivery=lambda r: 100e3)
+    assert path.overloads == 1 and path.send_rate < 0.25 * BUDGET
+    _run(path, now, now + 0.2, rtt=lambda r: BASE_RTT, delivery=lambda r: min(r, 100e3))
+    assert path.undos == 0 and path.send_rate < 0.25 * BUDGET
+
+
+def test_a_cut_on_one_interval_of_noise_is_undone_by_the_next_samples():
+    # One interval's ACKs bunched on a slow link read as an overload; the next delivery
+    # sample shows the path carried the old rate: the rate goes back at once.
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    path.rate, path.startup = BUDGET, False
+    now = _run(path, 0.0, 0.05, rtt=lambda r: BASE_RTT, delivery=lambda r: r)
+    while path.overloads == 0 and now < 1.0:  # low samples until the cut, no further
+        now += 0.002
+        path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=100e3, srtt_s=BASE_RTT,
+                    backlogged=True)
+    assert path.send_rate < 0.25 * BUDGET
+    now += 0.002
+    path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=0.9 * BUDGET, srtt_s=BASE_RTT,
+                backlogged=True)
+    # (Two intervals under half of the rate also started a probe: it resumes at the budget.)
+    assert path.undos == 1 and path.sustained_rate == BUDGET
+    _run(path, now, now + 0.2, rtt=lambda r: BASE_RTT, delivery=lambda r: r)
+    assert path.send_rate == BUDGET
+
+
 def test_two_senders_sharing_a_bottleneck_converge_to_equal_shares():
     capacity = 300e3
     paths = [PathRate(budget_bytes_per_s=BUDGET, now=0.0) for _ in range(2)]
