@@ -277,6 +277,7 @@ class DataReporterNode(Node):
             self._tick_timer.reset()
 
     def _tick(self) -> None:
+        self.core.transport_matched = self._outbox.get_subscription_count() > 0
         try:
             out = self.core.tick(self._now())
         except StoreError as error:

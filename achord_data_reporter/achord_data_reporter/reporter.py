@@ -97,6 +97,10 @@ class Reporter:
         self._meters: dict[tuple[str, str], DrainRateMeter] = {}
         self._pacers: dict[str, LinkPacer] = {}
         self._rtt: dict[str, RttEstimator] = {}
+        #: Whether the transport's Envelope subscription is matched (the node says, each
+        #: tick): an Envelope published before DDS matched it is lost without a word, and
+        #: its resend waits a whole timeout (1 s at the start).
+        self.transport_matched = True
         # Message-size limits on the path, as learnt: each destination's own (its Acks) and
         # the transport's (link_status); 0 until said.
         self._dest_limits: dict[str, int] = {}
@@ -754,6 +758,9 @@ class Reporter:
             priority = self._topics[topic].data_class.release_priority
             rows = groups.setdefault(dest, [[], [], []])
             rows[priority].append(queue)
+        if groups and not self.transport_matched:
+            self.counters.inc('release_held_unmatched')
+            return envelopes
         for dest, rows in groups.items():
             pacer = self._pacers[dest]
             if not pacer.connected:

@@ -50,6 +50,22 @@ def test_payload_arrives_as_the_original_bytes(clock):
     assert (d.source, d.topic, d.type_name, d.data_class) == expected
 
 
+def test_nothing_is_released_before_the_transport_subscription_is_matched(clock):
+    # An Envelope published before DDS matched the bridge's subscription is lost without a
+    # word; the resend waited a whole timeout (1 s at the start: the steady bench's p99).
+    pair = Pair(clock)
+    pair.sender.transport_matched = False
+    _publish(pair, 'map', 3)
+    for _ in range(5):
+        assert pair.sender.tick(clock.advance(0.01)).envelopes == []
+    assert pair.sender.counters['release_held_unmatched'] == 5
+    assert pair.sender.counters['envelopes_sent'] == 0
+    pair.sender.transport_matched = True
+    out = pair.sender.tick(clock.advance(0.01))
+    assert [(e.topic, e.seq) for e in out.envelopes] == [('map', 1), ('map', 2), ('map', 3)]
+    assert pair.sender.counters['resends'] == 0
+
+
 def test_mission_critical_is_not_blocked_by_a_missing_earlier_message(clock):
     pair = Pair(clock)
     _publish(pair, 'artifacts', 3)
