@@ -58,6 +58,9 @@ delivered under `overload_ratio` of its rate, whatever the loss, is probed soone
 latecomer whose first probe came while other traffic held the queue full otherwise sent at
 its budget for the nine slowdowns' length until the next).
 
+A link starts at `initial_fraction` of its budget and grows by `startup_growth` (1.5) per
+round trip until the first sign of a queue.
+
 Pure: time comes in as `now`; no sockets, no clock.
 """
 
@@ -82,6 +85,7 @@ class PathRateConfig:
     overload_ratio: float = 0.5
     confirm_intervals: int = 2
     initial_fraction: float = 1 / 16
+    startup_growth: float = 1.5
     slowdown_rtts: float = 2.0
     slowdown_spacing: float = 9.0
     slowdown_max_rtt_s: float = 0.5
@@ -118,6 +122,8 @@ class PathRateConfig:
             raise ValueError(f'validation_window_s {self.validation_window_s} must be > 0')
         if not self.probe_spacing_max_s > 0:
             raise ValueError(f'probe_spacing_max_s {self.probe_spacing_max_s} must be > 0')
+        if not 1 < self.startup_growth <= 4:
+            raise ValueError(f'startup_growth {self.startup_growth} must be in (1, 4]')
         if not self.undo_samples >= 0:
             raise ValueError(f'undo_samples {self.undo_samples} must be >= 0')
         if not 0 < self.probe_delivery_fraction <= 1:
@@ -162,7 +168,7 @@ class PathRate:
         self.config = config
         self.budget = budget_bytes_per_s
         self.reserved = 0.0
-        # Start-up: from a fraction of the budget, doubling per interval until the first sign
+        # Start-up: from a fraction of the budget, growing per interval until the first sign
         # of a queue (several robots healed at once must not all open at their budget).
         self.startup = True
         self.rate = max(self.min_rate, budget_bytes_per_s * config.initial_fraction)
@@ -416,11 +422,15 @@ class PathRate:
                     and self.rate < self.budget:
                 step = self.budget * min(elapsed, 4 * interval) / cfg.ramp_s
                 if self.startup:
-                    # Doubling per round trip (with its queue): the samples that say the queue
-                    # grew come one round trip after the rate that grew it.
+                    # Growing by `startup_growth` per round trip (with its queue): the samples
+                    # that say the queue grew come one round trip after the rate that grew it.
+                    # Not doubling: four robots healed at once, each doubling, sent four times
+                    # the shared port's rate into it before any sample showed its queue (a
+                    # switch's burst allowance hides the first 130 ms of it).
                     rtt = max(interval, srtt_s or 0.0, self._interval_rtt
                               if math.isfinite(self._interval_rtt) else 0.0)
-                    step = max(step, self.send_rate * min(1.0, elapsed / rtt))
+                    step = max(step, (cfg.startup_growth - 1) * self.send_rate
+                               * min(1.0, elapsed / rtt))
                 self.rate = min(self.budget, self.send_rate + step)
                 self.increases += 1
                 changed = True

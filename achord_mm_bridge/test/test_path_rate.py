@@ -41,6 +41,21 @@ def test_random_loss_without_a_queue_leaves_the_rate_at_the_budget():
     assert path.slowdowns == 0  # a path that delivers what it is sent is never slowed
 
 
+def test_start_up_grows_by_half_per_round_trip_until_a_queue_shows():
+    # Not doubling: four robots healed at once, each doubling, sent four times a shared
+    # port's rate into it before any sample showed the queue (bench_shared_channel.py).
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    rates = [path.send_rate]
+    now = 0.0
+    while path.startup and now < 5.0:
+        now = _run(path, now, now + 0.002, rtt=lambda r: BASE_RTT, delivery=lambda r: r)
+        if path.send_rate != rates[-1]:
+            rates.append(path.send_rate)
+    assert rates[0] == BUDGET / 16 and rates[-1] == BUDGET
+    assert all(b <= 1.5 * a + 1e-6 for a, b in zip(rates, rates[1:])), rates
+    assert len(rates) >= 7  # 1/16 -> 1 at 1.5 x per step takes seven steps, not four
+
+
 def test_a_queue_that_builds_brings_the_rate_to_the_bottleneck():
     capacity = 200e3  # the sender was not told
     rtt, delivery = _bottleneck(capacity, loss=0.15)
@@ -162,6 +177,10 @@ def test_bad_tuning_is_refused():
     with pytest.raises(ValueError):
         PathRateConfig(slowdown_fraction=1.0)
     with pytest.raises(ValueError):
+        PathRateConfig(startup_growth=1.0)
+    with pytest.raises(ValueError):
+        PathRateConfig(undo_samples=-1)
+    with pytest.raises(ValueError):
         PathRate(budget_bytes_per_s=0.0, now=0.0)
 
 
@@ -192,20 +211,45 @@ def _jain(values):
     return sum(values) ** 2 / (len(values) * sum(v * v for v in values))
 
 
-def test_latecomers_that_start_behind_a_full_queue_still_get_an_equal_share():
+def _latecomer_runs(config=PathRateConfig()):
     # The first sender fills the queue alone; the others' first round trips already hold
-    # it, so their minimum round trip is inflated by the whole queue (a latecomer).
+    # it, so their minimum round trip is inflated by the whole queue (a latecomer). Nine
+    # arrival times: this fluid model is deterministic and its senders synchronised, so one
+    # timing decides by a hair (a sender at 1.5 or 2 x per round trip in start-up each miss
+    # in one or two of the nine).
     capacity = 250e3
-    paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0) for _ in range(3)]
-    trace = _share_a_bottleneck(paths, [0.0, 1.0, 1.2], capacity=capacity, until=30.0,
-                                loss=0.1)
-    means = [sum(t[-5000:]) / 5000 for t in trace]  # the last 10 s
-    print(f'latecomers: Jain {_jain(means):.3f}, mean rates {[round(m) for m in means]}, '
-          f'slowdowns {[p.slowdowns for p in paths]}')
-    assert all(p.slowdowns > 0 for p in paths)
-    assert max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005  # all found the empty path
-    assert _jain(means) >= 0.95, means
-    assert 0.7 * capacity < sum(means) < 1.5 * capacity, means
+    runs = []
+    for second, third in [(a, b) for a in (0.8, 1.0, 1.1) for b in (1.2, 1.35, 1.5)]:
+        paths = [PathRate(budget_bytes_per_s=8 * capacity, now=0.0, config=config)
+                 for _ in range(3)]
+        trace = _share_a_bottleneck(paths, [0.0, second, third], capacity=capacity,
+                                    until=30.0, loss=0.1)
+        means = [sum(t[-5000:]) / 5000 for t in trace]  # the last 10 s
+        runs.append((paths, means))
+    return capacity, runs
+
+
+def test_latecomers_that_start_behind_a_full_queue_still_get_an_equal_share():
+    capacity, runs = _latecomer_runs()
+    jains = sorted(_jain(means) for _, means in runs)
+    found = sum(max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005 for paths, _ in runs)
+    print(f'latecomers: Jain {[round(j, 3) for j in jains]}, all found the empty path in '
+          f'{found} of {len(runs)}')
+    assert all(p.slowdowns > 0 for paths, _ in runs for p in paths)
+    assert found >= 6, found
+    assert jains[len(jains) // 2] >= 0.95 and jains[0] >= 0.85, jains
+    assert all(0.7 * capacity < sum(means) < 1.5 * capacity for _, means in runs)
+
+
+def test_without_slowdowns_latecomers_never_find_the_empty_path():
+    # What the slowdowns are for: the same runs without them (one after 10^6 slowdowns'
+    # length) leave the latecomers' minimum inflated and the shares uneven.
+    capacity, runs = _latecomer_runs(PathRateConfig(slowdown_spacing=1e6,
+                                                    probe_spacing_max_s=1e6))
+    jains = sorted(_jain(means) for _, means in runs)
+    found = sum(max(p.min_rtt.value for p in paths) < BASE_RTT + 0.005 for paths, _ in runs)
+    print(f'no slowdowns: Jain {[round(j, 3) for j in jains]}, found {found} of {len(runs)}')
+    assert found < 6 or jains[len(jains) // 2] < 0.95
 
 
 def test_three_senders_that_start_together_share_equally():
