@@ -86,6 +86,7 @@ class PathRateConfig:
     confirm_intervals: int = 2
     initial_fraction: float = 1 / 16
     startup_growth: float = 1.5
+    initial_min_bytes_per_s: float = 16384.0
     slowdown_rtts: float = 2.0
     slowdown_spacing: float = 9.0
     slowdown_max_rtt_s: float = 0.5
@@ -122,6 +123,9 @@ class PathRateConfig:
             raise ValueError(f'validation_window_s {self.validation_window_s} must be > 0')
         if not self.probe_spacing_max_s > 0:
             raise ValueError(f'probe_spacing_max_s {self.probe_spacing_max_s} must be > 0')
+        if not self.initial_min_bytes_per_s >= 0:
+            raise ValueError(f'initial_min_bytes_per_s {self.initial_min_bytes_per_s} '
+                             'must be >= 0')
         if not 1 < self.startup_growth <= 4:
             raise ValueError(f'startup_growth {self.startup_growth} must be in (1, 4]')
         if not self.undo_samples >= 0:
@@ -171,7 +175,11 @@ class PathRate:
         # Start-up: from a fraction of the budget, growing per interval until the first sign
         # of a queue (several robots healed at once must not all open at their budget).
         self.startup = True
-        self.rate = max(self.min_rate, budget_bytes_per_s * config.initial_fraction)
+        # At least initial_min_bytes_per_s (a budget at a robot's share, 61 kB/s, started at
+        # 3.8 kB/s: one datagram every 0.3 s, and each step of the start-up waits for an ACK).
+        self.rate = min(budget_bytes_per_s, max(self.min_rate,
+                                                budget_bytes_per_s * config.initial_fraction,
+                                                config.initial_min_bytes_per_s))
         self.min_rtt = WindowedMin(config.min_rtt_window_s)
         self._above = 0
         self.delivery_rate = 0.0

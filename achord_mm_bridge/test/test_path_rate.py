@@ -56,6 +56,14 @@ def test_start_up_grows_by_half_per_round_trip_until_a_queue_shows():
     assert len(rates) >= 7  # 1/16 -> 1 at 1.5 x per step takes seven steps, not four
 
 
+def test_a_small_budget_starts_at_the_initial_floor_not_a_sixteenth():
+    # 61 kB/s (a robot's fair share) / 16 is one datagram every 0.3 s, and each start-up
+    # step waits for an ACK: the fair-share drain took 1.17-1.21 x ideal; from 16 kB/s 1.05-1.10.
+    assert PathRate(budget_bytes_per_s=61e3, now=0.0).send_rate == 16384
+    assert PathRate(budget_bytes_per_s=8e3, now=0.0).send_rate == 8e3
+    assert PathRate(budget_bytes_per_s=1e6, now=0.0).send_rate == 1e6 / 16
+
+
 def test_a_queue_that_builds_brings_the_rate_to_the_bottleneck():
     capacity = 200e3  # the sender was not told
     rtt, delivery = _bottleneck(capacity, loss=0.15)
@@ -178,6 +186,8 @@ def test_bad_tuning_is_refused():
         PathRateConfig(slowdown_fraction=1.0)
     with pytest.raises(ValueError):
         PathRateConfig(startup_growth=1.0)
+    with pytest.raises(ValueError):
+        PathRateConfig(initial_min_bytes_per_s=-1.0)
     with pytest.raises(ValueError):
         PathRateConfig(undo_samples=-1)
     with pytest.raises(ValueError):
