@@ -58,8 +58,8 @@ delivered under `overload_ratio` of its rate, whatever the loss, is probed soone
 latecomer whose first probe came while other traffic held the queue full otherwise sent at
 its budget for the nine slowdowns' length until the next).
 
-A link starts at `initial_fraction` of its budget and grows by `startup_growth` (1.5) per
-round trip until the first sign of a queue.
+A link starts at `initial_fraction` of its budget (at least `initial_min_bytes_per_s`) and
+grows by `startup_growth` (1.5) per round trip until the first sign of a queue.
 
 Pure: time comes in as `now`; no sockets, no clock.
 """
