@@ -156,7 +156,10 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
     count = args.per_robot_bytes // args.size
     with netlab.NetLab() as lab:
         base, base_port, robots, ports = _star(lab, args)
-        switch_host = base_port.switch.host
+
+        def port_drops() -> int:
+            return netlab.qdisc_drops(base_port.switch.host, base_port.dev_switch)
+
         common = [sys.executable, str(Path(__file__).resolve()), '--budget', str(budget)]
         if not path_rate:
             common.append('--no-path-rate')
@@ -179,7 +182,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
             proc.wait_for('LOADED', 30)
         time.sleep(1.0)
         sent0 = _sent_bytes(ports)
-        drops0 = netlab.qdisc_drops(switch_host, base_port.dev_switch)
+        drops0 = port_drops()
         for port in ports:
             port.heal()
         healed = time.monotonic()
@@ -192,8 +195,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
         drops_by_s: list[int] = []
         while time.monotonic() < end and len(got) < want:
             if time.monotonic() >= healed + len(drops_by_s) + 1:
-                drops_by_s.append(netlab.qdisc_drops(switch_host, base_port.dev_switch)
-                                  - drops0 - sum(drops_by_s))
+                drops_by_s.append(port_drops() - drops0 - sum(drops_by_s))
             if not middle and time.monotonic() >= healed + ideal / 2:
                 for proc in procs:
                     proc.send('stats')
@@ -209,7 +211,7 @@ def run_case(args, *, budget: float, path_rate: bool) -> dict:
                 last[robot] = time.monotonic()
         drained = time.monotonic() - healed
         sent1 = _sent_bytes(ports)
-        drops1 = netlab.qdisc_drops(switch_host, base_port.dev_switch)
+        drops1 = port_drops()
         time.sleep(1.0)
         while not base_proc.lines.empty():
             line = base_proc.lines.get()

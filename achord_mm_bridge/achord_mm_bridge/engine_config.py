@@ -60,6 +60,11 @@ class EngineConfig:
     path_rate: PathRateConfig = PathRateConfig()
 
     @property
+    def largest_datagram_bytes(self) -> int:
+        """Return the largest datagram a link may send (path MTU discovery's ceiling)."""
+        return max(self.datagram_bytes, self.max_datagram_bytes)
+
+    @property
     def chunk_bytes(self) -> int:
         """Return the message bytes one DATA datagram carries (tag assumed present)."""
         return self.datagram_bytes - HEADER_BYTES - 16

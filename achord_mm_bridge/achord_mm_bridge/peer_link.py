@@ -171,8 +171,7 @@ class PeerLink:
         # in-flight datagrams that a smaller size cut off wait in `leftover` as
         # (message, offset, length) for new datagrams; `pmtu_reply` the (id, size) of the
         # peer's last probe, to acknowledge.
-        self.pmtu = PathMtu(config.datagram_bytes,
-                            max(config.datagram_bytes, config.max_datagram_bytes))
+        self.pmtu = PathMtu(config.datagram_bytes, config.largest_datagram_bytes)
         self.leftover: deque[tuple[OutMessage, int, int]] = deque()
         self.pmtu_reply: tuple[int, int] | None = None
         self.reset_receive()
@@ -274,7 +273,7 @@ class PeerLink:
         # shared port at once, overflow its queue before the first ACK says anything.
         if self.path is None:
             return self.config.min_burst_bytes
-        return 2 * max(self.config.datagram_bytes, self.config.max_datagram_bytes)
+        return 2 * self.config.largest_datagram_bytes
 
     @property
     def ts_reserved_bytes_per_s(self) -> float:
