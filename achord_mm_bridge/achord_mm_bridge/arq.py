@@ -128,10 +128,12 @@ class InFlight:
     # ACK that rode along); `seq` its sequence number. `clean`: every earlier copy is known
     # lost, so an ACK can only answer the last one; `lost`: the last copy is known lost (the
     # peer's first ACK after an outage lacked it); `stale`: it went before an outage (an ACK
-    # for it holds the outage, no round trip).
+    # for it holds the outage, no round trip); `app_limited`: it left while the link had
+    # less to send than its rate allowed (its delivery-rate sample says what the sender
+    # offered, not what the path carries: BBR's app-limited sample).
     __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
                  'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at', 'seq', 'body',
-                 'clean', 'lost', 'stale')
+                 'clean', 'lost', 'stale', 'app_limited')
 
     def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any, *, seq: int = 0,
                  body: Any = None) -> None:
@@ -151,6 +153,7 @@ class InFlight:
         self.clean = True
         self.lost = False
         self.stale = False
+        self.app_limited = False
 
 
 def _bits(value: int):
@@ -198,6 +201,14 @@ class ArqSender:
         self.first_sent_at = -math.inf
         self.rtt_sample: float | None = None
         self.rate_sample: float | None = None
+        #: Whether the last rate sample came from a datagram sent app-limited.
+        self.rate_sample_app_limited = False
+        # While non-zero, what is sent is app-limited: until delivered_bytes passes this
+        # (everything in flight when the link ran out of data has been acknowledged).
+        self._app_limited_until = 0
+        #: The link sends below its rate on purpose (a slowdown): what leaves now is
+        #: app-limited, and only that (the overload a slowdown's end brings must show).
+        self.held = False
 
     @property
     def room(self) -> int:
@@ -219,7 +230,19 @@ class ArqSender:
         self._tx_order.append((now, seq, 1))
         self.sent_datagrams += 1
 
+    def mark_app_limited(self) -> None:
+        """
+        Note that the link had nothing more to send while its rate allowed more.
+
+        What it sends until everything in flight now is acknowledged is app-limited: a
+        delivery-rate sample over that stretch measures the sender's pace, not the path.
+        """
+        if not self._app_limited_until:
+            self._app_limited_until = max(1, self.delivered_bytes + sum(
+                len(f.datagram) + WIRE_OVERHEAD_BYTES for f in self.inflight.values()))
+
     def _stamp(self, f: InFlight, now: float) -> None:
+        f.app_limited = self.held or bool(self._app_limited_until)
         if not self.inflight:
             # Nothing in flight: the delivery clock restarts here (an idle gap is not a
             # slow path).
@@ -274,6 +297,7 @@ class ArqSender:
         # it answered left at least min_rtt + ack_delay before now.
         self.rtt_sample = None
         self.rate_sample = None
+        self.rate_sample_app_limited = False
         if not newly:
             return
         self._acked_in_episode = True
@@ -318,6 +342,9 @@ class ArqSender:
         interval = max(now - newest.delivered_at, newest.tx_at - newest.first_sent_at)
         if interval > 0 and newest.delivered_at > -math.inf:
             self.rate_sample = (self.delivered_bytes - newest.delivered) / interval
+            self.rate_sample_app_limited = newest.app_limited
+        if self._app_limited_until and self.delivered_bytes > self._app_limited_until:
+            self._app_limited_until = 0
         self.delivered_at = now
         self.first_sent_at = newest.tx_at
 

@@ -124,6 +124,10 @@ BASE_SPECS = (
               'Forward data for another robot when it is a direct peer of this one'),
     ParamSpec('status_period_s', 1.0, 'Period of link_status and /diagnostics, in s',
               minimum=0.05, maximum=60.0),
+    ParamSpec('status_min_interval_s', 0.05,
+              'link_status also goes out, at most this often, when a peer comes up or goes '
+              'down or its rate moves by 1.25 x up or 0.67 x down, in s; 0: only periodic',
+              minimum=0.0, maximum=60.0),
     *HEALTH_SPECS,
     ParamSpec('path_rate_control', True,
               'Send at what the path to each peer carries (delivery rate and queueing '
@@ -233,6 +237,7 @@ class BridgeConfig:
     default_codec: int
     relay: bool
     status_period_s: float
+    status_min_interval_s: float
     warn_loss: float
     warn_retx_per_new: float
     peers: tuple[Peer, ...]
@@ -473,6 +478,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         default_rate_bytes_per_s=base['default_rate_bytes_per_s'],
         default_codec=codecs.parse(base['default_codec']),
         relay=base['relay'], status_period_s=base['status_period_s'],
+        status_min_interval_s=base['status_min_interval_s'],
         warn_loss=base['warn_loss'], warn_retx_per_new=base['warn_retx_per_new'],
         peers=tuple(peers),
         routes=routes,

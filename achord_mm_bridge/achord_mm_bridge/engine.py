@@ -548,6 +548,9 @@ class Engine:
             self._pause(link, 'silence', now)
             return 0
         pmtu = link.pmtu if link.pmtu.active else None
+        # Held below what the path carries on purpose: what leaves now says nothing of the
+        # path's rate (a sample of it, taken after the slowdown, cut the rate again).
+        sender.held = link.path is not None and link.path.slowed
         while sender.retx and sent < budget and bucket.can_send(now):
             f = sender.pop_retransmission(now)
             if f is None:
@@ -634,6 +637,9 @@ class Engine:
                 scheduler.charge(piece_grant, share)
                 if piece_grant is grant:
                     allowance -= share
+        if sent < budget and sender.room > 0 and bucket.can_send(now):
+            # Out of data (or of the topics' allowances) with the link's rate to spare.
+            sender.mark_app_limited()
         return sent
 
     def _resend(self, link: PeerLink, f: InFlight, now: float) -> bytes:
@@ -883,6 +889,9 @@ class Engine:
             link.sender.rto.clear_backoff()
             if link.path is not None:
                 link.path.restart(now)
+                # A slowdown the restart ended gives its rate back to the bucket too (else
+                # the link sent at a quarter of the estimate until the estimate next moved).
+                link.apply_rate()
             if link.sender.inflight:
                 link.sender.reset_timers(now)
                 link.resync = link.resync or resync
@@ -1045,8 +1054,8 @@ class Engine:
                                                link.link_bucket.time_until_positive(now)))
         return deadline
 
-    def stats(self, now: float) -> list[LinkStats]:
-        """Return per-peer link figures, updating the smoothed goodput and loss."""
+    def stats(self, now: float, *, smooth: bool = True) -> list[LinkStats]:
+        """Return per-peer link figures, updating the smoothed goodput and loss if `smooth`."""
         out = []
         for link in self.links.values():
             # A full datagram's message bytes (one typical segment header) per wire byte, at
@@ -1054,6 +1063,7 @@ class Engine:
             size = link.pmtu.size
             room = size - self._data_overhead
             payload = room - segment_header_bytes(1 << 16, 1 << 16, room)
-            out.append(replace(link.stats(now, payload / (size + WIRE_OVERHEAD_BYTES)),
+            out.append(replace(link.stats(now, payload / (size + WIRE_OVERHEAD_BYTES),
+                                          smooth=smooth),
                                datagram_bytes=size, pmtu_state=link.pmtu.state.value))
         return out

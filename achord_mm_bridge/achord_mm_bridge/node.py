@@ -7,8 +7,9 @@ robot on achord/inbox and achord/ack_in, still serialized. Time-sensitive topics
 itself: it reads each one (best effort, keep last 1) and hands every sample to the
 transport's latest-wins slot towards each destination; samples that arrive for this robot
 are republished on `remote_topic` ({source}/{topic}), those for another robot relayed.
-Publishes link_status and /diagnostics every status_period_s, and announces itself on
-/achord/peers.
+Publishes link_status and /diagnostics every status_period_s (link_status also early, at most
+every status_min_interval_s, when a link comes up, goes down or its rate moves a lot:
+status_trigger.py), and announces itself on /achord/peers.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from achord_common.params import accept_tunable, declare_all
 from achord_common.team_key import require_key
 from achord_common.type_loader import load_topic_type
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
@@ -42,7 +44,9 @@ from achord_mm_bridge.convert import to_diagnostics, to_link_status
 from achord_mm_bridge.engine import Delivery, Engine, SubmitResult
 from achord_mm_bridge.framing import Channel
 from achord_mm_bridge.latest_slot import Sample
+from achord_mm_bridge.peer_link import LinkStats
 from achord_mm_bridge.peers import Change, PeerError, PeerTable
+from achord_mm_bridge.status_trigger import link_views, StatusTrigger
 from achord_mm_bridge.transport import resolve_udp, Transport
 
 LOG_THROTTLE_S = 10.0
@@ -140,6 +144,10 @@ class BridgeNode(Node):
         self._counter_watch = CounterWatch(HEALTH_RULES, quiet_s=cfg.diagnostics_quiet_s)
         self._progress_watch = ProgressWatch(stranded_after_s=cfg.diagnostics_stranded_after_s)
         self.create_timer(cfg.status_period_s, self._publish_status)
+        # Between periodic reports, one goes out early when the reporter's pacing would lag.
+        self._status_trigger = StatusTrigger(cfg.status_min_interval_s)
+        if cfg.status_min_interval_s > 0:
+            self.create_timer(cfg.status_min_interval_s, self._publish_status_if_due)
         if cfg.announce_period_s > 0 and cfg.announce_host:
             self.create_timer(cfg.announce_period_s, self._announce)
         accept_tunable(self, specs,
@@ -375,17 +383,29 @@ class BridgeNode(Node):
         elif change is Change.IGNORED:
             self.counters['announcements_ignored'] += 1
 
-    def _publish_status(self) -> None:
-        links, counters = self.transport.stats()
-        counters.update(self.counters)
-        if self.auth.verified_with_previous:
-            counters['verified_with_previous_key'] = self.auth.verified_with_previous
+    def _send_link_status(self, links: list[LinkStats], now: float) -> Time:
         stamp = self.get_clock().now().to_msg()
         status = to_link_status(self.config.robot_id, links, stamp,
                                 max_message_bytes=self.carries_up_to_bytes)
         self._status_signer.sign(status)
         self.link_status.publish(status)
+        self._status_trigger.sent(now, link_views(links))
+        return stamp
+
+    def _publish_status_if_due(self) -> None:
+        links = self.transport.link_stats(smooth=False)
         now = time.monotonic()
+        if self._status_trigger.due(now, link_views(links)):
+            self.counters['link_status_early'] += 1
+            self._send_link_status(links, now)
+
+    def _publish_status(self) -> None:
+        links, counters = self.transport.stats()
+        counters.update(self.counters)
+        if self.auth.verified_with_previous:
+            counters['verified_with_previous_key'] = self.auth.verified_with_previous
+        now = time.monotonic()
+        stamp = self._send_link_status(links, now)
         problems = self._counter_watch.update(counters, now)
         # Progress per peer: a link stuck while another one moves is still stranded.
         problems += self._progress_watch.update(

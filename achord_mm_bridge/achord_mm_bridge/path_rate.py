@@ -192,7 +192,9 @@ class PathRate:
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
         self._interval_deliveries = 0
+        self._interval_at_rate = 0
         self._interval_backlogged = False
+        self._interval_drained = False
         self._hold_until = -math.inf
         # A slowdown: until when, the rate to resume at, and when the next may start.
         self._slow_until = -math.inf
@@ -231,6 +233,10 @@ class PathRate:
         self._recent_rtts: deque[float] = deque(maxlen=config.delay_filter_samples)
         self._recent_deliveries: deque[float] = deque(maxlen=config.delay_filter_samples)
         self._sent_marks: deque[tuple[float, float]] = deque()
+        # The link's wire bytes sent as of the last ACK, and as of this interval's start.
+        self._sent_bytes: float | None = None
+        self._interval_sent_from: float | None = None
+        self._interval_sent_at = now
 
     @property
     def sustained_rate(self) -> float:
@@ -290,7 +296,9 @@ class PathRate:
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
         self._interval_deliveries = 0
+        self._interval_at_rate = 0
         self._interval_backlogged = False
+        self._interval_drained = False
         self._above = 0
         self._hold_until = -math.inf
         self._undo_left = 0
@@ -300,7 +308,7 @@ class PathRate:
 
     def on_ack(self, now: float, *, rtt_s: float | None, delivery_rate: float | None,
                srtt_s: float | None, backlogged: bool, sent_bytes: float | None = None,
-               loss: float = 0.0) -> bool:
+               loss: float = 0.0, app_limited: bool = False) -> bool:
         """
         Take what one ACK measured; return True when the rate changed.
 
@@ -313,6 +321,10 @@ class PathRate:
         congestion-window validation counts a window half used as used). `loss` is the
         link's measured loss (0..1): a path is overloaded when it delivers under
         `overload_ratio` of what survives it (at 4 dB a radio does lose half of what is sent).
+        `app_limited`: the sample's datagram left while the link had less to send than its
+        rate allowed, so the sample is a floor of what the path carries, never a shortfall
+        (a steady stream at half the link, its 8 KB messages queued for a moment each, was
+        cut 20-30 times in 30 s on such samples, to as little as 17 kB/s).
         """
         cfg = self.config
         if rtt_s is not None and rtt_s >= 0:
@@ -321,6 +333,10 @@ class PathRate:
             if rtt_s < self._interval_rtt:
                 self._interval_rtt = rtt_s
         used = self._used_fraction(now, sent_bytes)
+        if sent_bytes is not None:
+            self._sent_bytes = sent_bytes
+            if self._interval_sent_from is None:
+                self._interval_sent_from, self._interval_sent_at = sent_bytes, now
         # What the path delivered says what it carries only while the link sent at its rate
         # (data waited and the link used it: a feeder's pace is no shortfall of the path).
         self._sent_at_rate = self._interval_backlogged or backlogged
@@ -329,9 +345,11 @@ class PathRate:
         if delivery_rate is not None:
             self._recent_deliveries.append(delivery_rate)
             self._interval_deliveries += 1
+            self._interval_at_rate += not app_limited
             if delivery_rate > self._interval_delivery:
                 self._interval_delivery = delivery_rate
         self._interval_backlogged = self._interval_backlogged or backlogged
+        self._interval_drained = self._interval_drained or not backlogged
         if self._undo_left and delivery_rate is not None:
             self._undo_left -= 1
             if delivery_rate >= self._undo_rate * (1.0 - min(max(loss, 0.0), 0.9)) * \
@@ -377,14 +395,19 @@ class PathRate:
         # (a queue that was full before the first sample hides from the delay signal).
         survives = 1.0 - min(max(loss, 0.0), 0.9)
         # The share of the rate the path delivered while the link sent at it (1: none short).
+        at_rate = self._interval_backlogged and not self._interval_drained and \
+            self._interval_at_rate > 0
         share = self._interval_delivery / self.send_rate \
-            if self._sent_at_rate and self._interval_delivery > 0 else 1.0
+            if self._sent_at_rate and at_rate and self._interval_delivery > 0 else 1.0
         self._short = self._short + 1 if share < cfg.probe_delivery_fraction else 0
         self._severe = self._severe + 1 if share < cfg.overload_ratio else 0
         self._short_seen = self._short_seen or self._short >= cfg.confirm_intervals
         self._severe_seen = self._severe_seen or self._severe >= cfg.confirm_intervals
-        overloaded = self._interval_backlogged and 0 < self._interval_delivery < \
-            self.send_rate * survives * cfg.overload_ratio
+        # An overload needs an interval of sending at the rate: data waiting at every ACK and
+        # a sample not app-limited (a stream at half the link, each 8 KB message queued for
+        # a moment, has samples from a third to 1.3 x of what it offers).
+        overloaded = at_rate and 0 < self._interval_delivery < \
+            self._interval_sent_rate(now) * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
         # retransmission): a path that delivers what we send may take more.
         if (math.isfinite(self._interval_rtt) or self._interval_delivery > 0) and \
@@ -456,6 +479,14 @@ class PathRate:
         self._next_interval(now)
         return changed
 
+    def _interval_sent_rate(self, now: float) -> float:
+        # What the link sent at over this interval (at most its rate): a stream at half the
+        # link never sends at the rate, so falling short of the rate is no overload.
+        elapsed = now - self._interval_sent_at
+        if self._sent_bytes is None or self._interval_sent_from is None or elapsed <= 0:
+            return self.send_rate
+        return min(self.send_rate, (self._sent_bytes - self._interval_sent_from) / elapsed)
+
     def _start_slowdown(self, now: float, rtt: float) -> None:
         self._resume_rate = self.send_rate
         # A sender whose path delivered under `overload_ratio` of its rate while data waited
@@ -504,7 +535,10 @@ class PathRate:
 
     def _next_interval(self, now: float) -> None:
         self._interval_start = now
+        self._interval_sent_from, self._interval_sent_at = self._sent_bytes, now
         self._interval_rtt = math.inf
         self._interval_delivery = 0.0
         self._interval_deliveries = 0
+        self._interval_at_rate = 0
         self._interval_backlogged = False
+        self._interval_drained = False

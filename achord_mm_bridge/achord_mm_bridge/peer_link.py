@@ -288,15 +288,21 @@ class PeerLink:
         sender = self.sender
         backlogged = bool(sender.retx) or any(size > 0 for size in self.backlog.values())
         if path.on_ack(now, rtt_s=sender.rtt_sample, delivery_rate=sender.rate_sample,
+                       app_limited=sender.rate_sample_app_limited,
                        srtt_s=sender.rto.srtt, backlogged=backlogged,
                        sent_bytes=self.link_bucket.charged, loss=self.loss):
             self.apply_rate()
 
-    def stats(self, now: float, efficiency: float) -> LinkStats:
-        """Return this link's figures, updating the smoothed goodput and loss."""
+    def stats(self, now: float, efficiency: float, *, smooth: bool = True) -> LinkStats:
+        """
+        Return this link's figures, updating the smoothed goodput and loss.
+
+        `smooth` False leaves the averages alone: their weights are per report, so a report
+        sent early (status_trigger.py) must not count as one.
+        """
         sender = self.sender
         elapsed = now - self._stats_at
-        if elapsed > 0.05:
+        if smooth and elapsed > 0.05:
             acked = self.acked_bytes - self._stats_acked
             sent = sender.sent_datagrams - self._stats_sent
             retx = sender.retransmitted - self._stats_retx

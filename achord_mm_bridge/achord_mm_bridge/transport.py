@@ -162,13 +162,18 @@ class Transport:
             self._wake()
         return out
 
-    def stats(self) -> tuple[list[LinkStats], dict[str, int]]:
+    def stats(self, *, smooth: bool = True) -> tuple[list[LinkStats], dict[str, int]]:
         """Return link figures and every counter (engine and socket) (thread-safe)."""
         with self._lock:
-            links = self.engine.stats(self.clock())
+            links = self.engine.stats(self.clock(), smooth=smooth)
             counters = dict(self.engine.counters)
         counters.update(self.counters)
         return links, counters
+
+    def link_stats(self, *, smooth: bool = True) -> list[LinkStats]:
+        """Return link figures only (thread-safe; `smooth` as in Engine.stats)."""
+        with self._lock:
+            return self.engine.stats(self.clock(), smooth=smooth)
 
     def queued_bytes(self, peer_id: str) -> int:
         """Return bytes waiting for a peer's hop-by-hop ACK (cheap; for pacing senders)."""

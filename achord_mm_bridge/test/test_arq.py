@@ -297,6 +297,27 @@ def test_delivery_rate_is_bytes_acknowledged_over_the_interval():
     assert sender.rate_sample == pytest.approx(151 / 0.05)
 
 
+def test_what_leaves_while_the_link_has_too_little_to_send_is_app_limited_until_delivered():
+    # BBR's app-limited samples: a delivery-rate sample over a stretch where the link ran
+    # out of data measures the sender's pace, not the path's (path_rate.py then takes it as
+    # a floor, never as an overload).
+    sender = _sender(window=1000)
+    _send(sender, 1, now=0.0)            # d1: sent with more waiting
+    sender.mark_app_limited()            # then nothing left to send, d1 in flight
+    sender.mark_app_limited()            # (a second mark keeps the first one's end)
+    _send(sender, 1, now=0.01)           # d2 leaves in the bubble
+    sender.on_ack(2, 0, 0.02)            # d1 delivered: its own sample is not app-limited
+    assert sender.rate_sample is not None and not sender.rate_sample_app_limited
+    _send(sender, 1, now=0.03)           # d3: the bubble lasts until past what was in flight
+    sender.on_ack(3, 0, 0.04)            # d2 delivered: app-limited, and the bubble ends
+    assert sender.rate_sample is not None and sender.rate_sample_app_limited
+    _send(sender, 1, now=0.05)           # d4: at the link's pace again
+    sender.on_ack(4, 0, 0.06)            # d3 (sent in the bubble)
+    assert sender.rate_sample_app_limited
+    sender.on_ack(5, 0, 0.07)            # d4
+    assert sender.rate_sample is not None and not sender.rate_sample_app_limited
+
+
 def test_requeue_and_abandon():
     sender = _sender()
     _send(sender, 5)

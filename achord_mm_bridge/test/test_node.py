@@ -1,6 +1,7 @@
 """Two bridge nodes in one process carry Envelopes and Acks end to end over 127.0.0.1."""
 
 import bz2
+import os
 import socket
 
 from achord_common import qos
@@ -375,3 +376,40 @@ def test_a_topic_share_changes_at_run_time_through_the_parameter_service(ctx, ke
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_link_status_goes_out_early_when_a_link_comes_up_and_its_rate_grows(ctx, key_file):
+    # The periodic report is a minute away: the reporter must still hear at once that the
+    # peer is reachable and, while the link's start-up grows the rate, that it may send more.
+    pa, pb = _port(), _port()
+    slow = {'status_period_s': 60.0, 'status_min_interval_s': 0.05}
+    a = BridgeNode(context=ctx, namespace='/mmt_early_a', parameter_overrides=_params(
+        'alpha', pa, 'bravo', pb, key_file, **slow))
+    b = BridgeNode(context=ctx, namespace='/mmt_early_b', parameter_overrides=_params(
+        'bravo', pb, 'alpha', pa, key_file, **slow))
+    probe = rclpy.create_node('mmt_early_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    for node in (a, b, probe):
+        executor.add_node(node)
+    views = []
+    probe.create_subscription(
+        LinkStatus, '/mmt_early_a/link_status',
+        lambda m: views.extend((p.connected, p.send_rate_bytes_per_s) for p in m.peers),
+        qos.STATUS)
+    outbox = probe.create_publisher(Envelope, '/mmt_early_a/achord/outbox', qos.TRANSPORT)
+    try:
+        assert spin_until(executor, lambda: any(up for up, _ in views)
+                          and outbox.get_subscription_count() > 0), views
+        first_up = next(rate for up, rate in views if up)
+        assert first_up > 0
+        for i in range(1, 41):  # random: bzip2 (this topic's codec) leaves them as they are
+            outbox.publish(Envelope(source='alpha', destination='bravo', topic='artifacts',
+                                    type_name='std_msgs/msg/String', data_class=2, seq=i,
+                                    codec=0, raw_size=20000, payload=os.urandom(20000)))
+        assert spin_until(executor, lambda: any(up and rate >= 2 * first_up
+                                                for up, rate in views)), views
+        assert a.counters['link_status_early'] >= 2
+    finally:
+        executor.shutdown()
+        for node in (a, b, probe):
+            node.destroy_node()

@@ -120,6 +120,41 @@ def test_an_overload_cuts_the_rate_in_one_interval():
     assert path.undos == 0 and path.send_rate < 0.25 * BUDGET
 
 
+def _at_budget() -> tuple[PathRate, float]:
+    path = PathRate(budget_bytes_per_s=BUDGET, now=0.0)
+    path.rate, path.startup = BUDGET, False
+    return path, _run(path, 0.0, 0.05, rtt=lambda r: BASE_RTT, delivery=lambda r: r)
+
+
+@pytest.mark.parametrize('case', ['app-limited samples', 'drained between',
+                                  'sent under the rate'])
+def test_a_sender_short_of_data_is_no_overload(case):
+    # A stream at half the link (the steady benchmark): each 8 KB message waits a moment,
+    # the ACKs around it find nothing waiting, and the delivery samples are the stream's
+    # pace, a third of the rate: cut on them, it lost 20-30 times in 30 s what it needed.
+    path, now = _at_budget()
+    sent = 0.0
+    for i in range(500):
+        now += 0.002
+        sent += 0.3 * BUDGET * 0.002 if case == 'sent under the rate' else BUDGET * 0.002
+        path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=0.3 * BUDGET, srtt_s=BASE_RTT,
+                    backlogged=case != 'drained between' or i % 4 == 0,
+                    app_limited=case == 'app-limited samples',
+                    sent_bytes=sent if case == 'sent under the rate' else None)
+    assert path.overloads == 0 and path.send_rate == BUDGET
+
+
+def test_the_same_samples_from_a_sender_at_its_rate_are_an_overload():
+    # The control of the test above: data waiting at every ACK, samples not app-limited,
+    # the link sending at its rate.
+    path, now = _at_budget()
+    for _ in range(100):
+        now += 0.002
+        path.on_ack(now, rtt_s=BASE_RTT, delivery_rate=0.3 * BUDGET, srtt_s=BASE_RTT,
+                    backlogged=True, app_limited=False, sent_bytes=now * BUDGET)
+    assert path.overloads >= 1 and path.send_rate < 0.5 * BUDGET
+
+
 def test_a_cut_on_one_interval_of_noise_is_undone_by_the_next_samples():
     # One interval's ACKs bunched on a slow link read as an overload; the next delivery
     # sample shows the path carried the old rate: the rate goes back at once.
