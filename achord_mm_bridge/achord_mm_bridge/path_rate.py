@@ -324,7 +324,7 @@ class PathRate:
         `app_limited`: the sample's datagram left while the link had less to send than its
         rate allowed, so the sample is a floor of what the path carries, never a shortfall
         (a steady stream at half the link, its 8 KB messages queued for a moment each, was
-        cut 20-30 times in 30 s on such samples, to as little as 17 kB/s).
+        cut 13-21 times in 30 s on such samples, to 14-17 kB/s).
         """
         cfg = self.config
         if rtt_s is not None and rtt_s >= 0:
@@ -394,18 +394,19 @@ class PathRate:
         # The path delivered far less than we sent at: no random radio loss takes that much
         # (a queue that was full before the first sample hides from the delay signal).
         survives = 1.0 - min(max(loss, 0.0), 0.9)
+        # Sent at the rate: data waited at every ACK of the interval and a sample is not
+        # app-limited (a stream at half the link, each 8 KB message queued for a moment,
+        # has samples from a third to 1.3 x of what it offers).
+        at_rate = not self._interval_drained and self._interval_at_rate > 0
         # The share of the rate the path delivered while the link sent at it (1: none short).
-        at_rate = self._interval_backlogged and not self._interval_drained and \
-            self._interval_at_rate > 0
         share = self._interval_delivery / self.send_rate \
             if self._sent_at_rate and at_rate and self._interval_delivery > 0 else 1.0
         self._short = self._short + 1 if share < cfg.probe_delivery_fraction else 0
         self._severe = self._severe + 1 if share < cfg.overload_ratio else 0
         self._short_seen = self._short_seen or self._short >= cfg.confirm_intervals
         self._severe_seen = self._severe_seen or self._severe >= cfg.confirm_intervals
-        # An overload needs an interval of sending at the rate: data waiting at every ACK and
-        # a sample not app-limited (a stream at half the link, each 8 KB message queued for
-        # a moment, has samples from a third to 1.3 x of what it offers).
+        # An overload: sent at the rate, the path delivered under half of what survives of
+        # what the link sent (not of the rate it was allowed).
         overloaded = at_rate and 0 < self._interval_delivery < \
             self._interval_sent_rate(now) * survives * cfg.overload_ratio
         # Decide also without a round-trip sample (every datagram of the interval was a
