@@ -130,10 +130,11 @@ class InFlight:
     # peer's first ACK after an outage lacked it); `stale`: it went before an outage (an ACK
     # for it holds the outage, no round trip); `app_limited`: it left while the link had
     # less to send than its rate allowed (its delivery-rate sample says what the sender
-    # offered, not what the path carries: BBR's app-limited sample).
+    # offered, not what the path carries: BBR's app-limited sample); `probe`: its last copy
+    # was a tail loss probe (RFC 8985 TLP), sent without evidence of a loss.
     __slots__ = ('datagram', 'sent_at', 'tx_count', 'size', 'msg', 'queued', 'tx_at',
                  'prev_tx_at', 'delivered', 'delivered_at', 'first_sent_at', 'seq', 'body',
-                 'clean', 'lost', 'stale', 'app_limited')
+                 'clean', 'lost', 'stale', 'app_limited', 'probe')
 
     def __init__(self, datagram: bytes, sent_at: float, size: int, msg: Any, *, seq: int = 0,
                  body: Any = None) -> None:
@@ -154,6 +155,7 @@ class InFlight:
         self.lost = False
         self.stale = False
         self.app_limited = False
+        self.probe = False
 
 
 def _bits(value: int):
@@ -170,11 +172,20 @@ class ArqSender:
     # The reordering window grows by a quarter of min RTT per spurious retransmission, up to.
     MAX_REO_MULT = 4
 
-    def __init__(self, *, window: int, rto: RtoEstimator) -> None:
+    def __init__(self, *, window: int, rto: RtoEstimator, max_ack_delay_s: float = 0.0
+                 ) -> None:
         if window < 1:
             raise ValueError(f'send window {window} must be >= 1')
+        if not max_ack_delay_s >= 0:
+            raise ValueError(f'max_ack_delay_s {max_ack_delay_s} must be >= 0')
         self.window = window
         self.rto = rto
+        # Tail loss probe (RFC 8985 section 7): the longest the peer holds an ACK, the
+        # latest transmission, and whether a probe is out (one until an ACK acknowledges).
+        self.max_ack_delay_s = max_ack_delay_s
+        self._last_tx_at = -math.inf
+        self._probe_out = False
+        self.tail_probes = 0
         self.next_seq = 1
         self.base = 1
         self.inflight: dict[int, InFlight] = {}
@@ -243,6 +254,7 @@ class ArqSender:
 
     def _stamp(self, f: InFlight, now: float) -> None:
         f.app_limited = self.held or bool(self._app_limited_until)
+        self._last_tx_at = now
         if not self.inflight:
             # Nothing in flight: the delivery clock restarts here (an idle gap is not a
             # slow path).
@@ -301,6 +313,7 @@ class ArqSender:
         if not newly:
             return
         self._acked_in_episode = True
+        self._probe_out = False
         latest = -math.inf
         newest: InFlight | None = None
         min_rtt = self.rto.min_rtt
@@ -319,8 +332,9 @@ class ArqSender:
                 # the retransmission was spurious (the path reorders or delays more than the
                 # window allowed: widen it). Only a first one: with more copies, which one
                 # it answered is unknown (FreeBSD's bad-retransmit check).
-                self.spurious += 1
-                self._reo_mult = min(self._reo_mult + 1, self.MAX_REO_MULT)
+                if not f.probe:  # a probe was sent on no evidence: no sign of reordering
+                    self.spurious += 1
+                    self._reo_mult = min(self._reo_mult + 1, self.MAX_REO_MULT)
                 if f.prev_tx_at > latest:
                     latest = f.prev_tx_at
                 sent = f.prev_tx_at
@@ -382,10 +396,47 @@ class ArqSender:
 
     def _queue(self, seq: int, f: InFlight, now: float) -> None:
         f.queued = True
+        f.probe = False
         del self.inflight[seq]
         self.inflight[seq] = f
         f.sent_at = now
         self.retx.append(seq)
+
+    def _probe_timeout(self) -> float:
+        # RFC 8985's PTO: two smoothed round trips and the peer's ACK delay (our round trips
+        # have that delay taken off); never before a round trip is known.
+        srtt = self.rto.srtt
+        return math.inf if srtt is None else 2 * srtt + self.max_ack_delay_s
+
+    def tail_probe_at(self) -> float:
+        """Return when a tail loss probe would be due (inf: none can be)."""
+        if self._probe_out or self.retx or not self.inflight:
+            return math.inf
+        at = self._last_tx_at + self._probe_timeout()
+        return at if at < self.next_timeout() else math.inf
+
+    def tail_probe(self, now: float) -> bool:
+        """
+        Queue the newest datagram again if a tail loss probe is due; return whether it was.
+
+        Call it only when the link has nothing new to send: a lost datagram at the end of a
+        burst has no later one whose ACK would show the loss (RACK), so it waited a whole RTO
+        (200 ms or more; 2-3 % of a 10 s drain when the last datagram of it was lost). The
+        probe's ACK shows the loss or acknowledges everything.
+        """
+        if now < self.tail_probe_at():
+            return False
+        for _tx_at, seq, tx_count in reversed(self._tx_order):
+            f = self.inflight.get(seq)
+            if f is not None and f.tx_count == tx_count and not f.queued:
+                break
+        else:
+            return False
+        self._queue(seq, f, now)
+        f.probe = True
+        self._probe_out = True
+        self.tail_probes += 1
+        return True
 
     def check_timeouts(self, now: float) -> int:
         """

@@ -548,6 +548,9 @@ class Engine:
             self._pause(link, 'silence', now)
             return 0
         pmtu = link.pmtu if link.pmtu.active else None
+        if not link.leftover and not any(link.backlog.values()) and sender.tail_probe(now):
+            # Nothing new to send and the end of the last burst unacknowledged: probe it.
+            self.counters['tail_probes'] += 1
         # Held below what the path carries on purpose: what leaves now says nothing of the
         # path's rate (a sample of it, taken after the slowdown, cut the rate again).
         sender.held = link.path is not None and link.path.slowed
@@ -652,7 +655,10 @@ class Engine:
         body = f.body
         if body is None:
             return f.datagram
-        ack = self._piggyback(link, now, link.pmtu.size - self._data_overhead - len(body))
+        # A tail loss probe may well be a copy of what arrived, which the peer drops unread
+        # (a replay, to its window): the ACK of the moment goes in a frame of its own.
+        ack = b'' if f.probe else self._piggyback(
+            link, now, link.pmtu.size - self._data_overhead - len(body))
         # The datagram carries an ACK when it is longer than header, segments and tag.
         carried = len(f.datagram) != DATA_HEADER_BYTES + len(body) + self.auth.overhead_bytes
         if not ack and not carried:
@@ -763,6 +769,10 @@ class Engine:
             if verdict is not Verdict.ACCEPT:
                 counters['drop_replayed' if verdict is Verdict.DUPLICATE else
                          'drop_too_old' if verdict is Verdict.TOO_OLD else 'drop_ahead'] += 1
+                if verdict is Verdict.DUPLICATE:
+                    # A copy of what arrived (a tail loss probe, a needless retransmission):
+                    # its sender lacks our ACK, so one goes soon (TCP's duplicate ACK).
+                    link.receiver.ack_now()
                 return
             self._heard(link, now)
             if ack is not None:
@@ -1042,6 +1052,8 @@ class Engine:
                 deadline = min(deadline, now + wait)
             if sender.inflight:
                 deadline = min(deadline, sender.next_timeout())
+                if not link.leftover and not any(link.backlog.values()):
+                    deadline = min(deadline, sender.tail_probe_at())
         return deadline
 
     def _latest_deadline(self, link: PeerLink, now: float) -> float:

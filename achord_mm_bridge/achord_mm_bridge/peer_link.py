@@ -143,7 +143,8 @@ class PeerLink:
         self.ts_seq = 0
         self.apply_rate()
         self.sender = ArqSender(window=config.window, rto=RtoEstimator(
-            initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s))
+            initial_s=config.rto_initial_s, min_s=config.rto_min_s, max_s=config.rto_max_s),
+            max_ack_delay_s=config.ack_delay_s)
         self.liveness = Liveness(dead_after_s=config.dead_after_s,
                                  keepalive_s=config.keepalive_s,
                                  unreachable_probe_s=config.unreachable_probe_s)

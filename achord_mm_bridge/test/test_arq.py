@@ -1,5 +1,6 @@
 """Selective repeat: SACK bookkeeping, exact retransmission choice, RFC 6298 timers, liveness."""
 
+from collections import deque
 import math
 import random
 
@@ -316,6 +317,40 @@ def test_what_leaves_while_the_link_has_too_little_to_send_is_app_limited_until_
     assert sender.rate_sample_app_limited
     sender.on_ack(5, 0, 0.07)            # d4
     assert sender.rate_sample is not None and not sender.rate_sample_app_limited
+
+
+def test_a_lost_last_datagram_is_probed_after_two_round_trips_not_an_rto():
+    # RFC 8985's tail loss probe: nothing sent after it, so no ACK can show its loss.
+    sender = ArqSender(window=64, rto=RtoEstimator(initial_s=1.0, min_s=0.2),
+                       max_ack_delay_s=0.025)
+    assert sender.tail_probe_at() == math.inf  # nothing in flight
+    _send(sender, 3, now=0.0)
+    assert sender.tail_probe_at() == math.inf  # no round trip known yet: the RTO decides
+    sender.on_ack(3, 0, 0.01)                   # d1 and d2 after 10 ms; d3 lost
+    assert sender.retx == deque()
+    at = sender.tail_probe_at()
+    assert at == pytest.approx(0.0 + 2 * sender.rto.srtt + 0.025) and at < 0.2
+    assert not sender.tail_probe(at - 0.001)
+    assert sender.tail_probe(at)
+    assert list(sender.retx) == [3] and sender.tail_probes == 1
+    assert not sender.tail_probe(at + 1.0)      # one at a time
+    f = sender.pop_retransmission(at)
+    assert f is not None and f.seq == 3 and f.probe
+    assert sender.tail_probe_at() == math.inf   # until an ACK acknowledges something
+    sender.on_ack(4, 0, at + 0.01)
+    assert not sender.inflight and sender.spurious == 0
+
+
+def test_a_probe_answered_by_the_original_is_no_sign_of_reordering():
+    sender = ArqSender(window=64, rto=RtoEstimator(initial_s=1.0, min_s=0.2),
+                       max_ack_delay_s=0.025)
+    _send(sender, 2, now=0.0)
+    sender.on_ack(2, 0, 0.01)                   # d1; d2 arrived too, its ACK is late
+    assert sender.tail_probe(sender.tail_probe_at())
+    sender.pop_retransmission(0.05)
+    sender.on_ack(3, 0, 0.051)                  # the original's ACK, sooner than any RTT
+    assert not sender.inflight
+    assert sender.spurious == 0 and sender.reo_wnd == 0.0
 
 
 def test_requeue_and_abandon():

@@ -71,6 +71,27 @@ def test_retransmission_repeats_exactly_the_missing_datagram():
     assert len(b.delivered) == 1
 
 
+def test_a_lost_last_datagram_is_repaired_by_a_tail_probe_well_before_the_rto():
+    # The end of a drain: nothing follows the last datagram, so only a probe (or the RTO,
+    # 200 ms here and more after a backoff) finds it lost.
+    a, b = make_pair(path_rate_control=False)
+    net = SimNet({'a': a, 'b': b}, delay_s=0.002)
+    assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
+    a.submit('b', 't', bytes(3 * a.chunk_bytes))
+    out: list = []
+    a.poll(net.now, out)
+    data = [d for d, _ in out if d[3] & 3 == 0]
+    assert len(data) == 4
+    start = net.now
+    for d in data[:-1]:  # the last one is lost
+        b.receive(d, net.now)
+    assert net.run_until(lambda: len(b.delivered) == 1, limit_s=1.0)
+    took = net.now - start
+    print(f'repaired after {took * 1000:.0f} ms')
+    assert a.counters['tail_probes'] == 1 and a.links['b'].sender.timeouts == 0
+    assert took < a.links['b'].sender.rto.min_s / 2
+
+
 def test_cut_link_stops_sending_then_resumes_and_replays_only_unacked():
     a, b = make_pair(rate=1e6)
     net = SimNet({'a': a, 'b': b})
