@@ -46,16 +46,22 @@ def test_every_message_arrives_exactly_once_under_loss(loss):
     assert a.links['b'].queued_bytes == 0
 
 
-def test_retransmission_repeats_exactly_the_missing_datagram():
+def _one_burst(chunks: int, **net_args):
+    # One message of `chunks` x the segment room sent at once (a segment header in each
+    # datagram makes it one datagram more); return the engines, the net and its datagrams.
     a, b = make_pair(path_rate_control=False)  # the whole message in one burst
-    net = SimNet({'a': a, 'b': b})
+    net = SimNet({'a': a, 'b': b}, **net_args)
     assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
-    # 20 datagrams: 19 x their segment room, plus a segment header in each
-    a.submit('b', 't', bytes(19 * a.chunk_bytes))
+    a.submit('b', 't', bytes(chunks * a.chunk_bytes))
     out: list = []
     a.poll(net.now, out)
     data = [d for d, _ in out if d[3] & 3 == 0]
-    assert len(data) == 20
+    assert len(data) == chunks + 1
+    return a, b, net, data
+
+
+def test_retransmission_repeats_exactly_the_missing_datagram():
+    a, b, net, data = _one_burst(19)
     for i, d in enumerate(data):
         if i != 7:
             b.receive(d, net.now)
@@ -74,14 +80,7 @@ def test_retransmission_repeats_exactly_the_missing_datagram():
 def test_a_lost_last_datagram_is_repaired_by_a_tail_probe_well_before_the_rto():
     # The end of a drain: nothing follows the last datagram, so only a probe (or the RTO,
     # 200 ms here and more after a backoff) finds it lost.
-    a, b = make_pair(path_rate_control=False)
-    net = SimNet({'a': a, 'b': b}, delay_s=0.002)
-    assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
-    a.submit('b', 't', bytes(3 * a.chunk_bytes))
-    out: list = []
-    a.poll(net.now, out)
-    data = [d for d, _ in out if d[3] & 3 == 0]
-    assert len(data) == 4
+    a, b, net, data = _one_burst(3, delay_s=0.002)
     start = net.now
     for d in data[:-1]:  # the last one is lost
         b.receive(d, net.now)
