@@ -51,6 +51,9 @@ from achord_mm_bridge.auth import ReplayWindow, Verdict
 
 # IPv4 + UDP headers: what a datagram costs on the link beyond its payload.
 WIRE_OVERHEAD_BYTES = 28
+#: The least a tail loss probe waits besides the peer's ACK delay (two round trips of a
+#: fast path are less than a busy host's lateness in answering).
+TLP_MIN_S = 0.05
 #: The receiver acknowledges at once when an arrival leaves a hole this many datagrams
 #: below it: 1, since the sender's RACK calls a datagram lost as soon as one sent after it
 #: is acknowledged (RFC 5681's immediate ACK for an out-of-order arrival).
@@ -403,10 +406,12 @@ class ArqSender:
         self.retx.append(seq)
 
     def _probe_timeout(self) -> float:
-        # RFC 8985's PTO: two smoothed round trips and the peer's ACK delay (our round trips
-        # have that delay taken off); never before a round trip is known.
+        # RFC 8985's PTO: two smoothed round trips (at least TLP_MIN_S, as Linux floors it)
+        # and the peer's ACK delay (our round trips have that delay taken off); never before
+        # a round trip is known. Without the floor, on a 1 ms path the probe raced the
+        # peer's held ACK: 124 probes in the 30 s steady benchmark, most of them needless.
         srtt = self.rto.srtt
-        return math.inf if srtt is None else 2 * srtt + self.max_ack_delay_s
+        return math.inf if srtt is None else max(2 * srtt, TLP_MIN_S) + self.max_ack_delay_s
 
     def tail_probe_at(self) -> float:
         """Return when a tail loss probe would be due (inf: none can be)."""

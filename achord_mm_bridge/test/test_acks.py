@@ -220,10 +220,7 @@ def _half_load(ack_delay_s: float, seed: int) -> tuple[int, int, float]:
 
 def test_holding_acks_at_half_load_saves_frames_and_no_repair_time():
     # The receiver holds an ACK up to ack_delay_s (longer than the 25 ms between messages)
-    # but sends it at once when a hole is three datagrams old: fewer frames, repairs about as
-    # soon. (A tail loss probe waits two round trips plus the peer's ACK delay: with 5 ms it
-    # repairs a lost last datagram sooner, mean latency 11.2 ms against 12.5 before it,
-    # for 20-35 more retransmissions in 6 s; with 25 ms, 12.4 ms either way.)
+    # but sends it at once when a hole is three datagrams old: fewer frames, repairs as soon.
     quick = [_half_load(0.005, seed) for seed in (1, 2, 3)]
     lazy = [_half_load(0.025, seed) for seed in (1, 2, 3)]
     print('ack_delay_s 5 ms: ACK frames, retransmissions, mean latency', quick)
@@ -232,4 +229,4 @@ def test_holding_acks_at_half_load_saves_frames_and_no_repair_time():
     assert sum(q[0] for q in quick) > messages  # about one per message and one per hole
     assert sum(x[0] for x in lazy) < 0.8 * messages
     assert sum(x[1] for x in lazy) <= 1.1 * sum(q[1] for q in quick)
-    assert sum(x[2] for x in lazy) <= 1.15 * sum(q[2] for q in quick)
+    assert sum(x[2] for x in lazy) <= 1.1 * sum(q[2] for q in quick)

@@ -4,7 +4,7 @@ from collections import deque
 import math
 import random
 
-from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
+from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator, TLP_MIN_S
 from achord_mm_bridge.auth import Verdict
 from hypothesis import given, settings, strategies as st
 import pytest
@@ -329,7 +329,7 @@ def test_a_lost_last_datagram_is_probed_after_two_round_trips_not_an_rto():
     sender.on_ack(3, 0, 0.01)                   # d1 and d2 after 10 ms; d3 lost
     assert sender.retx == deque()
     at = sender.tail_probe_at()
-    assert at == pytest.approx(0.0 + 2 * sender.rto.srtt + 0.025) and at < 0.2
+    assert at == pytest.approx(0.0 + max(2 * sender.rto.srtt, TLP_MIN_S) + 0.025) and at < 0.2
     assert not sender.tail_probe(at - 0.001)
     assert sender.tail_probe(at)
     assert list(sender.retx) == [3] and sender.tail_probes == 1

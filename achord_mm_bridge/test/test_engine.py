@@ -88,7 +88,7 @@ def test_a_lost_last_datagram_is_repaired_by_a_tail_probe_well_before_the_rto():
     took = net.now - start
     print(f'repaired after {took * 1000:.0f} ms')
     assert a.counters['tail_probes'] == 1 and a.links['b'].sender.timeouts == 0
-    assert took < a.links['b'].sender.rto.min_s / 2
+    assert took < a.links['b'].sender.rto.min_s
 
 
 def test_cut_link_stops_sending_then_resumes_and_replays_only_unacked():
