@@ -72,7 +72,10 @@ def envelopes(spec: dict) -> int:
     try:
         # Ready once the bridge takes what this publishes and the reporter its Acks (both
         # matched), and this reads the reporter's outbox: only then may the stream start.
-        while context.ok() and not (outbox.get_subscription_count() >= 1
+        # The outbox count includes this node's own subscription: the bridge makes it 2 (at
+        # 1, forged Envelopes published before the bridge matched were lost, and the test
+        # failed now and then on a loaded machine with none of them counted at the base).
+        while context.ok() and not (outbox.get_subscription_count() >= 2
                                     and ack_in.get_subscription_count() >= 1
                                     and node.count_publishers('achord/outbox') >= 2):
             executor.spin_once(timeout_sec=0.05)
