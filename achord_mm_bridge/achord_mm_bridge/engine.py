@@ -548,7 +548,7 @@ class Engine:
             self._pause(link, 'silence', now)
             return 0
         pmtu = link.pmtu if link.pmtu.active else None
-        if not link.leftover and not any(link.backlog.values()) and sender.tail_probe(now):
+        if not link.has_unsent and sender.tail_probe(now):
             # Nothing new to send and the end of the last burst unacknowledged: probe it.
             self.counters['tail_probes'] += 1
         # Held below what the path carries on purpose: what leaves now says nothing of the
@@ -1045,14 +1045,15 @@ class Engine:
             if link.paused:
                 continue
             sender = link.sender
-            if sender.retx or (sender.room > 0 and (link.leftover or any(link.backlog.values()))):
+            unsent = link.has_unsent
+            if sender.retx or (sender.room > 0 and unsent):
                 wait = link.link_bucket.time_until_positive(now)
                 if not sender.retx and not link.leftover:
                     wait = max(wait, link.scheduler.next_ready(link.backlog, now))
                 deadline = min(deadline, now + wait)
             if sender.inflight:
                 deadline = min(deadline, sender.next_timeout())
-                if not link.leftover and not any(link.backlog.values()):
+                if not unsent:
                     deadline = min(deadline, sender.tail_probe_at())
         return deadline
 

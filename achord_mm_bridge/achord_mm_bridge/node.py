@@ -393,7 +393,7 @@ class BridgeNode(Node):
         return stamp
 
     def _publish_status_if_due(self) -> None:
-        links = self.transport.link_stats(smooth=False)
+        links = self.transport.link_stats()
         now = time.monotonic()
         if self._status_trigger.due(now, link_views(links)):
             self.counters['link_status_early'] += 1

@@ -277,6 +277,11 @@ class PeerLink:
         return 2 * self.config.largest_datagram_bytes
 
     @property
+    def has_unsent(self) -> bool:
+        """Return whether message bytes wait to be sent (queued, or cut off by a smaller MTU)."""
+        return bool(self.leftover) or any(self.backlog.values())
+
+    @property
     def ts_reserved_bytes_per_s(self) -> float:
         """Return the link rate reserved for time-sensitive topics (their buckets' rates)."""
         return sum(bucket.rate for bucket in self.ts_buckets.values())

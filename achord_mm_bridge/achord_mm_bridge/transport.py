@@ -162,18 +162,18 @@ class Transport:
             self._wake()
         return out
 
-    def stats(self, *, smooth: bool = True) -> tuple[list[LinkStats], dict[str, int]]:
+    def stats(self) -> tuple[list[LinkStats], dict[str, int]]:
         """Return link figures and every counter (engine and socket) (thread-safe)."""
         with self._lock:
-            links = self.engine.stats(self.clock(), smooth=smooth)
+            links = self.engine.stats(self.clock())
             counters = dict(self.engine.counters)
         counters.update(self.counters)
         return links, counters
 
-    def link_stats(self, *, smooth: bool = True) -> list[LinkStats]:
-        """Return link figures only (thread-safe; `smooth` as in Engine.stats)."""
+    def link_stats(self) -> list[LinkStats]:
+        """Return link figures for a look between reports, averages left alone (thread-safe)."""
         with self._lock:
-            return self.engine.stats(self.clock(), smooth=smooth)
+            return self.engine.stats(self.clock(), smooth=False)
 
     def queued_bytes(self, peer_id: str) -> int:
         """Return bytes waiting for a peer's hop-by-hop ACK (cheap; for pacing senders)."""
