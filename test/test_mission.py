@@ -4,9 +4,10 @@ teammate's intent respected, a return to a comms checkpoint, every report exactl
 
 It runs the real executables (world with the simulated mesh radio channel, a bring-up process
 per robot with the whole node set, the base) from the shipped mission template, with fewer
-reports, on other ports so it can run beside a mission. Every assertion reads report.json,
-which the mission writes from what the run measured (the world's account of radios, hops and
-behaviour states; the base's account of deliveries).
+reports, on a DDS domain and ports of its own (the mission claims them: ROS_DOMAIN_ID is left
+out) so it can run beside a mission. Every assertion reads report.json, which the mission
+writes from what the run measured (the world's account of radios, hops and behaviour states;
+the base's account of deliveries).
 """
 
 import json
@@ -22,6 +23,11 @@ MISSION = ROOT / 'install' / 'achord_sim' / 'lib' / 'achord_sim' / 'mission'
 TEMPLATE = ROOT / 'config' / 'mission.yaml'
 # The default mission's data rates over a shorter mission.
 SHORT_TRAFFIC = {'telemetry_count': 450, 'artifact_count': 30}
+
+
+def _own_domain_env():
+    """Return this environment without ROS_DOMAIN_ID: the mission claims a domain itself."""
+    return {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
 
 
 def _shortened(tmp_path: pathlib.Path) -> pathlib.Path:
@@ -45,9 +51,9 @@ def test_short_mission_runs_the_whole_team_loop(tmp_path):
     assert MISSION.is_file(), f'{MISSION} is not installed: run ./achord setup'
     run_dir = tmp_path / 'run'
     done = subprocess.run([str(MISSION), '--template', str(_shortened(tmp_path)),
-                           '--robots', '4', '--port-base', '8400', '--timeout', '150',
+                           '--robots', '4', '--timeout', '150',
                            '--run-dir', str(run_dir)],
-                          env=dict(os.environ), capture_output=True, text=True, timeout=210)
+                          env=_own_domain_env(), capture_output=True, text=True, timeout=210)
     out = done.stdout + done.stderr
     (tmp_path / 'mission.log').write_text(out)  # the whole run, for a failure's post-mortem
     report_file = run_dir / 'report.json'
@@ -151,3 +157,22 @@ def _check_the_bag_decodes_as_ros2(path, arrivals):
     assert seen == bag_counts(path)
     sent = sum(1 for a in arrivals if a['topic'] == 'telemetry' and not a['dup'])
     assert len(telemetry) == sent  # every report's payload, decoded from the bag
+
+
+def test_a_robot_that_cannot_start_fails_the_mission_at_once_saying_why(tmp_path):
+    """A node stopped by a wrong parameter: the mission ends then and shows its error line."""
+    doc = yaml.safe_load(TEMPLATE.read_text())
+    doc['mission']['world'] = str((TEMPLATE.parent / doc['mission']['worlds_dir'] /
+                                   f"{doc['mission']['world']}.yaml").resolve())
+    doc['robot']['data_reporter']['commit_period_s'] = -1.0
+    template = tmp_path / 'mission.yaml'
+    template.write_text(yaml.safe_dump(doc, sort_keys=False))
+    done = subprocess.run([str(MISSION), '--template', str(template), '--robots', '1',
+                           '--quiet', '--run-dir', str(tmp_path / 'run')],
+                          env=_own_domain_env(), capture_output=True, text=True, timeout=120)
+    out = done.stdout + done.stderr
+    assert done.returncode == 1, out
+    assert 'spot1 stopped early' in out, out
+    shown = [line for line in out.splitlines() if line.startswith('[mission]   spot1: ')]
+    assert any('commit_period_s' in line for line in shown), out
+    assert 'not every report arrived' not in out, out

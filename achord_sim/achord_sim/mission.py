@@ -37,7 +37,7 @@ from typing import Any
 import yaml
 
 from achord_sim import (deployment, mission_metrics, mission_report, progress, report_md,
-                        run_log)
+                        run_isolation, run_log)
 from achord_sim.mission_plan import monitor_name, plan
 from achord_sim.process_group import ProcessGroup
 
@@ -68,7 +68,11 @@ def _parser() -> argparse.ArgumentParser:
                              "(compact, multi_branch) or a path (default: the template's)")
     parser.add_argument('--seed', type=int, default=None, help='seed of the whole run')
     parser.add_argument('--port-base', type=int, default=None,
-                        help='first UDP port of the run (uses port-base .. port-base+200)')
+                        help='first UDP port of the run (uses port-base .. port-base+200; '
+                             "default: the template's, or 1000 up while any port is taken)")
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='DDS domain of the run (default: ROS_DOMAIN_ID if set, else a '
+                             'free one of 1..100 claimed for the run)')
     parser.add_argument('--timeout', type=float, default=None,
                         help="seconds to wait for every report before the mission fails "
                              "(default: the template's timeout_s per four robots)")
@@ -140,11 +144,14 @@ def prepare(args: argparse.Namespace, run_dir: pathlib.Path, *,
         template['robot'].setdefault('traffic_generator', {})['artifact_bytes'] = \
             args.artifact_bytes
     count = args.robots if args.robots is not None else int(mission.get('robots', 4))
-    layout = deployment.Layout(
-        base=str(mission.get('base_id', 'base')),
-        robots=deployment.robot_ids(count, str(mission.get('robot_prefix', 'spot'))),
-        port_base=args.port_base if args.port_base is not None
-        else int(mission.get('port_base', 7400)))
+    base = str(mission.get('base_id', 'base'))
+    robots = deployment.robot_ids(count, str(mission.get('robot_prefix', 'spot')))
+    port_base = run_isolation.choose_port_base(
+        lambda first: deployment.Layout(base, robots, first),
+        args.port_base if args.port_base is not None else int(mission.get('port_base', 7400)),
+        explicit=args.port_base is not None, domain_id=args.domain_id,
+        start=args.domain_id - 1 if args.domain_claimed else 0)
+    layout = deployment.Layout(base=base, robots=robots, port_base=port_base)
     world_file = _world_file(args.template.resolve(), mission, args.world)
     key_file = deployment.fresh_key(run_dir)
     replay = replay or args.replay
@@ -180,6 +187,9 @@ def _wait(group: ProcessGroup, monitor: str, timeout_s: float, display: progress
         if dead:
             display.say(f'[mission] FAILED: {", ".join(sorted(dead))} stopped early: {dead}',
                         always=True)
+            for name in sorted(dead):
+                for line in display.recent(name):
+                    display.say(f'[mission]   {name}: {line}', always=True)
             return None
     return None
 
@@ -220,7 +230,8 @@ def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: progress.
     """Run one mission into run_dir; return its report (or an exit code when it cannot)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                                           'LOCALHOST')}
+                                                           'LOCALHOST'),
+           run_isolation.DOMAIN_ENV: str(args.domain_id)}
     try:
         layout, params, timeout, executor = prepare(args, run_dir, mc_ordered=mc_ordered,
                                                     replay=replay)
@@ -232,6 +243,9 @@ def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: progress.
         return 2
     display.say(f'[mission] base {layout.base}, robots {", ".join(layout.robots)}: '
                 f'{len(specs)} processes, timeout {timeout:.0f} s, run directory {run_dir}')
+    display.say(f'[mission] DDS domain {args.domain_id} (watch it with '
+                f'ROS_DOMAIN_ID={args.domain_id}), ports {layout.port_base}..'
+                f'{layout.radio_api_port}')
     started = time.monotonic()
     display.follow(progress.Board(run_dir, layout.robots))
     try:
@@ -258,7 +272,7 @@ def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: progress.
                 f"{100 * t['up_time_fraction']:.0f} %, peak "
                 f"{t['peak_rate_robots_to_base_mbit_s']:.2f} / "
                 f"{t['peak_rate_base_to_robots_mbit_s']:.2f} Mbit/s to / from the base")
-    if code is None:
+    if code is None and not crashed:
         display.say(f'[mission] FAILED: not every report arrived within {timeout:.0f} s',
                     always=True)
     if crashed:
@@ -370,6 +384,13 @@ def main(argv: list[str] | None = None) -> int:
     display = progress.Display(quiet=args.quiet, tty=sys.stdout.isatty(),
                                log_file=run_dir / 'mission.log')
     try:
+        claim = run_isolation.claim_domain(os.environ, args.domain_id)
+    except run_isolation.IsolationError as error:
+        print(f'error: {error}', file=sys.stderr)
+        display.close()
+        return 2
+    args.domain_id, args.domain_claimed = claim.domain_id, claim.claimed
+    try:
         if args.compare == 'ordered':
             return compare_ordered(args, run_dir, display)
         result = run_once(args, run_dir, display)
@@ -377,6 +398,7 @@ def main(argv: list[str] | None = None) -> int:
             return result
         return 0 if result['ok'] else 1
     finally:
+        claim.release()
         display.close()
 
 

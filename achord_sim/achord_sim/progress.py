@@ -12,6 +12,7 @@ everything to mission.log.
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import pathlib
@@ -19,6 +20,9 @@ import sys
 from typing import Any, Sequence
 
 from achord_sim import run_log
+
+#: How many of a child's last output lines a failure report shows.
+RECENT_LINES = 4
 
 
 class Tail:
@@ -130,6 +134,7 @@ class Display:
         self._board: Board | None = None
         self._drawn = 0
         self._last_line = -math.inf
+        self._recent: dict[str, collections.deque[str]] = {}
 
     def follow(self, board: Board | None) -> None:
         """Show this board (None: stop showing one)."""
@@ -138,9 +143,14 @@ class Display:
     def process_output(self, name: str, line: str) -> None:
         """Take one line of a child's output: to mission.log, and on screen unless hidden."""
         self._log.write(f'[{name}] {line}\n')
+        self._recent.setdefault(name, collections.deque(maxlen=RECENT_LINES)).append(line)
         if not self.quiet and not self.tty:
             sys.stdout.write(f'[{name}] {line}\n')
             sys.stdout.flush()
+
+    def recent(self, name: str) -> list[str]:
+        """Return a child's last lines of output (what a failure report shows of it)."""
+        return list(self._recent.get(name, ()))
 
     def say(self, text: str, *, always: bool = False) -> None:
         """Print a line of the mission's own (the result is printed even when quiet)."""
