@@ -779,7 +779,13 @@ def main(argv: list[str] | None = None) -> int:
                         help='the bridges\' link budget as a share of the tbf rate in every '
                              'scenario but latency (default 0.975; 1.0: the radio\'s rate, '
                              'the path rate finds the rest)')
+    parser.add_argument('--burst-bytes', type=int, default=netlab.BURST_BYTES, metavar='B',
+                        help='the tbf burst of each end (default %(default)s: a sender idle '
+                             'for 131 ms at 2 Mbit/s then crosses 32 KB at veth speed; two '
+                             'frames, 3028, is closer to a radio that sends at its rate)')
     args = parser.parse_args(argv)
+    if args.burst_bytes < 1514:
+        parser.error(f'--burst-bytes {args.burst_bytes}: at least one frame (1514)')
     for text, target in [(t, REPORTER_EXTRA) for t in args.reporter_param] + [
             (t, BRIDGE_EXTRA) for t in args.bridge_param]:
         name, _, value = text.partition('=')
@@ -825,7 +831,8 @@ def main(argv: list[str] | None = None) -> int:
               'codecs': {'achord_reporter': args.codec, 'achord_bridge': 'none',
                          'ros2': 'none', 'zenoh': 'none'},
               'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
-              'bridge_share': args.bridge_share, 'scenarios': []}
+              'bridge_share': args.bridge_share, 'burst_bytes': args.burst_bytes,
+              'scenarios': []}
     t0 = time.monotonic()
     all_pass = True
     for sc in scenarios(args.quick, args.sustained_s):
@@ -836,7 +843,8 @@ def main(argv: list[str] | None = None) -> int:
         results = {}
         with netlab.NetLab() as lab:
             a, b = lab.add_host('spot1'), lab.add_host('base')
-            link = lab.connect(a, b, rate_bit_s=sc.rate_bit_s)
+            link = lab.connect(a, b)
+            link.set_rate(sc.rate_bit_s, burst_bytes=args.burst_bytes)
             if args.loss_hook == 'frame':
                 link.set_frame_loss(sc.loss)
             else:

@@ -35,6 +35,9 @@ import threading
 import time
 from typing import Sequence
 
+#: tbf's bucket: what a sender idle for a while sends at veth speed before the rate applies.
+BURST_BYTES = 32768
+
 _PREFIX = 'achlab'
 _active: list['NetLab'] = []
 
@@ -118,7 +121,7 @@ class Link:
         return self.dev_a if host is self.a else self.dev_b
 
     def set_rate(self, rate_bit_s: float, *, sender: Host | None = None,
-                 burst_bytes: int = 32768, latency_ms: int = 200) -> None:
+                 burst_bytes: int = BURST_BYTES, latency_ms: int = 200) -> None:
         """Limit the egress rate of one end (both ends when sender is None) with tbf."""
         for host in [sender] if sender is not None else [self.a, self.b]:
             host.run(['tc', 'qdisc', 'replace', 'dev', self._dev(host), 'root', 'tbf',
@@ -177,7 +180,7 @@ class Port:
         self.addr = addr
 
     def set_rate(self, rate_bit_s: float, *, towards_host: bool = True,
-                 from_host: bool = True, burst_bytes: int = 32768,
+                 from_host: bool = True, burst_bytes: int = BURST_BYTES,
                  latency_ms: int = 200) -> None:
         """
         Limit the rate into the host (switch-side egress) and/or out of it (host egress).
