@@ -115,16 +115,19 @@ def _rows(path: pathlib.Path, required: tuple[str, ...]) -> Iterator[tuple[int, 
     except OSError as error:
         raise RecordingError(f'cannot read {path}: {error.strerror}') from None
     with stream:
-        reader = csv.DictReader(row for row in stream if not row.lstrip().startswith('#'))
-        columns = [c.strip() for c in reader.fieldnames or []]
-        reader.fieldnames = columns
-        missing = [c for c in required if c not in columns]
-        if missing:
-            raise RecordingError(
-                f"{path}: missing column(s) {', '.join(missing)}: expected a header "
-                f"{','.join(required)} (found {','.join(columns) or 'no header'})")
-        for number, row in enumerate(reader, start=2):
-            yield number, row
+        try:
+            reader = csv.DictReader(row for row in stream if not row.lstrip().startswith('#'))
+            columns = [c.strip() for c in reader.fieldnames or []]
+            reader.fieldnames = columns
+            missing = [c for c in required if c not in columns]
+            if missing:
+                raise RecordingError(
+                    f"{path}: missing column(s) {', '.join(missing)}: expected a header "
+                    f"{','.join(required)} (found {','.join(columns) or 'no header'})")
+            for number, row in enumerate(reader, start=2):
+                yield number, row
+        except (UnicodeDecodeError, csv.Error) as error:
+            raise RecordingError(f'{path}: not a readable CSV file ({error})') from None
 
 
 def read_csv(links: str | pathlib.Path, poses: str | pathlib.Path) -> Recording:
@@ -152,7 +155,8 @@ def read_csv(links: str | pathlib.Path, poses: str | pathlib.Path) -> Recording:
         except (TypeError, ValueError):
             recording.rejected['malformed_pose_rows'] += 1
             continue
-        if not pose.member_id or not all(map(math.isfinite, (pose.x_m, pose.y_m, pose.z_m))):
+        if not pose.member_id or not all(map(math.isfinite, (pose.x_m, pose.y_m, pose.z_m))) \
+                or (pose.stamp_s is not None and not math.isfinite(pose.stamp_s)):
             recording.rejected['malformed_pose_rows'] += 1
             continue
         recording.poses.append(pose)

@@ -85,3 +85,30 @@ def test_a_file_that_is_not_mcap_is_a_clear_error(tmp_path):
     bad = _write(tmp_path / 'bad.mcap', 'not an mcap file')
     with pytest.raises(RecordingError, match='not a readable MCAP file'):
         read_recording([bad])
+
+
+def test_a_pose_row_with_a_non_finite_stamp_is_counted_and_does_not_hide_the_others(tmp_path):
+    # A NaN stamp sorted among the others used to break the nearest-in-time lookup, so the
+    # pose at t = 1 was missed; nan/inf rows themselves were neither used nor counted.
+    links = _write(tmp_path / 'links.csv', 'stamp_s,node_id,neighbour_id,snr_db\n'
+                   '1.0,spot1,base,40.0\n2.0,spot1,base,35.0\n')
+    poses = _write(tmp_path / 'poses.csv', 'stamp_s,id,x_m,y_m\n,base,0,0\n'
+                   'nan,spot1,7,0\n1,spot1,3,4\n2,spot1,6,8\ninf,spot1,9,0\n-inf,spot1,9,0\n')
+    recording = read_csv(links, poses)
+    assert recording.rejected == {'malformed_pose_rows': 3}
+    samples = pair(recording, tx_power_dbm=20.0, noise_dbm=-90.0)
+    assert list(samples.distance_m) == [5.0, 10.0]
+    assert not samples.unpaired
+
+
+@pytest.mark.parametrize('content', [b'\xba\xad\xf0\x0d\n\xff\xfe', 'stamp_s,node_id,neighbour_id,'
+                                     'snr_db\n1,' + 'a' * 200_000 + ',base,3\n'])
+def test_a_csv_that_is_not_text_or_has_a_huge_field_is_a_clear_error(tmp_path, content):
+    links = tmp_path / 'links.csv'
+    if isinstance(content, bytes):
+        links.write_bytes(content)
+    else:
+        links.write_text(content)
+    poses = _write(tmp_path / 'poses.csv', 'stamp_s,id,x_m,y_m\n,base,0,0\n')
+    with pytest.raises(RecordingError, match='links.csv'):
+        read_csv(links, poses)
