@@ -11,7 +11,8 @@ the deployment: `--params-file deployment.yaml --params-file model.yaml`. The fi
 their standard errors and the fit quality are printed and written as comments in the file; the
 PNG shows the samples, the fitted line and the +-1 sigma shadowing band.
 
-Exit code 0 on success, 2 when the recording cannot be read or fitted (the message says why).
+Exit code 0 on success, 2 when the recording cannot be read or fitted or an output cannot be
+written (the message says why, with the rows left out by reason).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import argparse
 import datetime
 import pathlib
 import sys
-from typing import Sequence
+from typing import Callable, Sequence
 
 from achord_common.param_spec import ParameterError
 
@@ -132,27 +133,29 @@ def run(argv: Sequence[str]) -> int:
     parser.add_argument('--namespace', default='/**',
                         help="namespace of those blocks (default: '/**', every robot)")
     options = parser.parse_args(argv)
+    dropped: dict[str, int] = {}
     try:
         recording = read_recording(options.recording, pose_topic=options.pose_topic)
         samples = pair(recording, tx_power_dbm=options.tx_power_dbm,
                        noise_dbm=options.noise_dbm, max_pose_gap_s=options.max_pose_gap_s)
+        dropped = {**recording.rejected, **samples.unpaired}
         near = samples.distance_m < options.min_distance_m
+        if near.any():
+            dropped['shorter_than_min_distance'] = int(near.sum())
         fit = fit_path_loss(samples.distance_m[~near], samples.path_loss_db[~near],
                             reference_distance_m=options.reference_distance_m)
         nodes = [n.strip() for n in options.nodes.split(',') if n.strip()]
         text = parameters_yaml(fit, source=' '.join(options.recording), nodes=nodes,
                                namespace=options.namespace)
         if options.png is not None:
-            write_png(options.png, samples, fit)
+            _write(options.png, lambda: write_png(options.png, samples, fit))
+        if options.output is not None:
+            _write(options.output, lambda: options.output.write_text(text, encoding='utf-8'))
     except CommsModelError as error:
-        print(f'fit: error: {error}', file=sys.stderr)
+        print(f'fit: error: {error}{_left_out(dropped)}', file=sys.stderr)
         return 2
-    dropped = {**recording.rejected, **samples.unpaired}
-    if near.any():
-        dropped['shorter_than_min_distance'] = int(near.sum())
     print(f'fit: {fit.samples} samples from {len(recording.links)} measurements'
-          + (f" (left out: {', '.join(f'{k} {v}' for k, v in sorted(dropped.items()))})"
-             if dropped else ''), file=sys.stderr)
+          + _left_out(dropped), file=sys.stderr)
     print(f'fit: PL(d0) = {fit.reference_loss_db:.3f} +- {fit.reference_loss_stderr_db:.3f} dB'
           f' at d0 = {fit.reference_distance_m:g} m, eta = {fit.exponent:.4f} +- '
           f'{fit.exponent_stderr:.4f}, R^2 = {fit.r_squared:.4f}, '
@@ -160,10 +163,24 @@ def run(argv: Sequence[str]) -> int:
     if options.output is None:
         sys.stdout.write(text)
     else:
-        options.output.write_text(text, encoding='utf-8')
         print(f'fit: wrote {options.output}'
               + (f' and {options.png}' if options.png else ''), file=sys.stderr)
     return 0
+
+
+def _write(path: pathlib.Path, write: Callable[[], object]) -> None:
+    """Run a write of `path`; an OS error (no such directory, no permission) says which file."""
+    try:
+        write()
+    except OSError as error:
+        raise CommsModelError(f'cannot write {path}: {error.strerror or error}') from None
+
+
+def _left_out(dropped: dict[str, int]) -> str:
+    """Return the rows left out, by reason, for the summary and the error message."""
+    if not dropped:
+        return ''
+    return f" (left out: {', '.join(f'{k} {v}' for k, v in sorted(dropped.items()))})"
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -80,3 +80,24 @@ def test_a_fit_outside_the_parameter_ranges_is_refused(tmp_path, capsys):
         f'{i},spot1,{2 ** i},0\n' for i in range(5)))
     assert main([str(links), str(poses)]) == 2
     assert "parameter 'model.exponent'" in capsys.readouterr().err
+
+
+def test_an_unwritable_output_or_png_exits_2_saying_why(tmp_path, capsys):
+    links, poses = _recording(tmp_path, n=20)
+    missing = tmp_path / 'no' / 'such' / 'dir'
+    assert main([str(links), str(poses), '-o', str(missing / 'model.yaml')]) == 2
+    assert f"cannot write {missing / 'model.yaml'}" in capsys.readouterr().err
+    assert main([str(links), str(poses), '--png', str(missing / 'fit.png')]) == 2
+    assert f"cannot write {missing / 'fit.png'}" in capsys.readouterr().err
+
+
+def test_a_failed_fit_says_which_rows_were_left_out(tmp_path, capsys):
+    links = tmp_path / 'links.csv'
+    links.write_text('stamp_s,node_id,neighbour_id,snr_db\nx,spot1,base,30\n1,spot1,base,nan\n'
+                     '2,spot1,base,20\n3,spot9,base,20\n')
+    poses = tmp_path / 'poses.csv'
+    poses.write_text('stamp_s,id,x_m,y_m\n,base,0,0\n2,spot1,5,0\n')
+    assert main([str(links), str(poses)]) == 2
+    err = capsys.readouterr().err
+    assert 'need at least 3' in err
+    assert 'left out: malformed_link_rows 2, no_pose_for_node 1' in err
