@@ -20,6 +20,7 @@ from achord_common import qos
 from achord_common.counters import Counters, LogOnce
 from achord_common.data_classes import DataClass
 from achord_common.entrypoint import run_node
+from achord_common.param_spec import ParameterError
 from achord_common.params import declare_all
 from achord_msgs.msg import BottleneckSnrArray, LinkStatus, MeshNodeState
 from achord_msgs.srv import PredictSnr
@@ -27,6 +28,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
 
 from achord_comms_model import convert
@@ -68,9 +70,16 @@ class CommsModelNode(Node):
         self.create_subscription(LinkStatus, 'link_status', self._on_link_status, qos.STATUS,
                                  qos_overriding_options=opts)
         for robot in cfg.pose_robots:
-            self.create_subscription(
-                PoseStamped, cfg.pose_topic.replace('{id}', robot),
-                lambda msg, robot=robot: self._on_pose(robot, msg), qos.TIME_SENSITIVE)
+            topic = cfg.pose_topic.replace('{id}', robot)
+            try:
+                self.create_subscription(
+                    PoseStamped, topic, lambda msg, robot=robot: self._on_pose(robot, msg),
+                    qos.TIME_SENSITIVE)
+            except InvalidTopicNameException as error:
+                raise ParameterError(
+                    f"parameter 'pose_topic' = {cfg.pose_topic!r} with parameter 'pose_robots' "
+                    f'entry {robot!r} gives {topic!r}, not a valid topic name '
+                    f"({str(error).splitlines()[0].rstrip(':')})") from None
         self.create_service(PredictSnr, 'comms/predict_snr', self._on_predict)
         self._source, self._poller = self._make_link_source()
         if self._source is not None:

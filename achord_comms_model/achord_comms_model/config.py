@@ -233,6 +233,11 @@ def comms_model_config(values: Mapping[str, Any]) -> CommsModelConfig:
         scaling = MapScaling(v['map.full_scale_snr_db'])
     except CommsModelError as error:
         raise ParameterError(f'model parameters: {error}') from None
+    robots = [r.strip() for r in v['pose_robots']]
+    if any(not r for r in robots) or len(set(robots)) != len(robots):
+        raise ParameterError(
+            f"parameter 'pose_robots' = {list(v['pose_robots'])!r} must list distinct, "
+            'non-empty robot ids')
     if '{id}' not in v['pose_topic'] and len(v['pose_robots']) > 1:
         raise ParameterError(
             f"parameter 'pose_topic' = {v['pose_topic']!r} must contain '{{id}}' when "
@@ -249,12 +254,16 @@ def comms_model_config(values: Mapping[str, Any]) -> CommsModelConfig:
             raise ParameterError(
                 f"parameter 'link_source.neighbour_ids' entry {entry!r} must look like "
                 "'radio_id=mesh_id'")
+        if radio_id in neighbour_ids:
+            raise ParameterError(
+                f"parameter 'link_source.neighbour_ids' maps radio id {radio_id!r} twice "
+                f'({neighbour_ids[radio_id]!r} and {mesh_id!r})')
         neighbour_ids[radio_id] = mesh_id
     return CommsModelConfig(
         robot_id=v['robot_id'],
         base_id=v['base.id'],
         base_position=(float(base[0]), float(base[1]), float(base[2])),
-        pose_robots=tuple(v['pose_robots']),
+        pose_robots=tuple(robots),
         pose_topic=v['pose_topic'],
         mesh=mesh,
         thresholds=thresholds,

@@ -183,6 +183,21 @@ def test_wrong_parameters_name_the_parameter(context):
             '--ros-args', '-p', 'link_source.kind:=psychic'])
 
 
+@pytest.mark.parametrize('args, name', [
+    (['-p', 'pose_robots:=[spot1]', '-p', 'pose_topic:=bad topic/{id}'], "'pose_topic'"),
+    (['-p', "pose_robots:=['sp ot']"], "'pose_robots' entry 'sp ot'"),
+    (['-p', "pose_robots:=['']"], "'pose_robots'"),
+    (['-p', 'pose_robots:=[spot1, spot1]'], "'pose_robots'"),
+    (['-p', "link_source.neighbour_ids:=['aa=base', 'aa=r1']"], "'link_source.neighbour_ids'"),
+])
+def test_unusable_pose_topics_and_id_lists_stop_the_node_naming_the_parameter(context, args,
+                                                                            name):
+    # A pose topic that is no valid ROS name was a traceback (InvalidTopicNameException); an
+    # empty or repeated robot id, or one radio id mapped twice (the last silently won), ran.
+    with pytest.raises(ParameterError, match=name):
+        CommsModelNode(context=context, cli_args=['--ros-args', *args])
+
+
 class _Radio:
     """A real HTTP server on 127.0.0.1 answering like spot1's mesh radio."""
 
