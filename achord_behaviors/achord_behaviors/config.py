@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping, Sequence
 
 from achord_common.param_spec import check_all, ParameterError, ParamSpec
@@ -163,7 +164,11 @@ def _base(value: Sequence[float]) -> tuple[float, float, float]:
         raise ParameterError(f"parameter 'base_position' = {list(value)!r} has {len(value)} "
                              'coordinates, expected [x, y] or [x, y, z]')
     x, y, *z = value
-    return (float(x), float(y), float(z[0]) if z else 0.0)
+    position = (float(x), float(y), float(z[0]) if z else 0.0)
+    if not all(math.isfinite(c) for c in position):
+        raise ParameterError(f"parameter 'base_position' = {list(value)!r} is not finite "
+                             '(NaN or inf)')
+    return position
 
 
 def _non_empty(checked: Mapping[str, Any], name: str) -> str:

@@ -1,5 +1,7 @@
 """The nodes' parameters become one validated config each; a bad value names its parameter."""
 
+import math
+
 from achord_behaviors.checkpoints import TargetMode
 from achord_behaviors.config import (ARBITER_SPECS, build_arbiter_config, build_config,
                                      build_explorer_config, EXPLORER_SPECS, SPECS)
@@ -108,3 +110,11 @@ def test_ranges_are_checked(values, message):
     with pytest.raises(ParameterError) as raised:
         build_config(values, '/spot1')
     assert message in str(raised.value)
+
+
+@pytest.mark.parametrize('build', [build_config, build_explorer_config])
+@pytest.mark.parametrize('base', [[math.nan, 0.0], [0.0, math.inf, 0.0], [-math.inf, 1.0]])
+def test_a_non_finite_base_position_names_the_parameter(build, base):
+    # It was an InvalidPositionError traceback from the core, not the start-up message.
+    with pytest.raises(ParameterError, match="parameter 'base_position' = .* is not finite"):
+        build({'base_position': base}, '/spot1')
