@@ -103,9 +103,17 @@ def claim_request(claim: Claim, robot_id: str) -> IrmUpdate.Request:
 
 # ----------------------------------------------------------------- goal arbiter
 def goal_from_proposal(msg: GoalProposal, received_s: float) -> Goal:
-    """Return the goal of an active proposal, stamped with the LOCAL receipt time."""
-    p = msg.pose.position
-    return Goal(source_of(msg), float(p.x), float(p.y), received_s, msg.label)
+    """
+    Return the goal of an active proposal, stamped with the LOCAL receipt time.
+
+    The whole pose goes to navigation, so every number of it must be finite (ValueError).
+    """
+    p, q = msg.pose.position, msg.pose.orientation
+    source = source_of(msg)
+    if not all(math.isfinite(v) for v in (p.z, q.x, q.y, q.z, q.w)):
+        raise ValueError(f'{source.value} goal: pose {(p.x, p.y, p.z)} orientation '
+                         f'{(q.x, q.y, q.z, q.w)} is not finite (NaN or inf)')
+    return Goal(source, float(p.x), float(p.y), received_s, msg.label)
 
 
 def source_of(msg: GoalProposal) -> GoalSource:

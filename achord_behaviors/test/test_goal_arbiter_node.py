@@ -1,5 +1,7 @@
 """The goal_arbiter node, real rclpy: proposals in, one goal out, diagnostics say why."""
 
+import math
+
 from achord_behaviors.goal_arbiter_node import GoalArbiterNode, main
 from achord_common.qos import GOAL_PROPOSALS as PROPOSALS, STATUS
 from achord_common.testing import fresh_context, spin_until
@@ -106,6 +108,35 @@ def test_goal_is_republished_and_stale_proposals_publish_nothing(context):
         stale = [s for s in harness.diagnostics if s.message.startswith('every')][-1]
         assert {kv.key: kv.value for kv in stale.values}['stale'].startswith(
             'exploration(frontier/3_4, ')
+    finally:
+        harness.close()
+
+
+def _finite(goal):
+    p, q = goal.pose.position, goal.pose.orientation
+    return all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+
+
+@pytest.mark.parametrize('field', ['position.z', 'orientation.w'])
+def test_a_proposal_with_a_non_finite_pose_is_rejected_not_sent_to_navigation(context, field):
+    # Only x and y were checked: a NaN z or orientation won and went out on `goal`.
+    harness = Harness(context, f'nan_{field.replace(".", "_")}')
+    try:
+        explore = proposal(EXPLORE, 3.0, 4.0, 'frontier/3_4')
+        bad = proposal(RETURN, 5.0, 6.0, 'broken')
+        part, name = field.split('.')
+        setattr(getattr(bad.pose, part), name, math.nan)
+
+        def rejected():
+            return any(kv.key == 'rejected_proposals' and int(kv.value) > 0
+                       for s in harness.diagnostics for kv in s.values)
+
+        def both():
+            harness.pub.publish(explore)
+            harness.pub.publish(bad)
+        assert publish_until(harness.executor, both,
+                             lambda: rejected() and harness.goal_at(3.0, 4.0))
+        assert all(_finite(goal) for goal in harness.goals)
     finally:
         harness.close()
 
