@@ -56,6 +56,7 @@ class CommsModelNode(Node):
         self.mesh = Mesh(cfg.mesh, now=self._now_s)
         self.mesh.set_node(cfg.base_id, MeshNodeKind.BASE, cfg.base_position)
         self._map_version = -1
+        self._map_grid: GridSpec | None = None
         self._map_seconds = math.nan
         self._source_state = SourceState.NEVER_POLLED
         self._source_message = ''
@@ -188,13 +189,20 @@ class CommsModelNode(Node):
         cfg = self.config.map
         started = time.perf_counter()
         pos, bottleneck, tx, noise = self.mesh.relay_bottlenecks()
-        try:
-            grid = GridSpec.covering(pos, resolution_m=cfg.resolution_m, margin_m=cfg.margin_m,
-                                     z_m=cfg.z_m, max_cells=cfg.max_cells)
-        except CommsModelError as error:
-            self._reject('map_skipped', 'grid', str(error))
-            self._map_version = self.mesh.infrastructure_version
-            return
+        if len(pos) == 0 and self._map_grid is not None:
+            # No base: nothing is known. The map is latched, so the last one must be replaced
+            # (by the same area, all -1) or it would go on showing comms around the old base.
+            grid = self._map_grid
+        else:
+            try:
+                grid = GridSpec.covering(pos, resolution_m=cfg.resolution_m,
+                                         margin_m=cfg.margin_m, z_m=cfg.z_m,
+                                         max_cells=cfg.max_cells)
+            except CommsModelError as error:
+                self._reject('map_skipped', 'grid', str(error))
+                self._map_version = self.mesh.infrastructure_version
+                return
+        self._map_grid = grid
         mesh_cfg = self.config.mesh
         snr = bottleneck_grid(grid, pos, bottleneck, model=mesh_cfg.model,
                               relay_tx_power_dbm=tx, relay_noise_dbm=noise,

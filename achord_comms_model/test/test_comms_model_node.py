@@ -126,6 +126,25 @@ def test_robot_moving_away_loses_bottleneck_snr_and_regains_it_when_a_radio_is_a
         h.close()
 
 
+def test_a_removed_base_turns_the_latched_map_unknown(context):
+    # The map is latched: when the base went, the last map (strong comms around it) stayed,
+    # where the README promises -1 (nothing known) without a base.
+    h = Harness(context, 'nobase')
+    try:
+        assert h.wait_for(lambda: bool(h.maps))
+        known = h.maps[-1]
+        assert min(known.data) >= 0
+        h.place('base', 1, 0.0, removed=True)
+        assert h.wait_for(lambda: len(h.maps) > 1)
+        grid = h.maps[-1]
+        assert set(grid.data) == {-1}
+        assert (grid.info.width, grid.info.height) == (known.info.width, known.info.height)
+        h.place('base', 1, 10.0)
+        assert h.wait_for(lambda: len(h.maps) > 2 and min(h.maps[-1].data) >= 0)
+    finally:
+        h.close()
+
+
 def test_predict_snr_answers_for_hypothetical_positions(context):
     h = Harness(context, 'predict')
     try:
