@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Collection, Mapping, Sequence
 
+from achord_comms_model.convert import pose_position
 from achord_comms_model.irm import IrmNodeType
 from achord_msgs.msg import (BehaviorState as BehaviorStateMsg, BufferStatus, GoalProposal,
                              IrmNode as IrmNodeMsg)
@@ -33,10 +34,9 @@ def backlog_bytes(status: BufferStatus, destinations: Collection[str] = ()) -> i
     return select_backlog(entries, int(status.total_bytes), destinations)
 
 
-def position_of(msg: PoseStamped) -> tuple[float, float, float]:
-    """Return the position of a pose (the core checks that it is finite)."""
-    p = msg.pose.position
-    return (float(p.x), float(p.y), float(p.z))
+def position_of(msg: PoseStamped, frame_id: str) -> tuple[float, float, float]:
+    """Return the position of a pose in `frame_id` (or no frame); CommsModelError otherwise."""
+    return pose_position(msg, frame_id)
 
 
 # ----------------------------------------------------------------- return to comms

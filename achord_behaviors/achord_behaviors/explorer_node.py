@@ -58,7 +58,7 @@ class ExplorerNode(Node):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            self._explorer.observe_pose(convert.position_of(msg))
+            self._explorer.observe_pose(convert.position_of(msg, self._config.frame_id))
         except CommsModelError as error:
             self._counters['rejected_pose'] += 1
             self.get_logger().warning(f'pose rejected: {error}', throttle_duration_sec=5.0)

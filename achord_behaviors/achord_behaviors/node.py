@@ -79,7 +79,7 @@ class ReturnToCommsNode(Node):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            change = self._machine.observe_pose(convert.position_of(msg))
+            change = self._machine.observe_pose(convert.position_of(msg, self._config.frame_id))
         except CommsModelError as error:
             self._reject('pose', error)
             return

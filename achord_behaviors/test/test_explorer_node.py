@@ -132,3 +132,22 @@ def test_yields_to_a_smaller_robot_id_and_goes_to_the_base_when_all_is_explored(
             for s in harness.diagnostics[-1:] for kv in s.values))
     finally:
         harness.close()
+
+
+def test_a_pose_in_another_frame_is_rejected_and_counted(context):
+    # Poses are map-frame positions: one in 'odom' was used as if it were one.
+    harness = Harness(context, 'odom')
+    try:
+        harness.write(T_NODES, T_EDGES)
+        odom = pose_msg(20.0, 0.0)
+        odom.header.frame_id = 'odom'
+
+        def values():
+            return {kv.key: kv.value for kv in harness.diagnostics[-1].values} \
+                if harness.diagnostics else {}
+        assert publish_until(harness.executor, lambda: harness.pose_pub.publish(odom),
+                             lambda: int(values().get('rejected_pose', 0)) > 0)
+        assert values()['pose_samples'] == '0'
+        assert not harness.proposals
+    finally:
+        harness.close()

@@ -226,6 +226,28 @@ def test_diagnostics_report_state_and_counters(context):
         harness.close()
 
 
+def _diag_values(harness):
+    return {kv.key: kv.value for kv in harness.diagnostics[-1].values} \
+        if harness.diagnostics else {}
+
+
+def test_a_pose_in_another_frame_is_rejected_and_counted(context):
+    # Poses are map-frame positions (README): one in 'odom' was used as if it were one.
+    harness = Harness(context, 'odom')
+    try:
+        odom = pose_msg(5.0, 5.0)
+        odom.header.frame_id = 'odom'
+        assert publish_until(harness.executor, lambda: harness.pose_pub.publish(odom),
+                             lambda: int(_diag_values(harness).get('rejected_pose', 0)) > 0)
+        assert _diag_values(harness)['pose_samples'] == '0'
+        unframed = pose_msg(5.0, 5.0)
+        unframed.header.frame_id = ''
+        assert publish_until(harness.executor, lambda: harness.pose_pub.publish(unframed),
+                             lambda: int(_diag_values(harness).get('pose_samples', 0)) > 0)
+    finally:
+        harness.close()
+
+
 def test_diagnostics_warn_when_returning_without_a_pose(context):
     harness = Harness(context, 'nopose')
     try:
