@@ -209,8 +209,8 @@ def test_wrong_parameters_name_the_parameter(context):
     (['-p', 'pose_robots:=[spot1, spot1]'], "'pose_robots'"),
     (['-p', "link_source.neighbour_ids:=['aa=base', 'aa=r1']"], "'link_source.neighbour_ids'"),
 ])
-def test_unusable_pose_topics_and_id_lists_stop_the_node_naming_the_parameter(context, args,
-                                                                            name):
+def test_unusable_pose_topics_and_id_lists_stop_the_node_naming_the_parameter(
+        context, args, name):
     # A pose topic that is no valid ROS name was a traceback (InvalidTopicNameException); an
     # empty or repeated robot id, or one radio id mapped twice (the last silently won), ran.
     with pytest.raises(ParameterError, match=name):
