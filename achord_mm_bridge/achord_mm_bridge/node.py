@@ -75,10 +75,11 @@ class BridgeNode(Node):
         super().__init__('mm_bridge', **kwargs)
         values = declare_all(self, BASE_SPECS)
         specs = list(BASE_SPECS)
-        for peer_id in values['peer_ids']:
+        # Each entry declared once: a repeated one is build_config's error, naming the list.
+        for peer_id in dict.fromkeys(values['peer_ids']):
             values.update(declare_all(self, peer_specs(peer_id)))
             specs += peer_specs(peer_id)
-        for name in values['topic_names']:
+        for name in dict.fromkeys(values['topic_names']):
             values.update(declare_all(self, topic_specs(name)))
             specs += topic_specs(name)
         self.config: BridgeConfig = build_config(values, epoch=time.time_ns())

@@ -207,6 +207,19 @@ def test_wrong_parameter_stops_the_node_naming_it(ctx, key_file):
             datagram_security='aead'))
 
 
+@pytest.mark.parametrize('listed, message', [
+    ({'peer_ids': ['bravo', 'bravo']}, "'peer_ids' = \\['bravo', 'bravo'\\] lists a peer twice"),
+    ({'topic_names': ['artifacts', 'artifacts']},
+     "'topic_names' = \\['artifacts', 'artifacts'\\] lists a topic twice"),
+])
+def test_a_peer_or_topic_listed_twice_stops_the_node_naming_the_list(ctx, key_file, listed,
+                                                                     message):
+    # Each entry's parameters were declared twice: rclpy's ParameterAlreadyDeclaredException.
+    with pytest.raises(ParameterError, match=message):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', _port(), key_file, **listed))
+
+
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_port:=0'])
     assert code == 2
