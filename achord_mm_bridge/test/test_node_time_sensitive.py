@@ -136,3 +136,28 @@ def test_an_unknown_time_sensitive_type_stops_the_node_naming_the_parameter(ctx,
     with pytest.raises(ParameterError, match=r"'topics\.pose\.type' = 'nopkg_xyz/msg/Pose'"):
         _bridge(ctx, '/mmt_tsbad', 'tsbad', _port(), [('tsother', _port())], key_file,
                 topics=[('pose', 'nopkg_xyz/msg/Pose', ['tsother'])])
+
+
+@pytest.mark.parametrize('name, extra, message', [
+    # Read: the subscription raised InvalidTopicNameException / ValueError at start-up.
+    ('pose', {'topics.pose.local_topic': 'pose/'}, r"'topics\.pose\.local_topic' = 'pose/'"),
+    ('pose', {'topics.pose.local_topic': 'a//b'}, r"'topics\.pose\.local_topic' = 'a//b'"),
+    ('pose', {'topics.pose.local_topic': '{x}'}, r"'topics\.pose\.local_topic' = '\{x\}'"),
+    ('a/1b', {}, r"'topic_names' = 'a/1b' gives the topic 'a/1b'"),
+    # Republished: the publisher, made at the first arrival, raised in the executor.
+    ('a/1b', {'topics.a/1b.local_topic': 'pose'},
+     r"'topics\.a/1b\.remote_topic' = '\{source\}/\{topic\}' gives the topic "
+     r"'tsname/a/1b', which ROS refuses"),
+])
+def test_a_topic_name_ros_refuses_stops_the_node_naming_the_parameter(ctx, key_file, name,
+                                                                     extra, message):
+    values = {'robot_id': 'tsname', 'bind_host': '127.0.0.1', 'bind_port': _port(),
+              'key_file': str(key_file), 'announce_period_s': 0.0,
+              'peer_ids': ['tsother'], 'peers.tsother.host': '127.0.0.1',
+              'peers.tsother.port': _port(), 'topic_names': [name],
+              f'topics.{name}.data_class': 'time-sensitive', f'topics.{name}.type': POSE,
+              f'topics.{name}.rate_bytes_per_s': 50_000.0,
+              f'topics.{name}.destinations': ['tsother'], **extra}
+    with pytest.raises(ParameterError, match=message):
+        BridgeNode(context=ctx, namespace='/mmt_tsname', parameter_overrides=[
+            Parameter(k, value=v) for k, v in values.items()])
