@@ -27,7 +27,7 @@ from achord_mm_bridge.framing import (
     encode_ts_body, epoch_tag, FLAG_ACK, FLAG_NAMES_LOST, FLAG_TYPE_MASK, FrameType,
     FramingError, HEADER, HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES,
     MAX_SEGMENT_HEADER_BYTES, MIN_ACK_BYTES, ProbeBody, SEG_CHANNEL, SEG_CODEC_MASK,
-    segment_flags, segment_header_bytes, ts_overhead_bytes, VERSION)
+    segment_flags, segment_header_bytes, ts_overhead_bytes, TsBody, VERSION)
 from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
@@ -744,6 +744,12 @@ class Engine:
         except FramingError as error:
             counters['drop_' + error.counter] += 1
             return
+        if frame == _TS:
+            try:
+                body = decode_ts_body(payload)
+            except FramingError:
+                counters['drop_ts_malformed'] += 1
+                return
         link = self.links.get(robot)
         if link is None:
             # Announced a moment ago: the table knows it, the engine not yet.
@@ -755,7 +761,7 @@ class Engine:
             counters['drop_stale_epoch'] += 1
             return
         if frame == _TS:
-            self._receive_latest(link, header.seq, header.msg_id, header.topic_id, payload,
+            self._receive_latest(link, header.seq, header.msg_id, header.topic_id, body,
                                  now)
             return
         if frame == _DATA:
@@ -840,13 +846,8 @@ class Engine:
             self._size_changed(link, before, now)
 
     def _receive_latest(self, link: PeerLink, seq: int, number: int, type_id: int,
-                        payload: memoryview, now: float) -> None:
+                        body: TsBody, now: float) -> None:
         counters = self.counters
-        try:
-            body = decode_ts_body(payload)
-        except FramingError:
-            counters['drop_ts_malformed'] += 1
-            return
         if body.hop_epoch != self.epoch:
             # Sent to an earlier start of this bridge (or recorded then and replayed).
             counters['drop_ts_wrong_epoch'] += 1

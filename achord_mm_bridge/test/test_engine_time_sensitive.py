@@ -126,6 +126,25 @@ def test_a_replayed_frame_and_a_frame_for_an_earlier_start_of_the_receiver_are_r
     assert b2.counters['drop_ts_wrong_epoch'] == 1 and b2.take_latest(net.now) == []
 
 
+def test_a_malformed_frame_of_a_newer_epoch_is_counted_and_changes_nothing():
+    # Bodies are decoded before any state changes: a time-sensitive one was decoded only
+    # after a newer epoch in its header had reset the link (peer_restarts, everything resent).
+    a, b = make_pair(time_sensitive=TS)
+    net = SimNet({'a': a, 'b': b})
+    assert net.run_until(lambda: a.links['b'].session_ok, limit_s=5)
+    a.submit_latest('b', _sample(1, net.now))
+    assert net.run_until(lambda: b.counters['ts_received'] == 1, limit_s=1)
+    frame = bytearray(_ts_frames(net, 'b')[0][:-16])  # without its tag
+    header = HEADER.unpack_from(frame)
+    HEADER.pack_into(frame, 0, *header[:4], header[4] + 1, *header[5:])  # a newer epoch
+    frame[HEADER.size + 20] = 0xFF  # the source name's length runs past the body
+    before = dict(b.counters)
+    b.receive(b.auth.seal(bytes(frame)), net.now)  # tagged with the team key
+    changed = {k: v - before.get(k, 0) for k, v in b.counters.items() if v != before.get(k, 0)}
+    assert changed == {'drop_ts_malformed': 1}
+    assert b.links['a'].peer_epoch == 1 and b.links['a'].receiver.window.started
+
+
 def test_a_topic_the_receiver_types_differently_or_does_not_know_is_counted():
     a, b = make_pair(time_sensitive=TS)
     other = {'pose': TimeSensitiveTopic(20_000.0, 4096.0, topic_id_of('std_msgs/msg/String'))}
