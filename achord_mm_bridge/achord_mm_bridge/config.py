@@ -87,11 +87,12 @@ BASE_SPECS = (
     ParamSpec('dead_after_s', 2.0, 'A peer silent this long is unreachable, s',
               minimum=0.05, maximum=600.0),
     ParamSpec('keepalive_s', 0.5,
-              'Probe period while a peer is quiet or unreachable, s (< dead_after_s)',
+              'Probe period while a peer is quiet, s (< dead_after_s; unreachable_probe_s '
+              'while it is unreachable)',
               minimum=0.01, maximum=60.0),
     ParamSpec('unreachable_probe_s', 0.1,
               'Probe period while a peer is unreachable, s: a peer that comes back is found '
-              'within about this (each probe is 96 bytes on the wire)',
+              'within about this (each probe is about 80 bytes on the wire with IP/UDP)',
               minimum=0.01, maximum=60.0),
     ParamSpec('reassembly_timeout_s', 30.0,
               'A partial message with no new chunk this long, its peer reachable, is freed, s',

@@ -2,7 +2,8 @@
 
 from achord_common.param_spec import ParameterError
 from achord_common.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
-from achord_mm_bridge.config import build_config
+from achord_mm_bridge.config import BASE_SPECS, build_config
+from achord_mm_bridge.framing import DATA_HEADER_BYTES, encode_probe, TAG_BYTES
 import pytest
 
 
@@ -101,3 +102,14 @@ def test_max_datagram_bytes_defaults_to_an_ethernet_path_and_not_below_the_base(
         build_config(_values(datagram_bytes=1400, max_datagram_bytes=1300), epoch=1)
     with pytest.raises(ParameterError, match='max_datagram_bytes'):
         build_config(_values(max_datagram_bytes=65508), epoch=1)
+
+
+def test_the_probe_descriptions_say_what_the_engine_does():
+    # They said 96 bytes (a version 3 header) and that keepalive_s paced unreachable peers.
+    spec = {s.name: s for s in BASE_SPECS}
+    probe = DATA_HEADER_BYTES + len(encode_probe(2**63, 1000)) + TAG_BYTES + 28  # IP/UDP
+    assert probe == 80
+    assert f'about {probe} bytes on the wire' in spec['unreachable_probe_s'].description
+    assert 'unreachable_probe_s while it is unreachable' in spec['keepalive_s'].description
+    cfg = build_config(_values(keepalive_s=0.4, unreachable_probe_s=0.05), epoch=1)
+    assert (cfg.engine.keepalive_s, cfg.engine.unreachable_probe_s) == (0.4, 0.05)
