@@ -15,6 +15,7 @@ status_trigger.py), and announces itself on /achord/peers.
 from __future__ import annotations
 
 from collections import Counter
+import errno
 import functools
 import itertools
 import time
@@ -112,11 +113,15 @@ class BridgeNode(Node):
                                    accept_announced=cfg.accept_announced_peers)
         except PeerError as error:
             raise ParameterError(f"parameter 'peer_ids': {error}") from None
-        try:
-            engine = Engine(cfg.engine, self.peers, self.auth, time.monotonic(),
-                            resolve=resolve_udp)
-        except OSError as error:
-            raise ParameterError(f'a peer host does not resolve: {error}') from None
+        for peer in cfg.peers:
+            try:
+                resolve_udp(peer.host, peer.port)
+            except OSError as error:
+                raise ParameterError(
+                    f"parameter 'peers.{peer.robot_id}.host' = {peer.host!r} does not "
+                    f'resolve: {error.strerror or error}') from None
+        engine = Engine(cfg.engine, self.peers, self.auth, time.monotonic(),
+                        resolve=resolve_udp)
         self.counters: Counter[str] = Counter()
         self._logged: set[str] = set()
         self._wake = self.create_guard_condition(self._on_deliveries)
@@ -126,8 +131,11 @@ class BridgeNode(Node):
                                        socket_buffer_bytes=cfg.socket_buffer_bytes,
                                        on_delivery=self._wake.trigger)
         except OSError as error:
+            # Not this host's address (EADDRNOTAVAIL), or the port is taken or not allowed.
+            name, value = (('bind_host', cfg.bind_host) if error.errno == errno.EADDRNOTAVAIL
+                           else ('bind_port', cfg.bind_port))
             raise ParameterError(
-                f"parameter 'bind_port' = {cfg.bind_port}: cannot bind "
+                f"parameter '{name}' = {value!r}: cannot bind "
                 f'{cfg.bind_host}:{cfg.bind_port} ({error.strerror})') from None
         opts = qos.overriding_options()  # a deployment may tune any endpoint in YAML
         self.inbox = self.create_publisher(Envelope, 'achord/inbox', qos.TRANSPORT,

@@ -220,6 +220,25 @@ def test_a_peer_or_topic_listed_twice_stops_the_node_naming_the_list(ctx, key_fi
             'alpha', _port(), 'bravo', _port(), key_file, **listed))
 
 
+def test_an_address_the_node_cannot_use_stops_it_naming_the_parameter(ctx, key_file):
+    # Named 'bind_port' for an address this host does not have, and no parameter (only
+    # 'a peer host does not resolve') for a peer's host name.
+    with pytest.raises(ParameterError, match="'bind_host' = '192.0.2.1': cannot bind"):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', _port(), key_file, bind_host='192.0.2.1'))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(('127.0.0.1', 0))
+        port = taken.getsockname()[1]
+        with pytest.raises(ParameterError, match=f"'bind_port' = {port}: cannot bind"):
+            BridgeNode(context=ctx, parameter_overrides=_params(
+                'alpha', port, 'bravo', _port(), key_file))
+    with pytest.raises(ParameterError, match="'peers.bravo.host' = 'no-such-host.invalid' "
+                                             'does not resolve'):
+        BridgeNode(context=ctx, parameter_overrides=_params(
+            'alpha', _port(), 'bravo', _port(), key_file,
+            **{'peers.bravo.host': 'no-such-host.invalid'}))
+
+
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_port:=0'])
     assert code == 2
