@@ -1,10 +1,13 @@
 """The bridge's config: the message limit and the peer addresses are checked together."""
 
+from pathlib import Path
+
 from achord_common.param_spec import ParameterError
 from achord_common.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 from achord_mm_bridge.config import BASE_SPECS, build_config
 from achord_mm_bridge.framing import DATA_HEADER_BYTES, encode_probe, TAG_BYTES
 import pytest
+import yaml
 
 
 def _values(**extra):
@@ -113,3 +116,13 @@ def test_the_probe_descriptions_say_what_the_engine_does():
     assert 'unreachable_probe_s while it is unreachable' in spec['keepalive_s'].description
     cfg = build_config(_values(keepalive_s=0.4, unreachable_probe_s=0.05), epoch=1)
     assert (cfg.engine.keepalive_s, cfg.engine.unreachable_probe_s) == (0.4, 0.05)
+
+
+def test_the_readme_example_configuration_is_accepted():
+    # Its topic allocations (2.005 MB/s) once exceeded spot2's 250 kB/s link: exit 2.
+    readme = (Path(__file__).parent.parent / 'README.md').read_text()
+    block = readme.split('```yaml\n', 1)[1].split('```', 1)[0]
+    values = yaml.safe_load(block)['/spot1/mm_bridge']['ros__parameters']
+    cfg = build_config(values, epoch=1)
+    assert [p.robot_id for p in cfg.peers] == ['base', 'spot2']
+    assert [t.name for t in cfg.time_sensitive] == ['pose']
