@@ -149,8 +149,8 @@ def test_an_unknown_time_sensitive_type_stops_the_node_naming_the_parameter(ctx,
      r"'topics\.a/1b\.remote_topic' = '\{source\}/\{topic\}' gives the topic "
      r"'tsname/a/1b', which ROS refuses"),
 ])
-def test_a_topic_name_ros_refuses_stops_the_node_naming_the_parameter(ctx, key_file, name,
-                                                                     extra, message):
+def test_a_topic_name_ros_refuses_stops_the_node_naming_the_parameter(
+        ctx, key_file, name, extra, message):
     values = {'robot_id': 'tsname', 'bind_host': '127.0.0.1', 'bind_port': _port(),
               'key_file': str(key_file), 'announce_period_s': 0.0,
               'peer_ids': ['tsother'], 'peers.tsother.host': '127.0.0.1',
