@@ -350,6 +350,10 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
                                           '(a letter, then letters, digits or _)')
     _check_host('bind_host', base['bind_host'])
     _check_host('announce_host', base['announce_host'], allow_empty=True)
+    if base['announce_host'] in ('0.0.0.0', '::'):
+        raise _fail('announce_host', base['announce_host'],
+                    'is no address to send to (peers would send to themselves); give this '
+                    "robot's address, or '' to announce nothing while bind_host is 0.0.0.0")
     if not base['rto_min_s'] <= base['rto_initial_s'] <= base['rto_max_s']:
         raise ParameterError(
             "parameters 'rto_min_s' <= 'rto_initial_s' <= 'rto_max_s' must hold, found "

@@ -126,3 +126,12 @@ def test_the_readme_example_configuration_is_accepted():
     cfg = build_config(values, epoch=1)
     assert [p.robot_id for p in cfg.peers] == ['base', 'spot2']
     assert [t.name for t in cfg.time_sensitive] == ['pose']
+
+
+@pytest.mark.parametrize('host', ['0.0.0.0', '::'])
+def test_the_wildcard_address_is_refused_as_the_announced_one(host):
+    # It was announced: every robot that took it sent this bridge's datagrams to itself.
+    with pytest.raises(ParameterError, match=f"'announce_host' = '{host}' is no address"):
+        build_config(_values(announce_host=host), epoch=1)
+    assert build_config(_values(), epoch=1).announce_host == ''  # bind_host 0.0.0.0: none
+    assert build_config(_values(announce_host='10.0.0.9'), epoch=1).announce_host == '10.0.0.9'
