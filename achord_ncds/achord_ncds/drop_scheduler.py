@@ -194,12 +194,15 @@ class DropScheduler:
         self._skip_reason: NoSite | None = None
         self._slot: int | None = None
         self._attempt = 0
+        # A DROP of the drop in progress went unanswered: a radio may have fallen.
+        self._maybe_dropped = False
         self._deadline_s = 0.0
         self.counters: dict[str, int] = {
             'triggers': 0, 'intents': 0, 'drops': 0, 'backoffs': 0, 'withdrawn': 0,
             'skipped_for_teammate': 0, 'skipped_own_coverage': 0, 'no_drop_site': 0,
             'backtracks_started': 0, 'backtracks': 0, 'backtrack_timeouts': 0,
             'waits_for_teammate': 0, 'timeouts': 0, 'unexpected_replies': 0, 'exhausted': 0,
+            'drops_not_sent': 0,
         }
 
     def retune(self, config: DropSchedulerConfig) -> None:
@@ -341,6 +344,7 @@ class DropScheduler:
             slot = self._slots.next_slot()
             assert slot is not None  # not empty, checked above
             self._phase = Phase.DROPPING
+            self._maybe_dropped = False
             return [self._send(slot, 1)]
         elif phase is Phase.DROPPING and now >= self._deadline_s:
             assert self._slot is not None
@@ -354,6 +358,27 @@ class DropScheduler:
             self.counters['unexpected_replies'] += 1
             return []
         return self._after_result(slot, result)
+
+    def on_send_failed(self) -> list[Action]:
+        """
+        Take that the DROP just asked for could not be written (line down): no radio fell.
+
+        It is no attempt, so the slot keeps its state. The drop is given up (back-off, goal
+        withdrawn): with WITHDRAWN when no DROP of it can have put a radio down, without
+        when an earlier DROP went out unanswered (once sent, a DROP is never withdrawn).
+        """
+        if self._phase is not Phase.DROPPING:
+            return []
+        self.counters['drops_not_sent'] += 1
+        self._slot = None
+        if not self._maybe_dropped:
+            return self._abandon()
+        self._intent = None
+        self._site = None
+        self._from_backtrack = False
+        self._phase = Phase.BACKOFF
+        self._deadline_s = self._now() + self._config.backoff_s
+        return self._clear_goal()
 
     # ----------------------------------------------------------------- steps
     def _check_arrival(self) -> list[Action]:
@@ -436,6 +461,7 @@ class DropScheduler:
         return SendDrop(slot, attempt)
 
     def _after_result(self, slot: int, result: DropResult) -> list[Action]:
+        self._maybe_dropped |= result is DropResult.TIMEOUT
         decision = self._slots.record(slot, result)
         if decision.next is Next.DONE:
             assert self._position is not None

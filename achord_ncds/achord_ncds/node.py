@@ -62,7 +62,8 @@ class NcdsDriverNode(Node):
                           'no_own_bottleneck': 0, 'irm_deltas': 0, 'irm_rejected_records': 0,
                           'goal_proposals': 0,
                           'status_requests': 0, 'status_syncs': 0, 'sync_errors': 0,
-                          'send_failures': 0, 'stale_replies': 0, 'bottleneck_samples': 0}
+                          'send_failures': 0, 'stale_replies': 0, 'bottleneck_samples': 0,
+                          'link_down_samples': 0}
         self._pose: tuple[float, float, float] | None = None  # x_m, y_m, received at (s)
         self._next_tag = 0
         self._status_tag: int | None = None
@@ -164,6 +165,9 @@ class NcdsDriverNode(Node):
         if self._pose is None:
             self._counters['no_pose'] += 1
             return
+        if not self._link.link_up:
+            self._counters['link_down_samples'] += 1  # no drop is started without a dispenser
+            return
         x_m, y_m, received_s = self._pose
         if self._now_s() - received_s > self._config.pose_timeout_s:
             self._counters['stale_pose'] += 1
@@ -225,7 +229,9 @@ class NcdsDriverNode(Node):
         for action in actions:
             if isinstance(action, SendDrop):
                 self._drop_tag = self._take_tag()
-                self._send(request(Command.DROP, tag=self._drop_tag, slot=action.slot))
+                if not self._send(request(Command.DROP, tag=self._drop_tag, slot=action.slot)):
+                    self._drop_tag = None
+                    self._execute(self._scheduler.on_send_failed())
             elif isinstance(action, Announce):
                 self._announce(action)
             elif isinstance(action, (ProposeGoal, ClearGoal)):
@@ -269,11 +275,13 @@ class NcdsDriverNode(Node):
         self._status_tag = self._take_tag()
         self._send(request(Command.STATUS, tag=self._status_tag))
 
-    def _send(self, frame: Frame) -> None:
+    def _send(self, frame: Frame) -> bool:
         if not self._link.send(frame):
             self._counters['send_failures'] += 1
             self.get_logger().warning('serial line down: request not sent',
                                       throttle_duration_sec=5.0)
+            return False
+        return True
 
     def _on_status_timer(self) -> None:
         now = self._now_s()

@@ -330,6 +330,31 @@ def test_missing_reply_times_out_exactly_and_counts_as_a_jam():
     assert scheduler.counters['timeouts'] == 2
 
 
+def test_drop_the_line_could_not_carry_is_no_attempt_and_withdraws():
+    scheduler, clock = make(backoff_s=5.0)
+    dropping(scheduler, clock)
+    assert kinds(scheduler.on_send_failed()) == [WITHDRAWN, ClearGoal]
+    assert scheduler.phase is Phase.BACKOFF and scheduler.goal is None
+    assert scheduler.slots.uses == (SlotUse.LOADED,) * 6
+    assert scheduler.counters['drops_not_sent'] == 1 and scheduler.counters['timeouts'] == 0
+    clock.t += 5.0
+    scheduler.tick()
+    clock.t += 1.0
+    assert kinds(scheduler.observe_link(200.0, 0.0, WEAK)) == [INTENT, ProposeGoal]
+    clock.t += 1.0
+    assert scheduler.tick() == [SendDrop(0, 1)]  # the same slot, a first attempt again
+
+
+def test_line_lost_after_an_unanswered_drop_ends_it_without_withdrawing():
+    scheduler, clock = make(reply_timeout_s=2.0)
+    dropping(scheduler, clock)
+    clock.t += 2.0
+    assert scheduler.tick() == [SendDrop(0, 2)]  # the first DROP went out: a radio may be down
+    assert kinds(scheduler.on_send_failed()) == [ClearGoal]
+    assert scheduler.phase is Phase.BACKOFF and scheduler.slots.uses[0] is SlotUse.LOADED
+    assert scheduler.on_send_failed() == []  # nothing outstanding any more
+
+
 def test_reply_for_another_slot_or_when_idle_is_counted_and_ignored():
     scheduler, clock = make()
     assert scheduler.on_result(0, DropResult.OK) == []

@@ -181,6 +181,30 @@ def test_jamming_dispenser_is_retried_then_exhausted(harness_factory):
     assert h.goals == [] or not h.goals[-1].active
 
 
+def test_serial_line_lost_during_the_hold_withdraws_and_keeps_every_slot(harness_factory):
+    h = harness_factory('line_down', ['intent_hold_s:=1.0'])
+    assert h.spin_until(lambda: h.diag_value('status_syncs') == '1')
+
+    def announced():
+        h.sample(50.0, 15.0)
+        return bool(h.own_claims(DropIntent.KIND_INTENT))
+    assert h.spin_until(announced)
+    h.node.simulated_dispenser.stop()  # the pty closes: the DROP cannot be written
+    assert h.spin_until(lambda: bool(h.own_claims(DropIntent.KIND_WITHDRAWN)))
+
+    def no_decision_while_down():
+        h.sample(50.0, 15.0)
+        return h.diag_value('link_down_samples') not in (None, '0', '1', '2')
+    assert h.spin_until(no_decision_while_down)
+    assert h.spin_until(lambda: h.status and not h.status[-1].link_up)
+    status = h.status[-1]
+    assert list(status.slots) == [NcdsStatus.SLOT_LOADED] * 6 and status.remaining == 6
+    assert status.timeouts == 0 and not status.empty
+    assert len(h.own_claims(DropIntent.KIND_INTENT)) == 1
+    assert h.own_claims(DropIntent.KIND_DROPPED) == []
+    assert h.diag_value('drops_not_sent') == '1'
+
+
 def delta_of(irm, origin):
     """Return a whole IRM as the IrmDelta message the robot's IRM server would publish."""
     msg = delta_to_msg(irm.delta_since(0), CommsThresholds(), Time(), 'map')
