@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping
 
 from achord_common.param_spec import check_all, ParameterError, ParamSpec
@@ -131,6 +132,11 @@ def build_config(values: Mapping[str, Any]) -> NodeConfig:
     v = check_all(SPECS, values)
     if not v['robot_id'].strip():
         raise ParameterError("parameter 'robot_id' is empty, expected a robot id such as spot1")
+    if not v['frame_id'].strip():
+        raise ParameterError("parameter 'frame_id' is empty, expected the map frame such as map")
+    for name in ('base_x_m', 'base_y_m'):
+        if not math.isfinite(v[name]):
+            raise ParameterError(f"parameter '{name}' = {v[name]!r}, expected a finite number")
     if v['baud'] not in BAUD_RATES:
         raise ParameterError(f"parameter 'baud' = {v['baud']} is not one of: "
                              f"{', '.join(str(b) for b in BAUD_RATES)}")

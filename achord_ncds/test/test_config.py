@@ -1,5 +1,7 @@
 """The ncds_driver parameters become one validated config."""
 
+import math
+
 from achord_common.param_spec import ParameterError
 from achord_ncds.config import build_config, SPECS
 import pytest
@@ -38,6 +40,9 @@ def test_every_numeric_parameter_has_a_range():
      '20.0: a radio dropped below T_C joins the mesh over a weak hop'),
     ({'baud': 10000}, "parameter 'baud' = 10000 is not one of: 9600, 19200"),
     ({'robot_id': ' '}, "parameter 'robot_id' is empty"),
+    ({'frame_id': ''}, "parameter 'frame_id' is empty"),
+    ({'base_x_m': math.inf}, "parameter 'base_x_m' = inf, expected a finite number"),
+    ({'base_y_m': -math.inf}, "parameter 'base_y_m' = -inf, expected a finite number"),
     ({'slots': 0}, "parameter 'slots' = 0 is out of range 1..255"),
     ({'sim.jam_probability': 2.0}, "parameter 'sim.jam_probability' = 2.0 is out of range"),
     ({'site_min_snr_db': -1.0},
