@@ -56,7 +56,6 @@ class NcdsDriverNode(Node):
             config.scheduler, config.robot_id, now=self._now_s, radios=[config.base_xy],
             trail=lambda x, y: trail_sites(self._irm, config.robot_id, x, y,
                                            config.scheduler.backtrack_range_m))
-        accept_tunable(self, SPECS, build_config, self._retune)
         self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
         self._counters = {'rejected_poses': 0, 'no_pose': 0, 'stale_pose': 0,
                           'no_own_bottleneck': 0, 'irm_deltas': 0, 'irm_rejected_records': 0,
@@ -92,6 +91,9 @@ class NcdsDriverNode(Node):
         self.create_timer(config.status_period_s, self._on_status_timer)
         # Learn which slots are already empty before the first drop decision.
         self._request_status()
+        # Last: rclpy runs this callback for every parameter declared after it (the endpoints'
+        # qos_overrides.*), which would log a retune that changed nothing.
+        accept_tunable(self, SPECS, build_config, self._retune)
 
     def _retune(self, config: NodeConfig) -> None:
         """Take drop thresholds changed through the parameter services (the phase goes on)."""

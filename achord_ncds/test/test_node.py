@@ -294,6 +294,13 @@ def test_floor_not_below_drop_threshold_names_both(context):
     assert "'comms_floor_snr_db' = 25.0" in text and "'drop_below_snr_db' = 23.0" in text
 
 
+def test_start_up_does_not_log_a_retune(context, capfd):
+    node = NcdsDriverNode(context=context, cli_args=['--ros-args', '-r',
+                                                     f'__ns:=/ncds_test_{os.getpid()}_quiet'])
+    node.destroy_node()
+    assert 'retuned' not in capfd.readouterr().err
+
+
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
     assert main(['ncds_driver', '--ros-args', '-p', 'baud:=12345']) == 2
     assert "parameter 'baud' = 12345 is not one of" in capsys.readouterr().err
