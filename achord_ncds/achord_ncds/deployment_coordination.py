@@ -86,7 +86,8 @@ class Coordinator:
         self._intents: dict[str, tuple[TeamIntent, float]] = {}
         self._radios: dict[str, TeamRadio] = {}
         self.counters: dict[str, int] = {'intents_seen': 0, 'intents_gone': 0,
-                                         'radios_seen': 0, 'own_records_ignored': 0}
+                                         'radios_seen': 0, 'own_records_ignored': 0,
+                                         'intent_windows_restarted': 0}
 
     @property
     def radios(self) -> tuple[TeamRadio, ...]:
@@ -124,6 +125,12 @@ class Coordinator:
     def live_intents(self) -> list[TeamIntent]:
         """Return the intents still counting (received no more than window_s ago, locally)."""
         now = self._now()
+        if any(received_s > now for _, received_s in self._intents.values()):
+            # This robot's clock went back (NTP step, sim time reset): a window restarts now
+            # instead of lasting the jump longer.
+            self.counters['intent_windows_restarted'] += 1
+            self._intents = {robot: (intent, min(received_s, now))
+                             for robot, (intent, received_s) in self._intents.items()}
         return [intent for intent, received_s in self._intents.values()
                 if now - received_s <= self._window_s]
 

@@ -197,12 +197,13 @@ class DropScheduler:
         # A DROP of the drop in progress went unanswered: a radio may have fallen.
         self._maybe_dropped = False
         self._deadline_s = 0.0
+        self._last_now_s: float | None = None
         self.counters: dict[str, int] = {
             'triggers': 0, 'intents': 0, 'drops': 0, 'backoffs': 0, 'withdrawn': 0,
             'skipped_for_teammate': 0, 'skipped_own_coverage': 0, 'no_drop_site': 0,
             'backtracks_started': 0, 'backtracks': 0, 'backtrack_timeouts': 0,
             'waits_for_teammate': 0, 'timeouts': 0, 'unexpected_replies': 0, 'exhausted': 0,
-            'drops_not_sent': 0,
+            'drops_not_sent': 0, 'clock_jumps': 0,
         }
 
     def retune(self, config: DropSchedulerConfig) -> None:
@@ -315,12 +316,12 @@ class DropScheduler:
         self._phase = Phase.BACKTRACKING
         self._site = site
         self._from_backtrack = True
-        self._deadline_s = self._now() + config.backtrack_timeout_s
+        self._deadline_s = self._clock() + config.backtrack_timeout_s
         return actions + [self._propose(site.x_m, site.y_m, site.id)]
 
     def tick(self) -> list[Action]:
         """Advance timers: backtrack timeout, intent hold, reply timeout, back-off."""
-        now = self._now()
+        now = self._clock()
         phase = self._phase
         if self.empty and phase not in (Phase.DROPPING, Phase.EXHAUSTED):
             return self._exhaust()  # e.g. the dispenser's STATUS reported every slot empty
@@ -377,10 +378,19 @@ class DropScheduler:
         self._site = None
         self._from_backtrack = False
         self._phase = Phase.BACKOFF
-        self._deadline_s = self._now() + self._config.backoff_s
+        self._deadline_s = self._clock() + self._config.backoff_s
         return self._clear_goal()
 
     # ----------------------------------------------------------------- steps
+    def _clock(self) -> float:
+        """Return now; when the clock went back (NTP step, sim reset) a timer keeps its rest."""
+        now = self._now()
+        if self._last_now_s is not None and now < self._last_now_s:
+            self.counters['clock_jumps'] += 1
+            self._deadline_s -= self._last_now_s - now
+        self._last_now_s = now
+        return now
+
     def _check_arrival(self) -> list[Action]:
         if self._phase is not Phase.BACKTRACKING or self._position is None:
             return []
@@ -395,12 +405,12 @@ class DropScheduler:
         return self._announce(x_m, y_m)
 
     def _announce(self, x_m: float, y_m: float) -> list[Action]:
-        intent = DropClaim(self._robot, ClaimKind.INTENT, x_m, y_m, self._now())
+        intent = DropClaim(self._robot, ClaimKind.INTENT, x_m, y_m, self._clock())
         self.counters['intents'] += 1
         self._intent = intent
         self._waiting = False
         self._phase = Phase.ANNOUNCED
-        self._deadline_s = self._now() + self._config.intent_hold_s
+        self._deadline_s = self._clock() + self._config.intent_hold_s
         return [Announce(intent), self._propose(x_m, y_m, HOLD_LABEL)]
 
     def _propose(self, x_m: float, y_m: float, label: str) -> ProposeGoal:
@@ -431,12 +441,12 @@ class DropScheduler:
         self._intent = None
         self._site = None
         self._from_backtrack = False
-        return [Announce(DropClaim(self._robot, ClaimKind.WITHDRAWN, x_m, y_m, self._now()))]
+        return [Announce(DropClaim(self._robot, ClaimKind.WITHDRAWN, x_m, y_m, self._clock()))]
 
     def _abandon(self) -> list[Action]:
         actions = self._withdraw() + self._clear_goal()
         self._phase = Phase.BACKOFF
-        self._deadline_s = self._now() + self._config.backoff_s
+        self._deadline_s = self._clock() + self._config.backoff_s
         return actions
 
     def _give_way(self, blocking: Disc) -> list[Action]:
@@ -457,7 +467,7 @@ class DropScheduler:
     def _send(self, slot: int, attempt: int) -> SendDrop:
         self._slot = slot
         self._attempt = attempt
-        self._deadline_s = self._now() + self._config.reply_timeout_s
+        self._deadline_s = self._clock() + self._config.reply_timeout_s
         return SendDrop(slot, attempt)
 
     def _after_result(self, slot: int, result: DropResult) -> list[Action]:
@@ -476,7 +486,7 @@ class DropScheduler:
             self._from_backtrack = False
             self._slot = None
             done: list[Action] = [
-                Announce(DropClaim(self._robot, ClaimKind.DROPPED, x_m, y_m, self._now()),
+                Announce(DropClaim(self._robot, ClaimKind.DROPPED, x_m, y_m, self._clock()),
                          slot)]
             done += self._clear_goal()
             if self.empty:

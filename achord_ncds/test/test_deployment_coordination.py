@@ -42,6 +42,18 @@ def test_intent_counts_for_the_window_from_local_receipt_not_from_any_stamp():
     assert coordinator.counters['intents_seen'] == 2
 
 
+def test_this_robots_clock_going_back_does_not_stretch_a_window():
+    coordinator, clock = make(t=5000.0)
+    coordinator.update([TeamIntent('spot2', 1.0, 0.0)], [])
+    clock.t = 10.0  # stepped back 4990 s (NTP step, sim time reset)
+    assert coordinator.covering(0.0, 0.0) is not None
+    clock.t = 40.0
+    assert coordinator.covering(0.0, 0.0) is not None
+    clock.t = 40.001  # at most one window from when the jump was noticed, not 4990 s more
+    assert coordinator.covering(0.0, 0.0) is None
+    assert coordinator.counters['intent_windows_restarted'] == 1
+
+
 def test_tombstoned_intent_stops_counting_at_once():
     coordinator, _ = make()
     coordinator.update([TeamIntent('spot2', 1.0, 0.0)], [])

@@ -355,6 +355,28 @@ def test_line_lost_after_an_unanswered_drop_ends_it_without_withdrawing():
     assert scheduler.on_send_failed() == []  # nothing outstanding any more
 
 
+def test_clock_going_back_keeps_the_time_left_on_the_reply_timeout_and_the_back_off():
+    scheduler, clock = make(reply_timeout_s=2.0, backoff_s=5.0)
+    dropping(scheduler, clock)
+    clock.t -= 1000.0  # NTP step or sim time reset: the robot must not hold still 1000 s
+    assert scheduler.tick() == []
+    clock.t += 1.5
+    assert scheduler.tick() == []
+    clock.t += 0.5
+    assert scheduler.tick() == [SendDrop(0, 2)]
+    scheduler.on_send_failed()
+    assert scheduler.phase is Phase.BACKOFF
+    clock.t -= 500.0
+    scheduler.tick()
+    clock.t += 4.5
+    scheduler.tick()
+    assert scheduler.phase is Phase.BACKOFF
+    clock.t += 0.5
+    scheduler.tick()
+    assert scheduler.phase is Phase.IDLE
+    assert scheduler.counters['clock_jumps'] == 2
+
+
 def test_reply_for_another_slot_or_when_idle_is_counted_and_ignored():
     scheduler, clock = make()
     assert scheduler.on_result(0, DropResult.OK) == []
