@@ -196,6 +196,8 @@ class DropScheduler:
         self._attempt = 0
         # A DROP of the drop in progress went unanswered: a radio may have fallen.
         self._maybe_dropped = False
+        # Where the robot held still for the latest drop (a late OK puts the radio there).
+        self._drop_xy: tuple[float, float] | None = None
         self._deadline_s = 0.0
         self._last_now_s: float | None = None
         self.counters: dict[str, int] = {
@@ -203,7 +205,7 @@ class DropScheduler:
             'skipped_for_teammate': 0, 'skipped_own_coverage': 0, 'no_drop_site': 0,
             'backtracks_started': 0, 'backtracks': 0, 'backtrack_timeouts': 0,
             'waits_for_teammate': 0, 'timeouts': 0, 'unexpected_replies': 0, 'exhausted': 0,
-            'drops_not_sent': 0, 'clock_jumps': 0,
+            'drops_not_sent': 0, 'clock_jumps': 0, 'late_drops': 0,
         }
 
     def retune(self, config: DropSchedulerConfig) -> None:
@@ -346,6 +348,7 @@ class DropScheduler:
             assert slot is not None  # not empty, checked above
             self._phase = Phase.DROPPING
             self._maybe_dropped = False
+            self._drop_xy = self._position
             return [self._send(slot, 1)]
         elif phase is Phase.DROPPING and now >= self._deadline_s:
             assert self._slot is not None
@@ -359,6 +362,27 @@ class DropScheduler:
             self.counters['unexpected_replies'] += 1
             return []
         return self._after_result(slot, result)
+
+    def on_late_drop(self, slot: int) -> list[Action]:
+        """
+        Take an OK that came after its DROP was given up (timed out): that radio is down.
+
+        A drop in progress ends with it (the DROP outstanding then finds its slot empty, or
+        its radio is taken the same way); after the drop ended, the slot is recorded used and
+        the radio announced where the robot held still for the drop.
+        """
+        if not 0 <= slot < len(self._slots.uses) or self._drop_xy is None:
+            self.counters['unexpected_replies'] += 1
+            return []
+        self.counters['late_drops'] += 1
+        if self._phase is Phase.DROPPING:
+            return self._after_result(slot, DropResult.OK)
+        self._slots.record(slot, DropResult.OK)
+        self.counters['drops'] += 1
+        x_m, y_m = self._drop_xy
+        self._own[radio_id(self._robot, slot)] = Disc(x_m, y_m)
+        return [Announce(DropClaim(self._robot, ClaimKind.DROPPED, x_m, y_m, self._clock()),
+                         slot)]
 
     def on_send_failed(self) -> list[Action]:
         """

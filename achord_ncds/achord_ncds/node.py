@@ -31,7 +31,7 @@ from achord_ncds.config import build_config, NodeConfig, SIM_PORT, SPECS
 from achord_ncds.deployment_coordination import ClaimKind
 from achord_ncds.dispenser_protocol import Command, data_of, Frame, Reply, request, tag_of
 from achord_ncds.drop_scheduler import (Action, Announce, BackOff, ClearGoal, DropScheduler,
-                                        Exhausted, ProposeGoal, SendDrop)
+                                        Exhausted, Phase, ProposeGoal, SendDrop)
 from achord_ncds.drop_site import team_records, trail_sites
 from achord_ncds.pty_dispenser import PtyDispenser
 from achord_ncds.serial_link import LinkError, SerialLink
@@ -39,6 +39,7 @@ from achord_ncds.simulated_dispenser import SimulatedDispenser
 from achord_ncds.slots import result_of
 
 _STATUS_ATTEMPTS = 5
+_KEPT_DROP_TAGS = 32
 # The replica never writes, so a teammate's clock running ahead cannot freeze its writes: it
 # takes records whatever their stamps (the IRM server applies the real skew limit).
 _REPLICA_SKEW_S = 1e9
@@ -67,6 +68,8 @@ class NcdsDriverNode(Node):
         self._next_tag = 0
         self._status_tag: int | None = None
         self._drop_tag: int | None = None
+        # Every DROP sent and not answered, tag -> slot: one given up may still be answered.
+        self._drop_tags: dict[int, int] = {}
         self._sim: PtyDispenser | None = None
         self._link = self._open_link()
         qos_options = overriding_options()
@@ -207,9 +210,18 @@ class NcdsDriverNode(Node):
             if tag is not None and tag == self._status_tag and reply.code is Reply.OK:
                 self._status_tag = None
                 self._sync(data_of(reply))
-            elif tag is not None and tag == self._drop_tag:
-                self._drop_tag = None
-                self._execute(self._scheduler.on_result(reply.slot, result_of(reply)))
+            elif tag is not None and tag in self._drop_tags:
+                slot = self._drop_tags.pop(tag)
+                current = tag == self._drop_tag
+                if current:
+                    self._drop_tag = None
+                if current and self._scheduler.phase is Phase.DROPPING:
+                    self._execute(self._scheduler.on_result(reply.slot, result_of(reply)))
+                elif reply.code is Reply.OK:
+                    # Answered after it was given up: the radio fell all the same.
+                    self._execute(self._scheduler.on_late_drop(slot))
+                else:
+                    self._counters['stale_replies'] += 1
             else:
                 # Answer to a request already given up (timed out and retried), or noise
                 # that happened to pass the CRC.
@@ -231,7 +243,11 @@ class NcdsDriverNode(Node):
         for action in actions:
             if isinstance(action, SendDrop):
                 self._drop_tag = self._take_tag()
+                self._drop_tags[self._drop_tag] = action.slot
+                if len(self._drop_tags) > _KEPT_DROP_TAGS:
+                    del self._drop_tags[next(iter(self._drop_tags))]
                 if not self._send(request(Command.DROP, tag=self._drop_tag, slot=action.slot)):
+                    del self._drop_tags[self._drop_tag]
                     self._drop_tag = None
                     self._execute(self._scheduler.on_send_failed())
             elif isinstance(action, Announce):
@@ -270,6 +286,7 @@ class NcdsDriverNode(Node):
     def _take_tag(self) -> int:
         tag = self._next_tag
         self._next_tag = (tag + 1) % 256
+        self._drop_tags.pop(tag, None)  # a DROP given up 256 requests ago: its answer is lost
         return tag
 
     def _request_status(self) -> None:

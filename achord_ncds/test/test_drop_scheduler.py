@@ -377,6 +377,32 @@ def test_clock_going_back_keeps_the_time_left_on_the_reply_timeout_and_the_back_
     assert scheduler.counters['clock_jumps'] == 2
 
 
+def test_ok_after_the_timeout_finishes_the_drop_or_is_announced_after_it():
+    scheduler, clock = make(reply_timeout_s=2.0)
+    dropping(scheduler, clock)
+    clock.t += 2.0
+    assert scheduler.tick() == [SendDrop(0, 2)]
+    done = scheduler.on_late_drop(0)  # the first DROP's OK, late: the radio is down
+    assert kinds(done) == [DROPPED, ClearGoal] and done[0].slot == 0
+    assert scheduler.phase is Phase.IDLE and scheduler.slots.uses[0] is SlotUse.USED
+    assert scheduler.on_result(0, DropResult.EMPTY) == []  # the retry found the slot empty
+    # A drop given up on slot 1 after two timeouts, then slot 2 dropped; slot 1's OK comes last.
+    clock.t += 100.0
+    announced(scheduler, clock, x=300.0)
+    clock.t += 1.0
+    assert scheduler.tick() == [SendDrop(1, 1)]
+    for _ in range(2):
+        clock.t += 2.0
+        scheduler.tick()
+    assert scheduler.on_result(2, DropResult.OK)[0].slot == 2
+    clock.t += 1.0
+    late = scheduler.on_late_drop(1)
+    assert kinds(late) == [DROPPED] and (late[0].slot, late[0].claim.x_m) == (1, 300.0)
+    assert scheduler.slots.uses[:3] == (SlotUse.USED,) * 3
+    assert scheduler.counters['drops'] == 3 and scheduler.counters['late_drops'] == 2
+    assert scheduler.on_late_drop(9) == []
+
+
 def test_reply_for_another_slot_or_when_idle_is_counted_and_ignored():
     scheduler, clock = make()
     assert scheduler.on_result(0, DropResult.OK) == []

@@ -1,6 +1,9 @@
 """The ncds_driver node with real rclpy and the simulated dispenser on a real pty."""
 
 import os
+import random
+import select
+import threading
 
 from achord_common.param_spec import ParameterError
 from achord_common.qos import KEY, MISSION_CRITICAL, STATUS, TIME_SENSITIVE
@@ -11,7 +14,10 @@ from builtin_interfaces.msg import Time
 from achord_common.testing import fresh_context, spin_until
 from achord_msgs.msg import (BottleneckSnr, BottleneckSnrArray, DropIntent, GoalProposal,
                              IrmDelta, IrmNode, MeshNodeState, NcdsStatus)
+from achord_ncds.dispenser_protocol import Command, encode, FrameParser
 from achord_ncds.node import main, NcdsDriverNode
+from achord_ncds.pty_dispenser import PtyDispenser
+from achord_ncds.simulated_dispenser import SimulatedDispenser
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from irm_trail import add_trail, irm_of
@@ -203,6 +209,53 @@ def test_serial_line_lost_during_the_hold_withdraws_and_keeps_every_slot(harness
     assert len(h.own_claims(DropIntent.KIND_INTENT)) == 1
     assert h.own_claims(DropIntent.KIND_DROPPED) == []
     assert h.diag_value('drops_not_sent') == '1'
+
+
+class SlowFirstDrop(PtyDispenser):
+    """The simulated dispenser, answering its first DROP only after 1 s."""
+
+    def _run(self):
+        parser, delayed = FrameParser(), False
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._master], [], [], 0.05)
+            if not ready:
+                continue
+            for frame in parser.feed(os.read(self._master, 4096)):
+                out = encode(self.device.handle(frame))
+                if frame.code is Command.DROP and not delayed:
+                    delayed = True
+                    timer = threading.Timer(1.0, self._late, (out,))
+                    timer.daemon = True
+                    timer.start()
+                else:
+                    os.write(self._master, out)
+
+    def _late(self, out):
+        os.write(self._master, out)
+        self.late_reply_sent.set()
+
+
+def test_drop_answered_after_its_timeout_is_announced_all_the_same(harness_factory):
+    device = SlowFirstDrop(SimulatedDispenser(rng=random.Random(0)))
+    device.late_reply_sent = threading.Event()
+    device.start()
+    try:
+        h = harness_factory('late', [f'serial_port:={device.path}', 'reply_timeout_s:=0.3'])
+
+        def dropped():
+            h.sample(50.0, 15.0)
+            return bool(h.own_claims(DropIntent.KIND_DROPPED))
+        assert h.spin_until(dropped)
+        assert h.spin_until(device.late_reply_sent.is_set)
+        drops = device.device.counters['drops']
+        # Every radio the dispenser let fall is announced, the late one too.
+        assert h.spin_until(lambda: len(h.radios) == drops and len(
+            h.own_claims(DropIntent.KIND_DROPPED)) == drops)
+        assert {r.id for r in h.radios} == {f'spot1/radio{slot}' for slot in range(drops)}
+        assert h.spin_until(lambda: h.status and h.status[-1].drops == drops)
+        assert NcdsStatus.SLOT_EMPTY not in h.status[-1].slots[:drops]
+    finally:
+        device.stop()
 
 
 def delta_of(irm, origin):
