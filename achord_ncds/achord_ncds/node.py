@@ -63,7 +63,7 @@ class NcdsDriverNode(Node):
                           'goal_proposals': 0,
                           'status_requests': 0, 'status_syncs': 0, 'sync_errors': 0,
                           'send_failures': 0, 'stale_replies': 0, 'bottleneck_samples': 0,
-                          'link_down_samples': 0}
+                          'link_down_samples': 0, 'echoed_requests': 0}
         self._pose: tuple[float, float, float] | None = None  # x_m, y_m, received at (s)
         self._next_tag = 0
         self._status_tag: int | None = None
@@ -206,6 +206,11 @@ class NcdsDriverNode(Node):
                 reply = self._replies.get_nowait()
             except queue.Empty:
                 break
+            if not isinstance(reply.code, Reply):
+                # A request on the way in: the line echoes what the driver sends (half-duplex
+                # adapter); with its tag it would pass for the answer.
+                self._counters['echoed_requests'] += 1
+                continue
             tag = tag_of(reply)
             if tag is not None and tag == self._status_tag and reply.code is Reply.OK:
                 self._status_tag = None

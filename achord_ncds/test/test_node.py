@@ -258,6 +258,37 @@ def test_drop_answered_after_its_timeout_is_announced_all_the_same(harness_facto
         device.stop()
 
 
+class Echoing(PtyDispenser):
+    """A half-duplex line: the driver's own bytes come back ahead of the device's reply."""
+
+    def _run(self):
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._master], [], [], 0.05)
+            if ready:
+                data = os.read(self._master, 4096)
+                os.write(self._master, data + self.device.feed(data))
+
+
+def test_requests_echoed_by_the_line_are_not_taken_for_replies(harness_factory):
+    device = Echoing(SimulatedDispenser(rng=random.Random(0)))
+    device.start()
+    try:
+        h = harness_factory('echo', [f'serial_port:={device.path}'])
+
+        def dropped():
+            h.sample(50.0, 15.0)
+            return bool(h.own_claims(DropIntent.KIND_DROPPED)) or bool(
+                h.status and h.status[-1].empty)
+        assert h.spin_until(dropped)
+        assert len(h.own_claims(DropIntent.KIND_DROPPED)) == 1
+        assert h.spin_until(lambda: h.status and h.status[-1].drops == 1)
+        assert device.device.counters['drops'] == 1
+        assert h.status[-1].slots[0] == NcdsStatus.SLOT_USED and h.status[-1].remaining == 5
+        assert h.spin_until(lambda: h.diag_value('echoed_requests') not in (None, '0'))
+    finally:
+        device.stop()
+
+
 def delta_of(irm, origin):
     """Return a whole IRM as the IrmDelta message the robot's IRM server would publish."""
     msg = delta_to_msg(irm.delta_since(0), CommsThresholds(), Time(), 'map')
