@@ -153,13 +153,13 @@ class NcdsDriverNode(Node):
             self._counters['rejected_poses'] += 1
             self.get_logger().warning(f'pose rejected: {error}', throttle_duration_sec=5.0)
             return
-        self._pose = (x_m, y_m, self._now_s())
         try:
             actions = self._scheduler.observe_pose(x_m, y_m)
         except ValueError as error:
             self._counters['rejected_poses'] += 1
             self.get_logger().warning(f'pose rejected: {error}', throttle_duration_sec=5.0)
             return
+        self._pose = (x_m, y_m, self._now_s())  # a rejected pose leaves the last good one
         self._execute(actions)
 
     def _on_bottleneck(self, msg: BottleneckSnrArray) -> None:

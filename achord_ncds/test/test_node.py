@@ -1,5 +1,6 @@
 """The ncds_driver node with real rclpy and the simulated dispenser on a real pty."""
 
+import math
 import os
 import random
 import select
@@ -419,6 +420,23 @@ def test_bottleneck_without_this_robot_or_pose_in_another_frame_is_counted(harne
             h.diag_value('rejected_poses') not in (None, '0')
     assert h.spin_until(counted)
     assert h.own_claims(DropIntent.KIND_INTENT) == []
+
+
+def test_non_finite_pose_is_rejected_and_the_last_good_pose_still_decides(harness_factory):
+    h = harness_factory('nan_pose')
+
+    def announced():
+        h.pose(50.0)
+        h.spin_until(lambda: False, 0.02)
+        h.pose(math.nan)
+        h.spin_until(lambda: h.diag_value('rejected_poses') not in (None, '0'))
+        h.snr_pub.publish(BottleneckSnrArray(robots=[BottleneckSnr(node_id='spot1',
+                                                                   snr_db=15.0)]))
+        return bool(h.own_claims(DropIntent.KIND_INTENT))
+    assert h.spin_until(announced)
+    assert h.own_claims(DropIntent.KIND_INTENT)[0].position.x == 50.0
+    assert h.spin_until(lambda: h.diag_value('bottleneck_samples') not in (None, '0'))
+    assert h.diag_value('no_own_bottleneck') == '0'
 
 
 def test_every_scheduler_phase_has_its_message_constant_of_the_same_name():
