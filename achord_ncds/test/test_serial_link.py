@@ -96,3 +96,34 @@ def test_closing_twice_is_harmless(served):
     link.close()
     server.stop()
     assert not link.link_up
+
+
+def test_a_line_that_went_away_is_reopened_when_the_device_is_back(tmp_path):
+    # A udev-style symlink (/dev/serial/by-id/...) pointing at a pty: unplug, then replug.
+    path = str(tmp_path / 'ttyDISPENSER')
+    first = PtyDispenser(SimulatedDispenser(rng=random.Random(0)))
+    first.start()
+    os.symlink(first.path, path)
+    frames = queue.Queue()
+    link = SerialLink(path, baud=115200, on_frame=frames.put, reopen_s=0.05)
+    link.open()
+    link.start()
+    second = PtyDispenser(SimulatedDispenser(rng=random.Random(0)))
+    try:
+        first.stop()
+        deadline = time.monotonic() + TIMEOUT_S
+        while link.link_up and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not link.link_up and link.counters['read_errors'] == 1
+        assert link.send(request(Command.STATUS, tag=1)) is False
+        second.start()
+        os.remove(path)
+        os.symlink(second.path, path)
+        while not link.link_up and time.monotonic() < deadline + TIMEOUT_S:
+            time.sleep(0.01)
+        assert link.link_up and link.counters['reopens'] == 1
+        assert link.send(request(Command.STATUS, tag=2))
+        assert _get(frames) == reply(Reply.OK, tag=2, data=bytes(6))
+    finally:
+        link.close()
+        second.stop()
