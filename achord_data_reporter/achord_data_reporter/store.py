@@ -191,7 +191,11 @@ def _with_crc(table: str, rows: Iterable[Sequence[Any]]) -> list[tuple]:
 
 def _intact(table: str, row: Sequence[Any]) -> bool:
     """Return whether a row read back (crc last) matches its checksum (-1: written without)."""
-    return row[-1] == -1 or row[-1] == row_crc(table, row[:-1])
+    try:
+        crc = row_crc(table, row[:-1])
+    except (TypeError, ValueError):
+        return False  # a value of another type than its column (a damaged record header)
+    return row[-1] == -1 or row[-1] == crc
 
 
 _SEND_TABLES = ('next_seq', 'send_queue', 'send_skip')

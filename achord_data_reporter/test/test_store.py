@@ -140,6 +140,37 @@ def test_corrupt_file_is_moved_aside_with_a_timestamp_not_deleted(tmp_path, cont
         assert open(aside, 'rb').read() == content
 
 
+@pytest.mark.parametrize('damage', [
+    "UPDATE next_seq SET next_seq = 'x9' WHERE topic = 'u'",  # text in an INTEGER column
+    "UPDATE send_queue SET payload = 'text' WHERE seq = 1",  # text in the BLOB column
+])
+def test_a_value_of_the_wrong_type_moves_the_file_aside_and_keeps_the_other_rows(
+        tmp_path, damage):
+    # A damaged record header can change a value's storage class; quick_check does not
+    # look at values, so the row's checksum is what finds it.
+    path = tmp_path / 'typed.sqlite3'
+    good = Store(str(path))
+    good.stage_next_seq('t', 9)
+    good.stage_next_seq('u', 3)
+    good.stage_enqueue(('base', 'u', 1, 0, 3, 5.0, b'abc'))
+    good.stage_enqueue(('base', 'u', 2, 0, 3, 6.0, b'def'))
+    good.close()
+    with sqlite3.connect(path) as db:
+        db.execute(damage)
+    db.close()
+    logs = []
+    s = Store(str(path), log=logs.append)
+    assert s.moved_aside and os.path.exists(s.moved_aside)
+    assert s.salvage is not None and s.salvage.lost_rows == 1, s.salvage
+    assert 'moved it to' in logs[0]
+    # The sending side was damaged: a new epoch, the intact queued messages renumbered.
+    assert not s.salvage.epoch_kept
+    queued = [row[:3] for row in s.load().queue]
+    assert queued == ([('base', 'u', 1)] if 'payload' in damage else
+                      [('base', 'u', 1), ('base', 'u', 2)])
+    s.close()
+
+
 def test_second_node_on_the_same_file_is_a_clear_error(tmp_path):
     path = str(tmp_path / 'l.sqlite3')
     first = Store(path)
