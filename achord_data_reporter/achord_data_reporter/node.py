@@ -159,7 +159,8 @@ class DataReporterNode(Node):
 
     def _read_config(self) -> ReporterConfig:
         values = declare_all(self, BASE_SPECS)
-        for name in values['topic_names']:
+        # Each listed name once (build_config refuses a name listed twice, naming it).
+        for name in dict.fromkeys(values['topic_names']):
             if not isinstance(name, str) or not name:
                 raise ParameterError(f"parameter 'topic_names' has an empty name: "
                                      f"{values['topic_names']!r}")

@@ -237,6 +237,13 @@ def test_wrong_parameter_stops_start_up_naming_it(context, tmp_path):
             'topics.a.max_messages:=10']))
 
 
+def test_a_topic_listed_twice_stops_start_up_naming_topic_names(context, tmp_path):
+    with pytest.raises(ParameterError, match="'topic_names' = .* lists a topic twice"):
+        DataReporterNode(context=context, cli_args=_args('/dr_twice', [
+            'robot_id:=spot1', f'store_dir:={tmp_path}', 'topic_names:=[a,a]',
+            'allow_unauthenticated:=true', 'topics.a.type:=std_msgs/msg/String']))
+
+
 def test_topic_qos_overrides_reach_the_local_subscription(context, tmp_path):
     w = Wired(context, tmp_path, extra=['topics.chatter.qos.depth:=500'])
     try:
