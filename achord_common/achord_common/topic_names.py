@@ -13,13 +13,24 @@ from typing import Any, Iterable, Protocol
 
 from achord_common.param_spec import ParameterError
 
-_TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
+_TOKEN = r'(?:[A-Za-z_]|\{node\})(?:[A-Za-z0-9_]|\{node\})*'
+#: A relative (or private, `~/...`) topic name rcl accepts: tokens of letters, digits and _
+#: (none starting with a digit; `{node}` may stand in one) separated by single slashes.
+TOPIC_NAME = re.compile(rf'^~$|^(?:~/)?{_TOKEN}(?:/{_TOKEN})*$')
 #: A full ROS type name, `package/msg/Name`.
 TYPE_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Z][A-Za-z0-9]*$')
 
 
 def _fail(name: str, value: Any, why: str) -> ParameterError:
     return ParameterError(f"parameter '{name}' = {value!r} {why}")
+
+
+def check_topic_name(name: str, value: str) -> None:
+    """Refuse a local topic name that rcl would refuse when the endpoint is created."""
+    if not TOPIC_NAME.match(value):
+        raise _fail(name, value, 'is not a valid relative ROS topic name (tokens of letters, '
+                                 'digits and _, none starting with a digit, separated by '
+                                 'single slashes)')
 
 
 def check_name_template(name: str, value: str) -> None:
@@ -29,7 +40,7 @@ def check_name_template(name: str, value: str) -> None:
     except (KeyError, IndexError, ValueError) as error:
         raise _fail(name, value, f'is not a valid name template ({error}); use {{source}} '
                                  'and {topic}') from None
-    if not _TOPIC.match(rendered) or '//' in rendered or rendered.endswith('/'):
+    if not TOPIC_NAME.match(rendered):
         raise _fail(name, value, 'does not give a valid ROS topic name')
 
 

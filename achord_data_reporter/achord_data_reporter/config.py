@@ -18,10 +18,9 @@ from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
 from achord_common.team_key import KEY_SPECS
 from achord_common.topic_names import (check_name_template, check_read_and_republished,
-                                       TYPE_NAME)
+                                       check_topic_name, TYPE_NAME)
 
 _ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
-_TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
 RELIABLE_CLASSES = ('key', 'mission-critical')
 
 BASE_SPECS = (
@@ -293,8 +292,7 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
                 raise _fail(p + bound, v[bound], 'is not allowed: mission-critical data is '
                                                  'never shed (set it to 0)')
     local_topic = v['local_topic'] or name
-    if not _TOPIC.match(local_topic):
-        raise _fail(p + 'local_topic', local_topic, 'is not a valid topic name')
+    check_topic_name(p + 'local_topic', local_topic)
     remote_topic = v['remote_topic'] or base['remote_topic_default']
     check_name_template(p + 'remote_topic', remote_topic)
     overrides = tuple((f, v[f'qos.{f}']) for f in ('reliability', 'durability', 'history', 'depth')

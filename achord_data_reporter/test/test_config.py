@@ -34,10 +34,23 @@ def test_defaults_give_a_key_topic_with_bzip2_republished_per_source():
     ('remote_topic', '{robot}/map', 'is not a valid name template'),
     ('remote_topic', 'map', 'would loop'),
     ('qos.history', 'keep_some', "'topics.map.qos.history' = 'keep_some'"),
+    # Names rcl refuses when the endpoint is created (it used to be a traceback then).
+    ('local_topic', 'a//b', "'topics.map.local_topic' = 'a//b' is not a valid"),
+    ('local_topic', 'a/', "'topics.map.local_topic' = 'a/' is not a valid"),
+    ('local_topic', 'a~b', "'topics.map.local_topic' = 'a~b' is not a valid"),
+    ('local_topic', 'maps/1', "'topics.map.local_topic' = 'maps/1' is not a valid"),
+    ('local_topic', '{foo}/map', "'topics.map.local_topic' = '{foo}/map' is not a valid"),
+    ('remote_topic', '{source}/a~b', 'does not give a valid ROS topic name'),
+    ('remote_topic', '{source}/2d', 'does not give a valid ROS topic name'),
 ])
 def test_wrong_topic_parameter_is_named(key, value, needle):
     with pytest.raises(ParameterError, match=needle.replace('(', r'\(').replace('.', r'\.')):
         build_config(_values(**{key: value}))
+
+
+@pytest.mark.parametrize('name', ['~/map', 'robot_map', '{node}/map', 'a/b_2/_c'])
+def test_valid_local_topic_names_are_taken(name):
+    assert build_config(_values(local_topic=name)).topic('map').local_topic == name
 
 
 def test_mission_critical_data_cannot_be_bounded():
