@@ -20,7 +20,9 @@ from achord_common.team_key import KEY_SPECS
 from achord_common.topic_names import (check_name_template, check_read_and_republished,
                                        check_topic_name, TYPE_NAME)
 
-_ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+#: A shared topic's name (`topic_names`, and the topic an Envelope or Ack names).
+SHARED_TOPIC = re.compile(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$')
 RELIABLE_CLASSES = ('key', 'mission-critical')
 
 BASE_SPECS = (
@@ -215,7 +217,7 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
     """Validate every declared value and build the config; raise ParameterError naming one."""
     base = {spec.name: spec.check(values.get(spec.name, spec.default)) for spec in BASE_SPECS}
     robot_id = base['robot_id']
-    if not _ROBOT_ID.match(robot_id):
+    if not ROBOT_ID.match(robot_id):
         raise _fail('robot_id', robot_id, 'must be set to a robot id such as "spot1" '
                                           '(a letter, then letters, digits or _)')
     if not base['min_rto_s'] <= base['initial_rto_s'] <= base['max_rto_s']:
@@ -269,7 +271,7 @@ def build_config(values: Mapping[str, Any], *, node_name: str = 'data_reporter'
 
 def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
                   ) -> TopicConfig:
-    if not re.match(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$', name):
+    if not SHARED_TOPIC.match(name):
         raise _fail('topic_names', name, 'is not a valid topic name (letters, digits, _ and /)')
     p = f'topics.{name}.'
     v = {spec.name[len(p):]: spec.check(values.get(spec.name, spec.default))
@@ -279,7 +281,7 @@ def _topic_config(name: str, values: Mapping[str, Any], base: Mapping[str, Any]
                                            'std_msgs/msg/String')
     data_class = DataClass.parse(v['data_class'])
     for dest in v['destinations']:
-        if not _ROBOT_ID.match(dest):
+        if not ROBOT_ID.match(dest):
             raise _fail(p + 'destinations', v['destinations'], f'has an invalid robot id {dest!r}')
         if dest == base['robot_id']:
             raise _fail(p + 'destinations', v['destinations'],

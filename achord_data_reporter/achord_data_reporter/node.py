@@ -77,7 +77,7 @@ HEALTH_RULES = (
     Rule('floor_advances', Level.WARN, 'floor advances (data the source no longer has)'),
     *(Rule(name, Level.WARN) for name in (
         'acks_other_epoch', 'acks_unknown_queue', 'decompress_failed', 'bad_codec',
-        'bad_data_class', 'out_of_window', 'invalid_seq', 'unknown_type',
+        'bad_data_class', 'out_of_window', 'invalid_seq', 'invalid_names', 'unknown_type',
         'unconfigured_topic')),
 )
 

@@ -27,7 +27,7 @@ from achord_common.team_key import TeamKeys
 from achord_data_reporter.ack_batcher import AckBatcher
 from achord_data_reporter.ack_ranges import encode_ranges, SeqRangeSet
 from achord_data_reporter.buffer_metrics import DrainRateMeter, eta_s
-from achord_data_reporter.config import ReporterConfig, TopicConfig
+from achord_data_reporter.config import ReporterConfig, ROBOT_ID, SHARED_TOPIC, TopicConfig
 from achord_data_reporter.envelope_auth import Check, EndToEndAuth
 from achord_data_reporter.local_replay_filter import Identity, LocalReplayFilter
 from achord_data_reporter.pacing import LinkPacer
@@ -258,17 +258,25 @@ class Reporter:
 
     def check_envelope(self, env: EnvelopeData) -> bool:
         """
-        Return whether an Envelope is authentic (always, running open); count every refusal.
+        Return whether an Envelope is authentic and well named; count every refusal.
 
-        Nothing of an Envelope that fails here touches any state: no stream, no epoch, no
-        floor, no republisher.
+        Running open every Envelope is authentic. Well named: its source is a robot id and
+        its topic a shared topic's name, as the configuration allows them. Nothing of an
+        Envelope that fails here touches any state: no stream, no epoch, no floor, no
+        republisher.
         """
         check = self.auth.check_envelope(env)
-        if check is Check.VALID or check is Check.OPEN:
-            return True
         if check is Check.VALID_PREVIOUS_KEY:
             self.counters.inc('envelopes_previous_key')
-            return True
+        if check in (Check.VALID, Check.OPEN, Check.VALID_PREVIOUS_KEY):
+            if ROBOT_ID.match(env.source) and SHARED_TOPIC.match(env.topic):
+                return True
+            # Its republish topic would be no valid name (or, with no source, an absolute one).
+            self.counters.inc('invalid_names')
+            self._log_once('invalid_names', f'Envelope from {env.source!r} on {env.topic!r} '
+                           'dropped: not a robot id and a topic name (later ones are counted '
+                           'as invalid_names)')
+            return False
         name = 'envelopes_unauthenticated' if check is Check.MISSING else 'envelopes_bad_auth'
         self.counters.inc(name)
         self._log_once(f'{name}:{env.source}:{env.topic}',

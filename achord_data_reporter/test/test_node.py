@@ -179,6 +179,30 @@ def test_envelopes_for_another_robot_and_bad_payloads_are_counted(context, tmp_p
         w.close()
 
 
+def test_envelopes_with_names_no_topic_can_take_are_counted_not_fatal(context, tmp_path):
+    w = Wired(context, tmp_path)
+    try:
+        pub = w.probe.create_publisher(Envelope, 'base/achord/inbox', qos.TRANSPORT)
+        # Authentic, but its source or topic would render no valid republish topic name
+        # (or, with an empty source, an absolute one outside the namespace).
+        bad = [_signed(tmp_path, EnvelopeData(source, 'base', topic, 'std_msgs/msg/String',
+                                              1, 1, 0, 8, b'\0\1\0\0\1\0\0\0', 0.0, 5, 1))
+               for source, topic in (('spot1', 'bad name'), ('spot1', 'a//b'),
+                                     ('x y', 'chatter'), ('', 'chatter'), ('spot1', ''))]
+        counters = w.base.core.counters
+
+        def counted():
+            for env in bad:
+                pub.publish(env)
+            return counters['invalid_names'] >= len(bad)
+        assert _spin_until(w.executor, counted)
+        assert counters['delivered'] == 0 and not w.base._republishers
+        w.chatter.publish(String(data='still running'))
+        assert _spin_until(w.executor, lambda: w.got['chatter'] == ['still running'])
+    finally:
+        w.close()
+
+
 def test_forged_and_unsigned_envelopes_are_rejected_and_raise_an_error(context, tmp_path):
     w = Wired(context, tmp_path)
     try:
