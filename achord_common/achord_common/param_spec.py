@@ -49,6 +49,9 @@ class ParamSpec:
                         f'type {type(item).__name__}, expected a list of {item_type.__name__}')
         if isinstance(value, float) and math.isnan(value):
             raise ParameterError(f"parameter '{self.name}' is NaN, expected a number")
+        if isinstance(value, float) and math.isinf(value):
+            # As the descriptor: its open bounds are +-1e308 (rclpy refuses inf by them).
+            raise ParameterError(f"parameter '{self.name}' = {value!r} is not a finite number")
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             low = -math.inf if self.minimum is None else self.minimum
             high = math.inf if self.maximum is None else self.maximum

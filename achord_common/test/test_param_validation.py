@@ -41,6 +41,8 @@ def test_good_parameter_file_gives_typed_values(tmp_path):
     ('rate_bytes_per_s: 5', "parameter 'rate_bytes_per_s' = 5 has type int, expected float"),
     ('rate_bytes_per_s: 0.0', "parameter 'rate_bytes_per_s' = 0.0 is out of range 1..inf"),
     ('codec: rar', "parameter 'codec' = 'rar' is not one of: none, bzip2, zlib, lzma"),
+    # rclpy refuses it by the descriptor's range (+-1e308); the message says why.
+    ('rate_bytes_per_s: .inf', "parameter 'rate_bytes_per_s' = inf is not a finite number"),
 ])
 def test_bad_parameter_file_is_rejected_naming_the_parameter(tmp_path, line, message):
     with pytest.raises(ParameterError) as raised:
@@ -53,3 +55,8 @@ def test_descriptor_is_read_only_with_range():
     desc = descriptor(SPECS[1])
     assert desc.read_only
     assert (desc.integer_range[0].from_value, desc.integer_range[0].to_value) == (1, 65535)
+
+
+def test_check_refuses_what_the_descriptor_refuses():
+    with pytest.raises(ParameterError, match="'rate_bytes_per_s' = inf is not a finite number"):
+        SPECS[2].check(float('inf'))
