@@ -37,7 +37,8 @@ from achord_data_reporter.reorder import ReceiveStream, Verdict
 from achord_data_reporter.rtt_estimator import RttEstimator
 from achord_data_reporter.send_queue import Outgoing, QueueBounds, SendQueue, SkipMarker
 from achord_data_reporter.sequencing import SequenceCounter
-from achord_data_reporter.store import new_epoch, Store, StoreError, StoreState
+from achord_data_reporter.store import (MAX_STORED_INT, new_epoch, Store, StoreError,
+                                        StoreState)
 
 # Bytes an Envelope adds around its payload on the way (names, numbers, CDR framing).
 ENVELOPE_OVERHEAD_BYTES = 96
@@ -258,25 +259,33 @@ class Reporter:
 
     def check_envelope(self, env: EnvelopeData) -> bool:
         """
-        Return whether an Envelope is authentic and well named; count every refusal.
+        Return whether an Envelope is authentic and well formed; count every refusal.
 
-        Running open every Envelope is authentic. Well named: its source is a robot id and
-        its topic a shared topic's name, as the configuration allows them. Nothing of an
-        Envelope that fails here touches any state: no stream, no epoch, no floor, no
-        republisher.
+        Running open every Envelope is authentic. Well formed: its source is a robot id,
+        its topic a shared topic's name, as the configuration allows them, and its seq, epoch
+        and floor numbers a store can hold. Nothing of an Envelope that fails here touches
+        any state: no stream, no epoch, no floor, no republisher.
         """
         check = self.auth.check_envelope(env)
         if check is Check.VALID_PREVIOUS_KEY:
             self.counters.inc('envelopes_previous_key')
         if check in (Check.VALID, Check.OPEN, Check.VALID_PREVIOUS_KEY):
-            if ROBOT_ID.match(env.source) and SHARED_TOPIC.match(env.topic):
-                return True
-            # Its republish topic would be no valid name (or, with no source, an absolute one).
-            self.counters.inc('invalid_names')
-            self._log_once('invalid_names', f'Envelope from {env.source!r} on {env.topic!r} '
-                           'dropped: not a robot id and a topic name (later ones are counted '
-                           'as invalid_names)')
-            return False
+            if not (ROBOT_ID.match(env.source) and SHARED_TOPIC.match(env.topic)):
+                # Its republish topic would be no valid name (with no source, an absolute one).
+                self.counters.inc('invalid_names')
+                self._log_once('invalid_names', f'Envelope from {env.source!r} on '
+                               f'{env.topic!r} dropped: not a robot id and a topic name (later '
+                               'ones are counted as invalid_names)')
+                return False
+            if max(env.seq, env.epoch, env.floor) > MAX_STORED_INT:
+                # No store numbers that high, and committing it would fail at every tick.
+                self.counters.inc('invalid_seq')
+                self._log_once(f'invalid_seq:{env.source}:{env.topic}',
+                               f'Envelope from {env.source!r} on {env.topic!r} dropped: seq '
+                               f'{env.seq}, epoch {env.epoch} or floor {env.floor} is above '
+                               f'{MAX_STORED_INT} (later ones are counted as invalid_seq)')
+                return False
+            return True
         name = 'envelopes_unauthenticated' if check is Check.MISSING else 'envelopes_bad_auth'
         self.counters.inc(name)
         self._log_once(f'{name}:{env.source}:{env.topic}',

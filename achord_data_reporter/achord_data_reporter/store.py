@@ -38,6 +38,8 @@ from achord_data_reporter.ack_ranges import decode_ranges
 from achord_data_reporter.store_salvage import Column, salvage, Table
 
 SCHEMA_VERSION = '3'
+#: Largest integer a store holds (SQLite's signed 64 bits); a message's uint64 fields may pass it.
+MAX_STORED_INT = 2**63 - 1
 
 # Every row carries a CRC-32 of its other columns (`row_crc`): SQLite checks its b-trees,
 # not the bytes of a value, so a damaged payload would otherwise read back as a good one.

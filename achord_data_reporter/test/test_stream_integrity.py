@@ -211,3 +211,20 @@ def test_epochs_only_move_forward_and_floors_never_pass_the_seq(envelopes):
         assert stream.state.received.cumulative <= bound[stream.epoch]
     assert r.counters['inconsistent_floor'] == sum(
         1 for _, seq, floor, skip in envelopes if floor > seq + (1 if skip else 0))
+
+
+def test_numbers_beyond_what_a_store_holds_are_refused_and_the_store_keeps_working(clock):
+    # Running open (or from a peer of another build), an Envelope's uint64 fields can exceed
+    # the stores' signed 64-bit integers: committing one failed at every later tick.
+    pair = Pair(clock)
+    big = 2**63
+    bad = [_forged(2**64 - 1, 1, 1),  # a new stream's epoch
+           replace(_forged(5, big, 1), raw_size=0, payload=b''),  # a skip marker's seq
+           _forged(5, big + 5, big + 5)]  # a floor (a stream advanced to it)
+    for env in bad:
+        pair.receiver.on_envelope(env, clock())
+    assert pair.receiver.counters['invalid_seq'] == len(bad)
+    _publish(pair, 'map', 20)
+    pair.run(2.0)
+    _assert_exact(pair, 'map', 20)
+    assert pair.sender.buffer_status(clock()).total_messages == 0
