@@ -396,6 +396,7 @@ class Store:
         held = [row for row in rows['recv_held'] if row[:2] in streams]
         lost += len(rows['recv_held']) - len(held)
         rows.update(send_queue=queue, recv_state=recv, recv_held=held)
+        salvaged = sum(len(r) for r in rows.values())
         epoch = meta.get('epoch', '')
         damaged = len(queue) != len(found.rows['send_queue']) or any(
             found.lost[t] or t not in found.complete for t in _SEND_TABLES)
@@ -407,7 +408,7 @@ class Store:
             epoch = str(new_epoch())
         rows['meta'] = _with_crc('meta', [('epoch', epoch)])
         self.salvage = SalvageSummary(
-            salvaged_rows=sum(len(r) for r in rows.values()), lost_rows=lost,
+            salvaged_rows=salvaged + int(keep), lost_rows=lost,  # and the epoch, if kept
             unreadable_pages=found.unreadable_pages, queued_messages=len(queue),
             epoch_kept=keep)
         return rows

@@ -171,6 +171,16 @@ def test_a_value_of_the_wrong_type_moves_the_file_aside_and_keeps_the_other_rows
     s.close()
 
 
+def test_a_file_with_no_intact_row_reports_nothing_salvaged(tmp_path):
+    path = tmp_path / 'noise.sqlite3'
+    path.write_bytes(b'SQLite format 3\0' + bytes(range(256)) * 16)
+    s = Store(str(path))
+    assert s.moved_aside and s.salvage is not None
+    # The fresh store's own new epoch is no salvaged row.
+    assert (s.salvage.salvaged_rows, s.salvage.epoch_kept) == (0, False), s.salvage
+    s.close()
+
+
 def test_second_node_on_the_same_file_is_a_clear_error(tmp_path):
     path = str(tmp_path / 'l.sqlite3')
     first = Store(path)
