@@ -8,6 +8,7 @@ from typing import Callable, MutableMapping, Sequence
 
 import rclpy
 from rclpy.event_handler import EventHandler
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.executors import (Executor, ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
 from rclpy.node import Node
@@ -20,6 +21,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              *, threads: int = 1) -> int:
     """
     Create a node, spin it until shutdown, and turn a bad parameter into exit code 2.
+
+    So is a command line rcl cannot parse (a malformed `-p` rule, a missing params file).
 
     Parameter-file entries the node did not declare are errors too (a typo must not pass).
 
@@ -135,7 +138,11 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
     warning = confine_discovery(os.environ)
     if warning:
         print(f'warning: {warning}', file=sys.stderr)
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as error:  # a malformed -p rule or --params-file: rcl names it
+        print(f'error: {error}', file=sys.stderr)
+        return 2
     nodes: list[Node] = []
     warn_only = files_have_wildcards(sys.argv if args is None else args)
     try:
