@@ -569,10 +569,11 @@ class Reporter:
         if ack.destination != self.robot_id:
             self.counters.inc('acks_not_for_us')
             return
-        if ack.epoch > self.epoch and self.auth.enabled:
+        if self.epoch < ack.epoch < MAX_STORED_INT and self.auth.enabled:
             # The receiver follows an epoch of ours newer than this store's (made while the
             # clock was behind, or restored from an old copy): move past it, so it starts a
-            # fresh stream from our floor instead of dropping everything as stale.
+            # fresh stream from our floor instead of dropping everything as stale. (No store
+            # holds an epoch past MAX_STORED_INT: such an Ack is of another epoch.)
             self._move_epoch_past(ack.epoch, f'{ack.source!r} acknowledges {ack.topic!r} '
                                   f'of epoch {ack.epoch}, newer than this store\'s')
             return

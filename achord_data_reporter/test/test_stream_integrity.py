@@ -228,3 +228,16 @@ def test_numbers_beyond_what_a_store_holds_are_refused_and_the_store_keeps_worki
     pair.run(2.0)
     _assert_exact(pair, 'map', 20)
     assert pair.sender.buffer_status(clock()).total_messages == 0
+
+
+def test_an_authentic_ack_of_an_epoch_no_store_holds_is_ignored(clock):
+    # A keyed peer of another build acknowledging epoch 2^64-1: moving past it would give
+    # this store an epoch SQLite cannot hold, and every later commit would fail.
+    pair = Pair(clock, keys=KEYED)
+    _publish(pair, 'map', 4)
+    epoch = pair.sender.epoch
+    ack = AckData('base', 'spot1', 'map', 0, (), 0.0, 2**64 - 1)
+    pair.sender.on_ack(replace(ack, auth=EndToEndAuth(TeamKeys(KEY)).sign_ack(ack)), clock())
+    assert pair.sender.counters['acks_other_epoch'] == 1 and pair.sender.epoch == epoch
+    pair.run(3.0)
+    _assert_exact(pair, 'map', 4)
