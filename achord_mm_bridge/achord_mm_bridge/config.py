@@ -19,7 +19,7 @@ from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 from achord_common.team_key import KEY_SPECS
 from achord_common.topic_names import (check_name_template, check_read_and_republished,
-                                       TYPE_NAME)
+                                       check_topic_name, TOPIC_NAME, TYPE_NAME)
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.aead import CIPHERS, OVERHEAD_BYTES as AEAD_OVERHEAD_BYTES
@@ -31,7 +31,6 @@ from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.token_bucket import Allocation
 
 ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
-_TOPIC = re.compile(r'^[A-Za-z~{][A-Za-z0-9_/{}~]*$')
 _HOST = re.compile(r'^[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?$')
 CODEC_CHOICES = tuple(codecs.NAMES)
 SECURITY_CHOICES = ('hmac', 'aead')
@@ -332,8 +331,7 @@ def _time_sensitive(name: str, tv: Mapping[str, Any], robot_id: str) -> TimeSens
     if len(set(destinations)) != len(destinations):
         raise _fail(p + 'destinations', destinations, 'lists a robot twice')
     local_topic = tv[p + 'local_topic'] or name
-    if not _TOPIC.match(local_topic):
-        raise _fail(p + 'local_topic', local_topic, 'is not a valid topic name')
+    check_topic_name(p + 'local_topic' if tv[p + 'local_topic'] else 'topic_names', local_topic)
     check_name_template(p + 'remote_topic', tv[p + 'remote_topic'])
     return TimeSensitiveConfig(name=name, type_name=tv[p + 'type'],
                                destinations=tuple(destinations), local_topic=local_topic,
@@ -424,7 +422,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
     if len(set(names)) != len(names):
         raise _fail('topic_names', names, 'lists a topic twice')
     for name in names:
-        if not _TOPIC.match(name) or name == ACK_TOPIC:
+        if not TOPIC_NAME.match(name) or name == ACK_TOPIC:
             raise _fail('topic_names', names, f"has '{name}', which is not a shared topic name")
         p = f'topics.{name}.'
         tv = {s.name: s.check(values.get(s.name, s.default)) for s in topic_specs(name)}

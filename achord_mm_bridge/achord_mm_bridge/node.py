@@ -32,10 +32,7 @@ from achord_common.type_loader import load_topic_type
 from achord_msgs.msg import Ack, Envelope, LinkStatus, PeerAnnouncement
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.exceptions import InvalidTopicNameException
-from rclpy.expand_topic_name import expand_topic_name
 from rclpy.node import Node
-from rclpy.validate_full_topic_name import validate_full_topic_name
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.aead import AeadSealer
@@ -88,7 +85,6 @@ class BridgeNode(Node):
             specs += topic_specs(name)
         self.config: BridgeConfig = build_config(values, epoch=time.time_ns())
         cfg = self.config
-        self._check_time_sensitive_names(values)
         #: Largest message this bridge carries (entrypoint.check_message_limits).
         self.carries_up_to_bytes = cfg.max_message_bytes
         keys = require_key({'key_file': cfg.key_file,
@@ -234,25 +230,6 @@ class BridgeNode(Node):
                 "(the data_reporter's max_message_bytes must not exceed the bridge's)",
                 throttle_duration_sec=LOG_THROTTLE_S)
         return result
-
-    def _check_time_sensitive_names(self, values: dict) -> None:
-        """Refuse at start-up a topic rclpy would refuse when its endpoint is made."""
-        for topic in self.config.time_sensitive:
-            p = f'topics.{topic.name}.'
-            names = [(p + 'local_topic' if values[p + 'local_topic'] else 'topic_names',
-                      values[p + 'local_topic'] or topic.name, topic.local_topic)
-                     ] if topic.destinations else []
-            names.append((p + 'remote_topic', values[p + 'remote_topic'],
-                          topic.republish_name(self.config.robot_id)))
-            for parameter, value, name in names:
-                try:
-                    validate_full_topic_name(expand_topic_name(
-                        name, self.get_name(), self.get_namespace()))
-                except (InvalidTopicNameException, ValueError) as error:
-                    # The republisher is made at the first arrival: that sample would crash.
-                    raise ParameterError(
-                        f"parameter '{parameter}' = {value!r} gives the topic {name!r}, "
-                        f'which ROS refuses: {error}') from None
 
     def _time_sensitive_endpoints(self, opts) -> None:
         """Load every time-sensitive type; read those this robot sends (best effort, raw)."""

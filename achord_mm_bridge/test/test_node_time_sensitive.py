@@ -143,11 +143,12 @@ def test_an_unknown_time_sensitive_type_stops_the_node_naming_the_parameter(ctx,
     ('pose', {'topics.pose.local_topic': 'pose/'}, r"'topics\.pose\.local_topic' = 'pose/'"),
     ('pose', {'topics.pose.local_topic': 'a//b'}, r"'topics\.pose\.local_topic' = 'a//b'"),
     ('pose', {'topics.pose.local_topic': '{x}'}, r"'topics\.pose\.local_topic' = '\{x\}'"),
-    ('a/1b', {}, r"'topic_names' = 'a/1b' gives the topic 'a/1b'"),
-    # Republished: the publisher, made at the first arrival, raised in the executor.
-    ('a/1b', {'topics.a/1b.local_topic': 'pose'},
-     r"'topics\.a/1b\.remote_topic' = '\{source\}/\{topic\}' gives the topic "
-     r"'tsname/a/1b', which ROS refuses"),
+    # Republished as tsname/a/1b: the publisher, made at the first arrival, raised in the
+    # executor; the topic name is refused before.
+    ('a/1b', {}, r"'topic_names' = \['a/1b'\] has 'a/1b'"),
+    ('a/1b', {'topics.a/1b.local_topic': 'pose'}, r"'topic_names' = \['a/1b'\] has 'a/1b'"),
+    ('pose', {'topics.pose.remote_topic': '{source}/{topic}~'},
+     r"'topics\.pose\.remote_topic' = '\{source\}/\{topic\}~' does not give a valid"),
 ])
 def test_a_topic_name_ros_refuses_stops_the_node_naming_the_parameter(
         ctx, key_file, name, extra, message):
