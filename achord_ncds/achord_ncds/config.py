@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import Any, Mapping
 
 from achord_common.param_spec import check_all, ParameterError, ParamSpec
@@ -134,9 +133,7 @@ def build_config(values: Mapping[str, Any]) -> NodeConfig:
         raise ParameterError("parameter 'robot_id' is empty, expected a robot id such as spot1")
     if not v['frame_id'].strip():
         raise ParameterError("parameter 'frame_id' is empty, expected the map frame such as map")
-    for name in ('base_x_m', 'base_y_m'):
-        if not math.isfinite(v[name]):
-            raise ParameterError(f"parameter '{name}' = {v[name]!r}, expected a finite number")
+    # (inf and NaN are refused by check_all, as by the descriptors)
     if v['baud'] not in BAUD_RATES:
         raise ParameterError(f"parameter 'baud' = {v['baud']} is not one of: "
                              f"{', '.join(str(b) for b in BAUD_RATES)}")
