@@ -35,7 +35,7 @@ import zlib
 
 from achord_common.payload_codec import CodecError, decompress
 from achord_data_reporter.ack_ranges import decode_ranges
-from achord_data_reporter.store_salvage import Column, salvage, Table
+from achord_data_reporter.store_salvage import Column, conform, salvage, Table
 
 SCHEMA_VERSION = '3'
 #: Largest integer a store holds (SQLite's signed 64 bits); a message's uint64 fields may pass it.
@@ -192,7 +192,14 @@ def _with_crc(table: str, rows: Iterable[Sequence[Any]]) -> list[tuple]:
 
 
 def _intact(table: str, row: Sequence[Any]) -> bool:
-    """Return whether a row read back (crc last) matches its checksum (-1: written without)."""
+    """
+    Return whether a row read back (crc last) matches its checksum (-1: written without).
+
+    Every value must also be of its column's type, as salvage reads it: SQLite keeps a value
+    of another type (a blob in a TEXT column), and a row without a checksum has only this check.
+    """
+    if conform(tuple(row), _SHAPES[table]) is None:
+        return False
     try:
         crc = row_crc(table, row[:-1])
     except (TypeError, ValueError):

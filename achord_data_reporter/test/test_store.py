@@ -171,6 +171,52 @@ def test_a_value_of_the_wrong_type_moves_the_file_aside_and_keeps_the_other_rows
     s.close()
 
 
+@pytest.mark.parametrize('column, value', [
+    ('ranges', "x'ff'"),  # decode_ranges of a blob raised TypeError
+    ('retired', "x'35'"),  # bytes.split(',') raised TypeError
+    ('type_name', "x'ff'"),  # loaded as bytes: a type name that is no str
+    ('topic', "x'6d6170'"),  # a stream keyed by bytes, not by its topic name
+])
+def test_a_migrated_row_without_checksum_of_the_wrong_type_is_moved_aside(
+        tmp_path, column, value):
+    # A schema-2 store has no crc column: its rows read crc -1 and have no checksum to
+    # fail, so the type of each value is what must find the damaged one.
+    path = tmp_path / 'v2.sqlite3'
+    recv = {'source': "'spot1'", 'topic': "'map'", 'type_name': "'std_msgs/msg/String'",
+            'ranges': "'43-44'", 'retired': "''", column: value}
+    db = sqlite3.connect(path)
+    db.executescript(f'''
+        CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+        INSERT INTO meta VALUES ('schema', '2');
+        CREATE TABLE recv_state(source TEXT NOT NULL, topic TEXT NOT NULL,
+            data_class INTEGER NOT NULL, type_name TEXT NOT NULL, cumulative INTEGER NOT NULL,
+            ranges TEXT NOT NULL, epoch INTEGER NOT NULL DEFAULT 0,
+            retired TEXT NOT NULL DEFAULT '', PRIMARY KEY(source, topic));
+        INSERT INTO recv_state VALUES ('spot1', {recv['topic']}, 1, {recv['type_name']}, 41,
+            {recv['ranges']}, 5, {recv['retired']});
+        INSERT INTO recv_state VALUES ('spot2', 'map', 1, 'std_msgs/msg/String', 8, '', 6, '');
+        CREATE TABLE next_seq(topic TEXT PRIMARY KEY, next_seq INTEGER NOT NULL);
+        INSERT INTO next_seq VALUES ('map', 8);
+        CREATE TABLE send_queue(destination TEXT NOT NULL, topic TEXT NOT NULL,
+            seq INTEGER NOT NULL, codec INTEGER NOT NULL, raw_size INTEGER NOT NULL,
+            stamp REAL NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(destination, topic, seq));
+        INSERT INTO send_queue VALUES ('base', 'map', 7, 0, 3, 1.0, x'616263');
+    ''')
+    db.commit()
+    db.close()
+    logs = []
+    s = Store(str(path), log=logs.append)
+    assert s.moved_aside and os.path.exists(s.moved_aside)
+    assert 'fails its checksum' in logs[0] and 'recv_state' in logs[0], logs
+    assert s.salvage is not None and s.salvage.lost_rows == 1, s.salvage
+    loaded = s.load()
+    assert list(loaded.recv) == [('spot2', 'map')]  # the damaged stream only is lost
+    assert loaded.recv[('spot2', 'map')].cumulative == 8
+    assert loaded.queue == [('base', 'map', 7, 0, 3, 1.0, b'abc')]  # sending side intact
+    assert s.salvage.epoch_kept  # nothing of the sending side was damaged
+    s.close()
+
+
 def test_a_file_with_no_intact_row_reports_nothing_salvaged(tmp_path):
     path = tmp_path / 'noise.sqlite3'
     path.write_bytes(b'SQLite format 3\0' + bytes(range(256)) * 16)
