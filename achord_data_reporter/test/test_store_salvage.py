@@ -254,18 +254,25 @@ def test_a_salvaged_queue_reaches_the_receiver_in_order_once_without_a_stall(tmp
 
 def test_salvage_never_raises_on_random_or_mutated_files(tmp_path):
     """Whatever the bytes, salvage returns (possibly nothing); the node never crashes on it."""
-    from achord_data_reporter.store import _SHAPES
+    from achord_data_reporter.store import _intact, _SHAPES
     from achord_data_reporter.store_salvage import salvage
     path = str(tmp_path / 'r.sqlite3')
-    _build(path)
+    built = _build(path)
+    originals = set(built['rows'])
     good = open(path, 'rb').read()
+    salvaged_queue = 0
     rng = random.Random(7)
     for trial in range(60):
         data = bytearray(good)
         for _ in range(rng.randrange(1, 40)):  # scattered damage: bytes, words, runs
             at = rng.randrange(len(data))
             data[at:at + rng.choice((1, 2, 4, 64))] = rng.randbytes(4)
-        found = salvage(bytes(data), rng.randbytes(rng.choice((0, 40, 5000))), _SHAPES)
-        assert found.salvaged_rows >= 0
+        found = salvage(bytes(data), rng.randbytes(rng.choice((0, 40, 5000))), _SHAPES,
+                        check=_intact)
+        # What it returns is what was written: a damaged row is lost, never changed.
+        queue = [row[:-1] for row in found.rows['send_queue']]
+        assert set(queue) <= originals and len(set(queue)) == len(queue), trial
+        salvaged_queue += len(queue)
+    assert salvaged_queue > 0  # the check above was not vacuous
     assert salvage(b'', b'', _SHAPES).error
     assert salvage(rng.randbytes(20000), b'', _SHAPES).salvaged_rows == 0
