@@ -44,9 +44,8 @@ def test_advance_to_marks_the_prefix_present(seqs, floor):
     _check_against(model, rs, 80)
 
 
-def test_randomized_ranges_round_trip_through_text():
-    seed = random.randrange(2**32)
-    print(f'seed={seed}')
+@pytest.mark.parametrize('seed', range(8))
+def test_randomized_ranges_round_trip_through_text(seed):
     rng = random.Random(seed)
     rs = SeqRangeSet()
     for _ in range(500):
