@@ -1,7 +1,14 @@
 """Fixtures of the node tests: a fresh rclpy context each, and a team key file."""
 
 from achord_common.testing import fresh_context
+from hypothesis import settings
 import pytest
+
+# Property tests draw the same examples on every run (a failure is reproducible, a pass means
+# the same thing each time) and have no time limit per example (the machine may be loaded):
+# every @settings in the tests inherits these.
+settings.register_profile('achord', derandomize=True, deadline=None)
+settings.load_profile('achord')
 
 
 @pytest.fixture
