@@ -39,6 +39,18 @@ def _collect(transport, want, deadline_s=DEADLINE_S):
     return got
 
 
+def _all_acked_then_stopped(a, b, relay, count):
+    """Wait (bounded) until A holds every ack, then stop all: B has taken in all it will."""
+    end = time.monotonic() + DEADLINE_S
+    while a.stats()[1].get('messages_acked', 0) < count and time.monotonic() < end:
+        time.sleep(0.01)
+    acked = a.stats()[1].get('messages_acked', 0)
+    a.stop()  # nothing is sent again once every message is acked: no late duplicate
+    relay.close()  # what it still forwards has reached B's socket
+    b.stop()  # B's thread has read its socket for the last time
+    return acked
+
+
 @pytest.fixture
 def pair():
     port_a, port_b = _free_port(), _free_port()
@@ -88,14 +100,10 @@ def test_exactly_once_through_a_lossy_relay(loss):
         for m in msgs:
             assert a.send('b', 'map', m) is SubmitResult.QUEUED
         got = _collect(b, len(msgs))
-        time.sleep(0.3)
-        got += b.take_deliveries()
+        assert _all_acked_then_stopped(a, b, relay, len(msgs)) == len(msgs)
+        got += b.take_deliveries()  # a duplicate delivered late would be here
         assert sorted(d.data for d in got) == sorted(msgs)
         assert relay.dropped > 0
-        end = time.monotonic() + DEADLINE_S
-        while a.stats()[1].get('messages_acked', 0) < len(msgs) and time.monotonic() < end:
-            time.sleep(0.01)
-        assert a.stats()[1]['messages_acked'] == len(msgs)
         assert a.stats()[0][0].queued_bytes == 0
     finally:
         a.stop()
@@ -126,8 +134,8 @@ def test_cut_and_heal_through_the_relay_delivers_everything_once():
             a.send('b', 'map', m)
         relay.cut = False
         got += _collect(b, 100 - len(got))
-        time.sleep(0.3)
-        got += b.take_deliveries()
+        assert _all_acked_then_stopped(a, b, relay, len(msgs)) == len(msgs)
+        got += b.take_deliveries()  # a duplicate delivered late would be here
         assert sorted(d.data for d in got) == sorted(msgs)
         assert a.stats()[1]['link_down'] >= 1
     finally:
