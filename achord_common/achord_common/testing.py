@@ -1,7 +1,8 @@
 """
 Helpers for tests of ACHORD nodes: a fresh rclpy context and bounded spinning.
 
-Every node test needs the same two things: a context of its own (so tests never share DDS
+Every node test needs the same three things: a DDS domain no other run on the machine uses
+(`own_domain`, for the whole test session), a context of its own (so tests never share DDS
 state) and a spin loop that ends at a deadline instead of waiting forever for a message.
 """
 
@@ -39,6 +40,30 @@ def fresh_context(args: Sequence[str] | None = None) -> Iterator[rclpy.Context]:
         yield context
     finally:
         context.try_shutdown()
+
+
+@contextlib.contextmanager
+def own_domain() -> Iterator[int]:
+    """
+    Give a test run a DDS domain of its own for its duration (ROS_DOMAIN_ID in os.environ).
+
+    A ROS_DOMAIN_ID the environment sets is the user's choice and is kept. Otherwise the run
+    would share domain 0 with every other run and node on the machine (their topics and
+    /diagnostics mix with the test's): a free domain of 1..100 is claimed instead, as ROS 2's
+    domain_coordinator claims it (a TCP port held, so simulated missions and other test runs
+    never pick it too).
+    """
+    given = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if given:
+        yield int(given)
+        return
+    import domain_coordinator
+    with domain_coordinator.domain_id() as domain:
+        os.environ['ROS_DOMAIN_ID'] = str(domain)
+        try:
+            yield domain
+        finally:
+            os.environ.pop('ROS_DOMAIN_ID', None)
 
 
 def spin_until(executor: Executor, predicate: Callable[[], bool],

@@ -3,6 +3,7 @@
 import os
 import sys
 
+from achord_common.testing import own_domain
 from hypothesis import settings
 import pytest
 
@@ -15,6 +16,13 @@ from reporter_harness import FakeClock  # noqa: E402
 # every @settings in the tests inherits these.
 settings.register_profile('achord', derandomize=True, deadline=None)
 settings.load_profile('achord')
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _own_dds_domain():
+    """Run every test on a DDS domain no other run on this machine uses (or ROS_DOMAIN_ID)."""
+    with own_domain():
+        yield
 
 
 @pytest.fixture

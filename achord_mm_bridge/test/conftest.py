@@ -1,6 +1,6 @@
 """Fixtures of the node tests: a fresh rclpy context each, and a team key file."""
 
-from achord_common.testing import fresh_context
+from achord_common.testing import fresh_context, own_domain
 from hypothesis import settings
 import pytest
 
@@ -9,6 +9,13 @@ import pytest
 # every @settings in the tests inherits these.
 settings.register_profile('achord', derandomize=True, deadline=None)
 settings.load_profile('achord')
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _own_dds_domain():
+    """Run every test on a DDS domain no other run on this machine uses (or ROS_DOMAIN_ID)."""
+    with own_domain():
+        yield
 
 
 @pytest.fixture
