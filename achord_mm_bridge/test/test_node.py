@@ -81,14 +81,17 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
         got = sorted((e.topic, e.seq, bytes(e.payload), e.codec) for e in inbox)
         assert got == sorted((e.topic, e.seq, bytes(e.payload), e.codec) for e in sent)
         assert acks[0].cumulative == 20 and acks[0].ranges[0].last == 25
-        assert spin_until(executor, lambda: any(
+        assert spin_until(executor, lambda: len(status) >= 3 and any(
             p.connected and p.peer == 'bravo' for s in status for p in s.peers))
         # The reporter learns from it what the bridge carries (larger ones are withheld).
         assert status[-1].max_message_bytes == a.carries_up_to_bytes > 0
         # Every status is numbered and tagged with the team key: what a reporter takes.
         verifier = LinkStatusVerifier(require_key({'key_file': str(key_file)}, what=''))
         assert [verifier.check(s) for s in status] == [Verdict.VALID] * len(status)
-        assert [s.seq for s in status] == list(range(1, len(status) + 1))
+        # Consecutive from the first one heard: the probe's subscription may match after the
+        # bridge published its first statuses (a volatile topic keeps none for it).
+        seqs = [s.seq for s in status]
+        assert seqs[0] >= 1 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))
         assert {s.epoch for s in status} == {a.config.engine.epoch}
         forged = status[-1]
         forged.max_message_bytes = 1000
