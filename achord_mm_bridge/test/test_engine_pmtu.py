@@ -12,10 +12,10 @@ import time
 
 from achord_mm_bridge.framing import DATA_HEADER_BYTES, decode, FrameType, segment_header_bytes
 from achord_mm_bridge.pmtu import State
-from achord_mm_bridge.transport import IP_MTU_DISCOVER, IP_PMTUDISC_PROBE, Transport
+from achord_mm_bridge.transport import IP_MTU_DISCOVER, IP_PMTUDISC_PROBE
 import pytest
 from simnet import make_pair, SimNet
-from test_transport import _collect, _engine, _free_port
+from test_transport import _bound, _collect, _linked
 
 
 def _pair(*, loss=0.0, seed=1, max_bytes=1472, aead=None, **kw):
@@ -210,11 +210,7 @@ def test_probes_are_authenticated_and_padded_to_their_size():
 @pytest.mark.parametrize('max_bytes', [1472, 9000])
 def test_real_sockets_on_loopback_stop_at_max_datagram_bytes(max_bytes):
     """Loopback's MTU is 65536: every probe crosses, discovery ends at max_datagram_bytes."""
-    port_a, port_b = _free_port(), _free_port()
-    a = Transport(_engine('a', 'b', port_b, max_datagram_bytes=max_bytes),
-                  bind_host='127.0.0.1', bind_port=port_a)
-    b = Transport(_engine('b', 'a', port_a, max_datagram_bytes=max_bytes),
-                  bind_host='127.0.0.1', bind_port=port_b)
+    a, b = _linked(max_datagram_bytes=max_bytes)
     try:
         assert a.path_mtu_discovery and b.path_mtu_discovery, a.pmtu_note
         assert a.sock.getsockopt(socket.IPPROTO_IP, IP_MTU_DISCOVER) == IP_PMTUDISC_PROBE
@@ -242,9 +238,7 @@ def test_real_sockets_on_loopback_stop_at_max_datagram_bytes(max_bytes):
 
 
 def test_a_socket_without_discovery_is_left_as_it_was():
-    port = _free_port()
-    t = Transport(_engine('a', 'b', _free_port(), max_datagram_bytes=1200),
-                  bind_host='127.0.0.1', bind_port=port)
+    t = _bound('a', 'b', 9, max_datagram_bytes=1200)  # never started: nothing is sent
     try:
         assert not t.path_mtu_discovery and t.pmtu_note == ''
         assert t.sock.getsockopt(socket.IPPROTO_IP, IP_MTU_DISCOVER) != IP_PMTUDISC_PROBE
@@ -256,8 +250,7 @@ def test_a_socket_without_discovery_is_left_as_it_was():
 def test_off_linux_there_is_no_discovery_and_the_socket_is_left_alone(monkeypatch):
     from achord_mm_bridge import transport
     monkeypatch.setattr(transport.sys, 'platform', 'darwin')
-    t = Transport(_engine('a', 'b', _free_port(), max_datagram_bytes=1472),
-                  bind_host='127.0.0.1', bind_port=_free_port())
+    t = _bound('a', 'b', 9, max_datagram_bytes=1472)  # never started: nothing is sent
     try:
         assert not t.path_mtu_discovery and 'Linux only' in t.pmtu_note
         assert t.sock.getsockopt(socket.IPPROTO_IP, IP_MTU_DISCOVER) != IP_PMTUDISC_PROBE

@@ -8,9 +8,8 @@ import time
 from achord_mm_bridge.framing import (
     DATA_HEADER, encode_ack, encode_probe, encode_segment_header, FLAG_ACK, HEADER, MAGIC,
     VERSION)
-from achord_mm_bridge.transport import Transport
 from simnet import make_pair, SimNet
-from test_transport import _collect, _engine, _free_port
+from test_transport import _collect, _linked, _port
 
 FUZZ_DATAGRAMS = 100_000
 
@@ -163,9 +162,7 @@ def test_live_transport_survives_fuzz_on_its_socket():
     seed = 99
     print('seed', seed)
     rng = random.Random(seed)
-    port_a, port_b = _free_port(), _free_port()
-    a = Transport(_engine('a', 'b', port_b), bind_host='127.0.0.1', bind_port=port_a)
-    b = Transport(_engine('b', 'a', port_a), bind_host='127.0.0.1', bind_port=port_b)
+    a, b = _linked()
     a.start()
     b.start()
     attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -177,7 +174,7 @@ def test_live_transport_survives_fuzz_on_its_socket():
         valid = []
         for i in range(5000):
             attacker.sendto(_mutate(rng, b'\xacH' + rng.randbytes(rng.randint(34, 1300))),
-                            ('127.0.0.1', port_b))
+                            ('127.0.0.1', _port(b)))
             if i % 100 == 0:
                 time.sleep(0.001)
         for m in msgs[25:]:

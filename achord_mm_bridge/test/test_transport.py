@@ -1,7 +1,6 @@
 """Two transports on real UDP sockets (127.0.0.1), directly and through a lossy relay."""
 
 import random
-import socket
 import time
 
 from achord_mm_bridge.auth import Authenticator
@@ -24,10 +23,29 @@ def _engine(name, other, port, *, rate=5e6, key=KEY, epoch=1, **kw):
                   time.monotonic(), resolve=resolve_udp)
 
 
-def _free_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
+def _bound(name, other, peer_port, **kw):
+    """Return a transport on a port of its own (port 0: the kernel picks one nobody holds)."""
+    return Transport(_engine(name, other, peer_port, **kw), bind_host='127.0.0.1', bind_port=0)
+
+
+def _port(transport):
+    return transport.address[1]
+
+
+def _linked(*, rate=5e6, **kw):
+    """Return transports A and B that send to each other directly."""
+    a = _bound('a', 'b', 9, rate=rate, **kw)  # told B's port once B has one
+    b = _bound('b', 'a', _port(a), rate=rate, **kw)
+    a.update_peer(Peer('b', '127.0.0.1', _port(b), rate))
+    return a, b
+
+
+def _through_relay(relay, **kw):
+    """Return transports A and B that reach each other through `relay`."""
+    a = _bound('a', 'b', relay.port_for_a, **kw)
+    b = _bound('b', 'a', relay.port_for_b, **kw)
+    relay.addr_a, relay.addr_b = a.address, b.address
+    return a, b
 
 
 def _collect(transport, want, deadline_s=DEADLINE_S):
@@ -53,9 +71,7 @@ def _all_acked_then_stopped(a, b, relay, count):
 
 @pytest.fixture
 def pair():
-    port_a, port_b = _free_port(), _free_port()
-    a = Transport(_engine('a', 'b', port_b), bind_host='127.0.0.1', bind_port=port_a)
-    b = Transport(_engine('b', 'a', port_a), bind_host='127.0.0.1', bind_port=port_b)
+    a, b = _linked()
     a.start()
     b.start()
     yield a, b
@@ -86,12 +102,8 @@ def test_messages_cross_real_sockets_both_ways(pair):
 def test_exactly_once_through_a_lossy_relay(loss):
     seed = int(loss * 100) + 5
     print('seed', seed)
-    port_a, port_b = _free_port(), _free_port()
-    relay = LossyRelay(('127.0.0.1', port_a), ('127.0.0.1', port_b), loss=loss, seed=seed)
-    a = Transport(_engine('a', 'b', relay.port_for_a, rate=3e6), bind_host='127.0.0.1',
-                  bind_port=port_a)
-    b = Transport(_engine('b', 'a', relay.port_for_b, rate=3e6), bind_host='127.0.0.1',
-                  bind_port=port_b)
+    relay = LossyRelay(loss=loss, seed=seed)
+    a, b = _through_relay(relay, rate=3e6)
     a.start()
     b.start()
     try:
@@ -112,12 +124,8 @@ def test_exactly_once_through_a_lossy_relay(loss):
 
 
 def test_cut_and_heal_through_the_relay_delivers_everything_once():
-    port_a, port_b = _free_port(), _free_port()
-    relay = LossyRelay(('127.0.0.1', port_a), ('127.0.0.1', port_b), loss=0.05, seed=3)
-    a = Transport(_engine('a', 'b', relay.port_for_a, rate=2e6, dead_after_s=0.5,
-                          keepalive_s=0.1), bind_host='127.0.0.1', bind_port=port_a)
-    b = Transport(_engine('b', 'a', relay.port_for_b, rate=2e6, dead_after_s=0.5,
-                          keepalive_s=0.1), bind_host='127.0.0.1', bind_port=port_b)
+    relay = LossyRelay(loss=0.05, seed=3)
+    a, b = _through_relay(relay, rate=2e6, dead_after_s=0.5, keepalive_s=0.1)
     a.start()
     b.start()
     try:
@@ -145,9 +153,7 @@ def test_cut_and_heal_through_the_relay_delivers_everything_once():
 
 
 def test_full_peer_queue_refuses_and_counts():
-    port_b = _free_port()
-    a = Transport(_engine('a', 'b', port_b, max_queued_bytes=100000), bind_host='127.0.0.1',
-                  bind_port=0)
+    a = _bound('a', 'b', 9, max_queued_bytes=100000)  # never started: nothing is sent
     try:
         assert a.send('b', 't', bytes(90000)) is SubmitResult.QUEUED
         assert a.send('b', 't', bytes(20000)) is SubmitResult.FULL

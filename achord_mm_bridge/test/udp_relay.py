@@ -13,9 +13,12 @@ class LossyRelay:
     Forwards a->b and b->a datagrams, dropping each with a seeded probability.
 
     Transport A sends to `port_for_a`, B sends to `port_for_b`. `cut` drops everything.
+    `addr_a` and `addr_b` may be set after construction, before the transports send: so
+    they can bind port 0 (a port nobody holds) and be told the relay's ports.
     """
 
-    def __init__(self, addr_a: tuple, addr_b: tuple, *, loss: float, seed: int) -> None:
+    def __init__(self, addr_a: tuple | None = None, addr_b: tuple | None = None, *,
+                 loss: float, seed: int) -> None:
         self.addr_a = addr_a
         self.addr_b = addr_b
         self.loss = loss
@@ -36,11 +39,12 @@ class LossyRelay:
         self._thread.start()
 
     def _run(self) -> None:
-        routes = {self.from_a: (self.from_b, self.addr_b), self.from_b: (self.from_a, self.addr_a)}
+        routes = {self.from_a: (self.from_b, 'addr_b'), self.from_b: (self.from_a, 'addr_a')}
         while self._running:
             readable, _, _ = select.select(list(routes), [], [], 0.05)
             for sock in readable:
-                out, addr = routes[sock]
+                out, to = routes[sock]
+                addr = getattr(self, to)
                 for _ in range(256):
                     try:
                         data = sock.recv(65535)
