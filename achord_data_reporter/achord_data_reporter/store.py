@@ -70,7 +70,7 @@ _SCHEMA = (
 )
 # What a store of an older schema needs to read as this one (tables it lacks are created,
 # and every table without a crc column gets one: rows written before checksums read crc -1,
-# and are taken unverified).
+# and only the types of their values are checked).
 _MIGRATIONS = {
     '1': ('ALTER TABLE recv_state ADD COLUMN epoch INTEGER NOT NULL DEFAULT 0',
           "ALTER TABLE recv_state ADD COLUMN retired TEXT NOT NULL DEFAULT ''",
