@@ -1,9 +1,8 @@
 """Contract check: two Data Reporters talk through two bridges over 127.0.0.1, end to end."""
 
 import socket
-import time
 
-from achord_common import qos
+from achord_common import qos, testing
 from achord_common.testing import fresh_context
 from achord_data_reporter.node import DataReporterNode
 from achord_mm_bridge.node import BridgeNode
@@ -68,10 +67,7 @@ def test_reporter_to_reporter_through_two_bridges(ctx, tmp_path):
     pub = probe.create_publisher(String, ns_s + '/chatter', qos.KEY)
 
     def spin_until(done):
-        end = time.monotonic() + DEADLINE_S
-        while not done() and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
-        return done()
+        return testing.spin_until(executor, done, DEADLINE_S, step_s=0.02)
 
     try:
         assert spin_until(lambda: pub.get_subscription_count() > 0)
