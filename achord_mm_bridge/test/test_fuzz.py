@@ -171,7 +171,6 @@ def test_live_transport_survives_fuzz_on_its_socket():
         for m in msgs[:25]:
             a.send('b', 'map', m)
         got = _collect(b, 25)
-        valid = []
         for i in range(5000):
             attacker.sendto(_mutate(rng, b'\xacH' + rng.randbytes(rng.randint(34, 1300))),
                             ('127.0.0.1', _port(b)))
@@ -181,8 +180,17 @@ def test_live_transport_survives_fuzz_on_its_socket():
             a.send('b', 'map', m)
         got += _collect(b, 50 - len(got))
         assert sorted(d.data for d in got) == sorted(msgs)
-        assert b.error is None
-        del valid
+        a.stop()
+        b.stop()  # the counters are final
+        sent_by_a = a.stats()[1]['datagrams_sent']
+        counters = b.stats()[1]
+        drops = sum(v for k, v in counters.items() if k.startswith('drop_'))
+        from_attacker = counters['datagrams_received'] - sent_by_a
+        print(f'{from_attacker} fuzz datagrams reached the socket, {drops} counted drops')
+        assert from_attacker > 1000  # most of the 5000 (loopback may drop some)
+        assert drops >= from_attacker  # every one rejected and counted, none ignored
+        assert not b.engine.delivered and b.error is None  # nothing else came out of it
+        assert not counters.get('socket_thread_died')
     finally:
         attacker.close()
         a.stop()
