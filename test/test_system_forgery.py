@@ -20,7 +20,6 @@ import os
 import subprocess
 import sys
 import threading
-import time
 
 from achord_common.testing import team_key
 import netlab
@@ -112,7 +111,13 @@ def _complete(sink) -> bool:
 
 
 def _judge(spot, base, source, sink, attack_log: str) -> None:
-    time.sleep(1.0)  # anything delivered twice would show up now
+    # The counters checked below as 0 are read from reports made after this point (the
+    # first one after it may have been made just before): two more of the base reporter.
+    # Anything delivered twice shows up meanwhile.
+    mark = len(sink.level_history.get(BASE_REPORTER, []))
+    assert netlab.wait_until(
+        lambda: len(sink.level_history.get(BASE_REPORTER, [])) >= mark + 2, 20.0), \
+        'the base reporter sent no fresh /diagnostics'
     problems = {
         'key': netlab.delivery_problems(KEY_COUNT, sink.rows('spot1/telemetry'), ordered=True),
         'mission-critical': netlab.delivery_problems(MC_COUNT, sink.rows('spot1/artifacts'),
