@@ -860,6 +860,20 @@ class Probe:
         with self._lock:
             return list(self.received.get(topic, []))
 
+    def await_reports(self, name_end: str, more: int = 2, timeout_s: float = 20.0) -> bool:
+        """
+        Wait until `more` further /diagnostics statuses whose name ends with `name_end` arrive.
+
+        What `diagnostics` then holds was reported after this call (the first report to
+        arrive may have been made just before it): counters a test checks at the end.
+        """
+        def taken() -> int:
+            with self._lock:
+                return sum(len(levels) for name, levels in self.level_history.items()
+                           if name.endswith(name_end))
+        mark = taken()
+        return wait_until(lambda: taken() >= mark + more, timeout_s)
+
     def stop_publishing(self) -> None:
         """Tell every publisher of the probe to stop."""
         assert self.proc.stdin is not None

@@ -62,11 +62,8 @@ def test_bring_up_keeps_dds_discovery_on_its_host(tmp_path):
             assert netlab.wait_until(lambda: len(control.seqs('data')) == COUNT, 30), \
                 (sender.matched, sender.other[-5:])
             netlab.wait_until(lambda: sender.done.get('data') is not None, 10)
-            # What the reporter took is read from reports made after the control had every
-            # message (the first one after it may have been made just before): two more.
-            mark = len(local.level_history.get(NAME, []))
-            assert netlab.wait_until(
-                lambda: len(local.level_history.get(NAME, [])) >= mark + 2, 10), bringup.log()
+            # What the reporter took, from reports made after every message was sent.
+            assert local.await_reports(NAME), bringup.log()
             values = local.diagnostics[NAME]
             print(f"control across the link received {len(control.seqs('data'))}/{COUNT}; "
                   f"the bring-up's reporter took {values.get('local_messages', '0')}")

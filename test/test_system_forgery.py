@@ -111,13 +111,9 @@ def _complete(sink) -> bool:
 
 
 def _judge(spot, base, source, sink, attack_log: str) -> None:
-    # The counters checked below as 0 are read from reports made after this point (the
-    # first one after it may have been made just before): two more of the base reporter.
-    # Anything delivered twice shows up meanwhile.
-    mark = len(sink.level_history.get(BASE_REPORTER, []))
-    assert netlab.wait_until(
-        lambda: len(sink.level_history.get(BASE_REPORTER, [])) >= mark + 2, 20.0), \
-        'the base reporter sent no fresh /diagnostics'
+    # The counters checked below as 0 are of reports made after this point; anything
+    # delivered twice shows up meanwhile.
+    assert sink.await_reports(BASE_REPORTER), 'the base reporter sent no fresh /diagnostics'
     problems = {
         'key': netlab.delivery_problems(KEY_COUNT, sink.rows('spot1/telemetry'), ordered=True),
         'mission-critical': netlab.delivery_problems(MC_COUNT, sink.rows('spot1/artifacts'),

@@ -30,12 +30,6 @@ def _bridge_counters(probe: netlab.Probe) -> dict[str, int]:
     return {}
 
 
-def _bridge_reports(probe: netlab.Probe) -> int:
-    """Return how many /diagnostics statuses of its host's bridge the probe has taken."""
-    return sum(len(levels) for name, levels in dict(probe.level_history).items()
-               if name.endswith('mm_bridge'))
-
-
 def test_time_sensitive_samples_cross_beside_a_saturated_reliable_stream(tmp_path):
     netlab.require_root()
     netlab.require_executables(('achord_mm_bridge', 'mm_bridge'),
@@ -75,12 +69,9 @@ def test_time_sensitive_samples_cross_beside_a_saturated_reliable_stream(tmp_pat
             assert netlab.wait_until(complete, DEADLINE_S), (
                 f'{len(set(sink.seqs("spot1/map")))} of {COUNT} reliable, done '
                 f'{source.done}\n{spot[1].log()}\n{base[1].log()}')
-            # Counters both bridges reported after the streams ended (the first report after
-            # this point may have been made just before it): two more from each.
-            marks = {probe: _bridge_reports(probe) for probe in (source, sink)}
-            assert netlab.wait_until(lambda: all(
-                _bridge_reports(probe) >= mark + 2 for probe, mark in marks.items()), 20.0), (
-                f'no fresh /diagnostics of both bridges: {marks}')
+            # Counters both bridges reported after the streams ended (late duplicates too).
+            for probe in (source, sink):
+                assert probe.await_reports('mm_bridge'), 'no fresh /diagnostics of a bridge'
             elapsed = time.monotonic() - started
             sent, received = _bridge_counters(source), _bridge_counters(sink)
             detail = f'sender {sent}\nreceiver {received}'
