@@ -15,7 +15,6 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- testing.own_domain claims a test run's DDS domain as ROS 2 test runners do -->
-  <exec_depend>domain_coordinator</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -50,20 +50,20 @@ def own_domain() -> Iterator[int]:
     A ROS_DOMAIN_ID the environment sets is the user's choice and is kept. Otherwise the run
     would share domain 0 with every other run and node on the machine (their topics and
     /diagnostics mix with the test's): a free domain of 1..100 is claimed instead, as ROS 2's
-    domain_coordinator claims it (a TCP port held, so simulated missions and other test runs
-    never pick it too).
+    domain_coordinator claims it (`domain_claim`: a TCP port held, so simulated missions and
+    other test runs never pick it too).
     """
-    given = os.environ.get('ROS_DOMAIN_ID', '').strip()
-    if given:
-        yield int(given)
+    from achord_common.domain_claim import claim_domain, DOMAIN_ENV
+    claim = claim_domain(os.environ)
+    if not claim.claimed:
+        yield claim.domain_id
         return
-    import domain_coordinator
-    with domain_coordinator.domain_id() as domain:
-        os.environ['ROS_DOMAIN_ID'] = str(domain)
-        try:
-            yield domain
-        finally:
-            os.environ.pop('ROS_DOMAIN_ID', None)
+    os.environ[DOMAIN_ENV] = str(claim.domain_id)
+    try:
+        yield claim.domain_id
+    finally:
+        os.environ.pop(DOMAIN_ENV, None)
+        claim.release()
 
 
 def spin_until(executor: Executor, predicate: Callable[[], bool],

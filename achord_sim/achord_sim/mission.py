@@ -34,6 +34,7 @@ import tempfile
 import time
 from typing import Any
 
+from achord_common.domain_claim import claim_domain, DOMAIN_ENV, DomainError
 import yaml
 
 from achord_sim import (deployment, mission_metrics, mission_report, progress, report_md,
@@ -231,7 +232,7 @@ def run_once(args: argparse.Namespace, run_dir: pathlib.Path, display: progress.
     run_dir.mkdir(parents=True, exist_ok=True)
     env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                            'LOCALHOST'),
-           run_isolation.DOMAIN_ENV: str(args.domain_id)}
+           DOMAIN_ENV: str(args.domain_id)}
     try:
         layout, params, timeout, executor = prepare(args, run_dir, mc_ordered=mc_ordered,
                                                     replay=replay)
@@ -384,8 +385,8 @@ def main(argv: list[str] | None = None) -> int:
     display = progress.Display(quiet=args.quiet, tty=sys.stdout.isatty(),
                                log_file=run_dir / 'mission.log')
     try:
-        claim = run_isolation.claim_domain(os.environ, args.domain_id)
-    except run_isolation.IsolationError as error:
+        claim = claim_domain(os.environ, args.domain_id)
+    except DomainError as error:
         print(f'error: {error}', file=sys.stderr)
         display.close()
         return 2

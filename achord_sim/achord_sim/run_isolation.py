@@ -6,10 +6,8 @@ with whatever else runs on the machine: a second mission's /base nodes, a user's
 run. And a port of its layout already bound elsewhere makes a bridge stop at start-up. So,
 before anything starts:
 
-- the domain: `--domain-id`, or ROS_DOMAIN_ID when the environment sets it (the user's
-  choice, as ament's isolated tests do), otherwise one claimed for the run from 1..100 by
-  holding a TCP port (32768 + id, the convention of ROS 2's `domain_coordinator`, so
-  missions and isolated test runs never pick the same one);
+- the domain: `--domain-id`, or ROS_DOMAIN_ID when the environment sets it, otherwise one
+  claimed for the run (`achord_common.domain_claim`, as test sessions claim theirs);
 - the ports: every port of the layout is bound once here, as the nodes will bind it; an
   explicit `--port-base` that is taken is an error naming the port, the template's default
   moves up in steps of 1000 until a whole free set is found. A candidate that overlaps the
@@ -19,19 +17,11 @@ before anything starts:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import socket
-from typing import Callable, Iterable, Mapping
+from typing import Callable
 
 from achord_sim.deployment import HOST, Layout
 
-DOMAIN_ENV = 'ROS_DOMAIN_ID'
-#: The claim ports of ROS 2's domain_coordinator: 32768 + domain id, above every DDS port of
-#: domains 0..100.
-CLAIM_PORT_BASE = 32768
-CLAIMABLE_DOMAINS = range(1, 101)
-#: The largest domain id ROS 2 accepts with Fast DDS's default port mapping.
-MAX_DOMAIN_ID = 232
 # RTPS well-known ports (DDSI-RTPS 9.6.1.1): PB + DG * domain, then d0 / d1 + PG * participant.
 _RTPS_PB, _RTPS_DG = 7400, 250
 #: Ports of a domain's block its DDS opens for discovery and the first 20 participants.
@@ -44,52 +34,7 @@ UDP, TCP = 'udp', 'tcp'
 
 
 class IsolationError(ValueError):
-    """The run cannot have a domain or ports of its own; the message says which and why."""
-
-
-@dataclass
-class DomainClaim:
-    """The run's DDS domain, and the socket that holds it for the run when it was claimed."""
-
-    domain_id: int
-    claimed: bool
-    _holder: socket.socket | None = None
-
-    def release(self) -> None:
-        """Let another run have the domain."""
-        if self._holder is not None:
-            self._holder.close()
-            self._holder = None
-
-
-def claim_domain(environ: Mapping[str, str], requested: int | None = None,
-                 candidates: Iterable[int] = CLAIMABLE_DOMAINS) -> DomainClaim:
-    """Return the run's domain: requested (--domain-id), else ROS_DOMAIN_ID, else claimed."""
-    if requested is not None:
-        return DomainClaim(_checked(requested, '--domain-id'), claimed=False)
-    given = environ.get(DOMAIN_ENV, '').strip()
-    if given:
-        try:
-            domain = int(given)
-        except ValueError:
-            raise IsolationError(f'{DOMAIN_ENV}={given!r} is not an integer') from None
-        return DomainClaim(_checked(domain, DOMAIN_ENV), claimed=False)
-    for domain in candidates:
-        holder = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        try:
-            holder.bind(('', CLAIM_PORT_BASE + domain))
-        except OSError:
-            holder.close()
-            continue
-        return DomainClaim(domain, claimed=True, _holder=holder)
-    raise IsolationError('every DDS domain 1..100 is claimed by another run: pass '
-                         f'--domain-id or set {DOMAIN_ENV}')
-
-
-def _checked(domain: int, source: str) -> int:
-    if not 0 <= domain <= MAX_DOMAIN_ID:
-        raise IsolationError(f'{source} {domain} is out of range 0..{MAX_DOMAIN_ID}')
-    return domain
+    """The run cannot have ports of its own; the message says which and why."""
 
 
 def layout_ports(layout: Layout) -> list[tuple[str, int]]:

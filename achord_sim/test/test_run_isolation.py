@@ -1,4 +1,4 @@
-"""A mission's own DDS domain and ports: claimed against real sockets, never shared."""
+"""A mission's own ports: checked against real sockets, never shared."""
 
 import socket
 
@@ -22,41 +22,6 @@ def _free_block():
                for p, port in run_isolation.layout_ports(_layout(base))):
             return base
     pytest.skip('no free port block on this machine')
-
-
-def test_the_environment_or_the_option_names_the_domain():
-    assert run_isolation.claim_domain({'ROS_DOMAIN_ID': ' 42 '}).domain_id == 42
-    chosen = run_isolation.claim_domain({'ROS_DOMAIN_ID': '42'}, requested=7)
-    assert (chosen.domain_id, chosen.claimed) == (7, False)
-    for env, requested, words in (({'ROS_DOMAIN_ID': 'one'}, None, "ROS_DOMAIN_ID='one'"),
-                                  ({'ROS_DOMAIN_ID': '300'}, None, 'ROS_DOMAIN_ID 300'),
-                                  ({}, -1, '--domain-id -1')):
-        with pytest.raises(IsolationError, match=words):
-            run_isolation.claim_domain(env, requested)
-
-
-def test_two_runs_never_claim_one_domain():
-    first = run_isolation.claim_domain({})
-    second = run_isolation.claim_domain({})
-    try:
-        assert first.claimed and second.claimed
-        assert first.domain_id != second.domain_id
-        assert 1 <= first.domain_id <= 100 and 1 <= second.domain_id <= 100
-    finally:
-        first.release()
-        second.release()
-    again = run_isolation.claim_domain({}, candidates=[first.domain_id])
-    assert again.domain_id == first.domain_id  # released: free for the next run
-    again.release()
-
-
-def test_no_domain_left_is_a_clear_error():
-    held = run_isolation.claim_domain({})
-    try:
-        with pytest.raises(IsolationError, match='--domain-id'):
-            run_isolation.claim_domain({}, candidates=[held.domain_id])
-    finally:
-        held.release()
 
 
 def test_a_taken_port_moves_the_default_base_up_and_stops_an_explicit_one():
