@@ -95,15 +95,19 @@ def accept_tunable(node: Node, specs: Sequence[ParamSpec],
     every value with the requested changes, checks ranges and cross-checks (raising
     ParameterError) and returns the new config; `apply` puts it in force. A change
     that fails the check is refused with the same message as at start-up, and nothing
-    changes. rclpy refuses read-only parameters itself, from their descriptors.
+    changes. rclpy refuses read-only parameters and values out of a descriptor's range
+    itself. A request that changes none of these parameters (`use_sim_time`, a value set
+    to what it already is, a parameter declared later) rebuilds and applies nothing.
     """
     names = {spec.name for spec in specs}
 
     def on_set(params: list[Parameter]) -> SetParametersResult:
         values = current_values(node, specs)
-        for param in params:
-            if param.name in names:
-                values[param.name] = param.value
+        changes = {param.name: param.value for param in params
+                   if param.name in names and param.value != values[param.name]}
+        if not changes:
+            return SetParametersResult(successful=True)
+        values.update(changes)
         try:
             config = rebuild(values)
         except ParameterError as error:
