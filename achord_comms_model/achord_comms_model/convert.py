@@ -21,7 +21,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from achord_comms_model.comms_class import CommsClass, CommsThresholds
 from achord_comms_model.connectivity_map import GridSpec
-from achord_comms_model.errors import CommsModelError
+from achord_comms_model.errors import CommsModelError, MissingOriginError
 from achord_comms_model.geometry import as_position
 from achord_comms_model.irm import Irm, IrmDelta, IrmEdge, IrmNode, IrmNodeType
 from achord_comms_model.irm_recorder import DropClaim, DropKind
@@ -186,6 +186,7 @@ def irm_node_from_msg(msg: IrmNodeMsg) -> IrmNode:
     """Return the record of a message; raises UnknownNodeTypeError / InvalidPositionError / ..."""
     node_type = IrmNodeType.parse(msg.type)
     position = _position(msg.position, f"IRM node '{msg.id}'")
+    _require_origin(msg.origin)
     return IrmNode(msg.id, node_type, position, time_to_ns(msg.stamp), msg.origin,
                    float(msg.snr_db), msg.label, bool(msg.deleted))
 
@@ -197,9 +198,17 @@ def irm_edge_to_msg(edge: IrmEdge) -> IrmEdgeMsg:
 
 
 def irm_edge_from_msg(msg: IrmEdgeMsg) -> IrmEdge:
-    """Return the record of a message; raises InvalidDistanceError / CommsModelError."""
-    return IrmEdge(msg.a, msg.b, float(msg.cost_m), time_to_ns(msg.stamp), msg.origin,
+    """Return the record of a message; raises InvalidDistanceError / MissingOriginError / ..."""
+    edge = IrmEdge(msg.a, msg.b, float(msg.cost_m), time_to_ns(msg.stamp), msg.origin,
                    bool(msg.traversable), bool(msg.deleted))
+    _require_origin(msg.origin)
+    return edge
+
+
+def _require_origin(origin: str) -> None:
+    if not origin:
+        # It orders last-writer-wins; a record without one is malformed (IrmNode.msg).
+        raise MissingOriginError('no origin (robot id of the writer)')
 
 
 @dataclass

@@ -21,6 +21,10 @@ class UnknownNodeError(CommsModelError):
     """A node id is not in the mesh or IRM."""
 
 
+class MissingOriginError(CommsModelError):
+    """A received IRM record has no origin (the robot id that orders last-writer-wins)."""
+
+
 class UnknownNodeTypeError(CommsModelError):
     """A node type (mesh kind or IRM type) is not one the model knows."""
 

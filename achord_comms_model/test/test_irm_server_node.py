@@ -160,6 +160,24 @@ def test_received_deltas_with_skewed_or_bad_records_are_counted(context):
         h.close()
 
 
+def test_received_records_without_an_origin_are_counted_and_dropped(context):
+    h = Harness(context, 'no_origin')
+    try:
+        ok = ns_to_time(h.node.get_clock().now().nanoseconds)
+        delta = IrmDelta(origin='spot9', from_version=0, to_version=3, nodes=[
+            _node('f1', IrmNodeType.FRONTIER, 1, origin='spot9', stamp=ok),
+            _node('f2', IrmNodeType.FRONTIER, 2, origin='', stamp=ok)],
+            edges=[_edge('base', 'f1', 1.0, origin='spot9', stamp=ok),
+                   _edge('f1', 'f2', 1.0, origin='', stamp=ok)])
+        h.delta_in.publish(delta)
+        assert h.wait_for(lambda: h.node.counters['deltas_merged'] == 1)
+        assert {n.id for n in h.node.irm.nodes()} == {'base', 'f1'}
+        assert set(h.node.irm.neighbours('f1')) == {'base'}
+        assert h.node.counters['delta_rejected_MissingOriginError'] == 2
+    finally:
+        h.close()
+
+
 def test_markers_keep_their_namespace_and_id_and_deleted_nodes_are_removed(context):
     h = Harness(context, 'markers')
     try:
