@@ -221,6 +221,7 @@ def comms_model_config(values: Mapping[str, Any]) -> CommsModelConfig:
     thresholds = _thresholds(v)
     _non_empty(v, 'robot_id')
     _non_empty(v, 'base.id')
+    _non_empty(v, 'map.frame_id')
     base = v['base.position_m']
     if len(base) != 3 or not all(math.isfinite(c) for c in base):
         raise ParameterError(
@@ -282,6 +283,7 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
     """Build the irm_server config from declared values; raise ParameterError naming the cause."""
     v = dict(values)
     _non_empty(v, 'robot_id')
+    _non_empty(v, 'frame_id')
     thresholds = _thresholds(v)
     irm = IrmConfig(thresholds, v['max_future_skew_s'], v['attach_neighbours'],
                     v['attach_radius_m'], v['base_is_strong'])
@@ -336,5 +338,5 @@ def _thresholds(v: Mapping[str, Any]) -> CommsThresholds:
 
 
 def _non_empty(v: Mapping[str, Any], name: str) -> None:
-    if not v[name]:
+    if not str(v[name]).strip():
         raise ParameterError(f"parameter '{name}' must not be empty")

@@ -208,11 +208,14 @@ def test_wrong_parameters_name_the_parameter(context):
     (['-p', "pose_robots:=['']"], "'pose_robots'"),
     (['-p', 'pose_robots:=[spot1, spot1]'], "'pose_robots'"),
     (['-p', "link_source.neighbour_ids:=['aa=base', 'aa=r1']"], "'link_source.neighbour_ids'"),
+    (['-p', 'map.frame_id:=""'], "'map.frame_id' must not be empty"),
+    (['-p', "map.frame_id:=' '"], "'map.frame_id' must not be empty"),
 ])
 def test_unusable_pose_topics_and_id_lists_stop_the_node_naming_the_parameter(
         context, args, name):
     # A pose topic that is no valid ROS name was a traceback (InvalidTopicNameException); an
-    # empty or repeated robot id, or one radio id mapped twice (the last silently won), ran.
+    # empty or repeated robot id, one radio id mapped twice (the last silently won), or a map
+    # in no frame (rviz cannot place it), ran.
     with pytest.raises(ParameterError, match=name):
         CommsModelNode(context=context, cli_args=['--ros-args', *args])
 

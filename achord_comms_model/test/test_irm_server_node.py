@@ -240,3 +240,7 @@ def test_wrong_irm_parameters_name_the_parameter(context):
         IrmServerNode(context=context, cli_args=['--ros-args', '-p', 'attach_neighbours:=0'])
     with pytest.raises(ParameterError, match="'robot_id'"):
         IrmServerNode(context=context, cli_args=['--ros-args', '-p', 'robot_id:=""'])
+    for blank in ('""', "' '"):
+        # Markers, deltas and radio announcements in no frame; poses could not be checked.
+        with pytest.raises(ParameterError, match="'frame_id' must not be empty"):
+            IrmServerNode(context=context, cli_args=['--ros-args', '-p', f'frame_id:={blank}'])
