@@ -252,11 +252,15 @@ class CommsModelNode(Node):
             values.update((f'source.{k}', v) for k, v in sorted(self._source.counters.items()))
         if self._poller is not None:
             values.update((f'source.{k}', v) for k, v in sorted(self._poller.counters().items()))
-        level, message = DiagnosticStatus.OK, 'ok'
+        problems = []
+        if kinds[MeshNodeKind.BASE] == 0:
+            problems.append(f"no base '{self.config.base_id}' in the mesh (removed on "
+                            'mesh/nodes): every bottleneck SNR is unknown')
         if self.config.link_source.kind != 'none' and self._source_state not in (
                 SourceState.OK, SourceState.NEVER_POLLED):
-            level, message = DiagnosticStatus.WARN, \
-                f'link source {self._source_state.value}: {self._source_message}'
+            problems.append(f'link source {self._source_state.value}: {self._source_message}')
+        level, message = (DiagnosticStatus.WARN, '; '.join(problems)) if problems \
+            else (DiagnosticStatus.OK, 'ok')
         self._diag_pub.publish(convert.diagnostics(
             f'{self.get_fully_qualified_name()}: comms model', self.config.robot_id, level,
             message, values, stamp))

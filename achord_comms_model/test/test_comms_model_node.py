@@ -12,7 +12,7 @@ from achord_comms_model.comms_model_node import CommsModelNode
 from achord_comms_model.png import decode_png_size
 from achord_msgs.msg import BottleneckSnr, BottleneckSnrArray, LinkStatus, MeshNodeState, PeerLink
 from achord_msgs.srv import PredictSnr
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from node_harness import call, namespace, spin_until
@@ -43,6 +43,7 @@ class Harness:
         self.bottlenecks = []
         self.maps = []
         self.diagnostics = []
+        self.statuses = []
         self.probe.create_subscription(BottleneckSnrArray, 'comms/bottleneck_snr',
                                        self.bottlenecks.append, qos.STATUS)
         self.probe.create_subscription(OccupancyGrid, 'comms/connectivity_map',
@@ -60,6 +61,7 @@ class Harness:
         for status in msg.status:
             if status.name.startswith(self.namespace):
                 self.diagnostics.append({kv.key: kv.value for kv in status.values})
+                self.statuses.append(status)
 
     def place(self, node_id, kind, x, y=0.0, **extra):
         self.nodes_pub.publish(MeshNodeState(id=node_id, kind=kind,
@@ -141,6 +143,23 @@ def test_a_removed_base_turns_the_latched_map_unknown(context):
         assert (grid.info.width, grid.info.height) == (known.info.width, known.info.height)
         h.place('base', 1, 10.0)
         assert h.wait_for(lambda: len(h.maps) > 2 and min(h.maps[-1].data) >= 0)
+    finally:
+        h.close()
+
+
+def test_diagnostics_warn_while_the_mesh_has_no_base(context):
+    # Without a base every bottleneck SNR is unknown: 'ok' hid that from the operator.
+    h = Harness(context, 'nobase_diag')
+    try:
+        assert h.wait_for(lambda: bool(h.statuses))
+        assert h.statuses[-1].level == DiagnosticStatus.OK
+        h.place('base', 1, 0.0, removed=True)
+        assert h.wait_for(lambda: h.diagnostics[-1].get('bases') == '0')
+        assert h.statuses[-1].level == DiagnosticStatus.WARN
+        assert "no base 'base' in the mesh" in h.statuses[-1].message
+        h.place('base', 1, 10.0)
+        assert h.wait_for(lambda: h.diagnostics[-1].get('bases') == '1')
+        assert h.statuses[-1].level == DiagnosticStatus.OK
     finally:
         h.close()
 
