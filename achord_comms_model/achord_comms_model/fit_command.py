@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import pathlib
+import re
 import sys
 from typing import Callable, Sequence
 
@@ -34,6 +35,7 @@ from achord_comms_model.recording import (DEFAULT_MAX_POSE_GAP_S, DEFAULT_POSE_T
                                           PairedSamples, read_recording)
 
 DEFAULT_NODES = ('comms_model', 'ncds_driver')
+_NODE_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 _SPECS = {s.name: s for s in COMMS_MODEL_SPECS}
 
 
@@ -135,6 +137,7 @@ def run(argv: Sequence[str]) -> int:
     options = parser.parse_args(argv)
     dropped: dict[str, int] = {}
     try:
+        nodes = _node_names(options.nodes)
         recording = read_recording(options.recording, pose_topic=options.pose_topic)
         samples = pair(recording, tx_power_dbm=options.tx_power_dbm,
                        noise_dbm=options.noise_dbm, max_pose_gap_s=options.max_pose_gap_s)
@@ -144,7 +147,6 @@ def run(argv: Sequence[str]) -> int:
             dropped['shorter_than_min_distance'] = int(near.sum())
         fit = fit_path_loss(samples.distance_m[~near], samples.path_loss_db[~near],
                             reference_distance_m=options.reference_distance_m)
-        nodes = [n.strip() for n in options.nodes.split(',') if n.strip()]
         text = parameters_yaml(fit, source=' '.join(options.recording), nodes=nodes,
                                namespace=options.namespace)
         if options.png is not None:
@@ -166,6 +168,18 @@ def run(argv: Sequence[str]) -> int:
         print(f'fit: wrote {options.output}'
               + (f' and {options.png}' if options.png else ''), file=sys.stderr)
     return 0
+
+
+def _node_names(text: str) -> list[str]:
+    """Return the names of --nodes; none, or one ROS would not take, is an error."""
+    nodes = [n.strip() for n in text.split(',') if n.strip()]
+    if not nodes:
+        raise CommsModelError(f'--nodes {text!r} names no node (e.g. comms_model,ncds_driver)')
+    for node in nodes:
+        if not _NODE_NAME.fullmatch(node):
+            raise CommsModelError(f'--nodes: {node!r} is not a valid ROS node name (letters, '
+                                  'digits and _, not starting with a digit)')
+    return nodes
 
 
 def _write(path: pathlib.Path, write: Callable[[], object]) -> None:

@@ -101,3 +101,18 @@ def test_a_failed_fit_says_which_rows_were_left_out(tmp_path, capsys):
     err = capsys.readouterr().err
     assert 'need at least 3' in err
     assert 'left out: malformed_link_rows 2, no_pose_for_node 1' in err
+
+
+@pytest.mark.parametrize('nodes, message', [
+    ('', "--nodes '' names no node"),
+    (' , ', "--nodes ' , ' names no node"),
+    ('comms_model,ncds driver', "--nodes: 'ncds driver' is not a valid ROS node name"),
+])
+def test_nodes_that_give_no_usable_block_exit_2_and_write_nothing(
+        tmp_path, capsys, nodes, message):
+    # An empty list wrote a file of comments only: every node kept its default model.
+    links, poses = _recording(tmp_path, n=20)
+    out = tmp_path / 'model.yaml'
+    assert main([str(links), str(poses), '-o', str(out), '--nodes', nodes]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
