@@ -58,9 +58,12 @@ class DropClaim:
 class TeamIntent:
     """A teammate's live intent to drop at a place (from its IRM intent node)."""
 
+    # The teammate's robot id (the node's label; '' when the node has none).
     robot: str
     x_m: float
     y_m: float
+    # The IRM node id: two intent nodes with one label are two intents.
+    node_id: str = ''
 
 
 @dataclass(frozen=True)
@@ -82,11 +85,17 @@ class Coordinator:
         self._coverage = coverage
         self._window_s = window_s
         self._now = now
-        # Per teammate: its live intent and when this robot first received it (local clock).
-        self._intents: dict[str, tuple[TeamIntent, float]] = {}
+        # Per intent (robot, node id): the intent and when this robot first received it
+        # (local clock).
+        self._intents: dict[tuple[str, str], tuple[TeamIntent, float]] = {}
+        self._unlabelled: set[str] = set()
         self._radios: dict[str, TeamRadio] = {}
+        # intents_seen: intents new or moved (each once, however often delivered);
+        # intents_gone: intents tombstoned; intents_unlabelled: intent nodes without a robot
+        # id, ignored (each once); radios_seen: teammates' radios new to this robot.
         self.counters: dict[str, int] = {'intents_seen': 0, 'intents_gone': 0,
-                                         'radios_seen': 0, 'own_records_ignored': 0,
+                                         'intents_unlabelled': 0, 'radios_seen': 0,
+                                         'own_records_ignored': 0,
                                          'intent_windows_restarted': 0}
 
     @property
@@ -102,19 +111,26 @@ class Coordinator:
         snapshot (tombstoned: dropped or withdrawn) stops counting at once.
         """
         now = self._now()
-        current: dict[str, tuple[TeamIntent, float]] = {}
+        current: dict[tuple[str, str], tuple[TeamIntent, float]] = {}
+        unlabelled: set[str] = set()
         for intent in intents:
+            if not intent.robot:
+                unlabelled.add(intent.node_id)
+                continue
             if intent.robot == self._robot:
                 self.counters['own_records_ignored'] += 1
                 continue
-            known = self._intents.get(intent.robot)
+            key = (intent.robot, intent.node_id)
+            known = self._intents.get(key)
             if known is not None and known[0] == intent:
-                current[intent.robot] = known
+                current[key] = known
             else:
                 self.counters['intents_seen'] += 1
-                current[intent.robot] = (intent, now)
+                current[key] = (intent, now)
         self.counters['intents_gone'] += len(self._intents.keys() - current.keys())
+        self.counters['intents_unlabelled'] += len(unlabelled - self._unlabelled)
         self._intents = current
+        self._unlabelled = unlabelled
         for radio in radios:
             if radio.robot == self._robot:
                 self.counters['own_records_ignored'] += 1
@@ -129,8 +145,8 @@ class Coordinator:
             # This robot's clock went back (NTP step, sim time reset): a window restarts now
             # instead of lasting the jump longer.
             self.counters['intent_windows_restarted'] += 1
-            self._intents = {robot: (intent, min(received_s, now))
-                             for robot, (intent, received_s) in self._intents.items()}
+            self._intents = {key: (intent, min(received_s, now))
+                             for key, (intent, received_s) in self._intents.items()}
         return [intent for intent, received_s in self._intents.values()
                 if now - received_s <= self._window_s]
 

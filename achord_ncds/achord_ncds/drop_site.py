@@ -131,11 +131,16 @@ class TeamRecords:
 
 
 def team_records(irm: Irm, robot_id: str) -> TeamRecords:
-    """Return teammates' live intents and radios, and this robot's radios, from the IRM."""
+    """
+    Return teammates' live intents and radios, and this robot's radios, from the IRM.
+
+    An intent without a label (the robot id) is passed on with robot '' for the
+    coordinator to count and ignore.
+    """
     intents = tuple(
-        TeamIntent(n.label, n.position[0], n.position[1])
+        TeamIntent(n.label, n.position[0], n.position[1], n.id)
         for n in irm.nodes(IrmNodeType.RADIO_DEPLOYMENT_INTENT)
-        if n.label and n.label != robot_id and n.origin != robot_id)
+        if n.label != robot_id and n.origin != robot_id)
     radios, own = [], []
     for n in irm.nodes(IrmNodeType.DROPPED_RADIO):
         radio = n.label or n.id.removeprefix('radio:')

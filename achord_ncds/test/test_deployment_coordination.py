@@ -42,6 +42,30 @@ def test_intent_counts_for_the_window_from_local_receipt_not_from_any_stamp():
     assert coordinator.counters['intents_seen'] == 2
 
 
+def test_intents_seen_counts_each_new_or_moved_intent_once_however_often_it_is_delivered():
+    coordinator, _ = make()
+    first, second = (TeamIntent('spot2', 1.0, 0.0, 'spot2/intent'),
+                     TeamIntent('spot2', 80.0, 0.0, 'spot2/intent_b'))
+    for _ in range(3):
+        coordinator.update([first, second], [])
+    assert coordinator.counters['intents_seen'] == 2
+    # Two intent nodes with one label are two intents: neither hides the other.
+    assert coordinator.covering(0.0, 0.0) is not None
+    assert coordinator.covering(80.0, 0.0) is not None
+    coordinator.update([second], [])
+    assert coordinator.covering(0.0, 0.0) is None
+    assert coordinator.counters['intents_gone'] == 1
+
+
+def test_an_intent_without_a_robot_id_is_counted_once_and_ignored():
+    coordinator, _ = make()
+    for _ in range(3):
+        coordinator.update([TeamIntent('', 1.0, 0.0, 'x/intent')], [])
+    assert coordinator.covering(0.0, 0.0) is None
+    assert coordinator.counters['intents_unlabelled'] == 1
+    assert coordinator.counters['intents_seen'] == 0
+
+
 def test_this_robots_clock_going_back_does_not_stretch_a_window():
     coordinator, clock = make(t=5000.0)
     coordinator.update([TeamIntent('spot2', 1.0, 0.0)], [])

@@ -83,7 +83,11 @@ def test_team_records_skip_own_and_tombstoned_records():
                     label='spot1')
     own.upsert_node('radio:spot1/radio3', IrmNodeType.DROPPED_RADIO, (2.0, 0.0, 0.0),
                     label='spot1/radio3')
-    records = team_records(merged(replica, spot2, spot3, own), 'spot1')
-    assert records.intents == (TeamIntent('spot2', 5.0, 0.0),)
+    spot4 = irm_of('spot4')
+    spot4.upsert_node('spot4/intent', IrmNodeType.RADIO_DEPLOYMENT_INTENT, (3.0, 0.0, 0.0))
+    records = team_records(merged(replica, spot2, spot3, own, spot4), 'spot1')
+    # The unlabelled one goes on, for the coordinator to count (it was dropped unseen).
+    assert records.intents == (TeamIntent('spot2', 5.0, 0.0, 'spot2/intent'),
+                               TeamIntent('', 3.0, 0.0, 'spot4/intent'))
     assert records.radios == (TeamRadio('spot2/radio0', 'spot2', 9.0, 0.0),)
     assert records.own_radios == (TeamRadio('spot1/radio3', 'spot1', 2.0, 0.0),)
