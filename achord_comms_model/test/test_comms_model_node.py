@@ -115,7 +115,7 @@ def test_robot_moving_away_loses_bottleneck_snr_and_regains_it_when_a_radio_is_a
         # The map was recomputed for the new radio, not on every tick.
         assert h.wait_for(lambda: len(h.maps) > maps_before)
         ticks = len(h.bottlenecks)
-        h.wait_for(lambda: len(h.bottlenecks) >= ticks + 5)
+        assert h.wait_for(lambda: len(h.bottlenecks) >= ticks + 5)
         assert len(h.maps) == maps_before + 1
         grid = h.maps[-1]
         assert grid.info.resolution == pytest.approx(2.0)
