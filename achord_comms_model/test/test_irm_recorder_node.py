@@ -22,7 +22,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 DOMAIN_ID = '57'
-KIND_WITHDRAWN = 3  # DropIntent.KIND_WITHDRAWN (new in achord_msgs)
 
 
 @pytest.fixture
@@ -148,7 +147,7 @@ def test_withdrawn_intents_and_bad_inputs_are_counted_not_fatal(robot):
     r.drive_to(0.0)
     r.claims.publish(_claim(DropIntent.KIND_INTENT, 3.0))
     assert r.wait_for(lambda: 'spot1/intent' in {n.id for n in r.node.irm.nodes()})
-    r.claims.publish(_claim(KIND_WITHDRAWN, 3.0))
+    r.claims.publish(_claim(DropIntent.KIND_WITHDRAWN, 3.0))
     assert r.wait_for(lambda: r.node.irm.record('spot1/intent').deleted)
     r.claims.publish(_claim(DropIntent.KIND_INTENT, 3.0, robot='spot2'))
     r.claims.publish(_claim(9, 3.0))
