@@ -311,9 +311,15 @@ def test_teammate_intent_in_the_irm_makes_the_robot_skip_the_drop(harness_factor
         h.sample(50.0, 15.0)
         return bool(h.status) and h.status[-1].skipped_for_teammate >= 1
     assert h.spin_until(skipped)
-    for _ in range(5):
+    # Five more decisions taken (counted), then a status published after them.
+    before = int(h.diag_value('bottleneck_samples'))
+
+    def five_more():
         h.sample(50.0, 15.0)
-    h.spin_until(lambda: False, 0.5)
+        return int(h.diag_value('bottleneck_samples')) >= before + 5
+    assert h.spin_until(five_more)
+    count = len(h.status)
+    assert h.spin_until(lambda: len(h.status) > count)
     assert h.status[-1].skipped_for_teammate == 1 and h.status[-1].drops == 0
     assert h.own_claims(DropIntent.KIND_INTENT) == [] and h.goals == []
     assert h.node.simulated_dispenser.device.counters['drops'] == 0
