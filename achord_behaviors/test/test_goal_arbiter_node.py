@@ -102,8 +102,9 @@ def test_goal_is_republished_and_stale_proposals_publish_nothing(context):
         # The proposer stopped: once its proposal is 0.5 s old (received), nothing more.
         assert spin_until(harness.executor, lambda: any(
             s.message.startswith('every proposal is stale') for s in harness.diagnostics))
-        count = len(harness.goals)
-        spin_until(harness.executor, lambda: False, 0.5)
+        # Three more arbitration ticks (each ends with its diagnostics): no goal from any.
+        count, ticks = len(harness.goals), len(harness.diagnostics)
+        assert spin_until(harness.executor, lambda: len(harness.diagnostics) >= ticks + 3)
         assert len(harness.goals) == count
         stale = [s for s in harness.diagnostics if s.message.startswith('every')][-1]
         assert {kv.key: kv.value for kv in stale.values}['stale'].startswith(

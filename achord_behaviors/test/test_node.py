@@ -126,7 +126,9 @@ def test_reaches_waiting_at_the_checkpoint_of_a_published_irm_delta(context):
         assert all(p.active for p in harness.proposals)
         assert harness.send_until_state(100_000, 'EXPLORING')
         assert spin_until(harness.executor, lambda: not harness.proposals[-1].active)
-        spin_until(harness.executor, lambda: False, 0.5)
+        # Three more ticks (each publishes the state): no second withdrawal from any.
+        ticks = len(harness.messages)
+        assert spin_until(harness.executor, lambda: len(harness.messages) >= ticks + 3)
         assert [p.active for p in harness.proposals].count(False) == 1
     finally:
         harness.close()
