@@ -14,7 +14,7 @@ uint8 SLOT_NONE=255
 std_msgs/Header header
 # Robot id of the claiming robot (e.g. "spot1").
 string robot
-# KIND_INTENT or KIND_DROPPED.
+# KIND_INTENT, KIND_DROPPED or KIND_WITHDRAWN.
 uint8 kind
 # Where the radio is (to be) dropped, in metres in header.frame_id (z unused, 0).
 geometry_msgs/Point position

@@ -95,7 +95,7 @@ class NcdsDriverNode(Node):
         # Learn which slots are already empty before the first drop decision.
         self._request_status()
         # Last: rclpy runs this callback for every parameter declared after it (the endpoints'
-        # qos_overrides.*), which would log a retune that changed nothing.
+        # qos_overrides.*); accept_tunable ignores those, registering it last saves the calls.
         accept_tunable(self, SPECS, build_config, self._retune)
 
     def _retune(self, config: NodeConfig) -> None:
