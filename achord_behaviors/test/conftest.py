@@ -2,7 +2,14 @@
 
 import os
 
-# One domain for this package's node tests (the contract gives each team member 20..99), so a
-# teammate's tests running at the same time never see our topics, nor we theirs.
-os.environ['ROS_DOMAIN_ID'] = '67'
+from achord_common.testing import own_domain
+import pytest
+
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _own_dds_domain():
+    """Run every test on a DDS domain no other run on this machine uses (or ROS_DOMAIN_ID)."""
+    with own_domain():
+        yield

@@ -1,7 +1,11 @@
-"""Test settings of achord_ncds."""
+"""Every test of this package runs on a DDS domain of its own."""
 
-import os
+from achord_common.testing import own_domain
+import pytest
 
-# The node tests use DDS; the machine is shared, so this package has a domain of its own. Set
-# here, before any test module creates an rclpy context.
-os.environ['ROS_DOMAIN_ID'] = '63'
+
+@pytest.fixture(scope='session', autouse=True)
+def _own_dds_domain():
+    """Run every test on a DDS domain no other run on this machine uses (or ROS_DOMAIN_ID)."""
+    with own_domain():
+        yield
