@@ -16,7 +16,9 @@ import math
 import pathlib
 from typing import Any, Mapping, Sequence
 
+from achord_common.data_classes import DataClass
 from achord_common.team_key import write_new_key
+from achord_common.topic_names import TYPE_NAME
 from achord_sim import run_log
 import yaml
 
@@ -30,6 +32,17 @@ TIME_SENSITIVE = 'time-sensitive'
 
 class DeploymentError(ValueError):
     """The template or the team asked for cannot make a deployment (says which entry)."""
+
+
+# What `mission:` of a template may set, and the type of each value.
+MISSION_KEYS: dict[str, type] = {
+    'robots': int, 'robot_prefix': str, 'base_id': str, 'world': str, 'worlds_dir': str,
+    'seed': int, 'port_base': int, 'timeout_s': float, 'executor': str,
+    'start_stagger_s': float, 'speed_m_s': float, 'republish_depth': int,
+    'budget_to_base_bytes_per_s': float, 'budget_to_teammate_bytes_per_s': float,
+    'shared_topics': dict}
+_KINDS = {int: 'an integer', float: 'a number', str: 'a string', dict: 'a mapping'}
+DATA_CLASSES = tuple(c.label for c in DataClass)
 
 
 @dataclass(frozen=True)
@@ -101,7 +114,34 @@ def load_template(path: pathlib.Path) -> dict[str, Any]:
     for section in ('mission', 'robot', 'base', 'world'):
         if not isinstance(doc.get(section), dict):
             raise DeploymentError(f"mission template {path} has no '{section}:' mapping")
+    _check_template(doc, f'mission template {path}')
     return doc
+
+
+def _check_template(doc: Mapping[str, Any], where: str) -> None:
+    """
+    Refuse an unknown or mistyped `mission:` entry, or a node block that is not a mapping.
+
+    The error names the entry: a value the generator cannot read must not become a traceback.
+    """
+    for key, value in doc['mission'].items():
+        kind = MISSION_KEYS.get(key)
+        if kind is None:
+            raise DeploymentError(f"{where}: unknown key 'mission.{key}' (known: "
+                                  f"{', '.join(sorted(MISSION_KEYS))})")
+        if kind is float:
+            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+                  and math.isfinite(value))
+        else:
+            ok = isinstance(value, kind) and not isinstance(value, bool)
+        if not ok:
+            raise DeploymentError(f"{where}: 'mission.{key}' = {value!r} must be "
+                                  f'{_KINDS[kind]}')
+    for role in ('robot', 'base'):
+        for node, params in doc[role].items():
+            if params is not None and not isinstance(params, dict):
+                raise DeploymentError(f"{where}: '{role}.{node}' must be a mapping of "
+                                      f'parameters, got {params!r}')
 
 
 def shared_topics(mission: Mapping[str, Any]) -> tuple[SharedTopic, ...]:
@@ -127,6 +167,12 @@ def shared_topics(mission: Mapping[str, Any]) -> tuple[SharedTopic, ...]:
             raise DeploymentError(f'{where} needs {missing}') from None
         except (TypeError, ValueError) as error:
             raise DeploymentError(f'{where}: {error}') from None
+        if not isinstance(entry['type'], str) or not TYPE_NAME.match(topic.type_name):
+            raise DeploymentError(f'{where}.type = {entry["type"]!r} must be a full ROS type '
+                                  'name such as std_msgs/msg/String')
+        if topic.data_class not in DATA_CLASSES:
+            raise DeploymentError(f'{where}.data_class = {entry["data_class"]!r} must be one '
+                                  f"of {', '.join(DATA_CLASSES)}")
         if topic.ordered and topic.data_class != 'mission-critical':
             raise DeploymentError(f'{where}.ordered is for mission-critical topics (key data '
                                   'is always ordered)')

@@ -147,3 +147,34 @@ def test_the_robots_pose_crosses_to_the_base_through_the_bridges_alone(tmp_path)
     mission = deployment.load_template(TEMPLATE)['mission']
     shares = sum(float(t['rate_bytes_per_s']) for t in mission['shared_topics'].values())
     assert shares <= mission['budget_to_base_bytes_per_s']  # the bridge checks it at start
+
+
+@pytest.mark.parametrize('change, match', [
+    (lambda d: d['robot'].update(mm_bridge=[1, 2]), r"'robot.mm_bridge' must be a mapping"),
+    (lambda d: d['base'].update(irm_server='x'), r"'base.irm_server' must be a mapping"),
+    (lambda d: d['mission'].update(republish_depth=None),
+     r"'mission.republish_depth' = None must be an integer"),
+    (lambda d: d['mission'].update(budget_to_base_bytes_per_s='lots'),
+     r"'mission.budget_to_base_bytes_per_s' = 'lots' must be a number"),
+    (lambda d: d['mission'].update(start_stagger_s=[1]),
+     r"'mission.start_stagger_s' = \[1\] must be a number"),
+    (lambda d: d['mission'].update(robots='four'),
+     r"'mission.robots' = 'four' must be an integer"),
+    (lambda d: d['mission'].update(seed=True), r"'mission.seed' = True must be an integer"),
+    (lambda d: d['mission'].update(timeout_s=float('nan')), r"'mission.timeout_s'"),
+    (lambda d: d['mission'].update(robot=4), r"unknown key 'mission.robot'"),
+    (lambda d: d['mission']['shared_topics']['artifacts'].update(type=None),
+     r"artifacts'.type = None must be a full ROS type name"),
+    (lambda d: d['mission']['shared_topics']['telemetry'].update(data_class='keyy'),
+     r"telemetry'.data_class = 'keyy' must be one of key, mission-critical"),
+])
+def test_a_template_entry_of_the_wrong_kind_is_refused_naming_it(tmp_path, change, match):
+    doc = yaml.safe_load(TEMPLATE.read_text())
+    change(doc)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(yaml.safe_dump(doc))
+    with pytest.raises(deployment.DeploymentError, match=match):
+        template = deployment.load_template(bad)
+        layout = deployment.Layout('base', deployment.robot_ids(2), 7400)
+        deployment.expand(template, layout, run_dir=tmp_path, key_file=tmp_path / 'k',
+                          world_file=tmp_path / 'w.yaml', base_position=(0.0, 0.0))
