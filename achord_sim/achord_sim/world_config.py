@@ -8,6 +8,7 @@ import pathlib
 from typing import Any, Callable, Mapping
 
 from achord_common.param_spec import ParameterError, ParamSpec
+from achord_mm_bridge.config import ROBOT_ID
 from achord_sim import world_events
 from achord_sim.perception import DEFAULT_SENSING_RANGE_M
 from achord_sim.radio_channel import ChannelModel
@@ -177,9 +178,12 @@ def make_config(values: Mapping[str, Any],
         raise ParameterError(f"parameter 'robots' = {robots} must be unique and not contain "
                              f"the base id '{base_id}'")
     for name in robots + [base_id]:
-        if not name or '/' in name or '.' in name:
+        # A member names its topics (`<r>/pose`), parameters (`mesh.<r>.mesh_port`) and its
+        # bridge: the bridge's rule for ids makes all three valid.
+        if not ROBOT_ID.match(name):
             raise ParameterError(f"parameter '{'base_id' if name == base_id else 'robots'}': "
-                                 f'{name!r} must be a non-empty name without / or .')
+                                 f'{name!r} must be a non-empty name (a letter, then letters, '
+                                 'digits or _)')
     channel = ChannelModel(
         tx_power_dbm=values['channel.tx_power_dbm'], noise_dbm=values['channel.noise_dbm'],
         bandwidth_hz=values['channel.bandwidth_hz'],

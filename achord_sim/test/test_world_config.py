@@ -40,6 +40,10 @@ def test_world_parameters_reach_the_world():
     ({'robots': ['a', 'a']}, "'robots' = ['a', 'a'] must be unique"),
     ({'robots': ['base']}, 'must be unique and not contain the base id'),
     ({'robots': ['a/b']}, "'robots': 'a/b' must be a non-empty name"),
+    ({'robots': ['spot-1']}, "'robots': 'spot-1' must be a non-empty name (a letter"),
+    ({'robots': ['1abc']}, "'robots': '1abc' must be a non-empty name"),
+    ({'robots': ['a{b}']}, "'robots': 'a{b}' must be a non-empty name"),
+    ({'base_id': 'base station'}, "'base_id': 'base station' must be a non-empty name"),
     ({'robots': ['a'], 'radio_api_port': 7501}, "'mesh.a.mesh_port' = 7501 is already used "
                                                 "by 'radio_api_port'"),
     ({'robots': ['a'], 'mesh.a.bridge_port': 7400}, "'mesh.a.bridge_port' = 7400 is already"),
