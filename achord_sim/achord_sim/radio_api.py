@@ -5,7 +5,9 @@ GET /<member> answers the member's neighbour table from the current mesh snapsho
 schema `achord_comms_model.link_sources.RadioApiLinkSource` reads: exactly the SNR and loss the
 channel applies to each hop, so the comms model measures the mesh the datagrams cross. Member
 ids may contain '/' (dropped radios: 'r1/radio0'); path segments may be percent-encoded.
-Unknown members get 404, malformed paths 400, a failing snapshot 503; the server never dies of
+Unknown members get 404, malformed paths 400, a failing snapshot 503, any other method 501
+and a malformed or oversized request line or header 400/414/431, each with a JSON error body;
+a client that sends nothing for `request_timeout_s` is disconnected. The server never dies of
 a request. No rclpy; counters instead of request logs.
 """
 
@@ -36,21 +38,49 @@ class RadioApiServer:
     """Serves every member's neighbour table over HTTP from a daemon thread."""
 
     def __init__(self, snapshot: Callable[[], MeshSnapshot | None], *,
-                 host: str = '127.0.0.1', port: int = 0) -> None:
+                 host: str = '127.0.0.1', port: int = 0,
+                 request_timeout_s: float = 5.0) -> None:
+        if not request_timeout_s > 0.0:
+            raise ValueError(f'request_timeout_s = {request_timeout_s} must be > 0')
         self._snapshot = snapshot
         self.counters: Counter[str] = Counter()
         self._lock = threading.Lock()
         server = self
 
         class Handler(BaseHTTPRequestHandler):
+            # A client that connects and goes quiet must not hold its thread and socket forever.
+            timeout = request_timeout_s
+
             def do_GET(self) -> None:  # noqa: N802 (the name http.server calls)
                 status, body = server._answer(self.path)
+                self._reply(status, body)
+
+            def send_error(self, code: int, message: str | None = None,
+                           explain: str | None = None) -> None:
+                # http.server's own refusals (a method other than GET, a malformed or oversized
+                # request line or header): JSON like every other answer, and counted.
+                server._count('requests')
+                server._count('bad_requests')
+                reason = message or self.responses.get(code, ('error',))[0]
+                self.close_connection = True
+                self._reply(code, {'error': f'{reason}: expected GET /<member>'})
+
+            def _reply(self, status: int, body: dict[str, Any]) -> None:
                 payload = json.dumps(body).encode()
                 self.send_response(status)
                 self.send_header('Content-Type', 'application/json')
                 self.send_header('Content-Length', str(len(payload)))
+                if self.close_connection:
+                    self.send_header('Connection', 'close')
                 self.end_headers()
-                self.wfile.write(payload)
+                if getattr(self, 'command', None) != 'HEAD':
+                    self.wfile.write(payload)
+
+            def log_error(self, format: str, *args: Any) -> None:  # noqa: A002
+                # send_error above does not call it: http.server does for a request that timed
+                # out, and nothing else.
+                server._count('timeouts' if format.startswith('Request timed out')
+                              else 'handler_errors')
 
             def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
                 pass  # counted in RadioApiServer.counters instead

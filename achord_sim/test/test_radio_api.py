@@ -1,6 +1,7 @@
 import http.client
 import json
 import math
+import socket
 import time
 
 from achord_comms_model.link_sources import RadioApiLinkSource, SourceState
@@ -86,3 +87,35 @@ def test_a_failing_or_missing_snapshot_is_503():
             assert status == 503 and 'error' in body
         finally:
             api.stop()
+
+
+@pytest.mark.parametrize('method, body', [('POST', b'x' * 100), ('PUT', b'{'),
+                                          ('DELETE', None), ('BREW', None)])
+def test_other_methods_get_a_json_error_and_are_counted(server, method, body):
+    api, _ = server
+    connection = http.client.HTTPConnection(*api.address, timeout=5.0)
+    try:
+        connection.request(method, '/base', body=body)
+        response = connection.getresponse()
+        assert response.status == 501
+        assert response.getheader('Content-Type') == 'application/json'
+        assert 'expected GET /<member>' in json.loads(response.read())['error']
+    finally:
+        connection.close()
+    assert api.counters['bad_requests'] == 1
+    assert _get(api.address, '/base')[0] == 200
+
+
+def test_a_client_that_goes_quiet_is_disconnected_and_counted():
+    snapshot = _snapshot()
+    api = RadioApiServer(lambda: snapshot, request_timeout_s=0.2).start()
+    try:
+        with socket.create_connection(api.address, timeout=30.0) as silent, \
+                socket.create_connection(api.address, timeout=30.0) as half:
+            half.sendall(b'GET /base HTTP/1.1\r\n')  # and never the rest
+            assert silent.recv(1) == b''  # the server hung up (the deadline is the timeout)
+            assert half.recv(1) == b''
+        assert api.counters['timeouts'] == 2
+        assert _get(api.address, '/base')[0] == 200
+    finally:
+        api.stop()
