@@ -10,6 +10,8 @@ from __future__ import annotations
 import importlib
 from typing import Any, Mapping
 
+from rclpy.node import Node
+
 KNOWN_NODES = {
     'mm_bridge': 'achord_mm_bridge.node:BridgeNode',
     'data_reporter': 'achord_data_reporter.node:DataReporterNode',
@@ -35,12 +37,16 @@ def resolve(name: str) -> Any:
             f"unknown node '{name}': use one of {', '.join(KNOWN_NODES)} or module:Class")
     try:
         module = importlib.import_module(module_name)
-    except ImportError as error:
+    except (ImportError, TypeError) as error:  # TypeError: a relative name such as '.x'
         raise UnknownNodeError(f"node '{name}': cannot import {module_name}: {error}") from None
     try:
-        return getattr(module, class_name)
+        cls = getattr(module, class_name)
     except AttributeError:
         raise UnknownNodeError(f"node '{name}': {module_name} has no {class_name}") from None
+    if not (isinstance(cls, type) and issubclass(cls, Node)):
+        raise UnknownNodeError(f"node '{name}': {module_name}.{class_name} is not an rclpy "
+                               'Node class')
+    return cls
 
 
 def parse_list(text: str) -> list[str]:

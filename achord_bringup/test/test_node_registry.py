@@ -18,6 +18,10 @@ def test_module_class_paths_resolve_too():
     ('mm_bridgee', "unknown node 'mm_bridgee'"),
     ('no_such_module:Thing', 'cannot import no_such_module'),
     ('achord_data_reporter.node:NoSuchNode', 'has no NoSuchNode'),
+    ('os:path', 'os.path is not an rclpy Node class'),
+    ('achord_data_reporter.node:main', 'node.main is not an rclpy Node class'),
+    ('achord_common.param_spec:ParamSpec', 'ParamSpec is not an rclpy Node class'),
+    ('.node:Thing', 'cannot import .node'),
 ])
 def test_unknown_nodes_are_named(name, message):
     with pytest.raises(UnknownNodeError, match=message):
