@@ -180,16 +180,20 @@ class MissionStats:
                 'relay': dict(relay_stats)}
 
 
-def announcer_places(radio: str, announcer: str, robots: Iterable[str]) -> bool:
+def announcer_places(radio: str, announcer: str, robots: Iterable[str], *, base: str) -> bool:
     """
     Return whether a robot's mesh/nodes announcement of a radio places (or removes) it.
 
     Robots also republish teammates' radios learnt from the IRM on their mesh/nodes; only the
     dropping robot (radio id `<robot>/radio<slot>`) says where its radio fell. A radio id that
-    names no robot of the team: whoever announces it first.
+    names no robot of the team: whoever announces it first. A radio named like the base or a
+    robot never: it would move that member of the mesh to where the radio fell.
     """
+    team = set(robots)
+    if radio == base or radio in team:
+        return False
     owner = radio.split('/', 1)[0] if '/' in radio else None
-    return owner not in set(robots) or owner == announcer
+    return owner not in team or owner == announcer
 
 
 def max_hops_to_base(relay_stats: Mapping[str, Any], robots: Iterable[str],

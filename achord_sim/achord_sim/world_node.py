@@ -161,7 +161,7 @@ class WorldNode(Node):
     def _on_mesh_node(self, robot: str, msg: MeshNodeState) -> None:
         if msg.kind != MeshNodeState.KIND_RADIO or not msg.id:
             return
-        if not announcer_places(msg.id, robot, self._motions):
+        if not announcer_places(msg.id, robot, self._motions, base=self._base_id):
             self._counters['radio_announcements_ignored'] += 1
             return
         if self._replay is not None:

@@ -122,7 +122,14 @@ def test_max_hops_come_from_the_datagrams_the_relay_delivered_to_the_base():
 
 def test_only_the_dropping_robot_says_where_its_radio_fell():
     team = ['spot1', 'spot2']
-    assert announcer_places('spot1/radio0', 'spot1', team)
-    assert not announcer_places('spot1/radio0', 'spot2', team)  # learnt from the IRM
-    assert announcer_places('relay7', 'spot2', team)             # names no robot: first says
-    assert announcer_places('other/radio1', 'spot2', team)
+    assert announcer_places('spot1/radio0', 'spot1', team, base='base')
+    assert not announcer_places('spot1/radio0', 'spot2', team, base='base')  # from the IRM
+    assert announcer_places('relay7', 'spot2', team, base='base')  # names no robot: first says
+    assert announcer_places('other/radio1', 'spot2', team, base='base')
+
+
+def test_a_radio_named_like_a_member_of_the_mesh_is_never_placed():
+    team = ['spot1', 'spot2']
+    assert not announcer_places('base', 'spot1', team, base='base')
+    assert not announcer_places('spot2', 'spot1', team, base='base')
+    assert not announcer_places('spot1', 'spot1', team, base='base')
