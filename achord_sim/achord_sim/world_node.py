@@ -80,6 +80,14 @@ class WorldNode(Node):
         # Replaying an earlier run: its goals and radios, not the robots', shape the world.
         self._replay = world_events.Replay(config.replay) if config.replay else None
         self._events = JsonLines(config.events_path or None)
+        self._track = JsonLines(config.track_path or None)
+        for name, log in (('events_path', self._events), ('track_path', self._track)):
+            if log.errors:  # a replay or the mission's metrics would silently lack it
+                raise ParameterError(f"parameter '{name}' = {str(log.path)!r}: cannot open it "
+                                     'for appending')
+        if not self._write_stats(0.0, {}):
+            raise ParameterError(f"parameter 'stats_path' = {config.stats_path!r}: cannot "
+                                 'write it')
         self._snapshot: MeshSnapshot = self._build_snapshot()
         self._relay: MeshRelay | None = None
         self._radio_api: RadioApiServer | None = None
@@ -101,7 +109,6 @@ class WorldNode(Node):
                                      lambda m, r=robot: self._on_ncds(r, m), qos.STATUS)
         self.create_subscription(IrmDelta, f'{self._base_id}/irm/delta', self._on_base_delta,
                                  qos.KEY)
-        self._track = JsonLines(config.track_path or None)
         self._ticks = 0
         self._per_second = max(1, round(1.0 / config.update_period_s))
         self.create_timer(config.update_period_s, self._update)
@@ -290,10 +297,11 @@ class WorldNode(Node):
         return self._stats.snapshot(self._elapsed_s(), relay_stats,
                                     max_hops_to_base(relay_stats, self._robots, self._base_id))
 
-    def _write_stats(self, t_s: float, relay_stats: dict[str, Any]) -> None:
+    def _write_stats(self, t_s: float, relay_stats: dict[str, Any]) -> bool:
+        """Write the account to stats_path (if any); return False when it failed."""
         path = self._config.stats_path
         if not path:
-            return
+            return True
         doc = self._stats.snapshot(t_s, relay_stats,
                                    max_hops_to_base(relay_stats, self._robots, self._base_id))
         tmp = f'{path}.tmp'
@@ -306,6 +314,8 @@ class WorldNode(Node):
             if not self._counters['stats_write_errors']:
                 self.get_logger().error(f"cannot write stats_path '{path}': {error}")
             self._counters['stats_write_errors'] += 1
+            return False
+        return True
 
     def destroy_node(self) -> None:
         """Write the final account, then stop the mesh with the node."""

@@ -240,3 +240,12 @@ def test_a_bad_world_file_is_refused_naming_file_and_entry(tmp_path):
     with fresh_context(args) as context:
         with pytest.raises(ParameterError, match=r"line.yaml: edges\[2\].*unknown node"):
             WorldNode(context=context)
+
+
+@pytest.mark.parametrize('name', ['stats_path', 'events_path', 'track_path'])
+def test_a_log_it_cannot_write_stops_it_at_start_up_naming_the_parameter(tmp_path, name):
+    missing = tmp_path / 'no_such_dir' / 'world.json'
+    args = _args(tmp_path, f'    robots: [a]\n    {name}: {missing}\n')
+    with fresh_context(args) as context:
+        with pytest.raises(ParameterError, match=f"'{name}' = '{missing}': cannot"):
+            WorldNode(context=context)
