@@ -5,11 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 import random
 import sys
+from typing import Any
 import zlib
 
 from achord_common import qos
 from achord_common.entrypoint import run_node
-from achord_common.param_spec import ParamSpec
+from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.params import declare_all
 from achord_sim.run_log import write_json
 from achord_sim.traffic import encode, Report, Stream
@@ -61,8 +62,8 @@ def make_config(values: dict) -> TrafficConfig:
 class TrafficGenerator(Node):
     """Publishes `artifacts` (mission-critical) and `telemetry` (key) reports on a schedule."""
 
-    def __init__(self) -> None:
-        super().__init__('traffic_generator')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('traffic_generator', **node_options)
         self._config = make_config(declare_all(self, PARAMS))
         profiles = {'artifacts': qos.MISSION_CRITICAL, 'telemetry': qos.KEY}
         self._pubs = {s.topic: self.create_publisher(
@@ -72,6 +73,9 @@ class TrafficGenerator(Node):
         self._account = {s.topic: {'generated': 0, 'bytes': 0, 'first_stamp': None,
                                    'last_stamp': None} for s in self._config.streams}
         self._log_errors = 0
+        if not self._write_account():  # the mission's metrics are computed from it
+            raise ParameterError(f"parameter 'log_path' = {self._config.log_path!r}: cannot "
+                                 'write it')
         self._written_ns = 0
         self._start_ns = self.get_clock().now().nanoseconds
         seed = zlib.crc32(self._config.robot_id.encode())
@@ -100,11 +104,16 @@ class TrafficGenerator(Node):
             self._written_ns = now_ns
             self._write_account()
 
-    def _write_account(self) -> None:
+    def _write_account(self) -> bool:
+        """Write what was generated to log_path (if any); return False when it failed."""
         if self._config.log_path and not write_json(
                 self._config.log_path, {'robot': self._config.robot_id,
                                         'topics': self._account}):
+            if not self._log_errors:
+                self.get_logger().error(f"cannot write log_path '{self._config.log_path}'")
             self._log_errors += 1
+            return False
+        return True
 
     def destroy_node(self) -> None:
         """Write the final account with the node."""
