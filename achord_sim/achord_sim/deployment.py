@@ -118,9 +118,11 @@ def load_template(path: pathlib.Path) -> dict[str, Any]:
     return doc
 
 
-def _check_template(doc: Mapping[str, Any], where: str) -> None:
+def _check_template(doc: dict[str, Any], where: str) -> None:
     """
     Refuse an unknown or mistyped `mission:` entry, or a node block that is not a mapping.
+
+    An empty node block (`explorer:`) becomes {}, the node with its defaults.
 
     The error names the entry: a value the generator cannot read must not become a traceback.
     """
@@ -139,7 +141,9 @@ def _check_template(doc: Mapping[str, Any], where: str) -> None:
                                   f'{_KINDS[kind]}')
     for role in ('robot', 'base'):
         for node, params in doc[role].items():
-            if params is not None and not isinstance(params, dict):
+            if params is None:  # `node:` with nothing after it: the node with its defaults
+                doc[role][node] = params = {}
+            if not isinstance(params, dict):
                 raise DeploymentError(f"{where}: '{role}.{node}' must be a mapping of "
                                       f'parameters, got {params!r}')
 

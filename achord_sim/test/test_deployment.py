@@ -178,3 +178,14 @@ def test_a_template_entry_of_the_wrong_kind_is_refused_naming_it(tmp_path, chang
         layout = deployment.Layout('base', deployment.robot_ids(2), 7400)
         deployment.expand(template, layout, run_dir=tmp_path, key_file=tmp_path / 'k',
                           world_file=tmp_path / 'w.yaml', base_position=(0.0, 0.0))
+
+
+def test_an_empty_node_block_is_the_node_with_its_defaults(tmp_path):
+    doc = yaml.safe_load(TEMPLATE.read_text())
+    doc['robot']['traffic_generator'] = None
+    path = tmp_path / 'empty.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    template = deployment.load_template(path)
+    assert template['robot']['traffic_generator'] == {}
+    # What `mission --artifact-bytes` does to it: it failed on None.
+    template['robot'].setdefault('traffic_generator', {})['artifact_bytes'] = 100
