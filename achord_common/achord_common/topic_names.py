@@ -17,6 +17,8 @@ _TOKEN = r'(?:[A-Za-z_]|\{node\})(?:[A-Za-z0-9_]|\{node\})*'
 #: A relative (or private, `~/...`) topic name rcl accepts: tokens of letters, digits and _
 #: (none starting with a digit; `{node}` may stand in one) separated by single slashes.
 TOPIC_NAME = re.compile(rf'^~$|^(?:~/)?{_TOKEN}(?:/{_TOKEN})*$')
+#: A robot (or base) id: one token, so it can name a namespace and a topic of its streams.
+ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 #: A full ROS type name, `package/msg/Name`.
 TYPE_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Z][A-Za-z0-9]*$')
 

@@ -18,9 +18,8 @@ from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.payload_codec import Codec, CODEC_NAMES, DEFAULT_MAX_MESSAGE_BYTES
 from achord_common.team_key import KEY_SPECS
 from achord_common.topic_names import (check_name_template, check_read_and_republished,
-                                       check_topic_name, TYPE_NAME)
+                                       check_topic_name, ROBOT_ID, TYPE_NAME)
 
-ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 #: A shared topic's name (`topic_names`, and the topic an Envelope or Ack names).
 SHARED_TOPIC = re.compile(r'^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$')
 RELIABLE_CLASSES = ('key', 'mission-critical')

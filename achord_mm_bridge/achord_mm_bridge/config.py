@@ -19,7 +19,7 @@ from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 from achord_common.team_key import KEY_SPECS
 from achord_common.topic_names import (check_name_template, check_read_and_republished,
-                                       check_topic_name, TOPIC_NAME, TYPE_NAME)
+                                       check_topic_name, ROBOT_ID, TOPIC_NAME, TYPE_NAME)
 
 from achord_mm_bridge import codecs
 from achord_mm_bridge.aead import CIPHERS, OVERHEAD_BYTES as AEAD_OVERHEAD_BYTES
@@ -30,7 +30,6 @@ from achord_mm_bridge.peer_link import MAX_WINDOW, topic_id_of
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.token_bucket import Allocation
 
-ROBOT_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 _HOST = re.compile(r'^[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?$')
 CODEC_CHOICES = tuple(codecs.NAMES)
 SECURITY_CHOICES = ('hmac', 'aead')

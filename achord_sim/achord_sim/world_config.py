@@ -8,7 +8,7 @@ import pathlib
 from typing import Any, Callable, Mapping
 
 from achord_common.param_spec import ParameterError, ParamSpec
-from achord_mm_bridge.config import ROBOT_ID
+from achord_common.topic_names import ROBOT_ID
 from achord_sim import world_events
 from achord_sim.perception import DEFAULT_SENSING_RANGE_M
 from achord_sim.radio_channel import ChannelModel
