@@ -35,10 +35,9 @@ import time
 from typing import Any
 
 from achord_common.domain_claim import claim_domain, DOMAIN_ENV, DomainError
-import yaml
 
 from achord_sim import (deployment, mission_metrics, mission_report, progress, report_md,
-                        run_isolation, run_log)
+                        run_isolation, run_log, tunnel_world)
 from achord_sim.mission_plan import monitor_name, plan
 from achord_sim.process_group import ProcessGroup
 
@@ -110,13 +109,8 @@ def _world_file(template_path: pathlib.Path, mission: dict[str, Any], world: str
 
 
 def _base_position(world_file: pathlib.Path) -> tuple[float, float]:
-    doc = yaml.safe_load(world_file.read_text()) or {}
-    base = doc.get('base', [0.0, 0.0]) if isinstance(doc, dict) else [0.0, 0.0]
-    try:
-        return float(base[0]), float(base[1])
-    except (TypeError, ValueError, IndexError):
-        raise deployment.DeploymentError(
-            f"world {world_file}: 'base' must be [x, y], got {base!r}") from None
+    """Return the world's base position; the whole file is checked before anything starts."""
+    return tunnel_world.load_world(world_file).base
 
 
 Prepared = tuple[deployment.Layout, pathlib.Path, float, str]
