@@ -2,14 +2,6 @@
 
 import os
 
-from achord_common.testing import own_domain
-import pytest
+from achord_common.test_session import own_dds_domain  # noqa: F401 (session fixture)
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-
-
-@pytest.fixture(scope='session', autouse=True)
-def _own_dds_domain():
-    """Run every test on a DDS domain no other run on this machine uses (or ROS_DOMAIN_ID)."""
-    with own_domain():
-        yield
