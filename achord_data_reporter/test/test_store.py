@@ -9,6 +9,12 @@ import textwrap
 from achord_data_reporter.store import row_crc, Store, StoreError
 import pytest
 
+# The send queue of a store before its rows had checksums (schemas 1 and 2), with one row.
+OLD_SEND_QUEUE = """CREATE TABLE send_queue(destination TEXT NOT NULL, topic TEXT NOT NULL,
+            seq INTEGER NOT NULL, codec INTEGER NOT NULL, raw_size INTEGER NOT NULL,
+            stamp REAL NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(destination, topic, seq));
+        INSERT INTO send_queue VALUES ('base', 'map', 7, 0, 3, 1.0, x'616263');"""
+
 
 def test_committed_state_round_trips(tmp_path):
     path = str(tmp_path / 'r.sqlite3')
@@ -54,17 +60,14 @@ def test_every_new_store_has_its_own_epoch(tmp_path):
 def test_a_schema_1_store_is_migrated_in_place(tmp_path):
     path = str(tmp_path / 'v1.sqlite3')
     db = sqlite3.connect(path)
-    db.executescript('''
+    db.executescript(f'''
         CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
         INSERT INTO meta VALUES ('schema', '1');
         CREATE TABLE recv_state(source TEXT NOT NULL, topic TEXT NOT NULL,
             data_class INTEGER NOT NULL, type_name TEXT NOT NULL, cumulative INTEGER NOT NULL,
             ranges TEXT NOT NULL, PRIMARY KEY(source, topic));
         INSERT INTO recv_state VALUES ('spot1', 'map', 1, 'std_msgs/msg/String', 41, '43-44');
-        CREATE TABLE send_queue(destination TEXT NOT NULL, topic TEXT NOT NULL,
-            seq INTEGER NOT NULL, codec INTEGER NOT NULL, raw_size INTEGER NOT NULL,
-            stamp REAL NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(destination, topic, seq));
-        INSERT INTO send_queue VALUES ('base', 'map', 7, 0, 3, 1.0, x'616263');
+        {OLD_SEND_QUEUE}
     ''')
     db.commit()
     db.close()
@@ -197,10 +200,7 @@ def test_a_migrated_row_without_checksum_of_the_wrong_type_is_moved_aside(
         INSERT INTO recv_state VALUES ('spot2', 'map', 1, 'std_msgs/msg/String', 8, '', 6, '');
         CREATE TABLE next_seq(topic TEXT PRIMARY KEY, next_seq INTEGER NOT NULL);
         INSERT INTO next_seq VALUES ('map', 8);
-        CREATE TABLE send_queue(destination TEXT NOT NULL, topic TEXT NOT NULL,
-            seq INTEGER NOT NULL, codec INTEGER NOT NULL, raw_size INTEGER NOT NULL,
-            stamp REAL NOT NULL, payload BLOB NOT NULL, PRIMARY KEY(destination, topic, seq));
-        INSERT INTO send_queue VALUES ('base', 'map', 7, 0, 3, 1.0, x'616263');
+        {OLD_SEND_QUEUE}
     ''')
     db.commit()
     db.close()
