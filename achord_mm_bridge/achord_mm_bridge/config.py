@@ -400,6 +400,11 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         if via:
             if via not in ids or via == peer_id:
                 raise _fail(p + 'via', via, 'must be another robot listed in peer_ids')
+            for spec in peer_specs(peer_id):  # the link to the relay carries it: say so
+                if spec.name != p + 'via' and spec_values[spec.name] != spec.default:
+                    raise _fail(spec.name, spec_values[spec.name],
+                                f"does not apply with {p}via = '{via}' (the link to '{via}' "
+                                'carries its data): leave it unset')
             routes[peer_id] = via
             continue
         if not host:

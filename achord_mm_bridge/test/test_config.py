@@ -135,3 +135,15 @@ def test_the_wildcard_address_is_refused_as_the_announced_one(host):
         build_config(_values(announce_host=host), epoch=1)
     assert build_config(_values(), epoch=1).announce_host == ''  # bind_host 0.0.0.0: none
     assert build_config(_values(announce_host='10.0.0.9'), epoch=1).announce_host == '10.0.0.9'
+
+
+@pytest.mark.parametrize('name, value', [('host', '10.0.0.3'), ('port', 47401),
+                                         ('rate_bytes_per_s', 1e5)])
+def test_a_link_setting_of_a_peer_reached_via_another_is_refused_naming_it(name, value):
+    # It was ignored: the link to the relay carries the peer's data, at the relay link's rate.
+    via = {'peers.spot2.via': 'spot1', 'peers.spot2.host': ''}
+    cfg = build_config(_values(**via), epoch=1)
+    assert [p.robot_id for p in cfg.peers] == ['spot1'] and cfg.routes == {'spot2': 'spot1'}
+    with pytest.raises(ParameterError, match=rf"'peers\.spot2\.{name}' = .* does not apply "
+                                             r"with peers\.spot2\.via = 'spot1'"):
+        build_config(_values(**{**via, f'peers.spot2.{name}': value}), epoch=1)
