@@ -21,12 +21,9 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-DOMAIN_ID = '57'
-
 
 @pytest.fixture
-def context(monkeypatch):
-    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN_ID)
+def context():
     with fresh_context() as ctx:
         yield ctx
 

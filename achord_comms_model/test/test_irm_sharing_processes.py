@@ -26,7 +26,6 @@ from rclpy.node import Node
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 ROBOT = ROOT / 'install' / 'achord_bringup' / 'lib' / 'achord_bringup' / 'robot'
-DOMAIN_ID = '58'
 ROBOTS = ('spot1', 'spot2')
 START_DEADLINE_S = 20.0
 CONVERGE_DEADLINE_S = 15.0
@@ -90,7 +89,6 @@ def _records(delta):
 
 @pytest.fixture
 def context(monkeypatch):
-    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN_ID)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     with fresh_context() as ctx:
         yield ctx

@@ -8,12 +8,9 @@ from achord_common.testing import fresh_context
 from achord_sim.monitor_node import make_config, MissionMonitor, PARAMS
 import pytest
 
-DOMAIN_ID = '156'
-
 
 @pytest.fixture(autouse=True)
-def _domain(monkeypatch):
-    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN_ID)
+def _localhost(monkeypatch):
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 

@@ -11,8 +11,7 @@ import pytest
 
 
 @pytest.fixture(autouse=True)
-def _domain(monkeypatch):
-    monkeypatch.setenv('ROS_DOMAIN_ID', '156')
+def _localhost(monkeypatch):
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 

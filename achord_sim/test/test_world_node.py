@@ -18,7 +18,6 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from visualization_msgs.msg import MarkerArray
 
-DOMAIN_ID = '57'  # this engineer's range of the shared machine (20..99)
 NS = f'/world_test_{os.getpid()}'  # other test processes on this host use other names
 ROBOT = f'rover{os.getpid()}'
 WORLD = """
@@ -47,11 +46,6 @@ def _args(tmp_path: pathlib.Path, params: str) -> list[str]:
     path.write_text(f'{NS}/world:\n  ros__parameters:\n    world_file: {tmp_path}/line.yaml\n'
                     + params)
     return ['--ros-args', '--params-file', str(path), '-r', f'__ns:={NS}']
-
-
-@pytest.fixture(autouse=True)
-def _domain(monkeypatch):
-    monkeypatch.setenv('ROS_DOMAIN_ID', DOMAIN_ID)
 
 
 def _one_robot(api_port, stats_path, events_path):
