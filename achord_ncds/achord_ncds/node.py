@@ -33,13 +33,13 @@ from achord_ncds.dispenser_protocol import Command, data_of, Frame, Reply, reque
 from achord_ncds.drop_scheduler import (Action, Announce, BackOff, ClearGoal, DropScheduler,
                                         Exhausted, Phase, ProposeGoal, SendDrop)
 from achord_ncds.drop_site import team_records, trail_sites
+from achord_ncds.outstanding_drops import OutstandingDrops
 from achord_ncds.pty_dispenser import PtyDispenser
 from achord_ncds.serial_link import LinkError, SerialLink
 from achord_ncds.simulated_dispenser import SimulatedDispenser
 from achord_ncds.slots import result_of
 
 _STATUS_ATTEMPTS = 5
-_KEPT_DROP_TAGS = 32
 # The replica never writes, so a teammate's clock running ahead cannot freeze its writes: it
 # takes records whatever their stamps (the IRM server applies the real skew limit).
 _REPLICA_SKEW_S = 1e9
@@ -67,9 +67,7 @@ class NcdsDriverNode(Node):
         self._pose: tuple[float, float, float] | None = None  # x_m, y_m, received at (s)
         self._next_tag = 0
         self._status_tag: int | None = None
-        self._drop_tag: int | None = None
-        # Every DROP sent and not answered, tag -> slot: one given up may still be answered.
-        self._drop_tags: dict[int, int] = {}
+        self._drops = OutstandingDrops()
         self._sim: PtyDispenser | None = None
         self._link = self._open_link()
         qos_options = overriding_options()
@@ -215,11 +213,8 @@ class NcdsDriverNode(Node):
             if tag is not None and tag == self._status_tag and reply.code is Reply.OK:
                 self._status_tag = None
                 self._sync(data_of(reply))
-            elif tag is not None and tag in self._drop_tags:
-                slot = self._drop_tags.pop(tag)
-                current = tag == self._drop_tag
-                if current:
-                    self._drop_tag = None
+            elif tag is not None and (answered := self._drops.answer(tag)) is not None:
+                slot, current = answered
                 if current and self._scheduler.phase is Phase.DROPPING:
                     self._execute(self._scheduler.on_result(reply.slot, result_of(reply)))
                 elif reply.code is Reply.OK:
@@ -247,13 +242,10 @@ class NcdsDriverNode(Node):
     def _execute(self, actions: list[Action]) -> None:
         for action in actions:
             if isinstance(action, SendDrop):
-                self._drop_tag = self._take_tag()
-                self._drop_tags[self._drop_tag] = action.slot
-                if len(self._drop_tags) > _KEPT_DROP_TAGS:
-                    del self._drop_tags[next(iter(self._drop_tags))]
-                if not self._send(request(Command.DROP, tag=self._drop_tag, slot=action.slot)):
-                    del self._drop_tags[self._drop_tag]
-                    self._drop_tag = None
+                tag = self._take_tag()
+                self._drops.sent(tag, action.slot)
+                if not self._send(request(Command.DROP, tag=tag, slot=action.slot)):
+                    self._drops.not_sent()
                     self._execute(self._scheduler.on_send_failed())
             elif isinstance(action, Announce):
                 self._announce(action)
@@ -291,7 +283,7 @@ class NcdsDriverNode(Node):
     def _take_tag(self) -> int:
         tag = self._next_tag
         self._next_tag = (tag + 1) % 256
-        self._drop_tags.pop(tag, None)  # a DROP given up 256 requests ago: its answer is lost
+        self._drops.forget(tag)  # a DROP given up 256 requests ago: its answer is lost
         return tag
 
     def _request_status(self) -> None:
