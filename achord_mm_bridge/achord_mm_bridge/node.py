@@ -109,15 +109,21 @@ class BridgeNode(Node):
                                    accept_announced=cfg.accept_announced_peers)
         except PeerError as error:
             raise ParameterError(f"parameter 'peer_ids': {error}") from None
+        # Each configured host resolved once, here, where a failure can name its parameter;
+        # the engine takes these (a later lookup, e.g. of a moved peer, resolves afresh).
+        resolved: dict[tuple[str, int], tuple[str, int]] = {}
         for peer in cfg.peers:
             try:
-                resolve_udp(peer.host, peer.port)
+                resolved[(peer.host, peer.port)] = resolve_udp(peer.host, peer.port)
             except OSError as error:
                 raise ParameterError(
                     f"parameter 'peers.{peer.robot_id}.host' = {peer.host!r} does not "
                     f'resolve: {error.strerror or error}') from None
-        engine = Engine(cfg.engine, self.peers, self.auth, time.monotonic(),
-                        resolve=resolve_udp)
+
+        def resolve(host: str, port: int) -> tuple[str, int]:
+            return resolved.pop((host, port), None) or resolve_udp(host, port)
+
+        engine = Engine(cfg.engine, self.peers, self.auth, time.monotonic(), resolve=resolve)
         self.counters: Counter[str] = Counter()
         self._logged: set[str] = set()
         self._wake = self.create_guard_condition(self._on_deliveries)
