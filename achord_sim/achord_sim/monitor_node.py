@@ -12,8 +12,7 @@ from achord_common.data_classes import DataClass
 from achord_common.entrypoint import run_node
 from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.params import declare_all
-from achord_common.topic_names import TOPIC_NAME
-from achord_common.topic_names import ROBOT_ID
+from achord_common.topic_names import ROBOT_ID, TOPIC_NAME
 from achord_sim.run_log import JsonLines, write_json
 from achord_sim.tally import MissionTally, StreamTally
 from achord_sim.traffic import decode
