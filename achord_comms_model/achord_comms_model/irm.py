@@ -307,9 +307,15 @@ class Irm:
 
     def upsert_edge(self, a: NodeId, b: NodeId, *, cost_m: float | None = None,
                     traversable: bool = True) -> IrmEdge:
-        """Write an edge; cost defaults to the straight-line distance between live ends."""
+        """
+        Write an edge between two live nodes (else UnknownNodeError), whatever its cost.
+
+        cost_m defaults to the straight-line distance between the ends. Merged records
+        (merge_records) may still name ends not heard yet: they start working when they arrive.
+        """
+        ends = self.node(a).position, self.node(b).position
         if cost_m is None:
-            cost_m = distance(self.node(a).position, self.node(b).position)
+            cost_m = distance(*ends)
         key = (a, b) if a < b else (b, a)
         record = IrmEdge(a, b, float(cost_m), self._local_stamp(self._edges.get(key)),
                          self.origin, traversable)

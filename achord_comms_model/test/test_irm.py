@@ -194,6 +194,18 @@ def test_bad_records_raise_specific_errors():
         irm.nearest_strong_checkpoint(position=(math.nan, 0))
 
 
+@pytest.mark.parametrize('cost_m', [None, 5.0])
+def test_a_local_edge_to_a_missing_or_deleted_node_is_refused_whatever_its_cost(cost_m):
+    clock = Clock()
+    irm = _corridor(clock)
+    irm.remove_node('c2')
+    before, edges = irm.version, irm.state()[1]
+    for missing in ('ghost', 'c2'):
+        with pytest.raises(UnknownNodeError, match=missing):
+            irm.upsert_edge('b1', missing, cost_m=cost_m)
+    assert irm.version == before and irm.state()[1] == edges
+
+
 def test_edges_to_nodes_not_heard_yet_start_working_when_the_node_arrives():
     clock = Clock()
     irm = Irm(origin='base', now_ns=clock)

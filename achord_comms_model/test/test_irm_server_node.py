@@ -111,6 +111,22 @@ def test_update_query_and_get_graph_through_the_services(context):
         h.close()
 
 
+def test_an_update_edge_to_a_missing_node_is_refused_with_or_without_a_cost(context):
+    h = Harness(context, 'ghost_edges')
+    try:
+        h.call(h.update, IrmUpdate.Request(nodes=[_node('b1', IrmNodeType.BREADCRUMB, 10)]))
+        response = h.call(h.update, IrmUpdate.Request(
+            edges=[_edge('b1', 'ghost'), _edge('b1', 'ghost', 5.0)]))
+        assert (response.accepted, response.rejected) == (0, 2), response
+        reasons = list(response.rejection_reasons)
+        assert all("'b1'-'ghost'" in r and 'UnknownNodeError' in r for r in reasons), reasons
+        assert h.node.counters['update_rejected'] == 2
+        graph = h.call(h.get_graph, IrmGetGraph.Request(since_version=0)).delta
+        assert list(graph.edges) == []
+    finally:
+        h.close()
+
+
 def test_deltas_flow_from_one_server_to_another_and_merge(context):
     a = Harness(context, 'robot_a', robot='spot1', params=('delta_max_records:=3',))
     b = Harness(context, 'robot_b', robot='spot2',
