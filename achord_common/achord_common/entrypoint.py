@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import traceback
 from typing import Callable, MutableMapping, Sequence
 
 import rclpy
@@ -25,6 +26,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     So is a command line rcl cannot parse (a malformed `-p` rule, a missing params file).
 
     Parameter-file entries the node did not declare are errors too (a typo must not pass).
+
+    A node whose constructor fails otherwise (a core refusing a value, a port in use) is one
+    `error:` line naming it and exit code 1; the traceback follows only with ACHORD_DEBUG=1.
 
     A node may set an integer `exit_code` attribute (a mission monitor that saw a failure);
     it becomes the process's exit code.
@@ -118,6 +122,23 @@ def check_message_limits(nodes: Sequence[Node]) -> None:
                     'the two would be refused by the bridge; give both the same value')
 
 
+DEBUG = 'ACHORD_DEBUG'
+
+
+class StartUpError(Exception):
+    """A node's constructor failed with something other than a ParameterError."""
+
+
+def _make(make: Callable[[], Node]) -> Node:
+    try:
+        return make()
+    except ParameterError:
+        raise
+    except Exception as error:  # noqa: B902 - any start-up failure is one error line
+        name = getattr(make, '__qualname__', None) or repr(make)
+        raise StartUpError(f'{name} did not start: {type(error).__name__}: {error}') from error
+
+
 def _executor(kind: str, workers: int) -> Executor:
     if kind == 'single':
         return SingleThreadedExecutor()
@@ -147,7 +168,7 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
     warn_only = files_have_wildcards(sys.argv if args is None else args)
     try:
         for make in makers:
-            nodes.append(make())
+            nodes.append(_make(make))
             reject_unknown(nodes[-1], warn_only=warn_only)
             drop_default_event_handlers(nodes[-1])
         check_message_limits(nodes)
@@ -162,6 +183,13 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
     except ParameterError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
+    except StartUpError as error:
+        debug = os.environ.get(DEBUG, '').strip() not in ('', '0')
+        if debug and error.__cause__ is not None:
+            traceback.print_exception(error.__cause__, file=sys.stderr)
+        print(f'error: {error}' + ('' if debug else f' ({DEBUG}=1 shows the traceback)'),
+              file=sys.stderr)
+        return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as error:  # noqa: B902 - only after shutdown began

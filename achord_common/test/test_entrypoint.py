@@ -2,6 +2,8 @@
 
 from achord_common.entrypoint import run_node
 import pytest
+import rclpy
+from rclpy.node import Node
 
 
 @pytest.mark.parametrize('args, needle', [
@@ -14,3 +16,25 @@ def test_a_command_line_rcl_cannot_parse_is_exit_code_2_naming_it(capsys, args, 
     assert not made, 'no node is made from a command line rcl refused'
     err = capsys.readouterr().err
     assert err.startswith('error: ') and needle in err and 'Traceback' not in err, err
+
+
+class _RefusingNode(Node):
+    """A real node whose core refuses a value after the node exists (not a ParameterError)."""
+
+    def __init__(self) -> None:
+        super().__init__('refusing')
+        raise ValueError('radius = -1 must be >= 0')
+
+
+@pytest.mark.parametrize('debug', ['', '1'])
+def test_a_node_failing_to_start_is_one_error_line_the_traceback_only_when_asked(
+        capsys, monkeypatch, debug):
+    monkeypatch.setenv('ACHORD_DEBUG', debug)
+    assert run_node(_RefusingNode, ['--ros-args']) == 1
+    assert not rclpy.ok(), 'the context is shut down after a failed start'
+    err = capsys.readouterr().err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith('error: _RefusingNode did not start: ValueError: radius = -1'), err
+    assert ('Traceback' in err) == bool(debug), err
+    if not debug:
+        assert err.count('\n') == 1 and 'ACHORD_DEBUG=1' in err, err
