@@ -23,6 +23,10 @@ from urllib.parse import unquote, urlsplit
 
 from achord_sim.mesh_channel import MeshSnapshot
 
+# Seconds a client may send nothing before it is disconnected (the world's
+# radio_api_request_timeout_s).
+DEFAULT_REQUEST_TIMEOUT_S = 5.0
+
 
 class _Server(ThreadingHTTPServer):
     """Counts a failed request (e.g. the client hung up) instead of printing a traceback."""
@@ -39,9 +43,10 @@ class RadioApiServer:
 
     def __init__(self, snapshot: Callable[[], MeshSnapshot | None], *,
                  host: str = '127.0.0.1', port: int = 0,
-                 request_timeout_s: float = 5.0) -> None:
+                 request_timeout_s: float = DEFAULT_REQUEST_TIMEOUT_S) -> None:
         if not request_timeout_s > 0.0:
             raise ValueError(f'request_timeout_s = {request_timeout_s} must be > 0')
+        self.request_timeout_s = request_timeout_s
         self._snapshot = snapshot
         self.counters: Counter[str] = Counter()
         self._lock = threading.Lock()

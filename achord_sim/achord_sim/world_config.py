@@ -11,6 +11,7 @@ from achord_common.param_spec import ParameterError, ParamSpec
 from achord_common.topic_names import ROBOT_ID
 from achord_sim import world_events
 from achord_sim.perception import DEFAULT_SENSING_RANGE_M
+from achord_sim.radio_api import DEFAULT_REQUEST_TIMEOUT_S
 from achord_sim.radio_channel import ChannelModel
 from achord_sim.tunnel_world import (DEFAULT_FRONTIER_STEP_M, DEFAULT_NLOS_PENALTY_DB,
                                      load_world, TunnelWorld, WorldFileError)
@@ -63,6 +64,9 @@ STATIC_PARAMS = [
     ParamSpec('radio_api_port', 7600,
               'TCP port of the radio management API on 127.0.0.1 (0: no API)', minimum=0,
               maximum=65535),
+    ParamSpec('radio_api_request_timeout_s', DEFAULT_REQUEST_TIMEOUT_S,
+              'Seconds a radio API client may send nothing before it is disconnected',
+              minimum=0.01, maximum=3600.0),
     ParamSpec('stats_path', '', "JSON file the mission's account is written to ('': none)"),
     ParamSpec('track_path', '',
               "JSON-lines file a row of positions, routes, links and base traffic is appended "
@@ -135,6 +139,7 @@ class WorldConfig:
     events_path: str = ''
     # What the world replays instead of following the robots (empty: it follows them).
     replay: tuple[world_events.WorldEvent, ...] = ()
+    radio_api_request_timeout_s: float = DEFAULT_REQUEST_TIMEOUT_S
 
 
 def installed_config_roots() -> list[pathlib.Path]:
@@ -221,7 +226,8 @@ def make_config(values: Mapping[str, Any],
                        values['seed'], values['sensing_range_m'], values['saturation_snr_db'],
                        values['radio_api_port'], values['stats_path'], values['track_path'],
                        values['robots_relay'], values['events_path'],
-                       _replay(values['replay_events'], robots))
+                       _replay(values['replay_events'], robots),
+                       values['radio_api_request_timeout_s'])
 
 
 def _replay(path: str, robots: list[str]) -> tuple[world_events.WorldEvent, ...]:

@@ -136,8 +136,9 @@ class WorldNode(Node):
                 f'{error}') from None
         if config.radio_api_port:
             try:
-                self._radio_api = RadioApiServer(lambda: self._snapshot, host=HOST,
-                                                 port=config.radio_api_port)
+                self._radio_api = RadioApiServer(
+                    lambda: self._snapshot, host=HOST, port=config.radio_api_port,
+                    request_timeout_s=config.radio_api_request_timeout_s)
                 self._radio_api.start()
             except OSError as error:
                 self._stop_channel()

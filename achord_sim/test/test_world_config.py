@@ -48,6 +48,7 @@ def test_world_parameters_reach_the_world():
                                                 "by 'radio_api_port'"),
     ({'robots': ['a'], 'mesh.a.bridge_port': 7400}, "'mesh.a.bridge_port' = 7400 is already"),
     ({'robots': ['a'], 'robots_cfg.a.speed_m_s': 0.0}, "'robots_cfg.a.speed_m_s' = 0.0 is out"),
+    ({'radio_api_request_timeout_s': 0.0}, "'radio_api_request_timeout_s' = 0.0 is out of range"),
 ])
 def test_bad_values_name_the_parameter(values, message):
     with pytest.raises(ParameterError) as caught:

@@ -243,3 +243,22 @@ def test_a_log_it_cannot_write_stops_it_at_start_up_naming_the_parameter(tmp_pat
     with fresh_context(args) as context:
         with pytest.raises(ParameterError, match=f"'{name}' = '{missing}': cannot"):
             WorldNode(context=context)
+
+
+def test_the_radio_api_request_timeout_is_a_read_only_parameter_the_server_uses(tmp_path):
+    (api_port,) = _free_ports(1, socket.SOCK_STREAM)
+    params = _one_robot(api_port, "''", "''") + '    radio_api_request_timeout_s: 0.2\n'
+    with fresh_context(_args(tmp_path, params)) as context:
+        node = WorldNode(context=context)
+        try:
+            assert node.get_parameter('radio_api_request_timeout_s').value == 0.2
+            descriptor = node.describe_parameter('radio_api_request_timeout_s')
+            assert descriptor.read_only and descriptor.description
+            assert descriptor.floating_point_range[0].from_value > 0.0
+            api = node._radio_api
+            assert api is not None and api.request_timeout_s == 0.2
+            with socket.create_connection(('127.0.0.1', api_port), timeout=30.0) as silent:
+                assert silent.recv(1) == b''  # the server hung up on the silent client
+            assert api.counters['timeouts'] == 1
+        finally:
+            node.destroy_node()
