@@ -284,6 +284,7 @@ def irm_server_config(values: Mapping[str, Any]) -> IrmServerConfig:
     v = dict(values)
     _non_empty(v, 'robot_id')
     _non_empty(v, 'frame_id')
+    _non_empty(v, 'base.id')
     thresholds = _thresholds(v)
     irm = IrmConfig(thresholds, v['max_future_skew_s'], v['attach_neighbours'],
                     v['attach_radius_m'], v['base_is_strong'])

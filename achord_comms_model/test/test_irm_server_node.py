@@ -260,3 +260,6 @@ def test_wrong_irm_parameters_name_the_parameter(context):
         # Markers, deltas and radio announcements in no frame; poses could not be checked.
         with pytest.raises(ParameterError, match="'frame_id' must not be empty"):
             IrmServerNode(context=context, cli_args=['--ros-args', '-p', f'frame_id:={blank}'])
+        # The base node is written at start-up under this id.
+        with pytest.raises(ParameterError, match="'base.id' must not be empty"):
+            IrmServerNode(context=context, cli_args=['--ros-args', '-p', f'base.id:={blank}'])
