@@ -112,6 +112,11 @@ class RadioApiServer:
             self._thread.join(timeout=5.0)
         self._httpd.server_close()
 
+    def counts(self) -> dict[str, int]:
+        """Return a copy of the counters (the serving threads keep counting)."""
+        with self._lock:
+            return dict(self.counters)
+
     def _count(self, what: str) -> None:
         with self._lock:
             self.counters[what] += 1

@@ -283,7 +283,11 @@ class WorldNode(Node):
                 diag.status.append(convert.robot_diagnostic(
                     robot, motions[robot], world.behaviors[robot],
                     world.to_base[robot].distance_m))
-            diag.status.append(convert.mesh_diagnostic(world, relay_stats, self._counters))
+            counters = dict(self._counters)
+            if self._radio_api is not None:
+                counters.update((f'radio_api.{k}', v)
+                                for k, v in sorted(self._radio_api.counts().items()))
+            diag.status.append(convert.mesh_diagnostic(world, relay_stats, counters))
             self._diagnostics.publish(diag)
             self._write_stats(t_s, relay_stats)
             self._track.write(track_row(now.nanoseconds / 1e9, world, relay_stats))

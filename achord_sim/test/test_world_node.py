@@ -12,6 +12,7 @@ from achord_common.testing import fresh_context, spin_until
 from achord_msgs.msg import BehaviorState, IrmDelta, IrmNode, LocalTopology, MeshNodeState
 from achord_sim import world_events
 from achord_sim.world_node import WorldNode
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import pytest
 import rclpy
@@ -260,5 +261,24 @@ def test_the_radio_api_request_timeout_is_a_read_only_parameter_the_server_uses(
             with socket.create_connection(('127.0.0.1', api_port), timeout=30.0) as silent:
                 assert silent.recv(1) == b''  # the server hung up on the silent client
             assert api.counters['timeouts'] == 1
+            # ... and the count is in the mesh's /diagnostics, where a user looks.
+            probe = rclpy.create_node('probe', namespace=NS, context=context)
+            seen = []
+            probe.create_subscription(DiagnosticArray, '/diagnostics', seen.append, qos.STATUS)
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            executor.add_node(probe)
+
+            def mesh_values():
+                for status in (s for array in seen for s in array.status
+                               if s.name == 'achord_sim: mesh'):
+                    values = {kv.key: kv.value for kv in status.values}
+                    if 'radio_api.timeouts' in values:
+                        return values
+                return None
+            assert spin_until(executor, lambda: mesh_values() is not None), seen[-1:]
+            assert mesh_values()['radio_api.timeouts'] == '1'
+            executor.shutdown()
+            probe.destroy_node()
         finally:
             node.destroy_node()
