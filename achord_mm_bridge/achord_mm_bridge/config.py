@@ -43,7 +43,10 @@ ACK_PRIORITY = 0
 BASE_SPECS = (
     ParamSpec('robot_id', '', 'Robot id of this robot, as peers and Envelopes name it'),
     ParamSpec('bind_host', '0.0.0.0', 'Local address the UDP socket binds to'),
-    ParamSpec('bind_port', 47400, 'Local UDP port', minimum=1, maximum=65535),
+    ParamSpec('bind_port', 47400,
+              'Local UDP port (0: any free port, picked at start-up, logged, announced and '
+              'in /diagnostics; needs announcements, the only way peers learn it)',
+              minimum=0, maximum=65535),
     ParamSpec('announce_host', '',
               "Address announced on /achord/peers ('' = bind_host; nothing is announced "
               'when that is 0.0.0.0)'),
@@ -351,6 +354,12 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
         raise _fail('announce_host', base['announce_host'],
                     'is no address to send to (peers would send to themselves); give this '
                     "robot's address, or '' to announce nothing while bind_host is 0.0.0.0")
+    announce_host = base['announce_host'] or (
+        '' if base['bind_host'] == '0.0.0.0' else base['bind_host'])
+    if base['bind_port'] == 0 and not (announce_host and base['announce_period_s'] > 0):
+        raise _fail('bind_port', 0, '(any free port) needs announcements, or no peer could '
+                                    'learn the port: set announce_period_s > 0 and '
+                                    'announce_host (or a bind_host other than 0.0.0.0)')
     if not base['rto_min_s'] <= base['rto_initial_s'] <= base['rto_max_s']:
         raise ParameterError(
             "parameters 'rto_min_s' <= 'rto_initial_s' <= 'rto_max_s' must hold, found "
@@ -473,8 +482,7 @@ def build_config(values: Mapping[str, Any], *, epoch: int) -> BridgeConfig:
                                  ramp_s=base['path_ramp_s']))
     return BridgeConfig(
         robot_id=robot_id, bind_host=base['bind_host'], bind_port=base['bind_port'],
-        announce_host=base['announce_host'] or (
-            '' if base['bind_host'] == '0.0.0.0' else base['bind_host']),
+        announce_host=announce_host,
         announce_period_s=base['announce_period_s'],
         accept_announced_peers=base['accept_announced_peers'], key_file=base['key_file'],
         max_message_bytes=base['max_message_bytes'],

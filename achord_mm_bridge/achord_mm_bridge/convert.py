@@ -55,14 +55,15 @@ def lossy_peers(links: Iterable[LinkStats], *, warn_loss: float,
 
 def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
                    counters: Mapping[str, int], stamp: Time, *, authenticated: bool,
-                   security: str = '', problems: Sequence[Problem] = (),
+                   security: str = '', address: str = '', problems: Sequence[Problem] = (),
                    warn_loss: float = 0.3, warn_retx_per_new: float = 1.0) -> DiagnosticArray:
     """
     Build the bridge's /diagnostics entry: health, per-peer state and every counter.
 
     `problems` (growing rejection counters, stranded data: achord_common.health)
     come first in the message; running without authentication, unreachable peers and peers
-    with high loss or many retransmissions WARN.
+    with high loss or many retransmissions WARN. `address` is where the socket is bound
+    (host:port; the port the kernel picked when bind_port is 0).
     """
     links = list(links)
     down = [link.peer for link in links if not link.connected]
@@ -82,6 +83,8 @@ def to_diagnostics(name: str, robot: str, links: Iterable[LinkStats],
     values = [KeyValue(key='authenticated', value=str(authenticated).lower())]
     if security:
         values.append(KeyValue(key='datagram_security', value=security))
+    if address:
+        values.append(KeyValue(key='address', value=address))
     for link in links:
         p = f'peer.{link.peer}.'
         values += [KeyValue(key=p + 'connected', value=str(link.connected).lower()),

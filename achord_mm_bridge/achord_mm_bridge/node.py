@@ -91,10 +91,6 @@ class BridgeNode(Node):
                             'previous_key_file': cfg.previous_key_file,
                             'allow_unauthenticated': cfg.allow_unauthenticated},
                            what='datagrams between bridges')
-        if not keys.enabled:
-            self.get_logger().warning(
-                'allow_unauthenticated is true and there is no key_file: datagrams are NOT '
-                f'authenticated; anyone who can reach port {cfg.bind_port} can inject data')
         # Every link_status is numbered and (with a key) tagged: the reporter acts on it.
         self._status_signer = LinkStatusSigner(keys, epoch=cfg.engine.epoch)
         if cfg.datagram_security == 'aead':
@@ -139,6 +135,11 @@ class BridgeNode(Node):
             raise ParameterError(
                 f"parameter '{name}' = {value!r}: cannot bind "
                 f'{cfg.bind_host}:{cfg.bind_port} ({error.strerror})') from None
+        if not keys.enabled:
+            self.get_logger().warning(
+                'allow_unauthenticated is true and there is no key_file: datagrams are NOT '
+                'authenticated; anyone who can reach port '
+                f'{self.transport.address[1]} can inject data')
         opts = qos.overriding_options()  # a deployment may tune any endpoint in YAML
         self.inbox = self.create_publisher(Envelope, 'achord/inbox', qos.TRANSPORT,
                                            qos_overriding_options=opts)
@@ -178,7 +179,8 @@ class BridgeNode(Node):
                 f'datagram_bytes = {cfg.engine.datagram_bytes}')
         host, port = self.transport.address
         self.get_logger().info(
-            f"bridge '{cfg.robot_id}' on {host}:{port}, peers: "
+            f"bridge '{cfg.robot_id}' on {host}:{port}"
+            + (' (bind_port 0: a free port)' if cfg.bind_port == 0 else '') + ', peers: '
             f"{', '.join(p.robot_id for p in cfg.peers) or 'none yet'}, "
             f"authentication {'on' if self.auth.enabled else 'OFF'}"
             + (f', encrypted ({cfg.aead_cipher})' if self.auth.encrypts else ''))
@@ -429,6 +431,7 @@ class BridgeNode(Node):
         self.diagnostics.publish(to_diagnostics(
             f'{self.get_fully_qualified_name()}', self.config.robot_id, links, counters, stamp,
             authenticated=self.auth.enabled, problems=problems,
+            address='%s:%d' % self.transport.address,
             security=(self.config.aead_cipher if self.auth.encrypts else
                       'hmac' if self.auth.enabled else 'none'),
             warn_loss=self.config.warn_loss, warn_retx_per_new=self.config.warn_retx_per_new))

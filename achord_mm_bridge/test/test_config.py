@@ -39,6 +39,24 @@ def test_a_peer_at_the_bridges_own_address_is_refused(host):
         build_config(_values(**{'peers.spot1.host': host}), epoch=1)
 
 
+@pytest.mark.parametrize('extra', [
+    {'bind_host': '10.0.0.9'}, {'announce_host': '10.0.0.9'}])
+def test_bind_port_0_takes_any_free_port_when_the_bridge_announces_it(extra):
+    # The only way peers learn a port the kernel picked is the announcement.
+    cfg = build_config(_values(bind_port=0, announce_period_s=1.0, **extra), epoch=1)
+    assert cfg.bind_port == 0 and cfg.announce_host == '10.0.0.9'
+
+
+@pytest.mark.parametrize('extra', [
+    {},  # bind_host 0.0.0.0, no announce_host: nothing is announced
+    {'bind_host': '10.0.0.9', 'announce_period_s': 0.0},
+    {'announce_host': '10.0.0.9', 'announce_period_s': 0.0}])
+def test_bind_port_0_without_announcements_is_refused_naming_it(extra):
+    with pytest.raises(ParameterError, match=r"'bind_port' = 0 \(any free port\) needs "
+                                             'announcements'):
+        build_config(_values(bind_port=0, **extra), epoch=1)
+
+
 def test_a_peer_on_loopback_at_another_port_is_fine():
     build_config(_values(**{'peers.spot1.host': '127.0.0.1', 'peers.spot1.port': 47401}),
                  epoch=1)

@@ -20,17 +20,28 @@ from rclpy.parameter import Parameter
 DEADLINE_S = 30.0
 
 
-def _port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
+# Where a peer that is never started, or told its port later, is said to be (discard: no
+# bridge listens there). Bridges bind port 0 and the tests read back what the kernel gave
+# them: a port picked by a test and closed before the node bound it could be taken meanwhile.
+NOBODY = 9
+
+
+def _port_of(node):
+    """Return the port a bridge's socket is bound to (bind_port 0: any free port)."""
+    return node.transport.address[1]
+
+
+def _learnt(node, peer, other):
+    """Return whether `node` sends to `peer` at `other`'s port (moved by its announcement)."""
+    known = node.peers.get(peer)
+    return known is not None and known.port == _port_of(other)
 
 
 def _params(robot, port, peer, peer_port, key_file, **extra):
     values = {'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': port,
               'peer_ids': [peer], f'peers.{peer}.host': '127.0.0.1',
               f'peers.{peer}.port': peer_port, 'key_file': str(key_file),
-              'announce_period_s': 0.0, 'status_period_s': 0.2,
+              'announce_period_s': 0.1, 'status_period_s': 0.2,
               'topic_names': ['artifacts'], 'topics.artifacts.data_class': 'mission-critical',
               'topics.artifacts.codec': 'bzip2'}
     values.update(extra)
@@ -39,11 +50,11 @@ def _params(robot, port, peer, peer_port, key_file, **extra):
 
 @pytest.mark.parametrize('security', ['hmac', 'aead'])
 def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
-    pa, pb = _port(), _port()
+    # alpha learns bravo's port from its announcement (both bind any free port).
     a = BridgeNode(context=ctx, namespace='/mmt_a', parameter_overrides=_params(
-        'alpha', pa, 'bravo', pb, key_file, datagram_security=security))
+        'alpha', 0, 'bravo', NOBODY, key_file, datagram_security=security))
     b = BridgeNode(context=ctx, namespace='/mmt_b', parameter_overrides=_params(
-        'bravo', pb, 'alpha', pa, key_file, datagram_security=security))
+        'bravo', 0, 'alpha', _port_of(a), key_file, datagram_security=security))
     assert a.auth.encrypts == (security == 'aead')
     probe = rclpy.create_node('mmt_probe', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
@@ -58,7 +69,7 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
     ack_out = probe.create_publisher(Ack, '/mmt_b/achord/ack_out', qos.TRANSPORT)
     try:
         assert spin_until(executor, lambda: outbox.get_subscription_count() > 0
-                          and ack_out.get_subscription_count() > 0)
+                          and ack_out.get_subscription_count() > 0 and _learnt(a, 'bravo', b))
         big = bytes(300_000)
         sent = [Envelope(source='alpha', destination='bravo', topic='artifacts',
                          type_name='std_msgs/msg/String', data_class=2, seq=i, codec=0,
@@ -104,6 +115,10 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
             kv.key == 'drop_unknown_destination' and kv.value == '1'
             for d in diags for s in d.status for kv in s.values))
         assert counters['messages_submitted'] == len(sent)
+        # The port the kernel picked (bind_port 0) is reported.
+        assert spin_until(executor, lambda: any(
+            kv.key == 'address' and kv.value == f'127.0.0.1:{_port_of(a)}'
+            for d in diags for s in d.status if s.hardware_id == 'alpha' for kv in s.values))
         # Loopback carries the largest size: path MTU discovery raised the link to it.
         assert a.transport.path_mtu_discovery
         assert spin_until(executor, lambda: any(
@@ -116,12 +131,11 @@ def test_envelopes_and_acks_cross_two_bridges(ctx, key_file, security):
 
 
 def test_announced_peer_is_found_without_static_config(ctx, key_file):
-    pa, pb = _port(), _port()
-    a_params = [p for p in _params('annalpha', pa, 'annbravo', pb, key_file)
+    a_params = [p for p in _params('annalpha', 0, 'annbravo', NOBODY, key_file)
                 if not p.name.startswith(('peer_ids', 'peers.'))]
     a = BridgeNode(context=ctx, namespace='/mmt_ann_a', parameter_overrides=a_params)
     b = BridgeNode(context=ctx, namespace='/mmt_ann_b', parameter_overrides=_params(
-        'annbravo', pb, 'annalpha', pa, key_file, announce_period_s=0.1))
+        'annbravo', 0, 'annalpha', _port_of(a), key_file))
     probe = rclpy.create_node('mmt_ann_probe', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     for node in (a, b, probe):
@@ -131,7 +145,7 @@ def test_announced_peer_is_found_without_static_config(ctx, key_file):
     outbox = probe.create_publisher(Envelope, '/mmt_ann_a/achord/outbox', qos.TRANSPORT)
     try:
         assert spin_until(executor, lambda: a.peers.get('annbravo') is not None)
-        assert a.peers.get('annbravo').port == pb and a.counters['peers_added'] == 1
+        assert a.peers.get('annbravo').port == _port_of(b) and a.counters['peers_added'] == 1
         assert spin_until(executor, lambda: outbox.get_subscription_count() > 0)
         outbox.publish(Envelope(source='annalpha', destination='annbravo', topic='t', seq=7))
         assert spin_until(executor, lambda: inbox)
@@ -143,11 +157,12 @@ def test_announced_peer_is_found_without_static_config(ctx, key_file):
 
 
 def test_middle_bridge_relays_envelopes_and_acks(ctx, key_file):
-    pa, pb, pc = _port(), _port(), _port()
-
-    def params(robot, port, direct, far):
-        values = {'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': port,
-                  'key_file': str(key_file), 'announce_period_s': 0.0,
+    # Each binds any free port; a port not known yet (NOBODY) the peer's announcement gives.
+    # The ends do not take each other as direct peers from their announcements.
+    def params(robot, direct, far):
+        values = {'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': 0,
+                  'key_file': str(key_file), 'announce_period_s': 0.1,
+                  'accept_announced_peers': far is None,
                   'peer_ids': [name for name, _ in direct] + ([far] if far else [])}
         for name, peer_port in direct:
             values[f'peers.{name}.host'] = '127.0.0.1'
@@ -157,11 +172,11 @@ def test_middle_bridge_relays_envelopes_and_acks(ctx, key_file):
         return [Parameter(k, value=v) for k, v in values.items()]
 
     a = BridgeNode(context=ctx, namespace='/mmt_r_a',
-                   parameter_overrides=params('ralpha', pa, [('rbravo', pb)], 'rcharlie'))
+                   parameter_overrides=params('ralpha', [('rbravo', NOBODY)], 'rcharlie'))
     b = BridgeNode(context=ctx, namespace='/mmt_r_b', parameter_overrides=params(
-        'rbravo', pb, [('ralpha', pa), ('rcharlie', pc)], None))
-    c = BridgeNode(context=ctx, namespace='/mmt_r_c',
-                   parameter_overrides=params('rcharlie', pc, [('rbravo', pb)], 'ralpha'))
+        'rbravo', [('ralpha', _port_of(a)), ('rcharlie', NOBODY)], None))
+    c = BridgeNode(context=ctx, namespace='/mmt_r_c', parameter_overrides=params(
+        'rcharlie', [('rbravo', _port_of(b))], 'ralpha'))
     probe = rclpy.create_node('mmt_r_probe', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     for node in (a, b, c, probe):
@@ -173,7 +188,8 @@ def test_middle_bridge_relays_envelopes_and_acks(ctx, key_file):
     ack_out = probe.create_publisher(Ack, '/mmt_r_c/achord/ack_out', qos.TRANSPORT)
     try:
         assert spin_until(executor, lambda: outbox.get_subscription_count() > 0
-                          and ack_out.get_subscription_count() > 0)
+                          and ack_out.get_subscription_count() > 0
+                          and _learnt(a, 'rbravo', b) and _learnt(b, 'rcharlie', c))
         for seq in range(1, 11):
             outbox.publish(Envelope(source='ralpha', destination='rcharlie', topic='t',
                                     seq=seq, payload=bytes(5000)))
@@ -192,21 +208,21 @@ def test_middle_bridge_relays_envelopes_and_acks(ctx, key_file):
 def test_wrong_parameter_stops_the_node_naming_it(ctx, key_file):
     with pytest.raises(ParameterError, match=r"peers\.bravo\.port"):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', 70000, key_file))
+            'alpha', 0, 'bravo', 70000, key_file))
     with pytest.raises(ParameterError, match='keepalive_s'):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', 1, key_file, keepalive_s=5.0))
+            'alpha', 0, 'bravo', 1, key_file, keepalive_s=5.0))
     with pytest.raises(ParameterError, match='key_file'):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', 1, key_file.parent / 'missing'))
+            'alpha', 0, 'bravo', 1, key_file.parent / 'missing'))
     with pytest.raises(ParameterError, match=r'peers\.bravo\.via'):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', 1, key_file, **{'peers.bravo.via': 'nobody'}))
+            'alpha', 0, 'bravo', 1, key_file, **{'peers.bravo.via': 'nobody'}))
     with pytest.raises(ParameterError, match='robot_id'):
-        BridgeNode(context=ctx, parameter_overrides=_params('', _port(), 'bravo', 1, key_file))
+        BridgeNode(context=ctx, parameter_overrides=_params('', 0, 'bravo', 1, key_file))
     with pytest.raises(ParameterError, match="'datagram_security' = 'aead' needs key_file"):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', 1, '', allow_unauthenticated=True,
+            'alpha', 0, 'bravo', 1, '', allow_unauthenticated=True,
             datagram_security='aead'))
 
 
@@ -220,7 +236,7 @@ def test_a_peer_or_topic_listed_twice_stops_the_node_naming_the_list(ctx, key_fi
     # Each entry's parameters were declared twice: rclpy's ParameterAlreadyDeclaredException.
     with pytest.raises(ParameterError, match=message):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', _port(), key_file, **listed))
+            'alpha', 0, 'bravo', NOBODY, key_file, **listed))
 
 
 def test_an_address_the_node_cannot_use_stops_it_naming_the_parameter(ctx, key_file):
@@ -228,33 +244,35 @@ def test_an_address_the_node_cannot_use_stops_it_naming_the_parameter(ctx, key_f
     # 'a peer host does not resolve') for a peer's host name.
     with pytest.raises(ParameterError, match="'bind_host' = '192.0.2.1': cannot bind"):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', _port(), key_file, bind_host='192.0.2.1'))
+            'alpha', 0, 'bravo', NOBODY, key_file, bind_host='192.0.2.1'))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
         taken.bind(('127.0.0.1', 0))
         port = taken.getsockname()[1]
         with pytest.raises(ParameterError, match=f"'bind_port' = {port}: cannot bind"):
             BridgeNode(context=ctx, parameter_overrides=_params(
-                'alpha', port, 'bravo', _port(), key_file))
+                'alpha', port, 'bravo', NOBODY, key_file))
     with pytest.raises(ParameterError, match="'peers.bravo.host' = 'no-such-host.invalid' "
                                              'does not resolve'):
         BridgeNode(context=ctx, parameter_overrides=_params(
-            'alpha', _port(), 'bravo', _port(), key_file,
+            'alpha', 0, 'bravo', NOBODY, key_file,
             **{'peers.bravo.host': 'no-such-host.invalid'}))
 
 
 def test_entry_point_exits_2_on_a_bad_parameter(capsys):
+    # Any free port, but bind_host 0.0.0.0 announces nothing: no peer could learn it.
     code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_port:=0'])
     assert code == 2
-    assert "parameter 'bind_port'" in capsys.readouterr().err
+    assert "parameter 'bind_port' = 0 (any free port) needs announcements" in \
+        capsys.readouterr().err
 
 
 def test_a_bridge_without_a_key_refuses_to_start_unless_allowed(ctx, capsys):
     code = main(['--ros-args', '-p', 'robot_id:=alpha', '-p', 'bind_host:=127.0.0.1',
-                 '-p', f'bind_port:={_port()}'])
+                 '-p', 'bind_port:=0'])
     assert code == 2
     assert "parameter 'key_file' is not set" in capsys.readouterr().err
     node = BridgeNode(context=ctx, parameter_overrides=_params(
-        'alpha', _port(), 'bravo', _port(), '', allow_unauthenticated=True))
+        'alpha', 0, 'bravo', NOBODY, '', allow_unauthenticated=True))
     try:
         assert not node.auth.enabled
         arrays = []
@@ -283,12 +301,12 @@ def _level(diags, name):
 def test_a_flood_of_rejected_datagrams_raises_the_level_and_it_clears_when_quiet(
         ctx, key_file, tmp_path):
     """A flood once left the bridge at OK: rejected datagrams now raise WARN, bad tags ERROR."""
-    pa, pb, pm = _port(), _port(), _port()
     quiet = {'diagnostics.quiet_s': 1.5}
-    a = BridgeNode(context=ctx, namespace='/mmt_fl_a',
-                   parameter_overrides=_params('flalpha', pa, 'flbravo', pb, key_file, **quiet))
-    b = BridgeNode(context=ctx, namespace='/mmt_fl_b',
-                   parameter_overrides=_params('flbravo', pb, 'flalpha', pa, key_file, **quiet))
+    a = BridgeNode(context=ctx, namespace='/mmt_fl_a', parameter_overrides=_params(
+        'flalpha', 0, 'flbravo', NOBODY, key_file, **quiet))
+    b = BridgeNode(context=ctx, namespace='/mmt_fl_b', parameter_overrides=_params(
+        'flbravo', 0, 'flalpha', _port_of(a), key_file, **quiet))
+    pb = _port_of(b)
     probe = rclpy.create_node('mmt_fl_probe', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     for node in (a, b, probe):
@@ -298,8 +316,8 @@ def test_a_flood_of_rejected_datagrams_raises_the_level_and_it_clears_when_quiet
     name = '/mmt_fl_b/mm_bridge'
     mallory = None
     try:
-        assert spin_until(executor, lambda: (_level(diags, name) or (9,))[0] == 0), \
-            _level(diags, name)
+        assert spin_until(executor, lambda: _learnt(a, 'flbravo', b)
+                          and (_level(diags, name) or (9,))[0] == 0), _level(diags, name)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flood:
             for i in range(20_000):
                 flood.sendto(b'not a datagram %d' % i, ('127.0.0.1', pb))
@@ -311,8 +329,10 @@ def test_a_flood_of_rejected_datagrams_raises_the_level_and_it_clears_when_quiet
         # Someone with the wrong key, claiming to be flalpha: bad tags are an ERROR.
         wrong = tmp_path / 'wrong_key'
         wrong.write_text('cd' * 32)
+        # Any free port for it too, but its first announcement is an hour away: flbravo
+        # keeps sending to flalpha, mallory only sends.
         mallory = BridgeNode(context=ctx, namespace='/mmt_fl_m', parameter_overrides=_params(
-            'flalpha', pm, 'flbravo', pb, wrong, **quiet))
+            'flalpha', 0, 'flbravo', pb, wrong, **quiet, announce_period_s=3600.0))
         executor.add_node(mallory)
         assert spin_until(executor, lambda: (_level(diags, name) or (0,))[0] == 2)
         assert 'bad tag' in _level(diags, name)[1]
@@ -332,7 +352,7 @@ def test_a_link_budget_changes_at_run_time_through_the_parameter_service(ctx, ke
     # What `ros2 param set /mmt_tune/mm_bridge peers.bravo.rate_bytes_per_s 100000` does.
     from rclpy.parameter_client import AsyncParameterClient
     node = BridgeNode(context=ctx, namespace='/mmt_tune', parameter_overrides=_params(
-        'alpha', _port(), 'bravo', _port(), key_file,
+        'alpha', 0, 'bravo', NOBODY, key_file,
         **{'topics.artifacts.rate_bytes_per_s': 50000.0}))
     probe = rclpy.create_node('mmt_tune_probe', context=ctx)
     budgets = []
@@ -373,7 +393,7 @@ def test_a_topic_share_changes_at_run_time_through_the_parameter_service(ctx, ke
     # What `ros2 param set /mmt_share/mm_bridge topics.artifacts.rate_bytes_per_s 80000` does.
     from rclpy.parameter_client import AsyncParameterClient
     node = BridgeNode(context=ctx, namespace='/mmt_share', parameter_overrides=_params(
-        'alpha', _port(), 'bravo', _port(), key_file,
+        'alpha', 0, 'bravo', NOBODY, key_file,
         **{'topics.artifacts.rate_bytes_per_s': 50000.0,
            'peers.bravo.rate_bytes_per_s': 100000.0}))
     probe = rclpy.create_node('mmt_share_probe', context=ctx)
@@ -416,12 +436,11 @@ def test_a_topic_share_changes_at_run_time_through_the_parameter_service(ctx, ke
 def test_link_status_goes_out_early_when_a_link_comes_up_and_its_rate_grows(ctx, key_file):
     # The periodic report is a minute away: the reporter must still hear at once that the
     # peer is reachable and, while the link's start-up grows the rate, that it may send more.
-    pa, pb = _port(), _port()
     slow = {'status_period_s': 60.0, 'status_min_interval_s': 0.05}
     a = BridgeNode(context=ctx, namespace='/mmt_early_a', parameter_overrides=_params(
-        'alpha', pa, 'bravo', pb, key_file, **slow))
+        'alpha', 0, 'bravo', NOBODY, key_file, **slow))
     b = BridgeNode(context=ctx, namespace='/mmt_early_b', parameter_overrides=_params(
-        'bravo', pb, 'alpha', pa, key_file, **slow))
+        'bravo', 0, 'alpha', _port_of(a), key_file, **slow))
     probe = rclpy.create_node('mmt_early_probe', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     for node in (a, b, probe):

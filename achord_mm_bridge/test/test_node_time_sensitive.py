@@ -10,15 +10,22 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import UInt8MultiArray
-from test_node import _port
+from test_node import NOBODY, _port_of
 
 POSE = 'geometry_msgs/msg/PoseStamped'
 
 
-def _bridge(ctx, ns, robot, port, peers, key_file, *, topics=(), via=None):
-    """Make a bridge node; `peers` = [(id, port)], `topics` = [(name, type, destinations)]."""
-    values = {'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': port,
-              'key_file': str(key_file), 'announce_period_s': 0.0, 'status_period_s': 0.2,
+def _bridge(ctx, ns, robot, peers, key_file, *, topics=(), via=None):
+    """
+    Make a bridge node on any free port.
+
+    `peers` = [(id, port)], `topics` = [(name, type, destinations)]. A peer's port not known
+    yet (NOBODY) its announcement gives; a bridge with `via` does not take the robot it
+    reaches through a relay as a direct peer from its announcement.
+    """
+    values = {'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': 0,
+              'key_file': str(key_file), 'announce_period_s': 0.1, 'status_period_s': 0.2,
+              'accept_announced_peers': via is None,
               'peer_ids': [p for p, _ in peers] + ([via[0]] if via else []),
               'topic_names': [name for name, _, _ in topics]}
     for peer, peer_port in peers:
@@ -70,11 +77,10 @@ def _close(executor, nodes):
 
 
 def test_samples_are_republished_at_the_receiver_newest_only_and_never_resent(ctx, key_file):
-    pa, pb = _port(), _port()
-    a = _bridge(ctx, '/mmt_ts_a', 'tsalpha', pa, [('tsbravo', pb)], key_file,
+    a = _bridge(ctx, '/mmt_ts_a', 'tsalpha', [('tsbravo', NOBODY)], key_file,
                 topics=[('pose', POSE, ['tsbravo']),
                         ('blob', 'std_msgs/msg/UInt8MultiArray', ['tsbravo'])])
-    b = _bridge(ctx, '/mmt_ts_b', 'tsbravo', pb, [('tsalpha', pa)], key_file,
+    b = _bridge(ctx, '/mmt_ts_b', 'tsbravo', [('tsalpha', _port_of(a))], key_file,
                 topics=[('pose', POSE, []), ('blob', 'std_msgs/msg/UInt8MultiArray', [])])
     probe = rclpy.create_node('mmt_ts_probe', context=ctx)
     nodes = (a, b, probe)
@@ -106,13 +112,12 @@ def test_samples_are_republished_at_the_receiver_newest_only_and_never_resent(ct
 
 
 def test_a_middle_bridge_relays_samples_hop_by_hop(ctx, key_file):
-    pa, pb, pc = _port(), _port(), _port()
     topics = [('pose', POSE, None)]
-    a = _bridge(ctx, '/mmt_tsr_a', 'tralpha', pa, [('trbravo', pb)], key_file,
+    a = _bridge(ctx, '/mmt_tsr_a', 'tralpha', [('trbravo', NOBODY)], key_file,
                 topics=[('pose', POSE, ['trcharlie'])], via=('trcharlie', 'trbravo'))
-    b = _bridge(ctx, '/mmt_tsr_b', 'trbravo', pb, [('tralpha', pa), ('trcharlie', pc)],
+    b = _bridge(ctx, '/mmt_tsr_b', 'trbravo', [('tralpha', _port_of(a)), ('trcharlie', NOBODY)],
                 key_file, topics=topics)
-    c = _bridge(ctx, '/mmt_tsr_c', 'trcharlie', pc, [('trbravo', pb)], key_file,
+    c = _bridge(ctx, '/mmt_tsr_c', 'trcharlie', [('trbravo', _port_of(b))], key_file,
                 topics=topics, via=('tralpha', 'trbravo'))
     probe = rclpy.create_node('mmt_tsr_probe', context=ctx)
     nodes = (a, b, c, probe)
@@ -134,7 +139,7 @@ def test_a_middle_bridge_relays_samples_hop_by_hop(ctx, key_file):
 
 def test_an_unknown_time_sensitive_type_stops_the_node_naming_the_parameter(ctx, key_file):
     with pytest.raises(ParameterError, match=r"'topics\.pose\.type' = 'nopkg_xyz/msg/Pose'"):
-        _bridge(ctx, '/mmt_tsbad', 'tsbad', _port(), [('tsother', _port())], key_file,
+        _bridge(ctx, '/mmt_tsbad', 'tsbad', [('tsother', NOBODY)], key_file,
                 topics=[('pose', 'nopkg_xyz/msg/Pose', ['tsother'])])
 
 
@@ -152,10 +157,10 @@ def test_an_unknown_time_sensitive_type_stops_the_node_naming_the_parameter(ctx,
 ])
 def test_a_topic_name_ros_refuses_stops_the_node_naming_the_parameter(
         ctx, key_file, name, extra, message):
-    values = {'robot_id': 'tsname', 'bind_host': '127.0.0.1', 'bind_port': _port(),
-              'key_file': str(key_file), 'announce_period_s': 0.0,
+    values = {'robot_id': 'tsname', 'bind_host': '127.0.0.1', 'bind_port': 0,
+              'key_file': str(key_file), 'announce_period_s': 0.1,
               'peer_ids': ['tsother'], 'peers.tsother.host': '127.0.0.1',
-              'peers.tsother.port': _port(), 'topic_names': [name],
+              'peers.tsother.port': NOBODY, 'topic_names': [name],
               f'topics.{name}.data_class': 'time-sensitive', f'topics.{name}.type': POSE,
               f'topics.{name}.rate_bytes_per_s': 50_000.0,
               f'topics.{name}.destinations': ['tsother'], **extra}

@@ -1,7 +1,5 @@
 """Contract check: two Data Reporters talk through two bridges over 127.0.0.1, end to end."""
 
-import socket
-
 from achord_common import qos, testing
 from achord_common.testing import fresh_context
 from achord_data_reporter.node import DataReporterNode
@@ -17,12 +15,6 @@ DEADLINE_S = 60.0
 COUNT = 40
 
 
-def _port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
-
-
 def _p(**values):
     return [Parameter(k.replace('__', '.'), value=v) for k, v in values.items()]
 
@@ -36,17 +28,19 @@ def ctx():
 def test_reporter_to_reporter_through_two_bridges(ctx, tmp_path):
     key = tmp_path / 'key'
     key.write_text('c3' * 32)
-    ps, pb = _port(), _port()
     ns_s, ns_b = '/mmt_e2e_spot1', '/mmt_e2e_base'
-    bridge_params = dict(bind_host='127.0.0.1', key_file=str(key), announce_period_s=0.0,
-                         status_period_s=0.2)
+    # Each bridge binds any free port; spot1 learns base's from its announcement (until
+    # then it has 9, where nobody listens).
+    bridge_params = dict(bind_host='127.0.0.1', bind_port=0, key_file=str(key),
+                         announce_period_s=0.1, status_period_s=0.2)
+    spot1 = BridgeNode(context=ctx, namespace=ns_s, parameter_overrides=_p(
+        robot_id='spot1', peer_ids=['base'], peers__base__host='127.0.0.1', peers__base__port=9,
+        **bridge_params))
     nodes = [
-        BridgeNode(context=ctx, namespace=ns_s, parameter_overrides=_p(
-            robot_id='spot1', bind_port=ps, peer_ids=['base'], peers__base__host='127.0.0.1',
-            peers__base__port=pb, **bridge_params)),
+        spot1,
         BridgeNode(context=ctx, namespace=ns_b, parameter_overrides=_p(
-            robot_id='base', bind_port=pb, peer_ids=['spot1'], peers__spot1__host='127.0.0.1',
-            peers__spot1__port=ps, **bridge_params)),
+            robot_id='base', peer_ids=['spot1'], peers__spot1__host='127.0.0.1',
+            peers__spot1__port=spot1.transport.address[1], **bridge_params)),
         DataReporterNode(context=ctx, namespace=ns_s, parameter_overrides=_p(
             robot_id='spot1', store_dir='', topic_names=['chatter'],
             topics__chatter__type='std_msgs/msg/String', topics__chatter__data_class='key',
