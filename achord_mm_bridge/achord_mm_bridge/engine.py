@@ -32,7 +32,7 @@ from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
 from achord_mm_bridge.names import Names, NamesError, UnknownNameError
-from achord_mm_bridge.peer_link import LinkStats, MAX_WINDOW, OutMessage, PeerLink
+from achord_mm_bridge.peer_link import LinkStats, LinkView, MAX_WINDOW, OutMessage, PeerLink
 from achord_mm_bridge.peers import Peer, PeerTable, sender_id_of
 from achord_mm_bridge.reassembly import chunk_count, Outcome
 from achord_mm_bridge.token_bucket import Allocation
@@ -1072,12 +1072,18 @@ class Engine:
         """Return per-peer link figures, updating the smoothed goodput and loss if `smooth`."""
         out = []
         for link in self.links.values():
-            # A full datagram's message bytes (one typical segment header) per wire byte, at
-            # the size the link sends now.
             size = link.pmtu.size
-            room = size - self._data_overhead
-            payload = room - segment_header_bytes(1 << 16, 1 << 16, room)
-            out.append(replace(link.stats(now, payload / (size + WIRE_OVERHEAD_BYTES),
-                                          smooth=smooth),
+            out.append(replace(link.stats(now, self._efficiency(link), smooth=smooth),
                                datagram_bytes=size, pmtu_state=link.pmtu.state.value))
         return out
+
+    def link_views(self) -> dict[str, LinkView]:
+        """Return per peer what status_trigger compares, without building every figure."""
+        return {peer: link.view(self._efficiency(link)) for peer, link in self.links.items()}
+
+    def _efficiency(self, link: PeerLink) -> float:
+        """Return a full datagram's message bytes per wire byte at the link's size now."""
+        size = link.pmtu.size
+        room = size - self._data_overhead
+        payload = room - segment_header_bytes(1 << 16, 1 << 16, room)  # a typical header
+        return payload / (size + WIRE_OVERHEAD_BYTES)

@@ -410,11 +410,12 @@ class BridgeNode(Node):
         return stamp
 
     def _publish_status_if_due(self) -> None:
-        links = self.transport.link_stats()
+        # Only up and rate per peer to decide; every figure only for a report that goes out.
+        views = self.transport.link_views()
         now = time.monotonic()
-        if self._status_trigger.due(now, link_views(links)):
+        if self._status_trigger.due(now, views):
             self.counters['link_status_early'] += 1
-            self._send_link_status(links, now)
+            self._send_link_status(self.transport.link_stats(), now)
 
     def _publish_status(self) -> None:
         links, counters = self.transport.stats()

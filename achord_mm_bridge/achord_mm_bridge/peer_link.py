@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 import zlib
 
 from achord_mm_bridge.arq import ArqReceiver, ArqSender, Liveness, RtoEstimator
@@ -70,6 +71,13 @@ class LinkStats:
     # The largest datagram sent to this peer now (path MTU discovery, pmtu.py) and its state.
     datagram_bytes: int = 0
     pmtu_state: str = ''
+
+
+class LinkView(NamedTuple):
+    """What the reporter acts on, per peer: reachable, and the rate it may pace to."""
+
+    connected: bool
+    rate_bytes_per_s: float
 
 
 class OutMessage:
@@ -326,22 +334,8 @@ class PeerLink:
             self._stats_sent = sender.sent_datagrams
             self._stats_retx = sender.retransmitted
         path = self.path
-        connected = self.liveness.connected
-        if self._was_connected and not connected:
-            # Timeouts into the silence before the peer was declared unreachable.
-            before = [loss for t, loss in self._loss_log if t <= self.liveness.last_heard]
-            if before:
-                self.loss = before[-1]
-        self._was_connected = connected
-        sending = connected and not self.paused
-        # What the Data Reporter may pace to: the link less the time-sensitive reservation;
-        # during a slowdown (two round trips that drain the path's queue) the rate it resumes
-        # at: this queue holds the difference, and a 1 Hz report taken in one would hold the
-        # reporter at a quarter of the rate for a second.
-        link_rate = self.link_bucket.rate if path is None else max(
-            self.link_bucket.rate, path.sustained_rate)
-        reliable = max(0.0, link_rate - self.ts_reserved_bytes_per_s)
-        rate = reliable * efficiency * (1.0 - self.loss) if sending else 0.0
+        connected = self._note_connected()
+        rate = self._send_rate(connected, efficiency)
         srtt = sender.rto.srtt
         min_rtt = sender.rto.min_rtt if path is None else path.min_rtt.value
         return LinkStats(
@@ -361,3 +355,38 @@ class PeerLink:
             retx_per_new=self.retx_per_new, spurious_retransmissions=sender.spurious,
             rto_backoffs=sender.backoffs,
             rate_decreases=path.decreases if path is not None else 0)
+
+    def view(self, efficiency: float) -> LinkView:
+        """
+        Return only what status_trigger compares: `stats` without building every figure.
+
+        For the early look between reports (every status_min_interval_s); like
+        `stats(smooth=False)` it leaves the averages alone.
+        """
+        connected = self._note_connected()
+        return LinkView(connected, self._send_rate(connected, efficiency))
+
+    def _note_connected(self) -> bool:
+        """Return whether the peer is reachable; when it went down, set loss as before it."""
+        connected = self.liveness.connected
+        if self._was_connected and not connected:
+            # Timeouts into the silence before the peer was declared unreachable.
+            before = [loss for t, loss in self._loss_log if t <= self.liveness.last_heard]
+            if before:
+                self.loss = before[-1]
+        self._was_connected = connected
+        return connected
+
+    def _send_rate(self, connected: bool, efficiency: float) -> float:
+        """Return the message bytes/s the Data Reporter may pace to (0 unless sending)."""
+        if not connected or self.paused:
+            return 0.0
+        # What the Data Reporter may pace to: the link less the time-sensitive reservation;
+        # during a slowdown (two round trips that drain the path's queue) the rate it resumes
+        # at: this queue holds the difference, and a 1 Hz report taken in one would hold the
+        # reporter at a quarter of the rate for a second.
+        path = self.path
+        link_rate = self.link_bucket.rate if path is None else max(
+            self.link_bucket.rate, path.sustained_rate)
+        reliable = max(0.0, link_rate - self.ts_reserved_bytes_per_s)
+        return reliable * efficiency * (1.0 - self.loss)

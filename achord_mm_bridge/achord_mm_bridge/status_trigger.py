@@ -10,26 +10,21 @@ stream queued behind it (the steady benchmark's first second: latency p99 0.8-2.
 also goes out, at most every `min_interval_s`, when a peer appears, comes up or goes down, or
 the rate it reports rises to `RISE` times or falls to `FALL` times what the last report said
 (the path rate's 20 % cuts alone do not trigger one: the periodic report follows them).
+The look every `min_interval_s` takes only those two figures per peer (`LinkView`,
+Engine.link_views); the full link figures are built only for a report that goes out.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Iterable, Mapping, NamedTuple
+from typing import Iterable, Mapping
 
-from achord_mm_bridge.peer_link import LinkStats
+from achord_mm_bridge.peer_link import LinkStats, LinkView
 
 #: A rate this many times the last report's goes out early.
 RISE = 1.25
 #: A rate this fraction of the last report's goes out early.
 FALL = 0.67
-
-
-class LinkView(NamedTuple):
-    """What the reporter acts on, per peer: reachable, and the rate it may pace to."""
-
-    connected: bool
-    rate_bytes_per_s: float
 
 
 def link_views(links: Iterable[LinkStats]) -> dict[str, LinkView]:

@@ -22,6 +22,7 @@ from achord_mm_bridge.engine import Delivery, Engine, LinkStats, SubmitResult
 from achord_mm_bridge.engine_config import TimeSensitiveTopic
 from achord_mm_bridge.framing import Channel, MAX_DATAGRAM_BYTES
 from achord_mm_bridge.latest_slot import Sample
+from achord_mm_bridge.peer_link import LinkView
 from achord_mm_bridge.peers import Peer
 from achord_mm_bridge.token_bucket import Allocation
 
@@ -174,6 +175,11 @@ class Transport:
         """Return link figures for a look between reports, averages left alone (thread-safe)."""
         with self._lock:
             return self.engine.stats(self.clock(), smooth=False)
+
+    def link_views(self) -> dict[str, LinkView]:
+        """Return per peer only what decides an early report: up, rate (thread-safe, cheap)."""
+        with self._lock:
+            return self.engine.link_views()
 
     def queued_bytes(self, peer_id: str) -> int:
         """Return bytes waiting for a peer's hop-by-hop ACK (cheap; for pacing senders)."""

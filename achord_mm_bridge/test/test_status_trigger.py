@@ -2,7 +2,7 @@
 
 import math
 
-from achord_mm_bridge.status_trigger import FALL, LinkView, RISE, StatusTrigger
+from achord_mm_bridge.status_trigger import FALL, link_views, LinkView, RISE, StatusTrigger
 import pytest
 from simnet import make_pair, SimNet
 
@@ -73,3 +73,35 @@ def test_an_early_look_at_the_link_leaves_its_averages_alone():
     assert first.loss == before[1]
     a.stats(net.now)
     assert (link.goodput, link.loss, link.retx_per_new) != before
+
+
+def test_the_early_look_takes_what_the_full_figures_say_without_building_them():
+    # The look every status_min_interval_s once built every figure of every link (under the
+    # socket thread's lock) to compare two per peer; Engine.link_views takes only those, and
+    # as the full figures do, a link that went down gets back the loss from before its
+    # silence (the reports during the silence moved it). A twin engine, driven alike, takes
+    # the full figures.
+    a, b = make_pair(rate=1e6)
+    twin_a, twin_b = make_pair(rate=1e6)
+    nets = [SimNet({'a': a, 'b': b}, loss=0.2, seed=4),
+            SimNet({'a': twin_a, 'b': twin_b}, loss=0.2, seed=4)]
+    seen, loss_restored = set(), False
+    for step in range(75):
+        for engine, net in zip((a, twin_a), nets):
+            if step in (0, 24):
+                for _ in range(100):
+                    engine.submit('b', 't', bytes(5000))
+            net.cut = 25 <= step < 55  # down (dead_after_s) and back
+            net.run_until(lambda: False, limit_s=0.1)
+        now = nets[0].now
+        assert nets[1].now == now
+        before = a.links['b'].loss
+        views = a.link_views()
+        loss_restored |= a.links['b'].loss != before
+        assert views == link_views(twin_a.stats(now, smooth=False))
+        assert all(isinstance(view, LinkView) for view in views.values())
+        assert a.links['b'].loss == twin_a.links['b'].loss
+        seen.add(views['b'].connected)
+        if step % 3 == 2:  # a periodic report: the averages move, the same on both
+            assert a.stats(now) == twin_a.stats(now)
+    assert seen == {True, False} and loss_restored
