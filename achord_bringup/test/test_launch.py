@@ -8,7 +8,6 @@ nodes in one process, for real.
 import filecmp
 import os
 import pathlib
-import socket
 import subprocess
 import sys
 import time
@@ -73,12 +72,6 @@ def test_nodes_without_a_short_name_are_reported_not_started():
     assert deployment_nodes(doc, 'spot1') == (['mm_bridge'], ['traffic_generator'])
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(('127.0.0.1', 0))
-        return sock.getsockname()[1]
-
-
 _LAUNCH = """
 import sys
 from launch import LaunchService
@@ -98,12 +91,14 @@ def test_robot_launch_file_starts_the_deployments_nodes_in_one_process(tmp_path)
     import rclpy
     robot = f'launch_test_{os.getpid()}'
     deployment = tmp_path / 'deployment.yaml'
+    # The bridge binds any free port (bind_port 0; it announces itself on 127.0.0.1): a port
+    # picked here and closed could be taken before the launched process bound it.
     deployment.write_text(f"""
 /{robot}/mm_bridge:
   ros__parameters:
     robot_id: {robot}
     bind_host: 127.0.0.1
-    bind_port: {_free_udp_port()}
+    bind_port: 0
 /{robot}/data_reporter:
   ros__parameters:
     robot_id: {robot}

@@ -2,7 +2,6 @@
 
 import os
 import pathlib
-import socket
 import subprocess
 import sys
 
@@ -12,12 +11,6 @@ from achord_bringup.robot import main
 def test_unknown_node_exits_2_naming_it(capsys):
     assert main(['robot', '--nodes', 'mm_bridge,warp_drive']) == 2
     assert "unknown node 'warp_drive'" in capsys.readouterr().err
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(('127.0.0.1', 0))
-        return sock.getsockname()[1]
 
 
 def _run(tmp_path: pathlib.Path, nodes: str, yaml_text: str) -> subprocess.CompletedProcess:
@@ -30,12 +23,14 @@ def _run(tmp_path: pathlib.Path, nodes: str, yaml_text: str) -> subprocess.Compl
 
 
 def test_a_bad_parameter_of_the_second_node_stops_the_bringup(tmp_path):
+    # The bridge starts first and binds any free port (bind_port 0; it announces itself on
+    # 127.0.0.1): a port picked here and closed could be taken before it bound it.
     done = _run(tmp_path, 'mm_bridge,data_reporter', f"""
 /bringup_test/mm_bridge:
   ros__parameters:
     robot_id: spot9
     bind_host: 127.0.0.1
-    bind_port: {_free_udp_port()}
+    bind_port: 0
     allow_unauthenticated: true
 /bringup_test/data_reporter:
   ros__parameters:
