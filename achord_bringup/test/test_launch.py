@@ -90,6 +90,8 @@ sys.exit(service.run())
 def test_robot_launch_file_starts_the_deployments_nodes_in_one_process(tmp_path):
     import rclpy
     robot = f'launch_test_{os.getpid()}'
+    key = tmp_path / 'key'  # without a team key both nodes refuse to start (key_file)
+    key.write_text('5a' * 32)
     deployment = tmp_path / 'deployment.yaml'
     # The bridge binds any free port (bind_port 0; it announces itself on 127.0.0.1): a port
     # picked here and closed could be taken before the launched process bound it.
@@ -99,10 +101,12 @@ def test_robot_launch_file_starts_the_deployments_nodes_in_one_process(tmp_path)
     robot_id: {robot}
     bind_host: 127.0.0.1
     bind_port: 0
+    key_file: '{key}'
 /{robot}/data_reporter:
   ros__parameters:
     robot_id: {robot}
     store_dir: '{tmp_path / 'store'}'
+    key_file: '{key}'
 """)
     proc = subprocess.Popen(
         [sys.executable, '-c', _LAUNCH, str(SHARE / 'launch' / 'robot.launch.py'),
