@@ -2,17 +2,19 @@
 Two robots' IRMs converge through their Data Reporters and MM bridges, as real processes.
 
 Each robot is one installed bring-up process (`robot --nodes mm_bridge,data_reporter,
-irm_server`) with HMAC-keyed bridges on free 127.0.0.1 ports. The robots share the topic
-`irm_delta` (irm/delta -> the teammate's irm/delta_in) and nothing else: their DDS topics live
-in different namespaces, so the bridges' UDP is the only way across. Each IRM gets its own
-nodes through irm/update; the test waits (deadline, not a sleep) until both hold the same
-records, then a tombstone written on one robot must reach the other.
+irm_server`) with HMAC-keyed bridges on 127.0.0.1. Each bridge binds any free port
+(bind_port 0) and lists its teammate at port 9, where nobody listens, until the teammate's
+announcement on /achord/peers moves it to the real port (a port picked by the test and closed
+before the robot bound it could be taken meanwhile). The robots share the topic `irm_delta`
+(irm/delta -> the teammate's irm/delta_in) and nothing else: their DDS topics live in different
+namespaces (/achord/peers carries only addresses), so the bridges' UDP is the only way across.
+Each IRM gets its own nodes through irm/update; the test waits (deadline, not a sleep) until
+both hold the same records, then a tombstone written on one robot must reach the other.
 """
 
 import json
 import os
 import pathlib
-import socket
 import subprocess
 import time
 
@@ -29,35 +31,24 @@ ROBOT = ROOT / 'install' / 'achord_bringup' / 'lib' / 'achord_bringup' / 'robot'
 ROBOTS = ('spot1', 'spot2')
 START_DEADLINE_S = 20.0
 CONVERGE_DEADLINE_S = 15.0
+NOBODY = 9  # discard: where a teammate is said to be until its announcement gives its port
 
 pytestmark = pytest.mark.skipif(
     not os.access(ROBOT, os.X_OK),
     reason='achord_bringup robot is not installed (colcon build the workspace first)')
 
 
-def _free_udp_ports(count):
-    sockets = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    try:
-        for s in sockets:
-            s.bind(('127.0.0.1', 0))
-        return [s.getsockname()[1] for s in sockets]
-    finally:
-        for s in sockets:
-            s.close()
-
-
 def _params(root, tmp_path, key_file):
     """Return the parameter file of both robots (one block per node, by full name)."""
-    ports = dict(zip(ROBOTS, _free_udp_ports(len(ROBOTS))))
     doc = {}
     for robot in ROBOTS:
         other = next(r for r in ROBOTS if r != robot)
         ns = f'{root}/{robot}'
         doc[f'{ns}/mm_bridge'] = {
-            'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': ports[robot],
-            'announce_period_s': 0.0, 'accept_announced_peers': False,
+            'robot_id': robot, 'bind_host': '127.0.0.1', 'bind_port': 0,
+            'announce_period_s': 0.2, 'accept_announced_peers': False,
             'key_file': str(key_file), 'peer_ids': [other],
-            f'peers.{other}.host': '127.0.0.1', f'peers.{other}.port': ports[other],
+            f'peers.{other}.host': '127.0.0.1', f'peers.{other}.port': NOBODY,
             f'peers.{other}.rate_bytes_per_s': 1e6,
             'topic_names': ['irm_delta'], 'topics.irm_delta.data_class': 'key'}
         doc[f'{ns}/data_reporter'] = {
