@@ -73,8 +73,13 @@ class AeadSealer:
         self._counter += 1
         return nonce
 
-    def seal(self, plain: bytes) -> bytes:
-        """Return the wire form of a plain datagram (header and payload)."""
+    def seal(self, plain: bytes, implicit: bytes = b'') -> bytes:
+        """
+        Return the wire form of a plain datagram (header and payload).
+
+        `implicit` (what an HMAC tag covers besides the datagram) is not used: the receiver
+        opens a datagram before it knows its sender, so the associated data is the prefix.
+        """
         nonce = self._nonce()
         return PREFIX + nonce + self._aead.encrypt(nonce, plain, PREFIX)
 
@@ -101,6 +106,6 @@ class AeadSealer:
         return None, 'bad_tag'
 
     @staticmethod
-    def verify(datagram: bytes | memoryview) -> bool:
+    def verify(datagram: bytes | memoryview, implicit: bytes = b'') -> bool:
         """Return True: an opened datagram was authenticated by `open`."""
         return True

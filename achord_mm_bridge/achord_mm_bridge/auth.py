@@ -2,11 +2,12 @@
 Datagram authentication (truncated HMAC-SHA256) and the per-sender replay window.
 
 A bridge with no key runs open (tag length 0) only when its deployment allows it, and says
-so at start-up; with a key every datagram carries a tag over header and payload, and
-anything with a wrong tag is dropped before any state changes. During a key rotation a
-second (previous) key is accepted when verifying, never used to sign. The replay window is
-also the ARQ receiver's record of which sequence numbers arrived, so "seen" lives in
-exactly one place.
+so at start-up; with a key every datagram carries a tag over what the sender puts before it
+(`implicit`: framing.implicit, the full epoch and seq its header carries only in part),
+then header and payload, and anything with a wrong tag is dropped before any state changes.
+During a key rotation a second (previous) key is accepted when verifying, never used to
+sign. The replay window is also the ARQ receiver's record of which sequence numbers
+arrived, so "seen" lives in exactly one place.
 """
 
 from __future__ import annotations
@@ -59,24 +60,26 @@ class Authenticator:
         """Return the bytes this adds to a datagram's header and payload."""
         return self.tag_bytes
 
-    def seal(self, plain: bytes) -> bytes:
-        """Return header and payload with their tag appended (unchanged when open)."""
+    def seal(self, plain: bytes, implicit: bytes = b'') -> bytes:
+        """Return header and payload with their tag (over `implicit`, then them) appended."""
         if self._inner is None:
             return plain
         mac = self._inner.copy()
+        mac.update(implicit)
         mac.update(plain)
         return plain + mac.digest()[:TAG_BYTES]
 
-    def tag(self, data: bytes | memoryview) -> bytes:
-        """Return the truncated tag of `data` (empty when open)."""
+    def tag(self, data: bytes | memoryview, implicit: bytes = b'') -> bytes:
+        """Return the truncated tag of `implicit` and `data` (empty when open)."""
         if self._inner is None:
             return b''
         mac = self._inner.copy()
+        mac.update(implicit)
         mac.update(data)
         return mac.digest()[:TAG_BYTES]
 
-    def verify(self, datagram: bytes | memoryview) -> bool:
-        """Check the tag at the end of a datagram (always true when open)."""
+    def verify(self, datagram: bytes | memoryview, implicit: bytes = b'') -> bool:
+        """Check the tag at the end of a datagram, sealed with `implicit` (true when open)."""
         if self._inner is None:
             return True
         view = memoryview(datagram)
@@ -84,12 +87,14 @@ class Authenticator:
             return False
         body, tag = view[:-TAG_BYTES], view[-TAG_BYTES:]
         mac = self._inner.copy()
+        mac.update(implicit)
         mac.update(body)
         if hmac.compare_digest(mac.digest()[:TAG_BYTES], tag):
             return True
         if self._previous is None:
             return False
         mac = self._previous.copy()
+        mac.update(implicit)
         mac.update(body)
         if hmac.compare_digest(mac.digest()[:TAG_BYTES], tag):
             self.verified_with_previous += 1

@@ -22,12 +22,13 @@ from typing import Callable, Mapping, NamedTuple
 from achord_mm_bridge.arq import InFlight, WIRE_OVERHEAD_BYTES
 from achord_mm_bridge.auth import Authenticator, Verdict
 from achord_mm_bridge.framing import (
-    Ack, Channel, DATA_HEADER, DATA_HEADER_BYTES, decode, decode_ack_frame, decode_data_payload,
-    decode_probe, decode_segments, decode_ts_body, encode_ack, encode_probe, encode_segment_header,
-    encode_ts_body, epoch_tag, FLAG_ACK, FLAG_NAMES_LOST, FLAG_TYPE_MASK, FrameType,
-    FramingError, HEADER, HEADER_BYTES, MAGIC, make_flags, MAX_CHUNKS, MAX_DATAGRAM_BYTES,
-    MAX_SEGMENT_HEADER_BYTES, MIN_ACK_BYTES, ProbeBody, SEG_CHANNEL, SEG_CODEC_MASK,
-    segment_flags, segment_header_bytes, ts_overhead_bytes, TsBody, VERSION)
+    Ack, Channel, DATA_HEADER_BYTES, decode, decode_ack_frame, decode_data_payload, decode_probe,
+    decode_segments, decode_ts_body, encode_ack, encode_probe, encode_segment_header,
+    encode_ts_body, epoch_tag, expand_seq, FLAG_ACK, FLAG_NAMES_LOST, FLAG_TYPE_MASK, FrameType,
+    FramingError, HEADER, HEADER_BYTES, implicit, MAGIC, make_flags, MAX_CHUNKS,
+    MAX_DATAGRAM_BYTES, MAX_SEGMENT_HEADER_BYTES, MIN_ACK_BYTES, pack_short_header,
+    PROBE_HEADER_BYTES, ProbeBody, SEG_CHANNEL, SEG_CODEC_MASK, segment_flags,
+    segment_header_bytes, ts_overhead_bytes, TsBody, VERSION)
 from achord_mm_bridge.engine_config import EngineConfig, TimeSensitiveTopic
 from achord_mm_bridge.freshness import FreshnessFilter
 from achord_mm_bridge.latest_slot import LatestSlots, Put, Sample
@@ -267,9 +268,12 @@ class Engine:
         flags = make_flags(frame, authenticated=self.auth.enabled)
         if frame is FrameType.ACK:
             flags |= self._names_lost_flag(link)
-        head = DATA_HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ctrl_seq,
-                                len(body)) + body
-        return self.auth.seal(head)
+        return self._short_datagram(flags, link.ctrl_seq, body)
+
+    def _short_datagram(self, flags: int, seq: int, payload: bytes) -> bytes:
+        """Return the sealed DATA, ACK or PROBE datagram `seq` (full) carrying `payload`."""
+        return self.auth.seal(pack_short_header(flags, self.wire_id, self.epoch, seq) + payload,
+                              implicit(self.epoch, seq))
 
     def _ack_body(self, link: PeerLink, now: float, max_mask_bytes: int) -> bytes:
         receiver = link.receiver
@@ -363,7 +367,7 @@ class Engine:
         if size:
             probe_id = pmtu.sent(size, now, self._probe_timeout(link))
             body = encode_probe(link.peer_epoch or 0, link.sender.base, probe_id=probe_id,
-                                body_bytes=size - DATA_HEADER_BYTES - self.auth.overhead_bytes)
+                                body_bytes=size - PROBE_HEADER_BYTES - self.auth.overhead_bytes)
             datagram = self._control(link, FrameType.PROBE, body)
             out.append((datagram, link.addr))
             link.link_bucket.charge(len(datagram) + WIRE_OVERHEAD_BYTES)
@@ -442,8 +446,7 @@ class Engine:
     def _data_datagram(self, seq: int, body: bytes, ack: bytes = b'', extra: int = 0) -> bytes:
         """Return the sealed DATA datagram `seq` carrying `body` (`ack`, `extra` flags)."""
         flags = self._data_flags | FLAG_ACK | extra if ack else self._data_flags
-        return self.auth.seal(DATA_HEADER.pack(MAGIC, VERSION, flags, self.wire_id, self.epoch,
-                                               seq, len(ack) + len(body)) + ack + body)
+        return self._short_datagram(flags, seq, ack + body)
 
     def _pieces_of(self, f) -> list[tuple[OutMessage, int, int]]:
         """Return (message, offset, length) of each piece an in-flight datagram carries."""
@@ -526,7 +529,8 @@ class Engine:
             link.ts_seq += 1
             datagram = self.auth.seal(HEADER.pack(
                 MAGIC, VERSION, flags, self.wire_id, self.epoch, link.ts_seq,
-                sample.number & 0xFFFFFFFF, 0, 1, types[sample.topic].type_id, len(body)) + body)
+                sample.number & 0xFFFFFFFF, 0, 1, types[sample.topic].type_id, len(body)) + body,
+                implicit(self.epoch, link.ts_seq))
             out.append((datagram, link.addr))
             cost = len(datagram) + WIRE_OVERHEAD_BYTES
             topic_bucket.charge(cost)
@@ -728,10 +732,33 @@ class Engine:
         if robot is None:
             counters['drop_unknown_sender'] += 1
             return
-        if not self.auth.verify(datagram):
-            counters['drop_bad_tag'] += 1
+        link = self.links.get(robot)
+        if link is None:
+            # Announced a moment ago: the table knows it, the engine not yet.
+            counters['drop_unknown_sender'] += 1
             return
         frame = header.flags & FLAG_TYPE_MASK
+        # The full epoch and seq (framing: the tag covers them); a DATA or ACK frame carries
+        # the low 32 bits of an epoch, which must be the peer's current one as a PROBE gave it.
+        epoch = header.epoch
+        seq = header.seq
+        if frame == _DATA or frame == _ACK:
+            if link.peer_epoch is None or epoch != epoch_tag(link.peer_epoch):
+                # A stale datagram, or a restarted peer whose first probe is still to come.
+                counters['drop_unknown_epoch'] += 1
+                return
+            epoch = link.peer_epoch
+            if frame == _DATA:
+                window = link.receiver.window
+                seq = expand_seq(seq, window.cum if window.started else 1)
+        if frame != _DATA and frame != _TS:
+            # An ACK or PROBE: the control counter of the peer's current epoch (of a new
+            # one it starts at 1).
+            control = link.control_window.highest + 1 if epoch == link.peer_epoch else 1
+            seq = expand_seq(seq, control)
+        if not self.auth.verify(datagram, implicit(epoch, seq)):
+            counters['drop_bad_tag'] += 1
+            return
         # Bodies are decoded whole before any state changes.
         ack: Ack | None = None
         try:
@@ -750,18 +777,13 @@ class Engine:
             except FramingError:
                 counters['drop_ts_malformed'] += 1
                 return
-        link = self.links.get(robot)
-        if link is None:
-            # Announced a moment ago: the table knows it, the engine not yet.
-            counters['drop_unknown_sender'] += 1
-            return
-        if link.peer_epoch is None or header.epoch > link.peer_epoch:
-            self._new_peer_epoch(link, header.epoch, now)
-        elif header.epoch < link.peer_epoch:
+        if link.peer_epoch is None or epoch > link.peer_epoch:
+            self._new_peer_epoch(link, epoch, now)
+        elif epoch < link.peer_epoch:
             counters['drop_stale_epoch'] += 1
             return
         if frame == _TS:
-            self._receive_latest(link, header.seq, header.msg_id, header.topic_id, body,
+            self._receive_latest(link, seq, header.msg_id, header.topic_id, body,
                                  now)
             return
         if frame == _DATA:
@@ -771,7 +793,7 @@ class Engine:
                 link.receiver.ack_now()
                 self._heard(link, now)
                 return
-            verdict = link.receiver.on_data(header.seq, now)
+            verdict = link.receiver.on_data(seq, now)
             if verdict is not Verdict.ACCEPT:
                 counters['drop_replayed' if verdict is Verdict.DUPLICATE else
                          'drop_too_old' if verdict is Verdict.TOO_OLD else 'drop_ahead'] += 1
@@ -809,7 +831,7 @@ class Engine:
                 elif outcome is not Outcome.PENDING:
                     counters['drop_chunk_' + outcome.name.lower()] += 1
             return
-        if link.control_window.accept(header.seq) is not Verdict.ACCEPT:
+        if link.control_window.accept(seq) is not Verdict.ACCEPT:
             counters['drop_replayed_control'] += 1
             return
         if frame == _ACK:
@@ -823,6 +845,9 @@ class Engine:
                 link.receiver.window.advance_to(probe.base)
             else:
                 counters['probes_without_echo'] += 1
+                # The peer lacks our epoch: only a PROBE carries it whole (our ACKs carry
+                # its tag, which the peer cannot tell from a stale one's), so one goes.
+                link.want_probe = True
             link.receiver.ack_now()
             self._heard(link, now)
             counters['probes_received'] += 1

@@ -2,10 +2,13 @@
 Datagram layout of the bridge protocol, and a strict decoder for anything off the wire.
 
 Every datagram is one fixed big-endian header, a payload and (when a key is configured) a
-truncated HMAC tag over everything before it (with AEAD the whole datagram is sealed
-instead). The header carries an explicit payload length so truncation and padding are caught
-here, before any state is touched; every inconsistency raises a `FramingError` subclass whose
-`counter` names the drop counter it feeds.
+truncated HMAC tag (with AEAD the whole datagram is sealed instead). The short header
+carries no length: the payload is what lies between header and tag. The tag is computed
+over the datagram's full 64-bit epoch and sequence number (`implicit`, 16 bytes that never
+go on the wire), then the whole datagram, so a truncated or padded datagram (its last 16
+bytes are not its tag) and one whose truncated fields (below) expand to anything but the
+values it was sent with fail the tag. Every inconsistency raises a `FramingError` subclass
+whose `counter` names the drop counter it feeds.
 
 Version 3 (packing) gave DATA frames a short header of their own. Version 4 (hop ACKs): ACK
 and PROBE frames take the short header too, their bodies are compact (varints), and a DATA
@@ -15,13 +18,25 @@ header. Version 5 (name dictionary): the bytes of every message that DATA segmen
 start with a name header (names.py: the message's names in full, or an index the next hop
 was seen to hold), followed by the message's compact form (compact_messages.py) without
 those names; segments and frames are as in version 4 but for flag bit 7 (names lost, on
-ACKs). A version-4 datagram is refused.
+ACKs). Version 6 (short header of 16 bytes, was 26): no payload length, a 32-bit sequence
+number, and in DATA and ACK frames a 32-bit epoch tag. A version-5 datagram is refused.
 
-Short header (26 bytes; DATA, ACK, PROBE): magic 2s, version B, flags B, sender_id I,
-epoch Q, seq Q, payload_len H. For DATA, seq is the ARQ sequence number; for ACK and PROBE
-the sender's control counter (a sliding replay window at the receiver).
+Short header of DATA and ACK (16 bytes): magic 2s, version B, flags B, sender_id I,
+epoch_tag I, seq I. Of PROBE (20 bytes): magic 2s, version B, flags B, sender_id I, epoch Q,
+seq I. For DATA, seq is the ARQ sequence number; for ACK and PROBE the sender's control
+counter (a sliding replay window at the receiver); both are 64-bit counters of which the
+low 32 bits are sent: the receiver takes the 64-bit value nearest its expected point
+(`expand_seq`: the ARQ window's cumulative point, the control window's highest id + 1), which
+is exact while the sender is within 2^31 of it (the ARQ window is at most 65536, peer_link),
+and the tag refuses anything else. epoch_tag is the low 32 bits of the sender's epoch
+(`epoch_tag`, as ACK bodies echo it): a receiver takes a DATA or ACK frame only when it
+is its peer's current epoch's, learnt from that peer's PROBE (or TIME_SENSITIVE) frames,
+which carry the epoch whole, and verifies it with that full epoch (so an earlier epoch with
+the same low bits fails the tag); a PROBE opens every session, so no DATA or ACK needs an
+epoch its receiver has not seen whole.
 Long header (36 bytes; TIME_SENSITIVE): magic 2s, version B, flags B, sender_id I, epoch Q,
-seq Q, msg_id I, chunk_index H, chunk_count H, topic_id H, payload_len H.
+seq Q, msg_id I, chunk_index H, chunk_count H, topic_id H, payload_len H (explicit, and the
+datagram must be exactly header, payload and tag).
 flags: bits 0-1 frame type, bit 2 authenticated, bits 3-4 codec, bit 5 channel, bit 6 a
 piggybacked ACK (DATA only), bit 7 (v5) names lost: the ACK's sender received a short-form
 name it holds no definition for (ACK frames and DATA frames with bit 6 only; zero in
@@ -82,11 +97,20 @@ MAGIC = b'\xacH'
 # 4: ACK and PROBE frames take the short header, compact bodies; ACKs ride in DATA frames.
 # 5: each message starts with a name header: its names in full or, once the next hop holds
 #    them, an index into the link's per-session dictionary (names.py).
-VERSION = 5
+# 6: a 16-byte short header (20 in PROBEs): no payload length, 32-bit seq and epoch tag.
+VERSION = 6
 HEADER = struct.Struct('!2sBBIQQIHHHH')
 HEADER_BYTES = HEADER.size
-DATA_HEADER = struct.Struct('!2sBBIQQH')
+# The short header of DATA and ACK frames: magic, version, flags, sender_id, epoch tag, seq.
+DATA_HEADER = struct.Struct('!2sBBIII')
 DATA_HEADER_BYTES = DATA_HEADER.size
+# The short header of PROBE frames: the epoch whole (a PROBE opens a session).
+PROBE_HEADER = struct.Struct('!2sBBIQI')
+PROBE_HEADER_BYTES = PROBE_HEADER.size
+#: What the tag covers before the datagram, never sent: the full epoch and seq (`implicit`).
+IMPLICIT = struct.Struct('!QQ')
+SEQ_BITS = 32
+SEQ_WIRE_MASK = (1 << SEQ_BITS) - 1
 _PREFIX = struct.Struct('!2sBB')
 TAG_BYTES = 16
 MAX_DATAGRAM_BYTES = 65507
@@ -201,7 +225,12 @@ class ProbeError(FramingError):
 
 
 class Header(NamedTuple):
-    """Decoded header fields."""
+    """
+    Decoded header fields, as on the wire.
+
+    In a short header `seq` is the low 32 bits (`expand_seq`) and, in DATA and ACK frames,
+    `epoch` the epoch tag (low 32 bits); `payload_len` is what lies between header and tag.
+    """
 
     flags: int
     sender_id: int
@@ -258,10 +287,39 @@ def pack_header(flags: int, sender_id: int, epoch: int, seq: int, msg_id: int,
                        chunk_count, topic_id, payload_len)
 
 
-def pack_data_header(flags: int, sender_id: int, epoch: int, seq: int,
-                     payload_len: int) -> bytes:
-    """Encode a short header (DATA, ACK, PROBE); the caller appends the payload and the tag."""
-    return DATA_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch, seq, payload_len)
+def pack_short_header(flags: int, sender_id: int, epoch: int, seq: int) -> bytes:
+    """
+    Encode a short header (DATA, ACK, PROBE) from full epoch and seq.
+
+    The caller appends the payload and seals it with `implicit(epoch, seq)`.
+    """
+    if flags & FLAG_TYPE_MASK == FrameType.PROBE:
+        return PROBE_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch, seq & SEQ_WIRE_MASK)
+    return DATA_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch & 0xFFFFFFFF,
+                            seq & SEQ_WIRE_MASK)
+
+
+def implicit(epoch: int, seq: int) -> bytes:
+    """Return what a datagram's tag covers before the datagram: its full epoch and seq."""
+    return IMPLICIT.pack(epoch, seq)
+
+
+def expand_seq(wire: int, expected: int) -> int:
+    """
+    Return the 64-bit seq whose low 32 bits are `wire` nearest to `expected`.
+
+    The receiver's expected point is the seq it would take next; of the values with these
+    low bits, the one within 2^31 of it (a tie goes to the higher; never below 0 or above
+    MAX_SEQ) is meant: a sender never runs that far from what its receiver saw.
+    """
+    span = 1 << SEQ_BITS
+    half = span >> 1
+    value = (expected & ~SEQ_WIRE_MASK) | (wire & SEQ_WIRE_MASK)
+    if value + half <= expected and value + span <= MAX_SEQ:
+        value += span
+    elif value > expected + half and value >= span:
+        value -= span
+    return value
 
 
 def decode(datagram: bytes | memoryview, *, tag_bytes: int,
@@ -298,20 +356,31 @@ def decode(datagram: bytes | memoryview, *, tag_bytes: int,
     if flags & FLAG_ACK and frame_type != FrameType.DATA:
         raise ContradictoryError('piggybacked-ACK flag on a frame other than DATA')
     if frame_type != FrameType.TIME_SENSITIVE:
-        head_bytes = DATA_HEADER_BYTES
-        _m, _v, _f, sender_id, epoch, seq, payload_len = DATA_HEADER.unpack_from(datagram)
+        # No length field: the payload is what lies between header and tag (which covers
+        # the whole datagram, so a cut or padded one fails it).
+        if frame_type == FrameType.PROBE:
+            head_bytes = PROBE_HEADER_BYTES
+            if size < head_bytes:
+                raise TruncatedError(f'datagram of {size} bytes is shorter than the header')
+            _m, _v, _f, sender_id, epoch, seq = PROBE_HEADER.unpack_from(datagram)
+        else:
+            head_bytes = DATA_HEADER_BYTES
+            _m, _v, _f, sender_id, epoch, seq = DATA_HEADER.unpack_from(datagram)
         msg_id = chunk_index = chunk_count = topic_id = 0
+        payload_len = size - head_bytes - tag_bytes
+        if payload_len < 0:
+            raise TruncatedError(f'datagram of {size} bytes is shorter than header and tag')
     else:
         head_bytes = HEADER_BYTES
         if size < head_bytes:
             raise TruncatedError(f'datagram of {size} bytes is shorter than the header')
         (_m, _v, _f, sender_id, epoch, seq, msg_id, chunk_index, chunk_count, topic_id,
          payload_len) = HEADER.unpack_from(datagram)
-    expected = head_bytes + payload_len + tag_bytes
-    if size < expected:
-        raise TruncatedError(f'datagram of {size} bytes, header says {expected}')
-    if size > expected:
-        raise OversizedError(f'datagram of {size} bytes, header says {expected}')
+        expected = head_bytes + payload_len + tag_bytes
+        if size < expected:
+            raise TruncatedError(f'datagram of {size} bytes, header says {expected}')
+        if size > expected:
+            raise OversizedError(f'datagram of {size} bytes, header says {expected}')
     if frame_type == FrameType.DATA:
         if payload_len == 0:
             raise SegmentError('DATA frame without a segment')

@@ -53,12 +53,15 @@ from achord_mm_bridge.transport import resolve_udp, Transport
 LOG_THROTTLE_S = 10.0
 # Counters whose growth raises the level (achord_common.health); the first match wins.
 HEALTH_RULES = (
-    Rule('drop_bad_tag', Level.ERROR, 'datagrams with a bad tag (a wrong key, or forged)'),
+    Rule('drop_bad_tag', Level.ERROR,
+         'datagrams with a bad tag (a wrong key, forged, cut or padded)'),
     Rule('socket_thread_died', Level.ERROR, 'socket thread died'),
     Rule('drop_internal_error', Level.ERROR, 'datagrams that raised an internal error'),
     Rule('drop_replayed', Level.WARN, 'replayed datagrams'),
     Rule('drop_unknown_sender', Level.WARN, 'datagrams from unknown senders'),
     Rule('drop_stale_epoch', Level.WARN, 'datagrams of a stale session epoch'),
+    Rule('drop_unknown_epoch', Level.WARN,
+         'datagrams tagged with an epoch not the peer\'s current one (stale, or a restart)'),
     Rule('drop_*', Level.WARN),
     Rule('socket_error_*', Level.WARN),
     Rule('send_error_*', Level.WARN),

@@ -5,7 +5,7 @@ import random
 from achord_mm_bridge import varint
 from achord_mm_bridge.framing import (
     decode, decode_data_payload, DATA_HEADER_BYTES, encode_ack, encode_probe,
-    encode_segment_header, FLAG_ACK, FrameType, make_flags, pack_data_header, TAG_BYTES)
+    encode_segment_header, FLAG_ACK, FrameType, make_flags, pack_short_header, TAG_BYTES)
 from achord_mm_bridge.names import full_header
 import pytest
 from simnet import make_pair, SimNet
@@ -41,7 +41,7 @@ def test_a_peer_with_data_for_the_other_sends_its_acks_inside_it():
     assert b.counters['acks_sent'] <= 3, b.counters
     carrying = [d for d in _data_frames(net, 'a') if d[3] & FLAG_ACK]
     assert len(carrying) == b.counters['acks_piggybacked']
-    # a's ACK frames are 26 + 10 + 16 bytes: the short header and a compact body.
+    # a's ACK frames are 16 + 10 + 16 bytes: the short header and a compact body.
     acks = [d for addr, d in net.tap if addr == 'b' and d[3] & 3 == FrameType.ACK]
     assert acks and all(len(d) <= DATA_HEADER_BYTES + 12 + TAG_BYTES for d in acks)
 
@@ -168,18 +168,20 @@ def test_malformed_acks_and_probes_are_counted_drops_that_change_nothing():
     probe = make_flags(FrameType.PROBE, authenticated=False)
     good_ack = encode_ack(b.epoch, 2, 0, 0.0)
     bad_ack = good_ack[:4] + b'\x80\x00' + good_ack[5:]  # overlong cum
-    epoch = a.epoch + 1  # a new epoch in a malformed datagram must not reset anything
+    # A new epoch in a malformed PROBE must not reset anything; DATA and ACK frames carry the
+    # current epoch's tag (another one's is an unknown epoch, dropped unread).
+    epoch = a.epoch + 1
     frames = [
-        (pack_data_header(data, a.wire_id, epoch, 50, len(bad_ack) + len(segment)) + bad_ack
-         + segment, 'drop_bad_ack'),
-        (pack_data_header(data, a.wire_id, epoch, 51, len(good_ack)) + good_ack,
+        (pack_short_header(data, a.wire_id, a.epoch, 50) + bad_ack + segment, 'drop_bad_ack'),
+        (pack_short_header(data, a.wire_id, a.epoch, 51) + good_ack,
          'drop_bad_ack'),  # an ACK alone in a DATA frame
-        (pack_data_header(ack, a.wire_id, epoch, 52, len(good_ack) + 1) + good_ack + b'\0',
-         'drop_bad_ack'),
-        (pack_data_header(probe, a.wire_id, epoch, 53, 10) + encode_probe(b.epoch, 1) + b'\0',
+        (pack_short_header(ack, a.wire_id, a.epoch, 52) + good_ack + b'\0', 'drop_bad_ack'),
+        (pack_short_header(probe, a.wire_id, epoch, 53) + encode_probe(b.epoch, 1) + b'\0',
          'drop_bad_probe'),
-        (pack_data_header(probe, a.wire_id, epoch, 54, 10) + bytes(8) + b'\x80\x00',
+        (pack_short_header(probe, a.wire_id, epoch, 54) + bytes(8) + b'\x80\x00',
          'drop_bad_probe'),
+        (pack_short_header(data, a.wire_id, epoch, 55) + good_ack + segment,
+         'drop_unknown_epoch'),
     ]
     for frame, counter in frames:
         before = b.counters[counter]
@@ -188,8 +190,8 @@ def test_malformed_acks_and_probes_are_counted_drops_that_change_nothing():
     assert (link.peer_epoch, link.receiver.window.cum, link.sender.base) == state[:3]
     assert sum(b.counters.values()) - sum(state[3].values()) == len(frames)
     # And the well-formed versions are taken (the DATA frame's ACK with it).
-    b.receive(pack_data_header(data, a.wire_id, a.epoch, link.receiver.window.cum,
-                               len(good_ack) + len(segment)) + good_ack + segment, net.now)
+    b.receive(pack_short_header(data, a.wire_id, a.epoch, link.receiver.window.cum) + good_ack
+              + segment, net.now)
     assert b.counters['messages_delivered'] == state[3]['messages_delivered'] + 1
 
 

@@ -5,7 +5,7 @@ from pathlib import Path
 from achord_common.param_spec import ParameterError
 from achord_common.payload_codec import DEFAULT_MAX_MESSAGE_BYTES, envelope_bytes_for
 from achord_mm_bridge.config import BASE_SPECS, build_config
-from achord_mm_bridge.framing import DATA_HEADER_BYTES, encode_probe, TAG_BYTES
+from achord_mm_bridge.framing import encode_probe, PROBE_HEADER_BYTES, TAG_BYTES
 import pytest
 import yaml
 
@@ -128,8 +128,8 @@ def test_max_datagram_bytes_defaults_to_an_ethernet_path_and_not_below_the_base(
 def test_the_probe_descriptions_say_what_the_engine_does():
     # They said 96 bytes (a version 3 header) and that keepalive_s paced unreachable peers.
     spec = {s.name: s for s in BASE_SPECS}
-    probe = DATA_HEADER_BYTES + len(encode_probe(2**63, 1000)) + TAG_BYTES + 28  # IP/UDP
-    assert probe == 80
+    probe = PROBE_HEADER_BYTES + len(encode_probe(2**63, 1000)) + TAG_BYTES + 28  # IP/UDP
+    assert probe == 74
     assert f'about {probe} bytes on the wire' in spec['unreachable_probe_s'].description
     assert 'unreachable_probe_s while it is unreachable' in spec['keepalive_s'].description
     cfg = build_config(_values(keepalive_s=0.4, unreachable_probe_s=0.05), epoch=1)

@@ -398,3 +398,27 @@ def test_the_session_handshake_times_the_round_trip_before_any_data():
     lost_at = net.now
     assert net.run_until(lambda: len(b.delivered) == 1, limit_s=5)
     assert net.now - lost_at < 0.3
+
+
+def test_a_peer_whose_probes_were_lost_is_answered_with_a_probe():
+    # DATA and ACK frames carry an epoch tag (v6): only a PROBE tells a peer our epoch. b's
+    # first probes are lost (its first, and the one it sends on learning a's epoch); a,
+    # probing without knowing b's epoch, is answered with b's ACKs (no use to a: their tag
+    # is of no epoch a knows) and, since a's probe did not echo b's epoch, with a probe.
+    a, b = make_pair()
+    net = SimNet({'a': a, 'b': b})
+    poll = b.poll
+    lost = []
+
+    def lossy_poll(now, out):  # the radio loses b's first two probes
+        start = len(out)
+        poll(now, out)
+        for item in list(out[start:]):
+            if item[0][3] & 3 == 2 and len(lost) < 2:
+                lost.append(item)
+                out.remove(item)
+    b.poll = lossy_poll
+    a.submit('b', 't', b'hello')  # b has nothing to send: it would not probe to open a session
+    assert net.run_until(lambda: b.delivered, limit_s=1)
+    assert len(lost) == 2 and a.counters['drop_unknown_epoch'] > 0
+    assert a.links['b'].peer_epoch == b.epoch and b.links['a'].peer_epoch == a.epoch

@@ -10,7 +10,8 @@ import socket
 import sys
 import time
 
-from achord_mm_bridge.framing import DATA_HEADER_BYTES, decode, FrameType, segment_header_bytes
+from achord_mm_bridge.framing import (
+    DATA_HEADER_BYTES, decode, FrameType, implicit, segment_header_bytes)
 from achord_mm_bridge.pmtu import State
 from achord_mm_bridge.transport import IP_MTU_DISCOVER, IP_PMTUDISC_PROBE
 import pytest
@@ -197,7 +198,7 @@ def test_probes_are_authenticated_and_padded_to_their_size():
     assert {1200, 1472, 1300} <= sizes
     for d in probes:
         header, payload, tag = decode(d, tag_bytes=16)
-        assert len(tag) == 16 and a.auth.verify(d)
+        assert len(tag) == 16 and a.auth.verify(d, implicit(a.epoch, header.seq))
     # a forged probe acknowledgement (wrong tag) changes nothing
     acks = [d for addr, d in net.tap if addr == 'a' and d[3] & 3 == FrameType.PROBE]
     forged = bytearray(acks[-1])

@@ -2,7 +2,7 @@
 
 from achord_mm_bridge.engine import SubmitResult
 from achord_mm_bridge.engine_config import TimeSensitiveTopic
-from achord_mm_bridge.framing import decode, FrameType, HEADER
+from achord_mm_bridge.framing import decode, FrameType, HEADER, implicit
 from achord_mm_bridge.latest_slot import Sample
 from achord_mm_bridge.peer_link import topic_id_of
 import pytest
@@ -139,7 +139,7 @@ def test_a_malformed_frame_of_a_newer_epoch_is_counted_and_changes_nothing():
     HEADER.pack_into(frame, 0, *header[:4], header[4] + 1, *header[5:])  # a newer epoch
     frame[HEADER.size + 20] = 0xFF  # the source name's length runs past the body
     before = dict(b.counters)
-    b.receive(b.auth.seal(bytes(frame)), net.now)  # tagged with the team key
+    b.receive(b.auth.seal(bytes(frame), implicit(header[4] + 1, header[5])), net.now)  # team key
     changed = {k: v - before.get(k, 0) for k, v in b.counters.items() if v != before.get(k, 0)}
     assert changed == {'drop_ts_malformed': 1}
     assert b.links['a'].peer_epoch == 1 and b.links['a'].receiver.window.started

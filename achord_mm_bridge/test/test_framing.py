@@ -1,12 +1,16 @@
 """The datagram header decodes strictly: every malformed input raises its own error."""
 
+import struct
+
 from achord_mm_bridge import framing, varint
+from achord_mm_bridge.auth import Authenticator
 from achord_mm_bridge.framing import (
     Ack, AckError, BadMagicError, Channel, ContradictoryError, DATA_HEADER_BYTES, decode,
     decode_ack, decode_ack_frame, decode_data_payload, decode_probe, decode_segments,
     decode_ts_body, encode_ack, encode_probe, encode_segment_header, encode_ts_body, epoch_tag,
-    FrameType, HEADER_BYTES, make_flags, OversizedError, pack_data_header, pack_header,
-    ProbeError, SegmentError, TAG_BYTES, TruncatedError, WrongVersionError)
+    expand_seq, FrameType, HEADER_BYTES, implicit, make_flags, MAX_SEQ, OversizedError,
+    pack_header, pack_short_header, PROBE_HEADER_BYTES, ProbeError, SegmentError, TAG_BYTES,
+    TruncatedError, WrongVersionError)
 from hypothesis import given, strategies as st
 import pytest
 
@@ -18,7 +22,7 @@ def _data(payload=None, *, tag=b'T' * TAG_BYTES, flags=None):
         payload = encode_segment_header(1 | 4, 3, 11, 5, 0, 5) + b'hello'
     if flags is None:
         flags = make_flags(FrameType.DATA, authenticated=bool(tag))
-    return pack_data_header(flags, 7, 99, 5, len(payload)) + payload + tag
+    return pack_short_header(flags, 7, 99, 5) + payload + tag
 
 
 def test_data_frame_round_trips():
@@ -35,30 +39,97 @@ def test_data_frame_round_trips():
 @given(st.binary(min_size=1, max_size=2000), st.integers(0, 2**64 - 1),
        st.integers(0, 2**32 - 1), st.integers(0, 2**64 - 1))
 def test_any_valid_header_round_trips(payload, epoch, sender, seq):
+    # DATA and ACK: the low 32 bits of epoch and seq; PROBE: the epoch whole.
     flags = make_flags(FrameType.DATA, authenticated=False)
-    raw = pack_data_header(flags, sender, epoch, seq, len(payload)) + payload
+    raw = pack_short_header(flags, sender, epoch, seq) + payload
+    assert len(raw) == DATA_HEADER_BYTES + len(payload) == 16 + len(payload)
     header, body, tag = decode(raw, tag_bytes=0)
-    assert (header.epoch, header.sender_id, header.seq) == (epoch, sender, seq)
+    assert (header.epoch, header.sender_id, header.seq) == (
+        epoch_tag(epoch), sender, seq & 0xFFFFFFFF)
+    assert header.payload_len == len(payload)
     assert bytes(body) == payload and len(tag) == 0
+    probe = make_flags(FrameType.PROBE, authenticated=False)
+    body = encode_probe(epoch, seq)
+    raw = pack_short_header(probe, sender, epoch, seq) + body
+    assert len(raw) == PROBE_HEADER_BYTES + len(body) == 20 + len(body)
+    header, payload, _ = decode(raw, tag_bytes=0)
+    assert (header.epoch, header.seq, bytes(payload)) == (epoch, seq & 0xFFFFFFFF, body)
 
 
 def test_truncated_datagram_is_refused():
     raw = _data()
-    with pytest.raises(TruncatedError):
-        decode(raw[:-1], tag_bytes=TAG_BYTES)
+    with pytest.raises(TruncatedError):  # not even room for the tag
+        decode(raw[:DATA_HEADER_BYTES + TAG_BYTES - 1], tag_bytes=TAG_BYTES)
     with pytest.raises(TruncatedError):
         decode(raw[:DATA_HEADER_BYTES - 1], tag_bytes=TAG_BYTES)
+    probe = pack_short_header(make_flags(FrameType.PROBE, authenticated=False), 1, 1, 1)
+    with pytest.raises(TruncatedError):  # a DATA header's length, short of a PROBE's
+        decode(probe[:DATA_HEADER_BYTES] + bytes(3), tag_bytes=0)
     ts = make_flags(FrameType.TIME_SENSITIVE, authenticated=False)
     with pytest.raises(TruncatedError):  # longer than the short header, shorter than its own
         decode(pack_header(ts, 1, 1, 1, 0, 0, 1, 0, 16)[:HEADER_BYTES - 1], tag_bytes=0)
+    with pytest.raises(TruncatedError):  # the long header keeps its payload length
+        decode(pack_header(ts, 1, 1, 1, 0, 0, 1, 0, 30) + bytes(29), tag_bytes=0)
+
+
+@given(st.data())
+def test_a_cut_or_padded_datagram_fails_its_tag(data):
+    # The short header has no length: the tag (over the whole datagram) refuses a cut or a
+    # padding, whatever the body decoders would make of what is left.
+    auth = Authenticator(b'k' * 32)
+    flags = make_flags(FrameType.DATA, authenticated=True)
+    epoch, seq = data.draw(st.integers(0, 2**64 - 1)), data.draw(st.integers(0, 2**64 - 1))
+    sealed = auth.seal(pack_short_header(flags, 7, epoch, seq) + SEGMENT + SEGMENT,
+                       implicit(epoch, seq))
+    assert auth.verify(sealed, implicit(epoch, seq))
+    cut = data.draw(st.integers(1, len(sealed) - DATA_HEADER_BYTES))
+    padding = data.draw(st.binary(min_size=1, max_size=64))
+    for wrong in (sealed[:-cut], sealed + padding, sealed[:-cut] + padding[:cut]):
+        if wrong == sealed:
+            continue
+        assert not auth.verify(wrong, implicit(epoch, seq))
 
 
 def test_padded_and_oversized_datagrams_are_refused():
-    with pytest.raises(OversizedError):
-        decode(_data() + b'x', tag_bytes=TAG_BYTES)
+    ts = make_flags(FrameType.TIME_SENSITIVE, authenticated=False)
+    with pytest.raises(OversizedError):  # the long header keeps its payload length
+        decode(pack_header(ts, 1, 1, 1, 0, 0, 1, 0, 30) + bytes(31), tag_bytes=0)
     big = encode_segment_header(0, 1, 1, 3000, 0, 3000) + b'x' * 3000
     with pytest.raises(OversizedError):
         decode(_data(big), tag_bytes=TAG_BYTES, max_datagram_bytes=1500)
+
+
+WINDOW = 65536  # peer_link.MAX_WINDOW: how far a receiver's window reaches past its cum
+
+
+@given(st.integers(0, MAX_SEQ), st.integers(-(2**31) + 1, 2**31 - 1))
+def test_a_seq_within_2_31_of_the_expected_point_expands_to_itself(expected, delta):
+    seq = expected + delta
+    if 0 <= seq <= MAX_SEQ:
+        assert expand_seq(seq & 0xFFFFFFFF, expected) == seq
+
+
+@given(st.integers(1, 2**31), st.integers(-WINDOW, WINDOW - 1), st.integers(1, 2**30))
+def test_seq_expansion_across_the_2_32_boundary_and_at_the_window_edges(k, delta, behind):
+    # Expected points at a multiple of 2^32 and a seq anywhere in the window around it (from
+    # a retransmission of what is below cum to the window's far edge).
+    for expected in (k << 32, (k << 32) - 1, (k << 32) + WINDOW, (k << 32) - WINDOW):
+        seq = expected + delta
+        assert expand_seq(seq & 0xFFFFFFFF, expected) == seq
+        # What is older than the window (a replay) keeps its place behind the expected point.
+        old = expected - WINDOW - behind
+        assert expand_seq(old & 0xFFFFFFFF, expected) == old
+
+
+def test_seq_expansion_stays_inside_the_64_bit_range():
+    assert expand_seq(0xFFFFFFFF, 0) == 0xFFFFFFFF  # not -1
+    assert expand_seq(0, 5) == 0
+    assert expand_seq(0, MAX_SEQ) == MAX_SEQ - 0xFFFFFFFF  # not 2^64
+    assert expand_seq(0xFFFFFFFF, MAX_SEQ) == MAX_SEQ
+    # From 2^31 behind it is taken as ahead: the tag (over the full seq) refuses a replay.
+    assert expand_seq(5, (5 + 2**31) + (1 << 32)) == 5 + (2 << 32)
+    assert expand_seq(4, (5 + 2**31) + (1 << 32)) == 4 + (2 << 32)
+    assert expand_seq(6, (5 + 2**31) + (1 << 32)) == 6 + (1 << 32)  # within 2^31: behind
 
 
 def test_wrong_magic_and_version_are_refused():
@@ -67,17 +138,22 @@ def test_wrong_magic_and_version_are_refused():
     with pytest.raises(BadMagicError):
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     raw = bytearray(_data())
-    raw[2] = framing.VERSION - 1  # version 4: messages without a name header
+    raw[2] = framing.VERSION - 1  # version 5: the 26-byte short header
     with pytest.raises(WrongVersionError) as info:
         decode(bytes(raw), tag_bytes=TAG_BYTES)
     assert info.value.counter == 'wrong_version'
+    # A version-5 DATA frame as it was: epoch Q, seq Q, payload length H.
+    flags = make_flags(FrameType.DATA, authenticated=True)
+    v5 = struct.pack('!2sBBIQQH', framing.MAGIC, 5, flags, 7, 99, 5, len(SEGMENT)) + SEGMENT
+    with pytest.raises(WrongVersionError):
+        decode(v5 + b'T' * TAG_BYTES, tag_bytes=TAG_BYTES)
 
 
 def test_the_names_lost_flag_rides_only_on_acks():
     ack = encode_ack(1, 2, 0, 0.0)
     lost = framing.FLAG_NAMES_LOST
     frame = make_flags(FrameType.ACK, authenticated=True) | lost
-    header, _, _ = decode(pack_data_header(frame, 7, 99, 5, len(ack)) + ack + b'T' * TAG_BYTES,
+    header, _, _ = decode(pack_short_header(frame, 7, 99, 5) + ack + b'T' * TAG_BYTES,
                           tag_bytes=TAG_BYTES)
     assert header.flags & lost
     piggyback = make_flags(FrameType.DATA, authenticated=True, carries_ack=True) | lost
@@ -101,14 +177,14 @@ def test_contradictory_fields_are_refused():
     ack = make_flags(FrameType.ACK, authenticated=False)
     body = encode_ack(5, 1, 0, 0.0)
     with pytest.raises(ContradictoryError):  # only DATA carries a piggybacked ACK
-        decode(pack_data_header(ack | framing.FLAG_ACK, 1, 1, 1, len(body)) + body, tag_bytes=0)
-    short_ack = pack_data_header(ack, 1, 1, 1, 4) + bytes(4)
+        decode(pack_short_header(ack | framing.FLAG_ACK, 1, 1, 1) + body, tag_bytes=0)
+    short_ack = pack_short_header(ack, 1, 1, 1) + bytes(4)
     with pytest.raises(AckError) as info:
         decode(short_ack, tag_bytes=0)
     assert info.value.counter == 'bad_ack'
     probe = make_flags(FrameType.PROBE, authenticated=False)
     with pytest.raises(ProbeError) as info:
-        decode(pack_data_header(probe, 1, 1, 1, 8) + bytes(8), tag_bytes=0)
+        decode(pack_short_header(probe, 1, 1, 1) + bytes(8), tag_bytes=0)
     assert info.value.counter == 'bad_probe'
     unknown = pack_header(3, 1, 1, 1, 0, 0, 0, 0, 0)
     with pytest.raises(ContradictoryError):
@@ -138,7 +214,7 @@ def test_a_typical_ack_is_ten_bytes_and_its_frame_has_the_short_header():
     assert len(body) == 4 + 2 + 2 + 1 + 1
     assert decode_ack_frame(body) == Ack(epoch_tag(2**62 + 7), 3000, 0b1011, 4200)
     flags = make_flags(FrameType.ACK, authenticated=True)
-    raw = pack_data_header(flags, 7, 99, 12, len(body)) + body + b'T' * TAG_BYTES
+    raw = pack_short_header(flags, 7, 99, 12) + body + b'T' * TAG_BYTES
     header, payload, _ = decode(raw, tag_bytes=TAG_BYTES)
     assert header.frame_type is FrameType.ACK and header.seq == 12
     assert len(raw) == DATA_HEADER_BYTES + 10 + TAG_BYTES
@@ -184,7 +260,7 @@ def test_random_ack_bodies_raise_only_ack_errors(raw):
 
 def _piggybacked(ack: bytes, segments: bytes):
     flags = make_flags(FrameType.DATA, authenticated=False, carries_ack=True)
-    return pack_data_header(flags, 7, 99, 5, len(ack) + len(segments)) + ack + segments
+    return pack_short_header(flags, 7, 99, 5) + ack + segments
 
 
 def test_a_data_frame_carries_an_ack_in_front_of_its_segments():
@@ -295,7 +371,7 @@ def test_random_time_sensitive_bodies_never_raise_anything_but_framing_errors(ra
 
 def _probe(body):
     flags = make_flags(FrameType.PROBE, authenticated=True)
-    return pack_data_header(flags, 7, 99, 5, len(body)) + body + b'T' * TAG_BYTES
+    return pack_short_header(flags, 7, 99, 5) + body + b'T' * TAG_BYTES
 
 
 def test_probe_bodies_round_trip_plain_padded_and_acknowledging():
@@ -308,7 +384,7 @@ def test_probe_bodies_round_trip_plain_padded_and_acknowledging():
                            (ack, ProbeBody(3, 4, 0, 9, 1472))):
         _header, payload, _tag = decode(_probe(body), tag_bytes=TAG_BYTES)
         assert decode_probe(payload) == expected
-    assert len(_probe(padded)) == DATA_HEADER_BYTES + 1000 + TAG_BYTES
+    assert len(_probe(padded)) == PROBE_HEADER_BYTES + 1000 + TAG_BYTES
     with pytest.raises(ValueError):
         encode_probe(3, 4, probe_id=9, body_bytes=5)  # below the unpadded body
 

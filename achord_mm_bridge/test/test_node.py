@@ -320,7 +320,7 @@ def test_a_flood_of_rejected_datagrams_raises_the_level_and_it_clears_when_quiet
                           and (_level(diags, name) or (9,))[0] == 0), _level(diags, name)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as flood:
             for i in range(20_000):
-                flood.sendto(b'not a datagram %d' % i, ('127.0.0.1', pb))
+                flood.sendto(b'too short %d' % i, ('127.0.0.1', pb))  # < 16 bytes
         assert spin_until(executor, lambda: b.transport.stats()[1]['drop_truncated'] > 1000)
         diags.clear()
         assert spin_until(executor, lambda: (_level(diags, name) or (0,))[0] == 1)
