@@ -156,7 +156,7 @@ def datagrams(spec: dict) -> int:
     from achord_mm_bridge.compact_messages import compact
     from achord_mm_bridge.names import full_header
     from achord_mm_bridge.framing import (
-        Channel, encode_segment_header, FrameType, make_flags, pack_data_header, segment_flags)
+        Channel, encode_segment_header, FrameType, make_flags, pack_short_header, segment_flags)
     from achord_mm_bridge.peer_link import topic_id_of
     from achord_mm_bridge.peers import sender_id_of
 
@@ -181,8 +181,9 @@ def datagrams(spec: dict) -> int:
         # One whole message in one segment, no piggybacked ACK (framing version 5).
         segment = encode_segment_header(seg_flags, msg_id + 1000 + i, topic_id_of(spec['topic']),
                                         len(body), 0, len(body)) + body
-        datagram = pack_data_header(flags, sender_id_of(spec['robot']), epoch,
-                                    highest + 1000 + i, len(segment)) + segment
+        # (framing version 6: the sniffed epoch and seq are the header's low 32 bits.)
+        datagram = pack_short_header(flags, sender_id_of(spec['robot']), epoch,
+                                     highest + 1000 + i) + segment
         # Three times each, spread out: the link drops some (loss, a full tbf queue behind
         # the real stream) and the bridge counts the copies that cross twice as replays.
         for _ in range(REPEATS):
