@@ -7,8 +7,11 @@ carries no length: the payload is what lies between header and tag. The tag is c
 over the datagram's full 64-bit epoch and sequence number (`implicit`, 16 bytes that never
 go on the wire), then the whole datagram, so a truncated or padded datagram (its last 16
 bytes are not its tag) and one whose truncated fields (below) expand to anything but the
-values it was sent with fail the tag. Every inconsistency raises a `FramingError` subclass
-whose `counter` names the drop counter it feeds.
+values it was sent with fail the tag. With AEAD the AEAD tag covers the datagram but not
+those 16 bytes (it is opened before its sender is known), and running open there is no tag:
+there the expansion alone stands (exact for a replay less than 2^31 seqs old; an earlier
+epoch with the same low 32 bits would be taken for the current one). Every inconsistency
+raises a `FramingError` subclass whose `counter` names the drop counter it feeds.
 
 Version 3 (packing) gave DATA frames a short header of their own. Version 4 (hop ACKs): ACK
 and PROBE frames take the short header too, their bodies are compact (varints), and a DATA
