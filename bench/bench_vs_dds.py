@@ -126,7 +126,10 @@ class Scenario:
     outage_s: float = 0.0
     run_s: float = 0.0  # how long the stream runs (steady, latency)
     wait_s: float = 60.0  # most to wait for the last delivery after the stream ends
-    bridge_share: float = 0.975  # bridge link budget as a share of the tbf rate
+    # The bridges' link budget as a share of the tbf rate: the radio's rate, what a user who
+    # does not know the path sets; the path rate finds the rest (0.975 before path-rate
+    # control, when the bridge sent at its budget and had to stay under the link).
+    bridge_share: float = 1.0
     time_sensitive: bool = False
     base_depth: int = 1000
     notes: list[str] = field(default_factory=list)
@@ -777,8 +780,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='set an mm_bridge parameter on both robots (repeatable)')
     parser.add_argument('--bridge-share', type=float, default=None, metavar='SHARE',
                         help='the bridges\' link budget as a share of the tbf rate in every '
-                             'scenario but latency (default 0.975; 1.0: the radio\'s rate, '
-                             'the path rate finds the rest)')
+                             'scenario but latency (default 1.0: the radio\'s rate, the path '
+                             'rate finds the rest; 0.975 was the default before 2026-12-21)')
     parser.add_argument('--burst-bytes', type=int, default=netlab.BURST_BYTES, metavar='B',
                         help='the tbf burst of each end (default %(default)s: a sender idle '
                              'for 131 ms at 2 Mbit/s then crosses 32 KB at veth speed; two '
@@ -820,8 +823,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{info['load_average_start']}; command: {command.strip()}")
     print(f'codecs: achord reporter {args.codec}, bridge none; ros2 none (DDS has none); '
           'zenoh none')
-    if args.bridge_share is not None:
-        print(f'bridge budget: {args.bridge_share} x the tbf rate (latency: 0.75)')
+    share = args.bridge_share if args.bridge_share is not None else Scenario.bridge_share
+    print(f'bridge budget: {share} x the tbf rate (latency: 0.75)')
     if REPORTER_EXTRA or BRIDGE_EXTRA:
         print(f'non-default parameters: reporter {REPORTER_EXTRA}, bridge {BRIDGE_EXTRA}')
     print(f'loss: nft on each receiver, per {args.loss_hook}')
@@ -831,7 +834,7 @@ def main(argv: list[str] | None = None) -> int:
               'codecs': {'achord_reporter': args.codec, 'achord_bridge': 'none',
                          'ros2': 'none', 'zenoh': 'none'},
               'started': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
-              'bridge_share': args.bridge_share, 'burst_bytes': args.burst_bytes,
+              'bridge_share': share, 'burst_bytes': args.burst_bytes,
               'scenarios': []}
     t0 = time.monotonic()
     all_pass = True
