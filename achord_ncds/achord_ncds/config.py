@@ -103,6 +103,11 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('tick_period_s', 0.05,
               'Period of the scheduler timers and of reply handling, in seconds',
               minimum=0.01, maximum=1.0),
+    ParamSpec('max_clock_step_s', 1.0,
+              'A step of the clock between two readings (every tick_period_s) longer than '
+              'this is a clock jump (NTP step, sim time fast-forwarded): the timers take it as '
+              'this long, so no timeout expires without a real wait, in seconds; must be at '
+              'least tick_period_s', minimum=0.01, maximum=60.0),
     ParamSpec('status_period_s', 1.0, 'Period of ncds/status and /diagnostics, in seconds',
               minimum=0.1, maximum=60.0),
 )
@@ -122,6 +127,7 @@ class NodeConfig:
     frame_id: str
     pose_timeout_s: float
     tick_period_s: float
+    max_clock_step_s: float
     status_period_s: float
     goal_period_s: float
 
@@ -153,6 +159,11 @@ def build_config(values: Mapping[str, Any]) -> NodeConfig:
             f"parameter 'site_min_snr_db' = {v['site_min_snr_db']} must be at least "
             f"parameter 'comms_floor_snr_db' = {v['comms_floor_snr_db']}: a radio dropped "
             'there must join the mesh')
+    if v['max_clock_step_s'] < v['tick_period_s']:
+        raise ParameterError(
+            f"parameter 'max_clock_step_s' = {v['max_clock_step_s']} must be at least "
+            f"parameter 'tick_period_s' = {v['tick_period_s']}: the clock is read every tick, "
+            'so every step would count as a jump')
     if v['max_coverage_overlap'] <= 0.0:
         raise ParameterError(
             f"parameter 'max_coverage_overlap' = {v['max_coverage_overlap']} must be > 0: "
@@ -179,4 +190,5 @@ def build_config(values: Mapping[str, Any]) -> NodeConfig:
         sim_jam_probability=v['sim.jam_probability'], sim_seed=v['sim.seed'],
         scheduler=scheduler, base_xy=(v['base_x_m'], v['base_y_m']), frame_id=v['frame_id'],
         pose_timeout_s=v['pose_timeout_s'], tick_period_s=v['tick_period_s'],
+        max_clock_step_s=v['max_clock_step_s'],
         status_period_s=v['status_period_s'], goal_period_s=v['goal_period_s'])

@@ -11,7 +11,8 @@ behind is reached by proposing it as a goal (BACKTRACKING) until the robot is wi
 holds still (it proposes its own position) for `intent_hold_s` so a conflicting teammate intent
 can arrive (longer while a larger-id teammate's overlapping intent is live), and sends DROP;
 jams and timeouts go through SlotBook. With no loaded slot left it says so once and never
-proposes a goal again. Pure: time is an injected `now()`.
+proposes a goal again. Pure: time is an injected `now()` (claim stamps) and a SteadyClock
+(timers, claim window: a step back counts as no time, a leap ahead as a bounded step).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from achord_ncds.deployment_coordination import ClaimKind, Coordinator, DropClai
 from achord_ncds.drop_site import choose_site, HERE, NoSite, Site, TeamRecords
 from achord_ncds.simulated_dispenser import NCDS_CAPACITY
 from achord_ncds.slots import DropResult, Next, SlotBook
+from achord_ncds.steady_clock import SteadyClock
 
 DEFAULT_STRONG_SNR_DB = 20.0
 DEFAULT_COVERAGE_RADIUS_M = strong_radius_m(
@@ -169,11 +171,15 @@ class DropScheduler:
     """Decides when and where this robot drops a radio and runs the drop to completion."""
 
     def __init__(self, config: DropSchedulerConfig, robot_id: str, *, now: Callable[[], float],
+                 steady: SteadyClock | None = None,
                  radios: Sequence[tuple[float, float]] = ((0.0, 0.0),),
                  trail: Callable[[float, float], Sequence[Site]] = lambda x, y: ()) -> None:
         self._config = config
         self._robot = robot_id
+        # `now` stamps the claims; the timers and the claim window run on `steady` (by
+        # default `now` with its steps back taken out).
         self._now = now
+        self._steady = steady if steady is not None else SteadyClock(now)
         self._trail = trail
         self._coverage = Coverage(config.coverage_radius_m, config.max_coverage_overlap)
         # Own radios and the base, by id.
@@ -181,7 +187,7 @@ class DropScheduler:
                                       for i, (x, y) in enumerate(radios)}
         self._slots = SlotBook(config.slots)
         self._coordinator = Coordinator(robot_id, coverage=self._coverage,
-                                        window_s=config.claim_window_s, now=now)
+                                        window_s=config.claim_window_s, now=self._steady)
         self._phase = Phase.IDLE
         self._position: tuple[float, float] | None = None
         self._intent: DropClaim | None = None
@@ -199,7 +205,6 @@ class DropScheduler:
         # Where the robot held still for the latest drop (a late OK puts the radio there).
         self._drop_xy: tuple[float, float] | None = None
         self._deadline_s = 0.0
-        self._last_now_s: float | None = None
         self.counters: dict[str, int] = {
             'triggers': 0, 'intents': 0, 'drops': 0, 'backoffs': 0, 'withdrawn': 0,
             'skipped_for_teammate': 0, 'skipped_own_coverage': 0, 'no_drop_site': 0,
@@ -381,7 +386,7 @@ class DropScheduler:
         self.counters['drops'] += 1
         x_m, y_m = self._drop_xy
         self._own[radio_id(self._robot, slot)] = Disc(x_m, y_m)
-        return [Announce(DropClaim(self._robot, ClaimKind.DROPPED, x_m, y_m, self._clock()),
+        return [Announce(DropClaim(self._robot, ClaimKind.DROPPED, x_m, y_m, self._now()),
                          slot)]
 
     def on_send_failed(self) -> list[Action]:
@@ -407,12 +412,9 @@ class DropScheduler:
 
     # ----------------------------------------------------------------- steps
     def _clock(self) -> float:
-        """Return now; when the clock went back (NTP step, sim reset) a timer keeps its rest."""
-        now = self._now()
-        if self._last_now_s is not None and now < self._last_now_s:
-            self.counters['clock_jumps'] += 1
-            self._deadline_s -= self._last_now_s - now
-        self._last_now_s = now
+        """Return now for the timers: a clock jump (NTP step, sim reset) is taken out."""
+        now = self._steady()
+        self.counters['clock_jumps'] = self._steady.jumps
         return now
 
     def _check_arrival(self) -> list[Action]:
@@ -429,7 +431,7 @@ class DropScheduler:
         return self._announce(x_m, y_m)
 
     def _announce(self, x_m: float, y_m: float) -> list[Action]:
-        intent = DropClaim(self._robot, ClaimKind.INTENT, x_m, y_m, self._clock())
+        intent = DropClaim(self._robot, ClaimKind.INTENT, x_m, y_m, self._now())
         self.counters['intents'] += 1
         self._intent = intent
         self._waiting = False
@@ -465,7 +467,7 @@ class DropScheduler:
         self._intent = None
         self._site = None
         self._from_backtrack = False
-        return [Announce(DropClaim(self._robot, ClaimKind.WITHDRAWN, x_m, y_m, self._clock()))]
+        return [Announce(DropClaim(self._robot, ClaimKind.WITHDRAWN, x_m, y_m, self._now()))]
 
     def _abandon(self) -> list[Action]:
         actions = self._withdraw() + self._clear_goal()
@@ -510,7 +512,7 @@ class DropScheduler:
             self._from_backtrack = False
             self._slot = None
             done: list[Action] = [
-                Announce(DropClaim(self._robot, ClaimKind.DROPPED, x_m, y_m, self._clock()),
+                Announce(DropClaim(self._robot, ClaimKind.DROPPED, x_m, y_m, self._now()),
                          slot)]
             done += self._clear_goal()
             if self.empty:

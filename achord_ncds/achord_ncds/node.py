@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import queue
 import random
+import time
 from typing import Any, Sequence
 
 from achord_common.entrypoint import run_node
@@ -38,6 +39,7 @@ from achord_ncds.pty_dispenser import PtyDispenser
 from achord_ncds.serial_link import LinkError, SerialLink
 from achord_ncds.simulated_dispenser import SimulatedDispenser
 from achord_ncds.slots import result_of
+from achord_ncds.steady_clock import SteadyClock
 
 _STATUS_ATTEMPTS = 5
 # The replica never writes, so a teammate's clock running ahead cannot freeze its writes: it
@@ -53,8 +55,12 @@ class NcdsDriverNode(Node):
         self._config = config = build_config(declare_all(self, SPECS))
         self._irm = Irm(origin=f'{config.robot_id}/ncds', now_ns=self._now_ns,
                         config=IrmConfig(max_future_skew_s=_REPLICA_SKEW_S))
+        # Durations (timers, claim window, pose age) are measured on monotonic time, or on
+        # ROS time under sim time; a step longer than max_clock_step_s counts as that long.
+        self._steady = SteadyClock(self._duration_source_s, max_step_s=config.max_clock_step_s)
         self._scheduler = DropScheduler(
-            config.scheduler, config.robot_id, now=self._now_s, radios=[config.base_xy],
+            config.scheduler, config.robot_id, now=self._now_s, steady=self._steady,
+            radios=[config.base_xy],
             trail=lambda x, y: trail_sites(self._irm, config.robot_id, x, y,
                                            config.scheduler.backtrack_range_m))
         self._replies: queue.SimpleQueue[Frame] = queue.SimpleQueue()
@@ -141,6 +147,12 @@ class NcdsDriverNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _duration_source_s(self) -> float:
+        clock = self.get_clock()
+        if getattr(clock, 'ros_time_is_active', False):  # use_sim_time: the world's time
+            return clock.now().nanoseconds * 1e-9
+        return time.monotonic()
+
     def _now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
 
@@ -157,7 +169,7 @@ class NcdsDriverNode(Node):
             self._counters['rejected_poses'] += 1
             self.get_logger().warning(f'pose rejected: {error}', throttle_duration_sec=5.0)
             return
-        self._pose = (x_m, y_m, self._now_s())  # a rejected pose leaves the last good one
+        self._pose = (x_m, y_m, self._steady())  # a rejected pose leaves the last good one
         self._execute(actions)
 
     def _on_bottleneck(self, msg: BottleneckSnrArray) -> None:
@@ -172,7 +184,7 @@ class NcdsDriverNode(Node):
             self._counters['link_down_samples'] += 1  # no drop is started without a dispenser
             return
         x_m, y_m, received_s = self._pose
-        if self._now_s() - received_s > self._config.pose_timeout_s:
+        if self._steady() - received_s > self._config.pose_timeout_s:
             self._counters['stale_pose'] += 1
             self.get_logger().warning('pose is stale: no drop decision',
                                       throttle_duration_sec=5.0)

@@ -51,6 +51,9 @@ def test_every_numeric_parameter_has_a_range():
     ({'max_coverage_overlap': 1.1}, "parameter 'max_coverage_overlap' = 1.1 is out of range"),
     ({'arrival_radius_m': 0.0}, "parameter 'arrival_radius_m' = 0.0 is out of range"),
     ({'backtrack_timeout_s': 0.5}, "parameter 'backtrack_timeout_s' = 0.5 is out of range"),
+    ({'max_clock_step_s': 0.0}, "parameter 'max_clock_step_s' = 0.0 is out of range"),
+    ({'max_clock_step_s': 0.05, 'tick_period_s': 0.1},
+     "parameter 'max_clock_step_s' = 0.05 must be at least parameter 'tick_period_s' = 0.1"),
 ])
 def test_bad_values_are_rejected_naming_the_parameter(values, message):
     with pytest.raises(ParameterError) as raised:

@@ -12,6 +12,7 @@ from achord_ncds.drop_scheduler import (Announce, BackOff, ClearGoal, DropSchedu
 from achord_ncds.drop_site import team_records, TeamRecords, trail_sites
 from achord_ncds.simulated_dispenser import SimulatedDispenser
 from achord_ncds.slots import DropResult, result_of, SlotUse
+from achord_ncds.steady_clock import SteadyClock
 from irm_trail import add_trail, irm_of
 import pytest
 
@@ -28,12 +29,13 @@ class Clock:
         return self.t
 
 
-def make(robot='spot1', t=1000.0, irm=None, **config):
+def make(robot='spot1', t=1000.0, irm=None, max_step_s=None, **config):
     clock = Clock(t)
     trail = (lambda x, y: ()) if irm is None else (
         lambda x, y: trail_sites(irm, robot, x, y, scheduler_config.backtrack_range_m))
     scheduler_config = DropSchedulerConfig(**{'intent_hold_s': 1.0, **config})
-    return DropScheduler(scheduler_config, robot, now=clock, trail=trail), clock
+    steady = None if max_step_s is None else SteadyClock(clock, max_step_s=max_step_s)
+    return DropScheduler(scheduler_config, robot, now=clock, steady=steady, trail=trail), clock
 
 
 def team(intents=(), radios=()):
@@ -375,6 +377,64 @@ def test_clock_going_back_keeps_the_time_left_on_the_reply_timeout_and_the_back_
     scheduler.tick()
     assert scheduler.phase is Phase.IDLE
     assert scheduler.counters['clock_jumps'] == 2
+
+
+def test_clock_leaping_ahead_neither_times_a_drop_out_nor_writes_its_slot_off():
+    scheduler, clock = make(reply_timeout_s=3.0, max_step_s=1.0)
+    dropping(scheduler, clock)
+    clock.t += 3600.0  # NTP step, resume from suspend, sim time fast-forwarded: no real wait
+    assert scheduler.tick() == []
+    clock.t += 3600.0
+    assert scheduler.tick() == []  # each leap counts as max_step_s at most
+    assert scheduler.counters['timeouts'] == 0 and scheduler.counters['clock_jumps'] == 2
+    assert scheduler.slots.uses[0] is SlotUse.LOADED
+    done = scheduler.on_result(0, DropResult.OK)  # the reply the leap did not wait for
+    assert kinds(done) == [DROPPED, ClearGoal] and done[0].claim.stamp_s == clock.t
+
+
+def test_clock_leaping_ahead_keeps_the_rest_of_the_reply_timeout_but_one_step():
+    scheduler, clock = make(reply_timeout_s=2.0, max_step_s=1.0)
+    dropping(scheduler, clock)
+    clock.t += 3600.0  # counts as 1 s
+    assert scheduler.tick() == []
+    clock.t += 0.5
+    assert scheduler.tick() == []
+    clock.t += 0.5
+    assert scheduler.tick() == [SendDrop(0, 2)]
+
+
+def test_clock_leaping_ahead_does_not_cut_the_hold_short():
+    scheduler, clock = make(intent_hold_s=3.0, max_step_s=1.0)
+    announced(scheduler, clock)
+    clock.t += 3600.0
+    assert scheduler.tick() == []  # a teammate's conflicting intent still has time to come
+    for _ in range(3):
+        clock.t += 0.5
+        assert scheduler.tick() == []
+    clock.t += 0.5
+    assert scheduler.tick() == [SendDrop(0, 1)]
+
+
+def test_clock_leaping_ahead_does_not_give_a_backtrack_up():
+    scheduler, clock = make(irm=trail_irm(), backtrack_range_m=35.0, backtrack_timeout_s=60.0,
+                            max_step_s=1.0)
+    scheduler.observe_link(100.0, 0.0, WEAK)
+    assert scheduler.phase is Phase.BACKTRACKING
+    clock.t += 3600.0
+    assert scheduler.tick() == [] and scheduler.phase is Phase.BACKTRACKING
+    assert scheduler.counters['backtrack_timeouts'] == 0
+
+
+def test_clock_leaping_ahead_does_not_expire_every_teammate_intent_at_once():
+    scheduler, clock = make(claim_window_s=30.0, max_step_s=1.0)
+    scheduler.observe_team(team([TeamIntent('spot2', 52.0, 0.0)]))
+    clock.t += 3600.0
+    assert scheduler.observe_link(50.0, 0.0, WEAK) == []  # 1 s of its window gone, not 3600
+    for _ in range(29):
+        clock.t += 1.0
+        assert scheduler.observe_link(50.0, 0.0, WEAK) == []
+    clock.t += 0.5
+    assert kinds(scheduler.observe_link(50.0, 0.0, WEAK)) == [INTENT, ProposeGoal]
 
 
 def test_ok_after_the_timeout_finishes_the_drop_or_is_announced_after_it():
