@@ -5,6 +5,7 @@ import os
 import random
 import select
 import threading
+import time
 
 from achord_common.param_spec import ParameterError
 from achord_common.qos import KEY, MISSION_CRITICAL, STATUS, TIME_SENSITIVE
@@ -27,6 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rosgraph_msgs.msg import Clock
 
 DEADLINE_S = 10.0
 FAST = ('intent_hold_s:=0.2', 'status_period_s:=0.1')
@@ -257,6 +259,48 @@ def test_drop_answered_after_its_timeout_is_announced_all_the_same(harness_facto
         assert NcdsStatus.SLOT_EMPTY not in h.status[-1].slots[:drops]
     finally:
         device.stop()
+
+
+def test_sim_time_leaping_ahead_during_the_hold_does_not_cut_it_short(harness_factory):
+    # Under use_sim_time, /clock leaps an hour while the robot holds for its drop: the hold
+    # takes the leap as max_clock_step_s (1 s), then lasts its other 2 s of sim time.
+    h = harness_factory('leap', ['use_sim_time:=true', 'intent_hold_s:=3.0'])
+    clock_pub = h.probe.create_publisher(Clock, '/clock', 10)
+    sim_s = [100.0]
+
+    def publish_clock():
+        clock_pub.publish(Clock(clock=Time(sec=int(sim_s[0]),
+                                           nanosec=round(sim_s[0] % 1 * 1e9))))
+
+    def clock_at(seconds):
+        publish_clock()
+        return h.node.get_clock().now().nanoseconds >= seconds * 1e9
+    assert h.spin_until(lambda: clock_at(100.0))
+
+    def announced():
+        h.sample(50.0, 15.0)
+        return bool(h.own_claims(DropIntent.KIND_INTENT))
+    assert h.spin_until(announced)
+    sim_s[0] += 3600.0
+    published = len(h.diagnostics)
+
+    def advance(step_s):
+        sim_s[0] += step_s
+        publish_clock()
+    # Sim time in steps of 10 ms, one per spin, until two /diagnostics (every 0.1 s of sim
+    # time) came after the leap: ticks have run since, far less than the hold's 2 s rest.
+    assert h.spin_until(lambda: advance(0.01) or len(h.diagnostics) >= published + 2)
+    assert (h.diag_value('phase'), h.diag_value('clock_jumps')) == ('announced', '1')
+    assert h.node.simulated_dispenser.device.counters['drops'] == 0
+    # Then at the pace of real time (the serial reader runs on it) until the drop is done.
+    start_s, started = sim_s[0], time.monotonic()
+
+    def real_time():
+        sim_s[0] = start_s + time.monotonic() - started
+        publish_clock()
+    assert h.spin_until(lambda: real_time() or h.diag_value('phase') == 'idle')
+    assert (h.diag_value('drops'), h.diag_value('timeouts')) == ('1', '0')
+    assert len(h.own_claims(DropIntent.KIND_DROPPED)) == 1
 
 
 class Echoing(PtyDispenser):
