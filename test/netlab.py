@@ -789,6 +789,23 @@ def _spin_quietly(executor) -> None:
         pass
 
 
+IN_FLIGHT_GAUGES = ('queued_messages', 'held_messages', 'local_waiting', 'local_unacked')
+"""
+A data reporter's /diagnostics values that are 0 once nothing it holds is on the way: its send
+queues (a message stays queued until its destination acknowledged it end to end), received
+messages held for key order, and local deliveries waiting or out unacknowledged by the local
+subscribers. A bridge's `peer.<id>.queued_bytes` (queued, or sent and not acknowledged hop by
+hop) is the same for the bridge.
+"""
+
+
+def in_flight(values: dict[str, str]) -> dict[str, str]:
+    """The values of a reporter's or bridge's /diagnostics that say something is on the way."""
+    return {key: value for key, value in values.items()
+            if (key in IN_FLIGHT_GAUGES or key.startswith('peer.') and
+                key.endswith('.queued_bytes')) and value != '0'}
+
+
 class Probe:
     """A probe process (`argv` + its JSON spec, see `probe_main`), output parsed as it arrives."""
 
@@ -867,12 +884,49 @@ class Probe:
         What `diagnostics` then holds was reported after this call (the first report to
         arrive may have been made just before it): counters a test checks at the end.
         """
-        def taken() -> int:
+        mark = self._reports_of(name_end)
+        return wait_until(lambda: self._reports_of(name_end) >= mark + more, timeout_s)
+
+    def _reports_of(self, name_end: str) -> int:
+        """Return how many /diagnostics statuses whose name ends with `name_end` arrived."""
+        with self._lock:
+            return sum(len(levels) for name, levels in self.level_history.items()
+                       if name.endswith(name_end))
+
+    def await_settled(self, *name_ends: str, timeout_s: float = 30.0) -> dict[str, dict]:
+        """
+        Wait until each node named (by the end of its /diagnostics name) has nothing on the way.
+
+        Only reports made after this call count (as in `await_reports`); a node settles when its
+        newest one shows `in_flight` empty. Return what was still on the way, by status name
+        ({} once every node settled). A receiving reporter settled has had every sample it
+        published acknowledged by this probe's reader, but the probe may still be printing
+        some (its executor takes one sample per subscription in each pass): a caller that
+        knows how many the reporter published waits until that many are printed.
+        """
+        marks = {end: self._reports_of(end) for end in name_ends}
+        if not wait_until(lambda: all(self._reports_of(end) >= mark + 2
+                                      for end, mark in marks.items()), timeout_s):
+            return {end: {'reports': 'fewer than 2 after the call'} for end, mark in
+                    marks.items() if self._reports_of(end) < mark + 2}
+
+        def pending() -> dict[str, dict]:
             with self._lock:
-                return sum(len(levels) for name, levels in self.level_history.items()
-                           if name.endswith(name_end))
-        mark = taken()
-        return wait_until(lambda: taken() >= mark + more, timeout_s)
+                reports = dict(self.diagnostics)
+            out: dict[str, dict] = {}
+            for end in name_ends:
+                named = [name for name in reports if name.endswith(end)]
+                for name in named:
+                    busy = in_flight(reports[name]) if any(
+                        key in IN_FLIGHT_GAUGES or key.endswith('.queued_bytes')
+                        for key in reports[name]) else {'gauges': 'none'}
+                    if busy:
+                        out[name] = busy
+                if not named:
+                    out[end] = {'reports': 'none'}
+            return out
+        wait_until(lambda: not pending(), timeout_s)
+        return pending()
 
     def stop_publishing(self) -> None:
         """Tell every publisher of the probe to stop."""

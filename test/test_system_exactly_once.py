@@ -47,7 +47,7 @@ def start_robots(lab, link, tmp_path, *, base_host=None, base_addr=None, spot_ad
                       {'topic': 'spot1/artifacts', 'qos': 'mission-critical'}]},
         netlab.ros_env(domains[1]))
     source = netlab.Probe(link.a, {
-        'namespace': '/spot1',
+        'namespace': '/spot1', 'diagnostics': True,
         'publish': [{'topic': 'telemetry', 'qos': 'key', 'count': KEY_COUNT,
                      'rate_hz': KEY_HZ, 'size': KEY_BYTES, 'hold_at': HOLD_KEY_AT},
                     {'topic': 'artifacts', 'qos': 'mission-critical', 'count': MC_COUNT,
@@ -89,9 +89,33 @@ def complete(sink) -> bool:
             and len(set(sink.seqs('spot1/artifacts'))) >= MC_COUNT)
 
 
+def settle(source, sink, base_reporter=None) -> dict[str, dict]:
+    """
+    Wait until nothing is on the way that could still reach the sink; return what still was.
+
+    First spot1's reporter and bridge (its queues empty: every message acknowledged end to
+    end, so none is sent again; no datagram unacknowledged hop by hop), then the base's
+    (nothing held, waiting or unacknowledged by the sink; no datagram unacknowledged). With
+    `base_reporter` (a process that never restarted): until the sink printed as many
+    messages as that reporter published.
+    """
+    pending = source.await_settled('data reporter', 'mm_bridge')
+    pending.update(sink.await_settled('data reporter', 'mm_bridge'))
+    if base_reporter is not None and not pending:
+        def published() -> int:
+            name = next(n for n in sink.diagnostics if n.endswith('data reporter'))
+            return int(sink.diagnostics[name].get('delivered', '0'))
+        if not netlab.wait_until(lambda: len(sink.rows('spot1/telemetry')) + len(
+                sink.rows('spot1/artifacts')) == published(), DEADLINE_S):
+            pending['sink'] = {'printed': len(sink.rows('spot1/telemetry')) + len(
+                sink.rows('spot1/artifacts')), 'base reporter delivered': published()}
+    return pending
+
+
 def judge(spot, base, source, sink) -> None:
     """Every message exactly once and intact, key in order; the logs if not."""
-    time.sleep(1.0)  # anything delivered twice would show up now
+    # Only then is a duplicate count final: a late copy would come from something on the way.
+    pending = settle(source, sink, base[0] if base[0].starts == 1 else None)
     problems = {
         'key': netlab.delivery_problems(KEY_COUNT, sink.rows('spot1/telemetry'), ordered=True),
         'mission-critical': netlab.delivery_problems(MC_COUNT, sink.rows('spot1/artifacts'),
@@ -105,6 +129,7 @@ def judge(spot, base, source, sink) -> None:
     print(f"delivered key {len(sink.seqs('spot1/telemetry'))}/{KEY_COUNT}, mission-critical "
           f"{len(sink.seqs('spot1/artifacts'))}/{MC_COUNT}")
     assert source.done == {'telemetry': KEY_COUNT, 'artifacts': MC_COUNT}, detail
+    assert not pending, f'still on the way: {pending}\n{detail}'
     assert not problems['key'] and not problems['mission-critical'], f'{problems}\n{detail}'
 
 

@@ -11,6 +11,7 @@ import threading
 import time
 
 import netlab
+from test_system_exactly_once import settle
 
 RATE_BIT_S = 20e6
 LOSS = 0.05
@@ -78,12 +79,12 @@ def test_flapping_link_delivers_everything_and_memory_stays_bounded(tmp_path):
         spot = netlab.start_robot(a, robot_id='spot1', peer_id='base', bind_addr=link.addr_a,
                                   peer_addr=link.addr_b, domain_id=68, sends=True, **common)
         sink = netlab.Probe(b, {
-            'namespace': '/base',
+            'namespace': '/base', 'diagnostics': True,
             'subscribe': [{'topic': 'spot1/telemetry', 'qos': 'key'},
                           {'topic': 'spot1/artifacts', 'qos': 'mission-critical'}]},
             netlab.ros_env(67))
         source = netlab.Probe(a, {
-            'namespace': '/spot1',
+            'namespace': '/spot1', 'diagnostics': True,
             'publish': [{'topic': 'telemetry', 'qos': 'key', 'count': KEY_COUNT,
                          'rate_hz': KEY_HZ, 'size': KEY_BYTES},
                         {'topic': 'artifacts', 'qos': 'mission-critical', 'count': MC_COUNT,
@@ -105,7 +106,8 @@ def test_flapping_link_delivers_everything_and_memory_stays_bounded(tmp_path):
             netlab.wait_until(lambda: len(set(sink.seqs('spot1/telemetry'))) >= KEY_COUNT
                               and len(set(sink.seqs('spot1/artifacts'))) >= MC_COUNT,
                               DEADLINE_S)
-            time.sleep(1.0)
+            # Only with nothing on the way is the count of duplicates final.
+            pending = settle(source, sink, base[0])
             sampler.stop()
             key_problems = netlab.delivery_problems(KEY_COUNT, sink.rows('spot1/telemetry'),
                                                     ordered=True)
@@ -121,6 +123,7 @@ def test_flapping_link_delivers_everything_and_memory_stays_bounded(tmp_path):
                       f'{peak / 2**20:.1f} MiB, growth {growth / 2**20:.1f} MiB')
             assert flaps >= 4
             assert TOTAL_BYTES > 1.5 * GROWTH_LIMIT, 'the run must carry more than it may grow'
+            assert not pending, f'still on the way: {pending}\n{logs}'
             assert not key_problems and not mc_problems, f'{key_problems} {mc_problems}\n{logs}'
             for name in sampler.samples:
                 growth = sampler.growth(name)[2]

@@ -11,7 +11,7 @@ import time
 
 import netlab
 import pytest
-from test_system_exactly_once import RATE_BIT_S
+from test_system_exactly_once import RATE_BIT_S, settle
 
 COUNT, SIZE, HZ = 1500, 512, 75.0
 KILLS = 10
@@ -74,7 +74,8 @@ def test_bringup_robot_killed_9_ten_times_loses_and_repeats_nothing(tmp_path):
             at_last = delivered()
             finished = netlab.wait_until(complete, DEADLINE_S)
             took = time.monotonic() - last_restart
-            time.sleep(1.0)  # anything delivered twice would show up now
+            # Only with nothing on the way is the count of duplicates final.
+            pending = settle(source, sink, base[0]) if finished else {}
             problems = {
                 'key': netlab.delivery_problems(COUNT, sink.rows('spot1/telemetry'),
                                                 ordered=True),
@@ -90,6 +91,7 @@ def test_bringup_robot_killed_9_ten_times_loses_and_repeats_nothing(tmp_path):
                                 for n, v in probe.diagnostics.items()))
             assert source.done == {'telemetry': COUNT, 'artifacts': COUNT}, detail
             assert finished, f'not complete {DEADLINE_S:.0f} s after the last restart\n{detail}'
+            assert not pending, f'still on the way: {pending}\n{detail}'
             assert not problems['key'] and not problems['mission-critical'], (
                 f'{problems}\n{detail}')
             assert robot.starts == KILLS + 1 and robot.alive()
