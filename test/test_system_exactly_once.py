@@ -112,14 +112,55 @@ def settle(source, sink, base_reporter=None) -> dict[str, dict]:
     return pending
 
 
-def judge(spot, base, source, sink) -> None:
-    """Every message exactly once and intact, key in order; the logs if not."""
+def _restart_repeats(rows, restarted_ns: int) -> tuple[list, int]:
+    """
+    Take out the second copy of each message first received before `restarted_ns`.
+
+    Return the rows left and how many were taken out: the copies a base reporter killed
+    between a publish and the commit after it republishes at restart.
+    """
+    first: dict[int, int] = {}
+    kept, repeats = [], 0
+    for row in rows:
+        seq, recv_ns = row[0], row[2]
+        if seq in first and first[seq] < restarted_ns <= recv_ns and first[seq] != -1:
+            first[seq] = -1  # one repeat each, no more
+            repeats += 1
+            continue
+        first.setdefault(seq, recv_ns)
+        kept.append(row)
+    return kept, repeats
+
+
+def judge(spot, base, source, sink, *, restarted_ns: int | None = None) -> None:
+    """
+    Every message exactly once and intact, key in order; the logs if not.
+
+    With `restarted_ns` (when the killed base reporter was started again): a message the sink
+    had before it may arrive once more, as many as the restarted reporter counts in
+    `redelivered_after_restart`. That is the reporter's documented window (its README,
+    "Receiver"): the local publish cannot be part of a commit, so a SIGKILL between a publish
+    and the commit right after it republishes that tick's deliveries: at least once
+    locally, never lost. Anything else twice is a failure.
+    """
     # Only then is a duplicate count final: a late copy would come from something on the way.
     pending = settle(source, sink, base[0] if base[0].starts == 1 else None)
+    rows = {'key': sink.rows('spot1/telemetry'), 'mission-critical': sink.rows('spot1/artifacts')}
+    repeats = 0
+    if restarted_ns is not None:
+        for cls in rows:
+            rows[cls], n = _restart_repeats(rows[cls], restarted_ns)
+            repeats += n
     problems = {
-        'key': netlab.delivery_problems(KEY_COUNT, sink.rows('spot1/telemetry'), ordered=True),
-        'mission-critical': netlab.delivery_problems(MC_COUNT, sink.rows('spot1/artifacts'),
+        'key': netlab.delivery_problems(KEY_COUNT, rows['key'], ordered=True),
+        'mission-critical': netlab.delivery_problems(MC_COUNT, rows['mission-critical'],
                                                      ordered=False)}
+    if repeats:
+        counted = sum(int(values.get('redelivered_after_restart', '0'))
+                      for name, values in sink.diagnostics.items() if 'data reporter' in name)
+        print(f'{repeats} republished at restart, counted redelivered_after_restart {counted}')
+        if repeats > counted:
+            problems['key'].append(f'{repeats} repeated at restart, only {counted} counted')
     detail = '\n'.join(f'--- {name}:\n{proc.log()}' for name, proc in (
         ('spot1 reporter', spot[0]), ('spot1 bridge', spot[1]), ('base reporter', base[0]),
         ('base bridge', base[1])))

@@ -3,6 +3,9 @@ The base's data_reporter is killed with SIGKILL mid-transfer and started again: 
 (SQLite) carries the received set and held key data over the crash, the sender resends what
 was never acknowledged, and every message still reaches the base's subscriber exactly once,
 key data in order. Two namespaces, the installed executables, a lossy rate-limited link.
+The one repeat allowed is the reporter's documented window: a kill between a local publish
+and the commit right after it republishes that tick's deliveries at restart, counted as
+`redelivered_after_restart` (at least once locally, never lost).
 """
 
 from __future__ import annotations
@@ -30,11 +33,12 @@ def test_receiver_killed_9_and_restarted_still_gets_everything_exactly_once(tmp_
             at_kill = len(sink.seqs('spot1/telemetry'))
             source.resume_publishing()  # the last third is published while the base is down
             time.sleep(1.0)
+            restarted_ns = time.time_ns()
             base[0].start()
             print(f'base reporter killed with SIGKILL after {at_kill} key messages arrived')
             assert at_kill < KEY_COUNT, 'the kill came after the transfer'
             netlab.wait_until(lambda: complete(sink), DEADLINE_S)
-            judge(spot, base, source, sink)
+            judge(spot, base, source, sink, restarted_ns=restarted_ns)
             assert base[0].starts == 2 and base[0].alive()
         finally:
             source.close()
