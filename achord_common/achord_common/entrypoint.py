@@ -135,6 +135,10 @@ def _make(make: Callable[[], Node]) -> Node:
     except ParameterError:
         raise
     except Exception as error:  # noqa: B902 - any start-up failure is one error line
+        if not rclpy.ok():
+            # SIGINT shut the context down while this node was being made (a robot stopped
+            # during its start-up): rcl refuses the node; that is a shutdown, not a failure.
+            raise ExternalShutdownException() from error
         name = getattr(make, '__qualname__', None) or repr(make)
         raise StartUpError(f'{name} did not start: {type(error).__name__}: {error}') from error
 

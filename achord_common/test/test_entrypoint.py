@@ -1,6 +1,6 @@
 """The entry point turns a malformed command line into one error line and exit code 2."""
 
-from achord_common.entrypoint import run_node
+from achord_common.entrypoint import run_node, run_nodes
 import pytest
 import rclpy
 from rclpy.node import Node
@@ -24,6 +24,23 @@ class _RefusingNode(Node):
     def __init__(self) -> None:
         super().__init__('refusing')
         raise ValueError('radius = -1 must be >= 0')
+
+
+class _StoppedWhileStarting(Node):
+    """A node whose start-up is cut by SIGINT: the context shuts down before it is made."""
+
+    def __init__(self) -> None:
+        rclpy.shutdown()  # what the SIGINT handler does
+        super().__init__('stopped_while_starting')
+
+
+def test_a_robot_stopped_during_its_start_up_exits_0_without_an_error(capsys):
+    # rcl refuses a node in a shut-down context (RCLError); before, that read as a node that
+    # did not start, exit 1 (seen in test_config_files: SIGINT while a robot's third node
+    # was being made).
+    assert run_nodes([_StoppedWhileStarting], ['--ros-args']) == 0
+    err = capsys.readouterr().err
+    assert 'did not start' not in err and 'Traceback' not in err, err
 
 
 @pytest.mark.parametrize('debug', ['', '1'])
