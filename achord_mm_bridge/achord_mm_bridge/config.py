@@ -93,7 +93,7 @@ BASE_SPECS = (
               minimum=0.01, maximum=60.0),
     ParamSpec('unreachable_probe_s', 0.1,
               'Probe period while a peer is unreachable, s: a peer that comes back is found '
-              'within about this (each probe is about 74 bytes on the wire with IP/UDP)',
+              'within about this (each probe is about 78 bytes on the wire with IP/UDP)',
               minimum=0.01, maximum=60.0),
     ParamSpec('reassembly_timeout_s', 30.0,
               'A partial message with no new chunk this long, its peer reachable, is freed, s',

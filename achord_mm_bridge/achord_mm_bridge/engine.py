@@ -751,11 +751,9 @@ class Engine:
             if frame == _DATA:
                 window = link.receiver.window
                 seq = expand_seq(seq, window.cum if window.started else 1)
-        if frame != _DATA and frame != _TS:
-            # An ACK or PROBE: the control counter of the peer's current epoch (of a new
-            # one it starts at 1).
-            control = link.control_window.highest + 1 if epoch == link.peer_epoch else 1
-            seq = expand_seq(seq, control)
+        if frame == _ACK:
+            # The control counter of the peer's current epoch (a PROBE carries it whole).
+            seq = expand_seq(seq, link.control_window.highest + 1)
         if not self.auth.verify(datagram, implicit(epoch, seq)):
             counters['drop_bad_tag'] += 1
             return

@@ -25,13 +25,15 @@ ACKs). Version 6 (short header of 16 bytes, was 26): no payload length, a 32-bit
 number, and in DATA and ACK frames a 32-bit epoch tag. A version-5 datagram is refused.
 
 Short header of DATA and ACK (16 bytes): magic 2s, version B, flags B, sender_id I,
-epoch_tag I, seq I. Of PROBE (20 bytes): magic 2s, version B, flags B, sender_id I, epoch Q,
-seq I. For DATA, seq is the ARQ sequence number; for ACK and PROBE the sender's control
-counter (a sliding replay window at the receiver); both are 64-bit counters of which the
-low 32 bits are sent: the receiver takes the 64-bit value nearest its expected point
-(`expand_seq`: the ARQ window's cumulative point, the control window's highest id + 1), which
-is exact while the sender is within 2^31 of it (the ARQ window is at most 65536, peer_link),
-and the tag refuses anything else. epoch_tag is the low 32 bits of the sender's epoch
+epoch_tag I, seq I. Of PROBE (24 bytes): magic 2s, version B, flags B, sender_id I, epoch Q,
+seq Q. For DATA, seq is the ARQ sequence number; for ACK and PROBE the sender's control
+counter (a sliding replay window at the receiver); both are 64-bit counters of which DATA and
+ACK frames send the low 32 bits: the receiver takes the 64-bit value nearest its expected
+point (`expand_seq`: the ARQ window's cumulative point, the control window's highest id + 1),
+which is exact while the sender is within 2^31 of it (the ARQ window is at most 65536,
+peer_link), and the tag refuses anything else. A PROBE carries the control counter whole:
+the counter runs on across the peer's restarts, and a restarted peer has no expected point
+for it until a PROBE gives one. epoch_tag is the low 32 bits of the sender's epoch
 (`epoch_tag`, as ACK bodies echo it): a receiver takes a DATA or ACK frame only when it
 is its peer's current epoch's, learnt from that peer's PROBE (or TIME_SENSITIVE) frames,
 which carry the epoch whole, and verifies it with that full epoch (so an earlier epoch with
@@ -100,15 +102,16 @@ MAGIC = b'\xacH'
 # 4: ACK and PROBE frames take the short header, compact bodies; ACKs ride in DATA frames.
 # 5: each message starts with a name header: its names in full or, once the next hop holds
 #    them, an index into the link's per-session dictionary (names.py).
-# 6: a 16-byte short header (20 in PROBEs): no payload length, 32-bit seq and epoch tag.
+# 6: a 16-byte short header (24 in PROBEs): no payload length, 32-bit seq and epoch tag.
 VERSION = 6
 HEADER = struct.Struct('!2sBBIQQIHHHH')
 HEADER_BYTES = HEADER.size
 # The short header of DATA and ACK frames: magic, version, flags, sender_id, epoch tag, seq.
 DATA_HEADER = struct.Struct('!2sBBIII')
 DATA_HEADER_BYTES = DATA_HEADER.size
-# The short header of PROBE frames: the epoch whole (a PROBE opens a session).
-PROBE_HEADER = struct.Struct('!2sBBIQI')
+# The short header of PROBE frames: epoch and seq whole (a PROBE opens a session, where
+# the receiver has no point to expand a control counter from).
+PROBE_HEADER = struct.Struct('!2sBBIQQ')
 PROBE_HEADER_BYTES = PROBE_HEADER.size
 #: What the tag covers before the datagram, never sent: the full epoch and seq (`implicit`).
 IMPLICIT = struct.Struct('!QQ')
@@ -297,7 +300,7 @@ def pack_short_header(flags: int, sender_id: int, epoch: int, seq: int) -> bytes
     The caller appends the payload and seals it with `implicit(epoch, seq)`.
     """
     if flags & FLAG_TYPE_MASK == FrameType.PROBE:
-        return PROBE_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch, seq & SEQ_WIRE_MASK)
+        return PROBE_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch, seq)
     return DATA_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch & 0xFFFFFFFF,
                             seq & SEQ_WIRE_MASK)
 

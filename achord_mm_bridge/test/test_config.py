@@ -129,7 +129,7 @@ def test_the_probe_descriptions_say_what_the_engine_does():
     # They said 96 bytes (a version 3 header) and that keepalive_s paced unreachable peers.
     spec = {s.name: s for s in BASE_SPECS}
     probe = PROBE_HEADER_BYTES + len(encode_probe(2**63, 1000)) + TAG_BYTES + 28  # IP/UDP
-    assert probe == 74
+    assert probe == 78
     assert f'about {probe} bytes on the wire' in spec['unreachable_probe_s'].description
     assert 'unreachable_probe_s while it is unreachable' in spec['keepalive_s'].description
     cfg = build_config(_values(keepalive_s=0.4, unreachable_probe_s=0.05), epoch=1)

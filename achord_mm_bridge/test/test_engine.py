@@ -422,3 +422,31 @@ def test_a_peer_whose_probes_were_lost_is_answered_with_a_probe():
     assert net.run_until(lambda: b.delivered, limit_s=1)
     assert len(lost) == 2 and a.counters['drop_unknown_epoch'] > 0
     assert a.links['b'].peer_epoch == b.epoch and b.links['a'].peer_epoch == a.epoch
+
+
+@pytest.mark.parametrize('security', ['hmac', 'aead', 'open'])
+def test_a_restarted_peer_takes_a_control_counter_past_2_to_the_32(security):
+    # The control counter (ACKs and PROBEs) of a long-lived link runs on across its peer's
+    # restarts; the restarted peer has no expected point for it yet, so the first PROBE of
+    # a session must carry it whole (with only its low 32 bits, b's expansion near 1 is
+    # 2^32 off, the tag fails and the link never comes back).
+    kw = {'hmac': {}, 'aead': {'aead': 'chacha20-poly1305'}, 'open': {'key': None}}[security]
+    a, b = make_pair(epoch_a=10, epoch_b=20, **kw)
+    net = SimNet({'a': a, 'b': b})
+    a.submit('b', 't', b'one')
+    b.submit('a', 't', b'one')
+    assert net.run_until(lambda: a.delivered and b.delivered, limit_s=2)
+    # A long uptime: a's control counter towards b is past 2^32 (b saw it all).
+    a.links['b'].ctrl_seq += 2**32 + 7
+    b.links['a'].control_window.highest += 2**32 + 7
+    a.submit('b', 't', b'two')
+    assert net.run_until(lambda: len(b.delivered) == 2 and not a.links['b'].queued_bytes,
+                         limit_s=2)
+    _, b2 = make_pair(epoch_b=30, **kw)  # b restarts
+    net.engines['b'] = b2
+    a.submit('b', 't', b'three')
+    b2.submit('a', 't', b'back')
+    assert net.run_until(lambda: b2.delivered and len(a.delivered) == 2, limit_s=10), \
+        b2.counters
+    assert [d.data for d in b2.delivered] == [b'three']
+    assert b2.counters['drop_bad_tag'] == 0

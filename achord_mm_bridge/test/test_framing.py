@@ -51,9 +51,9 @@ def test_any_valid_header_round_trips(payload, epoch, sender, seq):
     probe = make_flags(FrameType.PROBE, authenticated=False)
     body = encode_probe(epoch, seq)
     raw = pack_short_header(probe, sender, epoch, seq) + body
-    assert len(raw) == PROBE_HEADER_BYTES + len(body) == 20 + len(body)
+    assert len(raw) == PROBE_HEADER_BYTES + len(body) == 24 + len(body)
     header, payload, _ = decode(raw, tag_bytes=0)
-    assert (header.epoch, header.seq, bytes(payload)) == (epoch, seq & 0xFFFFFFFF, body)
+    assert (header.epoch, header.seq, bytes(payload)) == (epoch, seq, body)  # both whole
 
 
 def test_truncated_datagram_is_refused():
