@@ -786,8 +786,11 @@ class Engine:
             return
         if frame == _DATA:
             if not link.receiver.window.started:
-                # No session yet: only a probe echoing our epoch may start one. Ask for it.
+                # No session yet: only a probe echoing our epoch may start one. Ask for it,
+                # with a probe too: the sender may lack our epoch, which our ACKs do not
+                # tell (their tag is of an epoch it does not know yet).
                 counters['drop_no_session'] += 1
+                link.want_probe = True
                 link.receiver.ack_now()
                 self._heard(link, now)
                 return

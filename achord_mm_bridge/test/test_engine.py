@@ -450,3 +450,37 @@ def test_a_restarted_peer_takes_a_control_counter_past_2_to_the_32(security):
         b2.counters
     assert [d.data for d in b2.delivered] == [b'three']
     assert b2.counters['drop_bad_tag'] == 0
+
+
+def test_data_without_a_session_is_answered_with_a_probe():
+    # b restarts; a's probe teaches b a's epoch, but the probe b answers with is lost, so a
+    # still takes b for its earlier start and goes on sending DATA, for which b has no
+    # session. b's ACKs cannot tell a its new epoch (their tag is of no epoch a knows): b
+    # answers with a probe at once, rather than a waiting for b to seem silent.
+    a, b = make_pair(epoch_a=10, epoch_b=20)
+    net = SimNet({'a': a, 'b': b})
+    a.submit('b', 't', b'one')
+    assert net.run_until(lambda: b.delivered and not a.links['b'].queued_bytes, limit_s=2)
+    net.run_until(lambda: False, limit_s=1)
+    _, b2 = make_pair(epoch_b=30)
+    net.engines['b'] = b2
+    poll = b2.poll
+    lost = []
+
+    def lossy_poll(now, out):  # b2's probes are lost until one that knew a's epoch is
+        start = len(out)
+        poll(now, out)
+        for item in list(out[start:]):
+            if item[0][3] & 3 == 2 and not lost:
+                out.remove(item)
+                if b2.links['a'].peer_epoch is not None:
+                    lost.append(item)
+    b2.poll = lossy_poll
+    restarted_at = net.now
+    for _ in range(50):
+        a.submit('b', 't', bytes(1000))
+    assert net.run_until(lambda: b2.delivered, limit_s=5)
+    assert lost and b2.counters['drop_no_session'] > 0
+    # (Simulated time: b2's answer reaches a within a round trip of a's DATA; a's own
+    # probe, once b seemed silent, came 0.3 s after the restart.)
+    assert net.now - restarted_at < 0.2
