@@ -224,7 +224,7 @@ def _wire(lab_link) -> tuple[int, int]:
 
 def _publish_specs(sc: Scenario, qos_of) -> list[dict]:
     return [{'topic': s.topic, 'qos': qos_of(s), 'count': s.count, 'rate_hz': s.rate_hz,
-             'size': s.size, 'match_timeout_s': 60.0} for s in sc.streams]
+             'size': s.size, 'match_timeout_s': 60.0, 'hold_at': 0} for s in sc.streams]
 
 
 REPORTER_EXTRA: dict = {}  # --reporter-param name=value (both reporters)
@@ -357,6 +357,10 @@ def run_system(system: str, sc: Scenario, link, codec: str) -> dict:
                 lambda: _transport_matched(source) and _transport_matched(sink), 60.0):
             raise RuntimeError('achord: a data_reporter never matched its mm_bridge: '
                                f'{source.diagnostics} {sink.diagnostics}')
+        # Every system's stream starts when it is ready to carry it (publishers hold at 0
+        # until then): the scenarios measure the transfer, not the start-up (DDS matching
+        # inside spot1 idled ACHORD's link for 0.35 s of a 9 s bulk transfer).
+        source.resume_publishing()
         rss_before = {_label(n): n.rss() or 0 for n in nodes}
         stream_start = time.monotonic()
         stream_start_ns = time.time_ns()

@@ -60,7 +60,7 @@ def subscribe(session: zenoh.Session, topic: str):
 
 
 def publish(session: zenoh.Session, namespace: str, pub_spec: dict,
-            stopped: threading.Event) -> None:
+            stopped: threading.Event, resumed: threading.Event) -> None:
     topic = pub_spec['topic']
     pub = session.declare_publisher(f'{namespace}/{topic}',
                                     reliability=zenoh.Reliability.RELIABLE,
@@ -70,19 +70,19 @@ def publish(session: zenoh.Session, namespace: str, pub_spec: dict,
     while not pub.matching_status.matching and time.monotonic() < deadline:
         time.sleep(0.05)
     say(f'MATCHED {topic} {int(pub.matching_status.matching)}')
-    netlab.publish_paced(topic, pub_spec, pub.put, lambda: not stopped.is_set())
+    netlab.publish_paced(topic, pub_spec, pub.put, lambda: not stopped.is_set(), resumed)
 
 
 def main(argv: list[str]) -> int:
     spec = json.loads(argv[0])
     session = open_session(spec)
     subscribers = [subscribe(session, sub['topic']) for sub in spec.get('subscribe', [])]
-    stopped = threading.Event()
-    netlab.stop_on_stdin(stopped)
+    stopped, resumed = threading.Event(), threading.Event()
+    netlab.stop_on_stdin(stopped, resumed)
     say('READY')
     for pub_spec in spec.get('publish', []):
         threading.Thread(target=publish, args=(session, spec.get('namespace', ''), pub_spec,
-                                               stopped), daemon=True).start()
+                                               stopped, resumed), daemon=True).start()
     try:
         while True:
             time.sleep(0.2)
