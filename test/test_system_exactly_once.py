@@ -120,16 +120,16 @@ def _restart_repeats(rows, restarted_ns: int) -> tuple[list, int]:
     between a publish and the commit after it republishes at restart.
     """
     first: dict[int, int] = {}
-    kept, repeats = [], 0
+    repeated: set[int] = set()  # one repeat each, no more
+    kept = []
     for row in rows:
         seq, recv_ns = row[0], row[2]
-        if seq in first and first[seq] < restarted_ns <= recv_ns and first[seq] != -1:
-            first[seq] = -1  # one repeat each, no more
-            repeats += 1
+        if seq in first and seq not in repeated and first[seq] < restarted_ns <= recv_ns:
+            repeated.add(seq)
             continue
         first.setdefault(seq, recv_ns)
         kept.append(row)
-    return kept, repeats
+    return kept, len(repeated)
 
 
 def judge(spot, base, source, sink, *, restarted_ns: int | None = None) -> None:
@@ -160,7 +160,7 @@ def judge(spot, base, source, sink, *, restarted_ns: int | None = None) -> None:
                       for name, values in sink.diagnostics.items() if 'data reporter' in name)
         print(f'{repeats} republished at restart, counted redelivered_after_restart {counted}')
         if repeats > counted:
-            problems['key'].append(f'{repeats} repeated at restart, only {counted} counted')
+            problems['restart'] = [f'{repeats} repeated at restart, only {counted} counted']
     detail = '\n'.join(f'--- {name}:\n{proc.log()}' for name, proc in (
         ('spot1 reporter', spot[0]), ('spot1 bridge', spot[1]), ('base reporter', base[0]),
         ('base bridge', base[1])))
@@ -171,7 +171,7 @@ def judge(spot, base, source, sink, *, restarted_ns: int | None = None) -> None:
           f"{len(sink.seqs('spot1/artifacts'))}/{MC_COUNT}")
     assert source.done == {'telemetry': KEY_COUNT, 'artifacts': MC_COUNT}, detail
     assert not pending, f'still on the way: {pending}\n{detail}'
-    assert not problems['key'] and not problems['mission-critical'], f'{problems}\n{detail}'
+    assert not any(problems.values()), f'{problems}\n{detail}'
 
 
 def test_exactly_once_in_order_across_loss_and_a_cut(tmp_path):

@@ -301,7 +301,7 @@ def pack_short_header(flags: int, sender_id: int, epoch: int, seq: int) -> bytes
     """
     if flags & FLAG_TYPE_MASK == FrameType.PROBE:
         return PROBE_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch, seq)
-    return DATA_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch & 0xFFFFFFFF,
+    return DATA_HEADER.pack(MAGIC, VERSION, flags, sender_id, epoch_tag(epoch),
                             seq & SEQ_WIRE_MASK)
 
 
